@@ -147,7 +147,9 @@ def test_convergence_series(solved, rec):
     cost = rec.series("/convergence/adjustment/cost")
     expected = [result.cost_initial] + [it.cost for it in result.iterations]
     assert np.allclose(cost, expected, rtol=1e-12)
-    assert rec.times("/convergence/adjustment/cost", "iteration") == list(range(len(expected)))
+    # a rejected trial step shares its iteration number with the accepted one that follows
+    assert rec.times("/convergence/adjustment/cost", "iteration") == [0] + [it.iteration for it in result.iterations]
+    assert result.iterations[-1].iteration == len({it.iteration for it in result.iterations})
     vf = rec.series("/convergence/adjustment/variance_factor")
     assert vf[-1] == pytest.approx(result.variance_factor, rel=1e-9)  # least squares: 2 cost / dof
     assert np.all(np.diff(cost) <= 0)  # LM only accepts decreasing steps

@@ -31,6 +31,11 @@ class SolverSettings:
     max_iterations: int = 100
     relative_tolerance: float = 1e-10
     absolute_tolerance: float = 1e-12
+    # The first least-squares step is undamped (Gauss-Newton); damping starts at lambda_initial only once a
+    # step fails.
+    # Damping is relative to diag(J^T J) of the Jacobi-scaled system, where even 1e-5 visibly holds back
+    # weakly determined directions (a datum defined only by 5 cm point priors took 4 iterations, not 3).
+    gauss_newton_first: bool = True
     lambda_initial: float = 1e-5
     lambda_gauss_newton: float = 1e-9  # below this, try the undamped (Gauss-Newton) step first
     lambda_max: float = 1e12
@@ -228,7 +233,10 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
     accepted step's evaluation is then the next linearisation."""
     st = problem.structure
     cost = problem.cost(evaluated, robust=robust)
-    lam = settings.lambda_initial if settings.method == "lm" else 0.0
+    # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
+    # at a lower cost: the robust phase starts damped, next to the least-squares solution.
+    gn_first = settings.gauss_newton_first and not robust
+    lam = settings.lambda_initial if settings.method == "lm" and not gn_first else 0.0
     x = problem.get_estimate()
     it0 = len(records)
     for it in range(it0 + 1, it0 + settings.max_iterations + 1):
@@ -243,7 +251,7 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             except RuntimeError as exc:
                 if settings.method == "gn" or lam >= settings.lambda_max:
                     raise ConvergenceError(f"the linear system could not be solved: {exc}") from None
-                lam = max(lam * 10.0, 1e-6)
+                lam = max(lam * 10.0, settings.lambda_initial)
                 continue
             x_new = x + delta
             problem.set_estimate(x_new)
@@ -268,7 +276,7 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                 _log(settings, f"iteration {it}: cost {cost:.9g}, lambda {lam:.2g}")
                 break
             problem.set_estimate(x)
-            lam = max(lam * 10.0, 1e-6)
+            lam = max(lam * 10.0, settings.lambda_initial)
             if lam > settings.lambda_max:
                 return True, "no further decrease possible (damping at its maximum)", cost, evaluated
         if decrease <= settings.relative_tolerance * cost + settings.absolute_tolerance:
