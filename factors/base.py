@@ -9,6 +9,7 @@ Shapes, for a family of M observations of dimension m with S variable slots:
 - ``raw`` (M, m): unwhitened residual in the family's natural unit (``unit``: 'px', 'rad', 'm', ...);
 - ``slots``: S tuples ``(variables (M,) int array of variable indices, -1 where the slot is unused,
   jacobian (M, m, P) of the whitened residual w.r.t. the *full* parameter vector of that variable)``.
+  Columns of components that no variable of the slot estimates may be left zero: nothing reads them.
 """
 
 from __future__ import annotations
@@ -102,6 +103,12 @@ class NamedFamily(FactorFamily):
         """The variable names (M,) of one role, or None."""
         kind = dict(self.roles)[role]
         return names_per_observation(problem, self._role_names.get(role), kind, len(self), self.name)
+
+
+def estimated_columns(problem, variable_indices) -> np.ndarray:
+    """Union (P,) bool of the estimated masks of the variables ``variable_indices`` (one kind, so one P):
+    the columns a family's Jacobians need for the adjustment."""
+    return np.logical_or.reduce([problem.variables[int(i)].mask for i in variable_indices])
 
 
 def shared_distortion(problem, camera_indices: np.ndarray, what: str) -> str:

@@ -13,6 +13,7 @@ import numpy as np
 from theograph.factors.base import (
     Linearized,
     NamedFamily,
+    estimated_columns,
     image_measurements,
     shared_distortion,
     whitening_from_sigma,
@@ -72,9 +73,16 @@ class ProjectionFactors(NamedFamily):
         return (shared_distortion(problem, cam, self.name), st_u, st_local.reshape(-1), cam_u,
                 cam_local.reshape(-1))
 
-    def predict(self, problem, jacobians: bool = True):
+    def predict(self, problem, jacobians: bool = True, estimated_only: bool = False):
+        """The model's projection; ``estimated_only``: Jacobian columns only for what the problem estimates
+        (zero elsewhere) and reading Jacobians only where they are used."""
         _, _, pt_i, rd_i = self.indices(problem)
         distortion, st_u, st_local, cam_u, cam_local = self.derived(problem)
+        wanted = {}
+        if estimated_only:
+            wanted = dict(station_columns=estimated_columns(problem, st_u),
+                          camera_columns=estimated_columns(problem, cam_u),
+                          reading_jacobian=rd_i is not None or self.reading_cov is not None)
         st = problem.gather(st_u, N_STATION)
         cam = problem.gather(cam_u, N_CAMERA)
         pts = problem.gather(pt_i, 3)
@@ -84,7 +92,7 @@ class ProjectionFactors(NamedFamily):
         else:
             a, e = self.a, self.e
         return project(st, cam, a, e, pts, distortion, jacobians=jacobians, station_index=st_local,
-                       camera_index=cam_local)
+                       camera_index=cam_local, **wanted)
 
     def whitening(self, problem, prediction=None) -> np.ndarray:
         """Per-observation whitening (M, 2, 2) at the current values: ``L^-1`` of the pixel covariance plus
@@ -98,7 +106,7 @@ class ProjectionFactors(NamedFamily):
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         st_i, cam_i, pt_i, rd_i = self.indices(problem)
         need_read_jac = jacobians or self.reading_cov is not None
-        pr = self.predict(problem, jacobians=need_read_jac)
+        pr = self.predict(problem, jacobians=need_read_jac, estimated_only=True)
         raw = pr.uv - self.uv
         W = self.whitening(problem, pr)
         if self.reading_cov is None and self._diagonal_w is not None:

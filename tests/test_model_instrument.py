@@ -70,6 +70,27 @@ def test_projection_jacobians_match_central_differences(distortion, case):
     np.testing.assert_allclose(pr.d_read, numeric_jac(f, ae, 1e-7), rtol=1e-5, atol=1e-3)
 
 
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_selected_jacobian_columns_equal_the_full_ones_and_the_rest_are_zero(seed):
+    """Families ask only for the columns the adjustment estimates; those must equal the full Jacobian."""
+    rng = np.random.default_rng(seed)
+    st, cam, a, e, p = random_instrument(rng, 30, face_right=seed % 2 == 0)
+    full = project(st, cam, a, e, p)
+    scols = rng.random(N_STATION) < 0.4
+    ccols = rng.random(N_CAMERA) < 0.5 if seed != 3 else np.zeros(N_CAMERA, bool)
+    part = project(st, cam, a, e, p, station_columns=scols, camera_columns=ccols, reading_jacobian=seed == 4)
+    np.testing.assert_array_equal(part.uv, full.uv)
+    np.testing.assert_allclose(part.d_station[:, :, scols], full.d_station[:, :, scols], rtol=1e-13, atol=1e-9)
+    assert not part.d_station[:, :, ~scols].any()
+    np.testing.assert_allclose(part.d_camera[:, :, ccols], full.d_camera[:, :, ccols], rtol=1e-13, atol=1e-9)
+    assert not part.d_camera[:, :, ~ccols].any()
+    np.testing.assert_allclose(part.d_point, full.d_point, rtol=1e-13, atol=1e-9)
+    if seed == 4:
+        np.testing.assert_allclose(part.d_read, full.d_read, rtol=1e-13, atol=1e-9)
+    else:
+        assert part.d_read is None
+
+
 @pytest.mark.parametrize("case", ["face_left", "face_right", "near_zenith"])
 def test_sighting_jacobians_match_central_differences(case):
     rng = np.random.default_rng(11)

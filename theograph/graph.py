@@ -490,6 +490,25 @@ class LinearSystem:
         self.Ab = Ab
         # Marquardt damping lambda * diag(J^T J) in scaled columns
         self.scaled_diag = diag * self.scale**2
+        self._points_eliminated = None
+
+    def eliminate_points(self, point_keys) -> gtsam.GaussianFactorGraph:
+        """Eliminate the variables ``point_keys`` from the undamped graph (GTSAM): the remaining graph on
+        the other variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the
+        undamped step from it by back-substitution instead of eliminating the points a second time."""
+        bayes_net, remaining = self.graph(0.0).eliminatePartialSequential(_ordering(point_keys))
+        eliminated = {int(k) for k in point_keys}
+        rest = _ordering(k for k in self.structure.ordering_keys if k not in eliminated)
+        self._points_eliminated = (bayes_net, remaining, rest)
+        return remaining
+
+    def solve(self, lam: float = 0.0) -> np.ndarray:
+        """The step (n_estimated,) in the problem's own units and key order: Gauss-Newton for ``lam == 0``,
+        else damped by ``lam * diag(J^T J)``."""
+        if lam == 0.0 and self._points_eliminated is not None:
+            bayes_net, remaining, rest = self._points_eliminated
+            return self.unscale(bayes_net.optimize(remaining.optimize(rest)).vector())
+        return self.unscale(self.graph(lam).optimize(self.structure.ordering).vector())
 
     def unscale(self, delta_scaled: np.ndarray) -> np.ndarray:
         """A solution of the emitted graph (key order) in the problem's own units."""

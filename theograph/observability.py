@@ -241,7 +241,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     rest = [v for v in problem.variables if v.kind != "point" and v.dim > 0]
     if system is None or exclude_parameter_priors:
         system = problem.linear_system(fams)
-    gfg = system.graph(0.0)  # column-scaled: the elimination is better conditioned; H is unscaled below
+    # the system is column-scaled: the elimination is better conditioned; H is unscaled below
 
     def unscale(H, keys):
         s = np.concatenate([system.scale[st.est_offset[k]:st.est_offset[k] + st.dims[k]] for k in keys])
@@ -262,10 +262,8 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
         rest_order.push_back(v.key)
     good_points = [k for k in point_keys if k not in bad_points]
     if good_points and not bad_points:
-        po = gtsam.Ordering()
-        for k in good_points:
-            po.push_back(k)
-        _, remaining = gfg.eliminatePartialMultifrontal(po)
+        # kept by the system: the solver's first (Gauss-Newton) step back-substitutes from it
+        remaining = system.eliminate_points(good_points)
         H, _ = remaining.hessian(rest_order)
         H = unscale(H, [v.key for v in rest])
     else:
@@ -275,7 +273,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
             full_order.push_back(k)
         for v in rest:
             full_order.push_back(v.key)
-        Hall, _ = gfg.hessian(full_order)
+        Hall, _ = system.graph(0.0).hessian(full_order)
         Hall = unscale(Hall, good_points + bad_points + [v.key for v in rest])
         npt = 3 * len(good_points + bad_points)
         Hpp = Hall[:npt, :npt]

@@ -231,7 +231,6 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
     """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution) and
     appends to ``records``.  Trial points are evaluated with Jacobians: most steps are accepted, and an
     accepted step's evaluation is then the next linearisation."""
-    st = problem.structure
     cost = problem.cost(evaluated, robust=robust)
     # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
     # at a lower cost: the robust phase starts damped, next to the least-squares solution.
@@ -245,9 +244,8 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             system = problem.linear_system(evaluated)
         diag = system.diag
         while True:
-            g = system.graph(lam if lam > settings.lambda_gauss_newton else 0.0)
             try:
-                delta = system.unscale(g.optimize(st.ordering).vector())
+                delta = system.solve(lam if lam > settings.lambda_gauss_newton else 0.0)
             except RuntimeError as exc:
                 if settings.method == "gn" or lam >= settings.lambda_max:
                     raise ConvergenceError(f"the linear system could not be solved: {exc}") from None

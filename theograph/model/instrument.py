@@ -198,11 +198,33 @@ class TelescopeGeometry:
     dq_read: np.ndarray | None
 
 
+# Station parameters whose derivative runs through the corrected readings A and E.
+_THROUGH_A = tuple(_S[p] for p in ("scale_a", "ecc_a_cos", "ecc_a_sin"))
+_THROUGH_E = tuple(_S[p] for p in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"))
+
+
+def _wanted_chain_angles(station_columns, reading_jacobian: bool) -> list[int]:
+    """Indices into ``_CHAIN`` of the rotations whose derivative is needed."""
+    out = []
+    for j, (name, _, _) in enumerate(_CHAIN):
+        if name == "A":
+            need = reading_jacobian or station_columns[list(_THROUGH_A)].any()
+        elif name == "E":
+            need = reading_jacobian or station_columns[list(_THROUGH_E)].any()
+        else:
+            need = station_columns[_S[name]]
+        if need:
+            out.append(j)
+    return out
+
+
 def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool, jacobians: bool = True,
-                       station_index=None):
+                       station_index=None, station_columns=None, reading_jacobian: bool = True):
     """The target in the telescope frame and its Jacobians; arrays as in the module docstring.
 
     ``station`` is (N, 21), or (S, 21) with ``station_index`` (N,) (station-constant work done once per station).
+    ``station_columns`` (21,) bool: the station parameters whose derivative is wanted (None: all); the
+    columns of the others are zero.  ``reading_jacobian``: whether ``dq_read`` is wanted (else None).
     """
     st = _rows(station, station_index)
     n = st.shape[0]
@@ -215,28 +237,38 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
         q = q - st[:, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
     if not jacobians:
         return TelescopeGeometry(q, R_wt, None, None, None)
-    # d q / d theta_j = -s_j R_wt^T (a_j x d), a_j the world direction of rotation j's axis.
-    signs = np.array([s for _, _, s in _CHAIN])
-    w = cross(axes, d[:, None, :]) * (-signs)[None, :, None]
-    dq_theta = np.swapaxes(R_wt, 1, 2) @ np.swapaxes(w, 1, 2)  # (N,3,7)
+    cols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
+    R_tw = np.swapaxes(R_wt, 1, 2)
     dq_station = np.zeros((n, 3, N_STATION))
-    dq_read = np.zeros((n, 3, 2))
-    for j, (name, _, _) in enumerate(_CHAIN):
-        col = dq_theta[:, :, j]
+    dq_read = np.zeros((n, 3, 2)) if reading_jacobian else None
+    wanted = _wanted_chain_angles(cols, reading_jacobian)
+    if wanted:
+        # d q / d theta_j = -s_j R_wt^T (a_j x d), a_j the world direction of rotation j's axis.
+        signs = np.array([_CHAIN[j][2] for j in wanted])
+        w = cross(axes[:, wanted], d[:, None, :]) * (-signs)[None, :, None]
+        dq_theta = R_tw @ np.swapaxes(w, 1, 2)  # (N,3,len(wanted))
+    for c, j in enumerate(wanted):
+        name = _CHAIN[j][0]
+        col = dq_theta[:, :, c]
         if name == "A":
-            dq_read[:, :, 0] = col * dA["read"][:, None]
+            if reading_jacobian:
+                dq_read[:, :, 0] = col * dA["read"][:, None]
             for p in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
-                dq_station[:, :, _S[p]] = col * dA[p][:, None]
+                if cols[_S[p]]:
+                    dq_station[:, :, _S[p]] = col * dA[p][:, None]
         elif name == "E":
-            dq_read[:, :, 1] = col * dE["read"][:, None]
+            if reading_jacobian:
+                dq_read[:, :, 1] = col * dE["read"][:, None]
             for p in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
-                dq_station[:, :, _S[p]] = col * dE[p][:, None]
+                if cols[_S[p]]:
+                    dq_station[:, :, _S[p]] = col * dE[p][:, None]
         else:
             dq_station[:, :, _S[name]] = col
-    R_tw = np.swapaxes(R_wt, 1, 2)
-    dq_station[:, :, [_S["x"], _S["y"], _S["z"]]] = -R_tw
+    xyz = [k for k, p in enumerate(("x", "y", "z")) if cols[_S[p]]]
+    dq_station[:, :, [_S["xyz"[k]] for k in xyz]] = -R_tw[:, :, xyz]
     if with_eccentricity:
-        dq_station[:, :, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]] = -np.eye(3)
+        ecc = [k for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z")) if cols[_S[p]]]
+        dq_station[:, :, [_S[("ecc_x", "ecc_y", "ecc_z")[k]] for k in ecc]] = -np.eye(3)[:, ecc]
     return TelescopeGeometry(q, R_wt, dq_station, R_tw, dq_read)
 
 
@@ -256,13 +288,21 @@ class Projection:
     d_read: np.ndarray | None = None
 
 
+_MOUNT = [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]
+_DISTORTION = [_C["k1"], _C["k2"], _C["p1"], _C["p2"], _C["k3"]]
+
+
 def project(station, camera, a_read, e_read, p_world, distortion: str = "brown", jacobians: bool = True,
-            check_depth: bool = True, station_index=None, camera_index=None) -> Projection:
+            check_depth: bool = True, station_index=None, camera_index=None, station_columns=None,
+            camera_columns=None, reading_jacobian: bool = True) -> Projection:
     """Pixel coordinates of world points imaged at encoder readings (a_read, e_read).
 
     Shapes as in the module docstring; with ``station_index`` (N,) ``station`` holds one row per station
-    (S, 21), with ``camera_index`` (N,) ``camera`` one row per camera (C, 9).  Raises
-    :class:`GeometryError` naming the observations whose point is behind the camera (when ``check_depth``).
+    (S, 21), with ``camera_index`` (N,) ``camera`` one row per camera (C, 9).  ``station_columns`` (21,)
+    and ``camera_columns`` (9,) bool select the parameters whose derivatives are wanted (None: all; the
+    other columns are zero), ``reading_jacobian`` whether ``d_read`` is (else None): a factor family asks
+    only for what the adjustment estimates.  Raises :class:`GeometryError` naming the observations whose
+    point is behind the camera (when ``check_depth``).
     """
     station, camera, a_read, e_read, p_world, station_index, camera_index = _check(
         station, camera, a_read, e_read, p_world, station_index, camera_index)
@@ -272,9 +312,12 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     except KeyError:
         raise InputError(f"unknown distortion model {distortion!r}; expected one of "
                          f"{sorted(DISTORTION_FUNCTIONS)}") from None
+    scols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
+    ccols = np.ones(N_CAMERA, bool) if camera_columns is None else np.asarray(camera_columns, bool)
     geo = telescope_geometry(station, a_read, e_read, p_world, with_eccentricity=True, jacobians=jacobians,
-                             station_index=station_index)
-    m_u = station[:, [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]]
+                             station_index=station_index, station_columns=scols,
+                             reading_jacobian=reading_jacobian)
+    m_u = station[:, _MOUNT]
     R_tc = _rows(exp_so3(m_u), station_index)
     p_c = apply_transpose(R_tc, geo.q)
     z = p_c[:, 2]
@@ -284,7 +327,7 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
                             f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m")
     inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
     xn = p_c[:, :2] * inv_z[:, None]
-    coef = camera[:, [_C["k1"], _C["k2"], _C["p1"], _C["p2"], _C["k3"]]]
+    coef = camera[:, _DISTORTION]
     xd, J_xn, J_coef = distort(xn, coef, jacobians)
     f = camera[:, _C["focal_px"]]
     asp = camera[:, _C["aspect"]]
@@ -293,27 +336,35 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     if not jacobians:
         return Projection(uv, z)
     n = a_read.shape[0]
-    F = np.zeros((n, 2, 2))
-    F[:, 0, 0] = f
-    F[:, 1, 1] = fy
-    d_xn = np.zeros((n, 2, 3))
-    d_xn[:, 0, 0] = inv_z
-    d_xn[:, 1, 1] = inv_z
-    d_xn[:, :, 2] = -xn * inv_z[:, None]
-    d_pc = F @ J_xn @ d_xn  # (N,2,3) pixels per camera-frame metre
+    # d_pc = F J_xn d_xn: pixels per camera-frame metre, F = diag(f, fy), d_xn = d(x/z, y/z)/d(x, y, z)
+    FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
+    d_pc = np.empty((n, 2, 3))
+    d_pc[:, :, :2] = FJ * inv_z[:, None, None]
+    d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
     d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
-    d_station = d_q @ geo.dq_station
-    # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
-    d_station[:, :, [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]] = (
-        cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), station_index))
+    d_station = np.zeros((n, 2, N_STATION))
+    geo_cols = scols.copy()
+    geo_cols[_MOUNT] = False
+    if geo_cols.any():
+        d_station[:, :, geo_cols] = d_q @ geo.dq_station[:, :, geo_cols]
+    mount = [k for k in range(3) if scols[_MOUNT[k]]]
+    if mount:
+        # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
+        d_mount = cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), station_index)
+        d_station[:, :, [_MOUNT[k] for k in mount]] = d_mount[:, :, mount]
     d_camera = np.zeros((n, 2, N_CAMERA))
-    d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
-    d_camera[:, 1, _C["focal_px"]] = asp * xd[:, 1]
-    d_camera[:, 1, _C["aspect"]] = f * xd[:, 1]
-    d_camera[:, 0, _C["cx_px"]] = 1.0
-    d_camera[:, 1, _C["cy_px"]] = 1.0
-    d_camera[:, :, [_C["k1"], _C["k2"], _C["p1"], _C["p2"], _C["k3"]]] = F @ J_coef
-    return Projection(uv, z, d_station, d_camera, d_q @ geo.dq_point, d_q @ geo.dq_read)
+    if ccols.any():
+        d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
+        d_camera[:, 1, _C["focal_px"]] = asp * xd[:, 1]
+        d_camera[:, 1, _C["aspect"]] = f * xd[:, 1]
+        d_camera[:, 0, _C["cx_px"]] = 1.0
+        d_camera[:, 1, _C["cy_px"]] = 1.0
+        if ccols[_DISTORTION].any():
+            d_camera[:, 0, _DISTORTION] = f[:, None] * J_coef[:, 0]
+            d_camera[:, 1, _DISTORTION] = fy[:, None] * J_coef[:, 1]
+        d_camera[:, :, ~ccols] = 0.0
+    d_read = d_q @ geo.dq_read if reading_jacobian else None
+    return Projection(uv, z, d_station, d_camera, d_q @ geo.dq_point, d_read)
 
 
 @dataclass
