@@ -15,15 +15,11 @@ def resolve(problem, names, kind: str, n: int, what: str) -> np.ndarray:
     if len(names) != n:
         raise InputError(f"{what}: expected {n} {kind} names, got {len(names)}")
     cache: dict[str, int] = {}
-    out = np.empty(n, int)
-    for i, nm in enumerate(names):
-        idx = cache.get(nm)
-        if idx is None:
-            var = problem.by_name.get(nm)
-            if var is None:
-                raise InputError(f"{what}: observation {i} refers to unknown {kind} {nm!r}")
-            if var.kind != kind:
-                raise InputError(f"{what}: {nm!r} is a {var.kind}, not a {kind}")
-            idx = cache[nm] = var.index
-        out[i] = idx
-    return out
+    for nm in dict.fromkeys(names):  # each distinct name once, in order of first use
+        var = problem.by_name.get(nm)
+        if var is None:
+            raise InputError(f"{what}: observation {names.index(nm)} refers to unknown {kind} {nm!r}")
+        if var.kind != kind:
+            raise InputError(f"{what}: {nm!r} is a {var.kind}, not a {kind}")
+        cache[nm] = var.index
+    return np.fromiter(map(cache.__getitem__, names), int, n)

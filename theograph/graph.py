@@ -49,7 +49,7 @@ class Variable:
 
     @property
     def dim(self) -> int:
-        return int(self.mask.sum())
+        return int(np.count_nonzero(self.mask))
 
     @property
     def key(self) -> int:
@@ -271,14 +271,16 @@ class _Structure:
     def __init__(self, problem: Problem):
         self.problem = problem
         vs = problem.variables
-        self.dims = np.array([v.dim for v in vs], int)
+        # the variables' vectors lie back to back in Problem.full, in variable order
+        masks = np.concatenate([v.mask for v in vs]) if vs else np.zeros(0, bool)
+        sizes = np.array([v.size for v in vs], int)
+        self.dims = np.bincount(np.repeat(np.arange(len(vs)), sizes)[masks], minlength=len(vs)).astype(int)
         self.est_offset = np.concatenate([[0], np.cumsum(self.dims)])[:-1]
         self.n_estimated = int(self.dims.sum())
-        self.est_positions = (np.concatenate([v.offset + np.flatnonzero(v.mask) for v in vs]).astype(int)
-                              if vs else np.zeros(0, int))
-        active = [v for v in vs if v.dim > 0]
-        active.sort(key=lambda v: (KIND_ORDER[v.kind], v.index))
-        self.ordering_keys = [v.key for v in active]
+        self.est_positions = np.flatnonzero(masks)
+        rank = np.array([KIND_ORDER[v.kind] for v in vs], int)
+        active = np.flatnonzero(self.dims > 0)
+        self.ordering_keys = active[np.lexsort((active, rank[active]))].tolist()
         self.ordering = _ordering(self.ordering_keys)
         self._layouts: dict = {}
         self._unit = {}
@@ -423,27 +425,25 @@ class _Layout:
                 pos = (rowpos[:, None, None] + ii[None, :, None] * ncols[gg][:, None, None]
                        + coff[:, None, None] + np.arange(dmax)[None, None, :])
                 vmask = np.broadcast_to(valid[:, None, :], (M, m, dmax))
-                per_slot.append((gather, valid, est, pos[vmask], vmask))
+                # the common case: every observation uses the slot, with the same estimated columns
+                uniform = gather[0].copy() if len(masks) == 1 and valid.all() else None
+                per_slot.append((gather, valid, est, pos[vmask], vmask, uniform))
             self.slot_index.append(per_slot)
-        # damping rows of each anchor
-        dpos, dest = [], []
-        for gi in range(G):
-            a = group_anchor[gi]
-            da = dims[a]
-            t = np.arange(da)
-            dpos.append(base[gi] + (nrows[gi] - da + t) * ncols[gi] + t)  # anchor columns come first
-            dest.append(st.est_offset[a] + t)
-        self.damp_pos = np.concatenate(dpos) if dpos else np.zeros(0, int)
-        self.damp_est = np.concatenate(dest) if dest else np.zeros(0, int)
+        # damping rows of each anchor: its dims[a] last rows, on its own columns (which come first)
+        da = dims[group_anchor] if G else np.zeros(0, int)
+        gi = np.repeat(np.arange(G), da)
+        t = np.arange(gi.size) - np.repeat(np.cumsum(da) - da, da)
+        self.damp_pos = (base[:-1][gi] + (nrows[gi] - da[gi] + t) * ncols[gi] + t).astype(int)
+        self.damp_est = (st.est_offset[group_anchor][gi] + t).astype(int)
         anchored = np.zeros(n, bool)
         anchored[group_anchor] = True
-        self.unanchored = [v.index for v in vs if v.dim > 0 and not anchored[v.index]]
-        # per group: (start, size, rows, cols, keys, dims)
-        self.groups = []
-        for gi in range(G):
-            sel = slice(first[gi], first[gi + 1] if gi + 1 < G else ug.size)
-            self.groups.append((int(base[gi]), int(nrows[gi]), int(ncols[gi]), [int(k) for k in uk[sel]],
-                                [int(x) for x in d[sel]]))
+        self.unanchored = [int(k) for k in np.flatnonzero((dims > 0) & ~anchored)]
+        # per group: (start, rows, cols, keys, block widths with the right-hand side's 1)
+        keys, widths = uk.tolist(), d.tolist()
+        ends = np.append(first[1:], ug.size).tolist() if G else []
+        self.groups = [(b, r, c, keys[f:e], widths[f:e] + [1])
+                       for b, r, c, f, e in zip(base[:-1].tolist(), nrows.tolist(), ncols.tolist(),
+                                                first.tolist(), ends)]
 
 
 class LinearSystem:
@@ -464,17 +464,27 @@ class LinearSystem:
         diag = np.zeros(st.n_estimated)
         filled = []
         for f, (fam, lin, w) in enumerate(evaluated):
+            weighted = not np.all(w == 1.0)
             sw = np.sqrt(w)
             rows, bpos = lay.b_index[f]
             if rows.size:
-                Ab[bpos] = -(lin.residual[rows] * sw[rows, None])
+                r = lin.residual if rows.size == lin.residual.shape[0] else lin.residual[rows]
+                Ab[bpos] = -(r * sw[rows, None]) if weighted else -r
             for (_, J), sl in zip(lin.slots, lay.slot_index[f]):
                 if sl is None or J is None:
                     continue
-                gather, valid, est, pos, vmask = sl
-                Js = np.take_along_axis(J, gather[:, None, :], axis=2) * sw[:, None, None]
-                filled.append((Js, est, pos, vmask))
-                diag += np.bincount(est[valid], weights=np.sum(Js * Js, axis=1)[valid], minlength=st.n_estimated)
+                gather, valid, est, pos, vmask, uniform = sl
+                if uniform is not None:
+                    Js = J[:, :, uniform]
+                else:
+                    Js = np.take_along_axis(J, gather[:, None, :], axis=2)
+                if weighted:
+                    Js = Js * sw[:, None, None]
+                filled.append((Js, est, pos, None if uniform is not None else vmask))
+                sq = np.sum(Js * Js, axis=1)
+                diag += (np.bincount(est.ravel(), weights=sq.ravel(), minlength=st.n_estimated)
+                         if uniform is not None else
+                         np.bincount(est[valid], weights=sq[valid], minlength=st.n_estimated))
         self._gtsam_lin = None
         if problem._gtsam_factors.size():
             self._gtsam_lin = problem._gtsam_factors.linearize(problem.gtsam_values())
@@ -486,7 +496,8 @@ class LinearSystem:
         else:
             self.scale = np.ones(st.n_estimated)
         for Js, est, pos, vmask in filled:
-            Ab[pos] = (Js * self.scale[est][:, None, :])[vmask] if scaled else Js[vmask]
+            v = Js * self.scale[est][:, None, :] if scaled else Js
+            Ab[pos] = v.ravel() if vmask is None else v[vmask]
         self.Ab = Ab
         # Marquardt damping lambda * diag(J^T J) in scaled columns
         self.scaled_diag = diag * self.scale**2
@@ -529,9 +540,10 @@ class LinearSystem:
         Ab[lay.damp_pos] = np.sqrt(lam * np.maximum(d[lay.damp_est], floor)) if lam > 0 else 0.0
         gfg = gtsam.GaussianFactorGraph()
         add, unit = gfg.add, st.unit_model
-        for start, nr, nc, keys, ds in lay.groups:
+        for start, nr, nc, keys, widths in lay.groups:
             blk = Ab[start:start + nr * nc].reshape(nr, nc)
             nk = len(keys)
+            ds = widths
             if nk == 1:
                 add(keys[0], blk[:, :-1], blk[:, -1], unit(nr))
             elif nk == 2:
@@ -542,7 +554,7 @@ class LinearSystem:
                 add(keys[0], blk[:, :d0], keys[1], blk[:, d0:d1], keys[2], blk[:, d1:-1], blk[:, -1], unit(nr))
             else:
                 # Any number of keys: a GaussianConditional is a JacobianFactor with an explicit block layout.
-                gfg.push_back(gtsam.GaussianConditional(keys, 1, gtsam.VerticalBlockMatrix(ds + [1], blk)))
+                gfg.push_back(gtsam.GaussianConditional(keys, 1, gtsam.VerticalBlockMatrix(widths, blk)))
         if lam > 0:
             for k in lay.unanchored:
                 dk = st.dims[k]
