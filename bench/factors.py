@@ -93,57 +93,64 @@ def build_gtsam(net, st0, pts0, prior):
     return graph, values
 
 
+def _ours(net, st0, pts0, prior):
+    prob = build_theograph(net, st0, pts0, prior)
+    t = time.process_time()
+    res = solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
+    t_solve = time.process_time() - t
+    t = time.process_time()
+    marginal_covariances(prob)
+    return t_solve, time.process_time() - t, len({r.iteration for r in res.iterations}), res.cost
+
+
+def _gtsam(net, st0, pts0, prior):
+    graph, values = build_gtsam(net, st0, pts0, prior)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    params.setMaxIterations(100)
+    t = time.process_time()
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    t_solve = time.process_time() - t
+    t = time.process_time()
+    ordering = gtsam.Ordering()
+    for j in range(len(pts0)):
+        ordering.push_back(gtsam.symbol_shorthand.L(j))
+    for s in range(len(st0)):
+        ordering.push_back(gtsam.symbol_shorthand.X(s))
+    lin = graph.linearize(result)
+    bt = lin.eliminateMultifrontal(ordering)
+    for j in range(len(pts0)):
+        bt.marginalCovariance(gtsam.symbol_shorthand.L(j))
+    for s in range(len(st0)):
+        bt.marginalCovariance(gtsam.symbol_shorthand.X(s))
+    return t_solve, time.process_time() - t, opt.iterations(), graph.error(result)
+
+
 def run(size: int, repeat: int = 1):
+    """Best of ``repeat`` runs of each, interleaved (ours, GTSAM, ours, ...) so that a change in the
+    machine's speed during the run affects both alike."""
     net = ring_network(size, seed=size)
     st0, pts0, prior = perturbed(net)
-    # theograph
-    t_solve, t_cov = [], []
-    for _ in range(repeat):
-        prob = build_theograph(net, st0, pts0, prior)
-        t = time.process_time()
-        res = solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
-        t_solve.append(time.process_time() - t)
-        t = time.process_time()
-        marginal_covariances(prob)
-        t_cov.append(time.process_time() - t)
-    ours = (min(t_solve), min(t_cov), len([r for r in res.iterations if r.accepted]), res.cost)
-    # gtsam
-    g_solve, g_cov = [], []
-    for _ in range(repeat):
-        graph, values = build_gtsam(net, st0, pts0, prior)
-        params = gtsam.LevenbergMarquardtParams()
-        params.setRelativeErrorTol(1e-10)
-        params.setAbsoluteErrorTol(1e-12)
-        params.setMaxIterations(100)
-        t = time.process_time()
-        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-        result = opt.optimize()
-        g_solve.append(time.process_time() - t)
-        t = time.process_time()
-        ordering = gtsam.Ordering()
-        for j in range(len(pts0)):
-            ordering.push_back(gtsam.symbol_shorthand.L(j))
-        for s in range(len(st0)):
-            ordering.push_back(gtsam.symbol_shorthand.X(s))
-        lin = graph.linearize(result)
-        bt = lin.eliminateMultifrontal(ordering)
-        for j in range(len(pts0)):
-            bt.marginalCovariance(gtsam.symbol_shorthand.L(j))
-        for s in range(len(st0)):
-            bt.marginalCovariance(gtsam.symbol_shorthand.X(s))
-        g_cov.append(time.process_time() - t)
-    theirs = (min(g_solve), min(g_cov), opt.iterations(), graph.error(result))
-    return ours, theirs
+    runs = [(_ours(net, st0, pts0, prior), _gtsam(net, st0, pts0, prior)) for _ in range(repeat)]
+
+    def best(side):
+        r = [x[side] for x in runs]
+        return (min(x[0] for x in r), min(x[1] for x in r), r[-1][2], r[-1][3])
+
+    return best(0), best(1)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
-    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3, help="best of this many interleaved runs (default 3)")
     args = ap.parse_args(argv)
     print(f"{'obs':>8} | {'theograph solve':>15} {'GTSAM solve':>12} {'ratio':>6} | {'theograph cov':>13} "
           f"{'GTSAM cov':>10} {'ratio':>6} | iterations  final cost (ours / GTSAM)")
     print(f"{'':>8} | {'us/obs':>15} {'us/obs':>12} {'':>6} | {'us/obs':>13} {'us/obs':>10}")
+    run(300)  # warm-up of both pipelines: one-time imports and library scans do not land on the first size
     rows = []
     for n in args.sizes:
         ours, theirs = run(n, args.repeat)

@@ -300,6 +300,9 @@ class _Structure:
         return lay
 
 
+CHUNK_NEIGHBOURS = 3  # at most this many distinct other-variable sets per emitted factor (see _Layout)
+
+
 class _Layout:
     """Where every whitened Jacobian entry goes in the emitted GTSAM factors (fixed across iterations).
 
@@ -338,10 +341,14 @@ class _Layout:
         A = np.concatenate(anchors) if anchors else np.zeros(0, int)
         F = np.concatenate(fams) if fams else np.zeros(0, int)
         R = np.concatenate(rows) if rows else np.zeros(0, int)
+        chunk = self._chunks(fam_K, anchors, A, n)
         keep = np.flatnonzero(A >= 0)
-        order = keep[np.lexsort((R[keep], F[keep], A[keep]))]
+        code = A * (chunk.max(initial=0) + 1) + chunk
+        order = keep[np.lexsort((R[keep], F[keep], code[keep]))]
         A_s, F_s, R_s = A[order], F[order], R[order]
-        group_anchor, g_start = np.unique(A_s, return_index=True)
+        _, g_start = np.unique(code[order], return_index=True)
+        group_anchor = A_s[g_start]
+        first_chunk = chunk[order][g_start] == 0  # the anchor's damping rows go there
         G = group_anchor.size
         g_of = np.repeat(np.arange(G), np.diff(np.concatenate([g_start, [A_s.size]])))
         m_of = np.array(fam_m, int)[F_s] if F_s.size else np.zeros(0, int)
@@ -381,7 +388,7 @@ class _Layout:
 
         ncols = np.bincount(ug, weights=d, minlength=G).astype(int) + 1
         data_rows = np.bincount(g_of, weights=m_of, minlength=G).astype(int)
-        damp_rows = dims[group_anchor] if G else np.zeros(0, int)
+        damp_rows = dims[group_anchor] * first_chunk if G else np.zeros(0, int)
         nrows = data_rows + damp_rows
         sizes = nrows * ncols
         base = np.concatenate([[0], np.cumsum(sizes)])
@@ -430,7 +437,7 @@ class _Layout:
                 per_slot.append((gather, valid, est, pos[vmask], vmask, uniform))
             self.slot_index.append(per_slot)
         # damping rows of each anchor: its dims[a] last rows, on its own columns (which come first)
-        da = dims[group_anchor] if G else np.zeros(0, int)
+        da = damp_rows
         gi = np.repeat(np.arange(G), da)
         t = np.arange(gi.size) - np.repeat(np.cumsum(da) - da, da)
         self.damp_pos = (base[:-1][gi] + (nrows[gi] - da[gi] + t) * ncols[gi] + t).astype(int)
@@ -438,12 +445,42 @@ class _Layout:
         anchored = np.zeros(n, bool)
         anchored[group_anchor] = True
         self.unanchored = [int(k) for k in np.flatnonzero((dims > 0) & ~anchored)]
+        self.emitted = None  # GTSAM factors refilled in place (LinearSystem.emitted) and who filled them
+        self.emitted_by = None
         # per group: (start, rows, cols, keys, block widths with the right-hand side's 1)
         keys, widths = uk.tolist(), d.tolist()
         ends = np.append(first[1:], ug.size).tolist() if G else []
         self.groups = [(b, r, c, keys[f:e], widths[f:e] + [1])
                        for b, r, c, f, e in zip(base[:-1].tolist(), nrows.tolist(), ncols.tolist(),
                                                 first.tolist(), ends)]
+
+    @staticmethod
+    def _chunks(fam_K, anchors, A, n) -> np.ndarray:
+        """Per row (concatenated over families): which factor of its anchor it goes to.
+
+        A point seen from ten stations as one factor over eleven variables makes GTSAM's elimination
+        multiply the zero blocks between stations too; cut into factors over the point and at most
+        ``CHUNK_NEIGHBOURS`` distinct sets of other variables, it costs less to eliminate (measured in
+        bench/factors.py) and, refilled in place, nothing extra to emit.
+        """
+        if not A.size:
+            return np.zeros(0, int)
+        S = max((K.shape[1] for K in fam_K), default=0)
+        other = np.full((A.size, max(S, 1)), -1)
+        r0 = 0
+        for K, anc in zip(fam_K, anchors):
+            M = K.shape[0]
+            if K.shape[1]:
+                other[r0:r0 + M, :K.shape[1]] = np.where(K == anc[:, None], -1, K)
+            r0 += M
+        other.sort(axis=1)
+        _, sig = np.unique(other, axis=0, return_inverse=True)
+        sig = sig.reshape(-1)
+        pair = A.astype(np.int64) * (sig.max() + 1) + sig
+        upair, inv = np.unique(pair, return_inverse=True)
+        first = np.searchsorted(upair // (sig.max() + 1), upair // (sig.max() + 1))
+        rank = np.arange(upair.size) - first
+        return (rank // CHUNK_NEIGHBOURS)[inv.reshape(-1)]
 
 
 class LinearSystem:
@@ -507,7 +544,7 @@ class LinearSystem:
         """Eliminate the variables ``point_keys`` from the undamped graph (GTSAM): the remaining graph on
         the other variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the
         undamped step from it by back-substitution instead of eliminating the points a second time."""
-        bayes_net, remaining = self.graph(0.0).eliminatePartialSequential(_ordering(point_keys))
+        bayes_net, remaining = self.emitted(0.0).eliminatePartialSequential(_ordering(point_keys))
         eliminated = {int(k) for k in point_keys}
         rest = _ordering(k for k in self.structure.ordering_keys if k not in eliminated)
         self._points_eliminated = (bayes_net, remaining, rest)
@@ -517,9 +554,11 @@ class LinearSystem:
         """The step (n_estimated,) in the problem's own units and key order: Gauss-Newton for ``lam == 0``,
         else damped by ``lam * diag(J^T J)``."""
         if lam == 0.0 and self._points_eliminated is not None:
+            if self.layout.emitted_by is not self:
+                self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
             bayes_net, remaining, rest = self._points_eliminated
             return self.unscale(bayes_net.optimize(remaining.optimize(rest)).vector())
-        return self.unscale(self.graph(lam).optimize(self.structure.ordering).vector())
+        return self.unscale(self.emitted(lam).optimize(self.structure.ordering).vector())
 
     def unscale(self, delta_scaled: np.ndarray) -> np.ndarray:
         """A solution of the emitted graph (key order) in the problem's own units."""
@@ -531,36 +570,77 @@ class LinearSystem:
         s = self.scale[o:o + st.dims[key]]
         return cov_scaled * s[:, None] * s[None, :]
 
-    def graph(self, lam: float = 0.0) -> gtsam.GaussianFactorGraph:
-        """GTSAM linear factor graph (scaled columns) with Marquardt damping ``lam * diag(J^T J)``."""
+    def _damping(self, lam: float) -> list[tuple[int, np.ndarray]]:
+        """Write the anchors' Marquardt rows ``sqrt(lam * diag)`` into the layout; return the other
+        damped variables' (key, diagonal (d,)), all zero for ``lam == 0``."""
         st, lay = self.structure, self.layout
-        Ab = self.Ab
         d = self.scaled_diag
         floor = 1e-12 * max(float(np.max(d, initial=0.0)), 1e-300)
-        Ab[lay.damp_pos] = np.sqrt(lam * np.maximum(d[lay.damp_est], floor)) if lam > 0 else 0.0
-        gfg = gtsam.GaussianFactorGraph()
-        add, unit = gfg.add, st.unit_model
+        self.Ab[lay.damp_pos] = np.sqrt(lam * np.maximum(d[lay.damp_est], floor)) if lam > 0 else 0.0
+        out = []
+        for k in lay.unanchored:
+            o, dk = st.est_offset[k], st.dims[k]
+            out.append((k, np.sqrt(lam * np.maximum(d[o:o + dk], floor)) if lam > 0 else np.zeros(dk)))
+        return out
+
+    def _factors(self, damping) -> list:
+        """New GTSAM factors of the layout's groups (and of the damped unanchored variables)."""
+        st, lay = self.structure, self.layout
+        Ab, unit = self.Ab, st.unit_model
+        out = []
         for start, nr, nc, keys, widths in lay.groups:
             blk = Ab[start:start + nr * nc].reshape(nr, nc)
             nk = len(keys)
-            ds = widths
             if nk == 1:
-                add(keys[0], blk[:, :-1], blk[:, -1], unit(nr))
+                out.append(gtsam.JacobianFactor(keys[0], blk[:, :-1], blk[:, -1], unit(nr)))
             elif nk == 2:
-                d0 = ds[0]
-                add(keys[0], blk[:, :d0], keys[1], blk[:, d0:-1], blk[:, -1], unit(nr))
+                d0 = widths[0]
+                out.append(gtsam.JacobianFactor(keys[0], blk[:, :d0], keys[1], blk[:, d0:-1], blk[:, -1], unit(nr)))
             elif nk == 3:
-                d0, d1 = ds[0], ds[0] + ds[1]
-                add(keys[0], blk[:, :d0], keys[1], blk[:, d0:d1], keys[2], blk[:, d1:-1], blk[:, -1], unit(nr))
+                d0, d1 = widths[0], widths[0] + widths[1]
+                out.append(gtsam.JacobianFactor(keys[0], blk[:, :d0], keys[1], blk[:, d0:d1], keys[2], blk[:, d1:-1],
+                                                blk[:, -1], unit(nr)))
             else:
                 # Any number of keys: a GaussianConditional is a JacobianFactor with an explicit block layout.
-                gfg.push_back(gtsam.GaussianConditional(keys, 1, gtsam.VerticalBlockMatrix(widths, blk)))
-        if lam > 0:
-            for k in lay.unanchored:
-                dk = st.dims[k]
-                o = st.est_offset[k]
-                a = np.sqrt(lam * np.maximum(d[o:o + dk], floor))
-                add(k, np.diag(a), np.zeros(dk), unit(dk))
+                out.append(gtsam.GaussianConditional(keys, 1, gtsam.VerticalBlockMatrix(widths, blk)))
+        for k, a in damping:
+            out.append(gtsam.JacobianFactor(k, np.diag(a), np.zeros(a.size), unit(a.size)))
+        return out
+
+    def graph(self, lam: float = 0.0) -> gtsam.GaussianFactorGraph:
+        """A new GTSAM linear factor graph (scaled columns) with Marquardt damping ``lam * diag(J^T J)``."""
+        gfg = gtsam.GaussianFactorGraph()
+        for f in self._factors([(k, a) for k, a in self._damping(lam) if lam > 0]):
+            gfg.push_back(f)
         if self._gtsam_lin is not None:
             gfg.push_back(self._gtsam_lin)
+        return gfg
+
+    def emitted(self, lam: float = 0.0) -> gtsam.GaussianFactorGraph:
+        """The graph of :meth:`graph` for immediate use (solve or eliminate it now, keep no reference).
+
+        Its factors are made once per layout and refilled in place through GTSAM's writeable ``getA()`` and
+        ``getb()`` views, which saves making a thousand small GTSAM objects per iteration; the next system of
+        the same layout that is emitted overwrites them.
+        """
+        if self._gtsam_lin is not None:
+            return self.graph(lam)  # GTSAM's own factors are new objects at every linearisation
+        lay = self.layout
+        damping = self._damping(lam)
+        if lay.emitted is None:
+            factors = self._factors(damping)
+            gfg = gtsam.GaussianFactorGraph()
+            for f in factors:
+                gfg.push_back(f)
+            lay.emitted = (gfg, factors, [(f.getA(), f.getb()) for f in factors])
+        else:
+            gfg, _, views = lay.emitted
+            Ab = self.Ab
+            for (start, nr, nc, _, _), (A, b) in zip(lay.groups, views):
+                blk = Ab[start:start + nr * nc].reshape(nr, nc)
+                A[...] = blk[:, :-1]
+                b[...] = blk[:, -1]
+            for (_, a), (A, _) in zip(damping, views[len(lay.groups):]):
+                np.fill_diagonal(A, a)
+        lay.emitted_by = self
         return gfg

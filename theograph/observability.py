@@ -273,7 +273,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
             full_order.push_back(k)
         for v in rest:
             full_order.push_back(v.key)
-        Hall, _ = system.graph(0.0).hessian(full_order)
+        Hall, _ = system.emitted(0.0).hessian(full_order)
         Hall = unscale(Hall, good_points + bad_points + [v.key for v in rest])
         npt = 3 * len(good_points + bad_points)
         Hpp = Hall[:npt, :npt]

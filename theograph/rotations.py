@@ -32,6 +32,18 @@ def _axis_rotation(theta, i: int, j: int):
     return out
 
 
+def rotate_right(L, theta, axis: int):
+    """``L @ rot_axis(theta)`` for stacks ``L`` (..., 3, 3) and angles ``theta`` (...), without a matrix
+    product: the rotation only mixes two columns of ``L``."""
+    i, j = ((1, 2), (2, 0), (0, 1))[axis]
+    t = np.asarray(theta, dtype=float)[..., None]
+    c, s = np.cos(t), np.sin(t)
+    out = L.copy()
+    out[..., i] = L[..., i] * c + L[..., j] * s
+    out[..., j] = L[..., j] * c - L[..., i] * s
+    return out
+
+
 def rot_x(theta):
     """Active rotation about +x by ``theta`` (rad); shape (...) -> (..., 3, 3)."""
     return _axis_rotation(theta, 1, 2)

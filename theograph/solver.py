@@ -387,7 +387,7 @@ class Covariances:
     def __init__(self, problem: Problem, system):
         self.system = system
         self.problem = problem
-        self.tree = system.graph(0.0).eliminateMultifrontal(problem.structure.ordering)
+        self.tree = system.emitted(0.0).eliminateMultifrontal(problem.structure.ordering)
         self.held_masks: dict[int, np.ndarray] = {}  # key -> estimated mask while parameters were held
 
     def _scale(self, key: int) -> np.ndarray:

@@ -160,7 +160,7 @@ class _Cofactors:
             ev2.append((fm, Linearized(res, ln.raw, ln.slots), ww))
         system = self.problem.linear_system(ev2)
         # the emitted graph has scaled columns: unscale its solution (key order = estimate order)
-        return system.unscale(system.graph(0.0).optimize(self.st.ordering).vector())
+        return system.unscale(system.emitted(0.0).optimize(self.st.ordering).vector())
 
 
 def _observation_groups(problem, lin):

@@ -42,6 +42,7 @@ from theograph.rotations import (
     rot_x,
     rot_y,
     rot_z,
+    rotate_right,
 )
 
 # Columns: telescope x (right), y (down), z (line of sight) expressed in the alidade frame (x right,
@@ -134,13 +135,13 @@ def _chain(station_u, a, e, index=None):
     axes[:, 2] = _rows(L2[:, :, 1], index)
     L = _rows(L3, index)
     axes[:, 3] = L[:, :, 2]
-    L = L @ rot_z(-a)
+    L = rotate_right(L, -a, 2)
     axes[:, 4] = L[:, :, 1]
     Rti = station_rot("trunnion_tilt", 1, 1.0)
     if Rti is not None:
         L = L @ _rows(Rti, index)
     axes[:, 5] = L[:, :, 0]
-    L = L @ rot_x(e)
+    L = rotate_right(L, e, 0)
     axes[:, 6] = L[:, :, 2]
     Rc = station_rot("collimation", 2, -1.0)
     if Rc is not None:
@@ -188,7 +189,8 @@ class TelescopeGeometry:
     """Target expressed in the telescope frame, with derivatives (internal to the factor families).
 
     ``q`` (N,3): target minus rotation centre (minus eccentricity, if asked) in the telescope frame (m);
-    ``dq_station`` (N,3,21), ``dq_point`` (N,3,3), ``dq_read`` (N,3,2).
+    ``dq_station`` (N,3,K) over the station parameters ``station_columns`` (K,) (indices, ascending; the
+    others' derivatives are zero or were not asked for), ``dq_point`` (N,3,3), ``dq_read`` (N,3,2).
     """
 
     q: np.ndarray
@@ -196,6 +198,14 @@ class TelescopeGeometry:
     dq_station: np.ndarray | None
     dq_point: np.ndarray | None
     dq_read: np.ndarray | None
+    station_columns: np.ndarray | None = None
+
+    def station_jacobian(self, G: np.ndarray) -> np.ndarray:
+        """``G @ d q / d station`` (N, r, 21) for ``G`` (N, r, 3), zero in the columns not computed."""
+        out = np.zeros(G.shape[:2] + (N_STATION,))
+        if self.station_columns.size:
+            out[:, :, self.station_columns] = G @ self.dq_station
+        return out
 
 
 # Station parameters whose derivative runs through the corrected readings A and E.
@@ -239,8 +249,8 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
         return TelescopeGeometry(q, R_wt, None, None, None)
     cols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
     R_tw = np.swapaxes(R_wt, 1, 2)
-    dq_station = np.zeros((n, 3, N_STATION))
     dq_read = np.zeros((n, 3, 2)) if reading_jacobian else None
+    pieces = []  # (station parameter index, d q / d parameter (N, 3))
     wanted = _wanted_chain_angles(cols, reading_jacobian)
     if wanted:
         # d q / d theta_j = -s_j R_wt^T (a_j x d), a_j the world direction of rotation j's axis.
@@ -250,26 +260,21 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
     for c, j in enumerate(wanted):
         name = _CHAIN[j][0]
         col = dq_theta[:, :, c]
-        if name == "A":
+        if name in ("A", "E"):
+            dR, k = (dA, 0) if name == "A" else (dE, 1)
             if reading_jacobian:
-                dq_read[:, :, 0] = col * dA["read"][:, None]
-            for p in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
-                if cols[_S[p]]:
-                    dq_station[:, :, _S[p]] = col * dA[p][:, None]
-        elif name == "E":
-            if reading_jacobian:
-                dq_read[:, :, 1] = col * dE["read"][:, None]
-            for p in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
-                if cols[_S[p]]:
-                    dq_station[:, :, _S[p]] = col * dE[p][:, None]
+                dq_read[:, :, k] = col * dR["read"][:, None]
+            pieces += [(_S[p], col * dR[p][:, None]) for p in dR if p != "read" and cols[_S[p]]]
         else:
-            dq_station[:, :, _S[name]] = col
-    xyz = [k for k, p in enumerate(("x", "y", "z")) if cols[_S[p]]]
-    dq_station[:, :, [_S["xyz"[k]] for k in xyz]] = -R_tw[:, :, xyz]
+            pieces.append((_S[name], col))
+    pieces += [(_S[p], -R_tw[:, :, k]) for k, p in enumerate(("x", "y", "z")) if cols[_S[p]]]
     if with_eccentricity:
-        ecc = [k for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z")) if cols[_S[p]]]
-        dq_station[:, :, [_S[("ecc_x", "ecc_y", "ecc_z")[k]] for k in ecc]] = -np.eye(3)[:, ecc]
-    return TelescopeGeometry(q, R_wt, dq_station, R_tw, dq_read)
+        pieces += [(_S[p], np.broadcast_to(-np.eye(3)[k], (n, 3))) for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z"))
+                   if cols[_S[p]]]
+    pieces.sort(key=lambda item: item[0])
+    station_columns = np.array([i for i, _ in pieces], int)
+    dq_station = np.stack([c for _, c in pieces], axis=-1) if pieces else np.zeros((n, 3, 0))
+    return TelescopeGeometry(q, R_wt, dq_station, R_tw, dq_read, station_columns)
 
 
 @dataclass
@@ -342,11 +347,7 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     d_pc[:, :, :2] = FJ * inv_z[:, None, None]
     d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
     d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
-    d_station = np.zeros((n, 2, N_STATION))
-    geo_cols = scols.copy()
-    geo_cols[_MOUNT] = False
-    if geo_cols.any():
-        d_station[:, :, geo_cols] = d_q @ geo.dq_station[:, :, geo_cols]
+    d_station = geo.station_jacobian(d_q)
     mount = [k for k in range(3) if scols[_MOUNT[k]]]
     if mount:
         # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
@@ -406,7 +407,7 @@ def sight(station, a_read, e_read, p_world, jacobians: bool = True) -> Sighting:
     G[:, 0, 2] = -qx / dx
     G[:, 1, 1] = -qz / dy
     G[:, 1, 2] = qy / dy
-    return Sighting(offset, dist, G @ geo.dq_station, G @ geo.dq_point, G @ geo.dq_read)
+    return Sighting(offset, dist, geo.station_jacobian(G), G @ geo.dq_point, G @ geo.dq_read)
 
 
 def readings_for_pixel(station, camera, p_world, target_uv, distortion: str = "brown",
