@@ -1,0 +1,69 @@
+"""The emitted GTSAM graphs: refilled-in-place factors, point chunks and the reused point elimination
+must give exactly the steps of freshly built graphs."""
+
+import numpy as np
+import pytest
+from theograph.factors.priors import ParameterPriors, PointPriors
+from theograph.factors.projection import ProjectionFactors
+
+import theograph.graph as graph_module
+from theograph.graph import Problem
+from theograph.model import camera_parameters, station_parameters
+from theograph.simulate.ring import ring_network
+
+
+def ring_problem(n_obs=600, seed=3, station_prior=False):
+    net = ring_network(n_obs, seed=seed)
+    rng = np.random.default_rng(seed)
+    prob = Problem()
+    for s in range(len(net.stations)):
+        ps = station_parameters(dict(zip(station_parameters().names, net.stations[s])))
+        ps.fix(*ps.names).free("x", "y", "z", "orientation", "tilt_x", "tilt_y")
+        if station_prior:  # a factor that touches no point: it passes the point elimination unchanged
+            ps.prior("tilt_x", 0.0, 1e-4)
+        prob.add_station(f"S{s}", ps)
+    cam = camera_parameters(dict(zip(camera_parameters().names, net.camera)))
+    cam.fix(*cam.names).free("focal_px")
+    prob.add_camera("cam", cam)
+    names = [f"P{j}" for j in range(len(net.points))]
+    prob.add_points(names, net.points + rng.normal(0, 0.02, net.points.shape))
+    prob.add_family(PointPriors(names, net.points, sigma_m=0.05))
+    prob.add_family(ProjectionFactors([f"S{s}" for s in net.station], "cam", [names[j] for j in net.point],
+                                      net.a, net.e, net.uv, net.sigma_px))
+    prob.add_family(ParameterPriors())
+    return prob
+
+
+def fresh_step(system, lam):
+    return system.unscale(system.graph(lam).optimize(system.structure.ordering).vector())
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 1000])
+def test_refilled_factors_give_the_steps_of_fresh_graphs(chunk, monkeypatch):
+    monkeypatch.setattr(graph_module, "CHUNK_NEIGHBOURS", chunk)
+    prob = ring_problem()
+    s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    d1 = s1.solve(1e-3)
+    np.testing.assert_allclose(d1, fresh_step(s1, 1e-3), rtol=0, atol=1e-12 * np.abs(d1).max())
+    prob.set_estimate(prob.get_estimate() + d1)
+    s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    assert s2.layout is s1.layout  # same factors, refilled with the new numbers
+    d2 = s2.solve(0.0)
+    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-12 * np.abs(d2).max())
+    assert np.abs(d2 - d1).max() > 1e-6  # a different linearisation: the refill was not a no-op
+    # s1 again after s2 filled the shared factors: its own numbers come back
+    np.testing.assert_allclose(s1.solve(1e-3), d1, rtol=0, atol=1e-12 * np.abs(d1).max())
+
+
+def test_first_step_from_the_point_elimination_equals_a_full_solve():
+    prob = ring_problem(seed=5, station_prior=True)
+    s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    points = [v.key for v in prob.variables if v.kind == "point"]
+    s1.eliminate_points(points)
+    # another system of the same layout refills the factors before s1's step is finished
+    prob.set_estimate(prob.get_estimate() + 1e-3)
+    s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    s2.solve(0.0)
+    d = s1.solve(0.0)
+    ref = fresh_step(s1, 0.0)
+    np.testing.assert_allclose(d, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
