@@ -67,3 +67,20 @@ def test_first_step_from_the_point_elimination_equals_a_full_solve():
     d = s1.solve(0.0)
     ref = fresh_step(s1, 0.0)
     np.testing.assert_allclose(d, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("lam", [0.0, 1e-2])
+def test_predicted_decrease_is_the_linear_models(lam):
+    """The solver stops linearising when this prediction is below the tolerance: check it against the
+    cost of the quadratic model evaluated densely, and against the true decrease near the solution."""
+    prob = ring_problem(seed=7)
+    ev = prob.evaluate(jacobians=True, robust=False)
+    s = prob.linear_system(ev)
+    d = s.solve(lam)
+    A, b = prob.linear_graph(ev).jacobian()  # unscaled, key order = estimate order
+    model = 0.5 * (b @ b - np.sum((A @ d - b) ** 2))
+    assert s.predicted_decrease(d, lam) == pytest.approx(model, rel=1e-9)
+    if lam == 0.0:
+        cost0 = prob.cost(ev, robust=False)
+        prob.set_estimate(prob.get_estimate() + d)
+        assert s.predicted_decrease(d) == pytest.approx(cost0 - prob.cost(None, robust=False), rel=1e-3)

@@ -499,14 +499,15 @@ class LinearSystem:
         lay = self.layout = st.layout(evaluated)
         Ab = np.zeros(lay.total)
         diag = np.zeros(st.n_estimated)
+        grad = np.zeros(st.n_estimated)  # J^T r of the whitened (weighted) rows
         filled = []
         for f, (fam, lin, w) in enumerate(evaluated):
             weighted = not np.all(w == 1.0)
             sw = np.sqrt(w)
             rows, bpos = lay.b_index[f]
+            rw = lin.residual * sw[:, None] if weighted else lin.residual
             if rows.size:
-                r = lin.residual if rows.size == lin.residual.shape[0] else lin.residual[rows]
-                Ab[bpos] = -(r * sw[rows, None]) if weighted else -r
+                Ab[bpos] = -(rw if rows.size == rw.shape[0] else rw[rows])
             for (_, J), sl in zip(lin.slots, lay.slot_index[f]):
                 if sl is None or J is None:
                     continue
@@ -519,15 +520,20 @@ class LinearSystem:
                     Js = Js * sw[:, None, None]
                 filled.append((Js, est, pos, None if uniform is not None else vmask))
                 sq = np.sum(Js * Js, axis=1)
-                diag += (np.bincount(est.ravel(), weights=sq.ravel(), minlength=st.n_estimated)
-                         if uniform is not None else
-                         np.bincount(est[valid], weights=sq[valid], minlength=st.n_estimated))
+                jr = np.einsum("nmk,nm->nk", Js, rw)
+                if uniform is not None:
+                    diag += np.bincount(est.ravel(), weights=sq.ravel(), minlength=st.n_estimated)
+                    grad += np.bincount(est.ravel(), weights=jr.ravel(), minlength=st.n_estimated)
+                else:
+                    diag += np.bincount(est[valid], weights=sq[valid], minlength=st.n_estimated)
+                    grad += np.bincount(est[valid], weights=jr[valid], minlength=st.n_estimated)
         self._gtsam_lin = None
         if problem._gtsam_factors.size():
             self._gtsam_lin = problem._gtsam_factors.linearize(problem.gtsam_values())
             problem._accumulate_dense_diag(self._gtsam_lin, diag)
             scaled = False  # GTSAM's own factors are linearised unscaled
         self.diag = diag
+        self.gradient = None if self._gtsam_lin is not None else grad
         if scaled:
             self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         else:
@@ -559,6 +565,14 @@ class LinearSystem:
             bayes_net, remaining, rest = self._points_eliminated
             return self.unscale(bayes_net.optimize(remaining.optimize(rest)).vector())
         return self.unscale(self.emitted(lam).optimize(self.structure.ordering).vector())
+
+    def predicted_decrease(self, delta: np.ndarray, lam: float = 0.0) -> float | None:
+        """The cost decrease the linear model predicts for the step ``delta`` that :meth:`solve` returned
+        for ``lam``: ``g.d - d.H.d / 2`` with ``(H + lam diag H) d = g``, ``g = -J^T r``.  None with GTSAM's
+        own factors in the problem (their gradient is not assembled here)."""
+        if self.gradient is None:
+            return None
+        return 0.5 * float(-self.gradient @ delta + lam * np.sum(self.diag * delta**2))
 
     def unscale(self, delta_scaled: np.ndarray) -> np.ndarray:
         """A solution of the emitted graph (key order) in the problem's own units."""

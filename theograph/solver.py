@@ -228,15 +228,17 @@ def _n_rows(evaluated) -> int:
 
 def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, robust: bool,
                          records: list[IterationRecord], system=None):
-    """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution) and
-    appends to ``records``.  Trial points are evaluated with Jacobians: most steps are accepted, and an
-    accepted step's evaluation is then the next linearisation."""
+    """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution,
+    whether that evaluation has Jacobians) and appends to ``records``.  Trial points are evaluated with
+    Jacobians (most steps are accepted, and an accepted step's evaluation is then the next linearisation),
+    except where the linear model predicts a decrease too small to go on: that step is the last."""
     cost = problem.cost(evaluated, robust=robust)
     # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
     # at a lower cost: the robust phase starts damped, next to the least-squares solution.
     gn_first = settings.gauss_newton_first and not robust
     lam = settings.lambda_initial if settings.method == "lm" and not gn_first else 0.0
     x = problem.get_estimate()
+    linearised = True
     it0 = len(records)
     for it in range(it0 + 1, it0 + settings.max_iterations + 1):
         ti = time.perf_counter()
@@ -253,8 +255,11 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                 continue
             x_new = x + delta
             problem.set_estimate(x_new)
+            tol = settings.relative_tolerance * cost + settings.absolute_tolerance
+            predicted = system.predicted_decrease(delta, lam if lam > settings.lambda_gauss_newton else 0.0)
+            last = predicted is not None and predicted < 0.1 * tol
             try:
-                trial = problem.evaluate(jacobians=True, robust=robust)
+                trial = problem.evaluate(jacobians=not last, robust=robust)
                 new_cost = problem.cost(trial, robust=robust)
             except GeometryError:
                 trial, new_cost = None, np.inf
@@ -268,7 +273,11 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                                            "robust" if robust else "least-squares"))
             if accepted:
                 decrease = cost - new_cost
+                if last and decrease > settings.relative_tolerance * new_cost + settings.absolute_tolerance:
+                    trial = problem.evaluate(jacobians=True, robust=robust)  # the model was wrong: go on
+                    last = False
                 x, cost, evaluated = x_new, new_cost, trial
+                linearised = not last
                 system = None
                 lam = lam * 0.1 if lam > 0 else 0.0
                 _log(settings, f"iteration {it}: cost {cost:.9g}, lambda {lam:.2g}")
@@ -276,10 +285,10 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             problem.set_estimate(x)
             lam = max(lam * 10.0, settings.lambda_initial)
             if lam > settings.lambda_max:
-                return True, "no further decrease possible (damping at its maximum)", cost, evaluated
+                return True, "no further decrease possible (damping at its maximum)", cost, evaluated, linearised
         if decrease <= settings.relative_tolerance * cost + settings.absolute_tolerance:
-            return True, "relative decrease of the cost below tolerance", cost, evaluated
-    return False, "maximum number of iterations reached", cost, evaluated
+            return True, "relative decrease of the cost below tolerance", cost, evaluated, linearised
+    return False, "maximum number of iterations reached", cost, evaluated, linearised
 
 
 def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResult:
@@ -323,10 +332,12 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResu
         if use_robust:
             evaluated = problem.evaluate(jacobians=True, robust=True)
             system = None
-        converged, reason, cost, evaluated = _levenberg_marquardt(problem, settings, evaluated, use_robust, records,
-                                                                  system)
+        converged, reason, cost, evaluated, linearised = _levenberg_marquardt(problem, settings, evaluated,
+                                                                              use_robust, records, system)
     if not np.isfinite(cost):
         raise ConvergenceError("the cost is not finite at the solution")
+    if not linearised and settings.covariance != "none":
+        evaluated = problem.evaluate(jacobians=True, robust=phases[-1])
     residuals = []
     for f, lin, w in evaluated:
         if isinstance(f, ParameterPriors) and not len(f):
