@@ -401,10 +401,12 @@ class _Layout:
             g = ent_group[f]
             okrow = g >= 0
             gg = np.where(okrow, g, 0)
-            rowpos = (base[gg] + ent_rowoff[f] * ncols[gg])  # start of the entry's first row
+            # Each group's block is stored column-major (as GTSAM stores it): (row r, column c) of group g
+            # is at base[g] + c * nrows[g] + r.
+            rowpos = base[gg] + ent_rowoff[f]  # the entry's first row in column 0
             ii = np.arange(m)
             self.b_index.append((np.flatnonzero(okrow),
-                                 (rowpos[okrow, None] + ii[None, :] * ncols[gg][okrow, None] + ncols[gg][okrow, None] - 1)))
+                                 rowpos[okrow, None] + ii[None, :] + ((ncols - 1) * nrows)[gg][okrow, None]))
             per_slot = []
             for s in range(K.shape[1]):
                 ks = K[:, s]
@@ -429,8 +431,8 @@ class _Layout:
                     est[rsel, :cols.size] = st.est_offset[ks[rsel]][:, None] + np.arange(cols.size)
                 coff = np.zeros(M, int)
                 coff[act] = col_of(g[act], ks[act])
-                pos = (rowpos[:, None, None] + ii[None, :, None] * ncols[gg][:, None, None]
-                       + coff[:, None, None] + np.arange(dmax)[None, None, :])
+                pos = (rowpos[:, None, None] + ii[None, :, None]
+                       + (coff[:, None, None] + np.arange(dmax)[None, None, :]) * nrows[gg][:, None, None])
                 vmask = np.broadcast_to(valid[:, None, :], (M, m, dmax))
                 # the common case: every observation uses the slot, with the same estimated columns
                 uniform = gather[0].copy() if len(masks) == 1 and valid.all() else None
@@ -440,7 +442,7 @@ class _Layout:
         da = damp_rows
         gi = np.repeat(np.arange(G), da)
         t = np.arange(gi.size) - np.repeat(np.cumsum(da) - da, da)
-        self.damp_pos = (base[:-1][gi] + (nrows[gi] - da[gi] + t) * ncols[gi] + t).astype(int)
+        self.damp_pos = (base[:-1][gi] + (nrows[gi] - da[gi] + t) + t * nrows[gi]).astype(int)
         self.damp_est = (st.est_offset[group_anchor][gi] + t).astype(int)
         anchored = np.zeros(n, bool)
         anchored[group_anchor] = True
@@ -483,6 +485,18 @@ class _Layout:
         return (rank // CHUNK_NEIGHBOURS)[inv.reshape(-1)]
 
 
+def _augmented_view(factor):
+    """A flat writeable view (rows * cols,) of a GTSAM factor's whole ``[A | b]``, column-major, when GTSAM
+    keeps it in one block (its VerticalBlockMatrix: b is the column after A); else the ``(getA(), getb())``
+    views."""
+    A, b = factor.getA(), factor.getb()
+    item = A.itemsize
+    if (A.flags.f_contiguous and b.flags.c_contiguous and b.strides == (item,)
+            and b.__array_interface__["data"][0] == A.__array_interface__["data"][0] + A.size * item):
+        return np.lib.stride_tricks.as_strided(A, shape=(A.size + b.size,), strides=(item,))
+    return A, b
+
+
 class LinearSystem:
     """One linearisation of a problem: the filled factor layout and the diagonal of J^T J.
 
@@ -519,7 +533,7 @@ class LinearSystem:
                 if weighted:
                     Js = Js * sw[:, None, None]
                 filled.append((Js, est, pos, None if uniform is not None else vmask))
-                sq = np.sum(Js * Js, axis=1)
+                sq = np.einsum("nmk,nmk->nk", Js, Js)
                 jr = np.einsum("nmk,nm->nk", Js, rw)
                 if uniform is not None:
                     diag += np.bincount(est.ravel(), weights=sq.ravel(), minlength=st.n_estimated)
@@ -603,7 +617,7 @@ class LinearSystem:
         Ab, unit = self.Ab, st.unit_model
         out = []
         for start, nr, nc, keys, widths in lay.groups:
-            blk = Ab[start:start + nr * nc].reshape(nr, nc)
+            blk = Ab[start:start + nr * nc].reshape(nc, nr).T
             nk = len(keys)
             if nk == 1:
                 out.append(gtsam.JacobianFactor(keys[0], blk[:, :-1], blk[:, -1], unit(nr)))
@@ -646,15 +660,24 @@ class LinearSystem:
             gfg = gtsam.GaussianFactorGraph()
             for f in factors:
                 gfg.push_back(f)
-            lay.emitted = (gfg, factors, [(f.getA(), f.getb()) for f in factors])
+            flat, split = [], []
+            for (start, nr, nc, _, _), f in zip(lay.groups, factors):
+                view = _augmented_view(f)
+                if isinstance(view, tuple):
+                    split.append((view[0], view[1], start, nr, nc))
+                else:
+                    flat.append((view, start, start + nr * nc))
+            lay.emitted = (gfg, factors, flat, split, [f.getA() for f in factors[len(lay.groups):]])
         else:
-            gfg, _, views = lay.emitted
+            gfg, _, flat, split, damping_views = lay.emitted
             Ab = self.Ab
-            for (start, nr, nc, _, _), (A, b) in zip(lay.groups, views):
-                blk = Ab[start:start + nr * nc].reshape(nr, nc)
+            for view, a, b in flat:
+                view[:] = Ab[a:b]
+            for A, b, start, nr, nc in split:
+                blk = Ab[start:start + nr * nc].reshape(nc, nr).T
                 A[...] = blk[:, :-1]
                 b[...] = blk[:, -1]
-            for (_, a), (A, _) in zip(damping, views[len(lay.groups):]):
+            for (_, a), A in zip(damping, damping_views):
                 np.fill_diagonal(A, a)
         lay.emitted_by = self
         return gfg

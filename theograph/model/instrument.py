@@ -93,35 +93,52 @@ def _check(station, camera, a_read, e_read, p_world, station_index=None, camera_
     return station, camera, a_read, e_read, p_world, station_index, camera_index
 
 
-def corrected_readings(station: np.ndarray, a_read: np.ndarray, e_read: np.ndarray):
+def corrected_readings(station: np.ndarray, a_read: np.ndarray, e_read: np.ndarray, columns=None):
     """Encoder readings corrected for scale, eccentricity and index error.
 
     Returns ``(a, e, dA, dE)``: corrected angles (N,) and their derivatives as dicts name -> (N,) over
-    the raw reading ('read') and the station parameters that enter.
+    the raw reading ('read') and the station parameters that enter.  ``columns`` (21,) bool: the station
+    parameters whose derivatives are wanted (None: all); an eccentricity term that is zero and not wanted
+    costs no trigonometry.
     """
     s = station
-    ca, sa = np.cos(a_read), np.sin(a_read)
-    ce, se = np.cos(e_read), np.sin(e_read)
-    a = a_read * (1.0 + s[:, _S["scale_a"]]) + s[:, _S["ecc_a_cos"]] * ca + s[:, _S["ecc_a_sin"]] * sa
-    e = (e_read * (1.0 + s[:, _S["scale_e"]]) + s[:, _S["ecc_e_cos"]] * ce + s[:, _S["ecc_e_sin"]] * se
-         + s[:, _S["index_error"]])
-    dA = {"read": 1.0 + s[:, _S["scale_a"]] - s[:, _S["ecc_a_cos"]] * sa + s[:, _S["ecc_a_sin"]] * ca,
-          "scale_a": a_read, "ecc_a_cos": ca, "ecc_a_sin": sa}
-    dE = {"read": 1.0 + s[:, _S["scale_e"]] - s[:, _S["ecc_e_cos"]] * se + s[:, _S["ecc_e_sin"]] * ce,
-          "scale_e": e_read, "ecc_e_cos": ce, "ecc_e_sin": se, "index_error": np.ones_like(e_read)}
+
+    def eccentricity(names, angle):
+        cos_n, sin_n = names
+        if (columns is None or columns[_S[cos_n]] or columns[_S[sin_n]] or s[:, _S[cos_n]].any()
+                or s[:, _S[sin_n]].any()):
+            c, sn = np.cos(angle), np.sin(angle)
+            return (s[:, _S[cos_n]] * c + s[:, _S[sin_n]] * sn, -s[:, _S[cos_n]] * sn + s[:, _S[sin_n]] * c,
+                    {cos_n: c, sin_n: sn})
+        return 0.0, 0.0, {}
+
+    ecc_a, decc_a, da = eccentricity(("ecc_a_cos", "ecc_a_sin"), a_read)
+    ecc_e, decc_e, de = eccentricity(("ecc_e_cos", "ecc_e_sin"), e_read)
+    a = a_read * (1.0 + s[:, _S["scale_a"]]) + ecc_a
+    e = e_read * (1.0 + s[:, _S["scale_e"]]) + ecc_e + s[:, _S["index_error"]]
+    dA = {"read": 1.0 + s[:, _S["scale_a"]] + decc_a, "scale_a": a_read, **da}
+    dE = {"read": 1.0 + s[:, _S["scale_e"]] + decc_e, "scale_e": e_read, **de,
+          "index_error": np.ones_like(e_read)}
     return a, e, dA, dE
 
 
-def _chain(station_u, a, e, index=None):
-    """The rotation chain up to the telescope: ``(L (N,3,3) = M_1 ... M_7, axes (N,7,3))`` with
-    ``axes[:, j]`` the world direction of rotation j's axis.  Station-constant rotations are computed once
-    per row of ``station_u`` (S, 21) and gathered by ``index`` (N,)."""
+def _chain(station_u, a, e, index=None, axes_wanted=()):
+    """The rotation chain up to the telescope: ``(L (N,3,3) = M_1 ... M_7, axes (N,K,3))`` with
+    ``axes[:, k]`` the world direction of the axis of rotation ``axes_wanted[k]`` (indices into the seven).
+    Station-constant rotations are computed once per row of ``station_u`` (S, 21) and gathered by
+    ``index`` (N,)."""
     su = station_u
     n = a.shape[0]
+    slot = {j: k for k, j in enumerate(axes_wanted)}
+    axes = np.empty((n, len(slot), 3))
 
-    def station_rot(name, axis, sign):
+    def axis(j, column):
+        if j in slot:
+            axes[:, slot[j]] = column
+
+    def station_rot(name, rot_axis, sign):
         theta = su[:, _S[name]]
-        return None if not theta.any() else _ROT[axis](sign * theta)
+        return None if not theta.any() else _ROT[rot_axis](sign * theta)
 
     # station frame: rot_z(-orientation) rot_x(tilt_x) rot_y(tilt_y), per station
     L1 = rot_z(-su[:, _S["orientation"]])
@@ -129,20 +146,21 @@ def _chain(station_u, a, e, index=None):
     L2 = L1 if Rtx is None else L1 @ Rtx
     Rty = station_rot("tilt_y", 1, 1.0)
     L3 = L2 if Rty is None else L2 @ Rty
-    axes = np.empty((n, 7, 3))
-    axes[:, 0] = E_Z
-    axes[:, 1] = _rows(L1[:, :, 0], index)
-    axes[:, 2] = _rows(L2[:, :, 1], index)
+    axis(0, E_Z)
+    if 1 in slot:
+        axis(1, _rows(L1[:, :, 0], index))
+    if 2 in slot:
+        axis(2, _rows(L2[:, :, 1], index))
     L = _rows(L3, index)
-    axes[:, 3] = L[:, :, 2]
+    axis(3, L[:, :, 2])
     L = rotate_right(L, -a, 2)
-    axes[:, 4] = L[:, :, 1]
+    axis(4, L[:, :, 1])
     Rti = station_rot("trunnion_tilt", 1, 1.0)
     if Rti is not None:
         L = L @ _rows(Rti, index)
-    axes[:, 5] = L[:, :, 0]
+    axis(5, L[:, :, 0])
     L = rotate_right(L, e, 0)
-    axes[:, 6] = L[:, :, 2]
+    axis(6, L[:, :, 2])
     Rc = station_rot("collimation", 2, -1.0)
     if Rc is not None:
         L = L @ _rows(Rc, index)
@@ -238,8 +256,10 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
     """
     st = _rows(station, station_index)
     n = st.shape[0]
-    a, e, dA, dE = corrected_readings(st, a_read, e_read)
-    L, axes = _chain(station, a, e, station_index)
+    cols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
+    wanted = _wanted_chain_angles(cols, reading_jacobian) if jacobians else []
+    a, e, dA, dE = corrected_readings(st, a_read, e_read, cols if jacobians else np.zeros(N_STATION, bool))
+    L, axes = _chain(station, a, e, station_index, wanted)
     R_wt = _telescope_from_alidade_columns(L)
     d = p_world - st[:, [_S["x"], _S["y"], _S["z"]]]
     q = apply_transpose(R_wt, d)
@@ -247,15 +267,13 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
         q = q - st[:, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
     if not jacobians:
         return TelescopeGeometry(q, R_wt, None, None, None)
-    cols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
     R_tw = np.swapaxes(R_wt, 1, 2)
     dq_read = np.zeros((n, 3, 2)) if reading_jacobian else None
     pieces = []  # (station parameter index, d q / d parameter (N, 3))
-    wanted = _wanted_chain_angles(cols, reading_jacobian)
     if wanted:
         # d q / d theta_j = -s_j R_wt^T (a_j x d), a_j the world direction of rotation j's axis.
         signs = np.array([_CHAIN[j][2] for j in wanted])
-        w = cross(axes[:, wanted], d[:, None, :]) * (-signs)[None, :, None]
+        w = cross(axes, d[:, None, :]) * (-signs)[None, :, None]
         dq_theta = R_tw @ np.swapaxes(w, 1, 2)  # (N,3,len(wanted))
     for c, j in enumerate(wanted):
         name = _CHAIN[j][0]
