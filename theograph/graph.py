@@ -476,8 +476,10 @@ class _Layout:
                 other[r0:r0 + M, :K.shape[1]] = np.where(K == anc[:, None], -1, K)
             r0 += M
         other.sort(axis=1)
-        _, sig = np.unique(other, axis=0, return_inverse=True)
-        sig = sig.reshape(-1)
+        sig = np.zeros(A.size, np.int64)
+        for col in other.T:  # relabel column by column: dense ids, no overflow for any number of slots
+            _, sig = np.unique(sig * (n + 1) + (col + 1), return_inverse=True)
+            sig = sig.reshape(-1).astype(np.int64)
         pair = A.astype(np.int64) * (sig.max() + 1) + sig
         upair, inv = np.unique(pair, return_inverse=True)
         first = np.searchsorted(upair // (sig.max() + 1), upair // (sig.max() + 1))
