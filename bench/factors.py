@@ -28,7 +28,7 @@ from theograph.graph import Problem
 from theograph.model import camera_parameters, camera_pose, station_parameters, world_from_station
 from theograph.model.parameters import STATION_INDEX
 from theograph.simulate.ring import ring_network
-from theograph.solver import SolverSettings, marginal_covariances, solve
+from theograph.solver import SolverSettings, marginal_covariances, prepare, solve
 
 POSE_PARAMS = ("x", "y", "z", "orientation", "tilt_x", "tilt_y")
 POINT_SIGMA_M = 0.05
@@ -94,17 +94,22 @@ def build_gtsam(net, st0, pts0, prior):
 
 
 def _ours(net, st0, pts0, prior):
+    t = time.process_time()
     prob = build_theograph(net, st0, pts0, prior)
+    prepare(prob)  # the GTSAM factor objects, as the GTSAM side builds its graph before it is timed
+    t_build = time.process_time() - t
     t = time.process_time()
     res = solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
     t_solve = time.process_time() - t
     t = time.process_time()
     marginal_covariances(prob)
-    return t_solve, time.process_time() - t, len({r.iteration for r in res.iterations}), res.cost
+    return t_build, t_solve, time.process_time() - t, len({r.iteration for r in res.iterations}), res.cost
 
 
 def _gtsam(net, st0, pts0, prior):
+    t = time.process_time()
     graph, values = build_gtsam(net, st0, pts0, prior)
+    t_build = time.process_time() - t
     params = gtsam.LevenbergMarquardtParams()
     params.setRelativeErrorTol(1e-10)
     params.setAbsoluteErrorTol(1e-12)
@@ -125,7 +130,7 @@ def _gtsam(net, st0, pts0, prior):
         bt.marginalCovariance(gtsam.symbol_shorthand.L(j))
     for s in range(len(st0)):
         bt.marginalCovariance(gtsam.symbol_shorthand.X(s))
-    return t_solve, time.process_time() - t, opt.iterations(), graph.error(result)
+    return t_build, t_solve, time.process_time() - t, opt.iterations(), graph.error(result)
 
 
 def run(size: int, repeat: int = 1):
@@ -137,7 +142,7 @@ def run(size: int, repeat: int = 1):
 
     def best(side):
         r = [x[side] for x in runs]
-        return (min(x[0] for x in r), min(x[1] for x in r), r[-1][2], r[-1][3])
+        return (min(x[0] for x in r), min(x[1] for x in r), min(x[2] for x in r), r[-1][3], r[-1][4])
 
     return best(0), best(1)
 
@@ -147,21 +152,21 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     ap.add_argument("--repeat", type=int, default=3, help="best of this many interleaved runs (default 3)")
     args = ap.parse_args(argv)
-    print(f"{'obs':>8} | {'theograph solve':>15} {'GTSAM solve':>12} {'ratio':>6} | {'theograph cov':>13} "
-          f"{'GTSAM cov':>10} {'ratio':>6} | iterations  final cost (ours / GTSAM)")
-    print(f"{'':>8} | {'us/obs':>15} {'us/obs':>12} {'':>6} | {'us/obs':>13} {'us/obs':>10}")
-    run(300)  # warm-up of both pipelines: one-time imports and library scans do not land on the first size
+    print(f"{'obs':>8} | {'build: ours':>11} {'GTSAM':>6} | {'solve: ours':>11} {'GTSAM':>6} {'ratio':>5} | "
+          f"{'cov: ours':>9} {'GTSAM':>6} {'ratio':>5} | {'build+solve':>11} | iterations, final cost (ours / GTSAM)")
+    print(f"{'':>8} | {'us/obs':>11} {'':>6} | {'us/obs':>11}")
     rows = []
     for n in args.sizes:
         ours, theirs = run(n, args.repeat)
-        rs, rc = ours[0] / theirs[0], ours[1] / theirs[1]
         rows.append((n, ours, theirs))
-        print(f"{n:>8} | {1e6 * ours[0] / n:>15.1f} {1e6 * theirs[0] / n:>12.1f} {rs:>6.2f} | "
-              f"{1e6 * ours[1] / n:>13.1f} {1e6 * theirs[1] / n:>10.1f} {rc:>6.2f} | {ours[2]:>3} / {theirs[2]:<3}"
-              f"  {ours[3]:.6g} / {theirs[3]:.6g}", flush=True)
+        us = [1e6 * v / n for v in ours[:3]] + [1e6 * v / n for v in theirs[:3]]
+        print(f"{n:>8} | {us[0]:>11.1f} {us[3]:>6.1f} | {us[1]:>11.1f} {us[4]:>6.1f} {ours[1] / theirs[1]:>5.2f} | "
+              f"{us[2]:>9.1f} {us[5]:>6.1f} {ours[2] / theirs[2]:>5.2f} | "
+              f"{(ours[0] + ours[1]) / (theirs[0] + theirs[1]):>11.2f} | {ours[3]} / {theirs[3]}, "
+              f"{ours[4]:.6g} / {theirs[4]:.6g}", flush=True)
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
-        growth = (last[1][0] / last[0]) / (first[1][0] / first[0])
+        growth = (last[1][1] / last[0]) / (first[1][1] / first[0])
         print(f"theograph solve cost per observation at {last[0]} vs {first[0]}: x{growth:.2f}")
     return rows
 

@@ -69,6 +69,7 @@ class Problem:
         self._chunks: list[np.ndarray] = []
         self._full: np.ndarray | None = None
         self._structure = None
+        self._offsets = None  # Variable.offset of every variable, for gather
         self._gtsam_factors = gtsam.NonlinearFactorGraph()
 
     # ----- building ------------------------------------------------------------------------------
@@ -185,10 +186,9 @@ class Problem:
 
     def gather(self, variable_indices: np.ndarray, size: int) -> np.ndarray:
         """Full vectors (M, size) of the variables ``variable_indices`` (M,), all of length ``size``."""
-        offsets = np.fromiter((self.variables[i].offset for i in np.unique(variable_indices)), int)
-        lookup = np.zeros(len(self.variables), int)
-        lookup[np.unique(variable_indices)] = offsets
-        return self.full[lookup[variable_indices][:, None] + np.arange(size)]
+        if self._offsets is None or self._offsets.size != len(self.variables):
+            self._offsets = np.fromiter((v.offset for v in self.variables), int, len(self.variables))
+        return self.full[self._offsets[variable_indices][:, None] + np.arange(size)]
 
     def estimated_positions(self) -> np.ndarray:
         """Positions in :attr:`full` of every estimated component, in key order."""
@@ -493,10 +493,21 @@ def _augmented_view(factor):
     views."""
     A, b = factor.getA(), factor.getb()
     item = A.itemsize
+    start = A.__array_interface__["data"][0]
     if (A.flags.f_contiguous and b.flags.c_contiguous and b.strides == (item,)
-            and b.__array_interface__["data"][0] == A.__array_interface__["data"][0] + A.size * item):
-        return np.lib.stride_tricks.as_strided(A, shape=(A.size + b.size,), strides=(item,))
+            and b.__array_interface__["data"][0] == start + A.size * item):
+        return np.asarray(_Memory(start, A.size + b.size, A.dtype.str, factor))
     return A, b
+
+
+class _Memory:
+    """GTSAM-owned doubles as a numpy array; holds the factor, so the memory outlives the array."""
+
+    __slots__ = ("__array_interface__", "owner")
+
+    def __init__(self, address: int, size: int, typestr: str, owner):
+        self.__array_interface__ = {"data": (address, False), "shape": (size,), "typestr": typestr, "version": 3}
+        self.owner = owner
 
 
 class LinearSystem:

@@ -291,12 +291,26 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
     return False, "maximum number of iterations reached", cost, evaluated, linearised
 
 
+def _with_parameter_priors(problem: Problem) -> None:
+    """The family of the parameters' priors (by name, from their states) is part of every solve."""
+    if not any(isinstance(f, ParameterPriors) for f in problem.families):
+        problem.add_family(ParameterPriors())
+
+
+def prepare(problem: Problem) -> None:
+    """Build now what the first solve would otherwise build: the families' variable indices, the
+    problem's structure, and the GTSAM factors of its linear system, which every later linearisation
+    refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM optimizer is timed on a
+    graph that is already built."""
+    _with_parameter_priors(problem)
+    problem.linear_system(problem.evaluate(jacobians=True, robust=False)).emitted(0.0)
+
+
 def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResult:
     """Adjust ``problem`` in place and return the result with statistics and covariances."""
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
-    if not any(isinstance(f, ParameterPriors) for f in problem.families):
-        problem.add_family(ParameterPriors())
+    _with_parameter_priors(problem)
     st = problem.structure
     if st.n_estimated == 0:
         raise InputError("nothing to estimate: every parameter is fixed")
