@@ -209,8 +209,9 @@ def point_information(problem, evaluated) -> dict[int, np.ndarray]:
             ok[ok] = is_point[var_idx[ok]]
             if not np.any(ok):
                 continue
-            Jw = J[ok] * np.sqrt(w[ok])[:, None, None]
-            np.add.at(acc, var_idx[ok], np.swapaxes(Jw, 1, 2) @ Jw)
+            JtJ = np.einsum("nmi,nmj->nij", J[ok], J[ok]) * w[ok][:, None, None]
+            for c in range(9):  # bincount per entry: much faster than np.add.at
+                acc.reshape(n, 9)[:, c] += np.bincount(var_idx[ok], weights=JtJ.reshape(-1, 9)[:, c], minlength=n)
     for i in np.flatnonzero(is_point):
         info[int(i)] = acc[i]
     return info
