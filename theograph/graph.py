@@ -70,6 +70,7 @@ class Problem:
         self._full: np.ndarray | None = None
         self._structure = None
         self._offsets = None  # Variable.offset of every variable, for gather
+        self._size = 0  # length of Problem.full
         self._gtsam_factors = gtsam.NonlinearFactorGraph()
 
     # ----- building ------------------------------------------------------------------------------
@@ -81,7 +82,8 @@ class Problem:
             raise InputError(f"{kind} {name!r} has non-finite values: {values.tolist()}")
         var = Variable(len(self.variables), name, kind, tuple(labels), tuple(units),
                        np.asarray(mask, bool).copy(), params, distortion)
-        var.offset = sum(c.size for c in self._chunks)
+        var.offset = self._size
+        self._size += values.size
         self._chunks.append(values)
         self.variables.append(var)
         self.by_name[name] = var
