@@ -174,3 +174,21 @@ def test_a_parameter_held_mainly_by_its_prior_is_reported():
     assert any(f.parameters == ["S1.y"] for f in words), res.observability.text()
     assert "determined mainly by its prior" in res.observability.text()
     assert res.observability.ok
+
+
+def test_observability_sigmas_are_the_inverse_diagonal_on_both_paths():
+    """Well determined (Cholesky path) and with a weak direction (eigenvector path): sigma = sqrt(diag H^-1)."""
+    from theograph.observability import analyse_information
+
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(60, 8)) * np.array([1e3, 1.0, 1e-2, 5.0, 1.0, 1.0, 2.0, 1e4])
+    H = J.T @ J
+    labels, units = [f"p{i}" for i in range(8)], ["m"] * 8
+    rep = analyse_information(H, labels, units)
+    assert rep.ok and not rep.findings
+    np.testing.assert_allclose(rep.sigmas, np.sqrt(np.diag(np.linalg.inv(H))), rtol=1e-9)
+    J[:, 1] = J[:, 0] * 1e-3 + 1e-4 * rng.normal(size=60)  # p1 nearly a multiple of p0
+    H = J.T @ J
+    rep = analyse_information(H, labels, units)
+    assert [f.kind for f in rep.findings] == ["weak"]
+    np.testing.assert_allclose(rep.sigmas, np.sqrt(np.diag(np.linalg.inv(H))), rtol=1e-6)

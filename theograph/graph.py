@@ -302,7 +302,7 @@ class _Structure:
         return lay
 
 
-CHUNK_NEIGHBOURS = 3  # at most this many distinct other-variable sets per emitted factor (see _Layout)
+CHUNK_NEIGHBOURS = 2  # at most this many distinct other-variable sets per emitted factor (see _Layout)
 
 
 class _Layout:

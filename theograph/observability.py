@@ -168,9 +168,20 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     s = 1.0 / np.sqrt(d[keep])
     Hs = H[np.ix_(keep, keep)] * s[:, None] * s[None, :]
     # One BLAS thread: the threaded LAPACK call was ~100x slower on these small matrices (thread contention).
-    # Divide and conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
+    Hs = 0.5 * (Hs + Hs.T)
+    # Eigenvalues first: the eigenvectors are needed only to describe null or weak directions.  Divide and
+    # conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
     with _blas().limit(limits=1, user_api="blas"):
-        ev, V = scipy.linalg.eigh(0.5 * (Hs + Hs.T), driver="evd")
+        ev = scipy.linalg.eigh(Hs, eigvals_only=True, driver="evd")
+        if ev[0] < weak_tol:
+            ev, V = scipy.linalg.eigh(Hs, driver="evd")
+        else:
+            # well determined: diag(H^-1) from the Cholesky factor
+            c, lower = scipy.linalg.cho_factor(Hs)
+            inv_diag = np.diag(scipy.linalg.cho_solve((c, lower), np.eye(Hs.shape[0])))
+            sigmas = np.full(len(labels), np.inf)
+            sigmas[keep] = np.sqrt(inv_diag) * s
+            return ObservabilityReport(labels, ev, findings, sigmas)
     for tol_kind, sel in ((kind_null, ev < null_tol), ("weak", (ev >= null_tol) & (ev < weak_tol))):
         if not np.any(sel):
             continue
