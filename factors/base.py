@@ -51,7 +51,10 @@ class FactorFamily:
 
     def labels(self) -> list[str]:
         """One label per observation, for residual tables and blunder lists."""
-        return [f"{self.name}[{i}]" for i in range(len(self))]
+        cached = getattr(self, "_default_labels", None)
+        if cached is None or cached[0] != self.name or len(cached[1]) != len(self):
+            cached = self._default_labels = (self.name, [f"{self.name}[{i}]" for i in range(len(self))])
+        return list(cached[1])
 
     def observation_record(self, problem) -> dict | None:
         """The observations as a JSON-ready dict (``kind``, per-observation variable names and measured

@@ -209,7 +209,8 @@ def point_information(problem, evaluated) -> dict[int, np.ndarray]:
     """3x3 information blocks of every estimated point variable from the evaluated families."""
     info: dict[int, np.ndarray] = {}
     n = len(problem.variables)
-    is_point = np.array([v.kind == "point" and v.dim == 3 for v in problem.variables])
+    dims = problem.structure.dims
+    is_point = np.array([v.kind == "point" for v in problem.variables], bool) & (dims == 3)
     acc = np.zeros((n, 3, 3))
     for fam, lin, w in evaluated:
         for var_idx, J in lin.slots:
@@ -250,8 +251,8 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
                                     f"Point {v.name} is not fixed by its observations: it needs rays from "
                                     f"at least two directions (or a control prior)."))
     # 2. eliminate points, analyse the rest densely
-    point_keys = [v.key for v in problem.variables if v.kind == "point" and v.dim > 0]
-    rest = [v for v in problem.variables if v.kind != "point" and v.dim > 0]
+    point_keys = [v.key for v in problem.variables if v.kind == "point" and st.dims[v.key] > 0]
+    rest = [v for v in problem.variables if v.kind != "point" and st.dims[v.key] > 0]
     if system is None or exclude_parameter_priors:
         system = problem.linear_system(fams)
     # the system is column-scaled: the elimination is better conditioned; H is unscaled below
