@@ -283,6 +283,9 @@ class _Structure:
         rank = np.array([KIND_ORDER[v.kind] for v in vs], int)
         active = np.flatnonzero(self.dims > 0)
         self.ordering_keys = active[np.lexsort((active, rank[active]))].tolist()
+        is_point = rank[self.ordering_keys] == KIND_ORDER["point"] if vs else np.zeros(0, bool)
+        self.point_ordering = _ordering(k for k, p in zip(self.ordering_keys, is_point) if p)
+        self.rest_ordering = _ordering(k for k, p in zip(self.ordering_keys, is_point) if not p)
         self.ordering = _ordering(self.ordering_keys)
         self._layouts: dict = {}
         self._unit = {}
@@ -593,7 +596,14 @@ class LinearSystem:
                 self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
             bayes_net, remaining, rest = self._points_eliminated
             return self.unscale(bayes_net.optimize(remaining.optimize(rest)).vector())
-        return self.unscale(self.emitted(lam).optimize(self.structure.ordering).vector())
+        st = self.structure
+        gfg = self.emitted(lam)
+        if st.point_ordering.size():
+            # Points first by sequential elimination, then the rest: ~10 % faster than one multifrontal
+            # pass over the same ordering (bench/factors.py problems, 1e3 and 1e4 observations).
+            bayes_net, remaining = gfg.eliminatePartialSequential(st.point_ordering)
+            return self.unscale(bayes_net.optimize(remaining.optimize(st.rest_ordering)).vector())
+        return self.unscale(gfg.optimize(st.ordering).vector())
 
     def predicted_decrease(self, delta: np.ndarray, lam: float = 0.0) -> float | None:
         """The cost decrease the linear model predicts for the step ``delta`` that :meth:`solve` returned
