@@ -51,9 +51,18 @@ class Finding:
 @dataclass
 class ObservabilityReport:
     labels: list[str]
-    eigenvalues: np.ndarray
+    _eigenvalues: np.ndarray | None  # None: computed from ``information`` when first asked for
     findings: list[Finding] = field(default_factory=list)
     sigmas: np.ndarray | None = None  # a-priori sigma of each parameter from this information (inf: none)
+    information: np.ndarray | None = field(default=None, repr=False)  # unit-diagonal, when kept
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues (ascending) of the unit-diagonal information matrix of the determined parameters."""
+        if self._eigenvalues is None:
+            with _blas().limit(limits=1, user_api="blas"):
+                self._eigenvalues = scipy.linalg.eigh(self.information, eigvals_only=True, driver="evd")
+        return self._eigenvalues
 
     @property
     def ok(self) -> bool:
@@ -169,19 +178,21 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     Hs = H[np.ix_(keep, keep)] * s[:, None] * s[None, :]
     # One BLAS thread: the threaded LAPACK call was ~100x slower on these small matrices (thread contention).
     Hs = 0.5 * (Hs + Hs.T)
-    # Eigenvalues first: the eigenvectors are needed only to describe null or weak directions.  Divide and
-    # conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
     with _blas().limit(limits=1, user_api="blas"):
-        ev = scipy.linalg.eigh(Hs, eigvals_only=True, driver="evd")
-        if ev[0] < weak_tol:
-            ev, V = scipy.linalg.eigh(Hs, driver="evd")
-        else:
-            # well determined: diag(H^-1) from the Cholesky factor
-            c, lower = scipy.linalg.cho_factor(Hs)
-            inv_diag = np.diag(scipy.linalg.cho_solve((c, lower), np.eye(Hs.shape[0])))
-            sigmas = np.full(len(labels), np.inf)
-            sigmas[keep] = np.sqrt(inv_diag) * s
-            return ObservabilityReport(labels, ev, findings, sigmas)
+        # Most problems are well determined: the inverse from a Cholesky factor gives the sigmas and proves
+        # it, since lambda_min(Hs) = 1 / |Hs^-1|_2 >= 1 / |Hs^-1|_1.  Only otherwise are the eigenvectors
+        # computed, to describe the null or weak directions.
+        c, info = scipy.linalg.lapack.dpotrf(Hs, lower=0)
+        if info == 0:
+            inv, info = scipy.linalg.lapack.dpotri(c, lower=0)
+        if info == 0:
+            inv = np.triu(inv) + np.triu(inv, 1).T
+            if 1.0 / np.max(np.sum(np.abs(inv), axis=0)) >= weak_tol:
+                sigmas = np.full(len(labels), np.inf)
+                sigmas[keep] = np.sqrt(np.diag(inv)) * s
+                return ObservabilityReport(labels, None, findings, sigmas, information=Hs)
+        # Divide and conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
+        ev, V = scipy.linalg.eigh(Hs, driver="evd")
     for tol_kind, sel in ((kind_null, ev < null_tol), ("weak", (ev >= null_tol) & (ev < weak_tol))):
         if not np.any(sel):
             continue
