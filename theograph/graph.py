@@ -454,6 +454,7 @@ class _Layout:
         self.unanchored = [int(k) for k in np.flatnonzero((dims > 0) & ~anchored)]
         self.emitted = None  # GTSAM factors refilled in place (LinearSystem.emitted) and who filled them
         self.emitted_by = None
+        self.damped = False  # whether the unanchored variables' damping factors hold non-zero values
         # per group: (start, rows, cols, keys, block widths with the right-hand side's 1)
         keys, widths = uk.tolist(), d.tolist()
         ends = np.append(first[1:], ug.size).tolist() if G else []
@@ -702,7 +703,9 @@ class LinearSystem:
                 blk = Ab[start:start + nr * nc].reshape(nc, nr).T
                 A[...] = blk[:, :-1]
                 b[...] = blk[:, -1]
-            for (_, a), A in zip(damping, damping_views):
-                np.fill_diagonal(A, a)
+            if lam > 0 or lay.damped:
+                for (_, a), A in zip(damping, damping_views):
+                    np.fill_diagonal(A, a)
+        lay.damped = lam > 0
         lay.emitted_by = self
         return gfg

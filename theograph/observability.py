@@ -233,8 +233,8 @@ def point_information(problem, evaluated) -> dict[int, np.ndarray]:
             if not np.any(ok):
                 continue
             JtJ = np.einsum("nmi,nmj->nij", J[ok], J[ok]) * w[ok][:, None, None]
-            for c in range(9):  # bincount per entry: much faster than np.add.at
-                acc.reshape(n, 9)[:, c] += np.bincount(var_idx[ok], weights=JtJ.reshape(-1, 9)[:, c], minlength=n)
+            at = (var_idx[ok][:, None] * 9 + np.arange(9)).ravel()  # one bincount: much faster than np.add.at
+            acc += np.bincount(at, weights=JtJ.ravel(), minlength=9 * n).reshape(n, 3, 3)
     for i in np.flatnonzero(is_point):
         info[int(i)] = acc[i]
     return info
