@@ -116,7 +116,9 @@ class ProjectionFactors(NamedFamily):
             if not jacobians:
                 return Linearized(r, raw)
             wj = w[:, :, None]
-            slots = [(st_i, pr.d_station * wj), (cam_i, pr.d_camera * wj), (pt_i, pr.d_point * wj)]
+            # a fixed camera's Jacobian is all zeros: no slot matrix for it
+            d_camera = pr.d_camera * wj if pr.d_camera.any() else None
+            slots = [(st_i, pr.d_station * wj), (cam_i, d_camera), (pt_i, pr.d_point * wj)]
             if rd_i is not None:
                 slots.append((rd_i, pr.d_read * wj))
             return Linearized(r, raw, slots)
