@@ -10,8 +10,15 @@ The same projection problem is built twice from one synthetic ring network (theo
 
 Both start from the same perturbed values and stop on a relative cost decrease of 1e-10.  Printed: CPU
 microseconds per observation (process time, so that other load on the machine does not distort the ratio;
-everything here is single-threaded) of the converged solve and of the covariance of every variable, and the
-ratio theograph / GTSAM.  Run: ``python -m bench.factors [--sizes 1000 10000 100000]``.
+everything here is single-threaded), best of ``--repeat`` interleaved runs, of
+
+- the build: GTSAM's NonlinearFactorGraph and Values; theograph's Problem and ``prepare`` (families'
+  indices, structure, GTSAM factor objects), both made before the solve is timed;
+- the converged solve, and its ratio theograph / GTSAM;
+- the covariance of every variable, and its ratio;
+- build + solve, as a ratio.
+
+Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 3]``.
 """
 
 from __future__ import annotations

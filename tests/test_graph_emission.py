@@ -84,3 +84,16 @@ def test_predicted_decrease_is_the_linear_models(lam):
         cost0 = prob.cost(ev, robust=False)
         prob.set_estimate(prob.get_estimate() + d)
         assert s.predicted_decrease(d) == pytest.approx(cost0 - prob.cost(None, robust=False), rel=1e-3)
+
+
+def test_refill_through_separate_a_and_b_views(monkeypatch):
+    """Where GTSAM would not keep [A | b] in one block, the A and b views are refilled separately."""
+    monkeypatch.setattr(graph_module, "_augmented_view", lambda f: (f.getA(), f.getb()))
+    prob = ring_problem(seed=11)
+    s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    d1 = s1.solve(1e-3)
+    prob.set_estimate(prob.get_estimate() + d1)
+    s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    d2 = s2.solve(0.0)
+    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-12 * np.abs(d2).max())
+    np.testing.assert_allclose(s1.solve(1e-3), fresh_step(s1, 1e-3), rtol=0, atol=1e-12 * np.abs(d1).max())

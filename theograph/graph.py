@@ -686,23 +686,25 @@ class LinearSystem:
             gfg = gtsam.GaussianFactorGraph()
             for f in factors:
                 gfg.push_back(f)
+            # The refill copies from a staging copy of Ab whose slices are made once, here.
+            stage = np.empty(lay.total)
             flat, split = [], []
             for (start, nr, nc, _, _), f in zip(lay.groups, factors):
                 view = _augmented_view(f)
                 if isinstance(view, tuple):
-                    split.append((view[0], view[1], start, nr, nc))
+                    blk = stage[start:start + nr * nc].reshape(nc, nr).T
+                    split.append((view[0], blk[:, :-1], view[1], blk[:, -1]))
                 else:
-                    flat.append((view, start, start + nr * nc))
-            lay.emitted = (gfg, factors, flat, split, [f.getA() for f in factors[len(lay.groups):]])
+                    flat.append((view, stage[start:start + nr * nc]))
+            lay.emitted = (gfg, factors, stage, flat, split, [f.getA() for f in factors[len(lay.groups):]])
         else:
-            gfg, _, flat, split, damping_views = lay.emitted
-            Ab = self.Ab
-            for view, a, b in flat:
-                view[:] = Ab[a:b]
-            for A, b, start, nr, nc in split:
-                blk = Ab[start:start + nr * nc].reshape(nc, nr).T
-                A[...] = blk[:, :-1]
-                b[...] = blk[:, -1]
+            gfg, _, stage, flat, split, damping_views = lay.emitted
+            stage[:] = self.Ab
+            for view, source in flat:
+                view[...] = source
+            for A, A_source, b, b_source in split:
+                A[...] = A_source
+                b[...] = b_source
             if lam > 0 or lay.damped:
                 for (_, a), A in zip(damping, damping_views):
                     np.fill_diagonal(A, a)
