@@ -298,12 +298,14 @@ def _with_parameter_priors(problem: Problem) -> None:
 
 
 def prepare(problem: Problem) -> None:
-    """Build now what the first solve would otherwise build: the families' variable indices, the
-    problem's structure, and the GTSAM factors of its linear system, which every later linearisation
-    refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM optimizer is timed on a
+    """Build now what the first solve would otherwise build: the families' variable indices and
+    observation labels, the problem's structure, and the GTSAM factors of its linear system, which every
+    later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM optimizer is timed on a
     graph that is already built."""
     _with_parameter_priors(problem)
     problem.linear_system(problem.evaluate(jacobians=True, robust=False)).emitted(0.0)
+    for f in problem.families:
+        f.labels()  # made once per family
 
 
 def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResult:
