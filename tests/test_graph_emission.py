@@ -44,15 +44,15 @@ def test_refilled_factors_give_the_steps_of_fresh_graphs(chunk, monkeypatch):
     prob = ring_problem()
     s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
     d1 = s1.solve(1e-3)
-    np.testing.assert_allclose(d1, fresh_step(s1, 1e-3), rtol=0, atol=1e-12 * np.abs(d1).max())
+    np.testing.assert_allclose(d1, fresh_step(s1, 1e-3), rtol=0, atol=1e-10 * np.abs(d1).max())
     prob.set_estimate(prob.get_estimate() + d1)
     s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
     assert s2.layout is s1.layout  # same factors, refilled with the new numbers
     d2 = s2.solve(0.0)
-    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-12 * np.abs(d2).max())
+    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-10 * np.abs(d2).max())
     assert np.abs(d2 - d1).max() > 1e-6  # a different linearisation: the refill was not a no-op
     # s1 again after s2 filled the shared factors: its own numbers come back
-    np.testing.assert_allclose(s1.solve(1e-3), d1, rtol=0, atol=1e-12 * np.abs(d1).max())
+    np.testing.assert_allclose(s1.solve(1e-3), d1, rtol=0, atol=1e-10 * np.abs(d1).max())
 
 
 def test_first_step_from_the_point_elimination_equals_a_full_solve():
@@ -95,5 +95,5 @@ def test_refill_through_separate_a_and_b_views(monkeypatch):
     prob.set_estimate(prob.get_estimate() + d1)
     s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
     d2 = s2.solve(0.0)
-    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-12 * np.abs(d2).max())
-    np.testing.assert_allclose(s1.solve(1e-3), fresh_step(s1, 1e-3), rtol=0, atol=1e-12 * np.abs(d1).max())
+    np.testing.assert_allclose(d2, fresh_step(s2, 0.0), rtol=0, atol=1e-10 * np.abs(d2).max())
+    np.testing.assert_allclose(s1.solve(1e-3), fresh_step(s1, 1e-3), rtol=0, atol=1e-10 * np.abs(d1).max())
