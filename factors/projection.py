@@ -21,12 +21,8 @@ from theograph.factors.base import (
 
 from theograph.errors import InputError
 from theograph.model import project
-from theograph.model.instrument import STATION_FRAME, project_from_station_frame, station_camera_pose
-from theograph.model.parameters import N_CAMERA, N_STATION, STATION_INDEX
+from theograph.model.parameters import N_CAMERA, N_STATION
 from theograph.rotations import apply
-
-_FRAME_MASK = np.zeros(N_STATION, bool)
-_FRAME_MASK[[STATION_INDEX[p] for p in STATION_FRAME]] = True
 
 
 class ProjectionFactors(NamedFamily):
@@ -90,14 +86,6 @@ class ProjectionFactors(NamedFamily):
         st = problem.gather(st_u, N_STATION)
         cam = problem.gather(cam_u, N_CAMERA)
         pts = problem.gather(pt_i, 3)
-        if wanted and not wanted["reading_jacobian"] and not (wanted["station_columns"] & ~_FRAME_MASK).any():
-            # Only station frames (and points, cameras) are estimated: the camera's pose in the station frame
-            # is a constant of the readings and the fixed instrument parameters, made once.
-            R_sc, p_sc = self._station_camera(problem, st, st_local)
-            return project_from_station_frame(st, cam, R_sc, p_sc, pts, distortion, jacobians=jacobians,
-                                              station_index=st_local, camera_index=cam_local,
-                                              station_columns=wanted["station_columns"],
-                                              camera_columns=wanted["camera_columns"])
         if rd_i is not None:
             rd = problem.gather(rd_i, 2)
             a, e = rd[:, 0], rd[:, 1]
@@ -105,16 +93,6 @@ class ProjectionFactors(NamedFamily):
             a, e = self.a, self.e
         return project(st, cam, a, e, pts, distortion, jacobians=jacobians, station_index=st_local,
                        camera_index=cam_local, **wanted)
-
-    def _station_camera(self, problem, station_rows, station_local):
-        """The camera's pose in the station frame per observation, for the current fixed instrument
-        parameters (S, 21 rows less the frame's six); remade when they changed."""
-        fixed = np.delete(station_rows, np.flatnonzero(_FRAME_MASK), axis=1)
-        cache = getattr(self, "_station_camera_cache", None)
-        if cache is None or cache[0] is not problem or not np.array_equal(cache[1], fixed):
-            R_sc, p_sc = station_camera_pose(station_rows[station_local], self.a, self.e)
-            cache = self._station_camera_cache = (problem, fixed, R_sc, p_sc)
-        return cache[2], cache[3]
 
     def whitening(self, problem, prediction=None) -> np.ndarray:
         """Per-observation whitening (M, 2, 2) at the current values: ``L^-1`` of the pixel covariance plus

@@ -29,7 +29,7 @@ import numpy as np
 
 from theograph.errors import GeometryError, InputError
 from theograph.model.distortion import DISTORTION_FUNCTIONS
-from theograph.model.parameters import CAMERA_INDEX, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
+from theograph.model.parameters import CAMERA_INDEX, N_CAMERA, N_STATION, STATION_INDEX
 from theograph.rotations import (
     E_X,
     E_Y,
@@ -343,23 +343,6 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     m_u = station[:, _MOUNT]
     R_tc = _rows(exp_so3(m_u), station_index)
     p_c = apply_transpose(R_tc, geo.q)
-    uv, z, d_pc, d_camera = _image(p_c, camera, distort, jacobians, ccols, check_depth)
-    if not jacobians:
-        return Projection(uv, z)
-    d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
-    d_station = geo.station_jacobian(d_q)
-    mount = [k for k in range(3) if scols[_MOUNT[k]]]
-    if mount:
-        # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
-        d_mount = cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), station_index)
-        d_station[:, :, [_MOUNT[k] for k in mount]] = d_mount[:, :, mount]
-    d_read = d_q @ geo.dq_read if reading_jacobian else None
-    return Projection(uv, z, d_station, d_camera, d_q @ geo.dq_point, d_read)
-
-
-def _image(p_c, camera, distort, jacobians: bool, ccols, check_depth: bool):
-    """Pixels of camera-frame points ``p_c`` (N, 3) for per-observation cameras (N, 9):
-    ``(uv (N,2), depth (N,), d uv / d p_c (N,2,3), d uv / d camera (N,2,9))`` (Jacobians None unless asked)."""
     z = p_c[:, 2]
     if check_depth and np.any(z <= 0.0):
         bad = np.flatnonzero(z <= 0.0)
@@ -374,13 +357,20 @@ def _image(p_c, camera, distort, jacobians: bool, ccols, check_depth: bool):
     fy = f * asp
     uv = np.stack([f * xd[:, 0] + camera[:, _C["cx_px"]], fy * xd[:, 1] + camera[:, _C["cy_px"]]], axis=-1)
     if not jacobians:
-        return uv, z, None, None
-    n = p_c.shape[0]
+        return Projection(uv, z)
+    n = a_read.shape[0]
     # d_pc = F J_xn d_xn: pixels per camera-frame metre, F = diag(f, fy), d_xn = d(x/z, y/z)/d(x, y, z)
     FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
     d_pc = np.empty((n, 2, 3))
     d_pc[:, :, :2] = FJ * inv_z[:, None, None]
     d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
+    d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
+    d_station = geo.station_jacobian(d_q)
+    mount = [k for k in range(3) if scols[_MOUNT[k]]]
+    if mount:
+        # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
+        d_mount = cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), station_index)
+        d_station[:, :, [_MOUNT[k] for k in mount]] = d_mount[:, :, mount]
     d_camera = np.zeros((n, 2, N_CAMERA))
     if ccols.any():
         d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
@@ -392,62 +382,8 @@ def _image(p_c, camera, distort, jacobians: bool, ccols, check_depth: bool):
             d_camera[:, 0, _DISTORTION] = f[:, None] * J_coef[:, 0]
             d_camera[:, 1, _DISTORTION] = fy[:, None] * J_coef[:, 1]
         d_camera[:, :, ~ccols] = 0.0
-    return uv, z, d_pc, d_camera
-
-
-# The six parameters of the levelled, oriented station frame; everything else of the model is the camera's
-# pose in that frame.
-STATION_FRAME = ("x", "y", "z", "orientation", "tilt_x", "tilt_y")
-_FRAME = [_S[p] for p in STATION_FRAME]
-
-
-def station_camera_pose(station, a_read, e_read):
-    """The camera's pose in the station frame for raw readings (N,): ``(R_station_camera (N,3,3),
-    p_station_camera (N,3))``, from every station parameter (N, 21) but the six of :data:`STATION_FRAME`."""
-    st = np.array(station, float)
-    st[:, _FRAME] = 0.0
-    return camera_pose(st, a_read, e_read)
-
-
-def project_from_station_frame(station, camera, R_station_camera, p_station_camera, p_world,
-                               distortion: str = "brown", jacobians: bool = True, check_depth: bool = True,
-                               station_index=None, camera_index=None, station_columns=None,
-                               camera_columns=None) -> Projection:
-    """:func:`project` with the camera's pose in the station frame given (N,3,3), (N,3) (from
-    :func:`station_camera_pose`): for adjustments that estimate only station frames, points and cameras,
-    whose instrument errors, mount and readings are constants.  ``station_columns`` may select only
-    :data:`STATION_FRAME` parameters; ``d_read`` is None."""
-    station = np.asarray(station, float)
-    camera = _rows(np.asarray(camera, float), camera_index)
-    scols = np.zeros(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
-    other = scols.copy()
-    other[_FRAME] = False
-    if other.any():
-        raise InputError(f"project_from_station_frame: derivatives of {[n for n, o in zip(STATION_NAMES, other) if o]} "
-                         f"need the full model (project)")
-    ccols = np.ones(N_CAMERA, bool) if camera_columns is None else np.asarray(camera_columns, bool)
-    distort = DISTORTION_FUNCTIONS[distortion]
-    L1 = rot_z(-station[:, _S["orientation"]])
-    L2 = rotate_right(L1, station[:, _S["tilt_x"]], 0)
-    L3 = rotate_right(L2, station[:, _S["tilt_y"]], 1)
-    R_wc = _rows(L3, station_index) @ R_station_camera
-    d = p_world - _rows(station[:, [_S["x"], _S["y"], _S["z"]]], station_index)
-    # p_c = R_wc^T (p - p_station - R_ws p_sc) = R_wc^T d - R_sc^T p_sc
-    p_c = apply_transpose(R_wc, d) - apply_transpose(R_station_camera, p_station_camera)
-    uv, z, d_pc, d_camera = _image(p_c, camera, distort, jacobians, ccols, check_depth)
-    if not jacobians:
-        return Projection(uv, z)
-    n = p_c.shape[0]
-    d_w = d_pc @ np.swapaxes(R_wc, 1, 2)  # d uv / d (world vector) (N,2,3): p_c = R_wc^T (...)
-    d_station = np.zeros((n, 2, N_STATION))
-    xyz = [k for k, p in enumerate(("x", "y", "z")) if scols[_S[p]]]
-    d_station[:, :, [_S["xyz"[k]] for k in xyz]] = -d_w[:, :, xyz]
-    # d p_c / d theta_j = -s_j R_wc^T (a_j x d), a_j the world direction of rotation j's axis
-    for name, axis, sign in _CHAIN[:3]:
-        if scols[_S[name]]:
-            a_j = E_Z if name == "orientation" else _rows((L1 if name == "tilt_x" else L2)[:, :, axis], station_index)
-            d_station[:, :, _S[name]] = -sign * (d_w @ cross(np.broadcast_to(a_j, d.shape), d)[:, :, None])[:, :, 0]
-    return Projection(uv, z, d_station, d_camera, d_w, None)
+    d_read = d_q @ geo.dq_read if reading_jacobian else None
+    return Projection(uv, z, d_station, d_camera, d_q @ geo.dq_point, d_read)
 
 
 @dataclass
