@@ -192,3 +192,14 @@ def test_observability_sigmas_are_the_inverse_diagonal_on_both_paths():
     rep = analyse_information(H, labels, units)
     assert [f.kind for f in rep.findings] == ["weak"]
     np.testing.assert_allclose(rep.sigmas, np.sqrt(np.diag(np.linalg.inv(H))), rtol=1e-6)
+
+
+def test_a_point_seen_along_one_ray_is_reported_by_name():
+    sc = single_station(seed=4)
+    p = calibration_problem(sc, perturb=False)
+    j = sc.point[0]
+    p.add_point("NEW", sc.points[j] + [0.01, 0.0, 0.0])  # unknown, imaged once: one ray, no depth
+    p.add_family(ProjectionFactors("S1", "C1", ["NEW"], sc.a[:1], sc.e[:1], sc.uv[:1], sc.sigma_px,
+                                   name="new point"))
+    with pytest.raises(ObservabilityError, match="Point NEW is not fixed by its observations"):
+        solve(p)

@@ -235,8 +235,8 @@ def point_information(problem, evaluated) -> dict[int, np.ndarray]:
             JtJ = np.einsum("nmi,nmj->nij", J[ok], J[ok]) * w[ok][:, None, None]
             at = (var_idx[ok][:, None] * 9 + np.arange(9)).ravel()  # one bincount: much faster than np.add.at
             acc += np.bincount(at, weights=JtJ.ravel(), minlength=9 * n).reshape(n, 3, 3)
-    for i in np.flatnonzero(is_point):
-        info[int(i)] = acc[i]
+    keys = np.flatnonzero(is_point)
+    info.update(zip(keys.tolist(), acc[keys]))
     return info
 
 
@@ -253,14 +253,14 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     bad_points = []
     info = point_information(problem, fams)
     keys = list(info)
-    evs = np.linalg.eigvalsh(np.stack([info[k] for k in keys])) if keys else np.zeros((0, 3))
-    for i, ev in zip(keys, evs):
-        if ev[-1] <= 0 or ev[0] < NULL_TOL * ev[-1]:
-            v = problem.variables[i]
-            bad_points.append(i)
-            findings.append(Finding("point", [v.name], [1.0], ["m"],
-                                    f"Point {v.name} is not fixed by its observations: it needs rays from "
-                                    f"at least two directions (or a control prior)."))
+    evs = np.linalg.eigvalsh(np.array([info[k] for k in keys])) if keys else np.zeros((0, 3))
+    unfixed = (evs[:, -1] <= 0) | (evs[:, 0] < NULL_TOL * evs[:, -1])
+    for i in np.flatnonzero(unfixed):
+        v = problem.variables[keys[i]]
+        bad_points.append(keys[i])
+        findings.append(Finding("point", [v.name], [1.0], ["m"],
+                                f"Point {v.name} is not fixed by its observations: it needs rays from "
+                                f"at least two directions (or a control prior)."))
     # 2. eliminate points, analyse the rest densely
     point_keys = [v.key for v in problem.variables if v.kind == "point" and st.dims[v.key] > 0]
     rest = [v for v in problem.variables if v.kind != "point" and st.dims[v.key] > 0]
