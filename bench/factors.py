@@ -6,7 +6,8 @@ The same projection problem is built twice from one synthetic ring network (theo
 - theograph: station variables with x, y, z, orientation, tilt_x, tilt_y free (6 DOF), camera fixed,
   point variables with 5 cm priors; solved by theograph's LM loop (observability check included).
 - GTSAM: one Pose3 per station (the same 6 DOF), ``body_P_sensor`` per image = the encoder pose of that
-  image (a constant), Cal3DS2 fixed, PriorFactorPoint3; solved by GTSAM's C++ LevenbergMarquardtOptimizer.
+  image (a constant), Cal3DS2 fixed, PriorFactorPoint3; solved by GTSAM's C++ LevenbergMarquardtOptimizer
+  with the same elimination ordering as theograph's (points, then stations).
 
 Both start from the same perturbed values and stop on a relative cost decrease of 1e-10.  Printed: CPU
 microseconds per observation (process time, so that other load on the machine does not distort the ratio;
@@ -117,20 +118,23 @@ def _gtsam(net, st0, pts0, prior):
     t = time.process_time()
     graph, values = build_gtsam(net, st0, pts0, prior)
     t_build = time.process_time() - t
-    params = gtsam.LevenbergMarquardtParams()
-    params.setRelativeErrorTol(1e-10)
-    params.setAbsoluteErrorTol(1e-12)
-    params.setMaxIterations(100)
-    t = time.process_time()
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-    result = opt.optimize()
-    t_solve = time.process_time() - t
-    t = time.process_time()
+    # The elimination ordering theograph uses (points, then stations): ~20 % faster than GTSAM's default
+    # COLAMD here at 1e4 observations, the choice a careful GTSAM user makes for such a problem.
     ordering = gtsam.Ordering()
     for j in range(len(pts0)):
         ordering.push_back(gtsam.symbol_shorthand.L(j))
     for s in range(len(st0)):
         ordering.push_back(gtsam.symbol_shorthand.X(s))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    params.setMaxIterations(100)
+    params.setOrdering(ordering)
+    t = time.process_time()
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    t_solve = time.process_time() - t
+    t = time.process_time()
     lin = graph.linearize(result)
     bt = lin.eliminateMultifrontal(ordering)
     for j in range(len(pts0)):
