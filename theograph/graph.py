@@ -5,9 +5,10 @@ parameter vector of which some components are estimated (free or under a prior) 
 Variable ``i`` has GTSAM key ``i``; only estimated components enter GTSAM.
 
 Per Levenberg-Marquardt iteration, every factor family is evaluated once for all its observations (numpy);
-the whitened rows are grouped by the set of variables they touch and emitted as one
-``gtsam.JacobianFactor`` per group into a ``gtsam.GaussianFactorGraph``, which GTSAM orders and eliminates.
-No Python code runs inside GTSAM's loops, so the cost per observation stays flat as problems grow.
+the whitened rows are grouped by the variable eliminated first (a point, cut into factors over a few
+neighbours) into ``gtsam.JacobianFactor`` objects of a ``gtsam.GaussianFactorGraph``, which GTSAM orders and
+eliminates.  The factor objects are made once and refilled in place at every linearisation.  No Python code
+runs inside GTSAM's loops, so the cost per observation stays flat as problems grow (docs/solver.md).
 """
 
 from __future__ import annotations
@@ -312,10 +313,11 @@ class _Layout:
     """Where every whitened Jacobian entry goes in the emitted GTSAM factors (fixed across iterations).
 
     Rows of all families are grouped by their *anchor*: the variable eliminated first among those they
-    touch (a point before readings before stations and cameras).  Each group becomes one GTSAM factor over
-    the union of its rows' variables, with the anchor's Marquardt damping rows appended, so a point seen in
-    ten images from five stations is one factor, not ten.  All groups live back to back in one flat array,
-    filled per iteration by vectorised scatters.
+    touch (a point before readings before stations and cameras), and within an anchor into chunks over at
+    most ``CHUNK_NEIGHBOURS`` distinct sets of other variables (:meth:`_chunks`).  Each group becomes one
+    GTSAM factor over the union of its rows' variables; the anchor's Marquardt damping rows are appended to
+    its first group.  All groups live back to back in one flat array, each column-major as GTSAM stores
+    it, filled per iteration by vectorised scatters.
     """
 
     def __init__(self, st: _Structure, evaluated):
