@@ -116,11 +116,13 @@ class ProjectionFactors(NamedFamily):
             if not jacobians:
                 return Linearized(r, raw)
             wj = w[:, :, None]
-            # a fixed camera's Jacobian is all zeros: no slot matrix for it
-            d_camera = pr.d_camera * wj if pr.d_camera.any() else None
-            slots = [(st_i, pr.d_station * wj), (cam_i, d_camera), (pt_i, pr.d_point * wj)]
+            # The prediction's arrays are this call's own: whiten them in place (at 1e5 observations the
+            # station Jacobian alone is 34 MB).  A fixed camera's Jacobian is all zeros: no slot matrix.
+            d_camera = np.multiply(pr.d_camera, wj, out=pr.d_camera) if pr.d_camera.any() else None
+            slots = [(st_i, np.multiply(pr.d_station, wj, out=pr.d_station)), (cam_i, d_camera),
+                     (pt_i, np.multiply(pr.d_point, wj, out=pr.d_point))]
             if rd_i is not None:
-                slots.append((rd_i, pr.d_read * wj))
+                slots.append((rd_i, np.multiply(pr.d_read, wj, out=pr.d_read)))
             return Linearized(r, raw, slots)
         r = apply(W, raw)
         if not jacobians:
