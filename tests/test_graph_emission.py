@@ -58,8 +58,7 @@ def test_refilled_factors_give_the_steps_of_fresh_graphs(chunk, monkeypatch):
 def test_first_step_from_the_point_elimination_equals_a_full_solve():
     prob = ring_problem(seed=5, station_prior=True)
     s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
-    points = [v.key for v in prob.variables if v.kind == "point"]
-    s1.eliminate_points(points)
+    s1.eliminate_points()
     # another system of the same layout refills the factors before s1's step is finished
     prob.set_estimate(prob.get_estimate() + 1e-3)
     s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))

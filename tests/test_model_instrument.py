@@ -6,7 +6,7 @@ import pytest
 from theograph.errors import GeometryError, InputError
 from theograph.model import camera_parameters, project, sight, station_parameters, world_from_telescope
 from theograph.model.parameters import CAMERA_NAMES, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
-from theograph.rotations import angles_from_direction, direction_from_angles
+from theograph.rotations import angles_from_direction, direction_from_angles, rot_x, rot_y, rot_z, rotate_right
 
 
 def random_instrument(rng, n, face_right=False, high=False):
@@ -192,3 +192,11 @@ def test_parameter_names_are_the_instruments_own():
     assert CAMERA_NAMES[:4] == ("focal_px", "aspect", "cx_px", "cy_px")
     with pytest.raises(InputError, match="unknown station parameter 'colimation'"):
         station_parameters({"colimation": 1.0})
+
+
+def test_rotate_right_equals_the_matrix_product():
+    rng = np.random.default_rng(4)
+    L = rng.normal(size=(7, 3, 3))
+    t = rng.uniform(-4, 4, 7)
+    for axis, rot in enumerate((rot_x, rot_y, rot_z)):
+        np.testing.assert_allclose(rotate_right(L, t, axis), L @ rot(t), rtol=0, atol=1e-14)

@@ -488,10 +488,10 @@ class _Layout:
         for col in other.T:  # relabel column by column: dense ids, no overflow for any number of slots
             _, sig = np.unique(sig * (n + 1) + (col + 1), return_inverse=True)
             sig = sig.reshape(-1).astype(np.int64)
-        pair = A.astype(np.int64) * (sig.max() + 1) + sig
-        upair, inv = np.unique(pair, return_inverse=True)
-        first = np.searchsorted(upair // (sig.max() + 1), upair // (sig.max() + 1))
-        rank = np.arange(upair.size) - first
+        n_sig = int(sig.max()) + 1
+        upair, inv = np.unique(A.astype(np.int64) * n_sig + sig, return_inverse=True)
+        anchor = upair // n_sig
+        rank = np.arange(upair.size) - np.searchsorted(anchor, anchor)  # rank of the set within its anchor
         return (rank // CHUNK_NEIGHBOURS)[inv.reshape(-1)]
 
 
@@ -581,32 +581,28 @@ class LinearSystem:
         self.scaled_diag = diag * self.scale**2
         self._points_eliminated = None
 
-    def eliminate_points(self, point_keys) -> gtsam.GaussianFactorGraph:
-        """Eliminate the variables ``point_keys`` from the undamped graph (GTSAM): the remaining graph on
-        the other variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the
-        undamped step from it by back-substitution instead of eliminating the points a second time."""
-        bayes_net, remaining = self.emitted(0.0).eliminatePartialSequential(_ordering(point_keys))
-        eliminated = {int(k) for k in point_keys}
-        rest = _ordering(k for k in self.structure.ordering_keys if k not in eliminated)
-        self._points_eliminated = (bayes_net, remaining, rest)
-        return remaining
+    def eliminate_points(self) -> gtsam.GaussianFactorGraph:
+        """Eliminate every point variable from the undamped graph (GTSAM): the remaining graph on the other
+        variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the undamped
+        step from it by back-substitution instead of eliminating the points a second time."""
+        self._points_eliminated = self.emitted(0.0).eliminatePartialSequential(self.structure.point_ordering)
+        return self._points_eliminated[1]
 
     def solve(self, lam: float = 0.0) -> np.ndarray:
         """The step (n_estimated,) in the problem's own units and key order: Gauss-Newton for ``lam == 0``,
         else damped by ``lam * diag(J^T J)``."""
+        st = self.structure
+        if not st.point_ordering.size():
+            return self.unscale(self.emitted(lam).optimize(st.ordering).vector())
         if lam == 0.0 and self._points_eliminated is not None:
             if self.layout.emitted_by is not self:
                 self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
-            bayes_net, remaining, rest = self._points_eliminated
-            return self.unscale(bayes_net.optimize(remaining.optimize(rest)).vector())
-        st = self.structure
-        gfg = self.emitted(lam)
-        if st.point_ordering.size():
+            bayes_net, remaining = self._points_eliminated
+        else:
             # Points first by sequential elimination, then the rest: ~10 % faster than one multifrontal
             # pass over the same ordering (bench/factors.py problems, 1e3 and 1e4 observations).
-            bayes_net, remaining = gfg.eliminatePartialSequential(st.point_ordering)
-            return self.unscale(bayes_net.optimize(remaining.optimize(st.rest_ordering)).vector())
-        return self.unscale(gfg.optimize(st.ordering).vector())
+            bayes_net, remaining = self.emitted(lam).eliminatePartialSequential(st.point_ordering)
+        return self.unscale(bayes_net.optimize(remaining.optimize(st.rest_ordering)).vector())
 
     def predicted_decrease(self, delta: np.ndarray, lam: float = 0.0) -> float | None:
         """The cost decrease the linear model predicts for the step ``delta`` that :meth:`solve` returned

@@ -176,8 +176,8 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
         return ObservabilityReport(labels, np.zeros(0), findings)
     s = 1.0 / np.sqrt(d[keep])
     Hs = H[np.ix_(keep, keep)] * s[:, None] * s[None, :]
-    # One BLAS thread: the threaded LAPACK call was ~100x slower on these small matrices (thread contention).
     Hs = 0.5 * (Hs + Hs.T)
+    # One BLAS thread: the threaded LAPACK call was ~100x slower on these small matrices (thread contention).
     with _blas().limit(limits=1, user_api="blas"):
         # Most problems are well determined: the inverse from a Cholesky factor gives the sigmas and proves
         # it, since lambda_min(Hs) = 1 / |Hs^-1|_2 >= 1 / |Hs^-1|_1.  Only otherwise are the eigenvectors
@@ -288,7 +288,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     good_points = [k for k in point_keys if k not in bad_points]
     if good_points and not bad_points:
         # kept by the system: the solver's first (Gauss-Newton) step back-substitutes from it
-        remaining = system.eliminate_points(good_points)
+        remaining = system.eliminate_points()
         H, _ = remaining.hessian(rest_order)
         H = unscale(H, [v.key for v in rest])
     else:

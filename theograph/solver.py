@@ -32,8 +32,7 @@ class SolverSettings:
     relative_tolerance: float = 1e-10
     absolute_tolerance: float = 1e-12
     # The first least-squares step is undamped (Gauss-Newton); damping starts at lambda_initial only once a
-    # step fails.
-    # Damping is relative to diag(J^T J) of the Jacobi-scaled system, where even 1e-5 visibly holds back
+    # step fails.  Damping is relative to diag(J^T J) of the Jacobi-scaled system, where even 1e-5 visibly holds back
     # weakly determined directions (a datum defined only by 5 cm point priors took 4 iterations, not 3).
     gauss_newton_first: bool = True
     lambda_initial: float = 1e-5
@@ -226,6 +225,11 @@ def _n_rows(evaluated) -> int:
     return int(sum(lin.residual.size for _, lin, _ in evaluated))
 
 
+def _tolerance(settings: SolverSettings, cost: float) -> float:
+    """The decrease of the cost below which the iterations stop."""
+    return settings.relative_tolerance * cost + settings.absolute_tolerance
+
+
 def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, robust: bool,
                          records: list[IterationRecord], system=None):
     """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution,
@@ -246,8 +250,9 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             system = problem.linear_system(evaluated)
         diag = system.diag
         while True:
+            lam_step = lam if lam > settings.lambda_gauss_newton else 0.0
             try:
-                delta = system.solve(lam if lam > settings.lambda_gauss_newton else 0.0)
+                delta = system.solve(lam_step)
             except RuntimeError as exc:
                 if settings.method == "gn" or lam >= settings.lambda_max:
                     raise ConvergenceError(f"the linear system could not be solved: {exc}") from None
@@ -255,9 +260,8 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                 continue
             x_new = x + delta
             problem.set_estimate(x_new)
-            tol = settings.relative_tolerance * cost + settings.absolute_tolerance
-            predicted = system.predicted_decrease(delta, lam if lam > settings.lambda_gauss_newton else 0.0)
-            last = predicted is not None and predicted < 0.1 * tol
+            predicted = system.predicted_decrease(delta, lam_step)
+            last = predicted is not None and predicted < 0.1 * _tolerance(settings, cost)
             try:
                 trial = problem.evaluate(jacobians=not last, robust=robust)
                 new_cost = problem.cost(trial, robust=robust)
@@ -273,7 +277,7 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                                            "robust" if robust else "least-squares"))
             if accepted:
                 decrease = cost - new_cost
-                if last and decrease > settings.relative_tolerance * new_cost + settings.absolute_tolerance:
+                if last and decrease > _tolerance(settings, new_cost):
                     trial = problem.evaluate(jacobians=True, robust=robust)  # the model was wrong: go on
                     last = False
                 x, cost, evaluated = x_new, new_cost, trial
@@ -286,7 +290,7 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             lam = max(lam * 10.0, settings.lambda_initial)
             if lam > settings.lambda_max:
                 return True, "no further decrease possible (damping at its maximum)", cost, evaluated, linearised
-        if decrease <= settings.relative_tolerance * cost + settings.absolute_tolerance:
+        if decrease <= _tolerance(settings, cost):
             return True, "relative decrease of the cost below tolerance", cost, evaluated, linearised
     return False, "maximum number of iterations reached", cost, evaluated, linearised
 
@@ -300,8 +304,8 @@ def _with_parameter_priors(problem: Problem) -> None:
 def prepare(problem: Problem) -> None:
     """Build now what the first solve would otherwise build: the families' variable indices and
     observation labels, the problem's structure, and the GTSAM factors of its linear system, which every
-    later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM optimizer is timed on a
-    graph that is already built."""
+    later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
+    optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
     problem.linear_system(problem.evaluate(jacobians=True, robust=False)).emitted(0.0)
     for f in problem.families:
