@@ -113,13 +113,21 @@ class PointTable:
         return np.all(np.isfinite(self.cov_m2.reshape(len(self), 9)), axis=1)
 
 
-def _flags(weight: np.ndarray, w_test: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return (weight < BLUNDER_WEIGHT) | (np.abs(w_test) > W_TEST_CRITICAL)
+class _ObservationRows:
+    """What every observation table has: one row per label, and the rows flagged as blunders (robust
+    weight below BLUNDER_WEIGHT or |w| above W_TEST_CRITICAL)."""
+
+    def __len__(self):
+        return len(self.labels)
+
+    @property
+    def flagged(self) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return (self.weight < BLUNDER_WEIGHT) | (np.abs(self.w_test) > W_TEST_CRITICAL)
 
 
 @dataclass
-class ImageTable:
+class ImageTable(_ObservationRows):
     """Every image observation (one row each, all projection families), M rows.
 
     ``station``, ``camera``, ``point``, ``family``, ``labels`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw
@@ -143,17 +151,10 @@ class ImageTable:
     face: np.ndarray
     image: np.ndarray
 
-    def __len__(self):
-        return len(self.labels)
-
     @property
     def residual_px(self) -> np.ndarray:
         """Reprojected minus observed (M, 2) px: the solver's residual convention."""
         return self.uv_reprojected_px - self.uv_observed_px
-
-    @property
-    def flagged(self) -> np.ndarray:
-        return _flags(self.weight, self.w_test)
 
     @property
     def n_images(self) -> int:
@@ -161,7 +162,7 @@ class ImageTable:
 
 
 @dataclass
-class SightingTable:
+class SightingTable(_ObservationRows):
     """Telescope sightings (M rows): ``station``, ``point`` names, raw readings ``a_rad``, ``e_rad``,
     ``weight``, ``w_test``, ``face`` as in :class:`ImageTable`."""
 
@@ -175,16 +176,10 @@ class SightingTable:
     w_test: np.ndarray
     face: np.ndarray
 
-    def __len__(self):
-        return len(self.labels)
-
-    @property
-    def flagged(self) -> np.ndarray:
-        return _flags(self.weight, self.w_test)
 
 
 @dataclass
-class DistanceTable:
+class DistanceTable(_ObservationRows):
     """Slope distances (M rows) from a station's rotation centre to a point: ``dist_m`` (M,) m."""
 
     family: np.ndarray
@@ -195,12 +190,6 @@ class DistanceTable:
     weight: np.ndarray
     w_test: np.ndarray
 
-    def __len__(self):
-        return len(self.labels)
-
-    @property
-    def flagged(self) -> np.ndarray:
-        return _flags(self.weight, self.w_test)
 
 
 @dataclass
