@@ -60,7 +60,8 @@ _ROT = (rot_x, rot_y, rot_z)
 
 def _rows(array, index):
     """Per-observation rows of a per-station (or per-camera) array; ``index`` None means one row each."""
-    return array if index is None else array[index]
+    # np.take: ~3x faster than fancy indexing on these (N, 3, 3) gathers
+    return array if index is None else np.take(array, index, axis=0)
 
 
 def _check(station, camera, a_read, e_read, p_world, station_index=None, camera_index=None):
@@ -204,26 +205,69 @@ def camera_pose(station, a_read, e_read):
 
 @dataclass
 class TelescopeGeometry:
-    """Target expressed in the telescope frame, with derivatives (internal to the factor families).
+    """Target expressed in the telescope frame, and what its derivatives need (internal to the model).
 
     ``q`` (N,3): target minus rotation centre (minus eccentricity, if asked) in the telescope frame (m);
-    ``dq_station`` (N,3,K) over the station parameters ``station_columns`` (K,) (indices, ascending; the
-    others' derivatives are zero or were not asked for), ``dq_point`` (N,3,3), ``dq_read`` (N,3,2).
+    ``R_world_telescope`` (N,3,3); with Jacobians also ``d_world`` (N,3) target minus rotation centre in the
+    world (m), ``axes`` (N,K,3) the world directions of the wanted chain rotations ``angles`` (K indices into
+    ``_CHAIN``) times minus their sign, and the derivatives ``dA``, ``dE`` of the corrected readings.
+    :meth:`pullback` turns the derivative of any output over ``q`` into its Jacobians.
     """
 
     q: np.ndarray
     R_world_telescope: np.ndarray
-    dq_station: np.ndarray | None
-    dq_point: np.ndarray | None
-    dq_read: np.ndarray | None
+    d_world: np.ndarray | None = None
+    axes: np.ndarray | None = None
+    angles: tuple = ()
+    dA: dict | None = None
+    dE: dict | None = None
     station_columns: np.ndarray | None = None
+    reading_jacobian: bool = True
+    with_eccentricity: bool = True
 
-    def station_jacobian(self, G: np.ndarray) -> np.ndarray:
-        """``G @ d q / d station`` (N, r, 21) for ``G`` (N, r, 3), zero in the columns not computed."""
-        out = np.zeros(G.shape[:2] + (N_STATION,))
-        if self.station_columns.size:
-            out[:, :, self.station_columns] = G @ self.dq_station
-        return out
+    def pullback(self, G: np.ndarray):
+        """Jacobians of an output ``y(q)`` from ``G = dy/dq`` (N, r, 3): ``(d_station (N, r, 21), d_point
+        (N, r, 3), d_read (N, r, 2) or None)``; station columns not asked for are zero.
+
+        With ``g = G R_telescope_world`` (the derivative over the world point), a chain rotation by
+        ``theta = s phi`` about the world axis ``a`` moves ``q`` by ``-s R^T (a x d) dphi``, so
+        ``dy/dphi = -s g.(a x d) = -s a.(d x g)``: one cross product and one product with the axes for
+        every angle, instead of a derivative of ``q`` per angle.
+        """
+        cols = self.station_columns
+        g = G @ np.swapaxes(self.R_world_telescope, 1, 2)
+        n, r = G.shape[:2]
+        d_station = np.zeros((n, r, N_STATION))
+        d_read = np.zeros((n, r, 2)) if self.reading_jacobian else None
+        if self.angles:
+            d_angle = cross(self.d_world[:, None, :], g) @ np.swapaxes(self.axes, 1, 2)  # (N, r, K)
+            direct, direct_cols = [], []
+            for k, j in enumerate(self.angles):
+                name = _CHAIN[j][0]
+                if name in ("A", "E"):
+                    dR, m = (self.dA, 0) if name == "A" else (self.dE, 1)
+                    col = d_angle[:, :, k]
+                    if d_read is not None:
+                        d_read[:, :, m] = col * dR["read"][:, None]
+                    for p in dR:
+                        if p != "read" and cols[_S[p]]:
+                            d_station[:, :, _S[p]] = col * dR[p][:, None]
+                else:
+                    direct.append(k)
+                    direct_cols.append(_S[name])
+            if direct:
+                d_station[:, :, direct_cols] = d_angle[:, :, direct]
+        xyz = [_S[p] for p in ("x", "y", "z")]
+        if cols[xyz].all():
+            d_station[:, :, xyz] = -g
+        else:
+            for k in np.flatnonzero(cols[xyz]):
+                d_station[:, :, xyz[k]] = -g[:, :, k]
+        if self.with_eccentricity:
+            for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z")):
+                if cols[_S[p]]:
+                    d_station[:, :, _S[p]] = -G[:, :, k]
+        return d_station, g, d_read
 
 
 # Station parameters whose derivative runs through the corrected readings A and E.
@@ -248,14 +292,14 @@ def _wanted_chain_angles(station_columns, reading_jacobian: bool) -> list[int]:
 
 def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool, jacobians: bool = True,
                        station_index=None, station_columns=None, reading_jacobian: bool = True):
-    """The target in the telescope frame and its Jacobians; arrays as in the module docstring.
+    """The target in the telescope frame, ready for :meth:`TelescopeGeometry.pullback`; arrays as in the
+    module docstring.
 
     ``station`` is (N, 21), or (S, 21) with ``station_index`` (N,) (station-constant work done once per station).
     ``station_columns`` (21,) bool: the station parameters whose derivative is wanted (None: all); the
-    columns of the others are zero.  ``reading_jacobian``: whether ``dq_read`` is wanted (else None).
+    columns of the others are zero.  ``reading_jacobian``: whether the reading Jacobian is wanted.
     """
     st = _rows(station, station_index)
-    n = st.shape[0]
     cols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
     wanted = _wanted_chain_angles(cols, reading_jacobian) if jacobians else []
     a, e, dA, dE = corrected_readings(st, a_read, e_read, cols if jacobians else np.zeros(N_STATION, bool))
@@ -266,33 +310,10 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
     if with_eccentricity:
         q = q - st[:, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
     if not jacobians:
-        return TelescopeGeometry(q, R_wt, None, None, None)
-    R_tw = np.swapaxes(R_wt, 1, 2)
-    dq_read = np.zeros((n, 3, 2)) if reading_jacobian else None
-    pieces = []  # (station parameter index, d q / d parameter (N, 3))
+        return TelescopeGeometry(q, R_wt)
     if wanted:
-        # d q / d theta_j = -s_j R_wt^T (a_j x d), a_j the world direction of rotation j's axis.
-        signs = np.array([_CHAIN[j][2] for j in wanted])
-        w = cross(axes, d[:, None, :]) * (-signs)[None, :, None]
-        dq_theta = R_tw @ np.swapaxes(w, 1, 2)  # (N,3,len(wanted))
-    for c, j in enumerate(wanted):
-        name = _CHAIN[j][0]
-        col = dq_theta[:, :, c]
-        if name in ("A", "E"):
-            dR, k = (dA, 0) if name == "A" else (dE, 1)
-            if reading_jacobian:
-                dq_read[:, :, k] = col * dR["read"][:, None]
-            pieces += [(_S[p], col * dR[p][:, None]) for p in dR if p != "read" and cols[_S[p]]]
-        else:
-            pieces.append((_S[name], col))
-    pieces += [(_S[p], -R_tw[:, :, k]) for k, p in enumerate(("x", "y", "z")) if cols[_S[p]]]
-    if with_eccentricity:
-        pieces += [(_S[p], np.broadcast_to(-np.eye(3)[k], (n, 3))) for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z"))
-                   if cols[_S[p]]]
-    pieces.sort(key=lambda item: item[0])
-    station_columns = np.array([i for i, _ in pieces], int)
-    dq_station = np.stack([c for _, c in pieces], axis=-1) if pieces else np.zeros((n, 3, 0))
-    return TelescopeGeometry(q, R_wt, dq_station, R_tw, dq_read, station_columns)
+        axes *= -np.array([_CHAIN[j][2] for j in wanted])[None, :, None]
+    return TelescopeGeometry(q, R_wt, d, axes, tuple(wanted), dA, dE, cols, reading_jacobian, with_eccentricity)
 
 
 @dataclass
@@ -365,7 +386,7 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     d_pc[:, :, :2] = FJ * inv_z[:, None, None]
     d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
     d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
-    d_station = geo.station_jacobian(d_q)
+    d_station, d_point, d_read = geo.pullback(d_q)
     mount = [k for k in range(3) if scols[_MOUNT[k]]]
     if mount:
         # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
@@ -382,8 +403,7 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
             d_camera[:, 0, _DISTORTION] = f[:, None] * J_coef[:, 0]
             d_camera[:, 1, _DISTORTION] = fy[:, None] * J_coef[:, 1]
         d_camera[:, :, ~ccols] = 0.0
-    d_read = d_q @ geo.dq_read if reading_jacobian else None
-    return Projection(uv, z, d_station, d_camera, d_q @ geo.dq_point, d_read)
+    return Projection(uv, z, d_station, d_camera, d_point, d_read)
 
 
 @dataclass
@@ -425,7 +445,7 @@ def sight(station, a_read, e_read, p_world, jacobians: bool = True) -> Sighting:
     G[:, 0, 2] = -qx / dx
     G[:, 1, 1] = -qz / dy
     G[:, 1, 2] = qy / dy
-    return Sighting(offset, dist, geo.station_jacobian(G), G @ geo.dq_point, G @ geo.dq_read)
+    return Sighting(offset, dist, *geo.pullback(G))
 
 
 def readings_for_pixel(station, camera, p_world, target_uv, distortion: str = "brown",
