@@ -55,10 +55,23 @@ def test_refilled_factors_give_the_steps_of_fresh_graphs(chunk, monkeypatch):
     np.testing.assert_allclose(s1.solve(1e-3), d1, rtol=0, atol=1e-10 * np.abs(d1).max())
 
 
-def test_first_step_from_the_point_elimination_equals_a_full_solve():
+@pytest.mark.parametrize("dense", [False, True])
+def test_first_step_from_the_point_elimination_equals_a_full_solve(dense):
+    """From the kept point elimination: GTSAM eliminates the rest, or (dense) the kept reduced normal
+    equations, in an order of the caller's (the observability analysis's), are solved by Cholesky."""
+    import gtsam
+
     prob = ring_problem(seed=5, station_prior=True)
     s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
-    s1.eliminate_points()
+    if dense:
+        rest = [v.key for v in prob.variables if v.kind != "point" and prob.structure.dims[v.key] > 0]
+        order = gtsam.Ordering()
+        for k in reversed(rest):
+            order.push_back(k)
+        s1.reduced_normal_equations(order)
+        assert s1._reduced_solution() is not None
+    else:
+        s1.eliminate_points()
     # another system of the same layout refills the factors before s1's step is finished
     prob.set_estimate(prob.get_estimate() + 1e-3)
     s2 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
+import scipy.linalg
 
+from theograph.blas import single_threaded
 from theograph.errors import InputError
 from theograph.factors.base import FactorFamily
 from theograph.model.parameters import CAMERA_PARAMETERS, DISTORTION_MODELS, STATION_PARAMETERS, ParameterSet
@@ -580,13 +582,42 @@ class LinearSystem:
         # Marquardt damping lambda * diag(J^T J) in scaled columns
         self.scaled_diag = diag * self.scale**2
         self._points_eliminated = None
+        self._reduced = None
 
     def eliminate_points(self) -> gtsam.GaussianFactorGraph:
         """Eliminate every point variable from the undamped graph (GTSAM): the remaining graph on the other
         variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the undamped
         step from it by back-substitution instead of eliminating the points a second time."""
         self._points_eliminated = self.emitted(0.0).eliminatePartialSequential(self.structure.point_ordering)
+        self._reduced = None
         return self._points_eliminated[1]
+
+    def reduced_normal_equations(self, ordering: gtsam.Ordering) -> tuple[np.ndarray, np.ndarray]:
+        """The points eliminated (:meth:`eliminate_points`), the dense normal equations ``(H (n, n),
+        eta (n,))`` (scaled columns) of the remaining variables, all of them in the order ``ordering``.
+
+        Kept: the observability analysis factors ``H`` anyway, and :meth:`solve`'s undamped step then solves
+        them by one dense Cholesky (~0.1 ms at 120 parameters) instead of eliminating the remaining graph
+        once more (~0.5 ms)."""
+        H, eta = self.eliminate_points().hessian(ordering)
+        keys = [ordering.at(i) for i in range(ordering.size())]
+        self._reduced = (keys, H, eta)
+        return H, eta
+
+    def _reduced_solution(self) -> gtsam.VectorValues | None:
+        """The solution of the kept reduced normal equations, or None if they are not positive definite
+        (GTSAM's elimination then decides)."""
+        keys, H, eta = self._reduced
+        with single_threaded():
+            c, info = scipy.linalg.lapack.dpotrf(H, lower=0, clean=0)
+            if info != 0:
+                return None
+            x, info = scipy.linalg.lapack.dpotrs(c, eta, lower=0)
+        dims = self.structure.dims[keys]
+        out = gtsam.VectorValues()
+        for k, o, d in zip(keys, np.cumsum(dims) - dims, dims):
+            out.insert(k, x[o:o + d])
+        return out
 
     def solve(self, lam: float = 0.0) -> np.ndarray:
         """The step (n_estimated,) in the problem's own units and key order: Gauss-Newton for ``lam == 0``,
@@ -594,15 +625,20 @@ class LinearSystem:
         st = self.structure
         if not st.point_ordering.size():
             return self.unscale(self.emitted(lam).optimize(st.ordering).vector())
+        rest = None
         if lam == 0.0 and self._points_eliminated is not None:
             if self.layout.emitted_by is not self:
                 self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
             bayes_net, remaining = self._points_eliminated
+            if self._reduced is not None:
+                rest = self._reduced_solution()
         else:
             # Points first by sequential elimination, then the rest: ~10 % faster than one multifrontal
             # pass over the same ordering (bench/factors.py problems, 1e3 and 1e4 observations).
             bayes_net, remaining = self.emitted(lam).eliminatePartialSequential(st.point_ordering)
-        return self.unscale(bayes_net.optimize(remaining.optimize(st.rest_ordering)).vector())
+        if rest is None:
+            rest = remaining.optimize(st.rest_ordering)
+        return self.unscale(bayes_net.optimize(rest).vector())
 
     def predicted_decrease(self, delta: np.ndarray, lam: float = 0.0) -> float | None:
         """The cost decrease the linear model predicts for the step ``delta`` that :meth:`solve` returned

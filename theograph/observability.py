@@ -19,7 +19,8 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 import scipy.linalg
-from threadpoolctl import ThreadpoolController
+
+from theograph.blas import single_threaded
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
@@ -60,7 +61,7 @@ class ObservabilityReport:
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues (ascending) of the unit-diagonal information matrix of the determined parameters."""
         if self._eigenvalues is None:
-            with _blas().limit(limits=1, user_api="blas"):
+            with single_threaded():
                 self._eigenvalues = scipy.linalg.eigh(self.information, eigvals_only=True, driver="evd")
         return self._eigenvalues
 
@@ -96,17 +97,6 @@ class ObservabilityReport:
                                   units=f.units, message=f.message, eigenvalue=float(f.eigenvalue),
                                   sigma=f.sigma if f.sigma is None or np.isfinite(f.sigma) else None)
                              for f in self.findings]}
-
-
-_CONTROLLER = None
-
-
-def _blas() -> ThreadpoolController:
-    """One controller for the process: creating it scans the loaded libraries, which is slow."""
-    global _CONTROLLER
-    if _CONTROLLER is None:
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER
 
 
 def _sparse_basis(V: np.ndarray) -> np.ndarray:
@@ -175,21 +165,23 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     if keep.size == 0:
         return ObservabilityReport(labels, np.zeros(0), findings)
     s = 1.0 / np.sqrt(d[keep])
-    Hs = H[np.ix_(keep, keep)] * s[:, None] * s[None, :]
+    Hk = H if keep.size == d.size else H[np.ix_(keep, keep)]
+    Hs = Hk * s[:, None] * s[None, :]
     Hs = 0.5 * (Hs + Hs.T)
-    # One BLAS thread: the threaded LAPACK call was ~100x slower on these small matrices (thread contention).
-    with _blas().limit(limits=1, user_api="blas"):
-        # Most problems are well determined: the inverse from a Cholesky factor gives the sigmas and proves
-        # it, since lambda_min(Hs) = 1 / |Hs^-1|_2 >= 1 / |Hs^-1|_1.  Only otherwise are the eigenvectors
-        # computed, to describe the null or weak directions.
-        c, info = scipy.linalg.lapack.dpotrf(Hs, lower=0)
+    with single_threaded():
+        # Most problems are well determined: the Cholesky factor Hs = U^T U gives the sigmas,
+        # diag(Hs^-1) = row norms^2 of U^-1, and proves it, since
+        # lambda_min(Hs) = 1 / |U^-1|_2^2 >= 1 / |U^-1|_F^2 = 1 / trace(Hs^-1).  Only otherwise are the
+        # eigenvectors computed, to describe the null or weak directions.
+        c, info = scipy.linalg.lapack.dpotrf(Hs, lower=0, clean=0)
         if info == 0:
-            inv, info = scipy.linalg.lapack.dpotri(c, lower=0)
+            u_inv, info = scipy.linalg.lapack.dtrtri(c, lower=0)
         if info == 0:
-            inv = np.triu(inv) + np.triu(inv, 1).T
-            if 1.0 / np.max(np.sum(np.abs(inv), axis=0)) >= weak_tol:
+            u_inv = np.triu(u_inv)
+            var = np.einsum("ij,ij->i", u_inv, u_inv)
+            if 1.0 / np.sum(var) >= weak_tol:
                 sigmas = np.full(len(labels), np.inf)
-                sigmas[keep] = np.sqrt(np.diag(inv)) * s
+                sigmas[keep] = np.sqrt(var) * s
                 return ObservabilityReport(labels, None, findings, sigmas, information=Hs)
         # Divide and conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
         ev, V = scipy.linalg.eigh(Hs, driver="evd")
@@ -216,9 +208,9 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     return ObservabilityReport(labels, ev, findings, sigmas)
 
 
-def point_information(problem, evaluated) -> dict[int, np.ndarray]:
-    """3x3 information blocks of every estimated point variable from the evaluated families."""
-    info: dict[int, np.ndarray] = {}
+def point_information(problem, evaluated) -> tuple[np.ndarray, np.ndarray]:
+    """The estimated point variables' keys (P,) and their 3x3 information blocks (P, 3, 3) from the
+    evaluated families."""
     n = len(problem.variables)
     dims = problem.structure.dims
     is_point = np.array([v.kind == "point" for v in problem.variables], bool) & (dims == 3)
@@ -232,12 +224,29 @@ def point_information(problem, evaluated) -> dict[int, np.ndarray]:
             ok[ok] = is_point[var_idx[ok]]
             if not np.any(ok):
                 continue
-            JtJ = np.einsum("nmi,nmj->nij", J[ok], J[ok]) * w[ok][:, None, None]
+            Jw, ww = (J, w) if ok.all() else (J[ok], w[ok])
+            JtJ = (np.swapaxes(Jw, 1, 2) @ Jw) * ww[:, None, None]
             at = (var_idx[ok][:, None] * 9 + np.arange(9)).ravel()  # one bincount: much faster than np.add.at
             acc += np.bincount(at, weights=JtJ.ravel(), minlength=9 * n).reshape(n, 3, 3)
     keys = np.flatnonzero(is_point)
-    info.update(zip(keys.tolist(), acc[keys]))
-    return info
+    return keys, acc[keys]
+
+
+def unfixed_points(blocks: np.ndarray) -> np.ndarray:
+    """Which of the point information blocks (P, 3, 3) leave a direction undetermined (P,) bool:
+    ``lambda_min < NULL_TOL lambda_max``.  With eigenvalues ``l1 <= l2 <= l3``, ``l1 >= det / tr^2`` and
+    ``l3 <= tr``: ``det >= NULL_TOL tr^3`` proves a point fixed without an eigen-decomposition, which is
+    computed only for the others."""
+    b = blocks
+    tr = b[:, 0, 0] + b[:, 1, 1] + b[:, 2, 2]
+    det = (b[:, 0, 0] * (b[:, 1, 1] * b[:, 2, 2] - b[:, 1, 2] * b[:, 2, 1])
+           - b[:, 0, 1] * (b[:, 1, 0] * b[:, 2, 2] - b[:, 1, 2] * b[:, 2, 0])
+           + b[:, 0, 2] * (b[:, 1, 0] * b[:, 2, 1] - b[:, 1, 1] * b[:, 2, 0]))
+    out = ~((tr > 0) & (det >= NULL_TOL * tr**3))
+    if out.any():
+        evs = np.linalg.eigvalsh(b[out])
+        out[out] = (evs[:, -1] <= 0) | (evs[:, 0] < NULL_TOL * evs[:, -1])
+    return out
 
 
 def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense_limit: int = 4000,
@@ -251,13 +260,10 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     findings = []
     # 1. points
     bad_points = []
-    info = point_information(problem, fams)
-    keys = list(info)
-    evs = np.linalg.eigvalsh(np.array([info[k] for k in keys])) if keys else np.zeros((0, 3))
-    unfixed = (evs[:, -1] <= 0) | (evs[:, 0] < NULL_TOL * evs[:, -1])
-    for i in np.flatnonzero(unfixed):
+    keys, blocks = point_information(problem, fams)
+    for i in np.flatnonzero(unfixed_points(blocks)):
         v = problem.variables[keys[i]]
-        bad_points.append(keys[i])
+        bad_points.append(int(keys[i]))
         findings.append(Finding("point", [v.name], [1.0], ["m"],
                                 f"Point {v.name} is not fixed by its observations: it needs rays from "
                                 f"at least two directions (or a control prior)."))
@@ -287,9 +293,8 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
         rest_order.push_back(v.key)
     good_points = [k for k in point_keys if k not in bad_points]
     if good_points and not bad_points:
-        # kept by the system: the solver's first (Gauss-Newton) step back-substitutes from it
-        remaining = system.eliminate_points()
-        H, _ = remaining.hessian(rest_order)
+        # kept by the system: the solver's first (Gauss-Newton) step solves them and back-substitutes
+        H, _ = system.reduced_normal_equations(rest_order)
         H = unscale(H, [v.key for v in rest])
     else:
         # With unfixed points a Schur complement does not exist; analyse everything together.
