@@ -203,3 +203,42 @@ def test_a_point_seen_along_one_ray_is_reported_by_name():
                                    name="new point"))
     with pytest.raises(ObservabilityError, match="Point NEW is not fixed by its observations"):
         solve(p)
+
+
+def test_the_quick_point_test_agrees_with_the_eigenvalues():
+    """det >= NULL_TOL tr^3 proves a point fixed; the others are decided by their eigenvalues, so the
+    verdict is the eigenvalue test's for fixed, singular, nearly singular and zero blocks."""
+    from theograph.observability import NULL_TOL, unfixed_points
+
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(400, 4, 3)) * np.array([1.0, 30.0, 0.03])
+    J[:100, :, 2] = J[:100, :, 0]  # one ray direction repeated: singular
+    J[100:200, :, 2] = J[100:200, :, 0] + 1e-7 * rng.normal(size=(100, 4))  # nearly singular
+    J[200:220] = 0.0  # not observed at all
+    blocks = np.swapaxes(J, 1, 2) @ J
+    ev = np.linalg.eigvalsh(blocks)
+    expected = (ev[:, -1] <= 0) | (ev[:, 0] < NULL_TOL * ev[:, -1])
+    assert expected[:100].all() and expected[200:220].all() and not expected[220:].any()
+    np.testing.assert_array_equal(unfixed_points(blocks), expected)
+
+
+def test_the_untaken_last_step_would_not_have_lowered_the_cost_by_the_tolerance():
+    """Least squares stop when the undamped step's predicted decrease is below a tenth of the tolerance:
+    the step is not taken.  Taking it must confirm the prediction; the statistics are those of the point
+    the solver returns, linearised there."""
+    from theograph.solver import CONVERGED_PREDICTED
+
+    sc = single_station(seed=2)
+    p = calibration_problem(sc)
+    settings = SolverSettings(relative_tolerance=1e-10)
+    res = solve(p, settings)
+    assert res.converged and res.reason == CONVERGED_PREDICTED
+    evaluated = p.evaluate(jacobians=True, robust=False)
+    assert p.cost(evaluated, robust=False) == pytest.approx(res.cost, rel=1e-14)
+    x = p.get_estimate()
+    p.set_estimate(x + p.linear_system(evaluated).solve(0.0))
+    tol = settings.relative_tolerance * res.cost + settings.absolute_tolerance
+    assert res.cost - p.cost(robust=False) < 0.1 * tol
+    # and against a solve to a far tighter tolerance
+    tight = solve(calibration_problem(sc), SolverSettings(relative_tolerance=1e-15, absolute_tolerance=0.0))
+    assert -1e-12 * res.cost <= res.cost - tight.cost < tol

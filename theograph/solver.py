@@ -216,6 +216,9 @@ def _release(problem: Problem, changed) -> None:
     problem._structure = None
 
 
+CONVERGED_PREDICTED = "the Gauss-Newton step predicts a decrease of the cost below tolerance"
+
+
 def _log(settings: SolverSettings, msg: str):
     if settings.progress is not None:
         settings.progress(msg)
@@ -234,8 +237,10 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                          records: list[IterationRecord], system=None):
     """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution,
     whether that evaluation has Jacobians) and appends to ``records``.  Trial points are evaluated with
-    Jacobians (most steps are accepted, and an accepted step's evaluation is then the next linearisation),
-    except where the linear model predicts a decrease too small to go on: that step is the last."""
+    Jacobians (most steps are accepted, and an accepted step's evaluation is then the next linearisation).
+    Where the linear model predicts a decrease too small to go on, an undamped least-squares step is not
+    taken (the current point is the solution); any other such step is evaluated without Jacobians and is
+    the last, if the cost confirms the prediction."""
     cost = problem.cost(evaluated, robust=robust)
     # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
     # at a lower cost: the robust phase starts damped, next to the least-squares solution.
@@ -258,10 +263,15 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                     raise ConvergenceError(f"the linear system could not be solved: {exc}") from None
                 lam = max(lam * 10.0, settings.lambda_initial)
                 continue
-            x_new = x + delta
-            problem.set_estimate(x_new)
             predicted = system.predicted_decrease(delta, lam_step)
             last = predicted is not None and predicted < 0.1 * _tolerance(settings, cost)
+            if last and lam_step == 0.0 and not robust:
+                # The undamped step's predicted decrease (half the squared Newton decrement) is what the
+                # quadratic model has left to gain: below the tolerance the current point is the solution,
+                # and its evaluation, with Jacobians, is the one the statistics need.
+                return True, CONVERGED_PREDICTED, cost, evaluated, linearised
+            x_new = x + delta
+            problem.set_estimate(x_new)
             try:
                 trial = problem.evaluate(jacobians=not last, robust=robust)
                 new_cost = problem.cost(trial, robust=robust)
