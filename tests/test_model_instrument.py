@@ -5,7 +5,7 @@ import pytest
 
 from theograph.errors import GeometryError, InputError
 from theograph.model import camera_parameters, project, sight, station_parameters, world_from_telescope
-from theograph.model.parameters import CAMERA_NAMES, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
+from theograph.model.parameters import CAMERA_INDEX, CAMERA_NAMES, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
 from theograph.rotations import angles_from_direction, direction_from_angles, rot_x, rot_y, rot_z, rotate_right
 
 
@@ -70,15 +70,21 @@ def test_projection_jacobians_match_central_differences(distortion, case):
     np.testing.assert_allclose(pr.d_read, numeric_jac(f, ae, 1e-7), rtol=1e-5, atol=1e-3)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_selected_jacobian_columns_equal_the_full_ones_and_the_rest_are_zero(seed):
+@pytest.mark.parametrize("distortion", ["brown", "image_radial"])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_selected_jacobian_columns_equal_the_full_ones_and_the_rest_are_zero(seed, distortion):
     """Families ask only for the columns the adjustment estimates; those must equal the full Jacobian."""
     rng = np.random.default_rng(seed)
     st, cam, a, e, p = random_instrument(rng, 30, face_right=seed % 2 == 0)
-    full = project(st, cam, a, e, p)
+    full = project(st, cam, a, e, p, distortion)
     scols = rng.random(N_STATION) < 0.4
-    ccols = rng.random(N_CAMERA) < 0.5 if seed != 3 else np.zeros(N_CAMERA, bool)
-    part = project(st, cam, a, e, p, station_columns=scols, camera_columns=ccols, reading_jacobian=seed == 4)
+    ccols = rng.random(N_CAMERA) < 0.5
+    if seed == 3:  # a fixed camera
+        ccols[:] = False
+    if seed == 5:  # focal length and principal point, distortion fixed
+        ccols = np.isin(np.arange(N_CAMERA), [CAMERA_INDEX[k] for k in ("focal_px", "cx_px", "cy_px")])
+    part = project(st, cam, a, e, p, distortion, station_columns=scols, camera_columns=ccols,
+                   reading_jacobian=seed == 4)
     np.testing.assert_array_equal(part.uv, full.uv)
     np.testing.assert_allclose(part.d_station[:, :, scols], full.d_station[:, :, scols], rtol=1e-13, atol=1e-9)
     assert not part.d_station[:, :, ~scols].any()

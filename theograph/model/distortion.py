@@ -11,7 +11,8 @@ Two models:
   :mod:`theograph.methods.quasi_concentric`.)
 
 All arrays are batched over N points: ``xn`` (N, 2) normalised undistorted coordinates (x/z, y/z in the
-camera frame); results ``xd`` (N, 2), ``J_xn`` (N, 2, 2), ``J_coef`` (N, 2, 5) for (k1, k2, p1, p2, k3).
+camera frame); results ``xd`` (N, 2), ``J_xn`` (N, 2, 2), ``J_coef`` (N, 2, 5) for (k1, k2, p1, p2, k3)
+(None when ``coef_jacobian`` is False: a camera whose distortion is fixed).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from theograph.errors import GeometryError
 from theograph.rotations import apply
 
 
-def brown(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True):
+def brown(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacobian: bool = True):
     """Brown/OpenCV distortion; ``coef`` (N, 5) or (5,) = (k1, k2, p1, p2, k3)."""
     coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
     k1, k2, p1, p2, k3 = (coef[..., i] for i in range(5))
@@ -39,6 +40,8 @@ def brown(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True):
     J_xn[..., 0, 1] = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
     J_xn[..., 1, 0] = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
     J_xn[..., 1, 1] = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+    if not coef_jacobian:
+        return xd, J_xn, None
     J_coef = np.empty(xn.shape[:-1] + (2, 5))
     r4 = r2 * r2
     J_coef[..., 0, 0] = x * r2
@@ -54,7 +57,8 @@ def brown(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True):
     return xd, J_xn, J_coef
 
 
-def image_radial(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, iterations: int = 8):
+def image_radial(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacobian: bool = True,
+                 iterations: int = 8):
     """Document 000's one-term radial model in image space; ``coef`` (N, 5) or (5,), only k1 is used.
 
     Solves ``xd (1 - k |xd|^2) = xn`` for ``xd``.  Raises :class:`GeometryError` where no solution near
@@ -81,6 +85,8 @@ def image_radial(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, itera
     A = (1.0 - k * s)[..., None, None] * np.eye(2) - 2.0 * k[..., None, None] * xd[..., :, None] * xd[..., None, :]
     A_inv = np.linalg.inv(A)
     J_xn = A_inv
+    if not coef_jacobian:
+        return xd, J_xn, None
     J_coef = np.zeros(xn.shape[:-1] + (2, 5))
     J_coef[..., :, 0] = apply(A_inv, xd * s[..., None])
     return xd, J_xn, J_coef

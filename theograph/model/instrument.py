@@ -372,7 +372,7 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
     inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
     xn = p_c[:, :2] * inv_z[:, None]
     coef = camera[:, _DISTORTION]
-    xd, J_xn, J_coef = distort(xn, coef, jacobians)
+    xd, J_xn, J_coef = distort(xn, coef, jacobians, coef_jacobian=bool(ccols[_DISTORTION].any()))
     f = camera[:, _C["focal_px"]]
     asp = camera[:, _C["aspect"]]
     fy = f * asp
