@@ -103,6 +103,20 @@ class Prior:
 
 State = Free | Fixed | Prior
 
+_NAMES: dict[int, tuple] = {}
+
+
+def _names_of(specs: tuple) -> tuple[tuple[str, ...], dict[str, int]]:
+    """The names of a spec tuple and their positions, made once per tuple (a station's fix/free calls look
+    names up thousands of times while a network is built)."""
+    hit = _NAMES.get(id(specs))
+    if hit is None or hit[0] is not specs:
+        if len(_NAMES) > 256:  # spec tuples made at run time (read from files): keep the cache small
+            _NAMES.clear()
+        names = tuple(sp.name for sp in specs)
+        hit = _NAMES[id(specs)] = (specs, names, {n: i for i, n in enumerate(names)})
+    return hit[1], hit[2]
+
 
 @dataclass
 class ParameterSet:
@@ -131,12 +145,12 @@ class ParameterSet:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.specs)
+        return _names_of(self.specs)[0]
 
     def index(self, name: str) -> int:
         try:
-            return self.names.index(name)
-        except ValueError:
+            return _names_of(self.specs)[1][name]
+        except KeyError:
             raise InputError(f"unknown parameter {name!r}; known: {', '.join(self.names)}") from None
 
     def __getitem__(self, name: str) -> float:
