@@ -19,6 +19,10 @@ everything here is single-threaded), best of ``--repeat`` interleaved runs, of
 - the covariance of every variable, and its ratio;
 - build + solve, as a ratio.
 
+Each ratio is the median over the interleaved pairs (ours, then GTSAM, right after) of their ratio: the
+machine's speed drifts by up to 2x over seconds to minutes (a shared virtual machine), and a pair's two
+runs see nearly the same speed, where the best runs of the two sides may come from different moments.
+
 Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 3]``.
 """
 
@@ -145,8 +149,8 @@ def _gtsam(net, st0, pts0, prior):
 
 
 def run(size: int, repeat: int = 1):
-    """Best of ``repeat`` runs of each, interleaved (ours, GTSAM, ours, ...) so that a change in the
-    machine's speed during the run affects both alike."""
+    """``repeat`` runs of each, interleaved (ours, GTSAM, ours, ...).  Returns the best times of each side
+    and, per quantity (build, solve, covariance, build + solve), the median of the pairs' ratios."""
     net = ring_network(size, seed=size)
     st0, pts0, prior = perturbed(net)
     runs = [(_ours(net, st0, pts0, prior), _gtsam(net, st0, pts0, prior)) for _ in range(repeat)]
@@ -155,7 +159,10 @@ def run(size: int, repeat: int = 1):
         r = [x[side] for x in runs]
         return (min(x[0] for x in r), min(x[1] for x in r), min(x[2] for x in r), r[-1][3], r[-1][4])
 
-    return best(0), best(1)
+    ratios = {q: float(np.median([f(o) / f(g) for o, g in runs]))
+              for q, f in (("build", lambda x: x[0]), ("solve", lambda x: x[1]), ("cov", lambda x: x[2]),
+                           ("build+solve", lambda x: x[0] + x[1]))}
+    return best(0), best(1), ratios
 
 
 def main(argv=None):
@@ -168,12 +175,12 @@ def main(argv=None):
     print(f"{'':>8} | {'us/obs':>11} {'':>6} | {'us/obs':>11}")
     rows = []
     for n in args.sizes:
-        ours, theirs = run(n, args.repeat)
-        rows.append((n, ours, theirs))
+        ours, theirs, ratio = run(n, args.repeat)
+        rows.append((n, ours, theirs, ratio))
         us = [1e6 * v / n for v in ours[:3]] + [1e6 * v / n for v in theirs[:3]]
-        print(f"{n:>8} | {us[0]:>11.1f} {us[3]:>6.1f} | {us[1]:>11.1f} {us[4]:>6.1f} {ours[1] / theirs[1]:>5.2f} | "
-              f"{us[2]:>9.1f} {us[5]:>6.1f} {ours[2] / theirs[2]:>5.2f} | "
-              f"{(ours[0] + ours[1]) / (theirs[0] + theirs[1]):>11.2f} | {ours[3]} / {theirs[3]}, "
+        print(f"{n:>8} | {us[0]:>11.1f} {us[3]:>6.1f} | {us[1]:>11.1f} {us[4]:>6.1f} {ratio['solve']:>5.2f} | "
+              f"{us[2]:>9.1f} {us[5]:>6.1f} {ratio['cov']:>5.2f} | "
+              f"{ratio['build+solve']:>11.2f} | {ours[3]} / {theirs[3]}, "
               f"{ours[4]:.6g} / {theirs[4]:.6g}", flush=True)
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
