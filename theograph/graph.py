@@ -284,6 +284,7 @@ class _Structure:
         self.n_estimated = int(self.dims.sum())
         self.est_positions = np.flatnonzero(masks)
         rank = np.array([KIND_ORDER[v.kind] for v in vs], int)
+        self.is_point = rank == KIND_ORDER["point"]  # (n_variables,) bool
         active = np.flatnonzero(self.dims > 0)
         self.ordering_keys = active[np.lexsort((active, rank[active]))].tolist()
         is_point = rank[self.ordering_keys] == KIND_ORDER["point"] if vs else np.zeros(0, bool)

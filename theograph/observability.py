@@ -213,7 +213,7 @@ def point_information(problem, evaluated) -> tuple[np.ndarray, np.ndarray]:
     evaluated families."""
     n = len(problem.variables)
     dims = problem.structure.dims
-    is_point = np.array([v.kind == "point" for v in problem.variables], bool) & (dims == 3)
+    is_point = problem.structure.is_point & (dims == 3)
     acc = np.zeros((n, 3, 3))
     for fam, lin, w in evaluated:
         for var_idx, J in lin.slots:
@@ -268,8 +268,9 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
                                 f"Point {v.name} is not fixed by its observations: it needs rays from "
                                 f"at least two directions (or a control prior)."))
     # 2. eliminate points, analyse the rest densely
-    point_keys = [v.key for v in problem.variables if v.kind == "point" and st.dims[v.key] > 0]
-    rest = [v for v in problem.variables if v.kind != "point" and st.dims[v.key] > 0]
+    active = st.dims > 0
+    point_keys = np.flatnonzero(st.is_point & active).tolist()
+    rest = [problem.variables[k] for k in np.flatnonzero(~st.is_point & active)]
     if system is None or exclude_parameter_priors:
         system = problem.linear_system(fams)
     # the system is column-scaled: the elimination is better conditioned; H is unscaled below
