@@ -265,10 +265,11 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                 continue
             predicted = system.predicted_decrease(delta, lam_step)
             last = predicted is not None and predicted < 0.1 * _tolerance(settings, cost)
-            if last and lam_step == 0.0 and not robust:
+            if last and lam_step == 0.0 and not robust and predicted >= 0.0:
                 # The undamped step's predicted decrease (half the squared Newton decrement) is what the
                 # quadratic model has left to gain: below the tolerance the current point is the solution,
-                # and its evaluation, with Jacobians, is the one the statistics need.
+                # and its evaluation, with Jacobians, is the one the statistics need.  (A negative
+                # prediction is numerical trouble: that step is tried and checked like any other.)
                 return True, CONVERGED_PREDICTED, cost, evaluated, linearised
             x_new = x + delta
             problem.set_estimate(x_new)
