@@ -458,6 +458,7 @@ class _Layout:
         anchored[group_anchor] = True
         self.unanchored = [int(k) for k in np.flatnonzero((dims > 0) & ~anchored)]
         self.emitted = None  # GTSAM factors refilled in place (LinearSystem.emitted) and who filled them
+        self.variable_index = None  # GTSAM's variable index of the refilled graph
         self.emitted_by = None
         self.damped = False  # whether the unanchored variables' damping factors hold non-zero values
         # per group: (start, rows, cols, keys, block widths with the right-hand side's 1)
@@ -589,9 +590,17 @@ class LinearSystem:
         """Eliminate every point variable from the undamped graph (GTSAM): the remaining graph on the other
         variables (scaled columns).  The elimination is kept, so that :meth:`solve` finishes the undamped
         step from it by back-substitution instead of eliminating the points a second time."""
-        self._points_eliminated = self.emitted(0.0).eliminatePartialSequential(self.structure.point_ordering)
+        self._points_eliminated = self._eliminate_points(0.0)
         self._reduced = None
         return self._points_eliminated[1]
+
+    def _eliminate_points(self, lam: float):
+        """GTSAM's sequential elimination of the points from the emitted graph: (Bayes net, remaining graph).
+        The refilled graph keeps its structure, so its variable index is made once (GTSAM would make it at
+        every elimination: ~10 % of one at 1e3 observations)."""
+        gfg = self.emitted(lam)
+        index = None if self._gtsam_lin is not None else self.layout.variable_index
+        return gfg.eliminatePartialSequential(self.structure.point_ordering, variableIndex=index)
 
     def reduced_normal_equations(self, ordering: gtsam.Ordering) -> tuple[np.ndarray, np.ndarray]:
         """The points eliminated (:meth:`eliminate_points`), the dense normal equations ``(H (n, n),
@@ -636,7 +645,7 @@ class LinearSystem:
         else:
             # Points first by sequential elimination, then the rest: ~10 % faster than one multifrontal
             # pass over the same ordering (bench/factors.py problems, 1e3 and 1e4 observations).
-            bayes_net, remaining = self.emitted(lam).eliminatePartialSequential(st.point_ordering)
+            bayes_net, remaining = self._eliminate_points(lam)
         if rest is None:
             rest = remaining.optimize(st.rest_ordering)
         return self.unscale(bayes_net.optimize(rest).vector())
@@ -732,6 +741,7 @@ class LinearSystem:
                 else:
                     flat.append((view, stage[start:start + nr * nc]))
             lay.emitted = (gfg, factors, stage, flat, split, [f.getA() for f in factors[len(lay.groups):]])
+            lay.variable_index = gtsam.VariableIndex(gfg)
         else:
             gfg, _, stage, flat, split, damping_views = lay.emitted
             stage[:] = self.Ab
