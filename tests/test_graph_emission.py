@@ -81,6 +81,30 @@ def test_first_step_from_the_point_elimination_equals_a_full_solve(dense):
     np.testing.assert_allclose(d, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
+def test_badly_conditioned_reduced_equations_are_left_to_gtsam():
+    """Where the kept normal equations are singular or conditioned worse than 1e8, the dense Cholesky is
+    not used: GTSAM eliminates the remaining graph, and the step is still the full solve's."""
+    import gtsam
+
+    prob = ring_problem(seed=6)
+    s1 = prob.linear_system(prob.evaluate(jacobians=True, robust=False))
+    order = gtsam.Ordering()
+    for k in np.flatnonzero(~prob.structure.is_point & (prob.structure.dims > 0)):
+        order.push_back(int(k))
+    H, _ = s1.reduced_normal_equations(order)
+    ref = fresh_step(s1, 0.0)
+    keys, _, eta = s1._reduced
+    for bad in (np.zeros_like(H), H + 1e12 * np.outer(H[0], H[0]) / H[0, 0]):
+        s1._reduced = (keys, bad, eta)
+        assert s1._reduced_solution() is None
+        d = s1.solve(0.0)
+        np.testing.assert_allclose(d, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+    with pytest.raises(ValueError, match="every estimated variable that is not a point"):
+        partial = gtsam.Ordering()
+        partial.push_back(int(keys[0]))
+        s1.reduced_normal_equations(partial)
+
+
 @pytest.mark.parametrize("lam", [0.0, 1e-2])
 def test_predicted_decrease_is_the_linear_models(lam):
     """The solver stops linearising when this prediction is below the tolerance: check it against the

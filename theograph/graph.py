@@ -606,21 +606,30 @@ class LinearSystem:
         """The points eliminated (:meth:`eliminate_points`), the dense normal equations ``(H (n, n),
         eta (n,))`` (scaled columns) of the remaining variables, all of them in the order ``ordering``.
 
-        Kept: the observability analysis factors ``H`` anyway, and :meth:`solve`'s undamped step then solves
-        them by one dense Cholesky (~0.1 ms at 120 parameters) instead of eliminating the remaining graph
-        once more (~0.5 ms)."""
-        H, eta = self.eliminate_points().hessian(ordering)
+        Kept (the arrays returned are the ones kept: do not modify them): the observability analysis
+        factors ``H`` anyway, and :meth:`solve`'s undamped step then solves them by one dense Cholesky
+        (~0.1 ms at 120 parameters) instead of eliminating the remaining graph once more (~0.5 ms)."""
         keys = [ordering.at(i) for i in range(ordering.size())]
+        st = self.structure
+        rest = set(np.flatnonzero(~st.is_point & (st.dims > 0)).tolist())
+        if set(keys) != rest or len(keys) != len(rest):
+            raise ValueError(f"the ordering must hold every estimated variable that is not a point once; "
+                             f"got keys {sorted(keys)}, expected {sorted(rest)}")
+        H, eta = self.eliminate_points().hessian(ordering)
         self._reduced = (keys, H, eta)
         return H, eta
 
     def _reduced_solution(self) -> gtsam.VectorValues | None:
-        """The solution of the kept reduced normal equations, or None if they are not positive definite
-        (GTSAM's elimination then decides)."""
+        """The solution of the kept reduced normal equations, or None where GTSAM's elimination should
+        decide: not positive definite, or conditioned worse than 1e8 (a Cholesky factor of the normal
+        equations keeps fewer digits there than GTSAM's QR of the remaining Jacobian factors)."""
         keys, H, eta = self._reduced
         with single_threaded():
             c, info = scipy.linalg.lapack.dpotrf(H, lower=0, clean=0)
             if info != 0:
+                return None
+            rcond, info = scipy.linalg.lapack.dpocon(c, float(np.max(np.sum(np.abs(H), axis=0))))
+            if info != 0 or rcond < 1e-8:
                 return None
             x, info = scipy.linalg.lapack.dpotrs(c, eta, lower=0)
         dims = self.structure.dims[keys]
@@ -637,11 +646,11 @@ class LinearSystem:
             return self.unscale(self.emitted(lam).optimize(st.ordering).vector())
         rest = None
         if lam == 0.0 and self._points_eliminated is not None:
-            if self.layout.emitted_by is not self:
-                self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
-            bayes_net, remaining = self._points_eliminated
+            bayes_net, remaining = self._points_eliminated  # the conditionals own their numbers
             if self._reduced is not None:
                 rest = self._reduced_solution()
+            if rest is None and self.layout.emitted_by is not self:
+                self.emitted(0.0)  # the remaining graph may share factors that do not touch a point
         else:
             # Points first by sequential elimination, then the rest: ~10 % faster than one multifrontal
             # pass over the same ordering (bench/factors.py problems, 1e3 and 1e4 observations).
