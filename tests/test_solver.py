@@ -216,9 +216,12 @@ def test_the_quick_point_test_agrees_with_the_eigenvalues():
     J[100:200, :, 2] = J[100:200, :, 0] + 1e-7 * rng.normal(size=(100, 4))  # nearly singular
     J[200:220] = 0.0  # not observed at all
     blocks = np.swapaxes(J, 1, 2) @ J
+    # near the threshold (l1 / l3 = 1e-9 and 1e-11): fixed, and not fixed
+    blocks = np.concatenate([blocks, np.diag([1.0, 1e-9, 0.1])[None], np.diag([1.0, 1e-11, 1.0])[None]])
     ev = np.linalg.eigvalsh(blocks)
     expected = (ev[:, -1] <= 0) | (ev[:, 0] < NULL_TOL * ev[:, -1])
-    assert expected[:100].all() and expected[200:220].all() and not expected[220:].any()
+    assert expected[:100].all() and expected[200:220].all() and not expected[220:400].any()
+    assert not expected[400] and expected[401]
     np.testing.assert_array_equal(unfixed_points(blocks), expected)
 
 
@@ -226,7 +229,7 @@ def test_the_untaken_last_step_would_not_have_lowered_the_cost_by_the_tolerance(
     """Least squares stop when the undamped step's predicted decrease is below a tenth of the tolerance:
     the step is not taken.  Taking it must confirm the prediction; the statistics are those of the point
     the solver returns, linearised there."""
-    from theograph.solver import CONVERGED_PREDICTED
+    from theograph.solver import CONVERGED_PREDICTED, marginal_covariances
 
     sc = single_station(seed=2)
     p = calibration_problem(sc)
@@ -235,6 +238,9 @@ def test_the_untaken_last_step_would_not_have_lowered_the_cost_by_the_tolerance(
     assert res.converged and res.reason == CONVERGED_PREDICTED
     evaluated = p.evaluate(jacobians=True, robust=False)
     assert p.cost(evaluated, robust=False) == pytest.approx(res.cost, rel=1e-14)
+    _, marginals = marginal_covariances(p, evaluated)
+    for name, cov in res.marginals.items():
+        np.testing.assert_allclose(cov, marginals[name], rtol=1e-12, atol=0)
     x = p.get_estimate()
     p.set_estimate(x + p.linear_system(evaluated).solve(0.0))
     tol = settings.relative_tolerance * res.cost + settings.absolute_tolerance

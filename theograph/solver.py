@@ -216,7 +216,7 @@ def _release(problem: Problem, changed) -> None:
     problem._structure = None
 
 
-CONVERGED_PREDICTED = "the Gauss-Newton step predicts a decrease of the cost below tolerance"
+CONVERGED_PREDICTED = "the Gauss-Newton step predicts a decrease of the cost below a tenth of the tolerance"
 
 
 def _log(settings: SolverSettings, msg: str):
@@ -270,7 +270,7 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                 # quadratic model has left to gain: below the tolerance the current point is the solution,
                 # and its evaluation, with Jacobians, is the one the statistics need.  (A negative
                 # prediction is numerical trouble: that step is tried and checked like any other.)
-                return True, CONVERGED_PREDICTED, cost, evaluated, linearised
+                return True, CONVERGED_PREDICTED, cost, evaluated, True
             x_new = x + delta
             problem.set_estimate(x_new)
             try:

@@ -55,6 +55,8 @@ _C = CAMERA_INDEX
 _CHAIN = (("orientation", 2, -1.0), ("tilt_x", 0, 1.0), ("tilt_y", 1, 1.0), ("A", 2, -1.0),
           ("trunnion_tilt", 1, 1.0), ("E", 0, 1.0), ("collimation", 2, -1.0))
 _AXES = (E_X, E_Y, E_Z)
+_XYZ = [_S["x"], _S["y"], _S["z"]]  # the rotation centre's station columns
+_ECC = [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]  # the projection centre's offset on the telescope
 _ROT = (rot_x, rot_y, rot_z)
 
 
@@ -197,8 +199,7 @@ def camera_pose(station, a_read, e_read):
     """World pose of the camera: ``(R_world_camera (N,3,3), p_world_camera (N,3))``."""
     station = np.asarray(station, float)
     R_wt = world_from_telescope(station, a_read, e_read)
-    ecc = station[:, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
-    p_wc = station[:, [_S["x"], _S["y"], _S["z"]]] + apply(R_wt, ecc)
+    p_wc = station[:, _XYZ] + apply(R_wt, station[:, _ECC])
     R_tc = exp_so3(station[:, [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]])
     return R_wt @ R_tc, p_wc
 
@@ -210,7 +211,10 @@ class TelescopeGeometry:
     ``q`` (N,3): target minus rotation centre (minus eccentricity, if asked) in the telescope frame (m);
     ``R_world_telescope`` (N,3,3); with Jacobians also ``d_world`` (N,3) target minus rotation centre in the
     world (m), ``axes`` (N,K,3) the world directions of the wanted chain rotations ``angles`` (K indices into
-    ``_CHAIN``) times minus their sign, and the derivatives ``dA``, ``dE`` of the corrected readings.
+    ``_CHAIN``) times minus their sign, the derivatives ``dA``, ``dE`` of the corrected readings (dicts
+    name -> (N,), see :func:`corrected_readings`), ``station_columns`` (21,) bool the station parameters whose
+    derivatives are wanted, ``reading_jacobian`` whether the raw readings' is, and ``with_eccentricity``
+    whether ``q`` is taken from the projection centre (so that the eccentricity columns are not zero).
     :meth:`pullback` turns the derivative of any output over ``q`` into its Jacobians.
     """
 
@@ -229,8 +233,9 @@ class TelescopeGeometry:
         """Jacobians of an output ``y(q)`` from ``G = dy/dq`` (N, r, 3): ``(d_station (N, r, 21), d_point
         (N, r, 3), d_read (N, r, 2) or None)``; station columns not asked for are zero.
 
-        With ``g = G R_telescope_world`` (the derivative over the world point), a chain rotation by
-        ``theta = s phi`` about the world axis ``a`` moves ``q`` by ``-s R^T (a x d) dphi``, so
+        With ``g = G R_telescope_world`` (the derivative over the world point) and ``d = d_world``, a chain
+        rotation by ``theta = s phi`` (``s`` the sign with which the parameter ``phi`` enters the chain) about
+        the world axis ``a`` moves ``q`` by ``-s R^T (a x d) dphi``, so
         ``dy/dphi = -s g.(a x d) = -s a.(d x g)``: one cross product and one product with the axes for
         every angle, instead of a derivative of ``q`` per angle.
         """
@@ -257,16 +262,14 @@ class TelescopeGeometry:
                     direct_cols.append(_S[name])
             if direct:
                 d_station[:, :, direct_cols] = d_angle[:, :, direct]
-        xyz = [_S[p] for p in ("x", "y", "z")]
-        if cols[xyz].all():
-            d_station[:, :, xyz] = -g
+        if cols[_XYZ].all():
+            d_station[:, :, _XYZ] = -g
         else:
-            for k in np.flatnonzero(cols[xyz]):
-                d_station[:, :, xyz[k]] = -g[:, :, k]
+            for k in np.flatnonzero(cols[_XYZ]):
+                d_station[:, :, _XYZ[k]] = -g[:, :, k]
         if self.with_eccentricity:
-            for k, p in enumerate(("ecc_x", "ecc_y", "ecc_z")):
-                if cols[_S[p]]:
-                    d_station[:, :, _S[p]] = -G[:, :, k]
+            for k in np.flatnonzero(cols[_ECC]):
+                d_station[:, :, _ECC[k]] = -G[:, :, k]
         return d_station, g, d_read
 
 
@@ -305,10 +308,10 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
     a, e, dA, dE = corrected_readings(st, a_read, e_read, cols if jacobians else np.zeros(N_STATION, bool))
     L, axes = _chain(station, a, e, station_index, wanted)
     R_wt = _telescope_from_alidade_columns(L)
-    d = p_world - st[:, [_S["x"], _S["y"], _S["z"]]]
+    d = p_world - st[:, _XYZ]
     q = apply_transpose(R_wt, d)
     if with_eccentricity:
-        q = q - st[:, [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
+        q = q - st[:, _ECC]
     if not jacobians:
         return TelescopeGeometry(q, R_wt)
     if wanted:
@@ -461,7 +464,7 @@ def readings_for_pixel(station, camera, p_world, target_uv, distortion: str = "b
     if a0 is None or e0 is None:
         from theograph.rotations import angles_from_direction
 
-        d = p_world - station[:, [_S["x"], _S["y"], _S["z"]]]
+        d = p_world - station[:, _XYZ]
         az, el = angles_from_direction(d)
         a0 = az - station[:, _S["orientation"]]
         e0 = el

@@ -110,8 +110,8 @@ def _names_of(specs: tuple) -> tuple[tuple[str, ...], dict[str, int]]:
     """The names of a spec tuple and their positions, made once per tuple (a station's fix/free calls look
     names up thousands of times while a network is built)."""
     hit = _NAMES.get(id(specs))
-    if hit is None or hit[0] is not specs:
-        if len(_NAMES) > 256:  # spec tuples made at run time (read from files): keep the cache small
+    if hit is None:  # an entry holds its tuple, so its id is not reused while it is cached
+        if len(_NAMES) > 256:  # spec tuples of a user's own: keep the cache small
             _NAMES.clear()
         names = tuple(sp.name for sp in specs)
         hit = _NAMES[id(specs)] = (specs, names, {n: i for i, n in enumerate(names)})
@@ -130,6 +130,7 @@ class ParameterSet:
     states: dict[str, State] = field(default_factory=dict)
 
     def __post_init__(self):
+        self.specs = tuple(self.specs)  # immutable: its names are cached by identity
         self.values = np.array(self.values, dtype=float).reshape(-1)
         if self.values.shape != (len(self.specs),):
             raise InputError(f"expected {len(self.specs)} parameter values, got shape {self.values.shape}")
