@@ -19,11 +19,12 @@ everything here is single-threaded), best of ``--repeat`` interleaved runs, of
 - the covariance of every variable, and its ratio;
 - build + solve, as a ratio.
 
-Each ratio is the median over the interleaved pairs (ours, then GTSAM, right after) of their ratio: the
-machine's speed drifts by up to 2x over seconds to minutes (a shared virtual machine), and a pair's two
-runs see nearly the same speed, where the best runs of the two sides may come from different moments.
+Each ratio is the median over the interleaved pairs (one side right after the other, which side first
+alternating) of their ratio: the machine's speed drifts by up to 2x over seconds to minutes (a shared
+virtual machine), and a pair's two runs see nearly the same speed, where the best runs of the two sides may
+come from different moments.
 
-Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 3]``.
+Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5]``.
 """
 
 from __future__ import annotations
@@ -149,26 +150,33 @@ def _gtsam(net, st0, pts0, prior):
 
 
 def run(size: int, repeat: int = 1):
-    """``repeat`` runs of each, interleaved (ours, GTSAM, ours, ...).  Returns the best times of each side
-    and, per quantity (build, solve, covariance, build + solve), the median of the pairs' ratios."""
+    """``repeat`` pairs of runs, interleaved, the side that runs first alternating (so that neither always
+    runs on what the other left in the caches).  Returns the best times of each side and, per quantity
+    (solve, covariance, build + solve), the median of the pairs' ratios."""
     net = ring_network(size, seed=size)
     st0, pts0, prior = perturbed(net)
-    runs = [(_ours(net, st0, pts0, prior), _gtsam(net, st0, pts0, prior)) for _ in range(repeat)]
+    runs = []
+    for i in range(repeat):
+        if i % 2:
+            theirs = _gtsam(net, st0, pts0, prior)
+            runs.append((_ours(net, st0, pts0, prior), theirs))
+        else:
+            ours = _ours(net, st0, pts0, prior)
+            runs.append((ours, _gtsam(net, st0, pts0, prior)))
 
     def best(side):
         r = [x[side] for x in runs]
         return (min(x[0] for x in r), min(x[1] for x in r), min(x[2] for x in r), r[-1][3], r[-1][4])
 
     ratios = {q: float(np.median([f(o) / f(g) for o, g in runs]))
-              for q, f in (("build", lambda x: x[0]), ("solve", lambda x: x[1]), ("cov", lambda x: x[2]),
-                           ("build+solve", lambda x: x[0] + x[1]))}
+              for q, f in (("solve", lambda x: x[1]), ("cov", lambda x: x[2]), ("build+solve", lambda x: x[0] + x[1]))}
     return best(0), best(1), ratios
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
-    ap.add_argument("--repeat", type=int, default=3, help="best of this many interleaved runs (default 3)")
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved pairs of runs (default 5)")
     args = ap.parse_args(argv)
     print(f"{'obs':>8} | {'build: ours':>11} {'GTSAM':>6} | {'solve: ours':>11} {'GTSAM':>6} {'ratio':>5} | "
           f"{'cov: ours':>9} {'GTSAM':>6} {'ratio':>5} | {'build+solve':>11} | iterations, final cost (ours / GTSAM)")

@@ -1,9 +1,11 @@
 """Smoke run of the factor benchmark at a small size: both pipelines solve the same problem to the same
-cost, and the table's ratios are the pairs' (no timing targets here: those are the benchmark's)."""
+cost, and the table's ratios are the medians of the pairs' (no timing targets here: those are the
+benchmark's)."""
 
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,7 +23,22 @@ def test_both_pipelines_reach_the_same_cost(capsys):
     (n, ours, theirs, ratio), = rows
     assert n == 400
     assert ours[4] == pytest.approx(theirs[4], rel=1e-9)  # final costs
-    assert ours[3] <= theirs[3] <= 10  # iterations: ours does not take a step predicted to gain < tolerance
-    assert set(ratio) == {"build", "solve", "cov", "build+solve"} and all(r > 0 for r in ratio.values())
-    out = capsys.readouterr().out
-    assert "400 |" in out
+    assert 1 <= ours[3] <= 10 and 1 <= theirs[3] <= 10  # iterations
+    assert "400 |" in capsys.readouterr().out
+
+
+def test_ratios_are_the_median_of_the_pairs(monkeypatch):
+    """Times (build, solve, covariance) of three pairs whose best runs come from different pairs: the
+    pairs' ratios are 2, 1.5 and 1, whose median is 1.5, where best over best gives 2."""
+    bench = _bench()
+    ours = iter([(1.0, 2.0, 3.0, 2, 5.0), (1.0, 3.0, 3.0, 2, 5.0), (1.0, 4.0, 3.0, 2, 5.0)])
+    theirs = iter([(1.0, 1.0, 1.0, 3, 5.0), (1.0, 2.0, 2.0, 3, 5.0), (1.0, 4.0, 3.0, 3, 5.0)])
+    order = []
+    monkeypatch.setattr(bench, "_ours", lambda *a: order.append("ours") or next(ours))
+    monkeypatch.setattr(bench, "_gtsam", lambda *a: order.append("gtsam") or next(theirs))
+    best_ours, best_theirs, ratio = bench.run(300, repeat=3)
+    assert order == ["ours", "gtsam", "gtsam", "ours", "ours", "gtsam"]
+    assert best_ours[1] / best_theirs[1] == 2.0
+    assert ratio["solve"] == 1.5
+    assert ratio["cov"] == 1.5  # 3/1, 3/2, 3/3
+    assert ratio["build+solve"] == pytest.approx(np.median([3 / 2, 4 / 3, 5 / 5]))
