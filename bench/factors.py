@@ -11,7 +11,7 @@ The same projection problem is built twice from one synthetic ring network (theo
 
 Both start from the same perturbed values and stop on a relative cost decrease of 1e-10.  Printed: CPU
 microseconds per observation (process time, so that other load on the machine does not distort the ratio;
-everything here is single-threaded), best of ``--repeat`` interleaved runs, of
+everything here is single-threaded), best of ``--repeat`` interleaved runs after one untimed pair, of
 
 - the build: GTSAM's NonlinearFactorGraph and Values; theograph's Problem and ``prepare`` (families'
   indices, structure, GTSAM factor objects), both made before the solve is timed;
@@ -155,6 +155,10 @@ def run(size: int, repeat: int = 1):
     (solve, covariance, build + solve), the median of the pairs' ratios."""
     net = ring_network(size, seed=size)
     st0, pts0, prior = perturbed(net)
+    # One untimed pair first: the first run in a process pays one-time costs (imports done on first use,
+    # numpy's and GTSAM's first calls, the BLAS thread controller), which are not the solve's.
+    _ours(net, st0, pts0, prior)
+    _gtsam(net, st0, pts0, prior)
     runs = []
     for i in range(repeat):
         if i % 2:

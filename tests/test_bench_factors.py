@@ -31,13 +31,14 @@ def test_ratios_are_the_median_of_the_pairs(monkeypatch):
     """Times (build, solve, covariance) of three pairs whose best runs come from different pairs: the
     pairs' ratios are 2, 1.5 and 1, whose median is 1.5, where best over best gives 2."""
     bench = _bench()
-    ours = iter([(1.0, 2.0, 3.0, 2, 5.0), (1.0, 3.0, 3.0, 2, 5.0), (1.0, 4.0, 3.0, 2, 5.0)])
-    theirs = iter([(1.0, 1.0, 1.0, 3, 5.0), (1.0, 2.0, 2.0, 3, 5.0), (1.0, 4.0, 3.0, 3, 5.0)])
+    warm = (9.0, 9.0, 9.0, 2, 5.0)  # the untimed first pair
+    ours = iter([warm, (1.0, 2.0, 3.0, 2, 5.0), (1.0, 3.0, 3.0, 2, 5.0), (1.0, 4.0, 3.0, 2, 5.0)])
+    theirs = iter([warm, (1.0, 1.0, 1.0, 3, 5.0), (1.0, 2.0, 2.0, 3, 5.0), (1.0, 4.0, 3.0, 3, 5.0)])
     order = []
     monkeypatch.setattr(bench, "_ours", lambda *a: order.append("ours") or next(ours))
     monkeypatch.setattr(bench, "_gtsam", lambda *a: order.append("gtsam") or next(theirs))
     best_ours, best_theirs, ratio = bench.run(300, repeat=3)
-    assert order == ["ours", "gtsam", "gtsam", "ours", "ours", "gtsam"]
+    assert order == ["ours", "gtsam"] + ["ours", "gtsam", "gtsam", "ours", "ours", "gtsam"]
     assert best_ours[1] / best_theirs[1] == 2.0
     assert ratio["solve"] == 1.5
     assert ratio["cov"] == 1.5  # 3/1, 3/2, 3/3
