@@ -192,6 +192,13 @@ def test_observability_sigmas_are_the_inverse_diagonal_on_both_paths():
     rep = analyse_information(H, labels, units)
     assert [f.kind for f in rep.findings] == ["weak"]
     np.testing.assert_allclose(rep.sigmas, np.sqrt(np.diag(np.linalg.inv(H))), rtol=1e-6)
+    # the same matrix in scaled columns (parameters = c * scaled): the same report, in the parameters' units
+    c = rng.uniform(1e-3, 1e3, 8)
+    rep_c = analyse_information(H * c[:, None] * c[None, :], labels, units, scale=c)
+    np.testing.assert_allclose(rep_c.sigmas, rep.sigmas, rtol=1e-6)  # a nearly singular H: rounding
+    (f,), (f_c,) = rep.findings, rep_c.findings
+    assert f_c.parameters == f.parameters
+    np.testing.assert_allclose(f_c.coefficients, f.coefficients, rtol=1e-6)
 
 
 def test_a_point_seen_along_one_ray_is_reported_by_name():

@@ -293,6 +293,25 @@ class _Structure:
         self.ordering = _ordering(self.ordering_keys)
         self._layouts: dict = {}
         self._unit = {}
+        self._labels: dict = {}
+
+    def components(self, keys) -> np.ndarray:
+        """Positions (n,) in the estimate vector of every estimated component of the variables ``keys``,
+        in that order."""
+        keys = np.asarray(keys, int)
+        d = self.dims[keys]
+        return np.repeat(self.est_offset[keys] - (np.cumsum(d) - d), d) + np.arange(int(d.sum()))
+
+    def estimated_labels(self, keys) -> tuple[list[str], list[str]]:
+        """Labels and units (n each) of the estimated components of the variables ``keys``, in that order
+        (made once per key tuple)."""
+        k = tuple(int(i) for i in keys)
+        hit = self._labels.get(k)
+        if hit is None:
+            vs = self.problem.variables
+            hit = self._labels[k] = ([lab for i in k for lab in vs[i].estimated_labels()],
+                                     [u for i in k for u, m in zip(vs[i].units, vs[i].mask) if m])
+        return list(hit[0]), list(hit[1])
 
     def unit_model(self, rows: int):
         m = self._unit.get(rows)

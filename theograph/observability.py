@@ -152,8 +152,11 @@ def _describe(kind, names, units, coef, eigenvalue, sigma) -> str:
 
 
 def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined",
-                        null_tol=NULL_TOL, weak_tol=WEAK_TOL) -> ObservabilityReport:
-    """Analyse a dense information matrix ``H`` (n, n) of the parameters ``labels`` (n) in ``units`` (n)."""
+                        null_tol=NULL_TOL, weak_tol=WEAK_TOL, scale=None) -> ObservabilityReport:
+    """Analyse a dense information matrix ``H`` (n, n) of the parameters ``labels`` (n) in ``units`` (n).
+
+    ``scale`` (n,): ``H`` is in scaled columns, the parameters are ``scale * scaled`` (None: ``H`` is in the
+    parameters' own units).  The analysis itself is of the unit-diagonal matrix, the same for both."""
     labels = list(labels)
     findings = []
     d = np.diag(H).copy()
@@ -164,9 +167,10 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     keep = np.flatnonzero(~zero)
     if keep.size == 0:
         return ObservabilityReport(labels, np.zeros(0), findings)
-    s = 1.0 / np.sqrt(d[keep])
+    s_unit = 1.0 / np.sqrt(d[keep])
     Hk = H if keep.size == d.size else H[np.ix_(keep, keep)]
-    Hs = Hk * s[:, None] * s[None, :]
+    Hs = Hk * s_unit[:, None] * s_unit[None, :]
+    s = s_unit if scale is None else s_unit * np.asarray(scale, float)[keep]  # unit diagonal -> own units
     Hs = 0.5 * (Hs + Hs.T)
     with single_threaded():
         # Most problems are well determined: the Cholesky factor Hs = U^T U gives the sigmas,
@@ -270,19 +274,17 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     # 2. eliminate points, analyse the rest densely
     active = st.dims > 0
     point_keys = np.flatnonzero(st.is_point & active).tolist()
-    rest = [problem.variables[k] for k in np.flatnonzero(~st.is_point & active)]
+    rest_keys = np.flatnonzero(~st.is_point & active).tolist()
+    rest = [problem.variables[k] for k in rest_keys]
     if system is None or exclude_parameter_priors:
         system = problem.linear_system(fams)
-    # the system is column-scaled: the elimination is better conditioned; H is unscaled below
 
+    # the system is column-scaled (the elimination is better conditioned): physical = scale * scaled
     def unscale(H, keys):
-        s = np.concatenate([system.scale[st.est_offset[k]:st.est_offset[k] + st.dims[k]] for k in keys])
+        s = system.scale[st.components(keys)]
         return H / s[:, None] / s[None, :]
 
-    labels, units = [], []
-    for v in rest:
-        labels += list(v.estimated_labels())
-        units += [u for u, m in zip(v.units, v.mask) if m]
+    labels, units = st.estimated_labels(rest_keys)
     if not rest:
         return ObservabilityReport([], np.zeros(0), findings)
     if len(labels) > dense_limit:
@@ -290,27 +292,28 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
                                 f"exceed the dense limit {dense_limit}"))
         return ObservabilityReport(labels, np.zeros(0), findings)
     rest_order = gtsam.Ordering()
-    for v in rest:
-        rest_order.push_back(v.key)
+    for k in rest_keys:
+        rest_order.push_back(k)
     good_points = [k for k in point_keys if k not in bad_points]
     if good_points and not bad_points:
         # kept by the system: the solver's first (Gauss-Newton) step solves them and back-substitutes
         H, _ = system.reduced_normal_equations(rest_order)
-        H = unscale(H, [v.key for v in rest])
+        scale = system.scale[st.components(rest_keys)]  # analysed in the system's columns
     else:
         # With unfixed points a Schur complement does not exist; analyse everything together.
         full_order = gtsam.Ordering()
         for k in good_points + bad_points:
             full_order.push_back(k)
-        for v in rest:
-            full_order.push_back(v.key)
+        for k in rest_keys:
+            full_order.push_back(k)
         Hall, _ = system.emitted(0.0).hessian(full_order)
-        Hall = unscale(Hall, good_points + bad_points + [v.key for v in rest])
+        Hall = unscale(Hall, good_points + bad_points + rest_keys)
         npt = 3 * len(good_points + bad_points)
         Hpp = Hall[:npt, :npt]
         Hpr = Hall[:npt, npt:]
         H = Hall[npt:, npt:] - Hpr.T @ np.linalg.pinv(Hpp, rcond=1e-12) @ Hpr
-    rep = analyse_information(H, labels, units)
+        scale = None
+    rep = analyse_information(H, labels, units, scale=scale)
     rep.findings = findings + rep.findings
     return rep
 
