@@ -17,7 +17,9 @@ everything here is single-threaded), best of ``--repeat`` interleaved runs after
   indices, structure, GTSAM factor objects), both made before the solve is timed;
 - the converged solve, and its ratio theograph / GTSAM;
 - the covariance of every variable, and its ratio;
-- build + solve, as a ratio.
+- build + solve, as a ratio;
+- our solve cost per observation at the largest size over that at the smallest, from pairs of solves run
+  one right after the other.
 
 Each ratio is the median over the interleaved pairs (one side right after the other, which side first
 alternating) of their ratio: the machine's speed drifts by up to 2x over seconds to minutes (a shared
@@ -106,7 +108,7 @@ def build_gtsam(net, st0, pts0, prior):
     return graph, values
 
 
-def _ours(net, st0, pts0, prior):
+def _ours(net, st0, pts0, prior, covariance: bool = True):
     t = time.process_time()
     prob = build_theograph(net, st0, pts0, prior)
     prepare(prob)  # the GTSAM factor objects, as the GTSAM side builds its graph before it is timed
@@ -115,8 +117,24 @@ def _ours(net, st0, pts0, prior):
     res = solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
     t_solve = time.process_time() - t
     t = time.process_time()
-    marginal_covariances(prob)
+    if covariance:
+        marginal_covariances(prob)
     return t_build, t_solve, time.process_time() - t, len({r.iteration for r in res.iterations}), res.cost
+
+
+def growth(first: int, last: int, repeat: int) -> float:
+    """Our solve cost per observation at ``last`` observations over that at ``first``: the median over
+    ``repeat`` pairs of solves run one right after the other.  (The table's rows are minutes apart, and the
+    machine's speed may differ by 2x between them.)"""
+    problems = {}
+    for n in (first, last):
+        net = ring_network(n, seed=n)
+        problems[n] = (net, *perturbed(net))
+    per_obs = {n: [] for n in problems}
+    for i in range(repeat):
+        for n in ((first, last) if i % 2 == 0 else (last, first)):
+            per_obs[n].append(_ours(*problems[n], covariance=False)[1] / n)
+    return float(np.median(np.array(per_obs[last]) / np.array(per_obs[first])))
 
 
 def _gtsam(net, st0, pts0, prior):
@@ -196,8 +214,10 @@ def main(argv=None):
               f"{ours[4]:.6g} / {theirs[4]:.6g}", flush=True)
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
-        growth = (last[1][1] / last[0]) / (first[1][1] / first[0])
-        print(f"theograph solve cost per observation at {last[0]} vs {first[0]}: x{growth:.2f}")
+        best = (last[1][1] / last[0]) / (first[1][1] / first[0])
+        paired = growth(first[0], last[0], args.repeat)
+        print(f"theograph solve cost per observation at {last[0]} vs {first[0]}: x{paired:.2f} "
+              f"(median of {args.repeat} pairs of solves; the rows' best times give x{best:.2f})")
     return rows
 
 

@@ -43,3 +43,16 @@ def test_ratios_are_the_median_of_the_pairs(monkeypatch):
     assert ratio["solve"] == 1.5
     assert ratio["cov"] == 1.5  # 3/1, 3/2, 3/3
     assert ratio["build+solve"] == pytest.approx(np.median([3 / 2, 4 / 3, 5 / 5]))
+
+
+def test_growth_is_the_median_of_adjacent_solves(monkeypatch):
+    """Per-observation costs at 100 and 1000 observations from three adjacent pairs: ratios 1.5, 2 and
+    1.2, median 1.5 (best over best would give 2)."""
+    bench = _bench()
+    times = {100: [2.0, 1.0, 2.0], 1000: [30.0, 20.0, 24.0]}
+    order = []
+    monkeypatch.setattr(bench, "ring_network", lambda n, seed: n)
+    monkeypatch.setattr(bench, "perturbed", lambda net: (None, None, None))
+    monkeypatch.setattr(bench, "_ours", lambda n, *a, covariance: order.append(n) or (0.0, times[n].pop(0), 0.0, 2, 1.0))
+    assert bench.growth(100, 1000, repeat=3) == pytest.approx(1.5)
+    assert order == [100, 1000, 1000, 100, 100, 1000]
