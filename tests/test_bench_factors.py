@@ -2,20 +2,13 @@
 cost, and the table's ratios are the medians of the pairs' (no timing targets here: those are the
 benchmark's)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from scripts import BENCH, load_script
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_factors", ROOT / "bench" / "factors.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BENCH / "factors.py", "bench_factors")
 
 
 def test_both_pipelines_reach_the_same_cost(capsys):

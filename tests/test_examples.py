@@ -1,18 +1,11 @@
 """Every script in examples/ runs (its main() with defaults) and reaches its stated result."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+from scripts import EXAMPLES, load_script
 
 
 def load(name):
-    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLES / f"{name}.py", name)
 
 
 def test_single_station_calibration_recovers_the_truth():

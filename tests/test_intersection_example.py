@@ -1,15 +1,12 @@
 """The intersection example runs and its Monte-Carlo checks come out as stated."""
 
-import importlib.util
-from pathlib import Path
+from scripts import EXAMPLES, load_script
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "intersection_trajectory.py"
+EXAMPLE = EXAMPLES / "intersection_trajectory.py"
 
 
 def test_intersection_example_monte_carlo():
-    spec = importlib.util.spec_from_file_location("intersection_trajectory", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script(EXAMPLE, "intersection_trajectory")
     out = mod.main(verbose=False, n_epochs=200, n_draws=40, n_repeat=1500)
     assert 0.85 < out["variance_ratio_measurement"] < 1.15
     assert 0.75 < out["variance_ratio_calibration"] < 1.3

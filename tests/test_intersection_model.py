@@ -1,25 +1,18 @@
 """The intersection's fixed-station kernel equals the instrument model; intersection against truth,
 GTSAM and Monte-Carlo."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from scripts import BENCH, load_script
 
 from theograph.errors import InputError
 from theograph.intersection import CalibrationCovariance, IntersectionStation, _Kernel, intersect
 from theograph.model import camera_parameters, camera_pose, project, sight, station_parameters
 from theograph.rotations import angles_from_direction
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_intersection", ROOT / "bench" / "intersection.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(BENCH / "intersection.py", "bench_intersection")
 
 
 def _station(rng, camera=True, encoder_errors=True):

@@ -1,21 +1,17 @@
 """examples/lab_then_field.py: the lab intrinsics, saved and read back, as a prior in a field calibration."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from scripts import EXAMPLES, load_script
 
 from theograph.units import arcsec_from_rad
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "lab_then_field.py"
+EXAMPLE = EXAMPLES / "lab_then_field.py"
 
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
-    spec = importlib.util.spec_from_file_location("lab_then_field", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script(EXAMPLE, "lab_then_field")
     return mod.main(out_dir=tmp_path_factory.mktemp("lab"), verbose=False)
 
 

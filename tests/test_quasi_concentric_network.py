@@ -1,21 +1,16 @@
 """The field-like network example (document 000, section 5.2): calibration of three stations on surveyed
 markers (Table 1), intersection of three check points (Table 2)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from scripts import EXAMPLES, load_script
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "quasi_concentric_network.py"
+EXAMPLE = EXAMPLES / "quasi_concentric_network.py"
 
 
 @pytest.fixture(scope="module")
 def example():
-    spec = importlib.util.spec_from_file_location("quasi_concentric_network", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLE, "quasi_concentric_network")
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import html
-import importlib.util
 import json
 import math
 import re
@@ -20,21 +19,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.stats
+from scripts import EXAMPLES, load_script
 
 from theograph.errors import FileFormatError, InputError
 from theograph.report import Options, enrich_result_dict, render_report, write_report
 from theograph.results import result_to_dict, save_result, write_json_atomic
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 BLUNDER_OBS = 37
 BLUNDER_PX = (6.0, -4.0)
 
 
 def _example_module():
-    spec = importlib.util.spec_from_file_location("single_station_example", EXAMPLES / "single_station_calibration.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLES / "single_station_calibration.py", "single_station_example")
 
 
 def example_result():

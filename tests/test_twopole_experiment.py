@@ -2,12 +2,11 @@
 
 import argparse
 import csv
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import EXAMPLES, load_script
 
 from theograph.experiments.runner import Trial
 from theograph.experiments.two_pole import (
@@ -22,8 +21,6 @@ from theograph.experiments.two_pole import (
     study_trial,
     write_csv,
 )
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def test_levels_are_the_documents():
@@ -90,10 +87,7 @@ def test_cli_module(tmp_path, capsys):
 
 
 def _example():
-    spec = importlib.util.spec_from_file_location("two_pole_field", EXAMPLES / "two_pole_field.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(EXAMPLES / "two_pole_field.py", "two_pole_field")
 
 
 def test_field_example_table():

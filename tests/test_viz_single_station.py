@@ -5,13 +5,12 @@ residuals and iteration log, the documented frame conventions, and OpenCV's proj
 through the recorded camera poses and intrinsics.
 """
 
-import importlib.util
 import re
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from scripts import EXAMPLES, load_script
 from theograph.viz import observations_section, read_recording, record
 from theograph.viz.geometry import confidence_scale
 
@@ -19,15 +18,13 @@ from theograph.model import camera_pose
 from theograph.results import save_result
 from theograph.rotations import direction_from_angles
 
-EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "single_station_calibration.py"
+EXAMPLE = EXAMPLES / "single_station_calibration.py"
 F32 = dict(rtol=2e-6, atol=2e-5)  # rerun stores positions as float32
 
 
 @pytest.fixture(scope="module")
 def solved():
-    spec = importlib.util.spec_from_file_location("single_station_calibration", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script(EXAMPLE, "single_station_calibration")
     scenario = mod.single_station(seed=3, face_right=True)  # what main(seed=3) simulates
     return mod.main(seed=3, verbose=False)["result"], scenario
 
