@@ -275,7 +275,6 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     active = st.dims > 0
     point_keys = np.flatnonzero(st.is_point & active).tolist()
     rest_keys = np.flatnonzero(~st.is_point & active).tolist()
-    rest = [problem.variables[k] for k in rest_keys]
     if system is None or exclude_parameter_priors:
         system = problem.linear_system(fams)
 
@@ -285,7 +284,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
         return H / s[:, None] / s[None, :]
 
     labels, units = st.estimated_labels(rest_keys)
-    if not rest:
+    if not rest_keys:
         return ObservabilityReport([], np.zeros(0), findings)
     if len(labels) > dense_limit:
         findings.append(Finding("weak", [], [], [], f"observability not analysed: {len(labels)} parameters "
@@ -294,7 +293,8 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     rest_order = gtsam.Ordering()
     for k in rest_keys:
         rest_order.push_back(k)
-    good_points = [k for k in point_keys if k not in bad_points]
+    bad = set(bad_points)
+    good_points = [k for k in point_keys if k not in bad]
     if good_points and not bad_points:
         # kept by the system: the solver's first (Gauss-Newton) step solves them and back-substitutes
         H, _ = system.reduced_normal_equations(rest_order)
