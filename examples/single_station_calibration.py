@@ -55,9 +55,7 @@ def main(seed: int = 3, verbose: bool = True) -> dict:
         print(f"sigma0 = {result.sigma0:.3f} with {result.dof} degrees of freedom")
         print(f"{'parameter':<16} {'estimate':>16} {'sigma':>12} {'truth':>16} {'error/sigma':>11}")
         for label, (est, sig, true) in rows.items():
-            unit = result.problem.variables[result.problem.by_name[label.split('.')[0]].index].units[
-                result.problem.by_name[label.split('.')[0]].labels.index(label)]
-            if unit == "rad":
+            if result.unit(label) == "rad":
                 print(f"{label:<16} {arcsec_from_rad(est):>14.2f}\" {arcsec_from_rad(sig):>10.2f}\" "
                       f"{arcsec_from_rad(true):>14.2f}\" {(est - true) / sig:>11.2f}")
             else:

@@ -10,10 +10,28 @@ Shapes, for a family of M observations of dimension m with S variable slots:
 - ``slots``: S tuples ``(variables (M,) int array of variable indices, -1 where the slot is unused,
   jacobian (M, m, P) of the whitened residual w.r.t. the *full* parameter vector of that variable)``.
   Columns of components that no variable of the slot estimates may be left zero: nothing reads them.
+
+The protocol every family follows (:class:`FactorFamily`; checked for every family by one test,
+:func:`theograph.factors.check.check_family`):
+
+- ``name``, ``group`` (variance components and robust kernels act per group), ``unit``, ``kind`` (the
+  observation kind that made it, :mod:`theograph.kinds`), ``robust``, ``is_prior``;
+- ``len(family)`` observations of ``dim`` components named ``components``;
+- :meth:`~FactorFamily.evaluate` ``(problem, jacobians) -> Linearized``;
+- :meth:`~FactorFamily.whitening` ``(problem) -> (M, m, m)``: ``residual = whitening @ raw``;
+- ``reweighted``: True where the whitening depends on the state (an observation covariance propagated
+  through the model, e.g. encoder noise into pixels).  Such a family holds its whitening fixed between
+  :meth:`~FactorFamily.reweight` calls, which the solver makes at every point it accepts (iteratively
+  reweighted least squares: the fixed point is the Gauss-Helmert solution of the errors-in-variables
+  model), so that its Jacobians are exact derivatives of the residuals it returns;
+- :meth:`~FactorFamily.labels` (M), :meth:`~FactorFamily.row_labels` and :meth:`~FactorFamily.row_units`
+  (M * m), :meth:`~FactorFamily.angular_arcsec`, :meth:`~FactorFamily.observation_record`,
+  :meth:`~FactorFamily.detached`.
 """
 
 from __future__ import annotations
 
+import copy as _copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,13 +49,19 @@ class Linearized:
 
 class FactorFamily:
     """Base of every factor family.  Subclasses set ``name``, ``group``, ``unit`` and implement
-    :meth:`evaluate`; ``robust`` is an optional :class:`theograph.robust.RobustKernel` for the group."""
+    :meth:`evaluate` and :meth:`whitening`; ``robust`` is an optional :class:`theograph.robust.RobustKernel`
+    for the group."""
 
     name: str = "factors"
     group: str = "observations"
     unit: str = ""
+    kind: str | None = None  # the observation kind (theograph.kinds) that made the family, if any
     robust = None
     is_prior = False  # priors are excluded from the data-only observability analysis
+    reweighted = False  # the whitening depends on the state and is held between reweight() calls
+
+    # attributes that cache what a family derived from one problem (variable indices...), keyed by it
+    problem_caches: tuple[str, ...] = ("_bound", "_idx", "_built", "_held_whitening")
 
     def __len__(self) -> int:  # number of observations
         raise NotImplementedError
@@ -46,9 +70,38 @@ class FactorFamily:
     def dim(self) -> int:
         raise NotImplementedError
 
+    @property
+    def components(self) -> tuple[str, ...]:
+        """Names of the residual components (m); default '' for one, '0', '1', ... for more."""
+        return ("",) if self.dim == 1 else tuple(str(i) for i in range(self.dim))
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         raise NotImplementedError
 
+    def whitening(self, problem) -> np.ndarray:
+        """Per-observation whitening ``L^-1`` (M, m, m) at the problem's current values (held since the last
+        :meth:`reweight` for a reweighted family): the whitened residual is ``whitening @ raw``."""
+        raise NotImplementedError(f"{type(self).__name__} does not give its whitening")
+
+    # ----- reweighting (families whose whitening depends on the state) ----------------------------------
+    def reweight(self, problem) -> None:
+        """Compute and hold the whitening at the problem's current values."""
+        if self.reweighted:
+            self._held_whitening = (problem, self.whitening_at(problem))
+
+    def whitening_at(self, problem) -> np.ndarray:
+        """The whitening (M, m, m) at the problem's current values (a reweighted family overrides this)."""
+        raise NotImplementedError
+
+    def held_whitening(self, problem) -> np.ndarray:
+        """The whitening held for ``problem`` (computed now, and held, if there is none yet)."""
+        held = getattr(self, "_held_whitening", None)
+        if held is None or held[0] is not problem:
+            self.reweight(problem)
+            held = self._held_whitening
+        return held[1]
+
+    # ----- labels ------------------------------------------------------------------------------------
     def labels(self) -> list[str]:
         """One label per observation, for residual tables and blunder lists."""
         cached = getattr(self, "_default_labels", None)
@@ -56,10 +109,34 @@ class FactorFamily:
             cached = self._default_labels = (self.name, [f"{self.name}[{i}]" for i in range(len(self))])
         return list(cached[1])
 
+    def row_labels(self) -> list[str]:
+        """One label per residual row (M * m): the observation's label and the component."""
+        comps = self.components
+        if comps == ("",):
+            return self.labels()
+        return [f"{lab}.{c}" for lab in self.labels() for c in comps]
+
+    def row_units(self) -> list[str]:
+        """The unit of every residual row (M * m)."""
+        return [self.unit] * (len(self) * self.dim)
+
+    def angular_arcsec(self, problem, raw: np.ndarray) -> np.ndarray | None:
+        """Pixel residuals as angles (M, 2) arcsec, for families of image observations; None otherwise."""
+        return None
+
     def observation_record(self, problem) -> dict | None:
         """The observations as a JSON-ready dict (``kind``, per-observation variable names and measured
         values), for result files and views; None for families that are not measurements."""
         return None
+
+    def detached(self) -> FactorFamily:
+        """A shallow copy that shares the measurements but none of the per-problem caches (what a problem's
+        snapshot holds: nothing of it refers back to the problem that was solved)."""
+        c = _copy.copy(self)
+        for attr in self.problem_caches:
+            if attr in c.__dict__:
+                setattr(c, attr, None)
+        return c
 
 
 class NamedFamily(FactorFamily):

@@ -45,7 +45,7 @@ class CollimatorFactors(NamedFamily):
     ``direction_world``: (3,) or (M, 3) direction towards the star in the world frame (constant; default
     +y).  ``sigma_px``: scalar, (M,), (M, 2) or covariances (M, 2, 2) of the star centroids.
     ``reading_sigma_rad``: scalar, (2,) or (M, 2) turntable angle noise (A, E), propagated into the pixel
-    covariance (re-evaluated at every linearisation).
+    covariance (held between reweightings, see :class:`~theograph.factors.base.FactorFamily`).
     """
 
     unit = "px"
@@ -95,19 +95,30 @@ class CollimatorFactors(NamedFamily):
         cam = problem.gather(cam_i, N_CAMERA)
         return project_direction(st, cam, self.a, self.e, self.direction, distortion, jacobians=jacobians)
 
+    @property
+    def reweighted(self) -> bool:
+        return self.reading_cov is not None  # turntable noise propagated: the covariance depends on the state
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        return ("u", "v")
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.held_whitening(problem) if self.reading_cov is not None else self.W
+
+    def whitening_at(self, problem) -> np.ndarray:
+        pr = self.predict(problem, jacobians=True)
+        cov = self.pixel_cov + (pr.d_read * self.reading_cov[:, None, :]) @ np.swapaxes(pr.d_read, 1, 2)
+        return np.linalg.inv(np.linalg.cholesky(cov))
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         st_i, cam_i = self.indices(problem)
-        pr = self.predict(problem, jacobians=jacobians or self.reading_cov is not None)
+        pr = self.predict(problem, jacobians=jacobians)
         raw = pr.uv - self.uv
-        W = self.W
-        if self.reading_cov is not None:
-            cov = self.pixel_cov + (pr.d_read * self.reading_cov[:, None, :]) @ np.swapaxes(pr.d_read, 1, 2)
-            W = np.linalg.inv(np.linalg.cholesky(cov))
+        W = self.whitening(problem)
         r = apply(W, raw)
         if not jacobians:
             return Linearized(r, raw)
-        # The reading-noise covariance depends on the parameters; as usual (iteratively reweighted least
-        # squares) it is held fixed within one linearisation and its derivative is not differentiated.
         return Linearized(r, raw, [(st_i, W @ pr.d_station), (cam_i, W @ pr.d_camera)])
 
     def angular_arcsec(self, problem, raw: np.ndarray) -> np.ndarray:

@@ -44,6 +44,9 @@ class DistanceFactors(NamedFamily):
     def dim(self):
         return 1
 
+    def whitening(self, problem) -> np.ndarray:
+        return (1.0 / self.sigma)[:, None, None]
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         st_i, pt_i = self.indices(problem)
         st = problem.gather(st_i, N_STATION)

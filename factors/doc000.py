@@ -60,6 +60,11 @@ class Doc000Residuals(NamedFamily):
             raise InputError(f"{self.name}: {self._role_names['parameters']!r} must have {N_PARAMS} components "
                              f"{PARAM_NAMES}, has {size}")
 
+    def whitening(self, problem) -> np.ndarray:
+        W = np.zeros((len(self), 2, 2))
+        W[:, 0, 0], W[:, 1, 1] = self._w[:, 0], self._w[:, 1]
+        return W
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         idx, = self.indices(problem)
         self.derived(problem)

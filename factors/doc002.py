@@ -76,6 +76,9 @@ class Doc002ReprojectionFactors(NamedFamily):
                              f"vector (add it with add_doc002_parameters)")
         return var
 
+    def whitening(self, problem) -> np.ndarray:
+        return self.W
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         var = self.derived(problem)
         p = problem.value(var)

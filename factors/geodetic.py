@@ -186,6 +186,9 @@ class GeodeticFamily(FactorFamily):
         Winv = np.linalg.inv(self.W)
         return Winv @ np.swapaxes(Winv, 1, 2)
 
+    def whitening(self, problem) -> np.ndarray:
+        return self.W
+
     def model(self, problem, jacobians: bool = True):
         """``(raw (M, m), slots [(variables (M,), d raw / d full vector (M, m, P))])``."""
         raise NotImplementedError
@@ -605,6 +608,9 @@ class CorrelatedCluster(FactorFamily):
 
     def covariance(self) -> np.ndarray:
         return self.cov[None].copy()
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.W
 
     def observation_record(self, problem) -> dict:
         return {"name": self.name, "kind": "correlated-cluster", "labels": self.row_labels(),

@@ -50,6 +50,14 @@ class ParameterPriors(FactorFamily):
         self._built = (problem, np.array(var, int), np.array(comp, int), np.array(mu), np.array(sig), labels)
         return self._built[1:]
 
+    problem_caches = ()
+
+    def detached(self) -> ParameterPriors:
+        c = super().detached()
+        if c._built is not None:  # keep the rows (len, labels) but not the problem they were made for
+            c._built = (None,) + c._built[1:]
+        return c
+
     def __len__(self):
         return len(self._built[1]) if self._built else 0
 
@@ -59,6 +67,10 @@ class ParameterPriors(FactorFamily):
 
     def labels(self):
         return list(self._built[5]) if self._built else []
+
+    def whitening(self, problem) -> np.ndarray:
+        sig = self._build(problem)[3]
+        return (1.0 / sig)[:, None, None]
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         var, comp, mu, sig, _ = self._build(problem)
@@ -119,6 +131,13 @@ class PointPriors(FactorFamily):
     def labels(self):
         return list(self._labels)
 
+    @property
+    def components(self) -> tuple[str, ...]:
+        return ("x", "y", "z")
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.W
+
     def observation_record(self, problem) -> dict:
         return {"name": self.name, "kind": "control",
                 "point": names_per_observation(problem, self._names, "point", len(self), self.name),
@@ -160,6 +179,13 @@ class ReadingPriors(FactorFamily):
 
     def labels(self):
         return list(self._names) if not isinstance(self._names, str) else [self._names]
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        return ("A", "E")
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.W
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         if self._idx is None or self._idx[0] is not problem:

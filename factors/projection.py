@@ -82,7 +82,7 @@ class ProjectionFactors(NamedFamily):
         if estimated_only:
             wanted = dict(station_columns=estimated_columns(problem, st_u),
                           camera_columns=estimated_columns(problem, cam_u),
-                          reading_jacobian=rd_i is not None or self.reading_cov is not None)
+                          reading_jacobian=rd_i is not None)
         st = problem.gather(st_u, N_STATION)
         cam = problem.gather(cam_u, N_CAMERA)
         pts = problem.gather(pt_i, 3)
@@ -94,21 +94,30 @@ class ProjectionFactors(NamedFamily):
         return project(st, cam, a, e, pts, distortion, jacobians=jacobians, station_index=st_local,
                        camera_index=cam_local, **wanted)
 
-    def whitening(self, problem, prediction=None) -> np.ndarray:
-        """Per-observation whitening (M, 2, 2) at the current values: ``L^-1`` of the pixel covariance plus
-        the encoder noise propagated through the model (when ``reading_sigma_rad`` was given)."""
-        if self.reading_cov is None:
-            return self.W
-        pr = prediction if prediction is not None else self.predict(problem, jacobians=True)
+    @property
+    def reweighted(self) -> bool:
+        # encoder noise propagated through the model: the pixel covariance depends on the state
+        return self.reading_cov is not None
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        return ("u", "v")
+
+    def whitening(self, problem) -> np.ndarray:
+        """Per-observation whitening (M, 2, 2): ``L^-1`` of the pixel covariance, plus (with
+        ``reading_sigma_rad``) the encoder noise propagated through the model, held since the last
+        :meth:`reweight`."""
+        return self.held_whitening(problem) if self.reading_cov is not None else self.W
+
+    def whitening_at(self, problem) -> np.ndarray:
+        pr = self.predict(problem, jacobians=True)
         cov = self.pixel_cov + (pr.d_read * self.reading_cov[:, None, :]) @ np.swapaxes(pr.d_read, 1, 2)
         return np.linalg.inv(np.linalg.cholesky(cov))
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         st_i, cam_i, pt_i, rd_i = self.indices(problem)
-        need_read_jac = jacobians or self.reading_cov is not None
-        pr = self.predict(problem, jacobians=need_read_jac, estimated_only=True)
+        pr = self.predict(problem, jacobians=jacobians, estimated_only=True)
         raw = pr.uv - self.uv
-        W = self.whitening(problem, pr)
         if self.reading_cov is None and self._diagonal_w is not None:
             # Diagonal whitening (independent u, v sigmas): scale rows instead of 2x2 products.
             w = self._diagonal_w
@@ -124,6 +133,7 @@ class ProjectionFactors(NamedFamily):
             if rd_i is not None:
                 slots.append((rd_i, np.multiply(pr.d_read, wj, out=pr.d_read)))
             return Linearized(r, raw, slots)
+        W = self.whitening(problem)
         r = apply(W, raw)
         if not jacobians:
             return Linearized(r, raw)

@@ -48,10 +48,20 @@ class SightingFactors(NamedFamily):
         st_i, pt_i = self.indices(problem)
         return sight(problem.gather(st_i, N_STATION), self.a, self.e, problem.gather(pt_i, 3), jacobians=True)
 
-    def whitening(self, problem, sighting=None) -> np.ndarray:
-        """Per-observation whitening (M, 2, 2): the reading noise propagated into the offset (plus
-        centring noise), at the current values."""
-        s = sighting if sighting is not None else self._sight(problem)
+    # the reading noise reaches the offset through the model's Jacobian, which depends on the state
+    reweighted = True
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        return ("hz", "v")
+
+    def whitening(self, problem) -> np.ndarray:
+        """Per-observation whitening (M, 2, 2), held since the last :meth:`reweight`."""
+        return self.held_whitening(problem)
+
+    def whitening_at(self, problem) -> np.ndarray:
+        """The reading noise propagated into the offset (plus centring noise) at the current values."""
+        s = self._sight(problem)
         cov = (s.d_read * self.reading_var[:, None, :]) @ np.swapaxes(s.d_read, 1, 2)
         if self.centring_var:
             cov = cov + (self.centring_var / s.distance**2)[:, None, None] * np.eye(2)
@@ -60,7 +70,7 @@ class SightingFactors(NamedFamily):
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         st_i, pt_i = self.indices(problem)
         s = self._sight(problem)
-        W = self.whitening(problem, s)
+        W = self.whitening(problem)
         r = apply(W, s.offset)
         if not jacobians:
             return Linearized(r, s.offset)

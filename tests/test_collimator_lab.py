@@ -175,16 +175,6 @@ def test_input_checks():
         build_lab_problem(_readings(), LabSettings(zeros="per_group"))
 
 
-def test_dense_marginals_equal_gtsams():
-    from theograph.collimator_lab import dense_marginals
-
-    lab = solve_lab(_readings(seed=8), SETTINGS, focal_px=2400.0)
-    dense = dense_marginals(lab.result.problem)
-    for name in ("camera", "turntable"):
-        np.testing.assert_allclose(dense[name], lab.result.marginals[name], rtol=1e-6,
-                                   atol=1e-12 * np.max(np.abs(dense[name])))
-
-
 @pytest.mark.parametrize("scan", ["A", "E"])
 def test_one_axis_scans_recover_f_and_the_principal_point_along_the_scan(scan):
     cam, tt = _truth(k1=0.0)

@@ -128,5 +128,5 @@ def test_statistics_recover_each_familys_weights():
     for f in prob.families:
         lin = f.evaluate(prob, False)
         M, m = lin.residual.shape
-        W = _whitening(f, lin, M, m, prob)
+        W = _whitening(f, prob)
         assert np.allclose(np.einsum("mij,mj->mi", W, lin.raw), lin.residual, rtol=1e-10, atol=1e-12), f.name

@@ -5,7 +5,14 @@ import pytest
 from theograph.factors import geodetic as G
 from theograph.factors.sighting import SightingFactors
 
-from theograph.datum import InnerConstraints, correct_covariances, datum_defect, datum_mask, dense_jacobian, s_transform
+from theograph.datum import (
+    InnerConstraints,
+    datum_defect,
+    datum_mask,
+    dense_jacobian,
+    s_transform,
+    with_inner_constraints,
+)
 from theograph.errors import ObservabilityError
 from theograph.graph import Problem
 from theograph.model import station_parameters
@@ -78,7 +85,7 @@ def test_inner_constraints_equal_pseudo_inverse_and_s_transform():
     ic = p.add_family(InnerConstraints(p, defect, NAMES))
     x0 = p.get_estimate()
     res = solve(p, SolverSettings(relative_tolerance=1e-14))
-    correct_covariances(res)
+    res = with_inner_constraints(res)
     x = p.get_estimate()
     # minimum norm over all point coordinates: the corrections are orthogonal to the null space at x0
     mask = datum_mask(p, NAMES)
@@ -140,6 +147,6 @@ def test_station_network_defect_includes_station_orientation_and_position():
     assert set(d.names) == {"tx", "ty", "tz", "rz", "scale"}
     ic = p.add_family(InnerConstraints(p, d, names))
     res = solve(p, SolverSettings(relative_tolerance=1e-14))
-    correct_covariances(res)
+    res = with_inner_constraints(res)
     assert res.converged and ic.k == 5
     assert np.all(np.isfinite(res.marginals["S1"]))

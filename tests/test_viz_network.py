@@ -5,8 +5,6 @@ points, sixteen tie points, one observation given a 56 px blunder.  Checked agai
 estimates, marginal covariances and robust weights.
 """
 
-import copy
-import dataclasses
 
 import numpy as np
 import pytest
@@ -115,13 +113,18 @@ def test_blunder_is_red_and_inliers_are_not(case):
 
 
 def test_w_test_flags_when_present(case, tmp_path):
+    from theograph.results import result_to_dict
+
     result = case[1]
-    fam = copy.copy(result.family("ring images"))
-    fam.w_test = np.zeros(len(fam.weights))
-    fam.w_test[3] = -3.5  # above 3.29 in magnitude
-    rec = read_recording(record(dataclasses.replace(result, residuals=[fam]), tmp_path / "w.rrd", max_images=0))
+    data = result_to_dict(result)
+    entry = next(e for e in data["residuals"] if e["family"] == "ring images")
+    w_test = np.zeros((len(entry["weights"]), 2))
+    w_test[3, 1] = -3.5  # above 3.29 in magnitude
+    entry["w_test"] = w_test.tolist()
+    rec = read_recording(record(data, tmp_path / "w.rrd", max_images=0))
     red = np.all(rec.rgb("/sensor/C1/observed", "Points2D:colors") == C.FLAGGED, axis=1)
-    assert red[3] and np.array_equal(red, (fam.weights < 0.5) | (np.abs(fam.w_test) > 3.29))
+    weights = np.asarray(entry["weights"])
+    assert red[3] and np.array_equal(red, (weights < 0.5) | (np.abs(w_test).max(axis=1) > 3.29))
 
 
 def test_rays_join_each_station_to_the_points_it_saw(case):

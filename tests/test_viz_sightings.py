@@ -34,10 +34,9 @@ def case(tmp_path_factory):
     sig = rad_from_arcsec(1.0)
     p.add_family(SightingFactors("T1", names + names, a, e, sig, sig, name="angles"))
     d = np.linalg.norm(pts - truth.values[:3], axis=1)
-    d[2] += 0.5  # one blunder: flagged by its w-test below
+    d[2] += 0.5  # one blunder: flagged by its w-test
     p.add_family(DistanceFactors("T1", names, d, 0.002, name="distances"))
     result = solve(p)
-    result.family("distances").w_test = np.where(np.arange(9) == 2, 8.0, 0.5)
     rec = read_recording(record(result, tmp_path_factory.mktemp("viz") / "ts.rrd"))
     return result, pts, names, rec
 
@@ -68,6 +67,12 @@ def test_distance_lines_and_their_blunder(case):
     strips = rec.rows("/world/rays/T1/distances", "LineStrips3D:strips")[-1]
     assert np.allclose([s[1] for s in strips], pts, atol=1e-5)
     rgb = rec.rgb("/world/rays/T1/distances", "LineStrips3D:colors")
-    assert [tuple(c) == C.FLAGGED for c in rgb] == [i == 2 for i in range(9)]
-    assert all(tuple(c) == C.SIGHTING for c in rec.rgb("/world/rays/T1/sightings", "LineStrips3D:colors"))
+    st = result.statistics
+    w = st.w[[i for i, f in enumerate(st.family) if f == "distances"]]
+    assert int(np.argmax(np.abs(w))) == 2  # the blunder, and the rows its error spreads to, by their w-tests
+    assert [tuple(c) == C.FLAGGED for c in rgb] == list(np.abs(w) > 3.29)
+    w_angles = np.abs(st.w[[i for i, f in enumerate(st.family) if f == "angles"]]).reshape(18, 2).max(axis=1)
+    colors = rec.rgb("/world/rays/T1/sightings", "LineStrips3D:colors")
+    assert [tuple(c) == C.FLAGGED for c in colors] == list(w_angles > 3.29)
+    assert all(tuple(c) == C.SIGHTING for c, w in zip(colors, w_angles) if w <= 3.29)
     assert rec.entities("/world/images") == []  # no camera, no frusta

@@ -27,7 +27,7 @@ converts to millimetres at the edges (:meth:`LabCalibration.intrinsics_mm`).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +45,9 @@ from theograph.model.parameters import (
     camera_parameters,
     station_parameters,
 )
+from theograph.result import Result
 from theograph.results import load_calibration, read_result, save_result
-from theograph.solver import SolveResult, SolverSettings, solve
+from theograph.solver import SolverSettings, solve
 
 __all__ = [
     "CollimatorReadings",
@@ -55,7 +56,6 @@ __all__ = [
     "LabSettings",
     "ObservabilityRow",
     "build_lab_problem",
-    "dense_marginals",
     "format_observability",
     "initial_values",
     "lab_free_parameters",
@@ -314,13 +314,13 @@ def build_lab_problem(readings: CollimatorReadings, settings: LabSettings | None
 class LabCalibration:
     """A solved lab calibration.
 
-    result: the :class:`~theograph.solver.SolveResult`; camera: the camera ParameterSet at the solution
+    result: the :class:`~theograph.result.Result`; camera: the camera ParameterSet at the solution
     (states as estimated); camera_labels, camera_covariance: labels ('camera.focal_px', ...) and (k, k)
     a-priori covariance (px^2, internal units) of the estimated camera parameters; settings; pixel_pitch_m,
     image_size_px as given with the readings.
     """
 
-    result: SolveResult
+    result: Result
     camera: ParameterSet
     camera_labels: tuple[str, ...]
     camera_covariance: np.ndarray
@@ -413,46 +413,13 @@ def solve_lab(readings: CollimatorReadings, settings: LabSettings | None = None,
     settings = settings or LabSettings()
     problem = build_lab_problem(readings, settings, station=station, camera=camera, focal_px=focal_px)
     solver = solver or SolverSettings(on_deficiency=settings.on_deficiency, covariance="parameters")
-    try:
-        res = solve(problem, solver)
-    except RuntimeError as exc:
-        # GTSAM's elimination tests its pivots without scaling; a lab problem mixes px and rad columns of
-        # very different information (e.g. a zero setting as a near-constraint) and may be refused although
-        # its diagonally scaled information is well conditioned.  Lab problems are small: invert densely.
-        if "ndeterminate" not in str(exc) or solver.covariance == "none":
-            raise
-        res = solve(problem, replace(solver, covariance="none"))
-        if res.undetermined:
-            raise
-        res.marginals = dense_marginals(problem)
+    res = solve(problem, solver)
     cam_var = problem[settings.camera_name]
     labels, cov = res.covariance(settings.camera_name)
     cam = cam_var.params.copy()
     cam.values = problem.value(cam_var).copy()
     return LabCalibration(res, cam, tuple(labels), np.array(cov), settings, readings.pixel_pitch_m,
                           tuple(readings.image_size_px) if readings.image_size_px is not None else None)
-
-
-def dense_marginals(problem: Problem) -> dict[str, np.ndarray]:
-    """Marginal covariances {variable name: (d, d)} of every estimated variable at the current values, from
-    the dense information matrix scaled to unit diagonal before inversion (for small problems)."""
-    import gtsam
-
-    gfg = problem.linear_graph(problem.evaluate(jacobians=True))
-    active = [v for v in problem.variables if v.dim > 0]
-    order = gtsam.Ordering()
-    for v in active:
-        order.push_back(v.key)
-    H, _ = gfg.hessian(order)
-    d = np.sqrt(np.diag(H))
-    if not np.all(d > 0):
-        raise ObservabilityError("the information matrix has zero diagonal entries")
-    cov = np.linalg.inv(H / d[:, None] / d[None, :]) / d[:, None] / d[None, :]
-    out, i = {}, 0
-    for v in active:
-        out[v.name] = cov[i:i + v.dim, i:i + v.dim]
-        i += v.dim
-    return out
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -511,6 +478,9 @@ class JointParameterPrior(FactorFamily):
                 raise InputError(f"{self.name}: {fixed} of {self.variable!r} are fixed; free them to use the prior")
             self._idx = (problem, var, comp)
         return self._idx[1:]
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.W[None]
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         var, comp = self._resolve(problem)

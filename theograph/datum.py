@@ -15,7 +15,7 @@ rows of ``S``.  :class:`InnerConstraints` adds these k rows as a factor ``C^T (x
 constrained solution satisfies the normal equations with the rows added for *any* weight (the data's
 gradient is orthogonal to the null space), so the estimate is exact.  The covariance GTSAM then computes is
 ``(N + C C^T / sigma_c^2)^-1 = Q + sigma_c^2 G (G^T C C^T G)^-1 G^T`` with ``Q`` the inner-constraint
-covariance; :func:`correct_covariances` subtracts the second term exactly.  (A weight large enough to make
+covariance; :func:`with_inner_constraints` subtracts the second term exactly.  (A weight large enough to make
 that term negligible would make the system too ill-conditioned for GTSAM's Cholesky.)
 :func:`s_transform` moves a solution given in another datum (e.g. with fixed points) into this one.
 
@@ -267,6 +267,9 @@ class InnerConstraints(FactorFamily):
     def labels(self):
         return [f"datum[{', '.join(self.defect_names)}]"]
 
+    def whitening(self, problem) -> np.ndarray:
+        return np.eye(self.k)[None] / self.sigma
+
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
         x = problem.get_estimate()
         raw = (self.C.T @ (x - self.x0))[None, :]
@@ -298,34 +301,15 @@ class InnerConstraints(FactorFamily):
                 f"({self.k} condition(s))")
 
 
-def correct_covariances(result) -> None:
-    """Turn the covariances of a :class:`~theograph.solver.SolveResult` of a problem with
-    :class:`InnerConstraints` into the exact inner-constraint covariances (in place).
-
-    Corrects ``result.marginals`` and replaces ``result.joint_covariance`` on this result object by a
-    corrected version.  Does nothing for problems without inner constraints.
-    """
+def with_inner_constraints(result):
+    """The :class:`~theograph.result.Result` of a problem with :class:`InnerConstraints`, with its
+    covariances turned into the exact inner-constraint covariances (a new result; ``result`` is not
+    changed).  Returns ``result`` itself for problems without inner constraints."""
     prob = result.problem
     ic = next((f for f in prob.families if isinstance(f, InnerConstraints)), None)
-    if ic is None or getattr(result, "_datum_corrected", False) or not result.marginals:
-        return
-    st = prob.structure
-    D = ic.covariance_correction(prob)
-    for name, c in list(result.marginals.items()):
-        v = prob[name]
-        o = st.est_offset[v.index]
-        result.marginals[name] = c - D[o:o + v.dim, o:o + v.dim]
-    original = result.joint_covariance
-
-    def joint_covariance(names, scaled: bool = False):
-        labels, c = original(names, scaled=False)
-        idx = np.concatenate([st.est_offset[prob[n].index] + np.arange(prob[n].dim) for n in names
-                              if prob[n].dim]) if names else np.zeros(0, int)
-        c = c - D[np.ix_(idx, idx)]
-        return labels, c * (result.variance_factor if scaled else 1.0)
-
-    result.joint_covariance = joint_covariance
-    result._datum_corrected = True
+    if ic is None or result.datum or not result.marginals:
+        return result
+    return result.with_covariance_correction(ic.covariance_correction(prob), ic.describe())
 
 
 def s_transform(dx: np.ndarray, Q: np.ndarray, G: np.ndarray, mask: np.ndarray, C: np.ndarray | None = None):

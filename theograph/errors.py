@@ -45,6 +45,16 @@ class ObservabilityError(TheographError):
         self.report = report
 
 
+class IndeterminateError(ObservabilityError):
+    """GTSAM found the linear system indeterminate (or too poorly conditioned to solve) near a variable.
+
+    ``variable`` names the variable GTSAM was eliminating (None when its message named none)."""
+
+    def __init__(self, message: str, variable: str | None = None, report=None):
+        super().__init__(message, report)
+        self.variable = variable
+
+
 class GeometryError(InputError):
     """A configuration that cannot be imaged or computed (e.g. a point behind the camera)."""
 

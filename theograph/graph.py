@@ -13,6 +13,9 @@ runs inside GTSAM's loops, so the cost per observation stays flat as problems gr
 
 from __future__ import annotations
 
+import contextlib
+import copy
+import re
 from dataclasses import dataclass
 
 import gtsam
@@ -20,7 +23,7 @@ import numpy as np
 import scipy.linalg
 
 from theograph.blas import single_threaded
-from theograph.errors import InputError
+from theograph.errors import IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
 from theograph.model.parameters import CAMERA_PARAMETERS, DISTORTION_MODELS, STATION_PARAMETERS, ParameterSet
 
@@ -63,9 +66,15 @@ class Variable:
 
 
 class Problem:
-    """A factor graph over named theodolite-camera variables."""
+    """A factor graph over named theodolite-camera variables.
+
+    A problem is built (``add_*``), then solved in place: the solver writes its estimates into
+    :attr:`full`.  :meth:`snapshot` makes the frozen copy a :class:`~theograph.result.Result` keeps, so
+    that changing or re-solving a problem never changes an earlier result.
+    """
 
     def __init__(self):
+        self.frozen = False
         self.variables: list[Variable] = []
         self.by_name: dict[str, Variable] = {}
         self.families: list[FactorFamily] = []
@@ -77,7 +86,72 @@ class Problem:
         self._gtsam_factors = gtsam.NonlinearFactorGraph()
 
     # ----- building ------------------------------------------------------------------------------
+    def _check_mutable(self, what: str) -> None:
+        if self.frozen:
+            raise InputError(f"cannot {what}: this problem is the snapshot a result keeps of its solution; "
+                             f"change the problem that was solved (or a copy of it) instead")
+
+    def invalidate(self) -> None:
+        """Forget everything derived from the variables' masks and the families (their structure,
+        orderings and GTSAM factors); call it after changing a variable's ``mask`` in place."""
+        self._check_mutable("invalidate it")
+        self._structure = None
+        self._offsets = None
+
+    def snapshot(self) -> Problem:
+        """A frozen copy at the current values: its own values, variables, masks and parameter states, and
+        shallow copies of the families (measurements are shared; nothing of a family's later changes,
+        such as a new robust kernel, reaches the copy).  Mutating it raises :class:`InputError`."""
+        snap = Problem.__new__(Problem)
+        snap.__dict__.update(self.__dict__)
+        full = self.full.copy()
+        full.flags.writeable = False
+        snap._full = full
+        snap.variables = []
+        for v in self.variables:
+            mask = v.mask.copy()
+            mask.flags.writeable = False
+            c = copy.copy(v)
+            c.mask = mask
+            c.params = None if v.params is None else v.params.copy()
+            snap.variables.append(c)
+        snap.by_name = {v.name: v for v in snap.variables}
+        snap._chunks = [full[v.offset:v.offset + v.size] for v in snap.variables]
+        snap.families = [f.detached() for f in self.families]
+        snap._structure = None
+        snap._offsets = None
+        snap.frozen = True
+        return snap
+
+    def copy(self, families=None) -> Problem:
+        """A mutable copy at the current values (own values, variables and masks) with ``families`` (default:
+        shallow copies of this problem's)."""
+        c = self.snapshot()
+        c.frozen = False
+        full = c._full.copy()
+        c._full = full
+        c._chunks = [full[v.offset:v.offset + v.size] for v in c.variables]
+        for v in c.variables:
+            v.mask = v.mask.copy()
+        if families is not None:
+            c.families = list(families)
+        return c
+
+    @property
+    def has_gtsam_factors(self) -> bool:
+        return bool(self._gtsam_factors.size())
+
+    @property
+    def gtsam_rows(self) -> int:
+        """Residual rows of GTSAM's own factors in the problem."""
+        return int(sum(self._gtsam_factors.at(i).dim() for i in range(self._gtsam_factors.size())))
+
+    def linearized_gtsam_factors(self) -> gtsam.GaussianFactorGraph | None:
+        """GTSAM's own factors linearised at the current values (None without any)."""
+        return self._gtsam_factors.linearize(self.gtsam_values()) if self.has_gtsam_factors else None
+
     def _add(self, name: str, kind: str, values, labels, units, mask, params=None, distortion=None) -> Variable:
+        self._check_mutable(f"add the variable {name!r}")
         if name in self.by_name:
             raise InputError(f"a variable named {name!r} exists already")
         values = np.array(values, dtype=float).reshape(-1)
@@ -147,9 +221,16 @@ class Problem:
                          np.ones(values.size, bool) if mask is None else mask)
 
     def add_family(self, family: FactorFamily) -> FactorFamily:
+        self._check_mutable(f"add the family {getattr(family, 'name', family)!r}")
         self.families.append(family)
         self._structure = None
         return family
+
+    def set_families(self, families) -> None:
+        """Replace the problem's factor families (e.g. by re-weighted ones)."""
+        self._check_mutable("replace its families")
+        self.families = list(families)
+        self.invalidate()
 
     def add_gtsam_factor(self, factor) -> None:
         """Add one of GTSAM's own nonlinear factors on this problem's point or vector variables.
@@ -158,6 +239,7 @@ class Problem:
         components, under their key (``problem[name].key``).  They are linearised by GTSAM from Python on a
         Python-held ``Values`` (no callback into Python, no copies).
         """
+        self._check_mutable("add a GTSAM factor")
         for k in factor.keys():
             if k >= len(self.variables):
                 raise InputError(f"GTSAM factor refers to key {k}, which is no variable of this problem")
@@ -203,6 +285,7 @@ class Problem:
         return self.full[self.structure.est_positions].copy()
 
     def set_estimate(self, x: np.ndarray) -> None:
+        self._check_mutable("set its estimate")
         self.full[self.structure.est_positions] = x
 
     # ----- structure -------------------------------------------------------------------------------
@@ -216,14 +299,26 @@ class Problem:
     # ----- linearisation ---------------------------------------------------------------------------
     def evaluate(self, jacobians: bool = True, robust: bool = True):
         """Evaluate every family: list of (family, Linearized, weights (M,))."""
-        out = []
-        for fam in self.families:
-            lin = fam.evaluate(self, jacobians)
-            w = np.ones(lin.residual.shape[0])
-            if robust and fam.robust is not None:
-                w = fam.robust.weight(np.linalg.norm(lin.residual, axis=1))
-            out.append((fam, lin, w))
-        return out
+        return [self._evaluate_family(fam, jacobians, robust) for fam in self.families]
+
+    def _evaluate_family(self, fam, jacobians: bool, robust: bool):
+        lin = fam.evaluate(self, jacobians)
+        w = np.ones(lin.residual.shape[0])
+        if robust and fam.robust is not None:
+            w = fam.robust.weight(np.linalg.norm(lin.residual, axis=1))
+        return fam, lin, w
+
+    def reweight(self, evaluated=None, robust: bool = True):
+        """Recompute, and hold, the whitening of every reweighted family at the current values (see
+        :class:`~theograph.factors.base.FactorFamily`).  With ``evaluated`` (an evaluation at these values)
+        returns it with those families evaluated again under their new whitening."""
+        fams = [f for f in self.families if f.reweighted]
+        for f in fams:
+            f.reweight(self)
+        if evaluated is None or not fams:
+            return evaluated
+        return [self._evaluate_family(fam, bool(lin.slots), robust) if fam.reweighted else (fam, lin, w)
+                for fam, lin, w in evaluated]
 
     def cost(self, evaluated=None, robust: bool = True) -> float:
         """Half the sum of (robustified) squared whitened residuals, plus GTSAM factors' error."""
@@ -257,10 +352,44 @@ class Problem:
         """The evaluated families as one linear system, ready to be emitted to GTSAM (with damping)."""
         return LinearSystem(self, evaluated)
 
+    def variable_description(self, key: int) -> str:
+        """Words for the variable with GTSAM key ``key``: its name, kind and estimated components."""
+        if not 0 <= key < len(self.variables):
+            return f"key {key}"
+        v = self.variables[key]
+        est = ", ".join(v.estimated_labels()) or "no estimated component"
+        return f"{v.kind} {v.name!r} ({est})"
+
     def linear_graph(self, evaluated, scaled: bool = False) -> gtsam.GaussianFactorGraph:
         """The undamped GTSAM linear factor graph of the evaluated families (and GTSAM factors), in the
         problem's own units unless ``scaled`` (see :class:`LinearSystem`)."""
         return LinearSystem(self, evaluated, scaled=scaled).graph(0.0)
+
+
+_NEAR_VARIABLE = re.compile(r"near\s+variable\s+(\d+)")
+
+
+@contextlib.contextmanager
+def gtsam_errors(problem: Problem, doing: str):
+    """Turn GTSAM's indeterminate-system error, raised while ``doing`` something with ``problem``'s linear
+    system, into an :class:`IndeterminateError` that names the variable GTSAM was eliminating.
+
+    This is the one place where GTSAM's error is recognised (by its message: the Python wrapper raises a
+    plain ``RuntimeError``)."""
+    try:
+        yield
+    except RuntimeError as exc:
+        text = str(exc)
+        if "ndetermin" not in text:
+            raise
+        m = _NEAR_VARIABLE.search(text)
+        key = int(m.group(1)) if m else None
+        name = problem.variables[key].name if key is not None and key < len(problem.variables) else None
+        where = f" near {problem.variable_description(key)}" if key is not None else ""
+        raise IndeterminateError(
+            f"the linear system is indeterminate{where} while {doing}: the observations do not determine "
+            f"it, or determine it too poorly to solve; fix it, give it a prior, or add observations "
+            f"(the observability report says which combinations are weak)", name) from None
 
 
 def _ordering(keys) -> gtsam.Ordering:
@@ -541,6 +670,20 @@ class _Memory:
         self.owner = owner
 
 
+def _accumulate_gtsam(linear: gtsam.GaussianFactorGraph, st: _Structure, diag: np.ndarray,
+                      grad: np.ndarray) -> None:
+    """Add GTSAM's own linearised factors to the diagonal of ``J^T J`` and to the gradient ``J^T r``
+    (both (n_estimated,), key order): what damping, scaling and the predicted decrease need of them."""
+    keys = set()
+    for i in range(linear.size()):
+        f = linear.at(i)
+        keys.update(f.keys())
+        diag[st.components(list(f.keys()))] += np.diag(f.information())
+    g = linear.gradientAtZero()  # -A^T b = J^T r: GTSAM's b is minus the whitened residual
+    for k in keys:
+        grad[st.components([k])] += g.at(k)
+
+
 class LinearSystem:
     """One linearisation of a problem: the filled factor layout and the diagonal of J^T J.
 
@@ -586,12 +729,12 @@ class LinearSystem:
                     diag += np.bincount(est[valid], weights=sq[valid], minlength=st.n_estimated)
                     grad += np.bincount(est[valid], weights=jr[valid], minlength=st.n_estimated)
         self._gtsam_lin = None
-        if problem._gtsam_factors.size():
-            self._gtsam_lin = problem._gtsam_factors.linearize(problem.gtsam_values())
-            problem._accumulate_dense_diag(self._gtsam_lin, diag)
+        if problem.has_gtsam_factors:
+            self._gtsam_lin = problem.linearized_gtsam_factors()
+            _accumulate_gtsam(self._gtsam_lin, st, diag, grad)
             scaled = False  # GTSAM's own factors are linearised unscaled
         self.diag = diag
-        self.gradient = None if self._gtsam_lin is not None else grad
+        self.gradient = grad
         if scaled:
             self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         else:
@@ -619,7 +762,8 @@ class LinearSystem:
         every elimination: ~10 % of one at 1e3 observations)."""
         gfg = self.emitted(lam)
         index = None if self._gtsam_lin is not None else self.layout.variable_index
-        return gfg.eliminatePartialSequential(self.structure.point_ordering, variableIndex=index)
+        with gtsam_errors(self.problem, "eliminating the points"):
+            return gfg.eliminatePartialSequential(self.structure.point_ordering, variableIndex=index)
 
     def reduced_normal_equations(self, ordering: gtsam.Ordering) -> tuple[np.ndarray, np.ndarray]:
         """The points eliminated (:meth:`eliminate_points`), the dense normal equations ``(H (n, n),
@@ -659,7 +803,12 @@ class LinearSystem:
 
     def solve(self, lam: float = 0.0) -> np.ndarray:
         """The step (n_estimated,) in the problem's own units and key order: Gauss-Newton for ``lam == 0``,
-        else damped by ``lam * diag(J^T J)``."""
+        else damped by ``lam * diag(J^T J)``.  Raises :class:`IndeterminateError` where GTSAM finds the
+        system indeterminate."""
+        with gtsam_errors(self.problem, "solving for a step"):
+            return self._solve(lam)
+
+    def _solve(self, lam: float) -> np.ndarray:
         st = self.structure
         if not st.point_ordering.size():
             return self.unscale(self.emitted(lam).optimize(st.ordering).vector())
@@ -680,10 +829,7 @@ class LinearSystem:
 
     def predicted_decrease(self, delta: np.ndarray, lam: float = 0.0) -> float | None:
         """The cost decrease the linear model predicts for the step ``delta`` that :meth:`solve` returned
-        for ``lam``: ``g.d - d.H.d / 2`` with ``(H + lam diag H) d = g``, ``g = -J^T r``.  None with GTSAM's
-        own factors in the problem (their gradient is not assembled here)."""
-        if self.gradient is None:
-            return None
+        for ``lam``: ``g.d - d.H.d / 2`` with ``(H + lam diag H) d = g``, ``g = -J^T r``."""
         return 0.5 * float(-self.gradient @ delta + lam * np.sum(self.diag * delta**2))
 
     def unscale(self, delta_scaled: np.ndarray) -> np.ndarray:

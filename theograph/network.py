@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.datum import InnerConstraints, correct_covariances, datum_defect
+from theograph.datum import InnerConstraints, datum_defect, with_inner_constraints
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.priors import PointPriors
 from theograph.graph import Problem
@@ -140,7 +140,7 @@ def adjust_network(problem: Problem, datum: Datum | str = "auto", settings: Solv
                 v.mask[STATION_INDEX[par]] = False
                 if v.params is not None:
                     v.params.states[par] = Fixed()
-        problem._structure = None
+        problem.invalidate()
         text = f"fixed stations: {', '.join(datum.stations)} ({', '.join(datum.station_parameters)} held)"
     elif kind == "free":
         pts = list(datum.points) if datum.points is not None else [
@@ -164,7 +164,7 @@ def adjust_network(problem: Problem, datum: Datum | str = "auto", settings: Solv
                 f"the datum ({text}) leaves the network free to move: {', '.join(defect.names)} "
                 f"({defect.size} condition(s)) are not fixed; add control, fix more, or use a free network")
     res = solve(problem, settings or SolverSettings())
-    correct_covariances(res)
+    res = with_inner_constraints(res)
     out = NetworkResult(res, kind, text, ic, notes=notes)
     if statistics and res.dof > 0 and res.marginals is not None:
         from theograph.statistics import global_test, observation_statistics

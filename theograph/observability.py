@@ -232,6 +232,16 @@ def point_information(problem, evaluated) -> tuple[np.ndarray, np.ndarray]:
             JtJ = (np.swapaxes(Jw, 1, 2) @ Jw) * ww[:, None, None]
             at = (var_idx[ok][:, None] * 9 + np.arange(9)).ravel()  # one bincount: much faster than np.add.at
             acc += np.bincount(at, weights=JtJ.ravel(), minlength=9 * n).reshape(n, 3, 3)
+    linear = problem.linearized_gtsam_factors()
+    for i in range(linear.size() if linear is not None else 0):
+        f = linear.at(i)
+        info = f.information()
+        o = 0
+        for k in f.keys():
+            d = int(dims[k])
+            if is_point[k]:
+                acc[k] += info[o:o + d, o:o + d]
+            o += d
     keys = np.flatnonzero(is_point)
     return keys, acc[keys]
 

@@ -87,7 +87,7 @@ def _joint_instrument_covariance(result) -> dict | None:
     point, say), not block by block; None when it is not available or too large."""
     names = [v.name for v in result.problem.variables if v.kind in ("station", "camera") and v.dim]
     n = sum(result.problem[nm].dim for nm in names)
-    if not names or n > JOINT_LIMIT or result.bayes_tree is None or result.undetermined:
+    if not names or n > JOINT_LIMIT or result.covariances is None or result.undetermined:
         return None
     labels, c = result.joint_covariance(names)
     return {"labels": list(labels), "matrix": [[_finite_or_none(x) for x in row] for row in c]}

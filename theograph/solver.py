@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-import gtsam
 import numpy as np
 
-from theograph.errors import ConvergenceError, GeometryError, InputError, ObservabilityError
+from theograph.errors import ConvergenceError, GeometryError, IndeterminateError, InputError, ObservabilityError
 from theograph.factors.priors import ParameterPriors
 from theograph.graph import Problem
-from theograph.observability import ObservabilityReport, analyse_with_priors
+from theograph.observability import analyse_with_priors
+from theograph.result import Covariances, FamilyResiduals, IterationRecord, Result, expand_held
 
 
 @dataclass
@@ -52,128 +52,6 @@ class SolverSettings:
             raise InputError(f"covariance must be 'all', 'parameters' or 'none', got {self.covariance!r}")
 
 
-@dataclass
-class IterationRecord:
-    iteration: int
-    cost: float
-    lambda_: float
-    step_norm: float
-    accepted: bool
-    seconds: float
-    phase: str = "least-squares"  # or 'robust': robust kernels switched on after least squares converged
-
-
-@dataclass
-class FamilyResiduals:
-    """Residuals of one factor family at the solution: ``raw`` (M, m) in ``unit``, ``whitened`` (M, m),
-    robust ``weights`` (M,)."""
-
-    name: str
-    group: str
-    unit: str
-    labels: list[str]
-    raw: np.ndarray
-    whitened: np.ndarray
-    weights: np.ndarray
-    angular_arcsec: np.ndarray | None = None  # image families: atan(residual / focal length), eq (33) of doc 000
-
-
-@dataclass
-class SolveResult:
-    problem: Problem
-    converged: bool
-    reason: str
-    iterations: list[IterationRecord]
-    cost_initial: float
-    cost: float
-    n_rows: int
-    n_parameters: int
-    observability: ObservabilityReport | None
-    residuals: list[FamilyResiduals]
-    marginals: dict[str, np.ndarray] = field(default_factory=dict)
-    undetermined: set[str] = field(default_factory=set)
-    seconds: float = 0.0
-    bayes_tree: object = None
-
-    @property
-    def dof(self) -> int:
-        return self.n_rows - self.n_parameters
-
-    @property
-    def variance_factor(self) -> float:
-        """A-posteriori variance factor sigma0^2 = v^T P v / dof (1 when the a-priori sigmas are right)."""
-        if self.dof <= 0:
-            return float("nan")
-        vpv = sum(float(np.sum(r.weights[:, None] * r.whitened**2)) for r in self.residuals)
-        return vpv / self.dof
-
-    @property
-    def sigma0(self) -> float:
-        return float(np.sqrt(self.variance_factor))
-
-    def estimate(self, label: str) -> float:
-        var, i = self._locate(label)
-        return float(self.problem.value(var)[i])
-
-    @property
-    def estimates(self) -> dict[str, float]:
-        return {lab: float(self.problem.value(v)[i]) for v in self.problem.variables
-                for i, lab in enumerate(v.labels)}
-
-    def _locate(self, label: str):
-        name, _, comp = label.rpartition(".")
-        var = self.problem.by_name.get(name)
-        if var is None or label not in var.labels:
-            raise InputError(f"no parameter {label!r}")
-        return var, var.labels.index(label)
-
-    def covariance(self, name: str, scaled: bool = False) -> tuple[tuple[str, ...], np.ndarray]:
-        """Marginal covariance of the estimated components of variable ``name`` (internal units^2);
-        ``scaled`` multiplies by the a-posteriori variance factor."""
-        var = self.problem[name]
-        if name not in self.marginals:
-            raise InputError(f"no covariance computed for {name!r} (settings.covariance?)")
-        c = self.marginals[name] * (self.variance_factor if scaled else 1.0)
-        return var.estimated_labels(), c
-
-    def sigma(self, label: str, scaled: bool = False) -> float:
-        """Standard deviation of one parameter (internal units); NaN if undetermined, 0 if fixed."""
-        var, i = self._locate(label)
-        if label in self.undetermined:
-            return float("nan")
-        if not var.mask[i]:
-            return 0.0
-        labels, c = self.covariance(var.name, scaled)
-        j = labels.index(label)
-        return float(np.sqrt(c[j, j]))
-
-    def correlation(self, name: str) -> tuple[tuple[str, ...], np.ndarray]:
-        labels, c = self.covariance(name)
-        s = np.sqrt(np.diag(c))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return labels, c / s[:, None] / s[None, :]
-
-    def joint_covariance(self, names: list[str], scaled: bool = False) -> tuple[list[str], np.ndarray]:
-        """Joint marginal covariance of several variables (labels, (n, n))."""
-        if self.bayes_tree is None:
-            raise InputError("no covariance was computed (settings.covariance='none')")
-        keys = []
-        labels = []
-        for n in names:
-            v = self.problem[n]
-            if v.dim:
-                keys.append(v.key)
-                labels += list(v.estimated_labels())
-        c = self.bayes_tree.joint(keys)
-        return labels, c * (self.variance_factor if scaled else 1.0)
-
-    def family(self, name: str) -> FamilyResiduals:
-        for r in self.residuals:
-            if r.name == name:
-                return r
-        raise InputError(f"no factor family {name!r}; have {[r.name for r in self.residuals]}")
-
-
 def _hold_undetermined(problem: Problem, findings) -> list[tuple]:
     """Hold one parameter of every undetermined combination at its start value (a minimal constraint).
 
@@ -192,28 +70,14 @@ def _hold_undetermined(problem: Problem, findings) -> list[tuple]:
         var = problem.by_name[name]
         changed.append((var, var.mask.copy()))
         var.mask[var.labels.index(pivot)] = False
-    problem._structure = None
+    problem.invalidate()
     return changed
-
-
-def _expand_held(var, cov: np.ndarray, held_mask: np.ndarray | None, fill: float = np.nan) -> np.ndarray:
-    """A covariance computed while some components of ``var`` were held (``held_mask`` marks the ones
-    that were estimated then), expanded to all its estimated components; held rows/columns get ``fill``
-    (NaN: undetermined; 0: the covariance under the minimal constraint, in which they are fixed)."""
-    if held_mask is None:
-        return cov
-    solve_labels = [lab for lab, m in zip(var.labels, held_mask) if m]
-    labels = var.estimated_labels()
-    pos = [labels.index(lab) for lab in solve_labels]
-    out = np.full((len(labels), len(labels)), fill)
-    out[np.ix_(pos, pos)] = cov
-    return out
 
 
 def _release(problem: Problem, changed) -> None:
     for var, mask in reversed(changed):
         var.mask[:] = mask
-    problem._structure = None
+    problem.invalidate()
 
 
 CONVERGED_PREDICTED = "the Gauss-Newton step predicts a decrease of the cost below a tenth of the tolerance"
@@ -224,8 +88,8 @@ def _log(settings: SolverSettings, msg: str):
         settings.progress(msg)
 
 
-def _n_rows(evaluated) -> int:
-    return int(sum(lin.residual.size for _, lin, _ in evaluated))
+def _n_rows(evaluated, problem: Problem) -> int:
+    return int(sum(lin.residual.size for _, lin, _ in evaluated)) + problem.gtsam_rows
 
 
 def _tolerance(settings: SolverSettings, cost: float) -> float:
@@ -258,9 +122,10 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
             lam_step = lam if lam > settings.lambda_gauss_newton else 0.0
             try:
                 delta = system.solve(lam_step)
-            except RuntimeError as exc:
+            except IndeterminateError:
+                # damping makes an indeterminate (or nearly so) system solvable; at its maximum it is not
                 if settings.method == "gn" or lam >= settings.lambda_max:
-                    raise ConvergenceError(f"the linear system could not be solved: {exc}") from None
+                    raise
                 lam = max(lam * 10.0, settings.lambda_initial)
                 continue
             predicted = system.predicted_decrease(delta, lam_step)
@@ -292,6 +157,10 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                     trial = problem.evaluate(jacobians=True, robust=robust)  # the model was wrong: go on
                     last = False
                 x, cost, evaluated = x_new, new_cost, trial
+                if any(f.reweighted for f in problem.families):
+                    # the new point's own observation weights (iteratively reweighted least squares)
+                    evaluated = problem.reweight(evaluated, robust)
+                    cost = problem.cost(evaluated, robust=robust)
                 linearised = not last
                 system = None
                 lam = lam * 0.1 if lam > 0 else 0.0
@@ -323,7 +192,7 @@ def prepare(problem: Problem) -> None:
         f.labels()  # made once per family
 
 
-def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResult:
+def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
     """Adjust ``problem`` in place and return the result with statistics and covariances."""
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
@@ -331,8 +200,9 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResu
     st = problem.structure
     if st.n_estimated == 0:
         raise InputError("nothing to estimate: every parameter is fixed")
+    problem.reweight()  # observation weights that depend on the state: at the starting values
     evaluated = problem.evaluate(jacobians=True, robust=False)
-    n_rows = _n_rows(evaluated)
+    n_rows = _n_rows(evaluated, problem)
     if n_rows < st.n_estimated:
         raise InputError(f"too few observations: {n_rows} residual rows for {st.n_estimated} unknowns")
     report = None
@@ -373,37 +243,39 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> SolveResu
     for f, lin, w in evaluated:
         if isinstance(f, ParameterPriors) and not len(f):
             continue
-        angular = f.angular_arcsec(problem, lin.raw) if hasattr(f, "angular_arcsec") else None
-        residuals.append(FamilyResiduals(f.name, f.group, f.unit, f.labels(), lin.raw, lin.residual, w, angular))
-    n_rows = _n_rows(evaluated)
-    result = SolveResult(problem, converged, reason, records, cost_initial, cost, n_rows,
-                         st.n_estimated, report, residuals,
-                         undetermined=undetermined)
+        residuals.append(FamilyResiduals(f.name, f.group, f.unit, f.labels(), lin.raw, lin.residual, w,
+                                         f.angular_arcsec(problem, lin.raw), f.kind))
+    n_rows = _n_rows(evaluated, problem)
+    covariances, marginals = None, {}
     if settings.covariance != "none":
         _log(settings, "computing covariances")
-        result.bayes_tree, result.marginals = marginal_covariances(problem, evaluated, settings.covariance,
-                                                                   undetermined)
+        covariances, marginals = marginal_covariances(problem, evaluated, settings.covariance, undetermined)
     if held:
         # The held parameters stay at their start values; their covariance rows are NaN (undetermined).
         held_masks = {var.key: var.mask.copy() for var, _ in held}
         _release(problem, held)
-        result.marginals = {name: _expand_held(problem[name], c, held_masks.get(problem[name].key))
-                            for name, c in result.marginals.items()}
-        if result.bayes_tree is not None:
-            result.bayes_tree.held_masks = held_masks
-    result.seconds = time.perf_counter() - t0
-    return result
+        final = {k: (m, problem.variables[k].mask.copy()) for k, m in held_masks.items()}
+        marginals = {name: expand_held(final[problem[name].key][1], final[problem[name].key][0], c)
+                     if problem[name].key in final else c for name, c in marginals.items()}
+        if covariances is not None:
+            covariances = covariances.with_held(final)
+    snapshot = problem.snapshot()
+    if covariances is not None:
+        covariances = covariances.with_held(covariances.held, snapshot)
+    return Result(snapshot, converged, reason, tuple(records), cost_initial, cost, n_rows, st.n_estimated,
+                  report, tuple(residuals), marginals, covariances, frozenset(undetermined),
+                  time.perf_counter() - t0)
 
 
 def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", undetermined=frozenset()):
     """Marginal covariances (a-priori, internal units^2) of every estimated variable at the current values.
 
-    Returns ``(covariances, {variable name: (d, d) covariance})`` where ``covariances`` answers joint
-    queries; ``which='parameters'`` skips points.  Parameters in ``undetermined`` get NaN rows and columns.
+    Returns ``(covariances, {variable name: (d, d) covariance})`` where ``covariances`` (a
+    :class:`~theograph.result.Covariances`) answers joint queries; ``which='parameters'`` skips points.
+    Parameters in ``undetermined`` get NaN rows and columns.
     """
     evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True)
-    system = problem.linear_system(evaluated)
-    cov = Covariances(problem, system)
+    cov = Covariances.from_system(problem, problem.linear_system(evaluated))
     out = {}
     for v in problem.variables:
         if v.dim == 0 or (which == "parameters" and v.kind == "point"):
@@ -417,52 +289,3 @@ def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", u
                 c[:, bad] = np.nan
         out[v.name] = c
     return cov, out
-
-
-class Covariances:
-    """GTSAM's Bayes tree of the (column-scaled) linear system at the solution, answering marginal and
-    joint covariance queries in the problem's own units.
-
-    ``marginalCovariance(key)`` and ``jointMarginalCovariance(keys).at(a, b)`` mirror GTSAM's Bayes-tree
-    methods (unscaled), so code written against a ``gtsam.GaussianBayesTree`` works unchanged."""
-
-    def __init__(self, problem: Problem, system):
-        self.system = system
-        self.problem = problem
-        self.tree = system.emitted(0.0).eliminateMultifrontal(problem.structure.ordering)
-        self.held_masks: dict[int, np.ndarray] = {}  # key -> estimated mask while parameters were held
-
-    def _scale(self, key: int) -> np.ndarray:
-        st = self.system.structure
-        o = st.est_offset[key]
-        return self.system.scale[o:o + st.dims[key]]
-
-    def marginal(self, key: int) -> np.ndarray:
-        """Marginal covariance over the variable's estimated components under the minimal constraint
-        that held undetermined combinations: the held components have zero rows and columns (they were
-        fixed), so the covariance of any determined combination comes out right."""
-        c = self.system.unscale_covariance(key, self.tree.marginalCovariance(key))
-        held = self.held_masks.get(key)
-        return c if held is None else _expand_held(self.problem.variables[key], c, held, fill=0.0)
-
-    marginalCovariance = marginal
-
-    def joint(self, keys: list[int]) -> np.ndarray:
-        jm = self.jointMarginalCovariance(keys)
-        return np.block([[jm.at(a, b) for b in keys] for a in keys])
-
-    def jointMarginalCovariance(self, keys) -> _JointMarginal:
-        kv = gtsam.KeyVector()
-        for k in keys:
-            kv.append(int(k))
-        return _JointMarginal(self, self.tree.jointMarginalCovariance(kv))
-
-
-class _JointMarginal:
-    def __init__(self, cov: Covariances, jm):
-        self._cov, self._jm = cov, jm
-
-    def at(self, a: int, b: int) -> np.ndarray:
-        if a in self._cov.held_masks or b in self._cov.held_masks:
-            raise InputError("joint covariances of variables with held (undetermined) parameters are not available")
-        return self._jm.at(a, b) * self._cov._scale(a)[:, None] * self._cov._scale(b)[None, :]

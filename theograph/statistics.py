@@ -1,4 +1,4 @@
-"""Adjustment statistics a surveyor expects, computed from a :class:`~theograph.solver.SolveResult`.
+"""Adjustment statistics a surveyor expects, computed from a :class:`~theograph.result.Result`.
 
 All quantities use the whitened system of the solution: residual rows ``r = W (f(x) - l)`` with ``W``
 the inverse Cholesky factor of each observation's covariance, Jacobian ``J`` (robust weights applied), and
@@ -31,7 +31,7 @@ import numpy as np
 import scipy.stats
 
 from theograph.errors import InputError, ObservabilityError
-from theograph.factors.base import Linearized
+from theograph.factors.base import FactorFamily, Linearized
 
 SKIP_GROUPS = ("datum",)
 
@@ -96,7 +96,7 @@ class _Cofactors:
         self.st = st
         self.Q = None
         self.bt = None
-        if st.n_estimated <= dense_limit and prob._gtsam_factors.size() == 0:
+        if st.n_estimated <= dense_limit and not prob.has_gtsam_factors:
             from theograph.datum import dense_jacobian
 
             A = dense_jacobian(prob, evaluated)
@@ -108,11 +108,11 @@ class _Cofactors:
             Linv = np.linalg.inv(L)
             self.Q = Linv.T @ Linv
         else:
-            self.bt = result.bayes_tree  # answers in the problem's own (unscaled) units
+            self.bt = result.covariances  # answers in the problem's own (unscaled) units
             if self.bt is None:
-                from theograph.solver import Covariances
+                from theograph.result import Covariances
 
-                self.bt = Covariances(prob, prob.linear_system(evaluated))
+                self.bt = Covariances.from_system(prob, prob.linear_system(evaluated))
         self._cache = {}
 
     def cols(self, var_indices) -> np.ndarray:
@@ -160,7 +160,7 @@ class _Cofactors:
             ev2.append((fm, Linearized(res, ln.raw, ln.slots), ww))
         system = self.problem.linear_system(ev2)
         # the emitted graph has scaled columns: unscale its solution (key order = estimate order)
-        return system.unscale(system.emitted(0.0).optimize(self.st.ordering).vector())
+        return system.solve(0.0)
 
 
 def _observation_groups(problem, lin):
@@ -283,13 +283,8 @@ def delta0(alpha: float, power: float) -> float:
     return float(scipy.stats.norm.ppf(1 - alpha / 2) + scipy.stats.norm.ppf(power))
 
 
-def _row_info(fam, M, m):
-    rl = fam.row_labels() if hasattr(fam, "row_labels") else None
-    if rl is None or len(rl) != M * m:
-        base = fam.labels() if len(fam.labels()) == M else [f"{fam.name}[{i}]" for i in range(M)]
-        rl = base if m == 1 else [f"{b}[{j}]" for b in base for j in range(m)]
-    units = fam.row_units() if hasattr(fam, "row_units") else [fam.unit] * (M * m)
-    return rl, units
+def _row_info(fam):
+    return fam.row_labels(), fam.row_units()
 
 
 def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, dense_limit: int = 3000,
@@ -314,7 +309,7 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
         M, m = lin.residual.shape
         H = hat_blocks(result, evaluated, cof, fi)  # whitened, weighted
         R = np.eye(m)[None] - H
-        Wf = _whitening(fam, lin, M, m, prob)  # (M, m, m) raw -> whitened
+        Wf = _whitening(fam, prob)  # (M, m, m) raw -> whitened
         sw = np.sqrt(w)
         Weff = Wf * sw[:, None, None]
         r_w = lin.residual * sw[:, None]
@@ -333,7 +328,7 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
             cov_adj = Winv @ H @ np.swapaxes(Winv, 1, 2)
             cov_v = Winv @ R @ np.swapaxes(Winv, 1, 2)
             normalized = lin.raw / np.sqrt(np.diagonal(cov_v, axis1=1, axis2=2))
-        rl, units = _row_info(fam, M, m)
+        rl, units = _row_info(fam)
         cols["labels"] += rl
         cols["family"] += [fam.name] * (M * m)
         cols["group"] += [fam.group] * (M * m)
@@ -358,31 +353,9 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
                                  critical_tau=tau_critical(alpha, dof), dof=dof, s0=s0)
 
 
-def _whitening(fam, lin, M, m, problem=None) -> np.ndarray:
-    """Per-observation whitening (M, m, m) of a family (raw -> whitened residual).
-
-    Families may expose ``whitening(problem)``; image and sighting families whose covariance depends on
-    the geometry (propagated encoder noise) are recomputed the way they compute it; otherwise the
-    family's constant ``W``, or (last resort) the diagonal ratio of whitened to raw residuals.
-    """
-    if hasattr(fam, "whitening") and problem is not None:
-        return np.asarray(fam.whitening(problem), float)
-    if problem is not None and hasattr(fam, "whitening"):
-        return fam.whitening(problem)
-    W = getattr(fam, "W", None)
-    if isinstance(W, np.ndarray) and W.shape == (M, m, m):
-        return W
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.where(lin.raw != 0, lin.residual / lin.raw, np.nan)
-    if np.any(~np.isfinite(d)):
-        sig = getattr(fam, "sigma", None)
-        if sig is not None:
-            d = np.broadcast_to(1.0 / np.asarray(sig, float).reshape(-1, 1), (M, m)).copy()
-        else:
-            raise InputError(f"{fam.name}: cannot recover the observation weights for the statistics")
-    out = np.zeros((M, m, m))
-    out[:, np.arange(m), np.arange(m)] = d
-    return out
+def _whitening(fam, problem) -> np.ndarray:
+    """Per-observation whitening (M, m, m) of a family (raw -> whitened residual), robust weights aside."""
+    return np.asarray(fam.whitening(problem), float)
 
 
 def mdb_effect(result, stats: ObservationStatistics, row: int, dense_limit: int = 3000):
@@ -397,7 +370,7 @@ def mdb_effect(result, stats: ObservationStatistics, row: int, dense_limit: int 
     fi, obs, j = int(stats.family_index[row]), int(stats.obs[row]), int(stats.row_in_obs[row])
     fam, lin, w = evaluated[fi]
     M, m = lin.residual.shape
-    W = _whitening(fam, lin, M, m, prob)[obs] * np.sqrt(w[obs])
+    W = _whitening(fam, prob)[obs] * np.sqrt(w[obs])
     a = W[:, j]
     # An observation larger by b changes the residual (predicted - observed) by -b: rows -W e_j b.
     dx = -cof.solve(evaluated, fi, obs, -a) * stats.mdb[row]
@@ -408,26 +381,56 @@ def mdb_effect(result, stats: ObservationStatistics, row: int, dense_limit: int 
 
 
 # ----- variance components -----------------------------------------------------------------------
-class _Scaled:
+class _Scaled(FactorFamily):
     """A family whose covariance is multiplied by ``variance`` (residuals and Jacobians / sqrt(variance))."""
 
-    def __init__(self, family, variance: float):
-        self._f = family
+    def __init__(self, family: FactorFamily, variance: float):
+        self.family = family
         self.variance = float(variance)
-
-    def __getattr__(self, name):
-        return getattr(self._f, name)
+        self.name, self.group, self.unit, self.kind = family.name, family.group, family.unit, family.kind
+        self.robust, self.is_prior = family.robust, family.is_prior
 
     def __len__(self):
-        return len(self._f)
+        return len(self.family)
 
     @property
-    def W(self):
-        W = getattr(self._f, "W", None)
-        return None if W is None else W / np.sqrt(self.variance)
+    def dim(self):
+        return self.family.dim
+
+    @property
+    def components(self):
+        return self.family.components
+
+    @property
+    def reweighted(self):
+        return self.family.reweighted
+
+    def reweight(self, problem) -> None:
+        self.family.reweight(problem)
+
+    def labels(self):
+        return self.family.labels()
+
+    def row_labels(self):
+        return self.family.row_labels()
+
+    def row_units(self):
+        return self.family.row_units()
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.family.whitening(problem) / np.sqrt(self.variance)
+
+    def angular_arcsec(self, problem, raw):
+        return self.family.angular_arcsec(problem, raw)
+
+    def observation_record(self, problem):
+        return self.family.observation_record(problem)
+
+    def detached(self):
+        return _Scaled(self.family.detached(), self.variance)
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
-        lin = self._f.evaluate(problem, jacobians)
+        lin = self.family.evaluate(problem, jacobians)
         s = 1.0 / np.sqrt(self.variance)
         slots = [(i, None if J is None else J * s) for i, J in lin.slots]
         return Linearized(lin.residual * s, lin.raw, slots)
@@ -479,44 +482,43 @@ def variance_components(problem, groups=None, settings=None, max_iterations: int
     if unknown:
         raise InputError(f"variance components: unknown groups {unknown}; the problem has {all_groups}")
     variance = {g: 1.0 for g in groups}
+
+    def scaled():
+        return [(_Scaled(f, variance[f.group]) if f.group in variance else f) for f in original]
+
     history = []
     converged = False
-    result = None
-    try:
-        for it in range(1, max_iterations + 1):
-            problem.families[:] = [(_Scaled(f, variance[f.group]) if f.group in variance else f)
-                                   for f in original]
-            problem._structure = None
-            result = solve(problem, settings)
-            st = observation_statistics(result, dense_limit=dense_limit)
-            wres = {g: 0.0 for g in groups}
-            red = {g: 0.0 for g in groups}
-            nrow = {g: 0 for g in groups}
-            for r in result.residuals:
-                if r.group in wres:
-                    wres[r.group] += float(np.sum(r.weights[:, None] * r.whitened**2))
-            for g in groups:
-                sel = np.array([x == g for x in st.group])
-                red[g] = float(np.sum(st.redundancy[sel]))
-                nrow[g] = int(np.sum(sel))
-            update = {}
-            for g in groups:
-                if red[g] <= 1e-9:
-                    raise InputError(f"variance components: group {g!r} has no redundancy")
-                update[g] = wres[g] / red[g]
-                variance[g] *= update[g]
-            history.append(dict(variance))
-            if all(abs(u - 1.0) < tol for u in update.values()):
-                converged = True
-                break
-        # one last solve with the final weights so the returned result is consistent
-        problem.families[:] = [(_Scaled(f, variance[f.group]) if f.group in variance else f) for f in original]
-        problem._structure = None
-        result = solve(problem, settings)
-    finally:
-        if not keep_scaled:
-            problem.families[:] = original
-            problem._structure = None
+    work = problem.copy()  # solved with re-scaled families; the problem's own families stay as they are
+    for it in range(1, max_iterations + 1):
+        work.set_families(scaled())
+        result = solve(work, settings)
+        st = observation_statistics(result, dense_limit=dense_limit)
+        wres = {g: 0.0 for g in groups}
+        red = {g: 0.0 for g in groups}
+        nrow = {g: 0 for g in groups}
+        for r in result.residuals:
+            if r.group in wres:
+                wres[r.group] += float(np.sum(r.weights[:, None] * r.whitened**2))
+        for g in groups:
+            sel = np.array([x == g for x in st.group])
+            red[g] = float(np.sum(st.redundancy[sel]))
+            nrow[g] = int(np.sum(sel))
+        update = {}
+        for g in groups:
+            if red[g] <= 1e-9:
+                raise InputError(f"variance components: group {g!r} has no redundancy")
+            update[g] = wres[g] / red[g]
+            variance[g] *= update[g]
+        history.append(dict(variance))
+        if all(abs(u - 1.0) < tol for u in update.values()):
+            converged = True
+            break
+    # one last solve with the final weights so the returned result is consistent
+    work.set_families(scaled())
+    result = solve(work, settings)
+    problem.full[:] = work.full  # the problem ends at the final solution
+    if keep_scaled:
+        problem.set_families(scaled())
     return VarianceComponents(variance, red, nrow, len(history), converged, history, result)
 
 

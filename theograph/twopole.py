@@ -57,7 +57,8 @@ from theograph.model.parameters import (
     station_parameters,
 )
 from theograph.observability import NULL_TOL, ObservabilityReport, analyse_with_priors
-from theograph.solver import SolveResult, SolverSettings, solve
+from theograph.result import Result
+from theograph.solver import SolverSettings, solve
 from theograph.units import (
     arcsec_from_rad,
     deg_from_rad,
@@ -457,7 +458,7 @@ class TwoPoleResult:
     or 'undetermined'; ``observability``: the solver's report; ``image_mean_abs_px`` (u, v) and
     ``image_rms_px``; ``sighting_rms_arcsec`` (horizontal, vertical) or None; ``notes`` in words."""
 
-    solve: SolveResult
+    solve: Result
     station: ParameterSet
     free: tuple
     held: tuple
@@ -550,7 +551,7 @@ def calibrate_two_pole(measurements: TwoPoleMeasurementSet, settings: TwoPoleSet
     labels = list(st_var.estimated_labels())
     names = [lab.split(".", 1)[1] for lab in labels]
     # The raw (gauge-constrained) covariance; the solver's marginals have NaN rows for undetermined labels.
-    C = (result.bayes_tree.marginalCovariance(st_var.key) if st_var.dim else np.zeros((0, 0))) * scale**2
+    C = (result.covariances.marginal(st_var.key) if st_var.dim else np.zeros((0, 0))) * scale**2
     sigma = {}
     for i, n in enumerate(names):
         sigma[n] = math.nan if labels[i] in result.undetermined else float(np.sqrt(C[i, i]))

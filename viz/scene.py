@@ -29,6 +29,7 @@ import numpy as np
 from theograph.errors import GeometryError, InputError
 from theograph.model import camera_parameters, corrected_readings, project, station_parameters
 from theograph.model.parameters import CAMERA_INDEX, CAMERA_NAMES, STATION_INDEX, STATION_NAMES
+from theograph.result import Result
 from theograph.results import OBSERVATIONS_SCHEMA
 
 BLUNDER_WEIGHT = 0.5  # robust weight below which an observation is drawn as a blunder
@@ -311,10 +312,12 @@ def _result_dict(result_or_path):
             if not isinstance(result_or_path.get(key), dict):
                 raise InputError(f"a result dictionary needs a {key!r} section; got keys {sorted(result_or_path)}")
         return result_or_path, None, {}, "<dict>"
-    if hasattr(result_or_path, "problem") and hasattr(result_or_path, "residuals"):
-        w = {r.name: np.asarray(r.w_test) for r in result_or_path.residuals if getattr(r, "w_test", None) is not None}
-        return result_to_dict(result_or_path), result_or_path.problem, w, "<SolveResult>"
-    raise InputError(f"expected a result file path, a result dictionary or a SolveResult, got "
+    if isinstance(result_or_path, Result):
+        from theograph.report.enrich import enrich_result_dict
+
+        data = enrich_result_dict(result_to_dict(result_or_path), result_or_path)  # with its w-tests
+        return data, result_or_path.problem, {}, "<Result>"
+    raise InputError(f"expected a result file path, a result dictionary or a Result, got "
                      f"{type(result_or_path).__name__}")
 
 

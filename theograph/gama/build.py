@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.datum import InnerConstraints, correct_covariances, datum_defect, describe_datum
+from theograph.datum import InnerConstraints, datum_defect, describe_datum, with_inner_constraints
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors import geodetic as G
 from theograph.gama.approx import WorldObservation, approximate, require_all
@@ -436,5 +436,5 @@ def adjust(network, settings: SolverSettings | None = None, approximate_xyz: dic
     gp = build_problem(network, approximate_xyz, covariance_as_gama)
     settings = settings or SolverSettings(relative_tolerance=1e-14, absolute_tolerance=1e-20, max_iterations=50)
     res = solve(gp.problem, settings)
-    correct_covariances(res)
+    res = with_inner_constraints(res)
     return GamaAdjustment(gp, res)
