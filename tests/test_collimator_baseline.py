@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from theograph.factors.check import central_differences
 
 from theograph.errors import InputError, ObservabilityError
 from theograph.methods.collimator import (
@@ -104,13 +105,8 @@ def _numeric_partials(alpha, x, h_x=1e-9, h_a=1e-7):
         ft = fit_precision_angle(a, xx)
         return np.array([ft.x0_m, ft.f_m, ft.prs_m2])
     n = alpha.size
-    jx, ja = np.zeros((3, n)), np.zeros((3, n))
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = 1.0
-        jx[:, i] = (q(alpha, x + h_x * e) - q(alpha, x - h_x * e)) / (2 * h_x)
-        ja[:, i] = (q(alpha + h_a * e, x) - q(alpha - h_a * e, x)) / (2 * h_a)
-    return jx, ja
+    return (central_differences(lambda xx: q(alpha, xx), x, np.full(n, h_x)),
+            central_differences(lambda a: q(a, x), alpha, np.full(n, h_a)))
 
 
 def test_partials_match_numerical_differentiation():

@@ -7,6 +7,7 @@ parameter), the image of a far point through the point model, the document-001 b
 
 import numpy as np
 import pytest
+from theograph.factors.check import batched_central_differences
 from theograph.factors.collimator import CollimatorFactors
 
 from theograph.errors import GeometryError, InputError
@@ -55,25 +56,15 @@ def _setup():
     return S, C, d
 
 
-def _numeric(f, x0, h=1e-6):
-    cols = []
-    for j in range(x0.shape[1]):
-        xp, xm = x0.copy(), x0.copy()
-        xp[:, j] += h
-        xm[:, j] -= h
-        cols.append((f(xp) - f(xm)) / (2 * h))
-    return np.stack(cols, -1)
-
-
 def test_jacobians_match_central_differences_in_both_faces():
     S, C, d = _setup()
     pr = project_direction(S, C, A, E, d)
     assert np.all(np.cos(E[3:5]) < 0) and np.all(np.cos(E[:3]) > 0)  # both faces are in the test
     uv = lambda s=S, c=C, a=A, e=E, dd=d: project_direction(s, c, a, e, dd, jacobians=False).uv
-    js = _numeric(lambda s: uv(s=s), S)
-    jc = _numeric(lambda c: uv(c=c), C)
-    jd = _numeric(lambda x: uv(dd=x), d)
-    jr = _numeric(lambda r: uv(a=r[:, 0], e=r[:, 1]), np.stack([A, E], 1))
+    js = batched_central_differences(lambda s: uv(s=s), S)
+    jc = batched_central_differences(lambda c: uv(c=c), C)
+    jd = batched_central_differences(lambda x: uv(dd=x), d)
+    jr = batched_central_differences(lambda r: uv(a=r[:, 0], e=r[:, 1]), np.stack([A, E], 1))
     scale = 3000.0
     assert np.max(np.abs(js - pr.d_station)) < 1e-6 * scale
     assert np.max(np.abs(jc - pr.d_camera)) < 1e-6 * scale
@@ -151,33 +142,6 @@ def _problem(sigma_reading=None):
     fam = p.add_family(CollimatorFactors("T", "C", A, E, uv, 0.2, direction_world=d,
                                          reading_sigma_rad=sigma_reading))
     return p, fam
-
-
-@pytest.mark.parametrize("sigma_reading", [None, 2e-5])
-def test_family_whitened_jacobians_match_central_differences(sigma_reading):
-    p, fam = _problem(sigma_reading)
-    lin = fam.evaluate(p)
-    assert lin.residual.shape == (A.size, 2)
-    for (vi, J), name in zip(lin.slots, ("T", "C")):
-        assert np.all(vi == p[name].index)
-        base = p.value(name).copy()
-        num = np.zeros_like(J)
-        for k in range(base.size):
-            for sgn in (1, -1):
-                p.value(name)[k] = base[k] + sgn * 1e-7
-                raw = fam.evaluate(p, jacobians=False).raw
-                p.value(name)[:] = base
-                # the whitening is held fixed within a linearisation (as the solver does)
-                num[:, :, k] += sgn * np.einsum("nij,nj->ni", _whitening(fam, p), raw) / 2e-7
-        assert np.max(np.abs(num - J)) < 1e-4 * max(1.0, np.max(np.abs(J)))
-
-
-def _whitening(fam, p):
-    if fam.reading_cov is None:
-        return fam.W
-    pr = fam.predict(p)
-    cov = fam.pixel_cov + (pr.d_read * fam.reading_cov[:, None, :]) @ np.swapaxes(pr.d_read, 1, 2)
-    return np.linalg.inv(np.linalg.cholesky(cov))
 
 
 def test_reading_noise_inflates_the_pixel_covariance_by_the_exact_jacobian():

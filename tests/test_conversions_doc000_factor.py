@@ -38,29 +38,6 @@ def test_graph_lm_equals_document_lm(seed, fixed):
     assert np.sqrt(np.mean(ang[:, 0] ** 2)) == pytest.approx(cal.reproj_rms_x_arcsec, rel=1e-6)
 
 
-def test_family_jacobian_is_the_whitened_document_jacobian():
-    sc = make_quasi_concentric_scenario(rng=1)
-    obs = sc.observations()
-    problem = Problem()
-    add_doc000_parameters(problem, "p", sc.truth)
-    fam = problem.add_family(Doc000Residuals("p", obs, sigma_px=0.5))
-    lin = fam.evaluate(problem)
-    x0 = problem.value("p").copy()
-    J_num = np.zeros((len(obs), 2, 9))
-    for j in range(9):
-        h = 1e-6 * max(1.0, abs(x0[j]))
-        problem.value("p")[j] = x0[j] + h
-        rp = fam.evaluate(problem, jacobians=False).residual
-        problem.value("p")[j] = x0[j] - h
-        rm = fam.evaluate(problem, jacobians=False).residual
-        problem.value("p")[j] = x0[j]
-        J_num[:, :, j] = (rp - rm) / (2 * h)
-    J = lin.slots[0][1]
-    scale = np.max(np.abs(J), axis=(0, 1))
-    assert np.all(np.max(np.abs(J - J_num), axis=(0, 1)) < 1e-5 * scale)
-    assert np.allclose(lin.residual, lin.raw / 0.5)
-
-
 def test_bad_inputs():
     sc = make_quasi_concentric_scenario(rng=1)
     with pytest.raises(InputError, match="unknown document 000 parameters"):

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from theograph.factors.check import batched_central_differences
 
 from theograph.errors import GeometryError, InputError
 from theograph.model import camera_parameters, project, sight, station_parameters, world_from_telescope
@@ -39,16 +40,6 @@ def random_instrument(rng, n, face_right=False, high=False):
     return st, cam, a, e, p
 
 
-def numeric_jac(fun, x, eps):
-    cols = []
-    for k in range(x.shape[1]):
-        xp, xm = x.copy(), x.copy()
-        xp[:, k] += eps
-        xm[:, k] -= eps
-        cols.append((fun(xp) - fun(xm)) / (2 * eps))
-    return np.stack(cols, axis=-1)
-
-
 @pytest.mark.parametrize("distortion", ["brown", "image_radial"])
 @pytest.mark.parametrize("case", ["face_left", "face_right", "near_zenith"])
 def test_projection_jacobians_match_central_differences(distortion, case):
@@ -60,14 +51,14 @@ def test_projection_jacobians_match_central_differences(distortion, case):
     scale = np.abs(pr.d_station).max()
     assert scale > 0
     f = lambda S: project(S, cam, a, e, p, distortion, jacobians=False).uv
-    np.testing.assert_allclose(pr.d_station, numeric_jac(f, st, 1e-6), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(pr.d_station, batched_central_differences(f, st, 1e-6), rtol=1e-5, atol=1e-4)
     f = lambda C: project(st, C, a, e, p, distortion, jacobians=False).uv
-    np.testing.assert_allclose(pr.d_camera, numeric_jac(f, cam, 1e-6), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(pr.d_camera, batched_central_differences(f, cam, 1e-6), rtol=1e-5, atol=1e-4)
     f = lambda P: project(st, cam, a, e, P, distortion, jacobians=False).uv
-    np.testing.assert_allclose(pr.d_point, numeric_jac(f, p, 1e-6), rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(pr.d_point, batched_central_differences(f, p, 1e-6), rtol=1e-5, atol=1e-4)
     ae = np.stack([a, e], -1)
     f = lambda R: project(st, cam, R[:, 0], R[:, 1], p, distortion, jacobians=False).uv
-    np.testing.assert_allclose(pr.d_read, numeric_jac(f, ae, 1e-7), rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(pr.d_read, batched_central_differences(f, ae, 1e-7), rtol=1e-5, atol=1e-3)
 
 
 @pytest.mark.parametrize("distortion", ["brown", "image_radial"])
@@ -103,12 +94,12 @@ def test_sighting_jacobians_match_central_differences(case):
     st, _, a, e, p = random_instrument(rng, 30, face_right=case == "face_right", high=case == "near_zenith")
     s = sight(st, a, e, p)
     f = lambda S: sight(S, a, e, p, jacobians=False).offset
-    np.testing.assert_allclose(s.d_station, numeric_jac(f, st, 1e-6), rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(s.d_station, batched_central_differences(f, st, 1e-6), rtol=1e-5, atol=1e-8)
     f = lambda P: sight(st, a, e, P, jacobians=False).offset
-    np.testing.assert_allclose(s.d_point, numeric_jac(f, p, 1e-6), rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(s.d_point, batched_central_differences(f, p, 1e-6), rtol=1e-5, atol=1e-8)
     ae = np.stack([a, e], -1)
     f = lambda R: sight(st, R[:, 0], R[:, 1], p, jacobians=False).offset
-    np.testing.assert_allclose(s.d_read, numeric_jac(f, ae, 1e-7), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(s.d_read, batched_central_differences(f, ae, 1e-7), rtol=1e-5, atol=1e-7)
 
 
 def test_brown_model_equals_opencv_project_points():

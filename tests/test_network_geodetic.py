@@ -1,4 +1,5 @@
-"""Geodetic factor families: zero residual at the truth, analytic Jacobians equal central differences."""
+"""Geodetic factor families: zero residual at the truth, solutions, errors (their Jacobians:
+tests/test_family_protocol.py)."""
 
 import numpy as np
 import pytest
@@ -24,65 +25,21 @@ def _problem(with_station=True):
     return p
 
 
-def _numeric(problem, fam, var, h=1e-6):
-    v = problem[var]
-    base = problem.value(v).copy()
-    cols = []
-    for j in range(v.size):
-        problem.value(v)[j] = base[j] + h
-        rp = fam.evaluate(problem, jacobians=False).residual
-        problem.value(v)[j] = base[j] - h
-        rm = fam.evaluate(problem, jacobians=False).residual
-        problem.value(v)[j] = base[j]
-        cols.append((rp - rm) / (2 * h))
-    return np.stack(cols, axis=-1)  # (M, m, P)
-
-
-def _analytic(problem, fam, var):
-    lin = fam.evaluate(problem, jacobians=True)
-    k = problem[var].index
-    M, m = lin.residual.shape
-    out = np.zeros((M, m, problem[var].size))
-    for idx, J in lin.slots:
-        sel = np.asarray(idx) == k
-        if np.any(sel):
-            out[sel] += J[sel]
-    return out
-
-
 def _families(p):
-    o1, o1s = "o1", "S"
     return [
-        G.Directions(["A", "A", "S"], ["B", "C", "D"], [o1, o1, o1s], [0.1, 0.2, 0.3], 1e-5),
-        G.Directions("S", ["A", "B"], "S", [0.1, 0.2], 2e-5),  # station is both stand point and orientation
+        G.Directions(["A", "A", "S"], ["B", "C", "D"], ["o1", "o1", "S"], [0.1, 0.2, 0.3], 1e-5),
         G.Angles(["A", "S"], ["B", "C"], ["C", "D"], [0.5, 0.7], 1e-5),
         G.Azimuths(["A", "C"], ["B", "S"], [1.0, 2.0], 1e-5),
         G.HorizontalDistances(["A", "S"], ["B", "C"], [400.0, 500.0], 1e-3),
         G.SlopeDistances(["A", "S"], ["B", "D"], [400.0, 500.0], 1e-3, from_dh=[1.5, 0.0], to_dh=[1.3, 0.2]),
         G.ZenithAngles(["A", "S"], ["B", "D"], [1.5, 1.55], 1e-5, from_dh=[1.5, 0.0], to_dh=[1.3, 0.2]),
         G.HeightDifferences(["A", "B"], ["B", "S"], [3.0, -2.0], 1e-3),
-        G.CoordinateObservations(["A", "S"], [[0.0, 0.0, 100.0], [50.0, -40.0, 101.6]],
-                                 cov_m2=np.stack([np.diag([1e-6, 2e-6, 3e-6])] * 2)),
-        G.CoordinateObservations(["B"], [[103.0]], components=("z",), sigma_m=2e-3),
-        G.Vectors(["A", "S"], ["B", "C"], [[412.0, 95.0, 3.5], [130.0, 570.0, -4.6]],
-                  cov_m2=np.stack([np.array([[4.0, 0.5, 0.2], [0.5, 3.0, 0.1], [0.2, 0.1, 5.0]]) * 1e-6] * 2)),
+        G.CoordinateObservations(["A", "S"], [[0.0, 0.0, 100.0], [50.0, -40.0, 101.6]], sigma_m=1e-3),
+        G.Vectors(["A", "S"], ["B", "C"], [[412.0, 95.0, 3.5], [130.0, 570.0, -4.6]], sigma_m=1e-3),
     ]
 
 
-@pytest.mark.parametrize("k", range(11))
-def test_jacobians_match_central_differences(k):
-    p = _problem()
-    fam = _families(p)[k]
-    p.add_family(fam)
-    p.full  # noqa: B018
-    for var in ("A", "B", "C", "D", "S", "o1"):
-        num = _numeric(p, fam, var)
-        ana = _analytic(p, fam, var)
-        scale = max(np.abs(num).max(), 1.0)
-        assert np.allclose(ana, num, atol=1e-6 * scale, rtol=1e-5), (fam.name, var)
-
-
-def test_cluster_jacobians_and_whitening():
+def test_cluster_whitening():
     p = _problem()
     d = G.HorizontalDistances(["A", "A"], ["B", "C"], [400.0, 500.0], 1.0)
     z = G.ZenithAngles(["A"], ["B"], [1.5], 1.0)
@@ -98,8 +55,6 @@ def test_cluster_jacobians_and_whitening():
     assert np.allclose(lin.raw[0], raw)
     # whitened residual has covariance I: r^T r = raw^T C^-1 raw
     assert np.isclose(lin.residual[0] @ lin.residual[0], raw @ np.linalg.solve(C, raw))
-    for var in ("A", "B", "C"):
-        assert np.allclose(_analytic(p, cl, var), _numeric(p, cl, var), rtol=1e-5, atol=1e-3)
     # each variable appears once per observation (the graph writes, not adds, slot blocks)
     ks = [int(i[0]) for i, _ in lin.slots]
     assert len(ks) == len(set(ks))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from theograph.factors.check import check_family
 from theograph.factors.distance import DistanceFactors
 
 from theograph.errors import InputError
@@ -25,7 +26,7 @@ def _problem(rng):
     return prob
 
 
-def test_residuals_and_jacobians_match_finite_differences():
+def test_residuals_and_jacobians_of_every_station_component():
     rng = np.random.default_rng(1)
     prob = _problem(rng)
     st = ["S0", "S1", "S2", "S0", "S2"]
@@ -37,19 +38,8 @@ def test_residuals_and_jacobians_match_finite_differences():
     expected = np.array([np.linalg.norm(prob.value(p) - prob.value(s)[:3]) for s, p in zip(st, pt)]) - d
     np.testing.assert_allclose(lin.raw[:, 0], expected, rtol=1e-12)
     np.testing.assert_allclose(lin.residual[:, 0], expected / sig, rtol=1e-12)
-    h = 1e-6
-    for idx, J in lin.slots:
-        for row, var_index in enumerate(idx):
-            var = prob.variables[var_index]
-            for k in range(var.size):
-                x = prob.value(var)
-                x0 = x[k]
-                x[k] = x0 + h
-                up = fam.evaluate(prob, jacobians=False).residual[row, 0]
-                x[k] = x0 - h
-                dn = fam.evaluate(prob, jacobians=False).residual[row, 0]
-                x[k] = x0
-                assert J[row, 0, k] == pytest.approx((up - dn) / (2 * h), rel=1e-6, abs=1e-6)
+    prob.add_family(fam)
+    check_family(fam, prob).assert_ok()  # every station component is estimated
 
 
 def test_trilateration_through_the_graph_recovers_the_point():

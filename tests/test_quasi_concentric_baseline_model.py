@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from theograph.factors.check import central_differences
 
 from theograph.errors import GeometryError, InputError
 from theograph.methods import quasi_concentric as qc
@@ -152,12 +153,8 @@ def test_residual_jacobian_matches_numerical_differentiation():
     obs = sc.observations()
     p = sc.truth.as_vector() + np.array([30.0, 0.2, 1e-3, -2e-3, 1e-3, 3e-3, 0.02, -0.01, 0.03])
     r, J = qc.residuals_doc000(p, obs)
-    Jn = np.empty_like(J)
     steps = np.array([1e-2, 1e-5, 1e-7, 1e-7, 1e-7, 1e-7, 1e-5, 1e-5, 1e-5])
-    for j in range(9):
-        dp = np.zeros(9)
-        dp[j] = steps[j]
-        Jn[:, :, j] = (qc.residuals_doc000(p + dp, obs)[0] - qc.residuals_doc000(p - dp, obs)[0]) / (2 * steps[j])
+    Jn = central_differences(lambda q: qc.residuals_doc000(q, obs)[0], p, steps)
     col_scale = np.max(np.abs(J), axis=(0, 1))
     assert np.all(np.max(np.abs(J - Jn), axis=(0, 1)) <= 1e-6 * col_scale)
     # The distortion term takes d from the measured point, so it moves with the measurement.

@@ -3,6 +3,7 @@ robust kernels and bad input."""
 
 import numpy as np
 import pytest
+from theograph.factors.check import central_differences
 from theograph.factors.priors import PointPriors, ReadingPriors
 from theograph.factors.projection import ProjectionFactors
 
@@ -53,13 +54,7 @@ def dense_gauss_newton(problem, iterations=12):
 
     for _ in range(iterations):
         r0 = resid(x)
-        J = np.empty((r0.size, x.size))
-        for k in range(x.size):
-            h = 1e-6 * max(1.0, abs(x[k]))
-            xp, xm = x.copy(), x.copy()
-            xp[k] += h
-            xm[k] -= h
-            J[:, k] = (resid(xp) - resid(xm)) / (2 * h)
+        J = central_differences(resid, x)
         dx = np.linalg.lstsq(J, -r0, rcond=None)[0]
         x = x + dx
     problem.set_estimate(x)

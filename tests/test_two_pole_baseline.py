@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from theograph.factors.check import central_differences
 
 from theograph.errors import GeometryError, InputError
 from theograph.methods.two_pole import (
@@ -121,13 +122,7 @@ def test_jacobian_matches_central_differences(model):
     obs = Doc002Observations(a, e, np.array(pts), rng.normal(1000, 50, (n, 2)), CAM, station=station)
     p = np.array([0.01, -0.02, 0.03, 0.015, 0.02, 0.3, 0.1, -0.2])
     r, J = residuals_doc002(p, obs, model=model)
-    Jn = np.zeros_like(J)
-    for k in range(8):
-        step = 1e-7 if k < 5 else 1e-6
-        dp = np.zeros(8)
-        dp[k] = step
-        Jn[:, :, k] = (residuals_doc002(p + dp, obs, model=model)[0]
-                       - residuals_doc002(p - dp, obs, model=model)[0]) / (2 * step)
+    Jn = central_differences(lambda q: residuals_doc002(q, obs, model=model)[0], p, [1e-7] * 5 + [1e-6] * 3)
     assert np.max(np.abs(J - Jn) / (np.abs(Jn) + 1.0)) < 1e-5
     assert np.max(np.abs(Jn)) > 1e3     # not a trivially zero Jacobian
     uv = project_doc002(p, a, e, obs.points_w, camera=CAM, station=station, model=model)

@@ -420,6 +420,9 @@ class _Scaled(FactorFamily):
     def whitening(self, problem) -> np.ndarray:
         return self.family.whitening(problem) / np.sqrt(self.variance)
 
+    def whitening_at(self, problem) -> np.ndarray:
+        return self.family.whitening_at(problem) / np.sqrt(self.variance)
+
     def angular_arcsec(self, problem, raw):
         return self.family.angular_arcsec(problem, raw)
 
