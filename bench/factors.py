@@ -3,8 +3,8 @@
 The same projection problem is built twice from one synthetic ring network (theograph.simulate.ring):
 20 stations, each image its own encoder pointing, points seen ~10 times, Brown k1 k2 p1 p2 distortion.
 
-- theograph: station variables with x, y, z, orientation, tilt_x, tilt_y free (6 DOF), camera fixed,
-  point variables with 5 cm priors; solved by theograph's LM loop (observability check included).
+- theograph: station variables with x, y, z, orientation, tilt_x, tilt_y free (6 DOF), camera and its
+  mounts fixed, point variables with 5 cm priors; solved by theograph's LM loop (observability check included).
 - GTSAM: one Pose3 per station (the same 6 DOF), ``body_P_sensor`` per image = the encoder pose of that
   image (a constant), Cal3DS2 fixed, PriorFactorPoint3; solved by GTSAM's C++ LevenbergMarquardtOptimizer
   with the same elimination ordering as theograph's (points, then stations).
@@ -40,7 +40,7 @@ from theograph.factors.priors import PointPriors
 from theograph.factors.projection import ProjectionFactors
 
 from theograph.graph import Problem
-from theograph.model import camera_parameters, camera_pose, station_parameters, world_from_station
+from theograph.model import camera_parameters, camera_pose, mount_parameters, station_parameters, world_from_station
 from theograph.model.parameters import STATION_INDEX
 from theograph.simulate.ring import ring_network
 from theograph.solver import SolverSettings, marginal_covariances, prepare, solve
@@ -65,6 +65,8 @@ def build_theograph(net, st0, pts0, prior):
         ps = station_parameters(dict(zip(station_parameters().names, st0[s])))
         ps.fix(*ps.names).free(*POSE_PARAMS)
         prob.add_station(f"S{s}", ps)
+        mt = mount_parameters(dict(zip(mount_parameters().names, net.mounts[s])))
+        prob.add_mount(f"S{s}", "cam", mt.fix(*mt.names))
     cam = camera_parameters(dict(zip(camera_parameters().names, net.camera)))
     cam.fix(*cam.names)
     prob.add_camera("cam", cam)
@@ -94,7 +96,7 @@ def build_gtsam(net, st0, pts0, prior):
     # body_P_sensor: the camera's pose in the station frame for that image's readings (constant).
     st_local = net.stations[net.station].copy()
     st_local[:, [STATION_INDEX[p] for p in POSE_PARAMS]] = 0.0
-    R_sc, p_sc = camera_pose(st_local, net.a, net.e)
+    R_sc, p_sc = camera_pose(st_local, net.mounts[net.station], net.a, net.e)
     for m in range(len(net.a)):
         graph.add(gtsam.GenericProjectionFactorCal3DS2(net.uv[m], noise, X(int(net.station[m])),
                                                        L(int(net.point[m])), K, False, False,

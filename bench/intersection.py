@@ -24,7 +24,8 @@ import gtsam
 import numpy as np
 
 from theograph.intersection import CalibrationCovariance, IntersectionStation, intersect
-from theograph.model import camera_parameters, camera_pose, project, station_parameters
+from theograph.model import camera_parameters, camera_pose, project
+from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
 
 
@@ -38,14 +39,15 @@ def scene(n_epochs: int, seed: int = 0, sigma_px: float = 0.3, sigma_read_rad: f
     placements = [(-40.0, -30.0, 1.6), (45.0, -25.0, 1.5), (5.0, 55.0, 1.7)]
     stations = []
     for i, (x, y, z) in enumerate(placements):
-        ps = station_parameters({"x": x, "y": y, "z": z, "orientation": rng.uniform(-np.pi, np.pi),
+        ps = theodolite_camera_parameters({"x": x, "y": y, "z": z, "orientation": rng.uniform(-np.pi, np.pi),
                                  "tilt_x": rng.normal(0, 2e-4), "tilt_y": rng.normal(0, 2e-4),
                                  "trunnion_tilt": rng.normal(0, 1e-4), "collimation": rng.normal(0, 1e-4),
                                  "index_error": rng.normal(0, 1e-4), "mount_pitch": rng.normal(0, 5e-3),
                                  "mount_yaw": rng.normal(0, 5e-3), "mount_roll": rng.normal(0, 5e-3),
                                  "ecc_x": rng.normal(0, 0.05), "ecc_y": rng.normal(0, 0.05),
                                  "ecc_z": rng.normal(0, 0.05)})
-        stations.append(IntersectionStation(f"S{i}", ps.values, cam.copy(), "brown", f"cam{i}"))
+        st, mt = split_theodolite_camera(ps)
+        stations.append(IntersectionStation(f"S{i}", st.values, cam.copy(), "brown", f"cam{i}", mt.values))
     t = np.linspace(0, 20 * np.pi, n_epochs)
     pts = np.stack([8 * np.cos(t), 8 * np.sin(t), 6 + 4 * np.sin(0.37 * t)], axis=1)
     T = n_epochs
@@ -53,14 +55,15 @@ def scene(n_epochs: int, seed: int = 0, sigma_px: float = 0.3, sigma_read_rad: f
     e = np.empty((T, 3))
     uv = np.empty((T, 3, 2))
     for j, s in enumerate(stations):
-        st = np.broadcast_to(s.station, (T, 21))
+        st = np.broadcast_to(s.station, (T, 15))
         d = pts - s.station[:3]
         az, el = angles_from_direction(d)
         # the head lags behind: the target is off the image centre by ~pointing_px
         lag = rng.normal(0, pointing_px / 3000.0, (T, 2))
         a[:, j] = az - s.station[3] + lag[:, 0]
         e[:, j] = el + lag[:, 1]
-        pr = project(st, np.broadcast_to(s.camera, (T, 9)), a[:, j], e[:, j], pts, "brown", jacobians=False)
+        pr = project(st, np.broadcast_to(s.mount, (T, 6)), np.broadcast_to(s.camera, (T, 9)), a[:, j], e[:, j], pts,
+                     "brown", jacobians=False)
         uv[:, j] = pr.uv + rng.normal(0, sigma_px, (T, 2))
     a_meas = a + rng.normal(0, 1.0, a.shape) * sigma_read_rad
     e_meas = e + rng.normal(0, 1.0, e.shape) * sigma_read_rad
@@ -73,10 +76,12 @@ def calibration_covariance(stations, sigma_pos_m=1e-3, sigma_ang_rad=2e-5, sigma
     labels, var = [], []
     for s in stations:
         for p, v in (("x", sigma_pos_m), ("y", sigma_pos_m), ("z", sigma_pos_m), ("orientation", sigma_ang_rad),
-                     ("tilt_x", sigma_ang_rad), ("tilt_y", sigma_ang_rad), ("mount_pitch", sigma_ang_rad),
-                     ("mount_yaw", sigma_ang_rad), ("mount_roll", sigma_ang_rad)):
+                     ("tilt_x", sigma_ang_rad), ("tilt_y", sigma_ang_rad)):
             labels.append(f"{s.name}.{p}")
             var.append(v * v)
+        for p in ("mount_pitch", "mount_yaw", "mount_roll"):
+            labels.append(f"{s.mount_name}.{p}")
+            var.append(sigma_ang_rad**2)
         labels.append(f"{s.camera_name}.focal_px")
         var.append(sigma_focal_px**2)
     return CalibrationCovariance(labels, np.diag(var))
@@ -89,7 +94,8 @@ def _gtsam_cameras(sc):
         f, asp, cx, cy, k1, k2, p1, p2, _ = s.camera
         K = gtsam.Cal3DS2(f, f * asp, 0.0, cx, cy, k1, k2, p1, p2)
         T = sc["a"].shape[0]
-        R, p = camera_pose(np.broadcast_to(s.station, (T, 21)), sc["a"][:, j], sc["e"][:, j])
+        R, p = camera_pose(np.broadcast_to(s.station, (T, 15)), np.broadcast_to(s.mount, (T, 6)), sc["a"][:, j],
+                           sc["e"][:, j])
         out.append((K, R, p))
     return out
 

@@ -21,7 +21,8 @@ import numpy as np
 import scipy.stats
 
 from theograph.intersection import CalibrationCovariance, IntersectionStation, intersect
-from theograph.model import camera_parameters, project, station_parameters
+from theograph.model import camera_parameters, project
+from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
 
 SIGMA_PX = 0.3
@@ -34,12 +35,13 @@ def stations(seed=0):
                              "p1": 2e-4, "p2": -1e-4}).values
     out = []
     for i, (x, y, z) in enumerate([(-40.0, -30.0, 1.6), (45.0, -25.0, 1.5), (5.0, 55.0, 1.7)]):
-        ps = station_parameters({"x": x, "y": y, "z": z, "orientation": rng.uniform(-np.pi, np.pi),
+        ps = theodolite_camera_parameters({"x": x, "y": y, "z": z, "orientation": rng.uniform(-np.pi, np.pi),
                                  "tilt_x": rng.normal(0, 2e-4), "tilt_y": rng.normal(0, 2e-4),
                                  "collimation": rng.normal(0, 1e-4), "index_error": rng.normal(0, 1e-4),
                                  "mount_pitch": rng.normal(0, 5e-3), "mount_yaw": rng.normal(0, 5e-3),
                                  "ecc_x": 0.05, "ecc_y": -0.03, "ecc_z": 0.08})
-        out.append(IntersectionStation(f"S{i}", ps.values, cam.copy(), "brown", f"cam{i}"))
+        st, mt = split_theodolite_camera(ps)
+        out.append(IntersectionStation(f"S{i}", st.values, cam.copy(), "brown", f"cam{i}", mt.values))
     return out
 
 
@@ -49,9 +51,12 @@ def calibration_covariance(sts):
     labels, var = [], []
     for s in sts:
         for p, sd in (("x", 1.5e-3), ("y", 1.5e-3), ("z", 1.5e-3), ("orientation", 5e-5), ("tilt_x", 5e-5),
-                      ("tilt_y", 5e-5), ("mount_pitch", 1e-4), ("mount_yaw", 1e-4), ("mount_roll", 1e-4)):
+                      ("tilt_y", 5e-5)):
             labels.append(f"{s.name}.{p}")
             var.append(sd * sd)
+        for p in ("mount_pitch", "mount_yaw", "mount_roll"):
+            labels.append(f"{s.mount_name}.{p}")
+            var.append(1e-8)
         labels.append(f"{s.camera_name}.focal_px")
         var.append(1.0)
     return CalibrationCovariance(labels, np.diag(var))
@@ -65,8 +70,8 @@ def observe(sts, pts, rng, noise=True):
         az, el = angles_from_direction(pts - s.station[:3])
         a[:, j] = az - s.station[3] + rng.normal(0, 0.03, T)
         e[:, j] = el + rng.normal(0, 0.03, T)
-        uv[:, j] = project(np.broadcast_to(s.station, (T, 21)), np.broadcast_to(s.camera, (T, 9)), a[:, j], e[:, j],
-                           pts, jacobians=False).uv
+        uv[:, j] = project(np.broadcast_to(s.station, (T, 15)), np.broadcast_to(s.mount, (T, 6)),
+                           np.broadcast_to(s.camera, (T, 9)), a[:, j], e[:, j], pts, jacobians=False).uv
     if noise:
         uv = uv + rng.normal(0, SIGMA_PX, uv.shape)
         a = a + rng.normal(0, SIGMA_READ, a.shape)
@@ -79,16 +84,13 @@ def perturbed(sts, cov: CalibrationCovariance, rng):
     d = np.linalg.cholesky(cov.matrix) @ rng.standard_normal(len(cov.labels))
     out = []
     for s in sts:
-        sv, cv = s.station.copy(), s.camera.copy()
+        # the station's labels: its 15 parameters, then its mount's 6, then its camera's (IntersectionStation)
+        v = np.concatenate([s.station, s.mount, s.camera])
         labels = s.labels()
         for lab, x in zip(cov.labels, d):
             if lab in labels:
-                i = labels.index(lab)
-                if i < 21:
-                    sv[i] += x
-                else:
-                    cv[i - 21] += x
-        out.append(IntersectionStation(s.name, sv, cv, s.distortion, s.camera_name))
+                v[labels.index(lab)] += x
+        out.append(IntersectionStation(s.name, v[:15], v[21:], s.distortion, s.camera_name, v[15:21]))
     return out
 
 

@@ -29,7 +29,8 @@ from theograph.collimator_lab import (
     solve_lab,
 )
 from theograph.graph import Problem
-from theograph.model import camera_parameters, station_parameters
+from theograph.model import camera_parameters
+from theograph.model.parameters import MOUNT_NAMES, split_theodolite_camera, theodolite_camera_parameters
 from theograph.simulate.single_station import DEFAULT_CAMERA, single_station
 from theograph.solver import SolverSettings, solve
 from theograph.units import arcsec_from_rad, rad_from_arcsec
@@ -45,8 +46,8 @@ CAMERA_FREE = ("focal_px", "cx_px", "cy_px", "k1")
 def lab_calibration(seed: int = 1):
     """Simulate and solve the lab; returns the :class:`~theograph.collimator_lab.LabCalibration`."""
     camera = camera_parameters(dict(DEFAULT_CAMERA))
-    turntable = station_parameters(LAB_TURNTABLE)
-    readings = simulate_lab_readings(camera, turntable, axes="two", n_a=13, n_e=11, image_size_px=IMAGE_SIZE_PX,
+    turntable, mount = split_theodolite_camera(theodolite_camera_parameters(LAB_TURNTABLE))
+    readings = simulate_lab_readings(camera, turntable, mount, axes="two", n_a=13, n_e=11, image_size_px=IMAGE_SIZE_PX,
                                      sigma_px=0.05, reading_sigma_rad=float(rad_from_arcsec(1.0)),
                                      pixel_pitch_m=PIXEL_PITCH_M, seed=seed)
     # the nominal lens: 33 mm on 5.5 um pixels; the start values of the zeros come from the readings
@@ -57,14 +58,18 @@ def lab_calibration(seed: int = 1):
 def field_problem(scenario, prior=None) -> Problem:
     """The single-station field calibration (rough start values), optionally with the lab prior family."""
     problem = Problem()
-    station = scenario.station.copy().fix(*scenario.station.names).free(*STATION_FREE)
+    station = scenario.station.copy().fix(*scenario.station.names).free(*[n for n in STATION_FREE
+                                                                          if n not in MOUNT_NAMES])
+    mount = scenario.mount.copy().fix(*scenario.mount.names).free(*[n for n in STATION_FREE if n in MOUNT_NAMES])
     camera = scenario.camera.copy().fix(*scenario.camera.names).free(*CAMERA_FREE)
     for name, offset in (("x", 0.08), ("y", -0.05), ("z", 0.1), ("orientation", 3e-3), ("mount_pitch", -5e-3),
                          ("mount_yaw", 8e-3), ("mount_roll", 4e-3)):
-        station[name] = station[name] + offset
+        ps = mount if name in MOUNT_NAMES else station
+        ps[name] = ps[name] + offset
     camera["focal_px"] = 0.97 * camera["focal_px"]
     camera["cx_px"], camera["cy_px"], camera["k1"] = scenario.width / 2, scenario.height / 2, 0.0
     problem.add_station("S1", station)
+    problem.add_mount("S1", "C1", mount)
     problem.add_camera("C1", camera)
     for name, p in zip(scenario.point_names, scenario.points):
         problem.add_point(name, p, fixed=True)
@@ -80,7 +85,7 @@ def _table(result, truth):
 
 
 def _correlation(result, a, b):
-    labels, c = result.joint_covariance(["S1", "C1"])
+    labels, c = result.joint_covariance(["S1", "S1/C1", "C1"])
     i, j = labels.index(a), labels.index(b)
     return float(c[i, j] / np.sqrt(c[i, i] * c[j, j]))
 
@@ -93,7 +98,8 @@ def main(seed: int = 3, out_dir=None, verbose: bool = True) -> dict:
         lab.save(path)
         prior = lab_prior(path, "C1", parameters=CAMERA_FREE)  # read back from the file, as a later job would
     scenario = single_station(seed=seed, face_right=True)
-    truth = {**{f"S1.{n}": scenario.station[n] for n in STATION_FREE},
+    truth = {**{f"S1.{n}": scenario.station[n] for n in STATION_FREE if n not in MOUNT_NAMES},
+             **{f"S1/C1.{n}": scenario.mount[n] for n in STATION_FREE if n in MOUNT_NAMES},
              **{f"C1.{n}": scenario.camera[n] for n in CAMERA_FREE}}
     settings = SolverSettings(covariance="all")
     without = solve(field_problem(scenario), settings)
@@ -101,7 +107,7 @@ def main(seed: int = 3, out_dir=None, verbose: bool = True) -> dict:
     t0, t1 = _table(without, truth), _table(with_prior, truth)
     ratio = {lab_: t0[lab_][1] / t1[lab_][1] for lab_ in truth}
     corr = {pair: (_correlation(without, *pair), _correlation(with_prior, *pair))
-            for pair in (("C1.cx_px", "S1.mount_yaw"), ("C1.cy_px", "S1.mount_pitch"))}
+            for pair in (("C1.cx_px", "S1/C1.mount_yaw"), ("C1.cy_px", "S1/C1.mount_pitch"))}
     lab_truth = {f"camera.{n}": scenario.camera[n] for n in CAMERA_FREE}
     lab_rows = {k: (lab.result.estimate(k), lab.result.sigma(k), t) for k, t in lab_truth.items()}
     out = {"lab": lab, "lab_rows": lab_rows, "lab_intrinsics_mm": lab.intrinsics_mm(),
@@ -115,8 +121,8 @@ def main(seed: int = 3, out_dir=None, verbose: bool = True) -> dict:
 
 
 def _fmt(label, value):
-    return f"{arcsec_from_rad(value):12.2f}\"" if label.split(".")[1] in ("orientation", "mount_pitch", "mount_yaw",
-                                                                          "mount_roll") else f"{value:13.5f}"
+    return f"{arcsec_from_rad(value):12.2f}\"" if label.rpartition(".")[2] in ("orientation", "mount_pitch",
+                                                                                "mount_yaw", "mount_roll") else f"{value:13.5f}"
 
 
 def _print(out):

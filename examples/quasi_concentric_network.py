@@ -49,7 +49,7 @@ from theograph.methods.conversions import (
 )
 from theograph.methods.quasi_concentric import Doc000Observations, Doc000Params, calibrate_doc000
 from theograph.model import camera_pose, project, readings_for_pixel
-from theograph.model.parameters import CAMERA_PARAMETERS, STATION_PARAMETERS, ParameterSet
+from theograph.model.parameters import THEODOLITE_CAMERA_PARAMETERS, ParameterSet, camera_specs
 from theograph.rotations import direction_from_angles
 from theograph.solver import SolverSettings, solve
 from theograph.units import arcsec_from_rad, rad_from_arcsec
@@ -116,9 +116,9 @@ def truth_parameters(name):
 def image(st, cam, points_enu, targets, rng):
     """Readings (true, given) and pixels (true, observed) that put ``points_enu`` (N, 3) at ``targets``."""
     n = points_enu.shape[0]
-    S, C = np.tile(st.values, (n, 1)), np.tile(cam.values, (n, 1))
-    a, e = readings_for_pixel(S, C, points_enu, targets, "image_radial", iterations=30, tol_px=1e-10)
-    uv = project(S, C, a, e, points_enu, "image_radial", jacobians=False).uv
+    S, M, C = np.tile(st.values[:15], (n, 1)), np.tile(st.values[15:], (n, 1)), np.tile(cam.values, (n, 1))
+    a, e = readings_for_pixel(S, M, C, points_enu, targets, "image_radial", iterations=30, tol_px=1e-10)
+    uv = project(S, M, C, a, e, points_enu, "image_radial", jacobians=False).uv
     s_enc = float(rad_from_arcsec(ENCODER_SIGMA_ARCSEC))
     return (a, e, a + s_enc * rng.standard_normal(n), e + s_enc * rng.standard_normal(n), uv,
             uv + IMAGE_SIGMA_PX * rng.standard_normal((n, 2)))
@@ -159,8 +159,7 @@ def add_station(problem, name, data, sim, init: Doc000Params, marker_names, pref
     st, cam = doc000_to_parameters(init, PRINCIPAL_POINT)
     for comp in ("ecc_x", "ecc_y", "ecc_z"):
         st.prior(comp, 0.0, ECC_PRIOR_M)
-    problem.add_station(f"{prefix}S_{name}", st)
-    problem.add_camera(f"{prefix}C_{name}", cam, "image_radial")
+    problem.add_theodolite_camera(f"{prefix}S_{name}", f"{prefix}C_{name}", st, cam, "image_radial")
     readings = [f"{prefix}R_{name}_{i}" for i in range(len(data["a"]))]
     for r, a, e in zip(readings, data["a"], data["e"]):
         problem.add_readings(r, a, e)
@@ -183,7 +182,7 @@ def rays_midpoint(stations, check_index):
     closest approach."""
     origins, dirs = [], []
     for st, cam, a, e, uv in stations:
-        R, p = camera_pose(st[None, :], np.array([a]), np.array([e]))
+        R, p = camera_pose(st[None, :15], st[None, 15:], np.array([a]), np.array([e]))
         f, cx, cy = cam[0], cam[2], cam[3]
         d = R[0] @ np.array([(uv[0] - cx) / f, (uv[1] - cy) / f, 1.0])
         origins.append(p[0])
@@ -226,18 +225,20 @@ def main(seed: int = 7, verbose: bool = True) -> dict:
         names = add_markers(problem, sim)
         add_station(problem, name, data, sim, doc.initial, names)
         res = solve(problem, SolverSettings(covariance="parameters"))
-        st, cam = problem.value(f"S_{name}"), problem.value(f"C_{name}")
+        s_name, m_name, c_name = f"S_{name}", f"S_{name}/C_{name}", f"C_{name}"
+        st = np.concatenate([problem.value(s_name), problem.value(m_name)])
+        cam = problem.value(c_name)
         est, _ = doc000_from_parameters(st, cam, approximate=True)
-        labels = [l for l in problem[f"S_{name}"].estimated_labels() if ".ecc_" not in l]
-        conv = [l.split(".")[1] for l in labels] + ["camera." + l.split(".")[1]
-                                                   for l in problem[f"C_{name}"].estimated_labels()]
-        lab_all, cov_all = res.joint_covariance([f"S_{name}", f"C_{name}"])
+        labels = [l for v in (s_name, m_name) for l in problem[v].estimated_labels() if ".ecc_" not in l]
+        conv = [l.rpartition(".")[2] for l in labels] + ["camera." + l.rpartition(".")[2]
+                                                        for l in problem[c_name].estimated_labels()]
+        lab_all, cov_all = res.joint_covariance([s_name, m_name, c_name])
         keep = [lab_all.index(l) for l in labels + list(problem[f"C_{name}"].estimated_labels())]
         cov9 = doc000_covariance_from_parameters(st, cam, conv, cov_all[np.ix_(keep, keep)])
         # Eq (33) as the document computes it: measured readings and surveyed markers (so the encoder and
         # survey noise are in it), and the image residuals of the adjustment alone.
         n = len(data["a"])
-        uv = project(np.tile(st, (n, 1)), np.tile(cam, (n, 1)), data["a"], data["e"],
+        uv = project(np.tile(st[:15], (n, 1)), np.tile(st[15:], (n, 1)), np.tile(cam, (n, 1)), data["a"], data["e"],
                      sim["markers_given"][data["marker_index"]], "image_radial", jacobians=False).uv
         theta = arcsec_from_rad(np.arctan((uv - data["uv"]) / cam[0]))
         ang = res.family(f"images {name}").angular_arcsec
@@ -249,8 +250,8 @@ def main(seed: int = 7, verbose: bool = True) -> dict:
             "document": table1_row(doc.params, doc.refinement.covariance,
                                    (doc.reproj_rms_x_arcsec, doc.reproj_rms_y_arcsec)),
             "truth": table1_row(truth9, None, (np.nan, np.nan)),
-            "eccentricity_m": {"estimate": [res.estimate(f"S_{name}.ecc_{a}") for a in "xyz"],
-                               "sigma": [res.sigma(f"S_{name}.ecc_{a}") for a in "xyz"],
+            "eccentricity_m": {"estimate": [res.estimate(f"{m_name}.ecc_{a}") for a in "xyz"],
+                               "sigma": [res.sigma(f"{m_name}.ecc_{a}") for a in "xyz"],
                                "truth": list(ECCENTRICITY[name])},
             "sigma0": res.sigma0, "converged": res.converged,
         }
@@ -275,10 +276,9 @@ def intersect_fixed(sim, calibrated):
     problem = Problem()
     for name in CHECK_STATIONS:
         st, cam = calibrated[name]
-        stp = ParameterSet(STATION_PARAMETERS, st)
-        camp = ParameterSet(CAMERA_PARAMETERS, cam)
-        problem.add_station(f"S_{name}", stp.fix(*stp.names))
-        problem.add_camera(f"C_{name}", camp.fix(*camp.names), "image_radial")
+        stp = ParameterSet(THEODOLITE_CAMERA_PARAMETERS, st)
+        camp = ParameterSet(camera_specs("image_radial"), cam)
+        problem.add_theodolite_camera(f"S_{name}", f"C_{name}", stp.fix(*stp.names), camp.fix(*camp.names))
     checks = [f"Q{i + 1}" for i in range(3)]
     for i, q in enumerate(checks):
         rays = [(calibrated[n][0], calibrated[n][1], sim["stations"][n]["check"]["a"][i],

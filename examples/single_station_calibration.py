@@ -1,6 +1,6 @@
 """One theodolite-camera observing nine surveyed control points: simulate, calibrate, print estimates.
 
-The station position, orientation, camera mount and intrinsics are estimated from images of control
+The station position and orientation, the camera's mount on the telescope and its intrinsics are estimated from images of control
 points taken at several pointings each (face left and face right).  Run: ``python
 examples/single_station_calibration.py``.
 """
@@ -17,21 +17,26 @@ from theograph.units import arcsec_from_rad
 
 # The index error is not free: with camera images alone it cannot be told from the mount pitch (both tilt
 # the view about the trunnion axis by the same amount in face left and face right; the solver says so).
-STATION_FREE = ("x", "y", "z", "orientation", "mount_pitch", "mount_yaw", "mount_roll")
+STATION_FREE = ("x", "y", "z", "orientation")
+MOUNT_FREE = ("mount_pitch", "mount_yaw", "mount_roll")
 CAMERA_FREE = ("focal_px", "cx_px", "cy_px", "k1")
+# rough starting values: a surveyed position within 10 cm, the angles a few milliradians off
+START_OFFSETS = {"x": 0.08, "y": -0.05, "z": 0.1, "orientation": 3e-3, "mount_pitch": -5e-3, "mount_yaw": 8e-3,
+                 "mount_roll": 4e-3}
 
 
 def build(scenario) -> Problem:
     problem = Problem()
     station = scenario.station.copy().fix(*scenario.station.names).free(*STATION_FREE)
+    mount = scenario.mount.copy().fix(*scenario.mount.names).free(*MOUNT_FREE)
     camera = scenario.camera.copy().fix(*scenario.camera.names).free(*CAMERA_FREE)
-    # Start from rough values: a surveyed position within 10 cm, nominal intrinsics.
-    for name, offset in (("x", 0.08), ("y", -0.05), ("z", 0.1), ("orientation", 3e-3), ("mount_pitch", -5e-3),
-                         ("mount_yaw", 8e-3), ("mount_roll", 4e-3)):
-        station[name] = station[name] + offset
-    camera["focal_px"] = 0.97 * camera["focal_px"]
+    for name, offset in START_OFFSETS.items():
+        ps = mount if name in MOUNT_FREE else station
+        ps[name] = ps[name] + offset
+    camera["focal_px"] = 0.97 * camera["focal_px"]  # nominal intrinsics
     camera["cx_px"], camera["cy_px"], camera["k1"] = scenario.width / 2, scenario.height / 2, 0.0
     problem.add_station("S1", station)
+    problem.add_mount("S1", "C1", mount)  # the camera C1 on the station's telescope: variable 'S1/C1'
     problem.add_camera("C1", camera)
     for name, p in zip(scenario.point_names, scenario.points):
         problem.add_point(name, p, fixed=True)
@@ -46,6 +51,7 @@ def main(seed: int = 3, verbose: bool = True) -> dict:
     result = solve(build(scenario), SolverSettings())
     rows = {}
     truth = {**{f"S1.{n}": scenario.station[n] for n in STATION_FREE},
+             **{f"S1/C1.{n}": scenario.mount[n] for n in MOUNT_FREE},
              **{f"C1.{n}": scenario.camera[n] for n in CAMERA_FREE}}
     for label, true in truth.items():
         est, sig = result.estimate(label), result.sigma(label)

@@ -210,8 +210,8 @@ def test_stream_session_interpolated_uncertainty_end_to_end():
         p, info = build_session_problem(s, sc.start_station, sc.start_camera, sc.control_m, encoder_sigma_rad=enc,
                                         readings=mode)
         r = solve(p, SolverSettings())
-        z = [(r.estimate(f"S1.{n}") - sc.station[n]) / r.sigma(f"S1.{n}") for n in
-             ("orientation", "mount_pitch", "mount_roll")]
+        z = [(r.estimate(f"{v}.{n}") - sc.station[n]) / r.sigma(f"{v}.{n}") for v, n in
+             (("S1", "orientation"), ("S1/C", "mount_pitch"), ("S1/C", "mount_roll"))]
         z.append((r.estimate("C.focal_px") - sc.camera["focal_px"]) / r.sigma("C.focal_px"))
         return r, np.array(z), info
 

@@ -28,12 +28,13 @@ def test_stream_session_with_images_calibrates(tmp_path, capsys):
 
     solved = solve_project(load_project(out / "project.toml"))
     r = solved.result
-    truth = json.loads((out / "truth.json").read_text())["stations"]["S1"]["parameters"]
+    truth_file = json.loads((out / "truth.json").read_text())
+    truth = {**truth_file["stations"]["S1"]["parameters"], **truth_file["mounts"]["S1/C1"]["parameters"]}
     assert r.converged
     # the project's image rows carry each point's reading sigma independently (see docs/acquisition.md);
     # the errors are checked against physical bounds, not the (optimistic) sigmas
     assert abs(r.estimate("S1.orientation") - truth["orientation"]) < math.radians(5 / 3600)
-    assert abs(r.estimate("S1.mount_pitch") - truth["mount_pitch"]) < math.radians(5 / 3600)
+    assert abs(r.estimate("S1/C1.mount_pitch") - truth["mount_pitch"]) < math.radians(5 / 3600)
     cam = json.loads((out / "truth.json").read_text())["cameras"]["C1"]["parameters"]
     assert abs(r.estimate("C1.focal_px") - cam["focal_px"]) < 0.1
 

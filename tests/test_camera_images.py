@@ -9,6 +9,7 @@ import pytest
 
 from theograph.errors import InputError
 from theograph.model import camera_parameters, camera_pose, station_parameters
+from theograph.model.parameters import theodolite_camera_parameters
 from theograph.procedures.measure import measure_near, measure_pole, measure_star
 from theograph.simulate.camera_images import (
     CheckerCorner,
@@ -30,7 +31,7 @@ def _station(**kw):
     v = {"x": 1.0, "y": -2.0, "z": 1.2, "orientation": 0.02, "mount_pitch": 0.003, "mount_yaw": -0.004,
          "mount_roll": 0.01, "ecc_x": 0.04, "ecc_y": -0.02, "ecc_z": 0.08, "index_error": 1e-4}
     v.update(kw)
-    return station_parameters(v)
+    return theodolite_camera_parameters(v)
 
 
 def _camera(k1=0.0):
@@ -39,7 +40,7 @@ def _camera(k1=0.0):
 
 def _pinhole(station, camera, a, e, p_world):
     """Independent projection for a distortion-free camera: camera_pose, then K."""
-    R, c = camera_pose(station.values[None], np.array([a]), np.array([e]))
+    R, c = camera_pose(station.values[None, :15], station.values[None, 15:], np.array([a]), np.array([e]))
     q = R[0].T @ (np.asarray(p_world, float) - c[0])
     return np.array([camera["focal_px"] * q[0] / q[2] + camera["cx_px"],
                      camera["focal_px"] * camera["aspect"] * q[1] / q[2] + camera["cy_px"]])
@@ -81,7 +82,7 @@ def test_star_at_infinity_has_no_parallax():
     st = _station(ecc_x=0.3, ecc_z=0.5)
     sc = SimulatedCamera(st, _camera(), [Star("s", (0.1, 1.0, 0.05))], SensorModel(W, H))
     a, e = 0.03, 0.04
-    R, _ = camera_pose(st.values[None], np.array([a]), np.array([e]))
+    R, _ = camera_pose(st.values[None, :15], st.values[None, 15:], np.array([a]), np.array([e]))
     d = R[0].T @ (np.array([0.1, 1.0, 0.05]) / np.linalg.norm([0.1, 1.0, 0.05]))
     expected = np.array([1000.0 * d[0] / d[2] + 321.3, 1000.0 * d[1] / d[2] + 238.4])
     uv, _ = sc.expected_px(a, e)["s"]

@@ -114,20 +114,33 @@ def test_invalid_project_exits_2_with_file_line_field(simulated, tmp_path, capsy
     assert not (tmp_path / "bad" / "results").exists()  # nothing solved or written
 
 
-def test_unobservable_exits_3(simulated, tmp_path, capsys):
-    # A total station has no camera: nothing observes a camera mount angle set free.
-    d = tmp_path / "unobs"
+def test_a_mount_parameter_of_a_station_without_camera_is_refused(simulated, tmp_path, capsys):
+    # A total station has no camera, so it has no mount: naming a mount parameter is a mistake in the file.
+    d = tmp_path / "nocam"
     proj = _edit(simulated, d, 'free = ["x", "y", "z", "orientation", "index_error", "trunnion_tilt", "collimation"]',
                  'free = ["x", "y", "z", "orientation", "index_error", "trunnion_tilt", "collimation", "mount_yaw"]')
+    assert main(["calibrate", str(proj), "--json", "-q"]) == 2
+    s = json.loads(capsys.readouterr().out)
+    assert "'mount_yaw' is a camera mount parameter, but station 'TS1' names no camera" in s["error"]
+
+
+def test_unobservable_exits_3(tmp_path, capsys):
+    # Camera images alone cannot tell the index error from the camera's mount pitch.
+    sim = tmp_path / "sim"
+    assert main(["simulate", "demo", "--out", str(sim), "-q"]) == 0
+    capsys.readouterr()
+    src = sim
+    free = 'free = ["x", "y", "z", "orientation", "mount_pitch", "mount_yaw", "mount_roll"]'
+    proj = _edit(src, tmp_path / "unobs", free, free.replace('"orientation"', '"orientation", "index_error"'))
     assert main(["calibrate", str(proj), "--json", "-q"]) == 3
     cap = capsys.readouterr()
     s = json.loads(cap.out)
     assert s["ok"] is False and s["exit_code"] == 3
-    assert any("TS1.mount_yaw" in f for f in s["findings"])
+    assert any("S1.index_error" in f and "S1/C1.mount_pitch" in f for f in s["findings"])
     assert "theograph: error: The data cannot determine" in cap.err
     # held at its start, with the finding reported, the same project solves (exit 0)
     assert main(["calibrate", str(proj), "--hold-undetermined", "--json", "-q"]) == 0
-    assert any("mount_yaw" in f for f in json.loads(capsys.readouterr().out)["observability"]["findings"])
+    assert any("index_error" in f for f in json.loads(capsys.readouterr().out)["observability"]["findings"])
 
 
 def test_not_converged_exits_3_and_keeps_the_iterate(simulated, tmp_path, capsys):

@@ -44,7 +44,7 @@ def test_demo_end_to_end(tmp_path, capsys):
             "points.csv", "residuals.csv", "targets_points.csv"} <= names
     # the calibration file is a calibration for a later job, with each station's camera
     c = load_calibration(tmp_path / "calibration.json")
-    assert c.station_camera == {"S1": "C1", "S2": "C2", "S3": "C3"}
+    assert {s: c.station_cameras(s) for s in c.stations} == {"S1": ["C1"], "S2": ["C2"], "S3": ["C3"]}
     data = read_result(tmp_path / "intersection.json")
     assert data["project"]["role"] == "intersection" and set(data["points"]) == set(ix["targets"])
     assert data["intersection"]["calibration"]["uncertainty"] == "propagate"

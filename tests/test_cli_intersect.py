@@ -153,18 +153,19 @@ def _calibrated(cal_path):
     from theograph.results import load_calibration
 
     c = load_calibration(cal_path)
-    return c, {s: c.station_camera[s] for s in c.stations}
+    return c, {s: c.station_cameras(s)[0] for s in c.stations}
 
 
 def _image_rows(cal, sc, station, image, point, p_world, uv, face="left"):
     from theograph.model import readings_for_pixel
 
     S = cal.stations[station].values[None]
+    M = cal.mounts[f"{station}/{sc[station]}"][2].values[None]
     C = cal.cameras[sc[station]].values[None]
-    a, e = readings_for_pixel(S, C, np.asarray(p_world, float)[None], np.asarray(uv, float)[None],
+    a, e = readings_for_pixel(S, M, C, np.asarray(p_world, float)[None], np.asarray(uv, float)[None],
                               cal.distortion[sc[station]])
     if face == "right":
-        a, e = readings_for_pixel(S, C, np.asarray(p_world, float)[None], np.asarray(uv, float)[None],
+        a, e = readings_for_pixel(S, M, C, np.asarray(p_world, float)[None], np.asarray(uv, float)[None],
                                   cal.distortion[sc[station]], a0=a + math.pi, e0=math.pi - e)
     return (f"{station},{image},{point},{float(deg_from_rad(a[0]) % 360)!r},{float(deg_from_rad(e[0]))!r},"
             f"{uv[0]!r},{uv[1]!r},0.3,{face}")
@@ -225,7 +226,7 @@ def test_propagated_covariance_by_numerical_differentiation(moving, tmp_path):
     re-intersections (two observation slots of S1 per epoch: both faces).  G is the Gauss-Newton
     sensitivity, exact for the noise-free drone epochs; for the noisy static targets it leaves out the
     residuals' second-order term (a few 1e-4 of the effect)."""
-    from theograph.model.parameters import CAMERA_INDEX, STATION_INDEX
+    from theograph.model.parameters import CAMERA_INDEX, MOUNT_INDEX, STATION_INDEX
     from theograph.project import load_project
     from theograph.project.intersection import calibration_source, intersect_project
 
@@ -237,7 +238,7 @@ def test_propagated_covariance_by_numerical_differentiation(moving, tmp_path):
     assert len(cov.labels) == 33
     G = np.zeros((len(ix.targets), 3, len(cov.labels)))
     for k, lab in enumerate(cov.labels):
-        var, name = lab.split(".", 1)
+        var, _, name = lab.rpartition(".")
         h = 1e-2 * sd[k]
         pts = []
         for sign in (1, -1):
@@ -245,6 +246,9 @@ def test_propagated_covariance_by_numerical_differentiation(moving, tmp_path):
             if var in src.stations:
                 src.stations[var] = src.stations[var].copy()
                 src.stations[var][STATION_INDEX[name]] += sign * h
+            elif var in src.mounts:
+                src.mounts[var] = src.mounts[var].copy()
+                src.mounts[var][MOUNT_INDEX[name]] += sign * h
             else:
                 vec, dist = src.cameras[var]
                 vec = vec.copy()

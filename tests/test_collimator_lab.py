@@ -18,6 +18,7 @@ from theograph.collimator_lab import (
 from theograph.errors import InputError, ObservabilityError
 from theograph.graph import Problem
 from theograph.model import camera_parameters, station_parameters
+from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.results import read_result
 from theograph.units import rad_from_arcsec
 
@@ -27,14 +28,16 @@ TURNTABLE = {"orientation": 0.02, "index_error": -0.006, "tilt_x": 1e-3, "mount_
 
 
 def _truth(**cam):
-    return camera_parameters({**CAMERA, **cam}), station_parameters(TURNTABLE)
+    """(camera, turntable and the camera's mount on it as one theodolite-camera set)."""
+    return camera_parameters({**CAMERA, **cam}), theodolite_camera_parameters(TURNTABLE)
 
 
 def _readings(noise=True, seed=0, **kw):
     cam, tt = _truth()
+    st, mt = split_theodolite_camera(tt)
     args = {"axes": "two", "n_a": 9, "n_e": 7, "sigma_px": 0.05, "reading_sigma_rad": float(rad_from_arcsec(1.0)),
             "pixel_pitch_m": 5e-6, "noise": noise, "seed": seed, **kw}
-    return simulate_lab_readings(cam, tt, **args)
+    return simulate_lab_readings(cam, st, mt, **args)
 
 
 SETTINGS = LabSettings(axes="two", distortion_terms=("k1",), trunnion_tilt=True, on_deficiency="raise")
@@ -57,7 +60,8 @@ def test_noise_free_two_axis_data_give_the_truth_from_rough_start_values():
 def test_one_axis_table_observability():
     rows = {(r.name, r.extra): r for r in observability_study()}
     one = rows[("one-axis", "")]
-    assert one.ok and set(lab_free_parameters(LabSettings(axes="one"))[0]) == {"orientation", "mount_roll"}
+    st_free, mt_free, _ = lab_free_parameters(LabSettings(axes="one"))
+    assert one.ok and set(st_free) == {"orientation"} and set(mt_free) == {"mount_roll"}
     # a one-axis scan determines f and x0 well, but the zero only together with x0 (d_alpha = x0 / f)
     assert one.sigmas["camera.focal_px"] < 0.5
     assert one.sigmas["turntable.orientation"] == pytest.approx(one.sigmas["camera.cx_px"] / 6000.0, rel=0.02)
@@ -65,9 +69,10 @@ def test_one_axis_table_observability():
     for extra in ("mount_pitch", "index_error"):
         r = rows[("one-axis", extra)]
         assert not r.ok and np.isnan(r.sigmas["camera.cy_px"])
-        assert "camera.cy_px" in r.findings[0] and f"turntable.{extra}" in r.findings[0]
+        owner = "turntable/camera" if extra.startswith("mount_") else "turntable"
+        assert "camera.cy_px" in r.findings[0] and f"{owner}.{extra}" in r.findings[0]
     r = rows[("one-axis", "mount_yaw")]
-    assert not r.ok and "Only turntable.orientation + turntable.mount_yaw is determined" in r.findings[0]
+    assert not r.ok and "Only turntable.orientation + turntable/camera.mount_yaw is determined" in r.findings[0]
     # the aspect ratio is formally determined but useless (sigma of tens of percent)
     assert rows[("one-axis", "aspect")].sigmas["camera.aspect"] > 0.05
 
@@ -80,8 +85,9 @@ def test_two_axis_table_observability():
     for extra, other in (("mount_pitch", "index_error"), ("collimation", "mount_yaw")):
         r = rows[("two-axis", extra)]
         assert not r.ok
-        assert (f"turntable.{other} + turntable.{extra}" in r.findings[0]
-                or f"turntable.{extra} + turntable.{other}" in r.findings[0])
+        names = {n: ("turntable/camera" if n.startswith("mount_") else "turntable") + "." + n for n in (extra, other)}
+        assert (f"{names[other]} + {names[extra]}" in r.findings[0]
+                or f"{names[extra]} + {names[other]}" in r.findings[0])
     # face right separates the zero from the principal point
     both = rows[("two-axis, both faces", "")]
     assert both.sigmas["turntable.orientation"] < 0.01 * two.sigmas["turntable.orientation"]

@@ -46,8 +46,8 @@ def test_recording_the_bench_changes_nothing_and_records_what_a_driver_sees():
     rd = readings_from_records(axis.records, quiet, zero_settings=False)
     st, cam = truth_parameters(quiet)
     n = len(rd)
-    uv = project_direction(np.repeat(st.values[None], n, 0), np.repeat(cam.values[None], n, 0), rd.a_rad, rd.e_rad,
-                           [0.0, 1.0, 0.0]).uv
+    uv = project_direction(np.repeat(st.values[None], n, 0), np.zeros((n, 6)), np.repeat(cam.values[None], n, 0),
+                           rd.a_rad, rd.e_rad, [0.0, 1.0, 0.0]).uv
     np.testing.assert_allclose(uv, rd.uv_px, atol=1e-7)
 
 

@@ -36,7 +36,7 @@ def test_theograph_projection_equals_document_eq15_eq24(seed):
     st, cam = cv.doc000_to_parameters(p, pp)
     a, e = cv.doc000_readings_to_model(A, E)
     n = len(A)
-    uv = project(np.tile(st.values, (n, 1)), np.tile(cam.values, (n, 1)), a, e, cv.doc000_points_to_world(pts),
+    uv = project(np.tile(st.values[:15], (n, 1)), np.tile(st.values[15:], (n, 1)), np.tile(cam.values, (n, 1)), a, e, cv.doc000_points_to_world(pts),
                  distortion="image_radial").uv
     assert np.max(np.abs(uv - uv_doc)) < 1e-9
 
@@ -73,7 +73,7 @@ def test_frames_and_readings_have_the_documents_meaning():
     a, e = cv.doc000_readings_to_model(A, E)
     assert np.array_equal(a, A) and np.array_equal(e, E)
     assert np.array_equal(cv.doc000_readings_from_model(a, e)[0], A)
-    R_wc, _ = camera_pose(np.tile(st.values, (2, 1)), a, e)
+    R_wc, _ = camera_pose(np.tile(st.values[:15], (2, 1)), np.tile(st.values[15:], (2, 1)), a, e)
     az, el = angles_from_direction(R_wc[:, :, 2])
     assert np.allclose(wrap_pi(az - 0.2 - A), 0.0) and np.allclose(el, E)
     # The document's optical axis is X_c = 0 = Y_c: its W' direction R^T e_z, mapped to ENU, is the same.
@@ -97,7 +97,7 @@ def test_index_error_and_collimation_fold_into_the_mount_exactly():
     st, cam = cv.doc000_to_parameters(p, pp)
     st["index_error"], st["collimation"] = 2e-3, -3e-3
     n = len(A)
-    uv = project(np.tile(st.values, (n, 1)), np.tile(cam.values, (n, 1)), A, E,
+    uv = project(np.tile(st.values[:15], (n, 1)), np.tile(st.values[15:], (n, 1)), np.tile(cam.values, (n, 1)), A, E,
                  cv.doc000_points_to_world(pts), distortion="image_radial").uv
     folded, _ = cv.doc000_from_parameters(st, cam)
     assert np.max(np.abs(project_doc000(folded, pts, A, E, pp) - uv)) < 1e-9

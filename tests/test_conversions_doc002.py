@@ -52,7 +52,7 @@ def _random_case(rng, n=24):
 def _ours(station, a, e, X):
     n = len(a)
     cam = doc002_camera_to_parameters(CAM)
-    return project(np.tile(station.values, (n, 1)), np.tile(cam.values, (n, 1)), a, e,
+    return project(np.tile(station.values[:15], (n, 1)), np.tile(station.values[15:], (n, 1)), np.tile(cam.values, (n, 1)), a, e,
                    doc002_points_to_world(X), jacobians=False).uv
 
 
@@ -122,15 +122,15 @@ def test_frames_are_proper_rotations_and_the_sight_axis_is_the_line_of_sight():
     for a, e in ((0.7, 0.05), (0.7 + math.pi, math.pi - 0.05)):
         az, el = (a + p.g, e + p.h) if e < math.pi / 2 else (a + p.g - math.pi, math.pi - (e + p.h))
         target = doc002_points_to_world(np.array([1.0, 2.0, 3.0])) + 100.0 * direction_from_angles(az, el)
-        s = sight(st.values[None], np.array([a]), np.array([e]), target[None], jacobians=False)
+        s = sight(st.values[None, :15], np.array([a]), np.array([e]), target[None], jacobians=False)
         np.testing.assert_allclose(s.offset, 0.0, atol=1e-12)
     # the telescope-collimation reading moves c_x into the line of sight: R_wt(c) = R_wt(0) rot_y(c)
     tel = doc002_to_parameters(p, collimation="telescope")
     assert tel["collimation"] == pytest.approx(p.c_x)
     zero = tel.copy()
     zero["collimation"] = 0.0
-    R1 = world_from_telescope(tel.values[None], [0.3], [0.2])[0]
-    R0 = world_from_telescope(zero.values[None], [0.3], [0.2])[0]
+    R1 = world_from_telescope(tel.values[None, :15], [0.3], [0.2])[0]
+    R0 = world_from_telescope(zero.values[None, :15], [0.3], [0.2])[0]
     np.testing.assert_allclose(R1, R0 @ rot_y(p.c_x), atol=1e-15)
 
 

@@ -104,7 +104,7 @@ def test_eccentricity_is_model_error_for_the_document_only():
     init = cal.initial
     est, _, res = qx.calibrate_rigorous(sc, init, qx.RigorousSettings(eccentricity_sigma_m=0.1))
     assert res.converged
-    ecc = [res.estimate(f"S.ecc_{a}") for a in "xyz"]
+    ecc = [res.estimate(f"S/C.ecc_{a}") for a in "xyz"]
     assert np.allclose(ecc, [0.08, -0.08, 0.08], atol=1e-4)
     err = est.as_vector() - sc.truth.as_vector()
     assert np.all(np.abs(err[2:6]) < 1e-8) and np.all(np.abs(err[6:]) < 1e-5)

@@ -15,13 +15,14 @@ from theograph.factors.base import FactorFamily, NamedFamily
 from theograph.factors.check import check_family
 from theograph.factors.collimator import CollimatorFactors
 from theograph.factors.distance import DistanceFactors
+from theograph.factors.pixels import PixelFamily
 from theograph.factors.priors import ParameterPriors, PointPriors, ReadingPriors
 from theograph.factors.projection import ProjectionFactors
 from theograph.factors.sighting import SightingFactors
 
 import theograph
 from theograph.graph import Problem
-from theograph.model import camera_parameters, station_parameters
+from theograph.model import camera_parameters, mount_parameters, station_parameters
 from theograph.rotations import angles_from_direction
 from theograph.simulate.single_station import single_station
 from theograph.units import rad_from_arcsec
@@ -36,17 +37,16 @@ def _station_problem(distortion="brown", free_points=2):
                                  "ecc_x": 0.02, "ecc_y": -0.01, "ecc_z": 0.05})
     p = Problem()
     st = sc.station.copy().free("index_error", "collimation", "trunnion_tilt", "scale_a", "ecc_a_sin",
-                                "scale_e", "ecc_e_cos", "tilt_x", "ecc_x", "ecc_y", "ecc_z")
+                                "scale_e", "ecc_e_cos", "tilt_x")
     p.add_station("S1", st)
-    cam = sc.camera.copy()
-    if distortion == "brown":
-        cam.free("cx_px", "cy_px", "aspect", "k1", "k2", "p1", "p2", "k3")
-    else:
-        for n in ("k2", "p1", "p2", "k3"):
-            cam[n] = 0.0
-        cam.free("cx_px", "cy_px", "k1")
-        cam["k1"] = 0.02
-    p.add_camera("C1", cam, distortion)
+    p.add_mount("S1", "C1", sc.mount.copy().free("ecc_x", "ecc_y", "ecc_z"))
+    intrinsics = {n: sc.camera[n] for n in ("focal_px", "aspect", "cx_px", "cy_px")}
+    coefficients = {"brown": dict(k1=0.15, k2=-0.2, p1=1e-4, p2=-2e-4), "image_radial": dict(k1=0.02),
+                    "rational": dict(k1=0.15, k2=-0.2, p1=1e-4, p2=-2e-4, k4=0.05, k5=-0.01),
+                    "fisheye": dict(k1=0.05, k2=-0.01, k3=2e-3)}[distortion]
+    cam = camera_parameters({**intrinsics, **coefficients}, distortion)
+    cam.free("cx_px", "cy_px", "aspect", *cam.names[4:])
+    p.add_camera("C1", cam)
     for j, (name, x) in enumerate(zip(sc.point_names, sc.points)):
         p.add_point(name, x, fixed=j >= free_points)
     return sc, p
@@ -82,10 +82,26 @@ def projection_reading_variables():
     return p, p.add_family(ProjectionFactors("S1", "C1", names, sc.a, sc.e, sc.uv, 0.3, readings=rd))
 
 
-def projection_image_radial():
-    sc, p = _station_problem("image_radial")
+def _projection(distortion):
+    def build():
+        sc, p = _station_problem(distortion)
+        names = [sc.point_names[j] for j in sc.point]
+        return p, p.add_family(ProjectionFactors("S1", "C1", names, sc.a, sc.e, sc.uv, 0.3))
+    return build
+
+
+def two_cameras_on_one_station():
+    """An image-assisted total station: an overview and a telescope camera on one station, each on its own
+    mount, imaging the same points."""
+    sc, p = _station_problem()
+    tele = camera_parameters({"focal_px": 12000.0, "cx_px": 640.0, "cy_px": 512.0, "k1": 0.02}).free("cx_px", "k1")
+    p.add_camera("TELE", tele)
+    p.add_mount("S1", "TELE", mount_parameters({"mount_pitch": -0.003, "ecc_z": 0.1}).free("ecc_z"))
     names = [sc.point_names[j] for j in sc.point]
-    return p, p.add_family(ProjectionFactors("S1", "C1", names, sc.a, sc.e, sc.uv, 0.3))
+    n = len(names)
+    cams = ["C1" if i % 2 else "TELE" for i in range(n)]
+    uv = sc.uv + np.where(np.array(cams)[:, None] == "TELE", 3.0, 0.0)
+    return p, p.add_family(ProjectionFactors("S1", cams, names, sc.a, sc.e, uv, 0.3))
 
 
 def reading_priors():
@@ -136,10 +152,11 @@ def point_priors():
 def collimator():
     cam = camera_parameters({"focal_px": 3000.0, "cx_px": 612.0, "cy_px": 488.0, "k1": 0.1, "k2": -0.02})
     cam.free("cx_px", "cy_px", "k1", "k2")
-    st = station_parameters({"orientation": 0.02, "mount_yaw": 0.01, "mount_roll": -0.005})
-    st.fix(*st.names).free("orientation", "index_error", "mount_pitch", "mount_yaw", "mount_roll", "trunnion_tilt")
+    st = station_parameters({"orientation": 0.02})
+    st.fix(*st.names).free("orientation", "index_error", "trunnion_tilt")
     p = Problem()
     p.add_station("TT", st)
+    p.add_mount("TT", "C", mount_parameters({"mount_yaw": 0.01, "mount_roll": -0.005}))
     p.add_camera("C", cam)
     a = RNG.uniform(-0.15, 0.15, 20)
     e = RNG.uniform(-0.12, 0.12, 20)
@@ -248,13 +265,14 @@ SAMPLES = {
     "projection": projection_plain, "projection, correlated pixels": projection_correlated_pixels,
     "projection, encoder noise propagated": projection_reading_noise,
     "projection, encoder readings as variables": projection_reading_variables,
-    "projection, document 000 lens": projection_image_radial, "reading priors": reading_priors,
+    **{f"projection, {d} lens": _projection(d) for d in ("image_radial", "rational", "fisheye")},
+    "projection, two cameras on one station": two_cameras_on_one_station, "reading priors": reading_priors,
     "sighting": sighting, "distance": distance, "parameter priors": parameter_priors, "point priors": point_priors,
     "collimator": collimator, "inner constraints": inner_constraints, "joint parameter prior": joint_parameter_prior,
     "scaled": scaled, "document 000 residuals": doc000_residuals, "document 002 reprojection": doc002_reprojection,
     **{f"geodetic {i}": _geodetic(make) for i, make in enumerate(GEODETIC)},
 }
-ABSTRACT = {FactorFamily, NamedFamily, G.GeodeticFamily, G._TwoPoint}
+ABSTRACT = {FactorFamily, NamedFamily, PixelFamily, G.GeodeticFamily, G._TwoPoint}
 
 
 def _all_family_classes() -> set[type]:

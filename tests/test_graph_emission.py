@@ -8,7 +8,7 @@ from theograph.factors.projection import ProjectionFactors
 
 import theograph.graph as graph_module
 from theograph.graph import Problem
-from theograph.model import camera_parameters, station_parameters
+from theograph.model import camera_parameters, mount_parameters, station_parameters
 from theograph.simulate.ring import ring_network
 
 
@@ -22,6 +22,8 @@ def ring_problem(n_obs=600, seed=3, station_prior=False):
         if station_prior:  # a factor that touches no point: it passes the point elimination unchanged
             ps.prior("tilt_x", 0.0, 1e-4)
         prob.add_station(f"S{s}", ps)
+        mt = mount_parameters(dict(zip(mount_parameters().names, net.mounts[s])))
+        prob.add_mount(f"S{s}", "cam", mt.fix(*mt.names))
     cam = camera_parameters(dict(zip(camera_parameters().names, net.camera)))
     cam.fix(*cam.names).free("focal_px")
     prob.add_camera("cam", cam)

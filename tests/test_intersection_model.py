@@ -7,7 +7,8 @@ from scripts import BENCH, load_script
 
 from theograph.errors import InputError
 from theograph.intersection import CalibrationCovariance, IntersectionStation, _Kernel, intersect
-from theograph.model import camera_parameters, camera_pose, project, sight, station_parameters
+from theograph.model import camera_parameters, camera_pose, project, sight
+from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
 
 
@@ -27,7 +28,8 @@ def _station(rng, camera=True, encoder_errors=True):
                      "ecc_e_sin": 3e-4})
     cam = camera_parameters({"focal_px": 2800.0, "aspect": 1.001, "cx_px": 950.0, "cy_px": 610.0, "k1": -0.07,
                              "k2": 0.02, "p1": 3e-4, "p2": -2e-4, "k3": 0.004}).values if camera else None
-    return IntersectionStation("S", station_parameters(vals).values, cam)
+    st, mt = split_theodolite_camera(theodolite_camera_parameters(vals))
+    return IntersectionStation("S", st.values, cam, mount=mt.values if camera else None)
 
 
 @pytest.mark.parametrize("camera", [True, False])
@@ -41,21 +43,22 @@ def test_kernel_equals_model(camera):
     e = el + rng.normal(0, 0.02, n)
     k = _Kernel(st)
     R, o, axA, axE = k.poses(a, e)
-    S = np.broadcast_to(st.station, (n, 21))
+    S = np.broadcast_to(st.station, (n, 15))
     if camera:
-        Rm, om = camera_pose(S, a, e)
+        M = np.broadcast_to(st.mount, (n, 6))
+        Rm, om = camera_pose(S, M, a, e)
         assert np.allclose(np.moveaxis(R, 2, 0), Rm, atol=1e-13) and np.allclose(o.T, om, atol=1e-12)
-        ref = project(S, np.broadcast_to(st.camera, (n, 9)), a, e, pts)
+        ref = project(S, M, np.broadcast_to(st.camera, (n, 9)), a, e, pts)
         uv_obs = ref.uv + rng.normal(0, 1, (n, 2))
         r, Jp, Jr = k.residuals(pts.T, R, o, axA, axE, uv_obs.T, {}, True)
         assert np.allclose(r.T, ref.uv - uv_obs, atol=1e-9)
-        d_cal = np.concatenate([ref.d_station, ref.d_camera], axis=2)
+        d_cal = np.concatenate([ref.d_station, ref.d_mount, ref.d_camera], axis=2)
     else:
         ref = sight(S, a, e, pts)
         uv_obs = np.zeros((n, 2))
         r, Jp, Jr = k.residuals(pts.T, R, o, axA, axE, uv_obs.T, {}, True)
         assert np.allclose(r.T, ref.offset, atol=1e-13)
-        d_cal = np.concatenate([ref.d_station, np.zeros((n, 2, 9))], axis=2)
+        d_cal = ref.d_station
     assert np.allclose(np.moveaxis(Jp, 2, 0), ref.d_point, rtol=1e-9, atol=1e-9 * np.abs(ref.d_point).max())
     assert np.allclose(np.moveaxis(Jr, 2, 0), ref.d_read, rtol=1e-8, atol=1e-8 * np.abs(ref.d_read).max())
     J = np.moveaxis(k.calibration_jacobian(pts.T, a, e, uv_obs.T), 2, 0)
@@ -87,7 +90,8 @@ def _mc_geometry(n, seed, sigma_read=0.0):
     T = n
     uv = np.empty((T, 3, 2))
     for j, s in enumerate(sc["stations"]):
-        pr = project(np.broadcast_to(s.station, (T, 21)), np.broadcast_to(s.camera, (T, 9)), one["a_true"][:, j],
+        pr = project(np.broadcast_to(s.station, (T, 15)), np.broadcast_to(s.mount, (T, 6)),
+                     np.broadcast_to(s.camera, (T, 9)), one["a_true"][:, j],
                      one["e_true"][:, j], one["points"], jacobians=False)
         uv[:, j] = pr.uv + rng.normal(0, 0.3, (T, 2))
     a = one["a_true"] + rng.normal(0, sigma_read, (T, 3))
@@ -123,16 +127,18 @@ def test_calibration_uncertainty_is_propagated():
         dc = L @ rng.standard_normal(len(cc.labels))
         pert = []
         for s in stations:
-            sv, cv = s.station.copy(), s.camera.copy()
+            sv, mv, cv = s.station.copy(), s.mount.copy(), s.camera.copy()
             for lab, d in zip(cc.labels, dc):
                 var, _, par = lab.rpartition(".")
                 if var == s.name:
                     sv[s.labels().index(lab)] += d
+                elif var == s.mount_name:
+                    mv[s.labels().index(lab) - 15] += d
                 elif var == s.camera_name:
                     cv[s.labels().index(lab) - 21] += d
-            pert.append(IntersectionStation(s.name, sv, cv, s.distortion, s.camera_name))
+            pert.append(IntersectionStation(s.name, sv, cv, s.distortion, s.camera_name, mv))
         # exact image points of the truth: only the calibration error moves the point
-        uv0 = np.stack([project(s.station[None], s.camera[None], a[:, j], e[:, j], truth).uv[0]
+        uv0 = np.stack([project(s.station[None], s.mount[None], s.camera[None], a[:, j], e[:, j], truth).uv[0]
                         for j, s in enumerate(stations)])[None]
         errs.append(intersect(pert, a, e, uv0, sigma_px=0.3).points[0] - truth[0])
     emp = np.cov(np.array(errs).T)
@@ -161,13 +167,14 @@ def test_theodolites_alone_and_mixed_stations_and_missing_observations():
         az, el = angles_from_direction(pts - s.station[:3])
         if s.is_camera:
             a[:, j], e[:, j] = az - s.station[3] + 0.01, el - 0.01
-            uv[:, j] = project(np.broadcast_to(s.station, (T, 21)), np.broadcast_to(s.camera, (T, 9)), a[:, j],
+            uv[:, j] = project(np.broadcast_to(s.station, (T, 15)), np.broadcast_to(s.mount, (T, 6)),
+                               np.broadcast_to(s.camera, (T, 9)), a[:, j],
                                e[:, j], pts).uv
         else:
             # readings that put the crosshair exactly on the target: solve for them by Newton on sight()
             aa, ee = az - s.station[3], el
             for _ in range(8):
-                sg = sight(np.broadcast_to(s.station, (T, 21)), aa, ee, pts)
+                sg = sight(np.broadcast_to(s.station, (T, 15)), aa, ee, pts)
                 step = np.linalg.solve(sg.d_read, sg.offset[..., None])[..., 0]
                 aa, ee = aa - step[:, 0], ee - step[:, 1]
             a[:, j], e[:, j] = aa, ee

@@ -5,12 +5,34 @@ import pytest
 from theograph.factors.check import batched_central_differences
 
 from theograph.errors import GeometryError, InputError
-from theograph.model import camera_parameters, project, sight, station_parameters, world_from_telescope
-from theograph.model.parameters import CAMERA_INDEX, CAMERA_NAMES, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
+from theograph.model import (
+    camera_parameters,
+    camera_pose,
+    mount_parameters,
+    project,
+    sight,
+    station_parameters,
+    world_from_telescope,
+)
+from theograph.model import distortion as distortion_models
+from theograph.model.parameters import (
+    CAMERA_NAMES,
+    MOUNT_INDEX,
+    MOUNT_NAMES,
+    N_MOUNT,
+    N_STATION,
+    STATION_INDEX,
+    STATION_NAMES,
+    camera_index,
+    camera_size,
+)
 from theograph.rotations import angles_from_direction, direction_from_angles, rot_x, rot_y, rot_z, rotate_right
 
+COEFFICIENTS = {"pinhole": [], "brown": [0.05, 0.01, 1e-3, 1e-3, 0.005], "image_radial": [0.05],
+                "rational": [0.05, 0.01, 1e-3, 1e-3, 0.005, 0.02, -0.005, 0.001], "fisheye": [0.02, -0.01, 3e-3, -1e-3]}
 
-def random_instrument(rng, n, face_right=False, high=False):
+
+def random_instrument(rng, n, face_right=False, high=False, distortion="brown"):
     st = np.zeros((n, N_STATION))
     st[:, :3] = rng.normal(0, 5, (n, 3))
     st[:, STATION_INDEX["orientation"]] = rng.uniform(-np.pi, np.pi, n)
@@ -19,15 +41,17 @@ def random_instrument(rng, n, face_right=False, high=False):
         st[:, STATION_INDEX[name]] = rng.normal(0, 1e-3, n)
     for name in ("scale_a", "scale_e"):
         st[:, STATION_INDEX[name]] = rng.normal(0, 1e-2, n)
+    mt = np.zeros((n, N_MOUNT))
     for name in ("mount_pitch", "mount_yaw", "mount_roll"):
-        st[:, STATION_INDEX[name]] = rng.normal(0, 0.05, n)
+        mt[:, MOUNT_INDEX[name]] = rng.normal(0, 0.05, n)
     for name in ("ecc_x", "ecc_y", "ecc_z"):
-        st[:, STATION_INDEX[name]] = rng.normal(0, 0.2, n)
-    cam = np.zeros((n, N_CAMERA))
+        mt[:, MOUNT_INDEX[name]] = rng.normal(0, 0.2, n)
+    coef = np.array(COEFFICIENTS[distortion])
+    cam = np.zeros((n, camera_size(distortion)))
     cam[:, 0] = rng.uniform(800, 3000, n)
     cam[:, 1] = rng.uniform(0.98, 1.02, n)
     cam[:, 2:4] = rng.uniform(300, 700, (n, 2))
-    cam[:, 4:9] = rng.normal(0, [0.05, 0.01, 1e-3, 1e-3, 0.005], (n, 5))
+    cam[:, 4:] = rng.normal(0, 1.0, (n, coef.size)) * coef
     a = rng.uniform(-2 * np.pi, 4 * np.pi, n)  # large azimuths, several turns
     e = rng.uniform(-0.5, 1.2, n) if not high else rng.choice([-1, 1], n) * rng.uniform(1.45, 1.5707, n)
     if face_right:
@@ -37,50 +61,53 @@ def random_instrument(rng, n, face_right=False, high=False):
     if face_right:
         d = direction_from_angles(a - np.pi + st[:, STATION_INDEX["orientation"]], np.pi - e)
     p = st[:, :3] + d * rng.uniform(20, 80, (n, 1)) + rng.normal(0, 0.5, (n, 3))
-    return st, cam, a, e, p
+    return st, mt, cam, a, e, p
 
 
-@pytest.mark.parametrize("distortion", ["brown", "image_radial"])
+@pytest.mark.parametrize("distortion", list(COEFFICIENTS))
 @pytest.mark.parametrize("case", ["face_left", "face_right", "near_zenith"])
 def test_projection_jacobians_match_central_differences(distortion, case):
     rng = np.random.default_rng(7)
-    st, cam, a, e, p = random_instrument(rng, 40, face_right=case == "face_right", high=case == "near_zenith")
-    if distortion == "image_radial":
-        cam[:, 5:9] = 0.0
-    pr = project(st, cam, a, e, p, distortion)
-    scale = np.abs(pr.d_station).max()
-    assert scale > 0
-    f = lambda S: project(S, cam, a, e, p, distortion, jacobians=False).uv
+    st, mt, cam, a, e, p = random_instrument(rng, 40, face_right=case == "face_right", high=case == "near_zenith",
+                                             distortion=distortion)
+    pr = project(st, mt, cam, a, e, p, distortion)
+    assert np.abs(pr.d_station).max() > 0
+    f = lambda S: project(S, mt, cam, a, e, p, distortion, jacobians=False).uv
     np.testing.assert_allclose(pr.d_station, batched_central_differences(f, st, 1e-6), rtol=1e-5, atol=1e-4)
-    f = lambda C: project(st, C, a, e, p, distortion, jacobians=False).uv
+    f = lambda M: project(st, M, cam, a, e, p, distortion, jacobians=False).uv
+    np.testing.assert_allclose(pr.d_mount, batched_central_differences(f, mt, 1e-6), rtol=1e-5, atol=1e-4)
+    f = lambda C: project(st, mt, C, a, e, p, distortion, jacobians=False).uv
     np.testing.assert_allclose(pr.d_camera, batched_central_differences(f, cam, 1e-6), rtol=1e-5, atol=1e-4)
-    f = lambda P: project(st, cam, a, e, P, distortion, jacobians=False).uv
+    f = lambda P: project(st, mt, cam, a, e, P, distortion, jacobians=False).uv
     np.testing.assert_allclose(pr.d_point, batched_central_differences(f, p, 1e-6), rtol=1e-5, atol=1e-4)
     ae = np.stack([a, e], -1)
-    f = lambda R: project(st, cam, R[:, 0], R[:, 1], p, distortion, jacobians=False).uv
+    f = lambda R: project(st, mt, cam, R[:, 0], R[:, 1], p, distortion, jacobians=False).uv
     np.testing.assert_allclose(pr.d_read, batched_central_differences(f, ae, 1e-7), rtol=1e-5, atol=1e-3)
 
 
-@pytest.mark.parametrize("distortion", ["brown", "image_radial"])
+@pytest.mark.parametrize("distortion", ["brown", "image_radial", "fisheye"])
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_selected_jacobian_columns_equal_the_full_ones_and_the_rest_are_zero(seed, distortion):
     """Families ask only for the columns the adjustment estimates; those must equal the full Jacobian."""
     rng = np.random.default_rng(seed)
-    st, cam, a, e, p = random_instrument(rng, 30, face_right=seed % 2 == 0)
-    full = project(st, cam, a, e, p, distortion)
+    st, mt, cam, a, e, p = random_instrument(rng, 30, face_right=seed % 2 == 0, distortion=distortion)
+    full = project(st, mt, cam, a, e, p, distortion)
+    k = camera_size(distortion)
     scols = rng.random(N_STATION) < 0.4
-    ccols = rng.random(N_CAMERA) < 0.5
+    mcols = rng.random(N_MOUNT) < 0.5
+    ccols = rng.random(k) < 0.5
     if seed == 3:  # a fixed camera
         ccols[:] = False
     if seed == 5:  # focal length and principal point, distortion fixed
-        ccols = np.isin(np.arange(N_CAMERA), [CAMERA_INDEX[k] for k in ("focal_px", "cx_px", "cy_px")])
-    part = project(st, cam, a, e, p, distortion, station_columns=scols, camera_columns=ccols,
-                   reading_jacobian=seed == 4)
+        ix = camera_index(distortion)
+        ccols = np.isin(np.arange(k), [ix[n] for n in ("focal_px", "cx_px", "cy_px")])
+    part = project(st, mt, cam, a, e, p, distortion, station_columns=scols, mount_columns=mcols,
+                   camera_columns=ccols, reading_jacobian=seed == 4)
     np.testing.assert_array_equal(part.uv, full.uv)
-    np.testing.assert_allclose(part.d_station[:, :, scols], full.d_station[:, :, scols], rtol=1e-13, atol=1e-9)
-    assert not part.d_station[:, :, ~scols].any()
-    np.testing.assert_allclose(part.d_camera[:, :, ccols], full.d_camera[:, :, ccols], rtol=1e-13, atol=1e-9)
-    assert not part.d_camera[:, :, ~ccols].any()
+    for got, want, cols in ((part.d_station, full.d_station, scols), (part.d_mount, full.d_mount, mcols),
+                            (part.d_camera, full.d_camera, ccols)):
+        np.testing.assert_allclose(got[:, :, cols], want[:, :, cols], rtol=1e-13, atol=1e-9)
+        assert not got[:, :, ~cols].any()
     np.testing.assert_allclose(part.d_point, full.d_point, rtol=1e-13, atol=1e-9)
     if seed == 4:
         np.testing.assert_allclose(part.d_read, full.d_read, rtol=1e-13, atol=1e-9)
@@ -91,7 +118,7 @@ def test_selected_jacobian_columns_equal_the_full_ones_and_the_rest_are_zero(see
 @pytest.mark.parametrize("case", ["face_left", "face_right", "near_zenith"])
 def test_sighting_jacobians_match_central_differences(case):
     rng = np.random.default_rng(11)
-    st, _, a, e, p = random_instrument(rng, 30, face_right=case == "face_right", high=case == "near_zenith")
+    st, _, _, a, e, p = random_instrument(rng, 30, face_right=case == "face_right", high=case == "near_zenith")
     s = sight(st, a, e, p)
     f = lambda S: sight(S, a, e, p, jacobians=False).offset
     np.testing.assert_allclose(s.d_station, batched_central_differences(f, st, 1e-6), rtol=1e-5, atol=1e-8)
@@ -102,22 +129,38 @@ def test_sighting_jacobians_match_central_differences(case):
     np.testing.assert_allclose(s.d_read, batched_central_differences(f, ae, 1e-7), rtol=1e-5, atol=1e-7)
 
 
-def test_brown_model_equals_opencv_project_points():
+@pytest.mark.parametrize("distortion", [d for d, m in distortion_models.MODELS.items() if m.opencv])
+def test_every_opencv_model_equals_opencv(distortion):
+    """The whole chain (station, readings, mount, intrinsics, distortion) equals cv2.projectPoints (or
+    cv2.fisheye.projectPoints) with the camera pose the model gives, to 1e-9 px."""
     cv2 = pytest.importorskip("cv2")
     rng = np.random.default_rng(3)
-    st, cam, a, e, p = random_instrument(rng, 50)
-    pr = project(st, cam, a, e, p, "brown", jacobians=False)
-    from theograph.model import camera_pose
-
-    R_wc, p_wc = camera_pose(st, a, e)
+    st, mt, cam, a, e, p = random_instrument(rng, 50, distortion=distortion)
+    pr = project(st, mt, cam, a, e, p, distortion, jacobians=False)
+    R_wc, p_wc = camera_pose(st, mt, a, e)
     for i in range(50):
         R_cw = R_wc[i].T
         rvec, _ = cv2.Rodrigues(R_cw)
         tvec = -R_cw @ p_wc[i]
-        f, asp, cx, cy, k1, k2, p1, p2, k3 = cam[i]
+        f, asp, cx, cy = cam[i, :4]
         K = np.array([[f, 0, cx], [0, f * asp, cy], [0, 0, 1.0]])
-        uv, _ = cv2.projectPoints(p[i][None, None, :], rvec, tvec, K, np.array([k1, k2, p1, p2, k3]))
+        if distortion == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(p[i][None, None, :], rvec, tvec, K, cam[i, 4:])
+        else:
+            uv, _ = cv2.projectPoints(p[i][None, None, :], rvec, tvec, K, cam[i, 4:] if cam.shape[1] > 4 else None)
         np.testing.assert_allclose(pr.uv[i], uv.reshape(2), atol=1e-9, rtol=0)
+
+
+def test_every_distortion_model_is_registered_with_its_coefficients():
+    assert set(distortion_models.MODELS) == {"pinhole", "brown", "rational", "fisheye", "image_radial"}
+    for name, model in distortion_models.MODELS.items():
+        cam = camera_parameters({"focal_px": 1000.0}, name)
+        assert cam.names[:4] == ("focal_px", "aspect", "cx_px", "cy_px")
+        assert cam.names[4:] == model.coefficient_names
+    with pytest.raises(InputError, match="unknown distortion model 'zeiss'"):
+        camera_parameters({"focal_px": 1000.0}, "zeiss")
+    with pytest.raises(InputError, match="unknown camera parameter 'k2' for the 'image_radial'"):
+        camera_parameters({"k2": 0.1}, "image_radial")
 
 
 def test_ideal_instrument_points_line_of_sight_along_readings():
@@ -175,20 +218,28 @@ def test_collimation_and_index_error_classic_two_face_signatures():
 
 def test_points_behind_the_camera_and_bad_shapes_are_refused():
     st = station_parameters().values[None, :]
+    mt = mount_parameters().values[None, :]
     cam = camera_parameters({"focal_px": 1000.0}).values[None, :]
     with pytest.raises(GeometryError, match="behind the camera"):
-        project(st, cam, [0.0], [0.0], [[0.0, -10.0, 0.0]])
-    with pytest.raises(InputError, match=r"shape \(N, 21\)"):
-        project(st[:, :5], cam, [0.0], [0.0], [[0.0, 10.0, 0.0]])
+        project(st, mt, cam, [0.0], [0.0], [[0.0, -10.0, 0.0]])
+    with pytest.raises(InputError, match=r"shape \(N, 15\)"):
+        project(st[:, :5], mt, cam, [0.0], [0.0], [[0.0, 10.0, 0.0]])
+    with pytest.raises(InputError, match=r"mount parameters must have shape \(1, 6\)"):
+        project(st, mt[:, :3], cam, [0.0], [0.0], [[0.0, 10.0, 0.0]])
+    with pytest.raises(InputError, match=r"camera parameters must have shape \(1, 5\)"):
+        project(st, mt, cam, [0.0], [0.0], [[0.0, 10.0, 0.0]], "image_radial")
     with pytest.raises(InputError, match="points must have shape"):
-        project(st, cam, [0.0], [0.0], [[0.0, 10.0]])
+        project(st, mt, cam, [0.0], [0.0], [[0.0, 10.0]])
 
 
 def test_parameter_names_are_the_instruments_own():
-    assert {"orientation", "index_error", "collimation", "trunnion_tilt", "mount_roll", "ecc_z"} <= set(STATION_NAMES)
+    assert {"orientation", "index_error", "collimation", "trunnion_tilt"} <= set(STATION_NAMES)
+    assert {"mount_roll", "ecc_z"} <= set(MOUNT_NAMES)
     assert CAMERA_NAMES[:4] == ("focal_px", "aspect", "cx_px", "cy_px")
     with pytest.raises(InputError, match="unknown station parameter 'colimation'"):
         station_parameters({"colimation": 1.0})
+    with pytest.raises(InputError, match="'mount_roll' is a mount parameter"):
+        station_parameters({"mount_roll": 1.0})
 
 
 def test_rotate_right_equals_the_matrix_product():

@@ -9,7 +9,7 @@ from test_solver import calibration_problem
 from theograph.simulate.single_station import single_station
 from theograph.solver import SolverSettings, solve
 
-LABELS = ("S1.x", "S1.y", "S1.z", "S1.orientation", "S1.mount_pitch", "S1.mount_yaw", "S1.mount_roll",
+LABELS = ("S1.x", "S1.y", "S1.z", "S1.orientation", "S1/C1.mount_pitch", "S1/C1.mount_yaw", "S1/C1.mount_roll",
           "C1.focal_px", "C1.cx_px", "C1.cy_px", "C1.k1")
 
 
@@ -27,7 +27,8 @@ def scatter_vs_sigma(trials: int, seed: int = 0):
         est.append([res.estimate(lab) for lab in LABELS])
         sig.append([res.sigma(lab) for lab in LABELS])
     est, sig = np.array(est), np.array(sig)
-    truth = np.array([base.station[lab[3:]] if lab.startswith("S1") else base.camera[lab[3:]] for lab in LABELS])
+    source = {"S1": base.station, "S1/C1": base.mount, "C1": base.camera}
+    truth = np.array([source[lab.rpartition(".")[0]][lab.rpartition(".")[2]] for lab in LABELS])
     rms = np.sqrt(np.mean((est - truth) ** 2, axis=0))
     return rms / sig.mean(axis=0), (est.mean(axis=0) - truth) / sig.mean(axis=0)
 

@@ -7,7 +7,8 @@ from theograph.factors.projection import ProjectionFactors
 from theograph.factors.sighting import SightingFactors
 
 from theograph.errors import ObservabilityError
-from theograph.model import camera_parameters, readings_for_pixel, sight, station_parameters
+from theograph.model import camera_parameters, readings_for_pixel, sight
+from theograph.model.parameters import THEODOLITE_CAMERA_NAMES, split_theodolite_camera, theodolite_camera_parameters
 from theograph.network import Datum, adjust_network, build_network
 from theograph.rotations import angles_from_direction
 
@@ -24,25 +25,25 @@ def scene(seed=0):
         if name != "TS":
             vals.update({"mount_pitch": rng.normal(0, 0.01), "mount_yaw": rng.normal(0, 0.01),
                          "mount_roll": rng.normal(0, 0.01)})
-        truth_st[name] = station_parameters(vals).values
+        truth_st[name] = theodolite_camera_parameters(vals).values  # the station and its camera's mount
     cam = camera_parameters({"focal_px": 2800.0, "cx_px": 640.0, "cy_px": 512.0}).values
     pts = rng.uniform([-12, -12, 0], [12, 12, 8], (20, 3))
     names = [f"P{i}" for i in range(len(pts))]
     fams = []
     for cname in ("C1", "C2", "C3"):
         st = truth_st[cname]
-        S = np.broadcast_to(st, (len(pts), 21))
+        S, M = np.broadcast_to(st[:15], (len(pts), 15)), np.broadcast_to(st[15:], (len(pts), 6))
         C = np.broadcast_to(cam, (len(pts), 9))
         target = rng.uniform([200, 150], [1080, 870], (len(pts), 2))
         az, el = angles_from_direction(pts - st[:3])
-        a_l, e_l = readings_for_pixel(S, C, pts, target, a0=az - st[3], e0=el)
-        a_r, e_r = readings_for_pixel(S, C, pts, target[::-1], a0=az - st[3] + np.pi, e0=np.pi - el)
+        a_l, e_l = readings_for_pixel(S, M, C, pts, target, a0=az - st[3], e0=el)
+        a_r, e_r = readings_for_pixel(S, M, C, pts, target[::-1], a0=az - st[3] + np.pi, e0=np.pi - el)
         a = np.concatenate([a_l, a_r])
         e = np.concatenate([e_l, e_r])
         uv = np.concatenate([target, target[::-1]]) + rng.normal(0, SIG_PX, (2 * len(pts), 2))
         fams.append(ProjectionFactors(cname, f"cam{cname}", names * 2, a, e, uv, SIG_PX, name=f"images {cname}"))
-    st = truth_st["TS"]
-    S = np.broadcast_to(st, (len(pts), 21))
+    st = truth_st["TS"][:15]
+    S = np.broadcast_to(st, (len(pts), 15))
     az, el = angles_from_direction(pts - st[:3])
     a, e = az - st[3], el
     for _ in range(6):  # readings with the crosshair on the target
@@ -60,10 +61,11 @@ def _problem(seed=0, perturb=True):
     truth_st, cam, pts, names, fams = scene(seed)
     rng = np.random.default_rng(100 + seed)
     stations = {}
+    mounts = {}
     for n, v in truth_st.items():
-        ps = station_parameters(dict(zip(station_parameters().names, v)))
-        if n == "TS":
-            ps.fix("mount_pitch", "mount_yaw", "mount_roll")
+        ps, mt = split_theodolite_camera(theodolite_camera_parameters(dict(zip(THEODOLITE_CAMERA_NAMES, v))))
+        if n != "TS":
+            mounts[(n, f"cam{n}")] = mt
         if perturb:
             for par in ("x", "y", "z"):
                 ps[par] = ps[par] + rng.normal(0, 0.02)
@@ -72,7 +74,7 @@ def _problem(seed=0, perturb=True):
     cameras = {f"cam{c}": (camera_parameters({"focal_px": 2790.0, "cx_px": 640.0, "cy_px": 512.0}), "brown")
                for c in ("C1", "C2", "C3")}
     approx = {n: p + (rng.normal(0, 0.02, 3) if perturb else 0) for n, p in zip(names, pts)}
-    return build_network(stations, approx, fams, cameras), truth_st, pts, names
+    return build_network(stations, approx, fams, cameras, mounts=mounts), truth_st, pts, names
 
 
 def test_each_datum_option_and_invariants():

@@ -137,8 +137,7 @@ def test_station_network_defect_includes_station_orientation_and_position():
     p.add_points(names, pts + RNG.normal(0, 0.01, pts.shape))
     stations = {"S1": [-40, -30, 1.5, 0.4], "S2": [45, -25, 1.6, -1.1], "S3": [0, 50, 1.4, 2.5]}
     for s, (x, y, z, o) in stations.items():
-        p.add_station(s, station_parameters({"x": x, "y": y, "z": z, "orientation": o}).fix(
-            "mount_pitch", "mount_yaw", "mount_roll"))
+        p.add_station(s, station_parameters({"x": x, "y": y, "z": z, "orientation": o}))
         st = p.value(s)
         d = pts - st[:3]
         az, el = angles_from_direction(d)

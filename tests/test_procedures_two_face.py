@@ -82,7 +82,7 @@ def test_every_pointing_measured_at_the_projected_pole_top(session):
     e = np.array([x.e_rad for x in o])
     P = np.array([POLES[x.pole] for x in o])
     n = len(o)
-    uv = project(np.tile(TRUTH.values, (n, 1)), np.tile(CAMERA.values, (n, 1)), a, e, P, jacobians=False).uv
+    uv = project(np.tile(TRUTH.values[:15], (n, 1)), np.tile(TRUTH.values[15:], (n, 1)), np.tile(CAMERA.values, (n, 1)), a, e, P, jacobians=False).uv
     meas = np.array([x.uv_px for x in o])
     sig = np.array([np.sqrt(np.diag(x.cov_px2)) for x in o])
     z = (meas - uv) / sig
@@ -101,7 +101,7 @@ def _ideal_doc002_measurements(session):
 
     o = session.observations
     n = len(o)
-    uv = project(np.tile(TRUTH.values, (n, 1)), np.tile(CAMERA.values, (n, 1)), np.array([x.a_rad for x in o]),
+    uv = project(np.tile(TRUTH.values[:15], (n, 1)), np.tile(TRUTH.values[15:], (n, 1)), np.tile(CAMERA.values, (n, 1)), np.array([x.a_rad for x in o]),
                  np.array([x.e_rad for x in o]), np.array([POLES[x.pole] for x in o]), jacobians=False).uv
     ideal = replace(session, observations=[replace(x, uv_px=u) for x, u in zip(o, uv)])
     return ideal.doc002_measurements()

@@ -18,7 +18,7 @@ def _problem(rng):
     prob = Problem()
     for i in range(3):
         ps = station_parameters({"x": rng.normal(0, 20), "y": rng.normal(0, 20), "z": rng.normal(1.5, 0.2),
-                                 "orientation": rng.uniform(0, 6), "tilt_x": 1e-3, "ecc_x": 0.1})
+                                 "orientation": rng.uniform(0, 6), "tilt_x": 1e-3})
         ps.free(*ps.names)  # every component estimated: the Jacobian must be right for all of them
         prob.add_station(f"S{i}", ps)
     for j in range(4):
@@ -46,9 +46,7 @@ def test_trilateration_through_the_graph_recovers_the_point():
     prob = Problem()
     stations = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 5.0], [0.0, 100.0, 10.0], [60.0, 70.0, -20.0]])
     for i, xyz in enumerate(stations):
-        prob.add_station(f"S{i}", station_parameters(dict(zip("xyz", xyz))).fix("x", "y", "z", "orientation",
-                                                                               "mount_pitch", "mount_yaw",
-                                                                               "mount_roll"))
+        prob.add_station(f"S{i}", station_parameters(dict(zip("xyz", xyz))).fix("x", "y", "z", "orientation"))
     truth = np.array([41.0, 37.0, 12.0])
     prob.add_point("P", truth + [3.0, -2.0, 4.0])
     d = np.linalg.norm(truth - stations, axis=1)

@@ -102,16 +102,18 @@ def test_good_project_loads_in_internal_units(tmp_path):
     p = load_project(write_project(tmp_path))
     assert p.name == "hand" and p.frame.crs == "EPSG:4326"
     st = p.stations["ST"].params
+    mt = p.stations["ST"].mounts["CAM"]  # the one camera's mount, given in the station's table
+    assert p.stations["ST"].camera == "CAM"
     assert st["z"] == pytest.approx(1.5)
     assert st["orientation"] == pytest.approx(math.radians(30.25))
     assert st["index_error"] == pytest.approx(0.001 * math.pi / 200)
-    assert st["ecc_z"] == pytest.approx(0.035)
-    assert isinstance(st.states["x"], Free) and isinstance(st.states["mount_roll"], Fixed)
-    assert isinstance(st.states["mount_yaw"], Free)  # default state of a camera station
+    assert mt["ecc_z"] == pytest.approx(0.035)
+    assert isinstance(st.states["x"], Free) and isinstance(mt.states["mount_roll"], Fixed)
+    assert isinstance(mt.states["mount_yaw"], Free)  # default state of a mount
     assert st.states["index_error"] == Prior(0.0, 5.0 * math.pi / 648000)
-    ts = p.stations["TS"].params
-    assert ts["orientation"] == pytest.approx(math.pi / 4)
-    assert isinstance(ts.states["mount_yaw"], Fixed)  # no camera: the mount is fixed by default
+    ts = p.stations["TS"]
+    assert ts.params["orientation"] == pytest.approx(math.pi / 4)
+    assert ts.mounts == {} and ts.camera is None  # no camera: no mount
     cam = p.cameras["CAM"].params
     assert cam["cy_px"] == pytest.approx(399.5)  # sensor centre when not given
     assert cam.states["cx_px"] == Prior(500.0, 2.0)
@@ -138,7 +140,7 @@ def test_built_problem_has_every_family_and_point(tmp_path):
     assert prob["B"].dim == 0 and prob["A"].dim == 3  # B fixed, A under its covariance
     names = [f.name for f in prob.families]
     assert names == ["control points", "images", "sightings", "distances"]
-    assert prob["ST"].params["ecc_z"] == pytest.approx(0.035)
+    assert prob["ST/CAM"].params["ecc_z"] == pytest.approx(0.035)
 
 
 def test_control_points_in_a_map_grid_reach_the_local_frame(tmp_path):

@@ -20,7 +20,7 @@ def _normalised_errors(solved, truth):
     out = {}
     res = solved.result
     for v in res.problem.variables:
-        if v.kind in ("station", "camera"):
+        if v.kind in ("station", "mount", "camera"):
             tv = truth[f"{v.kind}s"][v.name]["parameters"]
             for lab in v.estimated_labels():
                 out[lab] = (res.estimate(lab) - tv[lab.split(".", 1)[1]]) / res.sigma(lab)
@@ -50,8 +50,9 @@ def test_demo_calibration_recovers_the_truth(demo):
     assert res.converged and res.observability.ok
     assert 0.9 < res.sigma0 < 1.1  # the simulated pixel noise is the a-priori sigma
     z = _normalised_errors(solved, sim.truth)
-    stations = {k: v for k, v in z.items() if k.split(".")[0] in project.stations or k.split(".")[0] in project.cameras}
-    assert len(stations) == 3 * 7 + 3 * 4
+    owner = lambda k: k.rpartition(".")[0].partition("/")[0]  # noqa: E731  (a mount S1/C1 belongs to S1)
+    stations = {k: v for k, v in z.items() if owner(k) in project.stations or owner(k) in project.cameras}
+    assert len(stations) == 3 * 4 + 3 * 3 + 3 * 4
     assert max(abs(v) for v in stations.values()) < 4.0, sorted(stations.items(), key=lambda kv: -abs(kv[1]))[:3]
     # the normalised errors are standard-normal-like: their RMS is near 1
     assert 0.5 < np.sqrt(np.mean(np.square(list(z.values())))) < 1.5
@@ -61,7 +62,7 @@ def test_result_file_is_the_calibration_of_a_later_intersection(demo, tmp_path):
     sim, project, solved = demo
     path = write_json_atomic(tmp_path / "calibration.json", solved.data)
     cal = load_calibration(path)
-    assert cal.station_camera == {"S1": "C1", "S2": "C2", "S3": "C3"}
+    assert {n: (s, c) for n, (s, c, _) in cal.mounts.items()} == {f"S{i}/C{i}": (f"S{i}", f"C{i}") for i in (1, 2, 3)}
     from_file = solve_project(project, "intersection", calibration=cal)
     in_memory = solve_project(project, "intersection", calibration=solved.result)
     targets = from_file.built.tie_points
@@ -87,7 +88,7 @@ def test_tables_hold_the_result(demo, tmp_path):
             return list(csv.DictReader(line for line in f if not line.startswith("#")))
 
     est = rows("estimates.csv")
-    assert len(est) == 3 * 21 + 3 * 9
+    assert len(est) == 3 * 15 + 3 * 6 + 3 * 9
     s1x = next(r for r in est if r["variable"] == "S1" and r["parameter"] == "x")
     assert float(s1x["value"]) == pytest.approx(solved.result.estimate("S1.x"), abs=1e-12)
     assert float(s1x["sigma"]) == pytest.approx(solved.result.sigma("S1.x"), rel=1e-12)
@@ -140,7 +141,7 @@ def test_unknown_point_seen_once_is_reported_not_guessed(demo, tmp_path):
     o = copy.copy(project.observations_for("intersection")[0])  # the fixture's project stays untouched
     project = dataclasses.replace(project, observations=[o])
     keep = [i for i, p in enumerate(o.point) if p != "T3" or o.station[i] == "S1"]
-    for attr in ("station", "image", "point", "face", "lines"):
+    for attr in ("station", "camera", "image", "point", "face", "lines"):
         setattr(o, attr, [getattr(o, attr)[i] for i in keep])
     for attr in ("a_rad", "e_rad", "uv_px", "sigma_px"):
         setattr(o, attr, getattr(o, attr)[keep])

@@ -219,7 +219,7 @@ def test_blunder_list_names_the_planted_blunder_with_w_test_and_redundancy(blund
 
 def test_observability_findings_are_given_in_words_and_parameters_flagged(tmp_path):
     result = deficient_result()
-    assert result.undetermined == {"S1.index_error", "S1.mount_pitch"}
+    assert result.undetermined == {"S1.index_error", "S1/C1.mount_pitch"}
     path = save_result(result, tmp_path / "deficient.json")
     page = write_report(path, tmp_path).read_text(encoding="utf-8")
     text = page_text(page)
@@ -263,7 +263,7 @@ def test_multi_station_report_has_a_section_per_station_with_its_residuals(tmp_p
     text = page_text(page)
     images = next(r for r in data["residuals"] if r["group"] == "image")
     for s in data["stations"]:
-        assert f"Station {s} (camera {data['stations'][s]['camera']})" in text
+        assert f"Station {s} (cameras {', '.join(data['stations'][s]['cameras'])})" in text
         rows = [i for i, lab in enumerate(images["labels"]) if lab.split()[1] == s]
         rms = math.sqrt(np.mean(np.square(np.asarray(images["raw"])[rows])))
         assert f"Station {s}: images" in text

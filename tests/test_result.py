@@ -33,7 +33,7 @@ def test_changing_or_resolving_the_problem_leaves_an_earlier_result_unchanged(so
     sigmas = {lab: res.sigma(lab) for lab in res.labels()}
     raw = res.family("images").raw.copy()
     w = res.statistics.w.copy()
-    joint = res.joint_covariance(["S1", "C1"])[1].copy()
+    joint = res.joint_covariance(["S1", "S1/C1", "C1"])[1].copy()
     # move the problem, change what it estimates, add to it, and solve it again
     p.set_estimate(p.get_estimate() + 1e-3)
     p["C1"].mask[p["C1"].labels.index("C1.k1")] = False
@@ -45,7 +45,7 @@ def test_changing_or_resolving_the_problem_leaves_an_earlier_result_unchanged(so
     assert {lab: res.sigma(lab) for lab in res.labels()} == sigmas
     assert "extra" not in res.problem.by_name and "C1.k1" in res.labels()
     np.testing.assert_array_equal(res.family("images").raw, raw)
-    np.testing.assert_array_equal(res.joint_covariance(["S1", "C1"])[1], joint)
+    np.testing.assert_array_equal(res.joint_covariance(["S1", "S1/C1", "C1"])[1], joint)
     # the statistics are computed from the snapshot, whenever they are first asked for
     fresh = dataclasses.replace(res)
     np.testing.assert_allclose(fresh.statistics.w, w, rtol=1e-9, atol=1e-12)
@@ -72,11 +72,11 @@ def test_unit_sigma_and_correlation(solved):
     assert res.unit("C1.k1") == "1"
     lab = "C1.focal_px"
     assert res.sigma(lab, scaled=True) == pytest.approx(res.sigma(lab) * res.sigma0, rel=1e-12)
-    labels, c = res.joint_covariance(["S1", "C1"])
-    i, j = labels.index("S1.mount_pitch"), labels.index("C1.cy_px")
-    assert res.correlation("S1.mount_pitch", "C1.cy_px") == pytest.approx(c[i, j] / np.sqrt(c[i, i] * c[j, j]))
+    labels, c = res.joint_covariance(["S1", "S1/C1", "C1"])
+    i, j = labels.index("S1/C1.mount_pitch"), labels.index("C1.cy_px")
+    assert res.correlation("S1/C1.mount_pitch", "C1.cy_px") == pytest.approx(c[i, j] / np.sqrt(c[i, i] * c[j, j]))
     assert res.correlation("C1.focal_px", "C1.focal_px") == pytest.approx(1.0)
-    assert abs(res.correlation("S1.mount_pitch", "C1.cy_px")) > 0.5  # a tilt of the camera moves cy
+    assert abs(res.correlation("S1/C1.mount_pitch", "C1.cy_px")) > 0.5  # a tilt of the camera moves cy
     with pytest.raises(InputError, match="fixed"):
         res.correlation("C1.k2", "C1.focal_px")
     with pytest.raises(InputError, match="no parameter"):

@@ -9,6 +9,7 @@ from theograph.factors.projection import ProjectionFactors
 
 from theograph.errors import InputError, ObservabilityError
 from theograph.graph import Problem
+from theograph.model.parameters import MOUNT_NAMES
 from theograph.robust import kernel
 from theograph.simulate.single_station import single_station
 from theograph.solver import SolverSettings, solve
@@ -18,15 +19,18 @@ def calibration_problem(sc, free_station=("x", "y", "z", "orientation", "mount_p
                         free_camera=("focal_px", "cx_px", "cy_px", "k1"), readings=False, robust=None,
                         reading_sigma=None, perturb=True):
     p = Problem()
-    st = sc.station.copy()
-    st.fix(*st.names).free(*free_station)
+    st, mt = sc.station.copy(), sc.mount.copy()
+    st.fix(*st.names).free(*[n for n in free_station if n not in MOUNT_NAMES])
+    mt.fix(*mt.names).free(*[n for n in free_station if n in MOUNT_NAMES])
     cam = sc.camera.copy()
     cam.fix(*cam.names).free(*free_camera)
     if perturb:
         for n in free_station:
-            st[n] = st[n] + (0.05 if n in ("x", "y", "z") else 2e-3)
+            ps = mt if n in MOUNT_NAMES else st
+            ps[n] = ps[n] + (0.05 if n in ("x", "y", "z") else 2e-3)
         cam["focal_px"] = cam["focal_px"] * 0.98
     p.add_station("S1", st)
+    p.add_mount("S1", "C1", mt)
     p.add_camera("C1", cam)
     for name, x in zip(sc.point_names, sc.points):
         p.add_point(name, x, fixed=True)
@@ -91,8 +95,9 @@ def test_recovers_truth_within_reported_sigmas():
     sc = single_station(seed=4)
     res = solve(calibration_problem(sc))
     for name in ("x", "y", "z", "orientation", "mount_roll"):
-        err = res.estimate(f"S1.{name}") - sc.station[name]
-        assert abs(err) < 4.5 * res.sigma(f"S1.{name}"), name
+        var, ps = ("S1/C1", sc.mount) if name in MOUNT_NAMES else ("S1", sc.station)
+        err = res.estimate(f"{var}.{name}") - ps[name]
+        assert abs(err) < 4.5 * res.sigma(f"{var}.{name}"), name
     assert 0.7 < res.sigma0 < 1.3
     assert res.dof == 2 * len(sc.a) - 11
 
@@ -104,13 +109,13 @@ def test_inseparable_parameters_are_reported_in_words_not_split():
     with pytest.raises(ObservabilityError) as ei:
         solve(p)
     msg = str(ei.value)
-    assert "cannot separate" in msg and "S1.collimation" in msg and "S1.mount_yaw" in msg
+    assert "cannot separate" in msg and "S1.collimation" in msg and "S1/C1.mount_yaw" in msg
     res = solve(calibration_problem(sc, free_station=("orientation", "mount_yaw", "mount_pitch", "mount_roll",
                                                       "collimation"), free_camera=("focal_px",)),
                 SolverSettings(on_deficiency="report"))
-    assert np.isnan(res.sigma("S1.collimation")) and np.isnan(res.sigma("S1.mount_yaw"))
-    assert np.isfinite(res.sigma("S1.mount_roll"))
-    assert {"S1.collimation", "S1.mount_yaw"} <= res.undetermined
+    assert np.isnan(res.sigma("S1.collimation")) and np.isnan(res.sigma("S1/C1.mount_yaw"))
+    assert np.isfinite(res.sigma("S1/C1.mount_roll"))
+    assert {"S1.collimation", "S1/C1.mount_yaw"} <= res.undetermined
 
 
 def test_robust_kernels_resist_a_blunder():
@@ -142,12 +147,14 @@ def test_bad_input_is_refused_with_a_message():
     with pytest.raises(InputError, match="unknown point 'CP99'"):
         q = Problem()
         q.add_station("S1", sc.station.copy())
+        q.add_mount("S1", "C1", sc.mount.copy())
         q.add_camera("C1", sc.camera.copy())
         q.add_family(ProjectionFactors("S1", "C1", ["CP99"], [0.0], [0.0], [[1.0, 2.0]]))
         solve(q)
     with pytest.raises(InputError, match="too few observations"):
         q = Problem()
         q.add_station("S1", sc.station.copy())
+        q.add_mount("S1", "C1", sc.mount.copy())
         q.add_camera("C1", sc.camera.copy())
         q.add_point("CP1", sc.points[0], fixed=True)
         q.add_family(ProjectionFactors("S1", "C1", ["CP1"], sc.a[:1], sc.e[:1], sc.uv[:1]))

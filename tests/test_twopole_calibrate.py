@@ -146,7 +146,7 @@ def test_sighting_readings_put_the_crosshair_on_the_point():
     p = np.array([[30.0, 80.0, 2.0], [-50.0, -200.0, 5.0]])
     for face in ("left", "right"):
         a, e = sighting_readings(st, p, face)
-        s = sight(np.tile(st.values, (2, 1)), a, e, p, jacobians=False)
+        s = sight(np.tile(st.values[:15], (2, 1)), a, e, p, jacobians=False)
         np.testing.assert_allclose(s.offset, 0.0, atol=1e-12)
         assert np.all((np.cos(e) < 0) == (face == "right"))
 

@@ -46,10 +46,10 @@ def test_images_only_cannot_separate_index_error_and_mount_pitch(field):
     assert not rep.ok
     und = [f for f in rep.findings if f.kind == "undetermined"]
     assert len(und) == 1
-    assert set(und[0].parameters) == {"S.index_error", "S.mount_pitch"}
+    assert set(und[0].parameters) == {"S.index_error", "S/C.mount_pitch"}
     text = rep.text()
-    assert "The data cannot separate S.index_error, S.mount_pitch" in text
-    assert "Only S.index_error + S.mount_pitch is determined" in text
+    assert "The data cannot separate S.index_error, S/C.mount_pitch" in text
+    assert "Only S.index_error + S/C.mount_pitch is determined" in text
     # exactly one null direction; the rest well determined
     assert np.sum(obs.eigenvalues < 1e-10) == 1 and np.sort(obs.eigenvalues)[1] > 1e-2
     # in the document's parameters: h + c_y determined, h and c_y (and t_x, which the null shift turns by
@@ -66,8 +66,8 @@ def test_sightings_only_determine_orientation_and_index_error(field):
     obs = two_pole_observability(both.without_images(), station_values=truth)
     rep = obs.report
     unobserved = {f.parameters[0] for f in rep.findings if f.kind == "unobserved"}
-    assert unobserved == {"S.mount_pitch", "S.mount_yaw", "S.mount_roll", "S.ecc_x", "S.ecc_y", "S.ecc_z"}
-    assert "S.mount_yaw is not determined: no observation depends on it" in rep.text()
+    assert unobserved == {"S/C.mount_pitch", "S/C.mount_yaw", "S/C.mount_roll", "S/C.ecc_x", "S/C.ecc_y", "S/C.ecc_z"}
+    assert "S/C.mount_yaw is not determined: no observation depends on it" in rep.text()
     # 4 sightings (2 poles x 2 faces), each reading +-2": g and h to 2"/sqrt(4)
     assert obs.sigma["S.orientation"] == pytest.approx(SIGMA_S / 2.0, rel=0.01)
     assert obs.sigma["S.index_error"] == pytest.approx(SIGMA_S / 2.0, rel=1e-6)
@@ -97,7 +97,7 @@ def test_images_and_sightings_determine_everything(field):
 def test_solver_raises_the_same_words_and_reports_when_asked(field):
     _, ms, _, _ = field
     problem = build_two_pole_problem(ms, TwoPoleSettings(hold_index_error=False))
-    with pytest.raises(ObservabilityError, match="cannot separate S.index_error, S.mount_pitch") as exc:
+    with pytest.raises(ObservabilityError, match="cannot separate S.index_error, S/C.mount_pitch") as exc:
         solve(problem, SolverSettings(covariance="none"))
     assert not exc.value.report.ok
 

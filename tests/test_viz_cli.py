@@ -97,7 +97,7 @@ def test_view_reports_a_missing_or_wrong_file(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text('{"schema": "something/1"}')
     assert main(["view", str(bad)]) == 2
-    assert "expected schema 'theograph.result/1'" in capsys.readouterr().err
+    assert "expected a result file (schema 'theograph.result/2')" in capsys.readouterr().err
 
 
 BLOCK_RERUN = """

@@ -14,7 +14,7 @@ from theograph.viz import read_recording, record
 from theograph.viz.geometry import confidence_scale
 
 from theograph.graph import Problem
-from theograph.model.parameters import CAMERA_PARAMETERS, STATION_PARAMETERS, ParameterSet
+from theograph.model.parameters import CAMERA_PARAMETERS, MOUNT_PARAMETERS, STATION_PARAMETERS, ParameterSet
 from theograph.robust import kernel
 from theograph.simulate.ring import ring_network
 from theograph.solver import solve
@@ -33,6 +33,8 @@ def network():
             ps["x"] += 0.05
             ps["orientation"] += 1e-3
         p.add_station(f"S{s + 1}", ps)
+        mt = ParameterSet(MOUNT_PARAMETERS, net.mounts[s].copy())
+        p.add_mount(f"S{s + 1}", "C1", mt.fix(*mt.names))
     cam = ParameterSet(CAMERA_PARAMETERS, net.camera.copy())
     p.add_camera("C1", cam.fix(*cam.names))
     names = [f"P{j + 1}" for j in range(len(net.points))]

@@ -80,7 +80,9 @@ def test_one_frustum_per_image_at_its_encoder_pose(solved, rec):
     cam = result.problem.value("C1")
     f, cx, cy = cam[0], cam[2], cam[3]
     st = _station_vector(result)
-    R_all, p_all = camera_pose(np.repeat(st[None], len(scenario.a), 0), scenario.a, scenario.e)
+    mt = result.problem.value("S1/C1")
+    R_all, p_all = camera_pose(np.repeat(st[None], len(scenario.a), 0), np.repeat(mt[None], len(scenario.a), 0),
+                               scenario.a, scenario.e)
     for k, ent in enumerate(images):
         K = rec.matrix3(ent, "Pinhole:image_from_camera")
         assert np.allclose(K, [[f, 0, cx], [0, f, cy], [0, 0, 1]], rtol=1e-6)
@@ -105,7 +107,8 @@ def test_reprojections_match_the_solver_and_opencv(solved, rec):
         R = rec.matrix3(ent, "Transform3D:mat3x3").astype(float)
         t = rec.values(ent, "Transform3D:translation")[0].astype(float)
         # recorded in float32: recompute from the exact pose to compare at 1e-3 px
-        R64, t64 = camera_pose(_station_vector(result)[None], scenario.a[k:k + 1], scenario.e[k:k + 1])
+        R64, t64 = camera_pose(_station_vector(result)[None], result.problem.value("S1/C1")[None], scenario.a[k:k + 1],
+                               scenario.e[k:k + 1])
         assert np.allclose(R, R64[0], atol=1e-6) and np.allclose(t, t64[0], atol=1e-4)
         X = scenario.points[scenario.point[k]]
         rvec, _ = cv2.Rodrigues(R64[0].T)

@@ -560,8 +560,9 @@ def build_session_problem(session: Session, station, camera, points_m: dict, *, 
                           distortion: str = "brown", sigma_floor_px: float = 0.0, station_name: str | None = None,
                           camera_name: str = "C"):
     """A :class:`theograph.graph.Problem` of the session's image points of known points ``points_m``
-    (name -> (3,) [m], held fixed), with the station and camera ParameterSets as given (values = starting
-    values, states = what is estimated).
+    (name -> (3,) [m], held fixed), with the station (a theodolite-camera set: the station and its camera's
+    mount, :func:`~theograph.model.parameters.theodolite_camera_parameters`) and camera ParameterSets as
+    given (values = starting values, states = what is estimated).
 
     readings='variables' (default): one reading variable per exposure under a
     :class:`~theograph.factors.priors.ReadingPriors` with the interpolated angles and their total sigma --
@@ -584,8 +585,7 @@ def build_session_problem(session: Session, station, camera, points_m: dict, *, 
     res, usable = interp
     st_name = station_name or session.station
     p = Problem()
-    p.add_station(st_name, station.copy())
-    p.add_camera(camera_name, camera.copy(), distortion)
+    p.add_theodolite_camera(st_name, camera_name, station.copy(), camera.copy(), distortion)
     used_points = sorted({pt.point for i in usable for pt in session.exposures[i].points if pt.point in points_m})
     for name in used_points:
         p.add_point(name, np.asarray(points_m[name], float), fixed=True)

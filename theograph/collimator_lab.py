@@ -36,13 +36,17 @@ from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import FactorFamily, Linearized
 from theograph.factors.collimator import STAR_DIRECTION_WORLD, CollimatorFactors
 from theograph.graph import Problem
+from theograph.model import distortion as distortion_models
 from theograph.model.directions import project_direction
 from theograph.model.parameters import (
-    CAMERA_NAMES,
-    DISTORTION_USES,
+    MOUNT_NAMES,
     STATION_NAMES,
     ParameterSet,
     camera_parameters,
+    camera_specs,
+    mount_name,
+    mount_parameters,
+    split_station_values,
     station_parameters,
 )
 from theograph.result import Result
@@ -171,20 +175,18 @@ class LabSettings:
             raise InputError(f"scan must be 'A' or 'E', got {self.scan!r}")
         if self.zeros not in ("shared", "per_group"):
             raise InputError(f"zeros must be 'shared' or 'per_group', got {self.zeros!r}")
-        uses = DISTORTION_USES.get(self.distortion)
-        if uses is None:
-            raise InputError(f"unknown distortion model {self.distortion!r}; expected one of {sorted(DISTORTION_USES)}")
+        uses = distortion_models.get(self.distortion).coefficient_names
         bad = [t for t in self.distortion_terms if t not in uses]
         if bad:
             raise InputError(f"distortion terms {bad} are not used by the {self.distortion!r} model (uses {uses})")
-        known = set(STATION_NAMES) | set(CAMERA_NAMES)
+        known = set(STATION_NAMES) | set(MOUNT_NAMES) | {s.name for s in camera_specs(self.distortion)}
         unknown = [n for n in (*self.free, *self.fix) if n not in known]
         if unknown:
             raise InputError(f"unknown parameter names in free/fix: {unknown}")
 
 
-def lab_free_parameters(settings: LabSettings) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """(station parameters, camera parameters) that the lab adjustment estimates under ``settings``."""
+def lab_free_parameters(settings: LabSettings) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """(turntable, mount, camera) parameters that the lab adjustment estimates under ``settings``."""
     camera = ["focal_px", "cx_px", "cy_px"]
     if settings.aspect:
         camera.append("aspect")
@@ -192,21 +194,23 @@ def lab_free_parameters(settings: LabSettings) -> tuple[tuple[str, ...], tuple[s
     one_e = settings.axes == "one" and settings.scan == "E"
     # a one-axis scan about E determines the E zero; the A zero (the star's azimuth) plays the part the
     # star's elevation plays in an A scan and is held, like it, at its start value unless freed
-    station = ["index_error" if one_e else "orientation", "mount_roll"]
+    station = ["index_error" if one_e else "orientation"]
+    mount = ["mount_roll"]
     elevation = settings.collimator_elevation
     if elevation is None:
         elevation = settings.axes == "two"
     if settings.axes == "two":
-        station += ["index_error", "mount_yaw"]
+        station.append("index_error")
+        mount.append("mount_yaw")
         if settings.trunnion_tilt:
             station.append("trunnion_tilt")
     if elevation and not one_e:
         station.append("tilt_x")
+    cam_names = {s.name for s in camera_specs(settings.distortion)}
     for n in settings.free:
-        (camera if n in CAMERA_NAMES else station).append(n)
-    station = [n for n in dict.fromkeys(station) if n not in settings.fix]
-    camera = [n for n in dict.fromkeys(camera) if n not in settings.fix]
-    return tuple(station), tuple(camera)
+        (camera if n in cam_names else mount if n in MOUNT_NAMES else station).append(n)
+    keep = lambda names: tuple(n for n in dict.fromkeys(names) if n not in settings.fix)  # noqa: E731
+    return keep(station), keep(mount), keep(camera)
 
 
 def _median_or(x, default):
@@ -215,9 +219,10 @@ def _median_or(x, default):
 
 
 def initial_values(readings: CollimatorReadings, settings: LabSettings, *, focal_px: float | None = None,
-                   camera: ParameterSet | None = None, station: ParameterSet | None = None
-                   ) -> tuple[ParameterSet, ParameterSet]:
-    """Start values: the given ParameterSets, else a rough estimate from the readings.
+                   camera: ParameterSet | None = None, station: ParameterSet | None = None,
+                   mount: ParameterSet | None = None) -> tuple[ParameterSet, ParameterSet, ParameterSet]:
+    """Start values (turntable, mount, camera): the given ParameterSets, else a rough estimate from the
+    readings (the mount: no rotation).
 
     focal_px: from the slope of u over A (v over E for a one-axis E scan; face-left readings) unless
     given; principal point at the image centre (or the median star position); A and E zeros from the
@@ -258,24 +263,27 @@ def initial_values(readings: CollimatorReadings, settings: LabSettings, *, focal
         station = station_parameters(values)
     else:
         station = station.copy()
-    return station, camera
+    return station, (mount_parameters() if mount is None else mount.copy()), camera
 
 
 def build_lab_problem(readings: CollimatorReadings, settings: LabSettings | None = None, *,
-                      station: ParameterSet | None = None, camera: ParameterSet | None = None,
-                      focal_px: float | None = None) -> Problem:
+                      station: ParameterSet | None = None, mount: ParameterSet | None = None,
+                      camera: ParameterSet | None = None, focal_px: float | None = None) -> Problem:
     """The factor graph of the collimator readings, with the parameters of ``settings`` free.
 
-    ``station``, ``camera``: start values (their states are replaced by ``settings``'s).  With
-    ``zeros='per_group'`` one turntable variable ``turntable[g]`` per group g shares the camera.
+    ``station``, ``mount``, ``camera``: start values (their states are replaced by ``settings``'s).  With
+    ``zeros='per_group'`` one turntable variable ``turntable[g]`` (with its own mount) per group g shares
+    the camera.
     """
     settings = settings or LabSettings()
     if len(readings) < 3:
         raise InputError(f"a lab calibration needs at least 3 star images, got {len(readings)}")
-    station0, camera0 = initial_values(readings, settings, focal_px=focal_px, camera=camera, station=station)
-    st_free, cam_free = lab_free_parameters(settings)
-    station0 = station0.fix(*STATION_NAMES).free(*st_free)
-    camera0 = camera0.fix(*CAMERA_NAMES).free(*cam_free)
+    station0, mount0, camera0 = initial_values(readings, settings, focal_px=focal_px, camera=camera,
+                                               station=station, mount=mount)
+    st_free, mt_free, cam_free = lab_free_parameters(settings)
+    station0 = station0.fix(*station0.names).free(*st_free)
+    mount0 = mount0.fix(*mount0.names).free(*mt_free)
+    camera0 = camera0.fix(*camera0.names).free(*cam_free)
     p = Problem()
     m = len(readings)
     if settings.zeros == "per_group":
@@ -289,20 +297,24 @@ def build_lab_problem(readings: CollimatorReadings, settings: LabSettings | None
                 # each group's zero from its own readings: the zeros of re-zeroed groups differ
                 sel = readings.subset(groups == g)
                 if np.any(~sel.face_right):
-                    guess, _ = initial_values(sel, settings, camera=camera0)
+                    guess, _, _ = initial_values(sel, settings, camera=camera0)
                     for n in ("orientation", "index_error"):
                         st_g[n] = guess[n]
-            p.add_station(f"{settings.turntable_name}[{g}]", st_g)
+            name = f"{settings.turntable_name}[{g}]"
+            p.add_station(name, st_g)
+            p.add_mount(name, settings.camera_name, mount0.copy())
     else:
         names = settings.turntable_name
         p.add_station(names, station0)
+        p.add_mount(names, settings.camera_name, mount0)
     p.add_camera(settings.camera_name, camera0, settings.distortion)
     labels = [f"star#{i}" + ("@FR" if fr else "") for i, fr in enumerate(readings.face_right)]
     p.add_family(CollimatorFactors(names, settings.camera_name, readings.a_rad, readings.e_rad, readings.uv_px,
                                    readings.sigma_px, direction_world=readings.direction_world,
                                    reading_sigma_rad=readings.reading_sigma_rad, labels=labels))
-    if m * 2 < len(st_free) + len(cam_free):
-        raise InputError(f"{m} star images cannot determine {len(st_free) + len(cam_free)} parameters")
+    n_free = len(st_free) + len(mt_free) + len(cam_free)
+    if m * 2 < n_free:
+        raise InputError(f"{m} star images cannot determine {n_free} parameters")
     return p
 
 
@@ -335,7 +347,9 @@ class LabCalibration:
     def _label(self, parameter: str) -> str:
         if "." in parameter:
             return parameter
-        owner = self.camera_name if parameter in CAMERA_NAMES else self.settings.turntable_name
+        tt = self.settings.turntable_name
+        owner = (self.camera_name if parameter in self.camera.names
+                 else mount_name(tt, self.camera_name) if parameter in MOUNT_NAMES else tt)
         return f"{owner}.{parameter}"
 
     def sigma(self, parameter: str, scaled: bool = False) -> float:
@@ -403,15 +417,16 @@ def _json_ready(x):
 
 
 def solve_lab(readings: CollimatorReadings, settings: LabSettings | None = None, *,
-              station: ParameterSet | None = None, camera: ParameterSet | None = None,
-              focal_px: float | None = None, solver: SolverSettings | None = None) -> LabCalibration:
+              station: ParameterSet | None = None, mount: ParameterSet | None = None,
+              camera: ParameterSet | None = None, focal_px: float | None = None,
+              solver: SolverSettings | None = None) -> LabCalibration:
     """Build and solve the lab calibration; returns the intrinsics with their covariance.
 
     The observability report is in ``.result.observability``; with on_deficiency='report' (default)
     undetermined parameters keep their start values and get NaN sigmas.
     """
     settings = settings or LabSettings()
-    problem = build_lab_problem(readings, settings, station=station, camera=camera, focal_px=focal_px)
+    problem = build_lab_problem(readings, settings, station=station, mount=mount, camera=camera, focal_px=focal_px)
     solver = solver or SolverSettings(on_deficiency=settings.on_deficiency, covariance="parameters")
     res = solve(problem, solver)
     cam_var = problem[settings.camera_name]
@@ -542,7 +557,8 @@ def lab_prior(source, camera: str, parameters=None, *, scaled: bool = False, inf
 # Simulation (our model; for examples, tests and the observability study)
 # ----------------------------------------------------------------------------------------------------------
 
-def simulate_lab_readings(camera: ParameterSet, station: ParameterSet, *, axes: str = "two", scan: str = "A",
+def simulate_lab_readings(camera: ParameterSet, station: ParameterSet, mount: ParameterSet | None = None, *,
+                          axes: str = "two", scan: str = "A",
                           n_a: int = 9, n_e: int = 7, margin: float = 0.05, image_size_px=(1280, 1024),
                           sigma_px: float = 0.05, reading_sigma_rad: float = 0.0, face_right: bool = False,
                           direction_world=STAR_DIRECTION_WORLD, distortion: str = "brown",
@@ -587,8 +603,9 @@ def simulate_lab_readings(camera: ParameterSet, station: ParameterSet, *, axes: 
     a_true = a + (k * reading_sigma_rad * rng.standard_normal(n) if noisy_a else 0.0)
     e_true = e + (k * reading_sigma_rad * rng.standard_normal(n) if noisy_e else 0.0)
     S = np.repeat(station.values[None], n, 0)
+    M = np.repeat((mount_parameters() if mount is None else mount).values[None], n, 0)
     C = np.repeat(camera.values[None], n, 0)
-    uv = project_direction(S, C, a_true, e_true, d, distortion, jacobians=False).uv
+    uv = project_direction(S, M, C, a_true, e_true, d, distortion, jacobians=False).uv
     uv = uv + k * sigma_px * rng.standard_normal(uv.shape)
     inside = (uv[:, 0] > -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < h - 0.5)
     rs = None
@@ -628,7 +645,8 @@ def observability_study(*, camera: dict | None = None, turntable: dict | None = 
     set plus one more parameter at a time (noise-free data at the truth, a-priori sigmas for sigma_px and
     reading_sigma_rad).  configurations: list of (name, axes, face_right, extra parameter or '')."""
     cam = camera_parameters({**DEFAULT_STUDY_CAMERA, **(camera or {})})
-    tt = station_parameters({**DEFAULT_STUDY_TURNTABLE, **(turntable or {})})
+    tt_values, mt_values = split_station_values({**DEFAULT_STUDY_TURNTABLE, **(turntable or {})})
+    tt, mt = station_parameters(tt_values), mount_parameters(mt_values)
     if configurations is None:
         configurations = [("one-axis", "one", False, ""), ("one-axis", "one", False, "mount_pitch"),
                            ("one-axis", "one", False, "index_error"), ("one-axis", "one", False, "mount_yaw"),
@@ -642,18 +660,18 @@ def observability_study(*, camera: dict | None = None, turntable: dict | None = 
     for name, axes, fr, extra in configurations:
         if fr and axes == "one":
             raise InputError("face_right needs a two-axis turntable")
-        rd = simulate_lab_readings(cam, tt, axes=axes, sigma_px=sigma_px, reading_sigma_rad=reading_sigma_rad,
+        rd = simulate_lab_readings(cam, tt, mt, axes=axes, sigma_px=sigma_px, reading_sigma_rad=reading_sigma_rad,
                                    face_right=fr, noise=False)
         settings = LabSettings(axes=axes, free=(extra,) if extra else (), on_deficiency="report")
-        lab = solve_lab(rd, settings, station=tt, camera=cam)
+        lab = solve_lab(rd, settings, station=tt, mount=mt, camera=cam)
         res = lab.result
         rep = res.observability
         findings = [f.message for f in rep.findings] if rep else []
         sig = {}
         for lab_name in ("camera.focal_px", "camera.cx_px", "camera.cy_px", "camera.aspect",
-                         "turntable.orientation", "turntable.index_error", "turntable.mount_pitch",
-                         "turntable.mount_yaw", "turntable.mount_roll", "turntable.tilt_x"):
-            var = lab_name.partition(".")[0]
+                         "turntable.orientation", "turntable.index_error", "turntable/camera.mount_pitch",
+                         "turntable/camera.mount_yaw", "turntable/camera.mount_roll", "turntable.tilt_x"):
+            var = lab_name.rpartition(".")[0]
             v = res.problem[var]
             if v.mask[v.labels.index(lab_name)]:
                 sig[lab_name] = res.sigma(lab_name)

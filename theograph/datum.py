@@ -31,13 +31,13 @@ import numpy as np
 
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import FactorFamily, Linearized
-from theograph.model.parameters import STATION_INDEX
+from theograph.model.parameters import MOUNT_INDEX, STATION_INDEX
 from theograph.rotations import rot_x, rot_z
 
 TRANSFORMATIONS = ("tx", "ty", "tz", "rx", "ry", "rz", "scale")
 _S = STATION_INDEX
 _STATION_XYZ = [_S["x"], _S["y"], _S["z"]]
-_ECC = [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]
+_ECC = [MOUNT_INDEX["ecc_x"], MOUNT_INDEX["ecc_y"], MOUNT_INDEX["ecc_z"]]
 
 
 def _is_orientation(var) -> bool:
@@ -91,8 +91,9 @@ def similarity_basis(problem, center=None, datum=None) -> tuple[np.ndarray, list
                 for k in range(3):
                     d = _station_rotation_response(vals, axes[k])
                     full[[_S["orientation"], _S["tilt_x"], _S["tilt_y"]], 3 + k] = d / radius
-                    # The eccentricities are lengths in the telescope frame: they scale, they do not turn.
-                full[_ECC, 6] = vals[_ECC] / radius
+        elif v.kind == "mount":
+            # The eccentricities are lengths in the telescope frame: they scale, they do not turn.
+            full[_ECC, 6] = problem.value(v)[_ECC] / radius
         elif _is_orientation(v):
             full[0, 5] = -1.0 / radius
         o = st.est_offset[v.index]

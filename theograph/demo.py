@@ -106,13 +106,13 @@ def _checks(solved: Solved, truth: dict) -> list[ParameterCheck]:
     out = []
     res = solved.result
     for v in res.problem.variables:
-        if v.kind not in ("station", "camera"):
+        if v.kind not in ("station", "mount", "camera"):
             continue
         tv = truth[f"{v.kind}s"][v.name]["parameters"]
         for lab, unit in zip(v.labels, v.units):
             if lab not in v.estimated_labels():
                 continue
-            name = lab.split(".", 1)[1]
+            name = lab.rpartition(".")[2]
             out.append(ParameterCheck(lab, unit, res.estimate(lab), res.sigma(lab), tv[name]))
     return out
 

@@ -25,9 +25,18 @@ import scipy.linalg
 from theograph.blas import single_threaded
 from theograph.errors import IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
-from theograph.model.parameters import CAMERA_PARAMETERS, DISTORTION_MODELS, STATION_PARAMETERS, ParameterSet
+from theograph.model.parameters import (
+    MOUNT_PARAMETERS,
+    STATION_PARAMETERS,
+    ParameterSet,
+    camera_specs,
+    distortion_of,
+    mount_name,
+    split_theodolite_camera,
+)
 
-KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "station": 3, "camera": 4}
+# the order in which GTSAM eliminates the variables of each kind: points first, shared parameters last
+KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "station": 3, "mount": 4, "camera": 5}
 
 
 @dataclass
@@ -174,22 +183,42 @@ class Problem:
         return self._add(name, "station", params.values, [f"{name}.{n}" for n in params.names],
                          [s.unit for s in params.specs], params.estimated_mask, params=params)
 
-    def add_camera(self, name: str, params: ParameterSet, distortion: str = "brown") -> Variable:
-        if params.specs != CAMERA_PARAMETERS:
-            raise InputError(f"camera {name!r} needs camera parameters, got {[s.name for s in params.specs]}")
-        if distortion not in DISTORTION_MODELS:
-            raise InputError(f"camera {name!r}: unknown distortion model {distortion!r}; expected one of "
-                             f"{DISTORTION_MODELS}")
-        from theograph.model.parameters import DISTORTION_USES
-
-        unused = [n for n in ("k1", "k2", "p1", "p2", "k3") if n not in DISTORTION_USES[distortion]]
-        wrongly_free = [n for n in unused if params.estimated_mask[params.index(n)]]
-        if wrongly_free:
-            raise InputError(f"camera {name!r}: {', '.join(wrongly_free)} have no effect in the "
-                             f"{distortion!r} distortion model; fix them")
+    def add_camera(self, name: str, params: ParameterSet, distortion: str | None = None) -> Variable:
+        """A camera's intrinsics and distortion coefficients; ``distortion`` names the model whose
+        parameters ``params`` holds (:func:`~theograph.model.parameters.camera_specs`; default: the one the
+        parameters belong to)."""
+        distortion = distortion_of(params.specs) if distortion is None else distortion
+        specs = camera_specs(distortion)
+        if tuple(params.specs) != specs:
+            raise InputError(f"camera {name!r}: the {distortion!r} distortion model has the parameters "
+                             f"{[s.name for s in specs]}, got {[s.name for s in params.specs]}")
         return self._add(name, "camera", params.values, [f"{name}.{n}" for n in params.names],
                          [s.unit for s in params.specs], params.estimated_mask, params=params,
                          distortion=distortion)
+
+    def add_mount(self, station: str, camera: str, params: ParameterSet, name: str | None = None) -> Variable:
+        """How ``camera`` sits on ``station``'s telescope (:data:`MOUNT_PARAMETERS`); named
+        :func:`mount_name` ``(station, camera)`` unless ``name`` is given.  A station may carry several
+        cameras, each on its own mount."""
+        if params.specs != MOUNT_PARAMETERS:
+            raise InputError(f"mount of {camera!r} on {station!r} needs mount parameters, got "
+                             f"{[s.name for s in params.specs]}")
+        name = mount_name(station, camera) if name is None else name
+        return self._add(name, "mount", params.values, [f"{name}.{n}" for n in params.names],
+                         [s.unit for s in params.specs], params.estimated_mask, params=params)
+
+    def add_theodolite_camera(self, station: str, camera: str, params: ParameterSet,
+                              camera_params: ParameterSet | None = None,
+                              distortion: str | None = None) -> tuple[Variable, Variable, Variable | None]:
+        """A station with one camera: ``params`` a theodolite-camera set (station and mount, 21 parameters,
+        :func:`~theograph.model.parameters.theodolite_camera_parameters`) becomes the station ``station``
+        and the mount ``station/camera``; ``camera_params`` (if given) the camera ``camera``.  Returns the
+        three variables."""
+        st, mt = split_theodolite_camera(params)
+        vs = self.add_station(station, st)
+        vm = self.add_mount(station, camera, mt)
+        vc = None if camera_params is None else self.add_camera(camera, camera_params, distortion)
+        return vs, vm, vc
 
     def add_point(self, name: str, p_world, fixed: bool = False, mask=None) -> Variable:
         """A 3-D point in the world frame (m); ``fixed`` makes it a surveyed constant; ``mask`` (3,) bool

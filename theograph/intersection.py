@@ -17,7 +17,7 @@ suite checks this specialisation against :func:`theograph.model.project` and :fu
 Calibration uncertainty: ``calibration='neglect'`` reports ``N^-1`` (measurement noise only);
 ``'propagate'`` adds ``G Sigma_cal G^T`` with ``G = -N^-1 sum_k J_k^T P_k dr_k/dcal`` the first-order
 sensitivity of the point to the calibration parameters (from the model's analytic Jacobians at the
-solution) and ``Sigma_cal`` their covariance (from a result file or a :class:`~theograph.solver.SolveResult`).
+solution) and ``Sigma_cal`` their covariance (from a result file or a :class:`~theograph.result.Result`).
 Calibration errors are common to all epochs, so the propagated parts of different epochs are correlated;
 ``return_sensitivity=True`` gives ``G`` to form those cross-covariances.
 """
@@ -31,26 +31,41 @@ import numpy as np
 
 from theograph.errors import InputError
 from theograph.model import camera_parameters
-from theograph.model.distortion import DISTORTION_FUNCTIONS
+from theograph.model import distortion as distortion_models
 from theograph.model.instrument import R_ALIDADE_TELESCOPE, corrected_readings, world_from_station
-from theograph.model.parameters import CAMERA_INDEX, CAMERA_NAMES, N_CAMERA, N_STATION, STATION_INDEX, STATION_NAMES
+from theograph.model.parameters import (
+    INTRINSIC_INDEX,
+    MOUNT_INDEX,
+    MOUNT_NAMES,
+    N_INTRINSICS,
+    N_MOUNT,
+    N_STATION,
+    STATION_INDEX,
+    STATION_NAMES,
+    camera_specs,
+    mount_name,
+)
 from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
 
 _S = STATION_INDEX
-_C = CAMERA_INDEX
+_M = MOUNT_INDEX
+_C = INTRINSIC_INDEX
 
 
 @dataclass
 class IntersectionStation:
-    """A calibrated station.  ``station`` (21,) and ``camera`` (9,) parameter vectors (internal units;
-    ``camera=None`` for a theodolite that observes by pointing its telescope); ``camera_name`` names the
-    camera variable in a calibration covariance (defaults to ``<name>.camera``)."""
+    """A calibrated station.  ``station`` (15,) parameter vector, and for a camera station its ``mount``
+    (6,) and ``camera`` (K,) vectors (internal units; ``camera=None`` for a theodolite that observes by
+    pointing its telescope); ``camera_name`` names the camera variable in a calibration covariance
+    (default ``<name>.camera``); the mount is the variable :func:`~theograph.model.parameters.mount_name`
+    of the two."""
 
     name: str
     station: np.ndarray
     camera: np.ndarray | None = None
     distortion: str = "brown"
     camera_name: str | None = None
+    mount: np.ndarray | None = None
 
     def __post_init__(self):
         self.station = np.asarray(self.station, float).reshape(-1)
@@ -58,12 +73,15 @@ class IntersectionStation:
             raise InputError(f"station {self.name!r}: expected {N_STATION} station parameters, got "
                              f"{self.station.shape}")
         if self.camera is not None:
+            k = len(camera_specs(self.distortion))
             self.camera = np.asarray(self.camera, float).reshape(-1)
-            if self.camera.shape != (N_CAMERA,):
-                raise InputError(f"station {self.name!r}: expected {N_CAMERA} camera parameters, got "
-                                 f"{self.camera.shape}")
-            if self.distortion not in DISTORTION_FUNCTIONS:
-                raise InputError(f"station {self.name!r}: unknown distortion {self.distortion!r}")
+            if self.camera.shape != (k,):
+                raise InputError(f"station {self.name!r}: expected {k} camera parameters for the "
+                                 f"{self.distortion!r} model, got {self.camera.shape}")
+            self.mount = np.zeros(N_MOUNT) if self.mount is None else np.asarray(self.mount, float).reshape(-1)
+            if self.mount.shape != (N_MOUNT,):
+                raise InputError(f"station {self.name!r}: expected {N_MOUNT} mount parameters, got "
+                                 f"{self.mount.shape}")
         if self.camera_name is None:
             self.camera_name = f"{self.name}.camera"
 
@@ -71,11 +89,17 @@ class IntersectionStation:
     def is_camera(self) -> bool:
         return self.camera is not None
 
+    @property
+    def mount_name(self) -> str:
+        return mount_name(self.name, self.camera_name)
+
     def labels(self) -> list[str]:
-        """Labels of this station's calibration parameters as they appear in a calibration covariance."""
+        """Labels of this station's calibration parameters as they appear in a calibration covariance, in
+        the order of :meth:`_Kernel.calibration_jacobian`'s columns."""
         out = [f"{self.name}.{n}" for n in STATION_NAMES]
         if self.is_camera:
-            out += [f"{self.camera_name}.{n}" for n in CAMERA_NAMES]
+            out += [f"{self.mount_name}.{n}" for n in MOUNT_NAMES]
+            out += [f"{self.camera_name}.{s.name}" for s in camera_specs(self.distortion)]
         return out
 
 
@@ -109,25 +133,27 @@ class CalibrationCovariance:
 def stations_from_calibration(cal, names=None, station_camera: dict | None = None):
     """Stations and their calibration covariance from a :class:`theograph.results.Calibration`
     (:func:`theograph.results.load_calibration`).  ``station_camera`` maps station -> camera name where
-    the file does not say; stations without a camera are theodolites."""
+    the station carries several (or the file does not say); stations without a camera are theodolites."""
     names = list(cal.stations) if names is None else list(names)
-    sc = dict(cal.station_camera)
-    sc.update(station_camera or {})
     out = []
     for n in names:
         if n not in cal.stations:
             raise InputError(f"calibration {cal.source!r} has no station {n!r}; it has {sorted(cal.stations)}")
-        cam = sc.get(n)
-        if cam is not None and cam not in cal.cameras:
-            raise InputError(f"calibration {cal.source!r}: station {n!r} carries camera {cam!r}, which it lacks")
+        cams = cal.station_cameras(n)
+        cam = (station_camera or {}).get(n, cams[0] if len(cams) == 1 else None)
+        if cam is None and len(cams) > 1:
+            raise InputError(f"calibration {cal.source!r}: station {n!r} carries the cameras {cams}; say which")
+        if cam is not None and (cam not in cal.cameras or mount_name(n, cam) not in cal.mounts):
+            raise InputError(f"calibration {cal.source!r}: station {n!r} carries no calibrated camera {cam!r}")
         out.append(IntersectionStation(n, cal.stations[n].values, None if cam is None else cal.cameras[cam].values,
-                                       cal.distortion.get(cam, "brown") if cam else "brown", cam))
+                                       cal.distortion.get(cam, "brown") if cam else "brown", cam,
+                                       None if cam is None else cal.mounts[mount_name(n, cam)][2].values))
     return out, CalibrationCovariance.from_blocks(cal.covariance)
 
 
 def stations_from_result(result, station_camera: dict) -> tuple[list, CalibrationCovariance]:
     """Stations (``station_camera``: station -> camera name or None) and the *joint* covariance of their
-    estimated parameters from a :class:`~theograph.solver.SolveResult`."""
+    estimated parameters from a :class:`~theograph.result.Result`."""
     prob = result.problem
     out, names = [], []
     for s, cam in station_camera.items():
@@ -135,9 +161,11 @@ def stations_from_result(result, station_camera: dict) -> tuple[list, Calibratio
         if v.kind != "station":
             raise InputError(f"{s!r} is a {v.kind}, not a station")
         c = prob[cam] if cam else None
+        mt = mount_name(s, cam) if cam else None
         out.append(IntersectionStation(s, prob.value(s).copy(), None if c is None else prob.value(cam).copy(),
-                                       c.distortion if c is not None else "brown", cam))
-        names += [s] + ([cam] if cam and cam not in names else [])
+                                       c.distortion if c is not None else "brown", cam,
+                                       None if mt is None else prob.value(mt).copy()))
+        names += [s] + ([mt, cam] if cam else [])
     names = [n for n in dict.fromkeys(names) if prob[n].dim]
     labels, C = result.joint_covariance(names)
     return out, CalibrationCovariance(list(labels), C)
@@ -197,14 +225,15 @@ class _Kernel:
         self.centre = s[[_S["x"], _S["y"], _S["z"]]].copy()
         self.axis_A = -U[:, 2]  # the alidade turns by -A about the station's vertical axis
         if st.is_camera:
-            Rtc = exp_so3(s[[_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]])
+            mt = st.mount
+            Rtc = exp_so3(mt[[_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]])
             Wp = Wt @ Rtc
-            ecc_t = Wt @ s[[_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]]
+            ecc_t = Wt @ mt[[_M["ecc_x"], _M["ecc_y"], _M["ecc_z"]]]
             c = st.camera
             self.f, self.asp = c[_C["focal_px"]], c[_C["aspect"]]
             self.cx, self.cy = c[_C["cx_px"]], c[_C["cy_px"]]
-            self.coef = c[[_C["k1"], _C["k2"], _C["p1"], _C["p2"], _C["k3"]]]
-            self.distort = DISTORTION_FUNCTIONS[st.distortion]
+            self.coef = c[N_INTRINSICS:]
+            self.distort = distortion_models.get(st.distortion).distort
         else:
             Wp, ecc_t = Wt, np.zeros(3)
         Ma = [U @ X @ V for X in (_ZC, _ZS, _Z1)]  # M = U rot_z(-A) V
@@ -216,7 +245,7 @@ class _Kernel:
         # collimation turns about -(M rot_x(E)) e_z = -R (Wp^T e_z)
         self.coll_w = Wp.T[:, 2].copy()
         if st.is_camera:
-            self.Jr_mount = right_jacobian_so3(s[[_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]])
+            self.Jr_mount = right_jacobian_so3(mt[[_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]])
             self.Rtc = Rtc
         self.terms_R, self.terms_o = [], []
         for ia, Ka in enumerate(Ma):
@@ -264,13 +293,14 @@ class _Kernel:
         return R, origin, axis_A, axis_E
 
     def calibration_jacobian(self, p, a, e, uv):
-        """d residual / d [station (21), camera (9)] (2, 30, n) (camera rows zero for a theodolite) at point p
-        (3, n) for raw readings a, e (n,) and image points uv (2, n)."""
+        """d residual / d [station (15), mount (6), camera (K)] (2, 21 + K, n) (only the station's 15 for a
+        theodolite) at point p (3, n) for raw readings a, e (n,) and image points uv (2, n); columns in the
+        order of :meth:`IntersectionStation.labels`."""
         R, origin, axis_A, axis_E = self.poses(a, e)
         fa, dA, dE = self._last["fa"], self._last["dA"], self._last["dE"]
         n = a.size
         r, Jp, _ = self.residuals(p, R, origin, axis_A, axis_E, uv, {}, False)
-        out = np.zeros((2, N_STATION + N_CAMERA, n))
+        out = np.zeros((2, len(self.st.labels()), n))
 
         def turn(axis, centre=self.centre):  # d r / d angle of the pose turning about axis (3, n) through centre
             dc = p - centre[:, None]
@@ -301,25 +331,26 @@ class _Kernel:
             Jq = np.stack([sum(Jp[:, k] * R[k, j] for k in range(3)) for j in range(3)], axis=1)  # (2, 3, n)
             d = p - origin
             q = np.stack([R[0, i] * d[0] + R[1, i] * d[1] + R[2, i] * d[2] for i in range(3)])
+            om = N_STATION  # the mount's columns
             for k, name in enumerate(("mount_pitch", "mount_yaw", "mount_roll")):
                 v = self.Jr_mount[:, k]
                 dq = np.stack([q[1] * v[2] - q[2] * v[1], q[2] * v[0] - q[0] * v[2], q[0] * v[1] - q[1] * v[0]])
-                out[:, _S[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
+                out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
             for k, name in enumerate(("ecc_x", "ecc_y", "ecc_z")):
                 dq = -self.Rtc.T[:, k]  # p_world_camera moves by R_world_telescope e_k
-                out[:, _S[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
+                out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
             xn = np.stack([q[0] / q[2], q[1] / q[2]], axis=-1)
-            xd, _, Jc = self.distort(xn, self.coef, True)
-            o = N_STATION
+            xd, _, Jc = self.distort(xn, np.broadcast_to(self.coef, (n, self.coef.size)), True)
+            o = N_STATION + N_MOUNT  # the camera's columns
             fy = self.f * self.asp
             out[0, o + _C["focal_px"]] = xd[:, 0]
             out[1, o + _C["focal_px"]] = self.asp * xd[:, 1]
             out[1, o + _C["aspect"]] = self.f * xd[:, 1]
             out[0, o + _C["cx_px"]] = 1.0
             out[1, o + _C["cy_px"]] = 1.0
-            for i, name in enumerate(("k1", "k2", "p1", "p2", "k3")):
-                out[0, o + _C[name]] = self.f * Jc[:, 0, i]
-                out[1, o + _C[name]] = fy * Jc[:, 1, i]
+            for i in range(self.coef.size):
+                out[0, o + N_INTRINSICS + i] = self.f * Jc[:, 0, i]
+                out[1, o + N_INTRINSICS + i] = fy * Jc[:, 1, i]
         return out
 
     def rays(self, R, uv):
@@ -329,7 +360,7 @@ class _Kernel:
         xd = np.stack([(uv[0] - self.cx) / self.f, (uv[1] - self.cy) / (self.f * self.asp)], axis=-1)
         xn = xd.copy()
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
-            x, _, _ = self.distort(xn, self.coef, False)
+            x, _, _ = self.distort(xn, np.broadcast_to(self.coef, (xn.shape[0], self.coef.size)), False)
             xn = xn - (x - xd)
         d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
         return d / np.sqrt(np.sum(d * d, axis=0))
@@ -345,11 +376,12 @@ class _Kernel:
         if self.st.is_camera:
             xn = np.stack([q[0] / z, q[1] / z], axis=-1)
             Jx = cache.get("Jx")
+            coef = np.broadcast_to(self.coef, (xn.shape[0], self.coef.size))
             if Jx is None:
-                xd, Jx, _ = self.distort(xn, self.coef, True)
+                xd, Jx, _ = self.distort(xn, coef, True)
                 cache["Jx"] = Jx
             else:
-                xd, _, _ = self.distort(xn, self.coef, False)
+                xd, _, _ = self.distort(xn, coef, False)
             fy = self.f * self.asp
             r = np.stack([self.f * xd[:, 0] + self.cx - uv[0], fy * xd[:, 1] + self.cy - uv[1]])
             for i, fi in ((0, self.f), (1, fy)):
@@ -379,7 +411,8 @@ class _Kernel:
 
 def _kernel(st: IntersectionStation) -> _Kernel:
     """The station's kernel, cached on the station object while its parameters do not change."""
-    key = (st.station.tobytes(), None if st.camera is None else st.camera.tobytes(), st.distortion)
+    key = (st.station.tobytes(), None if st.camera is None else st.camera.tobytes(), st.distortion,
+           None if st.mount is None else st.mount.tobytes())
     cached = getattr(st, "_kernel_cache", None)
     if cached is None or cached[0] != key:
         cached = (key, _Kernel(st))
@@ -606,5 +639,5 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
 
 
 def ideal_camera(focal_px: float = 2500.0, cx_px: float = 640.0, cy_px: float = 512.0) -> np.ndarray:
-    """A distortion-free camera vector (9,) for examples and tests."""
+    """A distortion-free camera vector (9,) of the Brown model for examples and tests."""
     return camera_parameters({"focal_px": focal_px, "cx_px": cx_px, "cy_px": cy_px}).values

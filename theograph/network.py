@@ -81,13 +81,15 @@ class NetworkResult:
 
 
 def build_network(stations: dict, points: dict, families: list, cameras: dict | None = None,
-                  fixed_points=()) -> Problem:
+                  fixed_points=(), mounts: dict | None = None) -> Problem:
     """A network problem: ``stations`` name -> :class:`ParameterSet`, ``cameras`` name -> (ParameterSet,
-    distortion), ``points`` name -> approximate world coordinates (3,) m (``fixed_points`` held constant),
-    ``families`` the observation families."""
+    distortion), ``mounts`` (station, camera) -> mount ParameterSet, ``points`` name -> approximate world
+    coordinates (3,) m (``fixed_points`` held constant), ``families`` the observation families."""
     p = Problem()
     for name, ps in stations.items():
         p.add_station(name, ps)
+    for (st, cam), ps in (mounts or {}).items():
+        p.add_mount(st, cam, ps)
     for name, (ps, dist) in (cameras or {}).items():
         p.add_camera(name, ps, dist)
     for name, xyz in points.items():

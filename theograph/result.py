@@ -116,6 +116,15 @@ class Covariances:
     def _cols(self, key: int) -> np.ndarray:
         return self.est_offset[key] + np.arange(self.dims[key])
 
+    def _released(self, key: int):
+        """For a variable that held parameters: (positions of the solved components among the released
+        ones, number of released components); None otherwise."""
+        held = self.held.get(key)
+        if held is None:
+            return None
+        est = np.flatnonzero(held[1])
+        return np.searchsorted(est, np.flatnonzero(held[0])), est.size
+
     def _gtsam(self, what: str):
         from theograph.graph import gtsam_errors
 
@@ -151,9 +160,6 @@ class Covariances:
     def jointMarginalCovariance(self, keys) -> _JointMarginal:
         kv = gtsam.KeyVector()
         for k in keys:
-            if int(k) in self.held:
-                raise InputError("joint covariances of variables with held (undetermined) parameters are not "
-                                 "available")
             kv.append(int(k))
         if self.dense is not None:
             return _JointMarginal(self, _DenseJoint(self))
@@ -206,11 +212,19 @@ class _JointMarginal:
         self._cov, self._jm = cov, jm
 
     def at(self, a: int, b: int) -> np.ndarray:
+        """The block of variables ``a`` and ``b``; components held while solving have zero rows and
+        columns (the covariance under the minimal constraint, as :meth:`Covariances.marginal`)."""
         a, b = int(a), int(b)
         c = self._jm.at(a, b) * self._cov._scale(a)[:, None] * self._cov._scale(b)[None, :]
         if self._cov.correction is not None:
             c = c - self._cov.correction[np.ix_(self._cov._cols(a), self._cov._cols(b))]
-        return c
+        rows, cols = (self._cov._released(k) for k in (a, b))
+        if rows is None and cols is None:
+            return c
+        out = np.zeros((c.shape[0] if rows is None else rows[1], c.shape[1] if cols is None else cols[1]))
+        out[np.ix_(np.arange(c.shape[0]) if rows is None else rows[0],
+                   np.arange(c.shape[1]) if cols is None else cols[0])] = c
+        return out
 
 
 def expand_held(mask: np.ndarray, held_mask: np.ndarray, cov: np.ndarray, fill: float = np.nan) -> np.ndarray:

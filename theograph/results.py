@@ -24,16 +24,20 @@ import numpy as np
 from theograph import __version__
 from theograph.errors import FileFormatError
 from theograph.model.parameters import (
-    CAMERA_PARAMETERS,
+    MOUNT_NAMES,
+    MOUNT_PARAMETERS,
     STATION_PARAMETERS,
     Fixed,
     Free,
     ParameterSet,
     Prior,
+    camera_specs,
+    mount_name,
 )
 from theograph.units import arcsec_from_rad, deg_from_rad
 
-SCHEMA = "theograph.result/1"
+SCHEMA = "theograph.result/2"
+SCHEMAS_READ = ("theograph.result/1", SCHEMA)  # /1 kept each station's camera mount in the station
 OBSERVATIONS_SCHEMA = "theograph.observations/1"
 
 
@@ -85,7 +89,7 @@ def _joint_instrument_covariance(result) -> dict | None:
     """The joint covariance of every estimated station and camera parameter ({labels, matrix}), so a
     later intersection can propagate the calibration with its correlations (orientation against principal
     point, say), not block by block; None when it is not available or too large."""
-    names = [v.name for v in result.problem.variables if v.kind in ("station", "camera") and v.dim]
+    names = [v.name for v in result.problem.variables if v.kind in ("station", "mount", "camera") and v.dim]
     n = sum(result.problem[nm].dim for nm in names)
     if not names or n > JOINT_LIMIT or result.covariances is None or result.undetermined:
         return None
@@ -98,10 +102,13 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
     """The JSON-ready dictionary of a :class:`~theograph.solver.SolveResult` (with the observations
     section unless ``observations`` is False or ``extra`` brings its own)."""
     prob = result.problem
-    stations, cameras, points, vectors, covariance = {}, {}, {}, {}, {}
+    stations, mounts, cameras, points, vectors, covariance = {}, {}, {}, {}, {}, {}
     for v in prob.variables:
         if v.kind == "station":
             stations[v.name] = {"parameters": _param_entries(result, v)}
+        elif v.kind == "mount":
+            st, _, cam = v.name.partition("/")
+            mounts[v.name] = {"station": st, "camera": cam, "parameters": _param_entries(result, v)}
         elif v.kind == "camera":
             cameras[v.name] = {"distortion": v.distortion, "parameters": _param_entries(result, v)}
         elif v.kind == "point":
@@ -146,6 +153,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
         "statistics": stats,
         "observability": result.observability.to_dict() if result.observability else None,
         "stations": stations,
+        "mounts": mounts,
         "cameras": cameras,
         "points": points,
         "vectors": vectors,
@@ -197,29 +205,72 @@ def read_result(path) -> dict:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"not valid JSON: {exc.msg}", path=str(path), line=exc.lineno) from None
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+    if not isinstance(data, dict) or data.get("schema") not in SCHEMAS_READ:
         got = data.get("schema") if isinstance(data, dict) else type(data).__name__
-        raise FileFormatError(f"expected schema {SCHEMA!r}, got {got!r}", path=str(path), field="schema")
+        raise FileFormatError(f"expected a result file (schema {SCHEMA!r}), got schema {got!r}", path=str(path),
+                              field="schema")
     for key in ("stations", "cameras", "points"):
         if not isinstance(data.get(key), dict):
             raise FileFormatError("missing or malformed section", path=str(path), field=key)
+    if data["schema"] != SCHEMA:
+        data = _mounts_from_stations(data)
+    if not isinstance(data.get("mounts", {}), dict):
+        raise FileFormatError("malformed section", path=str(path), field="mounts")
+    return data
+
+
+def _mounts_from_stations(data: dict) -> dict:
+    """A ``theograph.result/1`` dictionary with each station's camera mount moved into ``mounts``."""
+    data = dict(data)
+    stations, mounts = {}, {}
+    for name, entry in data["stations"].items():
+        entry = dict(entry)
+        params = dict(entry.get("parameters", {}))
+        mount = {k: params.pop(k) for k in MOUNT_NAMES if k in params}
+        entry["parameters"] = params
+        cam = entry.get("camera")
+        if cam:
+            mounts[mount_name(name, cam)] = {"station": name, "camera": cam, "parameters": mount}
+        stations[name] = entry
+    rename = {}
+    for mname, m in mounts.items():
+        for k in m["parameters"]:
+            rename[f"{m['station']}.{k}"] = f"{mname}.{k}"
+    cov = {}
+    for name, block in data.get("covariance", {}).items():
+        labels, matrix = list(block["labels"]), block["matrix"]
+        groups: dict[str, list[int]] = {}
+        for i, lab in enumerate(labels):
+            groups.setdefault(rename.get(lab, lab).rpartition(".")[0], []).append(i)
+        for var, idx in groups.items():
+            cov[var] = {"labels": [rename.get(labels[i], labels[i]) for i in idx],
+                        "matrix": [[matrix[i][j] for j in idx] for i in idx]}
+    data["covariance"] = cov
+    if "joint_covariance" in data:
+        jc = dict(data["joint_covariance"])
+        jc["labels"] = [rename.get(lab, lab) for lab in jc["labels"]]
+        data["joint_covariance"] = jc
+    data["stations"], data["mounts"], data["schema"] = stations, mounts, SCHEMA
     return data
 
 
 @dataclass
 class Calibration:
-    """Stations and cameras read back from a result file.
+    """Stations, camera mounts and cameras read back from a result file.
 
-    ``stations``/``cameras``: name -> ParameterSet (values, states); ``station_camera``: which camera each
-    station carries, where known; ``covariance``: variable name -> (labels, matrix) in internal units.
+    ``stations``/``cameras``: name -> ParameterSet (values, states); ``mounts``: mount name -> (station,
+    camera, ParameterSet); ``covariance``: variable name -> (labels, matrix) in internal units.
     """
 
     stations: dict[str, ParameterSet] = field(default_factory=dict)
     cameras: dict[str, ParameterSet] = field(default_factory=dict)
     distortion: dict[str, str] = field(default_factory=dict)
     covariance: dict[str, tuple[list[str], np.ndarray]] = field(default_factory=dict)
-    station_camera: dict[str, str] = field(default_factory=dict)
+    mounts: dict[str, tuple[str, str, ParameterSet]] = field(default_factory=dict)
     source: str = ""
+
+    def station_cameras(self, station: str) -> list[str]:
+        return [c for s, c, _ in self.mounts.values() if s == station]
 
 
 def _params_from(entries: dict, specs, path: str, where: str) -> ParameterSet:
@@ -246,16 +297,26 @@ def _params_from(entries: dict, specs, path: str, where: str) -> ParameterSet:
 
 
 def load_calibration(path) -> Calibration:
-    """Stations and cameras of a result file, for use as the calibration of a later job."""
+    """Stations, mounts and cameras of a result file, for use as the calibration of a later job."""
     data = read_result(path)
     cal = Calibration(source=str(path))
     for name, st in data["stations"].items():
         cal.stations[name] = _params_from(st.get("parameters", {}), STATION_PARAMETERS, str(path), f"stations.{name}")
-        if "camera" in st:
-            cal.station_camera[name] = st["camera"]
+    for name, mt in data.get("mounts", {}).items():
+        st, cam = mt.get("station"), mt.get("camera")
+        if not isinstance(st, str) or not isinstance(cam, str):
+            raise FileFormatError("a mount needs its 'station' and 'camera'", path=str(path), field=f"mounts.{name}")
+        cal.mounts[name] = (st, cam, _params_from(mt.get("parameters", {}), MOUNT_PARAMETERS, str(path),
+                                                  f"mounts.{name}"))
     for name, cam in data["cameras"].items():
-        cal.cameras[name] = _params_from(cam.get("parameters", {}), CAMERA_PARAMETERS, str(path), f"cameras.{name}")
-        cal.distortion[name] = cam.get("distortion", "brown")
+        dist = cam.get("distortion", "brown")
+        try:
+            specs = camera_specs(dist)
+        except Exception:
+            raise FileFormatError(f"unknown distortion model {dist!r}", path=str(path),
+                                  field=f"cameras.{name}.distortion") from None
+        cal.cameras[name] = _params_from(cam.get("parameters", {}), specs, str(path), f"cameras.{name}")
+        cal.distortion[name] = dist
     for name, c in data.get("covariance", {}).items():
         m = np.array([[np.nan if x is None else x for x in row] for row in c["matrix"]], float)
         cal.covariance[name] = (list(c["labels"]), m)

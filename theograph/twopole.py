@@ -50,12 +50,15 @@ from theograph.methods.two_pole import Doc002Params, TwoPoleMeasurements
 from theograph.model import sight
 from theograph.model.parameters import (
     CAMERA_PARAMETERS,
-    STATION_INDEX,
-    STATION_NAMES,
+    N_STATION,
     ParameterSet,
     camera_parameters,
-    station_parameters,
+    join_theodolite_camera,
+    split_theodolite_camera,
 )
+from theograph.model.parameters import THEODOLITE_CAMERA_INDEX as STATION_INDEX
+from theograph.model.parameters import THEODOLITE_CAMERA_NAMES as STATION_NAMES
+from theograph.model.parameters import theodolite_camera_parameters as station_parameters
 from theograph.observability import NULL_TOL, ObservabilityReport, analyse_with_priors
 from theograph.result import Result
 from theograph.solver import SolverSettings, solve
@@ -69,6 +72,7 @@ from theograph.units import (
 
 STATION = "S"
 CAMERA = "C"
+MOUNT = f"{STATION}/{CAMERA}"
 IMAGES = "images"
 SIGHTINGS = "sightings"
 #: Document-parameter combinations the rigid model's images determine besides the parameters themselves.
@@ -194,6 +198,7 @@ def sighting_readings(station, p_world, face, *, iterations: int = 20, tol_rad: 
     [m] in ``face`` ('left'/'right', one or (N,)), for a station ParameterSet or (21,) values: Newton's
     method on :func:`theograph.model.sight`, started at the nominal pointing."""
     s = station.values if isinstance(station, ParameterSet) else np.asarray(station, float).reshape(-1)
+    s = s[:N_STATION]  # the telescope: a theodolite-camera's mount does not matter
     p = np.asarray(p_world, float).reshape(-1, 3)
     n = p.shape[0]
     faces = np.broadcast_to(np.asarray(face), (n,))
@@ -305,7 +310,9 @@ def build_two_pole_problem(ms: TwoPoleMeasurementSet, settings: TwoPoleSettings 
     settings = settings or TwoPoleSettings()
     free, held = resolve_free(ms, settings)
     problem = Problem()
-    problem.add_station(STATION, _station_parameters(ms, free, held))
+    station, mount = split_theodolite_camera(_station_parameters(ms, free, held))
+    problem.add_station(STATION, station)
+    problem.add_mount(STATION, CAMERA, mount)
     problem.add_camera(CAMERA, ms.camera.copy(), ms.distortion)
     surveyed = []
     for name, p in ms.poles_m.items():
@@ -334,6 +341,11 @@ def build_two_pole_problem(ms: TwoPoleMeasurementSet, settings: TwoPoleSettings 
     return problem
 
 
+def _instrument_values(problem: Problem) -> np.ndarray:
+    """The station's and its camera's mount's values (21,), as the document's conversions take them."""
+    return np.concatenate([problem.value(STATION), problem.value(MOUNT)])
+
+
 def information_matrix(problem: Problem, evaluated=None, *, exclude_parameter_priors: bool = False):
     """Information matrix (n, n) of the estimated station and camera parameters (points eliminated, Schur
     complement by GTSAM), with their labels and units: ``(H, labels, units)``."""
@@ -341,23 +353,31 @@ def information_matrix(problem: Problem, evaluated=None, *, exclude_parameter_pr
     if exclude_parameter_priors:
         evaluated = [e for e in evaluated if e[0].name != "parameter priors"]
     gfg = problem.linear_graph(evaluated)
+    seen = {int(k) for _, lin, _ in evaluated for idx, J in lin.slots if J is not None for k in np.asarray(idx)}
     rest = [v for v in problem.variables if v.kind != "point" and v.dim > 0]
+    # a variable no factor touches (the mount without images) has no row or column in GTSAM's Hessian: its
+    # information is zero
+    in_graph = [v for v in rest if v.key in seen]
     points = [v for v in problem.variables if v.kind == "point" and v.dim > 0]
     order = gtsam.Ordering()
-    for v in rest:
+    for v in in_graph:
         order.push_back(v.key)
     if points:
         po = gtsam.Ordering()
         for v in points:
             po.push_back(v.key)
         _, remaining = gfg.eliminatePartialMultifrontal(po)
-        H, _ = remaining.hessian(order)
+        H_seen, _ = remaining.hessian(order)
     else:
-        H, _ = gfg.hessian(order)
-    labels, units = [], []
+        H_seen, _ = gfg.hessian(order)
+    labels, units, pos = [], [], []
     for v in rest:
+        if v.key in seen:
+            pos += list(range(len(labels), len(labels) + v.dim))
         labels += list(v.estimated_labels())
         units += [u for u, m in zip(v.units, v.mask) if m]
+    H = np.zeros((len(labels), len(labels)))
+    H[np.ix_(pos, pos)] = H_seen
     return H, labels, units
 
 
@@ -423,7 +443,9 @@ def two_pole_observability(ms: TwoPoleMeasurementSet, settings: TwoPoleSettings 
     problem = build_two_pole_problem(ms, settings)
     problem.add_family(ParameterPriors())   # the surveyed station position, as solve() would add it
     if station_values is not None:
-        problem.value(STATION)[:] = np.asarray(station_values, float)
+        values = np.asarray(station_values, float)
+        problem.value(STATION)[:] = values[:N_STATION]
+        problem.value(MOUNT)[:] = values[N_STATION:]
     evaluated = problem.evaluate(jacobians=True, robust=False)
     report = analyse_with_priors(problem, evaluated)
     H, labels, _ = information_matrix(problem, evaluated)
@@ -432,10 +454,11 @@ def two_pole_observability(ms: TwoPoleMeasurementSet, settings: TwoPoleSettings 
     C = np.linalg.pinv(Hs, rcond=1e-12, hermitian=True) * s[:, None] * s[None, :]
     est = _estimable(np.eye(len(labels)), s, V0)
     sigma = {lab: (float(np.sqrt(C[i, i])) if est[i] else math.nan) for i, lab in enumerate(labels)}
-    names = [lab.split(".", 1)[1] for lab in labels if lab.startswith(STATION + ".")]
-    idx = [i for i, lab in enumerate(labels) if lab.startswith(STATION + ".")]
+    mine = (STATION + ".", MOUNT + ".")
+    names = [lab.rpartition(".")[2] for lab in labels if lab.startswith(mine)]
+    idx = [i for i, lab in enumerate(labels) if lab.startswith(mine)]
     rows = np.zeros((len(DOC_KEYS), len(labels)))
-    rows[:, idx] = _doc_rows(problem.value(STATION), names)
+    rows[:, idx] = _doc_rows(_instrument_values(problem), names)
     ok = _estimable(rows, s, V0) & (np.abs(rows).sum(axis=1) > 0)
     dsig = {k: (float(np.sqrt(max(rows[j] @ C @ rows[j], 0.0))) if ok[j] else math.nan)
             for j, k in enumerate(DOC_KEYS)}
@@ -544,21 +567,22 @@ def calibrate_two_pole(measurements: TwoPoleMeasurementSet, settings: TwoPoleSet
     result = solve(problem, SolverSettings(on_deficiency=settings.on_deficiency, covariance="parameters",
                                            max_iterations=settings.max_iterations,
                                            check_observability=settings.check_observability))
-    st_var = problem[STATION]
-    station = st_var.params.copy()
-    station.values[:] = problem.value(STATION)
+    st_var, mt_var = problem[STATION], problem[MOUNT]
+    station = join_theodolite_camera(st_var.params, mt_var.params)
+    station.values[:] = _instrument_values(problem)
     scale = result.sigma0 if settings.scale_sigmas and np.isfinite(result.sigma0) else 1.0
-    labels = list(st_var.estimated_labels())
-    names = [lab.split(".", 1)[1] for lab in labels]
+    labels = list(st_var.estimated_labels()) + list(mt_var.estimated_labels())
+    names = [lab.rpartition(".")[2] for lab in labels]
     # The raw (gauge-constrained) covariance; the solver's marginals have NaN rows for undetermined labels.
-    C = (result.covariances.marginal(st_var.key) if st_var.dim else np.zeros((0, 0))) * scale**2
+    keys = [v.key for v in (st_var, mt_var) if v.dim]
+    C = (result.covariances.joint(keys) if keys else np.zeros((0, 0))) * scale**2
     sigma = {}
     for i, n in enumerate(names):
         sigma[n] = math.nan if labels[i] in result.undetermined else float(np.sqrt(C[i, i]))
     for n in held:
         sigma[n] = 0.0
     doc, _ = doc002_from_parameters(station, approximate=True)
-    rows = _doc_rows(problem.value(STATION), names) if names else np.zeros((len(DOC_KEYS), 0))
+    rows = _doc_rows(_instrument_values(problem), names) if names else np.zeros((len(DOC_KEYS), 0))
     ok = np.abs(rows).sum(axis=1) > 0
     if result.undetermined:
         # which document parameters the undetermined directions leave alone (h + c_y, for one)

@@ -281,7 +281,8 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]
         return paths
     first = order[starts[chosen]]
     S = np.array([scene.stations[s].params for s in im.station[first]]).reshape(len(first), -1)
-    R_wc, p_wc = camera_pose(S, im.a_rad[first], im.e_rad[first])
+    M = np.array([scene.mounts[k] for k in im.mount[first]]).reshape(len(first), -1)
+    R_wc, p_wc = camera_pose(S, M, im.a_rad[first], im.e_rad[first])
     flagged_all = im.flagged
     for j, k in enumerate(chosen):
         rows = order[starts[k]:starts[k + 1]]

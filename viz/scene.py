@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import GeometryError, InputError
-from theograph.model import camera_parameters, corrected_readings, project, station_parameters
-from theograph.model.parameters import CAMERA_INDEX, CAMERA_NAMES, STATION_INDEX, STATION_NAMES
+from theograph.model import camera_parameters, corrected_readings, mount_parameters, project, station_parameters
+from theograph.model.parameters import CAMERA_INDEX, MOUNT_NAMES, STATION_INDEX, STATION_NAMES, camera_specs, mount_name
 from theograph.result import Result
 from theograph.results import OBSERVATIONS_SCHEMA
 
@@ -40,13 +40,13 @@ _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
 # ---------------------------------------------------------------------------------------------- tables
 @dataclass
 class StationView:
-    """One station: ``params`` (21,) internal units; ``cov_xyz_m2`` (3, 3) world-frame covariance of its
-    rotation centre (None when the position was not estimated); ``camera`` it carries, if known."""
+    """One station: ``params`` (15,) internal units; ``cov_xyz_m2`` (3, 3) world-frame covariance of its
+    rotation centre (None when the position was not estimated); ``cameras`` it carries, where known."""
 
     name: str
     params: np.ndarray
     cov_xyz_m2: np.ndarray | None = None
-    camera: str | None = None
+    cameras: list[str] = field(default_factory=list)
 
     @property
     def p_world_m(self) -> np.ndarray:
@@ -55,8 +55,9 @@ class StationView:
 
 @dataclass
 class CameraView:
-    """One camera: ``params`` (9,) (focal_px, aspect, cx_px, cy_px, k1, k2, p1, p2, k3); image size in px
-    (``size_assumed``: taken as twice the principal point because nothing gave it)."""
+    """One camera: ``params`` (K,) (focal_px, aspect, cx_px, cy_px, then the distortion model's
+    coefficients); image size in px (``size_assumed``: taken as twice the principal point because nothing
+    gave it)."""
 
     name: str
     params: np.ndarray
@@ -131,7 +132,7 @@ class _ObservationRows:
 class ImageTable(_ObservationRows):
     """Every image observation (one row each, all projection families), M rows.
 
-    ``station``, ``camera``, ``point``, ``family``, ``labels`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw
+    ``station``, ``camera``, ``mount``, ``point``, ``family``, ``labels`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw
     encoder readings of the image (the adjusted ones for reading variables); ``uv_observed_px`` and
     ``uv_reprojected_px`` (M, 2) px; ``weight`` (M,) robust weight (1 without a kernel); ``w_test`` (M,)
     largest |w| of the row, NaN when the result has none; ``face`` (M,) 'left'/'right'; ``image`` (M,)
@@ -142,6 +143,7 @@ class ImageTable(_ObservationRows):
     labels: list[str]
     station: np.ndarray
     camera: np.ndarray
+    mount: np.ndarray
     point: np.ndarray
     a_rad: np.ndarray
     e_rad: np.ndarray
@@ -260,6 +262,7 @@ class Scene:
     stations: dict[str, StationView]
     cameras: dict[str, CameraView]
     points: PointTable
+    mounts: dict[str, np.ndarray] = field(default_factory=dict)  # mount name -> (6,) parameters
     images: ImageTable | None = None
     sightings: SightingTable | None = None
     distances: DistanceTable | None = None
@@ -460,13 +463,15 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
     for name, st in data["stations"].items():
         params = _params(st.get("parameters", {}), STATION_NAMES, station_parameters, f"stations.{name}")
         cov = _covariance_block(data, name, [f"{name}.x", f"{name}.y", f"{name}.z"])
-        cam = st.get("camera") or ((project_sec.get("stations") or {}).get(name) or {}).get("camera")
-        stations[name] = StationView(name, params, None if cov is None else cov * scale, cam)
+        cams = list(st.get("cameras") or ((project_sec.get("stations") or {}).get(name) or {}).get("cameras") or [])
+        stations[name] = StationView(name, params, None if cov is None else cov * scale, cams)
+    mounts = {name: _params(m.get("parameters", {}), MOUNT_NAMES, mount_parameters, f"mounts.{name}")
+              for name, m in (data.get("mounts") or {}).items()}
     cameras = {}
     for name, c in data["cameras"].items():
         dist = c.get("distortion", "brown")
-        params = _params(c.get("parameters", {}), CAMERA_NAMES, lambda v, d=dist: camera_parameters(v, d),
-                         f"cameras.{name}")
+        params = _params(c.get("parameters", {}), [sp.name for sp in camera_specs(dist)],
+                         lambda v, d=dist: camera_parameters(v, d), f"cameras.{name}")
         w, h, assumed = _image_size(name, params, data, obs, image_size_px)
         cameras[name] = CameraView(name, params, dist, w, h, assumed)
         if assumed:
@@ -488,15 +493,13 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
 
     label = role if role in ("calibration", "intersection") else "adjustment"
     solve = Solve(label, stats, _convergence(data), source)
-    scene = Scene(stations, cameras, points, solves=[solve], project=project_sec,
+    scene = Scene(stations, cameras, points, mounts, solves=[solve], project=project_sec,
                   covariance_scaled=scale != 1.0, notes=notes, source=source)
     if obs is not None:
         _add_observations(scene, data, obs, w_tests)
     for s in scene.stations.values():
-        if s.camera is None and scene.images is not None:
-            used = set(scene.images.camera[scene.images.station == s.name])
-            if len(used) == 1:
-                s.camera = used.pop()
+        if not s.cameras and scene.images is not None:
+            s.cameras = sorted(set(scene.images.camera[scene.images.station == s.name]))
     trajs = [_trajectory(n, t) for n, t in (data.get("trajectories") or {}).items()]
     for t in trajectories or []:
         trajs.append(t if isinstance(t, Trajectory) else _trajectory(t.get("name", f"target{len(trajs) + 1}"), t))
@@ -513,6 +516,7 @@ def merge(first: Scene, second: Scene) -> Scene:
     """
     stations = {**second.stations, **first.stations}
     cameras = {**second.cameras, **first.cameras}
+    mounts = {**second.mounts, **first.mounts}
     a, b = first.points, second.points
     keep = [i for i, n in enumerate(a.names) if n not in set(b.names)]
 
@@ -522,7 +526,7 @@ def merge(first: Scene, second: Scene) -> Scene:
     points = PointTable([a.names[i] for i in keep] + list(b.names), cat(a.xyz_m, b.xyz_m), cat(a.fixed, b.fixed),
                         cat(a.cov_m2, b.cov_m2), cat(a.control, b.control), cat(a.surveyed_xyz_m, b.surveyed_xyz_m),
                         cat(a.target, b.target))
-    out = Scene(stations, cameras, points, solves=first.solves + second.solves,
+    out = Scene(stations, cameras, points, mounts, solves=first.solves + second.solves,
                 trajectories=first.trajectories + second.trajectories, project=first.project or second.project,
                 covariance_scaled=first.covariance_scaled, notes=first.notes + second.notes,
                 source=f"{first.source} + {second.source}")
@@ -588,12 +592,15 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         w, wt, raw = _residual_info(data, w_tests, name, m)
         known = np.array([p in pidx for p in fam["point"]]) & np.array([s in scene.stations for s in fam["station"]])
         if kind == "image":
+            if fam.get("mount") is None:
+                fam = {**fam, "mount": [mount_name(s_, c) for s_, c in zip(fam["station"], fam["camera"])]}
             known &= np.array([c in scene.cameras for c in fam["camera"]])
+            known &= np.array([mt in scene.mounts for mt in fam["mount"]])
         if not np.all(known):
             scene.notes.append(f"family {name}: {int((~known).sum())} observations refer to stations, cameras "
                                f"or points not in the result; not shown")
         rows = {}
-        for k in ("station", "camera", "point"):
+        for k in ("station", "camera", "mount", "point"):
             if fam.get(k) is not None:
                 rows[k] = np.asarray(fam[k], object)
         for k in ("a_rad", "e_rad", "dist_m"):
@@ -635,7 +642,7 @@ def _image_table(scene: Scene, parts: list[dict]) -> ImageTable:
     r = _concat(parts)
     m = len(r["labels"])
     st = np.array([scene.stations[s].params for s in r["station"]]).reshape(m, -1)
-    cam = np.array([scene.cameras[c].params for c in r["camera"]]).reshape(m, -1)
+    mt = np.array([scene.mounts[k] for k in r["mount"]]).reshape(m, -1)
     pidx = scene.points.index()
     pts = scene.points.xyz_m[[pidx[p] for p in r["point"]]].reshape(m, 3)
     uv_obs = r["uv_px"].reshape(m, 2)
@@ -643,8 +650,9 @@ def _image_table(scene: Scene, parts: list[dict]) -> ImageTable:
     dist = np.array([scene.cameras[c].distortion for c in r["camera"]])
     for model in np.unique(dist):
         sel = dist == model
+        cam = np.array([scene.cameras[c].params for c in r["camera"][sel]]).reshape(int(sel.sum()), -1)
         try:
-            uv_rep[sel] = project(st[sel], cam[sel], r["a_rad"][sel], r["e_rad"][sel], pts[sel], str(model),
+            uv_rep[sel] = project(st[sel], mt[sel], cam, r["a_rad"][sel], r["e_rad"][sel], pts[sel], str(model),
                                   jacobians=False).uv
         except GeometryError as exc:
             scene.notes.append(f"reprojection failed for {model!r} images: {exc}")
@@ -660,5 +668,5 @@ def _image_table(scene: Scene, parts: list[dict]) -> ImageTable:
     rank[np.argsort(first)] = np.arange(first.size)
     image = rank[inverse.reshape(-1)]
     face = _faces(scene.stations, r["station"], r["a_rad"], r["e_rad"])
-    return ImageTable(r["family"], list(r["labels"]), r["station"], r["camera"], r["point"], r["a_rad"],
+    return ImageTable(r["family"], list(r["labels"]), r["station"], r["camera"], r["mount"], r["point"], r["a_rad"],
                       r["e_rad"], uv_obs, uv_rep, r["weight"], r["w_test"], face, image)

@@ -278,9 +278,14 @@ def run(args):
                 observations=obs,
                 comment=f"Written by 'theograph acquire --simulate' ({args.device}); starting values are the "
                         "truth perturbed,\ntruth.json has the truth."))
+        from theograph.model.parameters import split_theodolite_camera
+
+        st_true, mt_true = split_theodolite_camera(scene.station)
         truth = {"schema": "theograph.truth/1", "scenario": "marker-wall", "seed": args.seed,
-                 "stations": {args.station: {"camera": "C1", "parameters": dict(zip(scene.station.names,
-                                                                                   scene.station.values.tolist()))}},
+                 "stations": {args.station: {"camera": "C1",
+                                             "parameters": dict(zip(st_true.names, st_true.values.tolist()))}},
+                 "mounts": {f"{args.station}/C1": {"station": args.station, "camera": "C1",
+                                                   "parameters": dict(zip(mt_true.names, mt_true.values.tolist()))}},
                  "cameras": {"C1": {"distortion": "brown",
                                     "parameters": dict(zip(scene.camera.names, scene.camera.values.tolist()))}},
                  "points": {k: {"xyz_m": np.asarray(v).tolist(), "kind": "control"}

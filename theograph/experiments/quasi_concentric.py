@@ -45,6 +45,7 @@ from theograph.methods.quasi_concentric import (
     parameter_errors_doc000,
     refine_doc000,
 )
+from theograph.model.parameters import split_theodolite_camera
 from theograph.simulate.quasi_concentric_scenario import (
     QuasiConcentricScenario,
     QuasiConcentricScenarioSettings,
@@ -139,10 +140,11 @@ def with_eccentricity(scenario: QuasiConcentricScenario, ecc_m) -> QuasiConcentr
         st[name] = v
     pts = doc000_points_to_world(scenario.points_w_true[scenario.point_index])
     n = pts.shape[0]
-    S, C = np.tile(st.values, (n, 1)), np.tile(cam.values, (n, 1))
-    a, e = readings_for_pixel(S, C, pts, scenario.uv_true, "image_radial", a0=scenario.enc_true[:, 0],
+    station, mount = split_theodolite_camera(st)
+    S, M, C = np.tile(station.values, (n, 1)), np.tile(mount.values, (n, 1)), np.tile(cam.values, (n, 1))
+    a, e = readings_for_pixel(S, M, C, pts, scenario.uv_true, "image_radial", a0=scenario.enc_true[:, 0],
                               e0=scenario.enc_true[:, 1], iterations=30, tol_px=1e-10)
-    uv = project(S, C, a, e, pts, "image_radial", jacobians=False).uv
+    uv = project(S, M, C, a, e, pts, "image_radial", jacobians=False).uv
     if np.max(np.abs(uv - scenario.uv_true)) > 1e-6:
         raise InputError(f"could not point the eccentric instrument at its placements "
                          f"(off by {np.max(np.abs(uv - scenario.uv_true)):.3g} px)")
@@ -169,7 +171,9 @@ def rigorous_problem(scenario: QuasiConcentricScenario, initial, settings: Rigor
         for name in ("ecc_x", "ecc_y", "ecc_z"):
             station.prior(name, 0.0, rs.eccentricity_sigma_m)
     problem = Problem()
+    station, mount = split_theodolite_camera(station)
     problem.add_station("S", station)
+    problem.add_mount("S", "C", mount)
     problem.add_camera("C", camera, "image_radial")
     names = [f"P{i}" for i in range(scenario.points_w_given.shape[0])]
     given = doc000_points_to_world(scenario.points_w_given)
@@ -193,9 +197,10 @@ def rigorous_problem(scenario: QuasiConcentricScenario, initial, settings: Rigor
 
 
 def _rigorous_labels(problem: Problem):
-    """Estimated station/camera labels of the rigorous problem, and their conversion-label names."""
-    labels = list(problem["S"].estimated_labels()) + list(problem["C"].estimated_labels())
-    conv = [lab[2:] if lab.startswith("S.") else "camera." + lab[2:] for lab in labels]
+    """Estimated station, mount and camera labels of the rigorous problem, and their conversion-label
+    names (station and mount parameters by name, camera ones as 'camera.<name>')."""
+    labels = [lab for v in ("S", "S/C", "C") for lab in problem[v].estimated_labels()]
+    conv = ["camera." + lab[2:] if lab.startswith("C.") else lab.rpartition(".")[2] for lab in labels]
     return labels, conv
 
 
@@ -205,10 +210,10 @@ def calibrate_rigorous(scenario: QuasiConcentricScenario, initial, settings: Rig
     rs = settings or RigorousSettings()
     problem = rigorous_problem(scenario, initial, rs)
     result = solve(problem, SolverSettings(max_iterations=rs.max_iterations, covariance="parameters"))
-    st, cam = problem.value("S"), problem.value("C")
+    st, cam = np.concatenate([problem.value("S"), problem.value("S/C")]), problem.value("C")
     est, _ = doc000_from_parameters(st, cam, approximate=True)
     labels, conv = _rigorous_labels(problem)
-    got, cov = result.joint_covariance(["S", "C"])
+    got, cov = result.joint_covariance(["S", "S/C", "C"])
     if list(got) != labels:  # the conversion Jacobian's columns must be the covariance's
         raise InputError(f"joint covariance labels {got} differ from {labels}")
     cov9 = doc000_covariance_from_parameters(st, cam, conv, cov)

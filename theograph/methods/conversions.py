@@ -44,15 +44,16 @@ from theograph.methods.two_pole import (
     Doc002Params,
 )
 from theograph.methods.two_pole import rotation_c_t1 as _doc002_rotation_c_t1
+from theograph.model.parameters import THEODOLITE_CAMERA_INDEX as STATION_INDEX
+from theograph.model.parameters import THEODOLITE_CAMERA_NAMES as STATION_NAMES
 from theograph.model.parameters import (
-    CAMERA_INDEX,
-    CAMERA_NAMES,
-    STATION_INDEX,
-    STATION_NAMES,
     ParameterSet,
+    camera_index,
     camera_parameters,
-    station_parameters,
+    camera_specs,
+    distortion_of,
 )
+from theograph.model.parameters import theodolite_camera_parameters as station_parameters
 from theograph.rotations import exp_so3, log_so3, rot_x, rot_y
 
 #: ``p_enu = R_ENU_DOC000 @ p_doc000``: X_W -> north (ENU y), Y_W -> up (ENU z), Z_W -> east (ENU x).
@@ -124,7 +125,7 @@ def doc000_mount_from_telescope_camera(R_telescope_camera) -> tuple[float, float
 
 def doc000_to_parameters(params: Doc000Params, principal_point, *, station_free=None,
                          camera_free=None) -> tuple[ParameterSet, ParameterSet]:
-    """The document's parameters -> (station ParameterSet (21), camera ParameterSet (9), distortion
+    """The document's parameters -> (theodolite-camera ParameterSet (21: station and mount), camera ParameterSet, distortion
     ``"image_radial"``).
 
     params: :class:`Doc000Params` (f [px], k, alpha, beta, gamma, rho [rad], O_C (3,) [m] in W);
@@ -169,10 +170,14 @@ def doc000_from_parameters(station, camera, *, approximate: bool = False) -> tup
     eccentricity, a non-unit aspect or Brown's k2, p1, p2, k3: raises InputError naming any that are
     non-zero, unless ``approximate`` (then they are dropped, and O_C is the rotation centre)."""
     s = _vector(station, STATION_NAMES, "station")
-    c = _vector(camera, CAMERA_NAMES, "camera")
+    dist = distortion_of(camera.specs) if isinstance(camera, ParameterSet) else "image_radial"
+    cidx = camera_index(dist)
+    c = _vector(camera, tuple(sp.name for sp in camera_specs(dist)), "camera")
     lost = [n for n in _NOT_IN_DOC000 if s[STATION_INDEX[n]] != 0.0]
-    lost += [n for n in ("k2", "p1", "p2", "k3") if c[CAMERA_INDEX[n]] != 0.0]
-    if c[CAMERA_INDEX["aspect"]] != 1.0:
+    lost += [n for n in cidx if n not in ("focal_px", "aspect", "cx_px", "cy_px", "k1") and c[cidx[n]] != 0.0]
+    if dist not in ("image_radial", "brown", "pinhole"):
+        lost.append(f"the {dist!r} distortion model")
+    if c[cidx["aspect"]] != 1.0:
         lost.append("aspect")
     if lost and not approximate:
         raise InputError("document 000's model has no counterpart for the non-zero parameters "
@@ -181,9 +186,9 @@ def doc000_from_parameters(station, camera, *, approximate: bool = False) -> tup
     R_tc = rot_x(s[STATION_INDEX["index_error"]]) @ rot_y(s[STATION_INDEX["collimation"]]) @ R_tc
     beta, gamma, rho = doc000_mount_from_telescope_camera(R_tc)
     o_c = R_ENU_DOC000.T @ s[[STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]]
-    params = Doc000Params(float(c[CAMERA_INDEX["focal_px"]]), float(c[CAMERA_INDEX["k1"]]),
+    params = Doc000Params(float(c[cidx["focal_px"]]), float(c[cidx["k1"]]) if "k1" in cidx else 0.0,
                           float(s[STATION_INDEX["orientation"]]), beta, gamma, rho, o_c)
-    return params, c[[CAMERA_INDEX["cx_px"], CAMERA_INDEX["cy_px"]]].copy()
+    return params, c[[cidx["cx_px"], cidx["cy_px"]]].copy()
 
 
 def doc000_jacobian(station, camera, labels, *, step: float = 1e-7) -> np.ndarray:
@@ -193,11 +198,13 @@ def doc000_jacobian(station, camera, labels, *, step: float = 1e-7) -> np.ndarra
     (``"camera.focal_px"``); columns in that order, rows in PARAM_NAMES order (f [px], k, angles [rad],
     O_C [m]).  Steps are ``step`` times max(1, |value|), in internal units."""
     s0 = _vector(station, STATION_NAMES, "station").copy()
-    c0 = _vector(camera, CAMERA_NAMES, "camera").copy()
+    dist = distortion_of(camera.specs) if isinstance(camera, ParameterSet) else "image_radial"
+    cidx = camera_index(dist)
+    c0 = _vector(camera, tuple(cidx), "camera").copy()
     J = np.zeros((9, len(labels)))
     for j, lab in enumerate(labels):
         if lab.startswith("camera."):
-            vec, i = c0, CAMERA_INDEX[lab[len("camera."):]]
+            vec, i = c0, cidx[lab[len("camera."):]]
         elif lab in STATION_INDEX:
             vec, i = s0, STATION_INDEX[lab]
         else:
@@ -208,6 +215,7 @@ def doc000_jacobian(station, camera, labels, *, step: float = 1e-7) -> np.ndarra
             v = vec.copy()
             v[i] += sign * h
             s, c = (s0, v) if vec is c0 else (v, c0)
+            c = ParameterSet(camera_specs(dist), c) if not isinstance(c, ParameterSet) else c
             out.append(doc000_from_parameters(s, c, approximate=True)[0].as_vector())
         J[:, j] = (out[0] - out[1]) / (2.0 * h)
     return J
@@ -328,7 +336,7 @@ def doc002_angles_from_telescope_camera(R_telescope_camera) -> tuple[float, floa
 
 def doc002_to_parameters(params, *, station_w=(0.0, 0.0, 0.0), raster: str = "mirrored",
                          collimation: str = "mount", station_free=None) -> ParameterSet:
-    """The document's (g, h, c_x, c_y, roll [rad], t_x, t_y, t_z [m]) -> a station ParameterSet (21).
+    """The document's (g, h, c_x, c_y, roll [rad], t_x, t_y, t_z [m]) -> a theodolite-camera ParameterSet (21: station and mount).
 
     station_w (3,): rotation centre in W [m] (-> x, y, z in ENU).  ``raster``: see the section comment.
     ``collimation``: 'mount' (default) puts c_x into the camera mount (the document's reading: c_x is the

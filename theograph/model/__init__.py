@@ -14,6 +14,8 @@ from theograph.model.instrument import (  # noqa: F401
 from theograph.model.parameters import (  # noqa: F401
     CAMERA_NAMES,
     CAMERA_PARAMETERS,
+    MOUNT_NAMES,
+    MOUNT_PARAMETERS,
     STATION_NAMES,
     STATION_PARAMETERS,
     Fixed,
@@ -21,5 +23,7 @@ from theograph.model.parameters import (  # noqa: F401
     ParameterSet,
     Prior,
     camera_parameters,
+    camera_specs,
+    mount_parameters,
     station_parameters,
 )

@@ -8,10 +8,10 @@ the camera is, only on how it is turned.  With ``R_world_camera`` from the usual
 
 and the pixel follows from OpenCV's pinhole and distortion, which only use the ratios x/z, y/z.  Because the
 pinhole is scale-invariant, :func:`project_direction` evaluates :func:`theograph.model.instrument.project`
-with the rotation centre and the eccentricity set to zero and the "point" at ``d`` itself: then
+with the rotation centre and the mount's eccentricity set to zero and the "point" at ``d`` itself: then
 ``q = R_world_telescope^T d`` exactly, and every angular Jacobian is the one of the direction.  The Jacobian
-columns of the position (x, y, z) and of the eccentricity (ecc_x, ecc_y, ecc_z) are exactly zero for a point
-at infinity and are set so.  (A far point ``p_station + 1e9 d`` would lose about nine digits in
+columns of the station's position (x, y, z) and of the mount's eccentricity (ecc_x, ecc_y, ecc_z) are
+exactly zero for a point at infinity and are set so.  (A far point ``p_station + 1e9 d`` would lose about nine digits in
 ``p_world - p_station``; nothing of that kind happens here.)
 """
 
@@ -21,11 +21,12 @@ import numpy as np
 
 from theograph.errors import GeometryError, InputError
 from theograph.model.instrument import Projection, project
-from theograph.model.parameters import N_STATION, STATION_INDEX
+from theograph.model.parameters import MOUNT_INDEX, N_STATION, STATION_INDEX
 
-# Station parameters a direction's image cannot depend on.
+# Station and mount parameters a direction's image cannot depend on.
 TRANSLATION_PARAMETERS = ("x", "y", "z", "ecc_x", "ecc_y", "ecc_z")
-_TRANSLATION_COLUMNS = [STATION_INDEX[n] for n in TRANSLATION_PARAMETERS]
+_STATION_TRANSLATION = [STATION_INDEX[n] for n in ("x", "y", "z")]
+_MOUNT_TRANSLATION = [MOUNT_INDEX[n] for n in ("ecc_x", "ecc_y", "ecc_z")]
 
 
 def _directions(d_world, n: int) -> np.ndarray:
@@ -43,19 +44,20 @@ def _directions(d_world, n: int) -> np.ndarray:
     return np.array(d)
 
 
-def project_direction(station, camera, a_read, e_read, d_world, distortion: str = "brown",
+def project_direction(station, mount, camera, a_read, e_read, d_world, distortion: str = "brown",
                       jacobians: bool = True, check_depth: bool = True) -> Projection:
     """Pixel coordinates of the directions ``d_world`` imaged at encoder readings (a_read, e_read).
 
-    station (N, 21), camera (N, 9): parameter vectors (theograph.model.parameters order); a_read, e_read
-    (N,) raw readings (rad), face right included; d_world (N, 3) or (3,): directions towards the stars in
-    the world frame (any non-zero length; the image depends on the direction only).
+    station (N, 15), mount (N, 6), camera (N, K): parameter vectors (theograph.model.parameters order); a_read,
+    e_read (N,) raw readings (rad), face right included; d_world (N, 3) or (3,): directions towards the stars
+    in the world frame (any non-zero length; the image depends on the direction only).
 
     Returns a :class:`~theograph.model.instrument.Projection`: ``uv`` (N, 2) px, ``depth`` (N,) the camera-z
     component of ``R_camera_world d`` (positive in front; ``|d| cos`` of the angle off the optical axis),
-    ``d_station`` (N, 2, 21) with zero columns for x, y, z, ecc_*, ``d_camera`` (N, 2, 9), ``d_point``
-    (N, 2, 3) the Jacobian w.r.t. ``d_world``, ``d_read`` (N, 2, 2) w.r.t. the raw readings (A, E).
-    Raises :class:`GeometryError` if a star lies behind the camera (when ``check_depth``).
+    ``d_station`` (N, 2, 15) with zero columns for x, y, z, ``d_mount`` (N, 2, 6) with zero columns for
+    ecc_*, ``d_camera`` (N, 2, K), ``d_point`` (N, 2, 3) the Jacobian w.r.t. ``d_world``, ``d_read``
+    (N, 2, 2) w.r.t. the raw readings (A, E).  Raises :class:`GeometryError` if a star lies behind the camera
+    (when ``check_depth``).
     """
     station = np.asarray(station, dtype=float)
     if station.ndim != 2 or station.shape[1] != N_STATION:
@@ -63,15 +65,19 @@ def project_direction(station, camera, a_read, e_read, d_world, distortion: str 
     n = station.shape[0]
     d = _directions(d_world, n)
     centred = station.copy()
-    centred[:, _TRANSLATION_COLUMNS] = 0.0
-    pr = project(centred, camera, a_read, e_read, d, distortion, jacobians=jacobians, check_depth=False)
+    centred[:, _STATION_TRANSLATION] = 0.0
+    mount_c = np.array(mount, dtype=float)
+    if mount_c.ndim == 2 and mount_c.shape[1] > max(_MOUNT_TRANSLATION):
+        mount_c[:, _MOUNT_TRANSLATION] = 0.0
+    pr = project(centred, mount_c, camera, a_read, e_read, d, distortion, jacobians=jacobians, check_depth=False)
     if check_depth and np.any(pr.depth <= 0.0):
         bad = np.flatnonzero(pr.depth <= 0.0)
         raise GeometryError(f"{bad.size} star direction(s) behind the camera (more than 90 deg off the optical "
                             f"axis), first at observation index {int(bad[0])} "
                             f"(camera-z component {float(pr.depth[bad[0]]):.6g})")
     if jacobians:
-        pr.d_station[:, :, _TRANSLATION_COLUMNS] = 0.0
+        pr.d_station[:, :, _STATION_TRANSLATION] = 0.0
+        pr.d_mount[:, :, _MOUNT_TRANSLATION] = 0.0
     return pr
 
 

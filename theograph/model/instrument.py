@@ -4,10 +4,15 @@ One model serves all three reference documents (see docs/conventions.md for the 
 Everything is batched over N observations, each with its own parameter vectors, so one call evaluates every
 observation of a factor family:
 
-- ``station`` (N, 21) station vectors in the order of :data:`~theograph.model.parameters.STATION_NAMES`;
-- ``camera`` (N, 9) camera vectors in the order of :data:`~theograph.model.parameters.CAMERA_NAMES`;
+- ``station`` (N, 15) station vectors in the order of :data:`~theograph.model.parameters.STATION_NAMES`;
+- ``mount`` (N, 6) camera mount vectors in the order of :data:`~theograph.model.parameters.MOUNT_NAMES`;
+- ``camera`` (N, K) camera vectors: the intrinsics, then the coefficients of the distortion model
+  (:func:`~theograph.model.parameters.camera_specs`);
 - ``a_read``, ``e_read`` (N,) raw encoder readings (rad), face right included (A + pi, pi - E);
 - ``p_world`` (N, 3) object points in the world frame (m).
+
+Per-station, per-mount and per-camera rows may instead be given once each, (S, 15), (K, 6), (C, K), with
+an index (N,) per observation: their constant work is then done once per row.
 
 The rotation chain from telescope to world (R_a_b maps b-coordinates to a):
 
@@ -16,8 +21,8 @@ The rotation chain from telescope to world (R_a_b maps b-coordinates to a):
 
 with ``A``, ``E`` the readings corrected for encoder scale/eccentricity (and ``E`` for the index error), and
 ``P`` the fixed permutation from the OpenCV-like telescope frame (x right along the trunnion, y down, z along
-the line of sight) to the alidade frame (x right, y forward, z up).  The camera hangs on the telescope:
-``R_telescope_camera = exp_so3([mount_pitch, mount_yaw, mount_roll])``, projection centre at
+the line of sight) to the alidade frame (x right, y forward, z up).  The camera hangs on the telescope by
+its mount: ``R_telescope_camera = exp_so3([mount_pitch, mount_yaw, mount_roll])``, projection centre at
 ``p_telescope_camera = [ecc_x, ecc_y, ecc_z]``.
 """
 
@@ -28,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from theograph.errors import GeometryError, InputError
-from theograph.model.distortion import DISTORTION_FUNCTIONS
-from theograph.model.parameters import CAMERA_INDEX, N_CAMERA, N_STATION, STATION_INDEX
+from theograph.model import distortion as _distortion
+from theograph.model.parameters import INTRINSIC_INDEX, MOUNT_INDEX, N_INTRINSICS, N_MOUNT, N_STATION, STATION_INDEX
 from theograph.rotations import (
     E_X,
     E_Y,
@@ -50,13 +55,14 @@ from theograph.rotations import (
 R_ALIDADE_TELESCOPE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 _S = STATION_INDEX
-_C = CAMERA_INDEX
+_C = INTRINSIC_INDEX
+_M = MOUNT_INDEX
 # The seven angle rotations of the chain: (station parameter or reading, axis, sign of the angle).
 _CHAIN = (("orientation", 2, -1.0), ("tilt_x", 0, 1.0), ("tilt_y", 1, 1.0), ("A", 2, -1.0),
           ("trunnion_tilt", 1, 1.0), ("E", 0, 1.0), ("collimation", 2, -1.0))
 _AXES = (E_X, E_Y, E_Z)
 _XYZ = [_S["x"], _S["y"], _S["z"]]  # the rotation centre's station columns
-_ECC = [_S["ecc_x"], _S["ecc_y"], _S["ecc_z"]]  # the projection centre's offset on the telescope
+_ECC = [_M["ecc_x"], _M["ecc_y"], _M["ecc_z"]]  # the projection centre's offset on the telescope
 _ROT = (rot_x, rot_y, rot_z)
 
 
@@ -66,7 +72,21 @@ def _rows(array, index):
     return array if index is None else np.take(array, index, axis=0)
 
 
-def _check(station, camera, a_read, e_read, p_world, station_index=None, camera_index=None):
+def _rows_index(array, index, n: int, width: int, what: str):
+    """Check per-observation rows (n, width), or per-item rows (K, width) with an index (n,)."""
+    array = np.asarray(array, float)
+    if index is not None:
+        index = np.asarray(index, int).reshape(-1)
+        if (array.ndim != 2 or array.shape[1] != width or index.shape != (n,)
+                or (n and (index.min() < 0 or index.max() >= array.shape[0]))):
+            raise InputError(f"{what} parameters must have shape (K, {width}) with a {what}_index of shape ({n},) "
+                             f"and values below K; got {array.shape} and {index.shape}")
+    elif array.shape != (n, width):
+        raise InputError(f"{what} parameters must have shape ({n}, {width}), got {array.shape}")
+    return array, index
+
+
+def _check(station, a_read, e_read, p_world, station_index=None):
     station = np.asarray(station, float)
     if station.ndim != 2 or station.shape[1] != N_STATION:
         raise InputError(f"station parameters must have shape (N, {N_STATION}) or (S, {N_STATION}) with a "
@@ -74,26 +94,14 @@ def _check(station, camera, a_read, e_read, p_world, station_index=None, camera_
     a_read = np.asarray(a_read, float).reshape(-1)
     e_read = np.asarray(e_read, float).reshape(-1)
     n = a_read.shape[0] if station_index is not None else station.shape[0]
-    if station_index is not None:
-        station_index = np.asarray(station_index, int).reshape(-1)
-        if station_index.shape != (n,) or (n and (station_index.min() < 0 or station_index.max() >= station.shape[0])):
-            raise InputError(f"station_index must have shape ({n},) with values below {station.shape[0]}")
+    station, station_index = _rows_index(station, station_index, n, N_STATION, "station")
     if a_read.shape != (n,) or e_read.shape != (n,):
         raise InputError(f"readings must have shape ({n},), got {a_read.shape} and {e_read.shape}")
-    if camera is not None:
-        camera = np.asarray(camera, float)
-        if camera_index is not None:
-            camera_index = np.asarray(camera_index, int).reshape(-1)
-            if camera.ndim != 2 or camera.shape[1] != N_CAMERA or camera_index.shape != (n,):
-                raise InputError(f"camera parameters must have shape (C, {N_CAMERA}) with a camera_index of "
-                                 f"shape ({n},), got {camera.shape} and {camera_index.shape}")
-        elif camera.shape != (n, N_CAMERA):
-            raise InputError(f"camera parameters must have shape ({n}, {N_CAMERA}), got {camera.shape}")
     if p_world is not None:
         p_world = np.asarray(p_world, float)
         if p_world.shape != (n, 3):
             raise InputError(f"points must have shape ({n}, 3), got {p_world.shape}")
-    return station, camera, a_read, e_read, p_world, station_index, camera_index
+    return station, a_read, e_read, p_world, station_index
 
 
 def corrected_readings(station: np.ndarray, a_read: np.ndarray, e_read: np.ndarray, columns=None):
@@ -190,17 +198,19 @@ def world_from_station(station):
 def world_from_telescope(station, a_read, e_read, station_index=None):
     """``R_world_telescope`` (N, 3, 3) for raw readings (N,) and station vectors (N, 21) (or (S, 21) with a
     ``station_index`` (N,))."""
-    station, _, a_read, e_read, _, idx, _ = _check(station, None, a_read, e_read, None, station_index)
+    station, a_read, e_read, _, idx = _check(station, a_read, e_read, None, station_index)
     a, e, _, _ = corrected_readings(_rows(station, idx), a_read, e_read)
     return _telescope_from_alidade_columns(_chain(station, a, e, idx)[0])
 
 
-def camera_pose(station, a_read, e_read):
-    """World pose of the camera: ``(R_world_camera (N,3,3), p_world_camera (N,3))``."""
+def camera_pose(station, mount, a_read, e_read):
+    """World pose of the camera on its mount: ``(R_world_camera (N,3,3), p_world_camera (N,3))`` for
+    station vectors (N, 15), mount vectors (N, 6) and raw readings (N,)."""
     station = np.asarray(station, float)
+    mount = np.asarray(mount, float)
     R_wt = world_from_telescope(station, a_read, e_read)
-    p_wc = station[:, _XYZ] + apply(R_wt, station[:, _ECC])
-    R_tc = exp_so3(station[:, [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]])
+    p_wc = station[:, _XYZ] + apply(R_wt, mount[:, _ECC])
+    R_tc = exp_so3(mount[:, _MOUNT])
     return R_wt @ R_tc, p_wc
 
 
@@ -208,14 +218,13 @@ def camera_pose(station, a_read, e_read):
 class TelescopeGeometry:
     """Target expressed in the telescope frame, and what its derivatives need (internal to the model).
 
-    ``q`` (N,3): target minus rotation centre (minus eccentricity, if asked) in the telescope frame (m);
+    ``q`` (N,3): target minus rotation centre in the telescope frame (m);
     ``R_world_telescope`` (N,3,3); with Jacobians also ``d_world`` (N,3) target minus rotation centre in the
     world (m), ``axes`` (N,K,3) the world directions of the wanted chain rotations ``angles`` (K indices into
     ``_CHAIN``) times minus their sign, the derivatives ``dA``, ``dE`` of the corrected readings (dicts
-    name -> (N,), see :func:`corrected_readings`), ``station_columns`` (21,) bool the station parameters whose
-    derivatives are wanted, ``reading_jacobian`` whether the raw readings' is, and ``with_eccentricity``
-    whether ``q`` is taken from the projection centre (so that the eccentricity columns are not zero).
-    :meth:`pullback` turns the derivative of any output over ``q`` into its Jacobians.
+    name -> (N,), see :func:`corrected_readings`), ``station_columns`` (15,) bool the station parameters whose
+    derivatives are wanted and ``reading_jacobian`` whether the raw readings' is.  :meth:`pullback` turns
+    the derivative of any output over ``q`` into its Jacobians.
     """
 
     q: np.ndarray
@@ -227,10 +236,9 @@ class TelescopeGeometry:
     dE: dict | None = None
     station_columns: np.ndarray | None = None
     reading_jacobian: bool = True
-    with_eccentricity: bool = True
 
     def pullback(self, G: np.ndarray):
-        """Jacobians of an output ``y(q)`` from ``G = dy/dq`` (N, r, 3): ``(d_station (N, r, 21), d_point
+        """Jacobians of an output ``y(q)`` from ``G = dy/dq`` (N, r, 3): ``(d_station (N, r, 15), d_point
         (N, r, 3), d_read (N, r, 2) or None)``; station columns not asked for are zero.
 
         With ``g = G R_telescope_world`` (the derivative over the world point) and ``d = d_world``, a chain
@@ -267,9 +275,6 @@ class TelescopeGeometry:
         else:
             for k in np.flatnonzero(cols[_XYZ]):
                 d_station[:, :, _XYZ[k]] = -g[:, :, k]
-        if self.with_eccentricity:
-            for k in np.flatnonzero(cols[_ECC]):
-                d_station[:, :, _ECC[k]] = -G[:, :, k]
         return d_station, g, d_read
 
 
@@ -293,13 +298,13 @@ def _wanted_chain_angles(station_columns, reading_jacobian: bool) -> list[int]:
     return out
 
 
-def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool, jacobians: bool = True,
-                       station_index=None, station_columns=None, reading_jacobian: bool = True):
+def telescope_geometry(station, a_read, e_read, p_world, jacobians: bool = True, station_index=None,
+                       station_columns=None, reading_jacobian: bool = True):
     """The target in the telescope frame, ready for :meth:`TelescopeGeometry.pullback`; arrays as in the
     module docstring.
 
-    ``station`` is (N, 21), or (S, 21) with ``station_index`` (N,) (station-constant work done once per station).
-    ``station_columns`` (21,) bool: the station parameters whose derivative is wanted (None: all); the
+    ``station`` is (N, 15), or (S, 15) with ``station_index`` (N,) (station-constant work done once per station).
+    ``station_columns`` (15,) bool: the station parameters whose derivative is wanted (None: all); the
     columns of the others are zero.  ``reading_jacobian``: whether the reading Jacobian is wanted.
     """
     st = _rows(station, station_index)
@@ -310,63 +315,63 @@ def telescope_geometry(station, a_read, e_read, p_world, with_eccentricity: bool
     R_wt = _telescope_from_alidade_columns(L)
     d = p_world - st[:, _XYZ]
     q = apply_transpose(R_wt, d)
-    if with_eccentricity:
-        q = q - st[:, _ECC]
     if not jacobians:
         return TelescopeGeometry(q, R_wt)
     if wanted:
         axes *= -np.array([_CHAIN[j][2] for j in wanted])[None, :, None]
-    return TelescopeGeometry(q, R_wt, d, axes, tuple(wanted), dA, dE, cols, reading_jacobian, with_eccentricity)
+    return TelescopeGeometry(q, R_wt, d, axes, tuple(wanted), dA, dE, cols, reading_jacobian)
 
 
 @dataclass
 class Projection:
     """Pixels and Jacobians of :func:`project`.
 
-    ``uv`` (N,2) px; ``depth`` (N,) m along the camera z axis; Jacobians of ``uv``: ``d_station`` (N,2,21),
-    ``d_camera`` (N,2,9), ``d_point`` (N,2,3), ``d_read`` (N,2,2) with columns (A, E) of the raw readings.
+    ``uv`` (N,2) px; ``depth`` (N,) m along the camera z axis; Jacobians of ``uv``: ``d_station`` (N,2,15),
+    ``d_mount`` (N,2,6), ``d_camera`` (N,2,K), ``d_point`` (N,2,3), ``d_read`` (N,2,2) with columns (A, E) of
+    the raw readings.
     """
 
     uv: np.ndarray
     depth: np.ndarray
     d_station: np.ndarray | None = None
+    d_mount: np.ndarray | None = None
     d_camera: np.ndarray | None = None
     d_point: np.ndarray | None = None
     d_read: np.ndarray | None = None
 
 
-_MOUNT = [_S["mount_pitch"], _S["mount_yaw"], _S["mount_roll"]]
-_DISTORTION = [_C["k1"], _C["k2"], _C["p1"], _C["p2"], _C["k3"]]
+_MOUNT = [_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]
 
 
-def project(station, camera, a_read, e_read, p_world, distortion: str = "brown", jacobians: bool = True,
-            check_depth: bool = True, station_index=None, camera_index=None, station_columns=None,
-            camera_columns=None, reading_jacobian: bool = True) -> Projection:
+def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "brown", jacobians: bool = True,
+            check_depth: bool = True, station_index=None, mount_index=None, camera_index=None,
+            station_columns=None, mount_columns=None, camera_columns=None,
+            reading_jacobian: bool = True) -> Projection:
     """Pixel coordinates of world points imaged at encoder readings (a_read, e_read).
 
-    Shapes as in the module docstring; with ``station_index`` (N,) ``station`` holds one row per station
-    (S, 21), with ``camera_index`` (N,) ``camera`` one row per camera (C, 9).  ``station_columns`` (21,)
-    and ``camera_columns`` (9,) bool select the parameters whose derivatives are wanted (None: all; the
-    other columns are zero), ``reading_jacobian`` whether ``d_read`` is (else None): a factor family asks
-    only for what the adjustment estimates.  Raises :class:`GeometryError` naming the observations whose
-    point is behind the camera (when ``check_depth``).
+    Shapes as in the module docstring; with ``station_index``, ``mount_index``, ``camera_index`` (N,) the
+    matching array holds one row per station (S, 15), mount (K, 6) or camera (C, K).  ``station_columns``
+    (15,), ``mount_columns`` (6,) and ``camera_columns`` (K,) bool select the parameters whose derivatives
+    are wanted (None: all; the other columns are zero), ``reading_jacobian`` whether ``d_read`` is (else
+    None): a factor family asks only for what the adjustment estimates.  Raises :class:`GeometryError`
+    naming the observations whose point is behind the camera (when ``check_depth``).
     """
-    station, camera, a_read, e_read, p_world, station_index, camera_index = _check(
-        station, camera, a_read, e_read, p_world, station_index, camera_index)
+    station, a_read, e_read, p_world, station_index = _check(station, a_read, e_read, p_world, station_index)
+    n = a_read.shape[0]
+    model = _distortion.get(distortion)
+    k = N_INTRINSICS + model.size
+    mount, mount_index = _rows_index(mount, mount_index, n, N_MOUNT, "mount")
+    camera, camera_index = _rows_index(camera, camera_index, n, k, "camera")
     camera = _rows(camera, camera_index)
-    try:
-        distort = DISTORTION_FUNCTIONS[distortion]
-    except KeyError:
-        raise InputError(f"unknown distortion model {distortion!r}; expected one of "
-                         f"{sorted(DISTORTION_FUNCTIONS)}") from None
     scols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
-    ccols = np.ones(N_CAMERA, bool) if camera_columns is None else np.asarray(camera_columns, bool)
-    geo = telescope_geometry(station, a_read, e_read, p_world, with_eccentricity=True, jacobians=jacobians,
-                             station_index=station_index, station_columns=scols,
-                             reading_jacobian=reading_jacobian)
-    m_u = station[:, _MOUNT]
-    R_tc = _rows(exp_so3(m_u), station_index)
-    p_c = apply_transpose(R_tc, geo.q)
+    mcols = np.ones(N_MOUNT, bool) if mount_columns is None else np.asarray(mount_columns, bool)
+    ccols = np.ones(k, bool) if camera_columns is None else np.asarray(camera_columns, bool)
+    geo = telescope_geometry(station, a_read, e_read, p_world, jacobians=jacobians, station_index=station_index,
+                             station_columns=scols, reading_jacobian=reading_jacobian)
+    m_u = mount[:, _MOUNT]
+    R_tc = _rows(exp_so3(m_u), mount_index)
+    q = geo.q - _rows(mount[:, _ECC], mount_index)  # from the projection centre
+    p_c = apply_transpose(R_tc, q)
     z = p_c[:, 2]
     if check_depth and np.any(z <= 0.0):
         bad = np.flatnonzero(z <= 0.0)
@@ -374,39 +379,41 @@ def project(station, camera, a_read, e_read, p_world, distortion: str = "brown",
                             f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m")
     inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
     xn = p_c[:, :2] * inv_z[:, None]
-    coef = camera[:, _DISTORTION]
-    xd, J_xn, J_coef = distort(xn, coef, jacobians, coef_jacobian=bool(ccols[_DISTORTION].any()))
+    coef = camera[:, N_INTRINSICS:]
+    xd, J_xn, J_coef = model.distort(xn, coef, jacobians, coef_jacobian=bool(ccols[N_INTRINSICS:].any()))
     f = camera[:, _C["focal_px"]]
     asp = camera[:, _C["aspect"]]
     fy = f * asp
     uv = np.stack([f * xd[:, 0] + camera[:, _C["cx_px"]], fy * xd[:, 1] + camera[:, _C["cy_px"]]], axis=-1)
     if not jacobians:
         return Projection(uv, z)
-    n = a_read.shape[0]
     # d_pc = F J_xn d_xn: pixels per camera-frame metre, F = diag(f, fy), d_xn = d(x/z, y/z)/d(x, y, z)
     FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
     d_pc = np.empty((n, 2, 3))
     d_pc[:, :, :2] = FJ * inv_z[:, None, None]
     d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
-    d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T q
+    d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T (q - ecc)
     d_station, d_point, d_read = geo.pullback(d_q)
-    mount = [k for k in range(3) if scols[_MOUNT[k]]]
-    if mount:
+    d_mount = np.zeros((n, 2, N_MOUNT))
+    rot = [j for j in range(3) if mcols[_MOUNT[j]]]
+    if rot:
         # d_pc @ [p_c]x, row by row: g^T [p]x = (g x p)^T
-        d_mount = cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), station_index)
-        d_station[:, :, [_MOUNT[k] for k in mount]] = d_mount[:, :, mount]
-    d_camera = np.zeros((n, 2, N_CAMERA))
+        dm = cross(d_pc, p_c[:, None, :]) @ _rows(right_jacobian_so3(m_u), mount_index)
+        d_mount[:, :, [_MOUNT[j] for j in rot]] = dm[:, :, rot]
+    for j in np.flatnonzero(mcols[_ECC]):
+        d_mount[:, :, _ECC[j]] = -d_q[:, :, j]
+    d_camera = np.zeros((n, 2, k))
     if ccols.any():
         d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
         d_camera[:, 1, _C["focal_px"]] = asp * xd[:, 1]
         d_camera[:, 1, _C["aspect"]] = f * xd[:, 1]
         d_camera[:, 0, _C["cx_px"]] = 1.0
         d_camera[:, 1, _C["cy_px"]] = 1.0
-        if ccols[_DISTORTION].any():
-            d_camera[:, 0, _DISTORTION] = f[:, None] * J_coef[:, 0]
-            d_camera[:, 1, _DISTORTION] = fy[:, None] * J_coef[:, 1]
+        if J_coef is not None and model.size:
+            d_camera[:, 0, N_INTRINSICS:] = f[:, None] * J_coef[:, 0]
+            d_camera[:, 1, N_INTRINSICS:] = fy[:, None] * J_coef[:, 1]
         d_camera[:, :, ~ccols] = 0.0
-    return Projection(uv, z, d_station, d_camera, d_point, d_read)
+    return Projection(uv, z, d_station, d_mount, d_camera, d_point, d_read)
 
 
 @dataclass
@@ -414,7 +421,7 @@ class Sighting:
     """Angular offset of a target from the telescope's line of sight, and Jacobians.
 
     ``offset`` (N,2) rad: (right of the line of sight, above it), zero when the crosshair is on the target;
-    ``d_station`` (N,2,21), ``d_point`` (N,2,3), ``d_read`` (N,2,2).
+    ``d_station`` (N,2,15), ``d_point`` (N,2,3), ``d_read`` (N,2,2).
     """
 
     offset: np.ndarray
@@ -430,8 +437,8 @@ def sight(station, a_read, e_read, p_world, jacobians: bool = True) -> Sighting:
     The telescope's own optics are centred on the rotation centre (no eccentricity, no camera mount):
     ``offset = (atan2(q_x, q_z), atan2(-q_y, q_z))`` with ``q`` the target in the telescope frame.
     """
-    station, _, a_read, e_read, p_world, _, _ = _check(station, None, a_read, e_read, p_world)
-    geo = telescope_geometry(station, a_read, e_read, p_world, with_eccentricity=False, jacobians=jacobians)
+    station, a_read, e_read, p_world, _ = _check(station, a_read, e_read, p_world)
+    geo = telescope_geometry(station, a_read, e_read, p_world, jacobians=jacobians)
     qx, qy, qz = geo.q[:, 0], geo.q[:, 1], geo.q[:, 2]
     if np.any(qz <= 0.0):
         bad = int(np.flatnonzero(qz <= 0.0)[0])
@@ -451,7 +458,7 @@ def sight(station, a_read, e_read, p_world, jacobians: bool = True) -> Sighting:
     return Sighting(offset, dist, *geo.pullback(G))
 
 
-def readings_for_pixel(station, camera, p_world, target_uv, distortion: str = "brown",
+def readings_for_pixel(station, mount, camera, p_world, target_uv, distortion: str = "brown",
                        a0=None, e0=None, iterations: int = 20, tol_px: float = 1e-9):
     """Encoder readings (a_read, e_read) (N,) that image ``p_world`` (N,3) at ``target_uv`` (N,2) px.
 
@@ -471,7 +478,7 @@ def readings_for_pixel(station, camera, p_world, target_uv, distortion: str = "b
     a = np.array(a0, float).reshape(-1).copy()
     e = np.array(e0, float).reshape(-1).copy()
     for _ in range(iterations):
-        pr = project(station, camera, a, e, p_world, distortion, jacobians=True, check_depth=False)
+        pr = project(station, mount, camera, a, e, p_world, distortion, jacobians=True, check_depth=False)
         r = pr.uv - target_uv
         if np.max(np.abs(r)) < tol_px:
             break

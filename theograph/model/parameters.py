@@ -1,10 +1,13 @@
 """Named instrument parameters and their states (free, fixed, or under a prior).
 
-A theodolite-camera has two parameter vectors:
+A theodolite-camera has three parameter vectors:
 
 - the *station* vector (:data:`STATION_PARAMETERS`): where the rotation centre is, how the instrument is
-  oriented and levelled, its axis errors, its encoder errors, and how the camera is mounted on the telescope;
-- the *camera* vector (:data:`CAMERA_PARAMETERS`): the intrinsics in OpenCV's convention.
+  oriented and levelled, its axis errors and its encoder errors;
+- the *mount* vector (:data:`MOUNT_PARAMETERS`): how one camera sits on the telescope (rotation and
+  projection-centre offset), one per camera a station carries;
+- the *camera* vector (:func:`camera_specs`): the intrinsics in OpenCV's convention followed by the
+  coefficients of its distortion model (:mod:`theograph.model.distortion`).
 
 Values are in radians, metres, pixels or plain numbers (``unit`` says which); each has a default state.
 See docs/conventions.md for the exact meaning and sign of every parameter.
@@ -32,8 +35,8 @@ STATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("y", "m", "world y (north) of the rotation centre, p_world_station[1]", True),
     ParameterSpec("z", "m", "world z (up) of the rotation centre, p_world_station[2]", True),
     ParameterSpec("orientation", "rad", "world azimuth (clockwise from +y/north) of the horizontal circle zero", True),
-    ParameterSpec("tilt_x", "rad", "levelling error: rotation of the vertical axis about the station x axis", False),
-    ParameterSpec("tilt_y", "rad", "levelling error: rotation of the vertical axis about the station y axis", False),
+    ParameterSpec("tilt_x", "rad", "levelling: rotation of the vertical axis about the station x axis (small for a levelled instrument, any angle for a head mounted on its side)", False),
+    ParameterSpec("tilt_y", "rad", "levelling: rotation of the vertical axis about the station y axis (pi for a head mounted upside down)", False),
     ParameterSpec("index_error", "rad", "vertical index error, added to the elevation reading", False),
     ParameterSpec("trunnion_tilt", "rad", "tilt of the trunnion (horizontal) axis; positive: right end low (face left)", False),
     ParameterSpec("collimation", "rad", "telescope line of sight to the right of the trunnion normal (face left)", False),
@@ -43,6 +46,9 @@ STATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("scale_e", "1", "elevation encoder scale error (fraction)", False),
     ParameterSpec("ecc_e_cos", "rad", "elevation circle eccentricity, cos(E) term", False),
     ParameterSpec("ecc_e_sin", "rad", "elevation circle eccentricity, sin(E) term", False),
+)
+
+MOUNT_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("mount_pitch", "rad", "camera mount rotation about the telescope x (trunnion) axis", True),
     ParameterSpec("mount_yaw", "rad", "camera mount rotation about the telescope y (down) axis", True),
     ParameterSpec("mount_roll", "rad", "camera mount rotation about the line of sight", True),
@@ -51,31 +57,60 @@ STATION_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("ecc_z", "m", "projection centre offset along the line of sight", False),
 )
 
-CAMERA_PARAMETERS: tuple[ParameterSpec, ...] = (
+INTRINSIC_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("focal_px", "px", "focal length fx in pixels", True),
     ParameterSpec("aspect", "1", "fy / fx (1 for square pixels: one focal length)", False),
     ParameterSpec("cx_px", "px", "principal point u", False),
     ParameterSpec("cy_px", "px", "principal point v", False),
-    ParameterSpec("k1", "1", "radial distortion k1 (Brown/OpenCV), or k of document 000 eq (24)", False),
-    ParameterSpec("k2", "1", "radial distortion k2 (Brown/OpenCV)", False),
-    ParameterSpec("p1", "1", "tangential distortion p1 (Brown/OpenCV)", False),
-    ParameterSpec("p2", "1", "tangential distortion p2 (Brown/OpenCV)", False),
-    ParameterSpec("k3", "1", "radial distortion k3 (Brown/OpenCV)", False),
 )
+N_INTRINSICS = len(INTRINSIC_PARAMETERS)
+INTRINSIC_INDEX = {p.name: i for i, p in enumerate(INTRINSIC_PARAMETERS)}
 
+_CAMERA_SPECS: dict[str, tuple[ParameterSpec, ...]] = {}
+
+
+def camera_specs(distortion: str = "brown") -> tuple[ParameterSpec, ...]:
+    """The camera parameter specs of a distortion model: the intrinsics, then the model's coefficients
+    (one tuple per model, the same object at every call)."""
+    hit = _CAMERA_SPECS.get(distortion)
+    if hit is None:
+        from theograph.model.distortion import get
+
+        model = get(distortion)
+        hit = _CAMERA_SPECS[distortion] = INTRINSIC_PARAMETERS + tuple(
+            ParameterSpec(c.name, "1", f"{c.description} ({distortion})", False) for c in model.coefficients)
+    return hit
+
+
+def camera_index(distortion: str = "brown") -> dict[str, int]:
+    """Positions of the parameters in a camera vector of ``distortion``."""
+    return {p.name: i for i, p in enumerate(camera_specs(distortion))}
+
+
+def camera_size(distortion: str = "brown") -> int:
+    return len(camera_specs(distortion))
+
+
+def distortion_of(specs) -> str:
+    """The distortion model whose camera specs are ``specs``."""
+    from theograph.model.distortion import MODELS
+
+    for name in MODELS:
+        if camera_specs(name) == tuple(specs):
+            return name
+    raise InputError(f"no distortion model has the camera parameters {[s.name for s in specs]}")
+
+
+CAMERA_PARAMETERS = camera_specs("brown")  # the default model's
 STATION_NAMES = tuple(p.name for p in STATION_PARAMETERS)
+MOUNT_NAMES = tuple(p.name for p in MOUNT_PARAMETERS)
 CAMERA_NAMES = tuple(p.name for p in CAMERA_PARAMETERS)
 STATION_INDEX = {n: i for i, n in enumerate(STATION_NAMES)}
+MOUNT_INDEX = {n: i for i, n in enumerate(MOUNT_NAMES)}
 CAMERA_INDEX = {n: i for i, n in enumerate(CAMERA_NAMES)}
 N_STATION = len(STATION_NAMES)
+N_MOUNT = len(MOUNT_NAMES)
 N_CAMERA = len(CAMERA_NAMES)
-
-DISTORTION_MODELS = ("brown", "image_radial")
-# Parameters each distortion model uses; the others have no effect and are fixed at zero.
-DISTORTION_USES = {
-    "brown": ("k1", "k2", "p1", "p2", "k3"),
-    "image_radial": ("k1",),
-}
 
 
 @dataclass(frozen=True)
@@ -192,25 +227,87 @@ class ParameterSet:
         return ParameterSet(self.specs, self.values.copy(), dict(self.states))
 
 
+def _vector(specs, index: dict, values: dict | None, what: str, factory: str) -> np.ndarray:
+    vec = np.zeros(len(specs))
+    for name, v in (values or {}).items():
+        if name not in index:
+            hint = ""
+            if name in MOUNT_INDEX and factory != "mount_parameters":
+                hint = f" ({name!r} is a mount parameter: mount_parameters)"
+            elif name in STATION_INDEX and factory != "station_parameters":
+                hint = f" ({name!r} is a station parameter: station_parameters)"
+            raise InputError(f"unknown {what} parameter {name!r}{hint}; known: {', '.join(index)}")
+        vec[index[name]] = v
+    return vec
+
+
 def station_parameters(values: dict[str, float] | None = None, **states: State) -> ParameterSet:
     """A station :class:`ParameterSet` with zeros except ``values`` (internal units) and default states."""
-    vec = np.zeros(N_STATION)
-    for name, v in (values or {}).items():
-        if name not in STATION_INDEX:
-            raise InputError(f"unknown station parameter {name!r}; known: {', '.join(STATION_NAMES)}")
-        vec[STATION_INDEX[name]] = v
-    return ParameterSet(STATION_PARAMETERS, vec, dict(states))
+    return ParameterSet(STATION_PARAMETERS, _vector(STATION_PARAMETERS, STATION_INDEX, values, "station",
+                                                    "station_parameters"), dict(states))
+
+
+def mount_parameters(values: dict[str, float] | None = None, **states: State) -> ParameterSet:
+    """A camera mount :class:`ParameterSet` (how a camera sits on its station's telescope)."""
+    return ParameterSet(MOUNT_PARAMETERS, _vector(MOUNT_PARAMETERS, MOUNT_INDEX, values, "mount",
+                                                  "mount_parameters"), dict(states))
 
 
 def camera_parameters(values: dict[str, float] | None = None, distortion: str = "brown",
                       **states: State) -> ParameterSet:
-    """A camera :class:`ParameterSet`; aspect defaults to 1, everything else to 0 except ``values``."""
-    if distortion not in DISTORTION_MODELS:
-        raise InputError(f"unknown distortion model {distortion!r}; expected one of {DISTORTION_MODELS}")
-    vec = np.zeros(N_CAMERA)
-    vec[CAMERA_INDEX["aspect"]] = 1.0
+    """A camera :class:`ParameterSet` of ``distortion``'s parameters; aspect defaults to 1, everything else
+    to 0 except ``values``."""
+    specs = camera_specs(distortion)
+    index = {p.name: i for i, p in enumerate(specs)}
+    vec = _vector(specs, index, None, "camera", "camera_parameters")
+    vec[INTRINSIC_INDEX["aspect"]] = 1.0
     for name, v in (values or {}).items():
-        if name not in CAMERA_INDEX:
-            raise InputError(f"unknown camera parameter {name!r}; known: {', '.join(CAMERA_NAMES)}")
-        vec[CAMERA_INDEX[name]] = v
-    return ParameterSet(CAMERA_PARAMETERS, vec, dict(states))
+        if name not in index:
+            raise InputError(f"unknown camera parameter {name!r} for the {distortion!r} distortion model; "
+                             f"known: {', '.join(index)}")
+        vec[index[name]] = v
+    return ParameterSet(specs, vec, dict(states))
+
+
+# A theodolite-camera with one camera, as one vector: its station's parameters, then its camera's mount.
+# (Project files write a one-camera station this way, and the reference documents model one.)
+THEODOLITE_CAMERA_PARAMETERS = STATION_PARAMETERS + MOUNT_PARAMETERS
+THEODOLITE_CAMERA_NAMES = STATION_NAMES + MOUNT_NAMES
+THEODOLITE_CAMERA_INDEX = {n: i for i, n in enumerate(THEODOLITE_CAMERA_NAMES)}
+
+
+def theodolite_camera_parameters(values: dict[str, float] | None = None, **states: State) -> ParameterSet:
+    """A station and its one camera's mount as one :class:`ParameterSet` (21 parameters); see
+    :func:`split_theodolite_camera`."""
+    return ParameterSet(THEODOLITE_CAMERA_PARAMETERS,
+                        _vector(THEODOLITE_CAMERA_PARAMETERS, THEODOLITE_CAMERA_INDEX, values, "theodolite-camera",
+                                "theodolite_camera_parameters"), dict(states))
+
+
+def split_theodolite_camera(ps: ParameterSet) -> tuple[ParameterSet, ParameterSet]:
+    """(station, mount) parameter sets of a :func:`theodolite_camera_parameters` set (values and states)."""
+    if tuple(ps.specs) != THEODOLITE_CAMERA_PARAMETERS:
+        raise InputError(f"expected station and mount parameters, got {list(ps.names)}")
+    n = N_STATION
+    st = ParameterSet(STATION_PARAMETERS, ps.values[:n].copy(),
+                      {k: v for k, v in ps.states.items() if k in STATION_INDEX})
+    mt = ParameterSet(MOUNT_PARAMETERS, ps.values[n:].copy(), {k: v for k, v in ps.states.items() if k in MOUNT_INDEX})
+    return st, mt
+
+
+def join_theodolite_camera(station: ParameterSet, mount: ParameterSet) -> ParameterSet:
+    """Inverse of :func:`split_theodolite_camera`."""
+    return ParameterSet(THEODOLITE_CAMERA_PARAMETERS, np.concatenate([station.values, mount.values]),
+                        {**station.states, **mount.states})
+
+
+def mount_name(station: str, camera: str) -> str:
+    """The name of the mount variable of ``camera`` on ``station``: ``'S1/C1'``."""
+    return f"{station}/{camera}"
+
+
+def split_station_values(values: dict[str, float]) -> tuple[dict[str, float], dict[str, float]]:
+    """Split a dict of station and mount parameter values into the two."""
+    st = {k: v for k, v in values.items() if k not in MOUNT_INDEX}
+    mt = {k: v for k, v in values.items() if k in MOUNT_INDEX}
+    return st, mt

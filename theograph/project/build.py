@@ -27,7 +27,7 @@ from theograph.factors.projection import ProjectionFactors
 from theograph.factors.sighting import SightingFactors
 from theograph.graph import Problem
 from theograph.model import camera_pose, world_from_telescope
-from theograph.model.parameters import CAMERA_INDEX, STATION_INDEX, ParameterSet
+from theograph.model.parameters import INTRINSIC_INDEX, STATION_INDEX, ParameterSet, mount_name
 from theograph.project.model import Project
 from theograph.robust import kernel
 
@@ -36,7 +36,8 @@ _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
 
 @dataclass
 class Built:
-    """A problem and what it was built from: ``tie_points`` are the unknown points (not control)."""
+    """A problem and what it was built from: ``tie_points`` are the unknown points (not control);
+    ``mounts`` the mount variables as (station, camera) by name."""
 
     problem: Problem
     role: str
@@ -45,23 +46,39 @@ class Built:
     control_points: list[str]
     tie_points: list[str]
     families: list[str] = field(default_factory=list)
-    station_camera: dict[str, str] = field(default_factory=dict)
+    mounts: dict[str, tuple[str, str]] = field(default_factory=dict)
     unused_stations: list[str] = field(default_factory=list)  # in the project, but without observations
+
+    @property
+    def station_cameras(self) -> dict[str, list[str]]:
+        out: dict[str, list[str]] = {}
+        for st, cam in self.mounts.values():
+            out.setdefault(st, []).append(cam)
+        return out
 
 
 def _calibration_sets(calibration):
-    """(stations, cameras, distortion, station_camera) from a Calibration or a SolveResult."""
-    if hasattr(calibration, "stations") and hasattr(calibration, "distortion"):
-        return calibration.stations, calibration.cameras, calibration.distortion, calibration.station_camera
+    """(stations, mounts {name: (station, camera, ParameterSet)}, cameras, distortion) from a Calibration or
+    a Result."""
+    from theograph.result import Result
+
+    if not isinstance(calibration, Result):
+        return calibration.stations, calibration.mounts, calibration.cameras, calibration.distortion
     prob = calibration.problem
-    st, cam, dist = {}, {}, {}
+    st, mt, cam, dist = {}, {}, {}, {}
     for v in prob.variables:
+        if v.kind not in ("station", "mount", "camera"):
+            continue
+        ps = ParameterSet(v.params.specs, prob.value(v).copy(), dict(v.params.states))
         if v.kind == "station":
-            st[v.name] = ParameterSet(v.params.specs, prob.value(v).copy(), dict(v.params.states))
-        elif v.kind == "camera":
-            cam[v.name] = ParameterSet(v.params.specs, prob.value(v).copy(), dict(v.params.states))
+            st[v.name] = ps
+        elif v.kind == "mount":
+            s, _, c = v.name.partition("/")
+            mt[v.name] = (s, c, ps)
+        else:
+            cam[v.name] = ps
             dist[v.name] = v.distortion
-    return st, cam, dist, {}
+    return st, mt, cam, dist
 
 
 def build_problem(project: Project, role: str = "calibration", calibration=None) -> Built:
@@ -71,20 +88,23 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
         raise InputError(f"the project {project.name!r} has no observation files with role = {role!r}")
     used_stations = sorted({s for o in observations for s in o.station}, key=list(project.stations).index)
     prob = Problem()
-    station_camera = {s: project.stations[s].camera for s in used_stations if project.stations[s].camera}
-    image_stations = {s for o in observations if o.kind == "image" for s in o.station}
-    used_cameras = sorted({station_camera[s] for s in image_stations}, key=list(project.cameras).index)
+    pairs = list(dict.fromkeys((s, c) for o in observations if o.kind == "image" for s, c in zip(o.station, o.camera)))
+    used_cameras = sorted({c for _, c in pairs}, key=list(project.cameras).index)
+    mounts = {mount_name(s, c): (s, c) for s, c in pairs}
     if role == "intersection":
         if calibration is None:
             raise InputError("an intersection needs a calibration (a result file of 'theograph calibrate')")
-        cal_st, cal_cam, cal_dist, cal_sc = _calibration_sets(calibration)
+        cal_st, cal_mt, cal_cam, cal_dist = _calibration_sets(calibration)
         for s in used_stations:
             if s not in cal_st:
                 raise InputError(f"station {s!r} is not in the calibration (it has {', '.join(cal_st) or 'none'})")
             prob.add_station(s, cal_st[s].copy().fix(*cal_st[s].names))
-            if s in cal_sc and s in station_camera and cal_sc[s] != station_camera[s]:
-                raise InputError(f"station {s!r} carries camera {station_camera[s]!r} in the project but "
-                                 f"{cal_sc[s]!r} in the calibration")
+        for name, (s, c) in mounts.items():
+            if name not in cal_mt:
+                raise InputError(f"camera {c!r} on station {s!r} is not in the calibration (it has the mounts "
+                                 f"{', '.join(cal_mt) or 'none'})")
+            ps = cal_mt[name][2]
+            prob.add_mount(s, c, ps.copy().fix(*ps.names))
         for c in used_cameras:
             if c not in cal_cam:
                 raise InputError(f"camera {c!r} is not in the calibration (it has {', '.join(cal_cam) or 'none'})")
@@ -92,6 +112,8 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     else:
         for s in used_stations:
             prob.add_station(s, project.stations[s].params.copy())
+        for name, (s, c) in mounts.items():
+            prob.add_mount(s, c, project.stations[s].mounts[c].copy())
         for c in used_cameras:
             cam = project.cameras[c]
             prob.add_camera(c, cam.params.copy(), cam.distortion)
@@ -111,7 +133,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     start = initial_points(project, prob, observations, tie)
     for p in tie:
         prob.add_point(p, start[p])
-    built = Built(prob, role, used_stations, used_cameras, control_names, tie, station_camera=station_camera,
+    built = Built(prob, role, used_stations, used_cameras, control_names, tie, mounts=mounts,
                   unused_stations=[s for s in project.stations if s not in used_stations])
     prior = [p for p in control_names if not control.fixed[cidx[p]]]
     if prior:
@@ -120,7 +142,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
                                     labels=[f"{_base(control.path)}:{control.lines[i]} {p}" for p, i in zip(prior, idx)]))
         built.families.append("control points")
     for o in observations:
-        for fam in _families(prob, o, station_camera):
+        for fam in _families(prob, o):
             prob.add_family(fam)
             built.families.append(fam.name)
     return built
@@ -134,15 +156,15 @@ def _robust(o):
     return None if o.robust is None else kernel(o.robust[0], o.robust[1])
 
 
-def _families(problem: Problem, o, station_camera) -> list:
+def _families(problem: Problem, o) -> list:
     if o.kind == "image":
-        cams = [station_camera[s] for s in o.station]
+        cams = list(o.camera)
         if o.reading_sigma_rad is None:
             return [ProjectionFactors(o.station, cams, o.point, o.a_rad, o.e_rad, o.uv_px, o.sigma_px, name=o.name,
                                       robust=_robust(o), labels=o.labels())]
         # Encoder noise is one error per image, shared by all points of that image: the readings of each
         # image are a variable, observed once (errors in variables), not noise added to every point.
-        per_row = [f"{o.name}:{s}/{i}" for s, i in zip(o.station, o.image)]
+        per_row = [f"{o.name}:{s}/{c}/{i}" for s, c, i in zip(o.station, o.camera, o.image)]
         first: dict[str, int] = {}
         for row, name in enumerate(per_row):
             first.setdefault(name, row)
@@ -162,18 +184,19 @@ def _families(problem: Problem, o, station_camera) -> list:
 
 
 # ----------------------------------------------------------------------------------- starting values
-def rays(problem: Problem, o, station_camera: dict[str, str]) -> tuple[np.ndarray, np.ndarray]:
+def rays(problem: Problem, o) -> tuple[np.ndarray, np.ndarray]:
     """Origins (M, 3) and unit directions (M, 3), world frame, of the rays of image or sighting rows ``o``
-    at the problem's current station (and camera) values.  Image rays ignore lens distortion."""
+    at the problem's current station (mount and camera) values.  Image rays ignore lens distortion."""
     st = np.stack([problem.value(s) for s in o.station])
     if o.kind == "sighting":
         R = world_from_telescope(st, o.a_rad, o.e_rad)
         return st[:, _XYZ], R[:, :, 2]
-    cam = np.stack([problem.value(station_camera[s]) for s in o.station])
-    R_wc, p_wc = camera_pose(st, o.a_rad, o.e_rad)
-    f = cam[:, CAMERA_INDEX["focal_px"]]
-    x = (o.uv_px[:, 0] - cam[:, CAMERA_INDEX["cx_px"]]) / f
-    y = (o.uv_px[:, 1] - cam[:, CAMERA_INDEX["cy_px"]]) / (f * cam[:, CAMERA_INDEX["aspect"]])
+    mt = np.stack([problem.value(mount_name(s, c)) for s, c in zip(o.station, o.camera)])
+    cam = np.stack([problem.value(c)[:4] for c in o.camera])
+    R_wc, p_wc = camera_pose(st, mt, o.a_rad, o.e_rad)
+    f = cam[:, INTRINSIC_INDEX["focal_px"]]
+    x = (o.uv_px[:, 0] - cam[:, INTRINSIC_INDEX["cx_px"]]) / f
+    y = (o.uv_px[:, 1] - cam[:, INTRINSIC_INDEX["cy_px"]]) / (f * cam[:, INTRINSIC_INDEX["aspect"]])
     d = np.einsum("nij,nj->ni", R_wc, np.column_stack([x, y, np.ones_like(x)]))
     return p_wc, d / np.linalg.norm(d, axis=1, keepdims=True)
 
@@ -191,7 +214,6 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
     todo = [n for n in names if n not in out]
     if not todo:
         return out
-    station_camera = {s: project.stations[s].camera for s in project.stations}
     want = set(todo)
     A = {n: np.zeros((3, 3)) for n in todo}
     b = {n: np.zeros(3) for n in todo}
@@ -209,7 +231,7 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
         sel = [i for i, p in enumerate(o.point) if p in want]
         if not sel:
             continue
-        origin, d = rays(problem, o, station_camera)
+        origin, d = rays(problem, o)
         for i in sel:
             p = o.point[i]
             P = np.eye(3) - np.outer(d[i], d[i])

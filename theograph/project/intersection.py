@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError, InputError
+from theograph.model.parameters import mount_name
 
 EPOCH_SEPARATOR = "@"
 EPOCH_MODES = ("auto", "none")
@@ -165,15 +166,15 @@ COVARIANCE_MODES = ("joint", "blocks")
 @dataclass
 class CalibrationSource:
     """Where the stations come from: ``data`` the calibration's result dictionary; ``stations`` name ->
-    station vector (21,); ``cameras`` name -> (camera vector (9,), distortion); ``station_camera``;
-    ``blocks`` the per-variable covariance blocks of a file; ``result`` the SolveResult when solved here;
-    ``path`` the result file."""
+    station vector (15,); ``mounts`` mount name ('S1/C1') -> mount vector (6,); ``cameras`` name -> (camera
+    vector (K,), distortion); ``blocks`` the per-variable covariance blocks of a file; ``result`` the
+    Result when solved here; ``path`` the result file."""
 
     source: str
     data: dict
     stations: dict
     cameras: dict
-    station_camera: dict
+    mounts: dict
     blocks: dict = field(default_factory=dict)
     result: object = None
     path: Path | None = None
@@ -191,23 +192,27 @@ def calibration_source(calibration) -> CalibrationSource:
         cal = load_calibration(calibration)
         return CalibrationSource(str(calibration), data, {n: p.values.copy() for n, p in cal.stations.items()},
                                  {n: (p.values.copy(), cal.distortion.get(n, "brown")) for n, p in cal.cameras.items()},
-                                 dict(cal.station_camera), dict(cal.covariance), None, Path(calibration))
+                                 {n: ps.values.copy() for n, (_, _, ps) in cal.mounts.items()},
+                                 dict(cal.covariance), None, Path(calibration))
+    from theograph.result import Result
+
     result = getattr(calibration, "result", calibration)
     data = getattr(calibration, "data", None)
-    if not hasattr(result, "problem") or not hasattr(result, "joint_covariance"):
-        raise InputError(f"a calibration must be a result file, a solved project or a SolveResult, got "
+    if not isinstance(result, Result):
+        raise InputError(f"a calibration must be a result file, a solved project or a Result, got "
                          f"{type(calibration).__name__}")
     if data is None:
         data = result_to_dict(result, observations=False)
     prob = result.problem
-    st, cams = {}, {}
+    st, cams, mts = {}, {}, {}
     for v in prob.variables:
         if v.kind == "station":
             st[v.name] = prob.value(v).copy()
+        elif v.kind == "mount":
+            mts[v.name] = prob.value(v).copy()
         elif v.kind == "camera":
             cams[v.name] = (prob.value(v).copy(), v.distortion)
-    sc = {n: e["camera"] for n, e in data.get("stations", {}).items() if e.get("camera")}
-    return CalibrationSource("<solved calibration>", data, st, cams, sc, {}, result, None)
+    return CalibrationSource("<solved calibration>", data, st, cams, mts, {}, result, None)
 
 
 def calibration_covariance(cal: CalibrationSource, names, mode: str = "joint"):
@@ -236,7 +241,7 @@ def calibration_covariance(cal: CalibrationSource, names, mode: str = "joint"):
         if M.shape != (len(labels), len(labels)):
             raise FileFormatError(f"expected a {len(labels)} x {len(labels)} matrix, got {M.shape}",
                                   path=cal.source, field="joint_covariance.matrix")
-        keep = [i for i, lab in enumerate(labels) if lab.split(".", 1)[0] in names]
+        keep = [i for i, lab in enumerate(labels) if lab.rpartition(".")[0] in names]
         keep = [i for i in keep if np.all(np.isfinite(M[i, keep]))]
         return (CalibrationCovariance([labels[i] for i in keep], M[np.ix_(keep, keep)]),
                 "joint, from the result file's joint_covariance section")
@@ -271,7 +276,7 @@ def _calibration_project(cal: CalibrationSource):
 
 def _relinearised(cal: CalibrationSource, names):
     """The joint covariance of the calibration at the file's estimates, from the calibration's project."""
-    from theograph.errors import TheographError
+    from theograph.errors import ObservabilityError, TheographError
     from theograph.intersection import CalibrationCovariance
     from theograph.project import build_problem, load_project
     from theograph.solver import marginal_covariances
@@ -285,7 +290,7 @@ def _relinearised(cal: CalibrationSource, names):
     d = cal.data
     for v in prob.variables:
         try:
-            if v.kind in ("station", "camera"):
+            if v.kind in ("station", "mount", "camera"):
                 entries = d[f"{v.kind}s"][v.name]["parameters"]
                 vals = [float(entries[n]["value"]) for n in v.params.names]
             elif v.kind == "point":
@@ -303,8 +308,8 @@ def _relinearised(cal: CalibrationSource, names):
                          f"file says {want:.9g} (the observation files changed since the calibration?)")
     try:
         cov, marg = marginal_covariances(prob, ev, which="parameters")
-    except Exception as exc:  # GTSAM refuses a singular system (the calibration held undetermined parameters)
-        raise InputError(f"{why}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
+    except ObservabilityError as exc:  # a singular system (the calibration held undetermined parameters)
+        raise InputError(f"{why}: {exc}".split("\n")[0]) from None
     for n in names:
         if n in cal.blocks and n in marg:
             ref = cal.blocks[n][1]
@@ -444,38 +449,36 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
                          "\"intersection\" (distances alone cannot locate a target)")
     cal = calibration_source(calibration)
 
-    # stations: one intersection station per (station, kind); a camera for images, the telescope for sightings
+    # stations: one intersection station per (station, camera) of the images, and per station of the
+    # sightings (the telescope)
     kinds = {}
     for o in used:
-        for s in o.station:
-            kinds.setdefault((s, o.kind), None)
-    station_camera = {}
-    for (s, kind) in kinds:
+        for r, s in enumerate(o.station):
+            kinds.setdefault(_slot_key(o, r), None)
+    for (s, kind, cam) in kinds:
         if s not in cal.stations:
             raise InputError(f"station {s!r} (used in the intersection files) is not in the calibration "
                              f"{cal.source} (it has {', '.join(cal.stations) or 'no stations'})")
         if kind == "image":
-            cam = project.stations[s].camera
-            if s in cal.station_camera and cal.station_camera[s] != cam:
-                raise InputError(f"station {s!r} carries camera {cam!r} in the project but "
-                                 f"{cal.station_camera[s]!r} in the calibration {cal.source}")
             if cam not in cal.cameras:
                 raise InputError(f"camera {cam!r} of station {s!r} is not in the calibration {cal.source} (it has "
                                  f"{', '.join(cal.cameras) or 'no cameras'})")
-            station_camera[s] = cam
+            if mount_name(s, cam) not in cal.mounts:
+                raise InputError(f"camera {cam!r} on station {s!r} is not in the calibration {cal.source} (it has "
+                                 f"the mounts {', '.join(cal.mounts) or 'none'})")
     objects = {}
-    for (s, kind) in kinds:
+    for key in kinds:
+        s, kind, cam = key
         if kind == "image":
-            cam = station_camera[s]
             vec, dist = cal.cameras[cam]
-            objects[(s, kind)] = IntersectionStation(s, cal.stations[s], vec, dist, cam)
+            objects[key] = IntersectionStation(s, cal.stations[s], vec, dist, cam, cal.mounts[mount_name(s, cam)])
         else:
-            objects[(s, kind)] = IntersectionStation(s, cal.stations[s], None)
+            objects[key] = IntersectionStation(s, cal.stations[s], None)
     cov, cov_kind = None, None
     if uncertainty == "propagate":
         progress("calibration covariance: " + ("joint" if covariance == "joint" else "per-variable blocks"))
-        cov, cov_kind = calibration_covariance(cal, [s for s, _ in kinds] + list(station_camera.values()),
-                                               covariance)
+        names = [s for s, _, _ in kinds] + [n for s, k, c in kinds if c for n in (mount_name(s, c), c)]
+        cov, cov_kind = calibration_covariance(cal, names, covariance)
         wanted = {lab for obj in objects.values() for lab in obj.labels()}
         if not wanted.intersection(cov.labels):
             raise InputError(f"--calibration-uncertainty propagate: the calibration {cal.source} holds no "
@@ -504,7 +507,7 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
         for fi, r in te.rows:
             o = used[fi]
             sig = _noise(o, r)
-            base = (o.station[r], o.kind, sig)
+            base = _slot_key(o, r) + (sig,)
             k = count.get(base, 0)
             count[base] = k + 1
             key = base + (k,)
@@ -528,9 +531,9 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
     conv = np.zeros(T, bool)
     iterations = 0
     if T:
-        st_cols = [objects[(c[0], c[1])] for c in columns]
-        sig_px = np.array([c[2][0] if c[1] == "image" else 1.0 for c in columns])
-        sig_read = np.array([[c[2][1], c[2][2]] for c in columns])
+        st_cols = [objects[c[:3]] for c in columns]
+        sig_px = np.array([c[3][0] if c[1] == "image" else 1.0 for c in columns])
+        sig_read = np.array([[c[3][1], c[3][2]] for c in columns])
         for c0 in range(0, T, CHUNK):
             c1 = min(T, c0 + CHUNK)
             n = c1 - c0
@@ -587,6 +590,11 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
     return out
 
 
+def _slot_key(o, r) -> tuple[str, str, str | None]:
+    """(station, kind, camera) of one row: an image's camera, None for a sighting."""
+    return (o.station[r], o.kind, o.camera[r] if o.kind == "image" else None)
+
+
 def _noise(o, r) -> tuple[float, float, float]:
     """(sigma_px, sigma_a_rad, sigma_e_rad) of one row (0 where the file gives no reading noise)."""
     if o.kind == "image":
@@ -619,14 +627,16 @@ def _residuals(ix: ProjectIntersection, used, placement, objects):
         raw = np.zeros((m, 2))
         L = np.zeros((m, 2, 2))
         stations = [o.station[r] for r in idx]
-        for s in dict.fromkeys(stations):
-            sel = np.array([k for k, st in enumerate(stations) if st == s], int)
-            obj = objects[(s, o.kind)]
+        keys = [_slot_key(o, r) for r in idx]
+        for key in dict.fromkeys(keys):
+            sel = np.array([k for k, kk in enumerate(keys) if kk == key], int)
+            obj = objects[key]
             S = np.broadcast_to(obj.station, (sel.size, obj.station.size))
             a, e = o.a_rad[idx[sel]], o.e_rad[idx[sel]]
             if o.kind == "image":
+                M = np.broadcast_to(obj.mount, (sel.size, obj.mount.size))
                 C = np.broadcast_to(obj.camera, (sel.size, obj.camera.size))
-                pr = model_project(S, C, a, e, p[sel], obj.distortion, jacobians=True, check_depth=False)
+                pr = model_project(S, M, C, a, e, p[sel], obj.distortion, jacobians=True, check_depth=False)
                 raw[sel] = pr.uv - o.uv_px[idx[sel]]
                 Jr = pr.d_read
                 var = np.zeros((sel.size, 2, 2))
@@ -652,8 +662,8 @@ def _residuals(ix: ProjectIntersection, used, placement, objects):
                  "raw": raw.tolist(), "whitened": white.tolist(), "weights": [1.0] * m,
                  "target_epoch": [ix.targets[t].name for t in tix]}
         if o.kind == "image":
-            f = np.array([objects[(s, "image")].camera[CAMERA_INDEX["focal_px"]] for s in stations])
-            asp = np.array([objects[(s, "image")].camera[CAMERA_INDEX["aspect"]] for s in stations])
+            f = np.array([objects[k].camera[CAMERA_INDEX["focal_px"]] for k in keys])
+            asp = np.array([objects[k].camera[CAMERA_INDEX["aspect"]] for k in keys])
             entry["angular_arcsec"] = arcsec_from_rad(np.arctan(raw / np.column_stack([f, f * asp]))).tolist()
         else:
             entry["angular_arcsec"] = arcsec_from_rad(raw).tolist()
@@ -662,7 +672,8 @@ def _residuals(ix: ProjectIntersection, used, placement, objects):
                "point": [ix.targets[t].name for t in tix], "a_rad": o.a_rad[idx].tolist(),
                "e_rad": o.e_rad[idx].tolist(), "labels": labels}
         if o.kind == "image":
-            rec["camera"] = [objects[(s, "image")].camera_name for s in stations]
+            rec["camera"] = [k[2] for k in keys]
+            rec["mount"] = [mount_name(k[0], k[2]) for k in keys]
             rec["readings"] = None
             rec["uv_px"] = o.uv_px[idx].tolist()
         records.append(rec)
@@ -717,14 +728,19 @@ def intersection_document(ix: ProjectIntersection) -> dict:
     cal = ix.calibration
     used_st = sorted({s for t in ix.targets for s in t.stations} | {s for u in ix.unresolved for s in u.stations},
                      key=list(ix.project.stations).index)
-    used_cam = [c for c in dict.fromkeys(ix.project.stations[s].camera for s in used_st) if c and c in cal.cameras]
+    used_mounts = [m for m in dict.fromkeys(m for rec in ix.records for m in (rec.get("mount") or []))
+                   if m in cal.mounts]
+    used_cam = [c for c in dict.fromkeys(m.partition("/")[2] for m in used_mounts) if c in cal.cameras]
     stations = {}
     for s in used_st:
         entry = dict((cal.data.get("stations") or {}).get(s) or {})
-        stations[s] = {"parameters": _fixed_entries(entry.get("parameters", {}))}
-        cam = ix.project.stations[s].camera
-        if cam:
-            stations[s]["camera"] = cam
+        stations[s] = {"parameters": _fixed_entries(entry.get("parameters", {})),
+                       "cameras": [m.partition("/")[2] for m in used_mounts if m.partition("/")[0] == s]}
+    mounts = {}
+    for m in used_mounts:
+        entry = (cal.data.get("mounts") or {}).get(m) or {}
+        st, _, cam = m.partition("/")
+        mounts[m] = {"station": st, "camera": cam, "parameters": _fixed_entries(entry.get("parameters", {}))}
     cameras = {}
     for c in used_cam:
         entry = (cal.data.get("cameras") or {}).get(c) or {}
@@ -794,6 +810,7 @@ def intersection_document(ix: ProjectIntersection) -> dict:
         "observability": {"ok": not ix.unresolved, "condition": None, "labels": [], "eigenvalues": [],
                           "findings": findings},
         "stations": stations,
+        "mounts": mounts,
         "cameras": cameras,
         "points": points,
         "vectors": {},

@@ -14,7 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError, InputError
-from theograph.model.parameters import DISTORTION_MODELS, DISTORTION_USES, camera_parameters, station_parameters
+from theograph.model import distortion as distortion_models
+from theograph.model.parameters import (
+    MOUNT_NAMES,
+    camera_parameters,
+    mount_parameters,
+    split_theodolite_camera,
+    theodolite_camera_parameters,
+)
 from theograph.project import observations as obs
 from theograph.project._toml import TomlDocument, suggestion
 from theograph.project.model import SCHEMA, CameraSpec, FrameSpec, Project, SolverSpec, StationSpec
@@ -24,7 +31,8 @@ TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "co
             "observations", "solver")
 FRAME_KEYS = ("crs", "origin", "allow_ballpark", "description")
 CAMERA_KEYS = ("distortion", "width_px", "height_px", "description")
-STATION_KEYS = ("camera", "description", "crs", "position")
+STATION_KEYS = ("camera", "cameras", "description", "crs", "position")
+MOUNT_KEYS = ("description",)
 CONTROL_KEYS = ("file", "crs", "cov_units") + tuple(f"sigma_{u}" for u in LENGTH_KEY_UNITS)
 POINTS_KEYS = ("file",)
 SOLVER_KEYS = ("method", "max_iterations", "relative_tolerance", "on_deficiency")
@@ -176,13 +184,10 @@ def _cameras(doc, data) -> dict[str, CameraSpec]:
         path = ("cameras", name)
         if not isinstance(c, dict):
             raise doc.error(f"expected a table [cameras.{name}], got {c!r}", path)
-        distortion = _string(doc, c, "distortion", path, "brown", DISTORTION_MODELS)
+        distortion = _string(doc, c, "distortion", path, "brown", tuple(distortion_models.MODELS))
         base = camera_parameters(None, distortion)
-        ps = parameter_set(doc, c, path, base, CAMERA_KEYS)
-        for n in ("k1", "k2", "p1", "p2", "k3"):
-            if n not in DISTORTION_USES[distortion] and (ps.estimated_mask[ps.index(n)] or ps[n] != 0.0):
-                raise doc.error(f"{n!r} has no effect in the {distortion!r} distortion model "
-                                f"(it uses {', '.join(DISTORTION_USES[distortion])}); remove it", path)
+        ps = parameter_set(doc, c, path, base, CAMERA_KEYS,
+                           f" (the {distortion!r} distortion model has {', '.join(base.names[4:]) or 'no coefficients'})")
         if ps["focal_px"] <= 0:
             raise doc.error(f"camera {name!r} needs a positive 'focal_px', got {ps['focal_px']!r}", path + ("focal_px",))
         w, h = _int(doc, c, "width_px", path), _int(doc, c, "height_px", path)
@@ -192,16 +197,6 @@ def _cameras(doc, data) -> dict[str, CameraSpec]:
             ps["cy_px"] = (h - 1) / 2.0
         out[name] = CameraSpec(name, ps, distortion, w, h, _string(doc, c, "description", path, "") or "")
     return out
-
-
-CAMERA_MOUNT = ("mount_pitch", "mount_yaw", "mount_roll", "ecc_x", "ecc_y", "ecc_z")
-
-
-def station_defaults(has_camera: bool):
-    """Default station parameters: a station without a camera has its camera mount fixed (only images
-    see it)."""
-    ps = station_parameters()
-    return ps if has_camera else ps.fix(*CAMERA_MOUNT)
 
 
 def _stations(doc, data, cameras, frame) -> dict:
@@ -216,10 +211,36 @@ def _stations(doc, data, cameras, frame) -> dict:
         if name in cameras:
             raise doc.error(f"the name {name!r} is used by a camera too; stations and cameras need distinct names",
                             path)
+        if "/" in name:
+            raise doc.error(f"a station name may not contain '/' (it names the mounts 'STATION/CAMERA'), got "
+                            f"{name!r}", path)
         camera = _string(doc, s, "camera", path)
         if camera is not None and camera not in cameras:
             raise doc.error(f"unknown camera {camera!r}{suggestion(camera, cameras)}", path + ("camera",))
-        ps = parameter_set(doc, s, path, station_defaults(camera is not None), STATION_KEYS)
+        several = _table(doc, s, "cameras", path)
+        if camera is not None and several is not None:
+            raise doc.error("give either camera = \"NAME\" (its mount in this table) or [stations."
+                            f"{name}.cameras.NAME] tables (one per camera), not both", path + ("cameras",))
+        # the station's own parameters, and (with one camera) that camera's mount, share the station table
+        ps = parameter_set(doc, s, path, theodolite_camera_parameters(), STATION_KEYS)
+        station, mount = split_theodolite_camera(ps)
+        mounts = {}
+        if camera is not None:
+            mounts[camera] = mount
+        else:
+            given = [n for n in MOUNT_NAMES if any(k == n or k.startswith(n + "_") for k in s)
+                     or n in _state_names(s)]
+            if given:
+                raise doc.error(f"{given[0]!r} is a camera mount parameter, but station {name!r} names no camera; "
+                                f"add camera = \"...\" or give it in [stations.{name}.cameras.CAMERA]",
+                                path + (given[0],))
+            for cam_name, mt in (several or {}).items():
+                mpath = path + ("cameras", cam_name)
+                if cam_name not in cameras:
+                    raise doc.error(f"unknown camera {cam_name!r}{suggestion(cam_name, cameras)}", mpath)
+                if not isinstance(mt, dict):
+                    raise doc.error(f"expected a table [stations.{name}.cameras.{cam_name}], got {mt!r}", mpath)
+                mounts[cam_name] = parameter_set(doc, mt, mpath, mount_parameters(), MOUNT_KEYS)
         if "position" in s or "crs" in s:
             crs = _string(doc, s, "crs", path)
             pos = s.get("position")
@@ -238,8 +259,18 @@ def _stations(doc, data, cameras, frame) -> dict:
             except InputError as exc:
                 raise doc.error(str(exc), path + ("crs",)) from None
             for k, v in zip("xyz", xyz):
-                ps[k] = float(v)
-        out[name] = StationSpec(name, ps, camera, _string(doc, s, "description", path, "") or "")
+                station[k] = float(v)
+        out[name] = StationSpec(name, station, mounts, _string(doc, s, "description", path, "") or "")
+    return out
+
+
+def _state_names(table: dict) -> set[str]:
+    out = set()
+    for key in ("free", "fixed"):
+        v = table.get(key, [])
+        out.update([v] if isinstance(v, str) else [n for n in v if isinstance(n, str)] if isinstance(v, list) else [])
+    if isinstance(table.get("prior"), dict):
+        out.update(table["prior"])
     return out
 
 
@@ -348,16 +379,28 @@ def _cross_check(project: Project) -> None:
             if p in reserved:
                 raise FileFormatError(f"point name {p!r} is also a {reserved[p]} name; rename one", path=o.path,
                                       line=o.lines[r], field="point")
-            if o.kind == "image" and st.camera is None:
-                raise FileFormatError(f"station {s!r} has images but no camera; add camera = \"...\" to "
-                                      f"[stations.{s}] in the project file", path=o.path, line=o.lines[r],
-                                      field="station")
+            if o.kind == "image":
+                cam = o.camera[r]
+                if cam is None:
+                    if not st.mounts:
+                        raise FileFormatError(f"station {s!r} has images but no camera; add camera = \"...\" to "
+                                              f"[stations.{s}] in the project file", path=o.path, line=o.lines[r],
+                                              field="station")
+                    if st.camera is None:
+                        raise FileFormatError(f"station {s!r} carries the cameras {', '.join(st.cameras)}: name the "
+                                              f"camera of each image in a 'camera' column", path=o.path,
+                                              line=o.lines[r], field="camera")
+                    o.camera[r] = st.camera
+                elif cam not in st.mounts:
+                    raise FileFormatError(f"station {s!r} carries no camera {cam!r} (it carries "
+                                          f"{', '.join(st.cameras) or 'none'})", path=o.path, line=o.lines[r],
+                                          field="camera")
         if o.kind == "image":
             _check_sensor(project, o)
             seen: dict[tuple, int] = {}
-            for r, key in enumerate(zip(o.station, o.image, o.point)):
+            for r, key in enumerate(zip(o.station, o.camera, o.image, o.point)):
                 if key in seen:
-                    raise FileFormatError(f"point {key[2]!r} is measured twice in image {key[1]!r} of station "
+                    raise FileFormatError(f"point {key[3]!r} is measured twice in image {key[2]!r} of station "
                                           f"{key[0]!r} (first on line {o.lines[seen[key]]})", path=o.path,
                                           line=o.lines[r], field="point")
                 seen[key] = r
@@ -366,7 +409,7 @@ def _cross_check(project: Project) -> None:
 
 def _check_sensor(project: Project, o) -> None:
     for r, s in enumerate(o.station):
-        cam = project.cameras[project.stations[s].camera]
+        cam = project.cameras[o.camera[r]]
         for k, size, col in ((0, cam.width_px, "u_px"), (1, cam.height_px, "v_px")):
             if size is not None and not (-0.5 <= o.uv_px[r, k] <= size - 0.5):
                 raise FileFormatError(f"{o.uv_px[r, k]!r} px is outside the sensor of camera {cam.name!r} "

@@ -42,10 +42,21 @@ class CameraSpec:
 
 @dataclass
 class StationSpec:
+    """A station: its own parameters and, per camera it carries, that camera's mount parameters."""
+
     name: str
     params: ParameterSet
-    camera: str | None = None
+    mounts: dict[str, ParameterSet] = field(default_factory=dict)
     description: str = ""
+
+    @property
+    def cameras(self) -> list[str]:
+        return list(self.mounts)
+
+    @property
+    def camera(self) -> str | None:
+        """The station's camera when it carries exactly one (images then need not name it)."""
+        return next(iter(self.mounts)) if len(self.mounts) == 1 else None
 
 
 @dataclass
@@ -81,7 +92,7 @@ class Project:
     def summary(self) -> dict:
         """The project section of a result file."""
         out = {"schema": SCHEMA, "name": self.name, "file": str(self.path.resolve()), "description": self.description,
-               "stations": {n: {"camera": s.camera} for n, s in self.stations.items()},
+               "stations": {n: {"cameras": s.cameras} for n, s in self.stations.items()},
                "cameras": {n: {"distortion": c.distortion, "width_px": c.width_px, "height_px": c.height_px}
                            for n, c in self.cameras.items()},
                "observations": [{"type": o.kind, "file": o.path, "name": o.name, "role": o.role, "count": len(o)}

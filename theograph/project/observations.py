@@ -24,8 +24,10 @@ _FACES = {"left": "left", "l": "left", "i": "left", "1": "left", "fl": "left",
 class ImageObservations:
     """Pixel measurements of points in images taken at encoder readings.
 
-    ``station``, ``image``, ``point``, ``face`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw encoder readings;
-    ``uv_px`` (M, 2); ``sigma_px`` (M, 2); ``reading_sigma_rad`` (M, 2) or None; ``lines`` (M,) CSV lines.
+    ``station``, ``image``, ``point``, ``face`` (M,) names; ``camera`` (M,) the camera of each row (from
+    the file's ``camera`` column, else the station's one camera, filled in by the loader); ``a_rad``,
+    ``e_rad`` (M,) raw encoder readings; ``uv_px`` (M, 2); ``sigma_px`` (M, 2); ``reading_sigma_rad`` (M, 2)
+    or None; ``lines`` (M,) CSV lines.
     """
 
     path: str
@@ -42,6 +44,7 @@ class ImageObservations:
     lines: list[int]
     reading_sigma_rad: np.ndarray | None = None
     robust: tuple[str, float | None] | None = None
+    camera: list[str | None] = field(default_factory=list)
     kind: str = "image"
 
     def __len__(self):
@@ -173,11 +176,12 @@ def _sigma(table: CsvTable, slot: str, default: float | None, what: str, file_ke
 
 def read_image_file(path, *, name: str, role: str, sigma_px: float | None = None,
                     reading_sigma_rad: tuple[float, float] | None = None, robust=None) -> ImageObservations:
-    """Columns: station, image, point, a_<angle>, e_<angle>, u_px, v_px[, sigma_px | sigma_u_px, sigma_v_px]
-    [, sigma_a_<angle>, sigma_e_<angle>][, face]."""
+    """Columns: station, [camera,] image, point, a_<angle>, e_<angle>, u_px, v_px[, sigma_px | sigma_u_px,
+    sigma_v_px][, sigma_a_<angle>, sigma_e_<angle>][, face]."""
     t = read_csv(path)
     t.match([
-        Column("station", "text", ("station",), True), Column("image", "text", ("image",), True),
+        Column("station", "text", ("station",), True), Column("camera", "text", ("camera",)),
+        Column("image", "text", ("image",), True),
         Column("point", "text", ("point",), True), Column("a", "angle", ("a",), True),
         Column("e", "angle", ("e",), True), Column("u", "px", ("u",), True), Column("v", "px", ("v",), True),
         Column("sigma", "px", ("sigma",)), Column("sigma_u", "px", ("sigma_u",)),
@@ -202,8 +206,9 @@ def read_image_file(path, *, name: str, role: str, sigma_px: float | None = None
         rs = np.column_stack([_sigma(t, "sigma_a", da, "azimuth reading sigma", "sigma_a_arcsec"),
                               _sigma(t, "sigma_e", de, "elevation reading sigma", "sigma_e_arcsec")])
     face = _faces(t, e, "elevation")
+    camera = [c or None for c in t.texts("camera")] if t.has("camera") else [None] * len(t)
     return ImageObservations(t.path, name, role, t.texts("station"), t.texts("image"), t.texts("point"), a, e,
-                             uv, sig, face, t.lines, rs, robust)
+                             uv, sig, face, t.lines, rs, robust, camera)
 
 
 def read_sighting_file(path, *, name: str, role: str, sigma_hz_rad: float | None = None,

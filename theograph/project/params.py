@@ -65,7 +65,7 @@ def number(doc: TomlDocument, value, path: tuple, unit: str) -> float:
 
 
 def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSet,
-                  other_keys: tuple[str, ...]) -> ParameterSet:
+                  other_keys: tuple[str, ...], unknown_hint: str = "") -> ParameterSet:
     """Read values and states of ``base``'s parameters from ``table`` (a station or camera table).
 
     ``other_keys`` are the table's non-parameter keys (checked by the caller).  Unknown keys are errors
@@ -87,7 +87,7 @@ def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSe
             bare = [s for s in ps.specs if s.name == key and s.unit in ("rad", "m")]
             if bare:
                 hint = f"; the key needs a unit, e.g. {preferred_key(bare[0])[0]!r}"
-            raise doc.error(f"unknown key {key!r}{hint}", path + (key,))
+            raise doc.error(f"unknown key {key!r}{hint}{unknown_hint if not hint else ''}", path + (key,))
         spec, unit = hit
         if spec.name in given:
             raise doc.error(f"{spec.name!r} is given twice ({given[spec.name]!r} and {key!r})", path + (key,))

@@ -58,9 +58,7 @@ def result_dict(project: Project, built: Built, result) -> dict:
         # The condition number is infinite when no instrument parameter is estimated (an intersection).
         data["observability"] = _finite_only(data["observability"])
     for name, entry in data["stations"].items():
-        cam = built.station_camera.get(name)
-        if cam:
-            entry["camera"] = cam
+        entry["cameras"] = built.station_cameras.get(name, [])
     for name, entry in data["points"].items():
         entry["kind"] = "control" if name in built.control_points else "unknown"
     return data
@@ -110,9 +108,10 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
 def format_estimates(data: dict, show_fixed: bool = False) -> str:
     """Estimated station and camera parameters with sigmas and units, as text."""
     lines = []
-    for section, title in (("stations", "Station"), ("cameras", "Camera")):
+    for section, title in (("stations", "Station"), ("mounts", "Mount"), ("cameras", "Camera")):
         for var, entry in data.get(section, {}).items():
-            cam = f" (camera {entry['camera']})" if entry.get("camera") else ""
+            cam = (f" (camera {entry['camera']} on station {entry['station']})" if section == "mounts"
+                   else f" (cameras {', '.join(entry['cameras'])})" if entry.get("cameras") else "")
             lines.append(f"{title} {var}{cam}")
             lines.append(f"  {'parameter':<15} {'estimate':>20} {'sigma':>14}  state")
             for name, p in entry["parameters"].items():
@@ -152,7 +151,7 @@ def format_points(data: dict, names=None, truth: dict | None = None) -> str:
 def summary(data: dict, result_path=None) -> dict:
     """The ``--json`` summary: statistics, observability, every estimated parameter with its sigma."""
     est = {}
-    for section in ("stations", "cameras"):
+    for section in ("stations", "mounts", "cameras"):
         for var, entry in data.get(section, {}).items():
             for name, p in entry["parameters"].items():
                 if p.get("state") != "fixed":

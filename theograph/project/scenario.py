@@ -20,11 +20,17 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError, GeometryError, InputError
+from theograph.model import distortion as distortion_models
 from theograph.model import project as project_pixels
 from theograph.model import readings_for_pixel, sight
-from theograph.model.parameters import DISTORTION_MODELS, ParameterSet, camera_parameters
+from theograph.model.parameters import (
+    ParameterSet,
+    camera_parameters,
+    split_theodolite_camera,
+    theodolite_camera_parameters,
+)
 from theograph.project._toml import TomlDocument, suggestion
-from theograph.project.loader import CAMERA_MOUNT, local_frame, station_defaults
+from theograph.project.loader import local_frame
 from theograph.project.model import SCHEMA as PROJECT_SCHEMA
 from theograph.project.params import parameter_set
 from theograph.project.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
@@ -181,8 +187,9 @@ def load_scenario(name_or_path) -> Scenario:
     for name, c in d.get("cameras", {}).items():
         path = ("cameras", name)
         distortion = c.get("distortion", "brown")
-        if distortion not in DISTORTION_MODELS:
-            raise doc.error(f"expected one of {DISTORTION_MODELS}, got {distortion!r}", path + ("distortion",))
+        if distortion not in distortion_models.MODELS:
+            raise doc.error(f"expected one of {', '.join(distortion_models.MODELS)}, got {distortion!r}",
+                            path + ("distortion",))
         ps = parameter_set(doc, c, path, camera_parameters(None, distortion), CAMERA_KEYS)
         w, h = c.get("width_px"), c.get("height_px")
         if not isinstance(w, int) or not isinstance(h, int):
@@ -194,7 +201,7 @@ def load_scenario(name_or_path) -> Scenario:
         camera = s.get("camera")
         if camera is not None and camera not in cameras:
             raise doc.error(f"unknown camera {camera!r}{suggestion(str(camera), cameras)}", path + ("camera",))
-        ps = parameter_set(doc, s, path, station_defaults(camera is not None), STATION_PLAN_KEYS)
+        ps = parameter_set(doc, s, path, theodolite_camera_parameters(), STATION_PLAN_KEYS)
         images = _names(doc, s.get("images", "control" if camera else "none"), path + ("images",), groups)
         if images and camera is None:
             raise doc.error("images need a camera", path + ("images",))
@@ -265,7 +272,8 @@ def _image_rows(rng, sc: Scenario, name: str, st: StationTruth, points: list[str
     rows = []
     if not points:
         return rows
-    S1 = st.params.values
+    station, mount = split_theodolite_camera(st.params)
+    S1, M1 = station.values, mount.values
     C1 = cam.params.values
     wh = np.array([cam.width_px, cam.height_px], float)
     plan = []
@@ -277,17 +285,18 @@ def _image_rows(rng, sc: Scenario, name: str, st: StationTruth, points: list[str
                 plan.append((p, f, np.clip(frac * wh + rng.normal(0, jitter_px, 2), 5, wh - 6)))
     n = len(plan)
     S = np.repeat(S1[None], n, 0)
+    M = np.repeat(M1[None], n, 0)
     C = np.repeat(C1[None], n, 0)
     P = np.stack([all_points[p] for p, _, _ in plan])
     target = np.stack([t for _, _, t in plan])
     right = np.array([f == "right" for _, f, _ in plan])
-    a, e = readings_for_pixel(S, C, P, target, cam.distortion)
+    a, e = readings_for_pixel(S, M, C, P, target, cam.distortion)
     if np.any(right):
         a0, e0 = a[right] + math.pi, math.pi - e[right]
-        a[right], e[right] = readings_for_pixel(S[right], C[right], P[right], target[right], cam.distortion,
-                                                a0=a0, e0=e0)
+        a[right], e[right] = readings_for_pixel(S[right], M[right], C[right], P[right], target[right],
+                                                cam.distortion, a0=a0, e0=e0)
     try:
-        uv = project_pixels(S, C, a, e, P, cam.distortion, jacobians=False).uv
+        uv = project_pixels(S, M, C, a, e, P, cam.distortion, jacobians=False).uv
     except GeometryError as exc:
         raise InputError(f"scenario station {name!r}: a planned image cannot see its point ({exc})") from None
     ok = np.all(np.abs(uv - target) < 1e-6, axis=1)
@@ -357,7 +366,7 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
         if st.sightings:
             plan = [(p, f) for p in st.sightings for f in st.faces]
             n = len(plan)
-            S = np.repeat(st.params.values[None], n, 0)
+            S = np.repeat(split_theodolite_camera(st.params)[0].values[None], n, 0)
             P = np.stack([all_points[p] for p, _ in plan])
             right = np.array([f == "right" for _, f in plan])
             a, e = readings_for_sighting(S, P, right)
@@ -432,11 +441,12 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
         parameter_lines(w, _perturb(rng, cam.params, sc.start, cam))
     for name, st in sc.stations.items():
         w.table("stations", name)
+        start = _perturb(rng, st.params, sc.start)
         if st.camera:
             w.set("camera", st.camera)
-        defaults = {s.name: s.default_free and (st.camera is not None or s.name not in CAMERA_MOUNT)
-                    for s in st.params.specs}
-        parameter_lines(w, _perturb(rng, st.params, sc.start), defaults)
+        else:  # a station without a camera has no mount: its table holds the station's own parameters
+            start = split_theodolite_camera(start)[0]
+        parameter_lines(w, start)
     if cnames:
         w.table("control")
         w.set("file", "control.csv")
@@ -459,8 +469,12 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
     files.insert(0, project_path)
 
     truth = {"schema": "theograph.truth/1", "scenario": sc.name, "seed": seed,
-             "stations": {n: {"camera": s.camera, "parameters": dict(zip(s.params.names, s.params.values.tolist()))}
-                          for n, s in sc.stations.items()},
+             "stations": {n: {"camera": s.camera, "parameters": dict(zip(st.names, st.values.tolist()))}
+                          for n, s in sc.stations.items() for st in [split_theodolite_camera(s.params)[0]]},
+             "mounts": {f"{n}/{s.camera}": {"station": n, "camera": s.camera,
+                                            "parameters": dict(zip(mt.names, mt.values.tolist()))}
+                        for n, s in sc.stations.items() if s.camera
+                        for mt in [split_theodolite_camera(s.params)[1]]},
              "cameras": {n: {"distortion": c.distortion,
                              "parameters": dict(zip(c.params.names, c.params.values.tolist()))}
                          for n, c in sc.cameras.items()},

@@ -40,7 +40,7 @@ def _display(name: str, unit: str, value: float, sigma):
 
 def estimate_rows(result: dict) -> list[list]:
     rows = []
-    for kind, section in (("station", "stations"), ("camera", "cameras")):
+    for kind, section in (("station", "stations"), ("mount", "mounts"), ("camera", "cameras")):
         for var, entry in result.get(section, {}).items():
             for name, p in entry.get("parameters", {}).items():
                 sigma = p.get("sigma")
@@ -128,7 +128,7 @@ def write_tables(result: dict, directory, frame=None, crs: str | None = None, pr
     (those in ``which`` that the result has)."""
     d = Path(directory)
     out = []
-    if "estimates" in which and (result.get("stations") or result.get("cameras")):
+    if "estimates" in which and (result.get("stations") or result.get("mounts") or result.get("cameras")):
         out.append(write_estimates_csv(result, d / f"{prefix}estimates.csv"))
     if "points" in which and result.get("points"):
         out.append(write_points_csv(result, d / f"{prefix}points.csv", frame, crs))

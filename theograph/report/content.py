@@ -28,10 +28,13 @@ from theograph.errors import FileFormatError
 from theograph.results import read_result
 
 try:  # parameter meanings, for the tables' tooltips; the report works without them
-    from theograph.model.parameters import CAMERA_PARAMETERS, STATION_PARAMETERS
+    from theograph.model.distortion import MODELS
+    from theograph.model.parameters import MOUNT_PARAMETERS, STATION_PARAMETERS, camera_specs
 
     DESCRIPTIONS = {("station", s.name): s.description for s in STATION_PARAMETERS}
-    DESCRIPTIONS.update({("camera", s.name): s.description for s in CAMERA_PARAMETERS})
+    DESCRIPTIONS.update({("mount", s.name): s.description for s in MOUNT_PARAMETERS})
+    for _model in MODELS:
+        DESCRIPTIONS.update({("camera", s.name): s.description for s in camera_specs(_model)})
 except ImportError:  # pragma: no cover
     DESCRIPTIONS = {}
 
@@ -59,14 +62,17 @@ class Parameter:
 
 @dataclass
 class Variable:
-    """A station or camera: its parameters, its camera (stations) or distortion model (cameras), and the
-    correlation matrix of its estimated parameters where the result holds the covariance block."""
+    """A station, camera mount or camera: its parameters, the cameras it carries (stations), its station and
+    camera (mounts) or its distortion model (cameras), and the correlation matrix of its estimated
+    parameters where the result holds the covariance block."""
 
     name: str
     kind: str
     parameters: list[Parameter]
-    camera: str | None = None
+    cameras: list[str] = field(default_factory=list)
     distortion: str | None = None
+    station: str | None = None
+    camera: str | None = None
     corr_labels: list[str] = field(default_factory=list)
     correlation: np.ndarray | None = None
 
@@ -138,6 +144,7 @@ class Content:
     cameras: list[Variable]
     points: list[Point]
     families: list[Family]
+    mounts: list[Variable] = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -268,8 +275,9 @@ def _variables(rd: _Reader, data: dict, section: str, kind: str, cov: dict) -> l
             rd.fail(where, f"expected an object, got {type(entry).__name__}")
         params = _parameters(rd, entry.get("parameters", {}), kind, f"{where}.parameters")
         labels, corr = _correlation(rd, cov, name)
-        out.append(Variable(name, kind, params, camera=entry.get("camera"), distortion=entry.get("distortion"),
-                            corr_labels=labels, correlation=corr))
+        out.append(Variable(name, kind, params, cameras=list(entry.get("cameras") or []),
+                            distortion=entry.get("distortion"), station=entry.get("station"),
+                            camera=entry.get("camera"), corr_labels=labels, correlation=corr))
     return out
 
 
@@ -380,6 +388,7 @@ def content_from_dict(data: dict, path) -> Content:
     cov = rd.section(data, "covariance", default={})
     stations = _variables(rd, data, "stations", "station", cov)
     cameras = _variables(rd, data, "cameras", "camera", cov)
+    mounts = _variables(rd, data, "mounts", "mount", cov)
     points = _points(rd, data)
     families = _families(rd, data, [s.name for s in stations])
     solver = rd.section(data, "solver", default={})
@@ -398,7 +407,7 @@ def content_from_dict(data: dict, path) -> Content:
                                           for x in f):
             rd.fail("observability.findings", "expected a list of objects with a 'message'")
     project = rd.section(data, "project", default={})
-    return Content(Path(path), data, project, solver, stats, obs, stations, cameras, points, families)
+    return Content(Path(path), data, project, solver, stats, obs, stations, cameras, points, families, mounts)
 
 
 def load_content(path) -> Content:

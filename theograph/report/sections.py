@@ -170,11 +170,11 @@ def summary(c: Content, o: Options) -> str:
             ori = s.get("orientation")
             est = [q for q in s.parameters if q.estimated]
             und = [q.name for q in s.parameters if q.undetermined]
-            trs.append([s.name, s.camera or "\u2014",
+            trs.append([s.name, ", ".join(s.cameras) or "\u2014",
                         *(fmt.value_text(q.name, q.value, q.sigma, q.unit) if q else "\u2014" for q in xyz),
                         fmt.value_text("orientation", ori.value, ori.sigma, ori.unit) if ori else "\u2014",
                         str(len(est)), ", ".join(und) if und else "none"])
-        html.append(_table(["station", "camera", "x (east)", "y (north)", "z (up)", "orientation",
+        html.append(_table(["station", "cameras", "x (east)", "y (north)", "z (up)", "orientation",
                             "estimated parameters", "undetermined"], trs, num_cols=(2, 3, 4, 5, 6)))
     if c.cameras:
         html.append("<h3>Cameras</h3>")
@@ -413,9 +413,12 @@ def parameters(c: Content, o: Options) -> str:
             "sigmas in arcseconds; lengths in metres with sigmas in millimetres. Hover a name for its meaning; "
             "signs follow docs/conventions.md.</p>"]
     for v in c.stations:
-        cam = f" (camera {e(v.camera)})" if v.camera else ""
+        cam = f" (cameras {e(', '.join(v.cameras))})" if v.cameras else ""
         html.append(f'<h3 id="station-{e(v.name)}">Station {e(v.name)}{cam}</h3>')
         html.append(_param_table(v, sf))
+        for m in (m for m in c.mounts if m.station == v.name):
+            html.append(f'<h4 id="mount-{e(m.name)}">Mount of camera {e(m.camera)} on station {e(v.name)}</h4>')
+            html.append(_param_table(m, sf))
     for v in c.cameras:
         dist = f" ({e(v.distortion)} distortion)" if v.distortion else ""
         html.append(f'<h3 id="camera-{e(v.name)}">Camera {e(v.name)}{dist}</h3>')
@@ -542,7 +545,8 @@ def _station_keys(c: Content, f: Family) -> list[str | None]:
 def _image_size(c: Content, station: str | None, f: Family, mask) -> tuple[float, float]:
     """(width, height) px of the station's camera: from the result file, else at least twice the
     principal point and the extent of the observed pixels."""
-    cam = next((s.camera for s in c.stations if s.name == station), None)
+    cams = next((s.cameras for s in c.stations if s.name == station), [])
+    cam = cams[0] if len(cams) == 1 else None
     if cam is None and len(c.cameras) == 1:
         cam = c.cameras[0].name
     sizes = image_sizes(c.data)

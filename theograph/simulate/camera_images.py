@@ -36,7 +36,7 @@ import numpy as np
 from theograph.errors import GeometryError, InputError
 from theograph.instruments.base import AngleReading, face_from_elevation, wrap_azimuth, wrap_elevation
 from theograph.model import camera_pose, project
-from theograph.model.parameters import CAMERA_INDEX, ParameterSet
+from theograph.model.parameters import CAMERA_INDEX, N_MOUNT, N_STATION, ParameterSet, camera_size
 from theograph.targets.render import (
     add_noise,
     render_checker_corner,
@@ -319,33 +319,44 @@ class IdealPointer:
 # The camera
 # ----------------------------------------------------------------------------------------------------------
 
-def _station_vector(station) -> np.ndarray:
+def _instrument_vectors(station, mount=None) -> tuple[np.ndarray, np.ndarray]:
+    """(station (15,), mount (6,)) of a theodolite-camera: ``station`` a station set (15, with ``mount``
+    apart) or a theodolite-camera set (21: station and mount, :func:`theodolite_camera_parameters`)."""
     v = station.values if isinstance(station, ParameterSet) else np.asarray(station, float).reshape(-1)
-    if v.shape != (21,):
-        raise InputError(f"station must be a station ParameterSet or 21 values, received shape {v.shape}")
-    return np.asarray(v, float).copy()
+    if v.shape == (N_STATION + N_MOUNT,) and mount is None:
+        return np.asarray(v[:N_STATION], float).copy(), np.asarray(v[N_STATION:], float).copy()
+    if v.shape != (N_STATION,):
+        raise InputError(f"station must be {N_STATION} station values (with the mount apart) or "
+                         f"{N_STATION + N_MOUNT} theodolite-camera values, received shape {v.shape}")
+    m = np.zeros(N_MOUNT) if mount is None else (mount.values if isinstance(mount, ParameterSet) else
+                                                 np.asarray(mount, float).reshape(-1))
+    if m.shape != (N_MOUNT,):
+        raise InputError(f"mount must be {N_MOUNT} values, received shape {m.shape}")
+    return np.asarray(v, float).copy(), np.asarray(m, float).copy()
 
 
-def _camera_vector(camera) -> np.ndarray:
+def _camera_vector(camera, distortion: str) -> np.ndarray:
     v = camera.values if isinstance(camera, ParameterSet) else np.asarray(camera, float).reshape(-1)
-    if v.shape != (9,):
-        raise InputError(f"camera must be a camera ParameterSet or 9 values, received shape {v.shape}")
+    k = camera_size(distortion)
+    if v.shape != (k,):
+        raise InputError(f"camera must be a camera ParameterSet or {k} values of the {distortion!r} model, "
+                         f"received shape {v.shape}")
     return np.asarray(v, float).copy()
 
 
 class SimulatedCamera:
     """Renders the targets the instrument sees at its true pose.
 
-    station: true station parameters (ParameterSet or (21,)); camera: true camera parameters (ParameterSet
-    or (9,)); targets: list of :class:`Star`, :class:`DiscMarker`, :class:`CheckerCorner`, :class:`PoleTop`;
+    station: true station parameters (a theodolite-camera ParameterSet or (21,), or a station's (15,) with
+    ``mount``); camera: true camera parameters (ParameterSet or (K,)); targets: list of :class:`Star`, :class:`DiscMarker`, :class:`CheckerCorner`, :class:`PoleTop`;
     sensor: :class:`SensorModel`; pose: a :class:`DevicePose` (or anything with ``pose(t)`` and ``clock()``);
     distortion: the camera's distortion model; seed: noise generator seed.
     """
 
     def __init__(self, station, camera, targets, sensor: SensorModel, pose=None, *, distortion: str = "brown",
-                 seed=None):
-        self.station = _station_vector(station)
-        self.camera = _camera_vector(camera)
+                 seed=None, mount=None):
+        self.station, self.mount = _instrument_vectors(station, mount)
+        self.camera = _camera_vector(camera, distortion)
         self.targets = list(targets)
         names = [t.name for t in self.targets]
         if len(set(names)) != len(names):
@@ -363,8 +374,8 @@ class SimulatedCamera:
 
     def _project(self, a: float, e: float, points: np.ndarray):
         n = points.shape[0]
-        pr = project(np.tile(self.station, (n, 1)), np.tile(self.camera, (n, 1)), np.full(n, a), np.full(n, e),
-                     points, self.distortion, jacobians=False, check_depth=False)
+        pr = project(np.tile(self.station, (n, 1)), np.tile(self.mount, (n, 1)), np.tile(self.camera, (n, 1)),
+                     np.full(n, a), np.full(n, e), points, self.distortion, jacobians=False, check_depth=False)
         return pr.uv, pr.depth
 
     def star_point(self, star: Star, a: float, e: float) -> np.ndarray:
@@ -373,7 +384,7 @@ class SimulatedCamera:
         nrm = np.linalg.norm(d)
         if not nrm > 0:
             raise InputError(f"star {star.name!r} has a zero direction")
-        _, p_c = camera_pose(self.station[None], np.array([a]), np.array([e]))
+        _, p_c = camera_pose(self.station[None], self.mount[None], np.array([a]), np.array([e]))
         return p_c[0] + STAR_DISTANCE_M * d / nrm
 
     def expected_px(self, a_rad: float, e_rad: float) -> dict:
@@ -547,7 +558,7 @@ class SimulatedOperator:
     rng: np.random.Generator = field(init=False)
 
     def __post_init__(self):
-        self.station = _station_vector(self.station)
+        self.station = _instrument_vectors(self.station)[0]
         self.rng = np.random.default_rng(self.seed)
 
     def readings(self, p_world, face: str) -> tuple[float, float]:
@@ -574,8 +585,9 @@ class SimulatedOperator:
 class MarkerWallScene:
     """One station in front of a wall of circular markers, the head sweeping along ``trajectory``.
 
-    station, camera: true ParameterSets (station at ``station_m``; orientation, mount pitch and roll not
-    zero; the camera's focal length); start_station, start_camera: the truth perturbed (starting values,
+    station, camera: true ParameterSets (the station a theodolite-camera set, station and mount: at
+    ``station_m``; orientation, mount pitch and roll not zero; the camera's focal length); start_station,
+    start_camera: the truth perturbed (starting values,
     with the states a calibration would estimate: orientation, mount_pitch, mount_roll, focal_px free);
     sensor; markers: list of DiscMarker; control_m: name -> (3,) [m]; trajectory(t_s) -> (a_rad, e_rad)
     raw readings at device time t_s (a sweep of the pan axis with a nodding tilt).
@@ -614,12 +626,13 @@ def marker_wall_scene(seed: int = 7, *, distance_m: float = 15.0, width_px: int 
     """A :class:`MarkerWallScene`: markers every 7.5 deg in azimuth (-30..30 deg) and 5 deg in elevation
     (-6..14 deg) at ``distance_m``, radius 0.06 m; truth drawn from ``seed``; starting values off by about
     ``start_sigma_rad`` in the angles and 0.2 % in the focal length."""
-    from theograph.model import camera_parameters, station_parameters
+    from theograph.model import camera_parameters
+    from theograph.model.parameters import theodolite_camera_parameters
     from theograph.rotations import direction_from_angles
 
     rng = np.random.default_rng(seed)
     st_xyz = np.array([0.0, 0.0, 1.5])
-    truth = station_parameters({"x": st_xyz[0], "y": st_xyz[1], "z": st_xyz[2],
+    truth = theodolite_camera_parameters({"x": st_xyz[0], "y": st_xyz[1], "z": st_xyz[2],
                                 "orientation": float(rng.uniform(-0.01, 0.01)),
                                 "mount_pitch": float(rng.uniform(-0.004, 0.004)),
                                 "mount_roll": float(rng.uniform(-0.006, 0.006))})

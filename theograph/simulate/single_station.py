@@ -10,7 +10,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.model import ParameterSet, camera_parameters, project, readings_for_pixel, station_parameters
+from theograph.model import (
+    ParameterSet,
+    camera_parameters,
+    mount_parameters,
+    project,
+    readings_for_pixel,
+    station_parameters,
+)
+from theograph.model.parameters import split_station_values
 
 
 @dataclass
@@ -19,6 +27,7 @@ class SingleStationScenario:
     ``a``, ``e`` (M,) rad, pixels ``uv`` (M, 2) with noise ``sigma_px``; ``face`` (M,) 'left'/'right'."""
 
     station: ParameterSet
+    mount: ParameterSet
     camera: ParameterSet
     points: np.ndarray
     point: np.ndarray
@@ -43,7 +52,9 @@ def single_station(seed: int = 0, sigma_px: float = 0.3, face_right: bool = Fals
                    station: dict | None = None, camera: dict | None = None, distance_m: float = 100.0,
                    placements: int = 5, width: int = 1280, height: int = 1024) -> SingleStationScenario:
     rng = np.random.default_rng(seed)
-    st = station_parameters({**DEFAULT_TRUTH, **(station or {})})
+    st_values, mount_values = split_station_values({**DEFAULT_TRUTH, **(station or {})})
+    st = station_parameters(st_values)
+    mt = mount_parameters(mount_values)
     cam = camera_parameters({**DEFAULT_CAMERA, **(camera or {})})
     side = int(np.ceil(np.sqrt(n_points)))
     grid = np.array([(x, z) for x in np.linspace(-30, 30, side) for z in np.linspace(-20, 40, side)])[:n_points]
@@ -63,14 +74,15 @@ def single_station(seed: int = 0, sigma_px: float = 0.3, face_right: bool = Fals
     face = np.array(face)
     n = len(idx)
     S = np.repeat(st.values[None], n, 0)
+    M = np.repeat(mt.values[None], n, 0)
     C = np.repeat(cam.values[None], n, 0)
-    a0, e0 = readings_for_pixel(S, C, points[idx], targets)
+    a0, e0 = readings_for_pixel(S, M, C, points[idx], targets)
     right = face == "right"
     if np.any(right):
-        a_r, e_r = readings_for_pixel(S[right], C[right], points[idx[right]], targets[right],
+        a_r, e_r = readings_for_pixel(S[right], M[right], C[right], points[idx[right]], targets[right],
                                       a0=a0[right] + np.pi, e0=np.pi - e0[right])
         a0[right], e0[right] = a_r, e_r
-    uv_true = project(S, C, a0, e0, points[idx], jacobians=False).uv
+    uv_true = project(S, M, C, a0, e0, points[idx], jacobians=False).uv
     uv = uv_true + rng.normal(0, sigma_px, uv_true.shape)
-    return SingleStationScenario(st, cam, points, idx, a0, e0, uv, uv_true, sigma_px, face, width, height,
+    return SingleStationScenario(st, mt, cam, points, idx, a0, e0, uv, uv_true, sigma_px, face, width, height,
                                  point_names=[f"CP{j + 1}" for j in range(len(points))])

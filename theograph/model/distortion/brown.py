@@ -1,0 +1,63 @@
+"""OpenCV's default model (Brown-Conrady): radial k1, k2, k3 and tangential p1, p2.
+
+``xd = xn (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 xn yn + p2 (r^2 + 2 xn^2)`` and its y counterpart.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from theograph.model import distortion as _d
+
+
+def tangential(x, y, r2, p1, p2):
+    """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2)."""
+    t = np.stack([2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y], axis=-1)
+    J = np.empty(x.shape + (2, 2))
+    J[..., 0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
+    J[..., 0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
+    J[..., 1, 0] = 2.0 * p1 * x + 2.0 * p2 * y
+    J[..., 1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
+    return t, J
+
+
+def tangential_coefficient_jacobian(x, y, r2):
+    """d tangential / d (p1, p2): (N, 2, 2)."""
+    J = np.empty(x.shape + (2, 2))
+    J[..., 0, 0] = 2.0 * x * y
+    J[..., 1, 0] = r2 + 2.0 * y * y
+    J[..., 0, 1] = r2 + 2.0 * x * x
+    J[..., 1, 1] = 2.0 * x * y
+    return J
+
+
+def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacobian: bool = True):
+    """``coef`` (N, 5) = (k1, k2, p1, p2, k3)."""
+    coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
+    k1, k2, p1, p2, k3 = (coef[..., i] for i in range(5))
+    x, y = xn[..., 0], xn[..., 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    t, Jt = tangential(x, y, r2, p1, p2)
+    xd = xn * radial[..., None] + t
+    if not jacobians:
+        return xd, None, None
+    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    J_xn = _d.radial_scale_jacobian(xn, radial, dradial) + Jt
+    if not coef_jacobian:
+        return xd, J_xn, None
+    J_coef = np.empty(xn.shape[:-1] + (2, 5))
+    r4 = r2 * r2
+    J_coef[..., :, 0] = xn * r2[..., None]
+    J_coef[..., :, 1] = xn * r4[..., None]
+    J_coef[..., :, 4] = xn * (r4 * r2)[..., None]
+    J_coef[..., :, 2:4] = tangential_coefficient_jacobian(x, y, r2)
+    return xd, J_xn, J_coef
+
+
+MODEL = _d.DistortionModel(
+    "brown", "OpenCV's radial k1, k2, k3 and tangential p1, p2 (Brown-Conrady)",
+    (_d.Coefficient("k1", "radial distortion, r^2 term"), _d.Coefficient("k2", "radial distortion, r^4 term"),
+     _d.Coefficient("p1", "tangential distortion p1"), _d.Coefficient("p2", "tangential distortion p2"),
+     _d.Coefficient("k3", "radial distortion, r^6 term")),
+    distort, "projectPoints")
