@@ -14,7 +14,6 @@ runs inside GTSAM's loops, so the cost per observation stays flat as problems gr
 from __future__ import annotations
 
 import contextlib
-import copy
 import re
 from dataclasses import dataclass
 
@@ -118,14 +117,15 @@ class Problem:
         snap._full = full
         snap.variables = []
         for v in self.variables:
-            mask = v.mask.copy()
-            mask.flags.writeable = False
-            c = copy.copy(v)
-            c.mask = mask
-            c.params = None if v.params is None else v.params.copy()
+            c = object.__new__(Variable)  # copy.copy of a dataclass costs ~5x this
+            c.__dict__.update(v.__dict__)
+            c.mask = v.mask.copy()
+            c.mask.flags.writeable = False
+            if v.params is not None:
+                c.params = v.params.copy()
             snap.variables.append(c)
         snap.by_name = {v.name: v for v in snap.variables}
-        snap._chunks = [full[v.offset:v.offset + v.size] for v in snap.variables]
+        snap._chunks = [full]  # what Problem.full concatenates, should variables follow (in a copy)
         snap.families = [f.detached() for f in self.families]
         snap._structure = None
         snap._offsets = None
@@ -139,7 +139,7 @@ class Problem:
         c.frozen = False
         full = c._full.copy()
         c._full = full
-        c._chunks = [full[v.offset:v.offset + v.size] for v in c.variables]
+        c._chunks = [full]
         for v in c.variables:
             v.mask = v.mask.copy()
         if families is not None:

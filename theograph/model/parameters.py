@@ -224,7 +224,10 @@ class ParameterSet:
         return tuple(n for n, m in zip(self.names, self.estimated_mask) if m)
 
     def copy(self) -> ParameterSet:
-        return ParameterSet(self.specs, self.values.copy(), dict(self.states))
+        # a copy of a valid set is valid: no need to check it again (snapshots copy thousands)
+        out = object.__new__(ParameterSet)
+        out.specs, out.values, out.states = self.specs, self.values.copy(), dict(self.states)
+        return out
 
 
 def _vector(specs, index: dict, values: dict | None, what: str, factory: str) -> np.ndarray:
