@@ -266,6 +266,13 @@ class _TwoPoint(GeodeticFamily):
         return merge_slots(position_slots(problem, a, -g) + position_slots(problem, b, g))
 
 
+def _positive(family) -> None:
+    if np.any(family.value <= 0):
+        bad = int(np.argmin(family.value))
+        raise InputError(f"{family.name}: distances must be positive, got {float(family.value[bad])!r} at "
+                         f"observation {bad}")
+
+
 class HorizontalDistances(_TwoPoint):
     """Horizontal distances ``dist_m`` (M,) between ``frm`` and ``to``; ``sigma_m`` scalar or (M,)."""
 
@@ -275,6 +282,7 @@ class HorizontalDistances(_TwoPoint):
     def __init__(self, frm, to, dist_m, sigma_m, *, name="horizontal distances", group="distance",
                  robust=None, labels=None):
         super().__init__(frm, to, dist_m, sigma_m, name=name, group=group, robust=robust, labels=labels)
+        _positive(self)
 
     def model(self, problem, jacobians=True):
         a, b, d = self._difference(problem)
@@ -289,8 +297,8 @@ class HorizontalDistances(_TwoPoint):
 
 class SlopeDistances(_TwoPoint):
     """Slope distances ``dist_m`` (M,) from ``frm`` (instrument ``from_dh`` m above it) to ``to`` (target
-    ``to_dh`` above it); ``sigma_m`` scalar or (M,).  For a theodolite-camera station's rotation centre use
-    :class:`theograph.factors.distance.DistanceFactors` or pass the station as ``frm``."""
+    ``to_dh`` above it); ``sigma_m`` scalar or (M,).  From a theodolite-camera station, pass the station as
+    ``frm``: its position is the rotation centre, on which the distance meter is taken to be centred."""
 
     kind = "slope-distance"
     unit = "m"
@@ -299,6 +307,7 @@ class SlopeDistances(_TwoPoint):
                  group="distance", robust=None, labels=None):
         super().__init__(frm, to, dist_m, sigma_m, name=name, group=group, robust=robust, labels=labels,
                          from_dh=from_dh, to_dh=to_dh)
+        _positive(self)
 
     def model(self, problem, jacobians=True):
         a, b, d = self._difference(problem)

@@ -196,3 +196,103 @@ class ReadingPriors(FactorFamily):
         if not jacobians:
             return Linearized(r, raw)
         return Linearized(r, raw, [(idx, self.W.copy())])
+
+
+class JointParameterPrior(FactorFamily):
+    """A Gaussian prior N(mean, cov) on k parameters of station, mount or camera variables with one full
+    covariance (unlike the independent :class:`~theograph.model.parameters.Prior` states): an earlier
+    calibration carried into this problem.
+
+    ``entries``: k (variable name, parameter name) pairs; ``mean`` (k,) internal units; ``cov`` (k, k).
+    Residual ``L^-1 (x - mean)`` with ``cov = L L^T``; one observation of dimension k.
+    """
+
+    group = "priors"
+    unit = "internal"
+    is_prior = True
+
+    def __init__(self, entries, mean, cov, *, name: str = "parameter prior"):
+        self.entries = [(str(v), str(p)) for v, p in entries]
+        self.mean = np.asarray(mean, float).reshape(-1)
+        cov = np.asarray(cov, float)
+        k = len(self.entries)
+        if k == 0 or self.mean.shape != (k,) or cov.shape != (k, k):
+            raise InputError(f"{name}: {k} parameters need a mean ({k},) and a covariance ({k}, {k}); got "
+                             f"{self.mean.shape} and {cov.shape}")
+        if not (np.all(np.isfinite(self.mean)) and np.all(np.isfinite(cov))):
+            raise InputError(f"{name}: mean and covariance must be finite")
+        try:
+            L = np.linalg.cholesky(0.5 * (cov + cov.T))
+        except np.linalg.LinAlgError:
+            raise InputError(f"{name}: the covariance is not positive definite") from None
+        self.cov = 0.5 * (cov + cov.T)
+        self.W = np.linalg.inv(L)
+        self.name = name
+        self._idx = None
+
+    def __len__(self):
+        return 1
+
+    @property
+    def dim(self):
+        return len(self.entries)
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        return tuple(f"{v}.{p}" for v, p in self.entries)
+
+    def labels(self):
+        return [self.name]
+
+    def row_labels(self) -> list[str]:
+        return [f"{self.name}: {c}" for c in self.components]
+
+    def row_units(self) -> list[str]:
+        return list(self._units) if self._idx is not None else super().row_units()
+
+    def _resolve(self, problem):
+        if self._idx is None or self._idx[0] is not problem:
+            blocks: dict[int, list[tuple[int, int]]] = {}
+            units = []
+            for row, (vname, pname) in enumerate(self.entries):
+                var = problem.by_name.get(vname)
+                if var is None:
+                    raise InputError(f"{self.name}: no variable {vname!r} in the problem (no observation uses it)")
+                if var.params is None:
+                    raise InputError(f"{self.name}: {vname!r} is a {var.kind}, not a station, mount or camera")
+                if pname not in var.params.names:
+                    raise InputError(f"{self.name}: {vname!r} has no parameter {pname!r}")
+                c = var.params.index(pname)
+                if not var.mask[c]:
+                    raise InputError(f"{self.name}: {vname}.{pname} is fixed; free it to use the prior")
+                blocks.setdefault(var.index, []).append((row, c))
+                units.append(var.units[c])
+            self._units = units
+            self._idx = (problem, blocks)
+        return self._idx[1]
+
+    def whitening(self, problem) -> np.ndarray:
+        return self.W[None]
+
+    def evaluate(self, problem, jacobians: bool = True) -> Linearized:
+        blocks = self._resolve(problem)
+        x = np.empty(self.dim)
+        for vi, pairs in blocks.items():
+            val = problem.value(problem.variables[vi])
+            for row, c in pairs:
+                x[row] = val[c]
+        raw = (x - self.mean)[None, :]
+        r = raw @ self.W.T
+        if not jacobians:
+            return Linearized(r, raw)
+        slots = []
+        for vi, pairs in blocks.items():
+            J = np.zeros((1, self.dim, problem.variables[vi].size))
+            for row, c in pairs:
+                J[0, :, c] = self.W[:, row]
+            slots.append((np.array([vi]), J))
+        return Linearized(r, raw, slots)
+
+    def observation_record(self, problem) -> dict:
+        return {"name": self.name, "kind": self.kind or "parameter-prior", "entries": [list(e) for e in self.entries],
+                "mean": self.mean.tolist(), "covariance": self.cov.tolist(), "labels": self.labels()}

@@ -22,7 +22,7 @@ from theograph.acquisition import (
 )
 from theograph.errors import FileFormatError, InputError
 from theograph.instruments import AngleReading, interpolate_readings
-from theograph.project.observations import read_image_file, read_sighting_file
+from theograph.kinds import read_file
 from theograph.simulate.camera_images import DevicePose, IdealPointer, marker_wall_scene
 from theograph.units import rad_from_arcsec, wrap_pi
 
@@ -79,7 +79,7 @@ def test_session_files_are_project_observation_files(tmp_path):
     enc = (rad_from_arcsec(1.0), rad_from_arcsec(2.0))
     files = s.write(tmp_path, encoder_sigma_rad=enc, sigma_floor_px=0.02)
     # images.csv is read by the project loader's reader, units and all
-    obs = read_image_file(files.images, name="images", role="calibration")
+    obs = read_file("image", files.images)
     assert len(obs) == 6 and set(obs.station) == {"S7"} and obs.image[0] == "S7-0001"
     ref = interpolate_readings(s.readings, [e.t_s for e in s.exposures[:3]], encoder_sigma_rad=enc)
     assert np.allclose(obs.a_rad[::2], ref.a_rad, atol=1e-12) and np.allclose(obs.e_rad[::2], ref.e_rad, atol=1e-12)
@@ -97,7 +97,7 @@ def test_session_files_are_project_observation_files(tmp_path):
     total = float(body[1][header.index("sigma_a_arcsec")])
     assert 0 <= added <= total
     # sightings.csv likewise; face right from the reading
-    sg = read_sighting_file(files.sightings, name="sightings", role="calibration")
+    sg = read_file("sighting", files.sightings)
     assert sg.point == ["P1", "P2"] and sg.face == ["right", "left"]
     assert sg.e_rad[0] == pytest.approx(math.pi - 0.2) and sg.sigma_e_rad[0] == pytest.approx(9.6e-6)
     info = json.loads(files.session.read_text())
@@ -109,9 +109,9 @@ def test_session_files_are_project_observation_files(tmp_path):
 
 
 def test_project_file_for_a_session_loads(tmp_path):
+    from theograph.files.writer import write_csv
     from theograph.model import camera_parameters, station_parameters
     from theograph.project import load_project
-    from theograph.project.writer import write_csv
 
     s = _session()
     s.write(tmp_path, encoder_sigma_rad=rad_from_arcsec(1.0))

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from theograph.cli import main
+from theograph.kinds import read_file
 from theograph.project import load_project
-from theograph.project.observations import read_image_file, read_sighting_file
 
 
 def test_stream_session_with_images_calibrates(tmp_path, capsys):
@@ -22,7 +22,7 @@ def test_stream_session_with_images_calibrates(tmp_path, capsys):
     for f in ("readings.csv", "exposures.csv", "images.csv", "session.json", "observations.toml",
               "project.toml", "control.csv", "truth.json"):
         assert (out / f).exists(), f
-    obs = read_image_file(out / "images.csv", name="images", role="calibration")
+    obs = read_file("image", out / "images.csv")
     assert obs.reading_sigma_rad is not None and np.all(obs.reading_sigma_rad > 0)
     from theograph.project.run import solve_project
 
@@ -45,7 +45,7 @@ def test_geocom_session_with_sightings_in_both_faces(tmp_path, capsys):
                  "--exposure-period", "0", "--sight", "CP13", "CP23", "--faces", "left", "right", "-q"])
     assert code == 0
     assert "20 readings" in capsys.readouterr().out
-    sg = read_sighting_file(out / "sightings.csv", name="sightings", role="calibration")
+    sg = read_file("sighting", out / "sightings.csv")
     assert sg.point == ["CP13", "CP23", "CP13", "CP23"] and sg.face == ["left", "left", "right", "right"]
     truth = json.loads((out / "truth.json").read_text())
     st = np.array(list(truth["stations"]["S1"]["parameters"].values()))

@@ -3,10 +3,10 @@ sigmas (Monte-Carlo), the result file and the lab result as a prior."""
 
 import numpy as np
 import pytest
+from theograph.factors.priors import JointParameterPrior
 
 from theograph.collimator_lab import (
     CollimatorReadings,
-    JointParameterPrior,
     LabSettings,
     build_lab_problem,
     lab_free_parameters,
@@ -138,7 +138,7 @@ def test_saved_result_round_trips_into_the_same_prior(tmp_path):
     assert data["collimator_lab"]["intrinsics"]["focal_px"]["sigma"] == pytest.approx(lab.sigma("focal_px"))
     a = lab_prior(lab, "C1")
     b = lab_prior(path, "C1")
-    assert a.parameters == b.parameters == ("focal_px", "cx_px", "cy_px", "k1")
+    assert a.entries == b.entries == [("C1", n) for n in ("focal_px", "cx_px", "cy_px", "k1")]
     np.testing.assert_allclose(a.mean, b.mean, rtol=1e-12)
     np.testing.assert_allclose(np.linalg.inv(a.W), np.linalg.inv(b.W), rtol=1e-9, atol=1e-15)
     c = lab_prior(path, "C1", parameters=("cx_px", "focal_px"), inflate=2.0)
@@ -151,7 +151,7 @@ def test_saved_result_round_trips_into_the_same_prior(tmp_path):
 
 def test_joint_prior_family_whitens_with_the_full_covariance():
     cov = np.array([[4.0, 1.2], [1.2, 0.81]])
-    fam = JointParameterPrior("C", ("focal_px", "cx_px"), [1000.0, 640.0], cov)
+    fam = JointParameterPrior([("C", "focal_px"), ("C", "cx_px")], [1000.0, 640.0], cov)
     p = Problem()
     p.add_camera("C", camera_parameters({"focal_px": 1003.0, "cx_px": 639.0}).free("cx_px"))
     lin = fam.evaluate(p)
@@ -164,7 +164,7 @@ def test_joint_prior_family_whitens_with_the_full_covariance():
     with pytest.raises(InputError, match="fixed"):
         fam.evaluate(p2)
     with pytest.raises(InputError, match="positive definite"):
-        JointParameterPrior("C", ("focal_px", "cx_px"), [0, 0], [[1.0, 2.0], [2.0, 1.0]])
+        JointParameterPrior([("C", "focal_px"), ("C", "cx_px")], [0, 0], [[1.0, 2.0], [2.0, 1.0]])
 
 
 def test_input_checks():

@@ -14,7 +14,7 @@ from theograph.factors import geodetic as G
 from theograph.factors.base import FactorFamily, NamedFamily
 from theograph.factors.check import check_family
 from theograph.factors.collimator import CollimatorFactors
-from theograph.factors.distance import DistanceFactors
+from theograph.factors.geodetic import SlopeDistances
 from theograph.factors.pixels import PixelFamily
 from theograph.factors.priors import ParameterPriors, PointPriors, ReadingPriors
 from theograph.factors.projection import ProjectionFactors
@@ -132,7 +132,7 @@ def sighting():
 
 def distance():
     p, names, pts, _, _ = _theodolite()
-    return p, p.add_family(DistanceFactors("T1", names, np.linalg.norm(pts - [1.0, -2.0, 1.6], axis=1) + 0.01,
+    return p, p.add_family(SlopeDistances("T1", names, np.linalg.norm(pts - [1.0, -2.0, 1.6], axis=1) + 0.01,
                                            0.002))
 
 
@@ -225,11 +225,13 @@ def inner_constraints():
 
 
 def joint_parameter_prior():
-    from theograph.collimator_lab import JointParameterPrior
+    from theograph.factors.priors import JointParameterPrior
 
     p, _ = projection_plain()
-    cov = np.array([[4.0, 0.3, 0.1], [0.3, 1.0, 0.2], [0.1, 0.2, 2.0]])
-    return p, p.add_family(JointParameterPrior("C1", ("focal_px", "cx_px", "cy_px"), [6001.0, 651.0, 499.0], cov))
+    cov = np.array([[4.0, 0.3, 0.1, 0.0], [0.3, 1.0, 0.2, 1e-5], [0.1, 0.2, 2.0, 0.0], [0.0, 1e-5, 0.0, 1e-8]])
+    mount = next(v.name for v in p.variables if v.kind == "mount" and v.dim)
+    entries = [("C1", "focal_px"), ("C1", "cx_px"), ("C1", "cy_px"), (mount, p[mount].params.estimated_names()[0])]
+    return p, p.add_family(JointParameterPrior(entries, [6001.0, 651.0, 499.0, 0.0], cov))
 
 
 def scaled():

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from theograph.factors.distance import DistanceFactors
+from theograph.factors.geodetic import SlopeDistances
 from theograph.factors.projection import ProjectionFactors
 from theograph.factors.sighting import SightingFactors
 
@@ -52,7 +52,7 @@ def scene(seed=0):
         a, e = a - step[:, 0], e - step[:, 1]
     fams.append(SightingFactors("TS", names, a + rng.normal(0, SIG_ANG, a.shape), e + rng.normal(0, SIG_ANG, e.shape),
                                 SIG_ANG, SIG_ANG, name="sightings TS"))
-    fams.append(DistanceFactors("TS", names, np.linalg.norm(pts - st[:3], axis=1) + rng.normal(0, SIG_D, len(pts)),
+    fams.append(SlopeDistances("TS", names, np.linalg.norm(pts - st[:3], axis=1) + rng.normal(0, SIG_D, len(pts)),
                                 SIG_D, name="distances TS"))
     return truth_st, cam, pts, names, fams
 

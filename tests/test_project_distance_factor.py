@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from theograph.factors.check import check_family
-from theograph.factors.distance import DistanceFactors
+from theograph.factors.geodetic import SlopeDistances
 
 from theograph.errors import InputError
 from theograph.graph import Problem
@@ -33,7 +33,7 @@ def test_residuals_and_jacobians_of_every_station_component():
     pt = ["P0", "P1", "P2", "P3", "P3"]
     d = rng.uniform(10, 50, 5)
     sig = np.array([0.002, 0.003, 0.001, 0.002, 0.005])
-    fam = DistanceFactors(st, pt, d, sig)
+    fam = SlopeDistances(st, pt, d, sig)
     lin = fam.evaluate(prob)
     expected = np.array([np.linalg.norm(prob.value(p) - prob.value(s)[:3]) for s, p in zip(st, pt)]) - d
     np.testing.assert_allclose(lin.raw[:, 0], expected, rtol=1e-12)
@@ -50,7 +50,7 @@ def test_trilateration_through_the_graph_recovers_the_point():
     truth = np.array([41.0, 37.0, 12.0])
     prob.add_point("P", truth + [3.0, -2.0, 4.0])
     d = np.linalg.norm(truth - stations, axis=1)
-    prob.add_family(DistanceFactors([f"S{i}" for i in range(4)], "P", d, 0.001))
+    prob.add_family(SlopeDistances([f"S{i}" for i in range(4)], "P", d, 0.001))
     res = solve(prob)
     np.testing.assert_allclose(res.problem.value("P"), truth, atol=1e-9)
     assert res.sigma("P.x") > 0
@@ -58,6 +58,6 @@ def test_trilateration_through_the_graph_recovers_the_point():
 
 def test_bad_input_is_refused():
     with pytest.raises(InputError):
-        DistanceFactors("S", "P", [-1.0], 0.001)
+        SlopeDistances("S", "P", [-1.0], 0.001)
     with pytest.raises(InputError):
-        DistanceFactors("S", "P", [10.0], 0.0)
+        SlopeDistances("S", "P", [10.0], 0.0)

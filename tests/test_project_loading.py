@@ -129,8 +129,8 @@ def test_good_project_loads_in_internal_units(tmp_path):
                                            math.pi / 2 - 96 * math.pi / 200])
     assert sig.face == ["left", "right", "left"]
     np.testing.assert_allclose(sig.sigma_a_rad, 1.5 * math.pi / 648000)
-    np.testing.assert_allclose(dist.dist_m, [12.3456, 23.0])
-    np.testing.assert_allclose(dist.sigma_m, 0.002 + 2e-6 * np.array([12.3456, 23.0]))
+    np.testing.assert_allclose(dist.value, [12.3456, 23.0])
+    np.testing.assert_allclose(dist.sigma, 0.002 + 2e-6 * np.array([12.3456, 23.0]))
 
 
 def test_built_problem_has_every_family_and_point(tmp_path):
@@ -178,7 +178,7 @@ BROKEN = [
     ("project.toml", 'camera = "CAM"', 'camera = "CMA"', "project.toml", 0, "stations.ST.camera",
      "unknown camera 'CMA'"),
     ("project.toml", 'type = "sighting"', 'type = "sightings"', "project.toml", 0, "observations[1].type",
-     "expected one of"),
+     "did you mean 'sighting'"),
     ("project.toml", "sigma_ppm = 2.0", "sigma_ppn = 2.0", "project.toml", 0, "observations[2].sigma_ppn",
      "did you mean 'sigma_ppm'"),
     ("project.toml", 'schema = "theograph.project/1"', 'schema = "theograph.project/9"', "project.toml", 0,
@@ -202,11 +202,12 @@ BROKEN = [
      "images.csv", 0, "e_dg", "did you mean 'e_deg'"),
     ("images.csv", "ST,I1,B,10.0,10d30m00s,600,300,L", "ST,I1,B,10.0,10d30m00s,600,300", "images.csv", 0, None,
      "expected 8 cells"),
-    ("images.csv", "ST,I1,B,10.0,10d30m00s,600,300,L", "ST,I1,B,10.5,10d30m00s,600,300,L", "images.csv", 0, "a",
+    ("images.csv", "ST,I1,B,10.0,10d30m00s,600,300,L", "ST,I1,B,10.5,10d30m00s,600,300,L", "images.csv", 0, "a_gon",
      "one image has one pointing"),
     ("sightings.csv", "TS,A,50.0,95.0,left", "TS,A,50.0,,left", "sightings.csv", 0, "zenith_gon", "empty cell"),
     ("distances.csv", "TS,B,23000", "TS,B,-23000", "distances.csv", 0, "dist_mm", "positive"),
-    ("distances.csv", "TS,B,23000", "TS,TS,23000", "distances.csv", 0, "point", "also a station name"),
+    ("distances.csv", "TS,B,23000", "TS,TS,23000", "distances.csv", 0, "point", "the same place 'TS'"),
+    ("distances.csv", "TS,B,23000", "TS,CAM,23000", "distances.csv", 0, "point", "also a camera name"),
     ("control.csv", "A,5.0,30.0,2.0,4,1,0,4,0,9", "A,5.0,30.0,2.0,4,5,0,4,0,9", "control.csv", 0, "cov_xx_mm2",
      "not positive definite"),
     ("control.csv", "B,-4.0,28.0,3.0,,,,,,", "A,-4.0,28.0,3.0,,,,,,", "control.csv", 0, "point", "appears twice"),

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from theograph.factors.distance import DistanceFactors
+from theograph.factors.geodetic import SlopeDistances
 from theograph.factors.sighting import SightingFactors
 from theograph.viz import colors as C
 from theograph.viz import read_recording, record
@@ -35,7 +35,7 @@ def case(tmp_path_factory):
     p.add_family(SightingFactors("T1", names + names, a, e, sig, sig, name="angles"))
     d = np.linalg.norm(pts - truth.values[:3], axis=1)
     d[2] += 0.5  # one blunder: flagged by its w-test
-    p.add_family(DistanceFactors("T1", names, d, 0.002, name="distances"))
+    p.add_family(SlopeDistances("T1", names, d, 0.002, name="distances"))
     result = solve(p)
     rec = read_recording(record(result, tmp_path_factory.mktemp("viz") / "ts.rrd"))
     return result, pts, names, rec

@@ -11,7 +11,7 @@ sightings.  :class:`Session` holds them; :meth:`Session.write` writes a director
                     1-sigma (``sigma_*``: total, ``added_sigma_*``: the interpolation's part), the rates,
                     ``face``, ``n_points``, ``status`` (``ok`` or why it was not used)
 ``images.csv``      project image observations (docs/project-format.md, read by
-                    :func:`theograph.project.observations.read_image_file`): ``station, image, point, a_deg,
+                    :func:`theograph.kinds.read_file`): ``station, image, point, a_deg,
                     e_deg, u_px, v_px, sigma_u_px, sigma_v_px, sigma_a_arcsec, sigma_e_arcsec, face`` --
                     the readings are the interpolated ones and ``sigma_a/e`` their total sigma, which the
                     projection factors propagate into the pixel covariance (``reading_sigma_rad``)
@@ -158,7 +158,7 @@ class Session:
         method, encoder_sigma_rad (scalar or (a, e)), time_sigma_s: the interpolation to exposure times;
         sigma_floor_px: added in quadrature to every image point's sigma.  Refuses to overwrite an existing
         readings.csv unless ``overwrite``."""
-        from theograph.project.writer import write_csv, write_text_atomic
+        from theograph.files.writer import write_csv, write_text_atomic
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -285,7 +285,7 @@ def _jsonable(obj):
 
 def write_readings_csv(path, readings, comment: str | None = None) -> Path:
     """Every reading as one row of :data:`READINGS_HEADER` (angles in degrees, inclinations in arcsec)."""
-    from theograph.project.writer import write_csv
+    from theograph.files.writer import write_csv
 
     rows = []
     for r in readings:
@@ -298,7 +298,7 @@ def write_readings_csv(path, readings, comment: str | None = None) -> Path:
 def read_readings_csv(path) -> list[AngleReading]:
     """Readings written by :func:`write_readings_csv` (angle columns in any unit: ``a_gon``, ``e_rad``...).
     Raises FileFormatError naming the line and column of a bad cell."""
-    from theograph.project.csvfile import Column, read_csv
+    from theograph.files.csvfile import Column, read_csv
 
     t = read_csv(path)
     t.match([Column("t", "number", ("t_s",), True), Column("a", "angle", ("a",), True),
@@ -525,8 +525,8 @@ def write_project_file(path, *, name: str, station: str, station_params, camera_
     """A project file (schema theograph.project/1) for one station with one camera: values and states from
     the two ParameterSets (starting values; their free/fixed/prior states), the control-point file and the
     observation files (``(type, file)`` pairs, relative to the project file)."""
+    from theograph.files.writer import TomlWriter, parameter_lines, write_text_atomic
     from theograph.project.model import SCHEMA
-    from theograph.project.writer import TomlWriter, parameter_lines, write_text_atomic
 
     w = TomlWriter()
     if comment:

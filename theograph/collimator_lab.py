@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import InputError, ObservabilityError
-from theograph.factors.base import FactorFamily, Linearized
 from theograph.factors.collimator import STAR_DIRECTION_WORLD, CollimatorFactors
+from theograph.factors.priors import JointParameterPrior
 from theograph.graph import Problem
 from theograph.model import distortion as distortion_models
 from theograph.model.directions import project_direction
@@ -441,73 +441,6 @@ def solve_lab(readings: CollimatorReadings, settings: LabSettings | None = None,
 # The lab result as a prior
 # ----------------------------------------------------------------------------------------------------------
 
-class JointParameterPrior(FactorFamily):
-    """A Gaussian prior N(mean, cov) on several components of one station or camera variable (full
-    covariance, unlike the independent :class:`~theograph.model.parameters.Prior` states).
-
-    variable: variable name; parameters: (k,) parameter names ('focal_px', ...); mean: (k,) internal
-    units; cov: (k, k).  Residual ``L^-1 (x - mean)`` with ``cov = L L^T``.
-    """
-
-    group = "priors"
-    unit = "internal"
-    is_prior = True
-
-    def __init__(self, variable: str, parameters, mean, cov, *, name: str = "lab prior"):
-        self.variable = variable
-        self.parameters = tuple(parameters)
-        self.mean = np.asarray(mean, float).reshape(-1)
-        cov = np.asarray(cov, float)
-        k = len(self.parameters)
-        if self.mean.shape != (k,) or cov.shape != (k, k):
-            raise InputError(f"{name}: {k} parameters need a mean ({k},) and a covariance ({k}, {k}); got "
-                             f"{self.mean.shape} and {cov.shape}")
-        if not (np.all(np.isfinite(self.mean)) and np.all(np.isfinite(cov))):
-            raise InputError(f"{name}: mean and covariance must be finite")
-        try:
-            L = np.linalg.cholesky(0.5 * (cov + cov.T))
-        except np.linalg.LinAlgError:
-            raise InputError(f"{name}: the covariance is not positive definite") from None
-        self.W = np.linalg.inv(L)
-        self.name = name
-        self._idx = None
-
-    def __len__(self):
-        return 1
-
-    @property
-    def dim(self):
-        return len(self.parameters)
-
-    def labels(self):
-        return [f"{self.variable}:{','.join(self.parameters)}"]
-
-    def _resolve(self, problem):
-        if self._idx is None or self._idx[0] is not problem:
-            var = problem[self.variable]
-            if var.params is None:
-                raise InputError(f"{self.name}: {self.variable!r} is a {var.kind}, not a station or camera")
-            comp = np.array([var.params.index(n) for n in self.parameters], int)
-            fixed = [n for n, c in zip(self.parameters, comp) if not var.mask[c]]
-            if fixed:
-                raise InputError(f"{self.name}: {fixed} of {self.variable!r} are fixed; free them to use the prior")
-            self._idx = (problem, var, comp)
-        return self._idx[1:]
-
-    def whitening(self, problem) -> np.ndarray:
-        return self.W[None]
-
-    def evaluate(self, problem, jacobians: bool = True) -> Linearized:
-        var, comp = self._resolve(problem)
-        raw = (problem.value(var)[comp] - self.mean)[None, :]
-        r = raw @ self.W.T
-        if not jacobians:
-            return Linearized(r, raw)
-        J = np.zeros((1, self.dim, var.size))
-        J[0][:, comp] = self.W
-        return Linearized(r, raw, [(np.array([var.index]), J)])
-
-
 def lab_prior(source, camera: str, parameters=None, *, scaled: bool = False, inflate: float = 1.0,
               lab_camera: str | None = None) -> JointParameterPrior:
     """The lab intrinsics as a joint prior on the field problem's camera ``camera``.
@@ -550,7 +483,8 @@ def lab_prior(source, camera: str, parameters=None, *, scaled: bool = False, inf
     bad = [n for n, i in zip(parameters, range(len(idx))) if not np.isfinite(sub[i, i])]
     if bad:
         raise ObservabilityError(f"the lab calibration did not determine {bad}; it cannot be a prior for them")
-    return JointParameterPrior(camera, parameters, [values[n] for n in parameters], sub)
+    return JointParameterPrior([(camera, n) for n in parameters], [values[n] for n in parameters], sub,
+                               name="lab prior")
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -132,7 +132,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
     joint = _joint_instrument_covariance(result)
     residuals = []
     for r in result.residuals:
-        entry = {"family": r.name, "group": r.group, "unit": r.unit, "labels": list(r.labels),
+        entry = {"family": r.name, "kind": r.kind, "group": r.group, "unit": r.unit, "labels": list(r.labels),
                  "raw": r.raw.tolist(), "whitened": r.whitened.tolist(), "weights": r.weights.tolist()}
         if r.angular_arcsec is not None:
             entry["angular_arcsec"] = r.angular_arcsec.tolist()
@@ -268,6 +268,8 @@ class Calibration:
     covariance: dict[str, tuple[list[str], np.ndarray]] = field(default_factory=dict)
     mounts: dict[str, tuple[str, str, ParameterSet]] = field(default_factory=dict)
     source: str = ""
+    joint_covariance: tuple[list[str], np.ndarray] | None = None  # every estimated instrument parameter
+    variance_factor: float | None = None
 
     def station_cameras(self, station: str) -> list[str]:
         return [c for s, c, _ in self.mounts.values() if s == station]
@@ -320,4 +322,9 @@ def load_calibration(path) -> Calibration:
     for name, c in data.get("covariance", {}).items():
         m = np.array([[np.nan if x is None else x for x in row] for row in c["matrix"]], float)
         cal.covariance[name] = (list(c["labels"]), m)
+    if data.get("joint_covariance"):
+        jc = data["joint_covariance"]
+        cal.joint_covariance = (list(jc["labels"]), np.array([[np.nan if x is None else x for x in row]
+                                                               for row in jc["matrix"]], float))
+    cal.variance_factor = (data.get("statistics") or {}).get("variance_factor")
     return cal

@@ -86,6 +86,17 @@ def global_test(result, alpha: float = 0.05) -> GlobalTest:
 
 
 # ----- covariance blocks -----------------------------------------------------------------------------
+def _solved_columns(result, st) -> np.ndarray:
+    """(n_est,) bool: the estimated columns of the snapshot that the solve did not hold (undetermined
+    parameters held at their start values are estimated in the snapshot but were constants of the solve)."""
+    keep = np.ones(st.n_estimated, bool)
+    cov = result.covariances
+    for key, (while_held, released) in (cov.held if cov is not None else {}).items():
+        est = np.flatnonzero(released)
+        keep[st.est_offset[key] + np.flatnonzero(~while_held[est])] = False
+    return keep
+
+
 class _Cofactors:
     """Blocks of Q = (J^T J)^-1 over the estimated parameters, dense or from a Bayes tree."""
 
@@ -99,14 +110,17 @@ class _Cofactors:
         if st.n_estimated <= dense_limit and not prob.has_gtsam_factors:
             from theograph.datum import dense_jacobian
 
-            A = dense_jacobian(prob, evaluated)
+            keep = _solved_columns(result, st)
+            A = dense_jacobian(prob, evaluated)[:, keep]
             N = A.T @ A
             try:
                 L = np.linalg.cholesky(N)
             except np.linalg.LinAlgError:
                 raise ObservabilityError("the normal matrix is singular: give the network a datum") from None
             Linv = np.linalg.inv(L)
-            self.Q = Linv.T @ Linv
+            # parameters the solve held (undetermined) were constants of it: zero cofactors
+            self.Q = np.zeros((st.n_estimated, st.n_estimated))
+            self.Q[np.ix_(keep, keep)] = Linv.T @ Linv
         else:
             self.bt = result.covariances  # answers in the problem's own (unscaled) units
             if self.bt is None:

@@ -19,6 +19,9 @@ CONTROL = (255, 255, 255)
 STATION = (200, 200, 200)
 SIGHTING = (44, 160, 44)
 DISTANCE = (188, 189, 34)
+#: Lines between two places, by observation kind (others: DISTANCE).
+LINKS = {"direction": (23, 190, 207), "angle": (23, 190, 207), "azimuth": (23, 190, 207), "zenith-angle": (227, 119, 194),
+         "height-difference": (140, 86, 75), "gnss-vector": (148, 103, 189)}
 RAY = (150, 150, 170)
 TRAJECTORY = (148, 103, 189)
 AXES = ((220, 50, 50), (50, 180, 50), (50, 90, 230))  # x, y, z

@@ -10,7 +10,8 @@ the layer is a time series, and returns the entity paths it wrote.  Entity paths
 - ``world/points/{control,tie,target}`` with ``.../ellipsoids``, and ``world/points/control_shift``
   (surveyed -> adjusted coordinates of control points under a prior);
 - ``world/rays/{S}/images`` (rotation centre -> imaged point), ``.../sightings`` (the line of sight the
-  readings give, as long as the distance to the target), ``.../distances``;
+  readings give, as long as the distance to the target), ``.../{family}`` observations between the station and
+  another place (distances, directions, zenith angles, baselines; ``world/links/{family}/{P}`` from a point);
 - ``world/images/{S}/{image}`` Transform3D + Pinhole (the frustum at the image's encoder pose), with 2-D
   children ``observed``, ``reprojected``, ``residuals`` (arrows magnified, the factor is in the label);
 - ``sensor/{C}`` every observation of camera C in one pixel frame: ``frame``, ``observed``,
@@ -214,15 +215,33 @@ def log_rays(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
                 [[p0, e] for e in ends], colors=cols,
                 labels=[f"{p} ({f})" for p, f in zip(sg.point[sel], sg.face[sel])]), static=True)
             paths.append(f"{base}/sightings")
-        ds = scene.distances
-        if ds is not None and np.any(ds.station == s.name):
-            sel = np.flatnonzero(ds.station == s.name)
-            tgt = xyz[[pidx[p] for p in ds.point[sel]]]
-            cols = np.where(ds.flagged[sel][:, None], np.array(C.FLAGGED), np.array(C.DISTANCE)).astype(np.uint8)
-            rec.log(f"{base}/distances", rr.LineStrips3D(
-                [[p0, t] for t in tgt], colors=cols,
-                labels=[f"{p}: {d:.4f} m" for p, d in zip(ds.point[sel], ds.dist_m[sel])]), static=True)
-            paths.append(f"{base}/distances")
+    paths += _log_links(rec, scene)
+    return paths
+
+
+def _place(scene: Scene, name: str) -> np.ndarray:
+    st = scene.stations.get(name)
+    return st.p_world_m if st is not None else scene.points.xyz_m[scene.points.index()[name]]
+
+
+def _log_links(rec: rr.RecordingStream, scene: Scene) -> list[str]:
+    """Observations between two places, per family: under the station they were made from
+    (``world/rays/{S}/{family}``) or, from a point, ``world/links/{family}``."""
+    ln = scene.links
+    if ln is None or not len(ln):
+        return []
+    paths = []
+    for fam in dict.fromkeys(ln.family.tolist()):
+        for frm in dict.fromkeys(ln.frm[ln.family == fam].tolist()):
+            sel = np.flatnonzero((ln.family == fam) & (ln.frm == frm))
+            base = f"world/rays/{part(frm)}" if frm in scene.stations else "world/links"
+            path = f"{base}/{part(fam)}" if base != "world/links" else f"{base}/{part(fam)}/{part(frm)}"
+            color = np.array(C.LINKS.get(str(ln.kind[sel[0]]), C.DISTANCE))
+            cols = np.where(ln.flagged[sel][:, None], np.array(C.FLAGGED), color).astype(np.uint8)
+            strips = [[_place(scene, ln.frm[i]), _place(scene, ln.to[i])] for i in sel]
+            rec.log(path, rr.LineStrips3D(strips, colors=cols,
+                                          labels=[f"{ln.to[i]}: {ln.text[i]}" for i in sel]), static=True)
+            paths.append(path)
     return paths
 
 
@@ -426,6 +445,9 @@ def summary_text(scene: Scene, style: Style) -> str:
         if im.n_images > style.max_images:
             lines.append(f"- Frusta of {style.max_images} of the {im.n_images} images are drawn (those with "
                          "flagged observations, the rest evenly spread); `sensor/` holds every observation.")
+    if scene.families:
+        lines += ["", "## Observations", "", "| family | kind | group | residual rows | RMS v/sigma |", "|---|---|---|---|---|"]
+        lines += [f"| {f.name} | {f.kind or '-'} | {f.group} | {f.rows} | {f.rms_whitened:.3g} |" for f in scene.families]
     if scene.notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in scene.notes]
     return "\n".join(lines) + "\n"

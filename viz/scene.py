@@ -20,6 +20,7 @@ Frames and units: world frame (local ENU, metres), pixels (u right, v down), rad
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -182,17 +183,43 @@ class SightingTable(_ObservationRows):
 
 
 @dataclass
-class DistanceTable(_ObservationRows):
-    """Slope distances (M rows) from a station's rotation centre to a point: ``dist_m`` (M,) m."""
+class LinkTable(_ObservationRows):
+    """Observations between two places, one row per line to draw (M rows): distances, directions, zenith
+    angles, height differences, GNSS baselines, and an angle's two sights.  ``kind`` (M,) the observation
+    kind, ``frm``, ``to`` (M,) station or point names, ``text`` (M,) the observed value in words, ``weight``
+    and ``w_test`` (M,) as in :class:`ImageTable` (an angle's two rows share its w-test)."""
 
     family: np.ndarray
     labels: list[str]
-    station: np.ndarray
-    point: np.ndarray
-    dist_m: np.ndarray
+    kind: np.ndarray
+    frm: np.ndarray
+    to: np.ndarray
+    text: np.ndarray
     weight: np.ndarray
     w_test: np.ndarray
 
+
+
+@dataclass
+class FamilySummary:
+    """One factor family of the solve: ``name``, observation ``kind`` ('' for priors made in code),
+    ``group``, ``rows`` residual rows and the RMS of its whitened residuals."""
+
+    name: str
+    kind: str
+    group: str
+    rows: int
+    rms_whitened: float
+
+
+def _families(data: dict) -> list[FamilySummary]:
+    out = []
+    for r in data.get("residuals") or []:
+        w = np.asarray([np.nan if x is None else x for x in np.asarray(r.get("whitened", []), object).ravel()], float)
+        rms = float(np.sqrt(np.nanmean(w**2))) if w.size and np.isfinite(w).any() else float("nan")
+        out.append(FamilySummary(str(r.get("family", "?")), str(r.get("kind") or ""), str(r.get("group", "")),
+                                 int(w.size), rms))
+    return out
 
 
 @dataclass
@@ -265,7 +292,8 @@ class Scene:
     mounts: dict[str, np.ndarray] = field(default_factory=dict)  # mount name -> (6,) parameters
     images: ImageTable | None = None
     sightings: SightingTable | None = None
-    distances: DistanceTable | None = None
+    links: LinkTable | None = None
+    families: list[FamilySummary] = field(default_factory=list)
     solves: list[Solve] = field(default_factory=list)
     trajectories: list[Trajectory] = field(default_factory=list)
     project: dict = field(default_factory=dict)
@@ -494,7 +522,7 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
     label = role if role in ("calibration", "intersection") else "adjustment"
     solve = Solve(label, stats, _convergence(data), source)
     scene = Scene(stations, cameras, points, mounts, solves=[solve], project=project_sec,
-                  covariance_scaled=scale != 1.0, notes=notes, source=source)
+                  covariance_scaled=scale != 1.0, notes=notes, source=source, families=_families(data))
     if obs is not None:
         _add_observations(scene, data, obs, w_tests)
     for s in scene.stations.values():
@@ -528,11 +556,12 @@ def merge(first: Scene, second: Scene) -> Scene:
                         cat(a.target, b.target))
     out = Scene(stations, cameras, points, mounts, solves=first.solves + second.solves,
                 trajectories=first.trajectories + second.trajectories, project=first.project or second.project,
+                families=first.families + second.families,
                 covariance_scaled=first.covariance_scaled, notes=first.notes + second.notes,
                 source=f"{first.source} + {second.source}")
     out.images = _concat_tables(first.images, second.images, ImageTable, offset="image")
     out.sightings = _concat_tables(first.sightings, second.sightings, SightingTable)
-    out.distances = _concat_tables(first.distances, second.distances, DistanceTable)
+    out.links = _concat_tables(first.links, second.links, LinkTable)
     return out
 
 
@@ -571,15 +600,37 @@ def _convergence(data: dict) -> Convergence | None:
                        stats.get("cost_initial"))
 
 
+#: Roles of an observation record between two places: (from role, to role) pairs, one line each.
+_LINK_ROLES = ((("from", "to"),), (("at", "bs"), ("at", "fs")), (("station", "point"),))
+
+
+def _link_roles(fam: dict):
+    for roles in _LINK_ROLES:
+        if all(fam.get(r) is not None for pair in roles for r in pair):
+            return roles
+    return None
+
+
+def _value_text(fam: dict, i: int) -> str:
+    value = fam.get("value", fam.get("dist_m"))
+    if value is None:
+        return ""
+    v = value[i]
+    if isinstance(v, list):
+        return "(" + ", ".join(f"{x:.4f}" for x in v) + ") m"
+    if fam.get("unit") == "rad":
+        return f"{math.degrees(v):.5f} deg"
+    return f"{v:.4f} m"
+
+
 def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> None:
+    """Rows of the result's observation records, by what they hold: pixels and a camera (images), readings
+    of a station on a point (sightings), two places (links), surveyed points (control)."""
     vectors = data.get("vectors") or {}
     pidx = scene.points.index()
-    img_rows, sig_rows, dist_rows = [], [], []
+    img_rows, sig_rows, link_rows = [], [], []
     for fam in obs.get("families", []):
         kind, name = fam.get("kind"), fam.get("name", "?")
-        m = len(fam.get("point", []))
-        if m == 0:
-            continue
         if kind == "control":
             for p, x in zip(fam["point"], np.asarray(fam["xyz_m"], float).reshape(-1, 3)):
                 if p in pidx:
@@ -587,11 +638,19 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
                     scene.points.target[pidx[p]] = False
                     scene.points.surveyed_xyz_m[pidx[p]] = x
             continue
-        if kind not in ("image", "sighting", "distance"):
+        pointing = fam.get("a_rad") is not None and fam.get("station") is not None and fam.get("point") is not None
+        if not pointing:
+            roles = _link_roles(fam)
+            if roles is not None:
+                _add_links(scene, data, w_tests, fam, roles, link_rows)
+            continue
+        image = fam.get("uv_px") is not None and fam.get("camera") is not None
+        m = len(fam["point"])
+        if m == 0:
             continue
         w, wt, raw = _residual_info(data, w_tests, name, m)
         known = np.array([p in pidx for p in fam["point"]]) & np.array([s in scene.stations for s in fam["station"]])
-        if kind == "image":
+        if image:
             if fam.get("mount") is None:
                 fam = {**fam, "mount": [mount_name(s_, c) for s_, c in zip(fam["station"], fam["camera"])]}
             known &= np.array([c in scene.cameras for c in fam["camera"]])
@@ -603,23 +662,21 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         for k in ("station", "camera", "mount", "point"):
             if fam.get(k) is not None:
                 rows[k] = np.asarray(fam[k], object)
-        for k in ("a_rad", "e_rad", "dist_m"):
-            if fam.get(k) is not None:
-                rows[k] = np.asarray(fam[k], float).copy()
-        if fam.get("uv_px") is not None:
+        for k in ("a_rad", "e_rad"):
+            rows[k] = np.asarray(fam[k], float).copy()
+        if image:
             rows["uv_px"] = np.asarray(fam["uv_px"], float).reshape(m, 2)
         rows["labels"] = np.asarray(fam.get("labels") or [f"{name}[{i}]" for i in range(m)], object)
         rows["weight"], rows["w_test"] = w, wt
         rows["family"] = np.full(m, name, object)
-        rows["raw"] = raw if raw is not None and raw.shape[0] == m else np.full((m, 2 if kind != "distance" else 1),
-                                                                                np.nan)
-        if kind == "image" and fam.get("readings"):
+        rows["raw"] = raw if raw is not None and raw.shape[0] == m else np.full((m, 2), np.nan)
+        if image and fam.get("readings"):
             # the adjusted readings, when the result holds the reading variables
             for i, r in enumerate(fam["readings"]):
                 if r in vectors:
                     rows["a_rad"][i], rows["e_rad"][i] = vectors[r]["values"][:2]
         sel = {k: v[known] for k, v in rows.items()}
-        {"image": img_rows, "sighting": sig_rows, "distance": dist_rows}[kind].append(sel)
+        (img_rows if image else sig_rows).append(sel)
     if img_rows:
         scene.images = _image_table(scene, img_rows)
     if sig_rows:
@@ -627,10 +684,35 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         scene.sightings = SightingTable(r["family"], list(r["labels"]), r["station"], r["point"], r["a_rad"],
                                         r["e_rad"], r["weight"], r["w_test"],
                                         _faces(scene.stations, r["station"], r["a_rad"], r["e_rad"]))
-    if dist_rows:
-        r = _concat(dist_rows)
-        scene.distances = DistanceTable(r["family"], list(r["labels"]), r["station"], r["point"], r["dist_m"],
-                                        r["weight"], r["w_test"])
+    if link_rows:
+        r = _concat(link_rows)
+        scene.links = LinkTable(r["family"], list(r["labels"]), r["kind"], r["frm"], r["to"], r["text"], r["weight"],
+                                r["w_test"])
+
+
+def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: list) -> None:
+    name = fam.get("name", "?")
+    m = len(fam[roles[0][0]])
+    if m == 0:
+        return
+    w, wt, _ = _residual_info(data, w_tests, name, m)
+    if len(w) != m:  # a family with one joint observation (a cluster): no per-row weights
+        w = np.ones(m)
+    pidx = scene.points.index()
+    labels = fam.get("labels") or [f"{name}[{i}]" for i in range(m)]
+    known = lambda n: n in pidx or n in scene.stations  # noqa: E731
+    for a_role, b_role in roles:
+        frm, to = fam[a_role], fam[b_role]
+        keep = np.array([known(x) and known(y) for x, y in zip(frm, to)], bool)
+        if not np.all(keep):
+            scene.notes.append(f"family {name}: {int((~keep).sum())} observations refer to places not in the result; "
+                               "not shown")
+        idx = np.flatnonzero(keep)
+        out.append({"family": np.full(idx.size, name, object), "labels": np.asarray(labels, object)[idx],
+                    "kind": np.full(idx.size, str(fam.get("kind")), object),
+                    "frm": np.asarray(frm, object)[idx], "to": np.asarray(to, object)[idx],
+                    "text": np.array([_value_text(fam, i) for i in idx], object), "weight": w[idx],
+                    "w_test": wt[idx]})
 
 
 def _concat(parts: list[dict]) -> dict:

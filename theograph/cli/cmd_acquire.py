@@ -193,7 +193,7 @@ def run(args):
 
     from theograph.acquisition import Throttled, record_session, take_sightings, write_project_file
     from theograph.errors import InputError, TheographError
-    from theograph.project.writer import write_csv, write_text_atomic
+    from theograph.files.writer import write_csv, write_text_atomic
     from theograph.units import rad_from_arcsec
 
     _check_args(args)

@@ -27,6 +27,9 @@ def register(subparsers) -> None:
                    help="solve even when the data cannot determine some parameters, holding those at their "
                         "starting values (they are reported); default: stop with exit code 3")
     p.add_argument("--show-fixed", action="store_true", help="also print the fixed parameters")
+    p.add_argument("--truth", type=Path, default=None, metavar="TRUTH.json",
+                   help="a simulation's truth (truth.json of 'theograph simulate'): print every estimate's "
+                        "error over its sigma")
     add_output_options(p)
     p.set_defaults(func=run)
 
@@ -77,6 +80,11 @@ def run(args):
     progress = progress_for(args)
     progress(f"loading {args.project}")
     project = load_project(args.project)
+    truth = None
+    if args.truth is not None:
+        from theograph.project.truth import read_truth
+
+        truth = read_truth(args.truth)
     n_obs = {o.name: len(o) for o in project.observations}
     progress(f"project {project.name!r}: {len(project.stations)} station(s), {len(project.cameras)} camera(s), "
              + ", ".join(f"{k} ({v})" for k, v in n_obs.items()))
@@ -96,9 +104,18 @@ def run(args):
     progress(f"wrote {path} and {len(tables)} CSV tables")
     data = solved.data
     converged = data["solver"]["converged"]
+    errors = None
+    if truth is not None:
+        from theograph.project.truth import truth_errors
+
+        errors = truth_errors(data, truth)
     if args.json:
         s = summary(data, path)
         s["tables"] = [str(t) for t in tables]
+        if errors is not None:
+            s["truth"] = {"file": str(args.truth), "max_ratio": max((e.ratio for e in errors), default=None),
+                          "errors": [{"label": e.label, "unit": e.unit, "error": e.error, "sigma": e.sigma,
+                                      "ratio": e.ratio} for e in errors]}
         emit_json(s)
     else:
         say(args, format_statistics(data))
@@ -112,6 +129,11 @@ def run(args):
             say(args, "")
         say(args, "Observability: " + (solved.result.observability.text() if solved.result.observability else "n/a"))
         say(args, "")
+        if errors is not None:
+            from theograph.project.truth import format_truth
+
+            say(args, format_truth(errors, str(args.truth)))
+            say(args, "")
         say(args, f"result: {path}")
         for t in tables:
             say(args, f"table:  {t}")

@@ -20,16 +20,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from theograph import kinds
 from theograph.errors import InputError, ObservabilityError
-from theograph.factors.distance import DistanceFactors
-from theograph.factors.priors import PointPriors, ReadingPriors
-from theograph.factors.projection import ProjectionFactors
-from theograph.factors.sighting import SightingFactors
+from theograph.factors.priors import PointPriors
 from theograph.graph import Problem
+from theograph.kinds.base import basename
 from theograph.model import camera_pose, world_from_telescope
 from theograph.model.parameters import INTRINSIC_INDEX, STATION_INDEX, ParameterSet, mount_name
 from theograph.project.model import Project
-from theograph.robust import kernel
 
 _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
 
@@ -81,16 +79,35 @@ def _calibration_sets(calibration):
     return st, mt, cam, dist
 
 
+def _used(project: Project, observations) -> tuple[list[str], dict[str, tuple[str, str]], list[str], list[str]]:
+    """(stations, mounts {name: (station, camera)}, cameras, points) the observations name, in project order
+    (stations, cameras) and order of first appearance (mounts, points)."""
+    stations, points = set(), {}
+    pairs: dict[tuple[str, str], None] = {}
+    for o in observations:
+        kind = kinds.kind_of(o)
+        for ref in kind.references(o):
+            for n in ref.names:
+                if ref.what == "station" or (ref.what in ("place", "variable") and n in project.stations):
+                    stations.add(n)
+                elif ref.what in ("point", "place"):
+                    points.setdefault(n, None)
+        for pair in kind.mounts(o):
+            pairs.setdefault(pair, None)
+            stations.add(pair[0])
+    order = list(project.stations)
+    used_stations = sorted(stations, key=order.index)
+    used_cameras = sorted({c for _, c in pairs}, key=list(project.cameras).index)
+    return used_stations, {mount_name(s, c): (s, c) for s, c in pairs}, used_cameras, list(points)
+
+
 def build_problem(project: Project, role: str = "calibration", calibration=None) -> Built:
     """The adjustment problem of the project's ``role`` observations (see the module docstring)."""
     observations = project.observations_for(role)
     if not observations:
         raise InputError(f"the project {project.name!r} has no observation files with role = {role!r}")
-    used_stations = sorted({s for o in observations for s in o.station}, key=list(project.stations).index)
+    used_stations, mounts, used_cameras, observed = _used(project, observations)
     prob = Problem()
-    pairs = list(dict.fromkeys((s, c) for o in observations if o.kind == "image" for s, c in zip(o.station, o.camera)))
-    used_cameras = sorted({c for _, c in pairs}, key=list(project.cameras).index)
-    mounts = {mount_name(s, c): (s, c) for s, c in pairs}
     if role == "intersection":
         if calibration is None:
             raise InputError("an intersection needs a calibration (a result file of 'theograph calibrate')")
@@ -118,11 +135,6 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
             cam = project.cameras[c]
             prob.add_camera(c, cam.params.copy(), cam.distortion)
     # points
-    observed = []
-    for o in observations:
-        for p in o.point:
-            if p not in observed:
-                observed.append(p)
     control = project.control
     cidx = control.index() if control is not None else {}
     control_names = [p for p in observed if p in cidx]
@@ -139,77 +151,59 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     if prior:
         idx = [cidx[p] for p in prior]
         prob.add_family(PointPriors(prior, control.xyz_m[idx], control.cov_m2[idx], name="control points",
-                                    labels=[f"{_base(control.path)}:{control.lines[i]} {p}" for p, i in zip(prior, idx)]))
+                                    labels=[f"{basename(control.path)}:{control.lines[i]} {p}" for p, i in
+                                            zip(prior, idx)]))
         built.families.append("control points")
+    ctx = kinds.BuildContext(prob, project, role)
     for o in observations:
-        for fam in _families(prob, o):
+        kinds.kind_of(o).prepare(o, ctx)
+    for o in observations:
+        kind = kinds.kind_of(o)
+        for fam in kind.families(o, ctx):
+            fam.kind = kind.name
             prob.add_family(fam)
             built.families.append(fam.name)
     return built
 
 
-def _base(path: str) -> str:
-    return path.replace("\\", "/").rsplit("/", 1)[-1]
-
-
-def _robust(o):
-    return None if o.robust is None else kernel(o.robust[0], o.robust[1])
-
-
-def _families(problem: Problem, o) -> list:
-    if o.kind == "image":
-        cams = list(o.camera)
-        if o.reading_sigma_rad is None:
-            return [ProjectionFactors(o.station, cams, o.point, o.a_rad, o.e_rad, o.uv_px, o.sigma_px, name=o.name,
-                                      robust=_robust(o), labels=o.labels())]
-        # Encoder noise is one error per image, shared by all points of that image: the readings of each
-        # image are a variable, observed once (errors in variables), not noise added to every point.
-        per_row = [f"{o.name}:{s}/{c}/{i}" for s, c, i in zip(o.station, o.camera, o.image)]
-        first: dict[str, int] = {}
-        for row, name in enumerate(per_row):
-            first.setdefault(name, row)
-        rows = np.array(list(first.values()), int)
-        for name, row in first.items():
-            problem.add_readings(name, o.a_rad[row], o.e_rad[row])
-        priors = ReadingPriors(list(first), o.a_rad[rows], o.e_rad[rows], o.reading_sigma_rad[rows],
-                               name=f"{o.name} encoder readings")
-        return [priors, ProjectionFactors(o.station, cams, o.point, o.a_rad, o.e_rad, o.uv_px, o.sigma_px,
-                                          readings=per_row, name=o.name, robust=_robust(o), labels=o.labels())]
-    if o.kind == "sighting":
-        return [SightingFactors(o.station, o.point, o.a_rad, o.e_rad, o.sigma_a_rad, o.sigma_e_rad,
-                                centring_sigma_m=o.centring_sigma_m, name=o.name, robust=_robust(o),
-                                labels=o.labels())]
-    return [DistanceFactors(o.station, o.point, o.dist_m, o.sigma_m, name=o.name, robust=_robust(o),
-                            labels=o.labels())]
-
-
 # ----------------------------------------------------------------------------------- starting values
-def rays(problem: Problem, o) -> tuple[np.ndarray, np.ndarray]:
-    """Origins (M, 3) and unit directions (M, 3), world frame, of the rays of image or sighting rows ``o``
-    at the problem's current station (mount and camera) values.  Image rays ignore lens distortion."""
-    st = np.stack([problem.value(s) for s in o.station])
-    if o.kind == "sighting":
-        R = world_from_telescope(st, o.a_rad, o.e_rad)
-        return st[:, _XYZ], R[:, :, 2]
-    mt = np.stack([problem.value(mount_name(s, c)) for s, c in zip(o.station, o.camera)])
-    cam = np.stack([problem.value(c)[:4] for c in o.camera])
-    R_wc, p_wc = camera_pose(st, mt, o.a_rad, o.e_rad)
-    f = cam[:, INTRINSIC_INDEX["focal_px"]]
-    x = (o.uv_px[:, 0] - cam[:, INTRINSIC_INDEX["cx_px"]]) / f
-    y = (o.uv_px[:, 1] - cam[:, INTRINSIC_INDEX["cy_px"]]) / (f * cam[:, INTRINSIC_INDEX["aspect"]])
-    d = np.einsum("nij,nj->ni", R_wc, np.column_stack([x, y, np.ones_like(x)]))
-    return p_wc, d / np.linalg.norm(d, axis=1, keepdims=True)
+def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (K, 3) and unit directions (K, 3), world frame, of the lines of sight ``pt``
+    (:class:`~theograph.kinds.base.Pointings`) at the problem's current station, mount and camera values:
+    the telescope's for rows without a camera, the camera's (lens distortion ignored) for the others."""
+    k = len(pt)
+    st = np.stack([problem.value(s) for s in pt.station]).reshape(k, -1)
+    origin = st[:, _XYZ].copy()
+    R = world_from_telescope(st, pt.a_rad, pt.e_rad)
+    d = R[:, :, 2].copy()
+    cam_rows = np.array([c is not None for c in pt.camera], bool)
+    if np.any(cam_rows):
+        sel = np.flatnonzero(cam_rows)
+        mt = np.stack([problem.value(mount_name(pt.station[i], pt.camera[i])) for i in sel])
+        cam = np.stack([problem.value(pt.camera[i])[:4] for i in sel])
+        R_wc, p_wc = camera_pose(st[sel], mt, pt.a_rad[sel], pt.e_rad[sel])
+        f = cam[:, INTRINSIC_INDEX["focal_px"]]
+        x = (pt.uv_px[sel, 0] - cam[:, INTRINSIC_INDEX["cx_px"]]) / f
+        y = (pt.uv_px[sel, 1] - cam[:, INTRINSIC_INDEX["cy_px"]]) / (f * cam[:, INTRINSIC_INDEX["aspect"]])
+        dc = np.einsum("nij,nj->ni", R_wc, np.column_stack([x, y, np.ones_like(x)]))
+        origin[sel], d[sel] = p_wc, dc / np.linalg.norm(dc, axis=1, keepdims=True)
+    return origin, d
 
 
 def initial_points(project: Project, problem: Problem, observations, names) -> dict[str, np.ndarray]:
-    """Starting coordinates (3,) m of the unknown points ``names``: from ``[points]`` when given, else
-    intersected from the rays of ``observations``.  Raises ObservabilityError for a point that its
-    observations cannot fix (one ray and no distance, or parallel rays)."""
+    """Starting coordinates (3,) m of the unknown points ``names``: from ``[points]``, else from what the
+    kinds give (coordinates, priors), else intersected from the lines of sight of ``observations`` (with a
+    measured distance: the polar point), else carried along GNSS baselines from known places.  Raises
+    ObservabilityError for a point that its observations cannot locate."""
     out = {}
     approx = project.approximate
     if approx is not None:
         for n, xyz in zip(approx.names, approx.xyz_m):
             if n in names:
+                out[n] = np.asarray(xyz, float)
+    for o in observations:
+        for n, xyz in kinds.kind_of(o).positions(o).items():
+            if n in names and n not in out:
                 out[n] = np.asarray(xyz, float)
     todo = [n for n in names if n not in out]
     if not todo:
@@ -221,30 +215,29 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
     where: dict[str, str] = {}
     dist = {}
     for o in observations:
-        if o.kind == "distance":
-            for s, p, dm in zip(o.station, o.point, o.dist_m):
-                dist.setdefault((s, p), float(dm))
+        for frm, to, dm in kinds.kind_of(o).ranges(o):
+            dist.setdefault((frm, to), float(dm))
     polar: dict[str, list[np.ndarray]] = {n: [] for n in todo}
     for o in observations:
-        if o.kind == "distance":
+        pt = kinds.kind_of(o).pointings(o)
+        if pt is None:
             continue
-        sel = [i for i, p in enumerate(o.point) if p in want]
+        sel = [i for i, p in enumerate(pt.point) if p in want]
         if not sel:
             continue
-        origin, d = rays(problem, o)
+        origin, d = rays(problem, pt)
         for i in sel:
-            p = o.point[i]
+            p = pt.point[i]
             P = np.eye(3) - np.outer(d[i], d[i])
             A[p] += P
             b[p] += P @ origin[i]
             count[p] += 1
-            where.setdefault(p, f"{_base(o.path)} line {o.lines[i]}")
-            if (o.station[i], p) in dist:
+            where.setdefault(p, o.where(int(pt.rows[i])))
+            if (pt.station[i], p) in dist:
                 # ray plus distance (polar point): good even where rays from two stations are nearly parallel
-                polar[p].append(origin[i] + d[i] * dist[(o.station[i], p)])
+                polar[p].append(origin[i] + d[i] * dist[(pt.station[i], p)])
+    unresolved = {}
     for p in todo:
-        if count[p] == 0:
-            raise ObservabilityError(f"point {p!r} has only distances and no directions; it cannot be located")
         if polar[p]:
             out[p] = np.mean(polar[p], axis=0)
             continue
@@ -252,7 +245,35 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
         if count[p] >= 2 and w[0] > 1e-8 * count[p]:
             out[p] = np.linalg.solve(A[p], b[p])
             continue
-        why = "only one ray" if count[p] < 2 else "only parallel rays"
-        raise ObservabilityError(f"point {p!r} ({where[p]}) has {why} and no distance: it cannot be located; "
-                                 "observe it from a second station or give its coordinates as control")
+        unresolved[p] = ("no line of sight" if count[p] == 0 else "only one ray" if count[p] < 2
+                         else "only parallel rays")
+    if unresolved:
+        _carry_offsets(problem, observations, out, unresolved)
+    for p, why in unresolved.items():
+        if p in out:
+            continue
+        at = f" ({where[p]})" if p in where else ""
+        raise ObservabilityError(f"point {p!r}{at} has {why} and no distance or baseline from a known place: it "
+                                 "cannot be located; observe it from a second station or give its coordinates "
+                                 "(as control, or in [points])")
     return out
+
+
+def _carry_offsets(problem, observations, out, unresolved) -> None:
+    """Start points along coordinate differences (GNSS baselines) from places already placed."""
+    offsets = [x for o in observations for x in kinds.kind_of(o).offsets(o)]
+
+    def known(name):
+        if name in out:
+            return out[name]
+        var = problem.by_name.get(name)
+        return None if var is None else problem.value(var)[:3]
+
+    changed = True
+    while changed:
+        changed = False
+        for frm, to, d in offsets:
+            for a, b, sign in ((frm, to, 1.0), (to, frm, -1.0)):
+                if b in unresolved and b not in out and known(a) is not None:
+                    out[b] = known(a) + sign * np.asarray(d, float)
+                    changed = True

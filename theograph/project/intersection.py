@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from theograph import kinds
 from theograph.errors import FileFormatError, InputError
 from theograph.model.parameters import mount_name
 
@@ -135,10 +136,10 @@ def group_target_epochs(observations, station_order, epochs: str = "auto") -> li
     rank = {s: i for i, s in enumerate(station_order)}
     groups: dict[tuple[str, str | None], TargetEpoch] = {}
     for fi, o in enumerate(observations):
-        images = getattr(o, "image", None)
+        images = o.image
         for r, point in enumerate(o.point):
             target, epoch = (point, None) if epochs == "none" else split_epoch(point)
-            if images is not None and epochs == "auto":
+            if images[r] is not None and epochs == "auto":
                 _, img_epoch = split_epoch(images[r])
                 if img_epoch is not None:
                     if epoch is not None and epoch != img_epoch:
@@ -426,40 +427,40 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
         raise InputError(f"the project {project.name!r} ({project.path}) has no observation files with "
                          "role = \"intersection\"; mark the target files with role = \"intersection\"")
     notes = []
-    used = [o for o in files if o.kind in ("image", "sighting")]
+    used = []
     for o in files:
-        if o.kind == "distance":
-            notes.append(f"{_base(o.path)}: distances are not used by the batched intersection "
+        pt = kinds.kind_of(o).pointings(o)
+        if pt is None:
+            notes.append(f"{_base(o.path)}: {o.kind} observations are not used by the batched intersection "
                          f"({len(o)} rows ignored)")
+            continue
+        used.append(_Sights(o, pt))
         if o.robust is not None:
             notes.append(f"{_base(o.path)}: robust = {o.robust[0]!r} is not applied (least squares per target)")
-        if o.kind == "sighting" and o.centring_sigma_m > 0:
-            notes.append(f"{_base(o.path)}: centring_sigma = {o.centring_sigma_m} m is not modelled (reading "
-                         "noise only)")
-        if o.kind == "image":
-            diff = np.flatnonzero(o.sigma_px[:, 0] != o.sigma_px[:, 1])
-            if diff.size:
-                r = int(diff[0])
-                raise FileFormatError(
-                    f"sigma_u_px {o.sigma_px[r, 0]} and sigma_v_px {o.sigma_px[r, 1]} differ; the batched "
-                    "intersection needs one pixel sigma per observation (use sigma_px)",
-                    path=o.path, line=o.lines[r], field="sigma_u_px")
+        notes += [f"{_base(o.path)}: {n}" for n in pt.notes]
+        diff = np.flatnonzero(pt.sigma_px[:, 0] != pt.sigma_px[:, 1])
+        if diff.size:
+            r = int(diff[0])
+            raise FileFormatError(
+                f"sigma_u_px {pt.sigma_px[r, 0]} and sigma_v_px {pt.sigma_px[r, 1]} differ; the batched "
+                "intersection needs one pixel sigma per observation (use sigma_px)",
+                path=o.path, line=o.lines[int(pt.rows[r])], field="sigma_u_px")
     if not used:
-        raise InputError(f"the project {project.name!r} has no image or sighting files with role = "
+        raise InputError(f"the project {project.name!r} has no lines of sight (images, sightings) with role = "
                          "\"intersection\" (distances alone cannot locate a target)")
     cal = calibration_source(calibration)
 
     # stations: one intersection station per (station, camera) of the images, and per station of the
     # sightings (the telescope)
-    kinds = {}
+    slots = {}
     for o in used:
         for r, s in enumerate(o.station):
-            kinds.setdefault(_slot_key(o, r), None)
-    for (s, kind, cam) in kinds:
+            slots.setdefault(_slot_key(o, r), None)
+    for (s, cam) in slots:
         if s not in cal.stations:
             raise InputError(f"station {s!r} (used in the intersection files) is not in the calibration "
                              f"{cal.source} (it has {', '.join(cal.stations) or 'no stations'})")
-        if kind == "image":
+        if cam is not None:
             if cam not in cal.cameras:
                 raise InputError(f"camera {cam!r} of station {s!r} is not in the calibration {cal.source} (it has "
                                  f"{', '.join(cal.cameras) or 'no cameras'})")
@@ -467,9 +468,9 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
                 raise InputError(f"camera {cam!r} on station {s!r} is not in the calibration {cal.source} (it has "
                                  f"the mounts {', '.join(cal.mounts) or 'none'})")
     objects = {}
-    for key in kinds:
-        s, kind, cam = key
-        if kind == "image":
+    for key in slots:
+        s, cam = key
+        if cam is not None:
             vec, dist = cal.cameras[cam]
             objects[key] = IntersectionStation(s, cal.stations[s], vec, dist, cam, cal.mounts[mount_name(s, cam)])
         else:
@@ -477,7 +478,7 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
     cov, cov_kind = None, None
     if uncertainty == "propagate":
         progress("calibration covariance: " + ("joint" if covariance == "joint" else "per-variable blocks"))
-        names = [s for s, _, _ in kinds] + [n for s, k, c in kinds if c for n in (mount_name(s, c), c)]
+        names = [s for s, _ in slots] + [n for s, c in slots if c for n in (mount_name(s, c), c)]
         cov, cov_kind = calibration_covariance(cal, names, covariance)
         wanted = {lab for obj in objects.values() for lab in obj.labels()}
         if not wanted.intersection(cov.labels):
@@ -531,9 +532,9 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
     conv = np.zeros(T, bool)
     iterations = 0
     if T:
-        st_cols = [objects[c[:3]] for c in columns]
-        sig_px = np.array([c[3][0] if c[1] == "image" else 1.0 for c in columns])
-        sig_read = np.array([[c[3][1], c[3][2]] for c in columns])
+        st_cols = [objects[c[:2]] for c in columns]
+        sig_px = np.array([c[2][0] if c[1] is not None else 1.0 for c in columns])
+        sig_read = np.array([[c[2][1], c[2][2]] for c in columns])
         for c0 in range(0, T, CHUNK):
             c1 = min(T, c0 + CHUNK)
             n = c1 - c0
@@ -545,7 +546,7 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
                 for c, fi, r in place:
                     o = used[fi]
                     a[i, c], e[i, c] = o.a_rad[r], o.e_rad[r]
-                    uv[i, c] = o.uv_px[r] if o.kind == "image" else 0.0
+                    uv[i, c] = o.uv_px[r] if o.camera[r] is not None else 0.0
                     mask[i, c] = True
             res = intersect(st_cols, a, e, uv, mask=mask, sigma_px=sig_px, sigma_read_rad=sig_read,
                             calibration=uncertainty, calibration_covariance=cov, return_sensitivity=want_g)
@@ -590,28 +591,39 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
     return out
 
 
-def _slot_key(o, r) -> tuple[str, str, str | None]:
-    """(station, kind, camera) of one row: an image's camera, None for a sighting."""
-    return (o.station[r], o.kind, o.camera[r] if o.kind == "image" else None)
+class _Sights:
+    """One intersection file's lines of sight (its kind's :class:`~theograph.kinds.base.Pointings`) with the
+    file's name, path and the lines of those rows."""
+
+    def __init__(self, obs, pt):
+        self.obs, self.pt = obs, pt
+        self.name, self.path = obs.name, obs.path
+        self.lines = [obs.lines[int(r)] for r in pt.rows]
+        self.station, self.camera, self.point, self.image = pt.station, pt.camera, pt.point, pt.image
+        self.a_rad, self.e_rad, self.uv_px = pt.a_rad, pt.e_rad, pt.uv_px
+
+    def __len__(self) -> int:
+        return len(self.pt)
+
+    def labels(self) -> list[str]:
+        return list(self.pt.labels)
+
+
+def _slot_key(o, r) -> tuple[str, str | None]:
+    """(station, camera) of one row: an image's camera, None for the telescope."""
+    return (o.station[r], o.camera[r])
 
 
 def _noise(o, r) -> tuple[float, float, float]:
     """(sigma_px, sigma_a_rad, sigma_e_rad) of one row (0 where the file gives no reading noise)."""
-    if o.kind == "image":
-        rs = o.reading_sigma_rad
-        return (float(o.sigma_px[r, 0]), 0.0 if rs is None else float(rs[r, 0]), 0.0 if rs is None else float(rs[r, 1]))
-    return (0.0, float(o.sigma_a_rad[r]), float(o.sigma_e_rad[r]))
+    pt = o.pt
+    return (float(pt.sigma_px[r, 0]), float(pt.sigma_read_rad[r, 0]), float(pt.sigma_read_rad[r, 1]))
 
 
 def _residuals(ix: ProjectIntersection, used, placement, objects):
-    """Result-file residual entries and observation records, one per file, of the rows of the resolved
-    target-epochs (predicted - observed at the intersected point; whitened with the observation's
-    covariance, pixel plus encoder noise, as in the intersection)."""
-    from theograph.model import project as model_project
-    from theograph.model import sight
-    from theograph.model.parameters import CAMERA_INDEX
-    from theograph.units import arcsec_from_rad
-
+    """Result-file residual entries and observation records, one per file (two for a file with images and
+    telescope readings), of the rows of the resolved target-epochs (predicted - observed at the intersected
+    point; whitened with the observation's covariance, pixel plus encoder noise, as in the intersection)."""
     per_file: dict[int, list[tuple[int, int]]] = {}  # file -> [(row, target index)]
     for ti, place in enumerate(placement):
         for _, fi, r in place:
@@ -619,65 +631,79 @@ def _residuals(ix: ProjectIntersection, used, placement, objects):
     entries, records = [], []
     for fi in sorted(per_file):
         o = used[fi]
-        rows = sorted(per_file[fi])
-        idx = np.array([r for r, _ in rows], int)
-        tix = np.array([t for _, t in rows], int)
-        p = ix.points[tix]
-        m = idx.size
-        raw = np.zeros((m, 2))
-        L = np.zeros((m, 2, 2))
-        stations = [o.station[r] for r in idx]
-        keys = [_slot_key(o, r) for r in idx]
-        for key in dict.fromkeys(keys):
-            sel = np.array([k for k, kk in enumerate(keys) if kk == key], int)
-            obj = objects[key]
-            S = np.broadcast_to(obj.station, (sel.size, obj.station.size))
-            a, e = o.a_rad[idx[sel]], o.e_rad[idx[sel]]
-            if o.kind == "image":
-                M = np.broadcast_to(obj.mount, (sel.size, obj.mount.size))
-                C = np.broadcast_to(obj.camera, (sel.size, obj.camera.size))
-                pr = model_project(S, M, C, a, e, p[sel], obj.distortion, jacobians=True, check_depth=False)
-                raw[sel] = pr.uv - o.uv_px[idx[sel]]
-                Jr = pr.d_read
-                var = np.zeros((sel.size, 2, 2))
-                var[:, 0, 0] = o.sigma_px[idx[sel], 0] ** 2
-                var[:, 1, 1] = o.sigma_px[idx[sel], 1] ** 2
-                rs = o.reading_sigma_rad
-                if rs is not None:
-                    D = np.zeros((sel.size, 2, 2))
-                    D[:, 0, 0], D[:, 1, 1] = rs[idx[sel], 0] ** 2, rs[idx[sel], 1] ** 2
-                    var = var + Jr @ D @ np.swapaxes(Jr, 1, 2)
-            else:
-                sg = sight(S, a, e, p[sel], jacobians=True)
-                raw[sel] = sg.offset
-                Jr = sg.d_read
-                D = np.zeros((sel.size, 2, 2))
-                D[:, 0, 0], D[:, 1, 1] = o.sigma_a_rad[idx[sel]] ** 2, o.sigma_e_rad[idx[sel]] ** 2
-                var = Jr @ D @ np.swapaxes(Jr, 1, 2)
-            L[sel] = np.linalg.cholesky(var)
-        white = np.linalg.solve(L, raw[:, :, None])[:, :, 0]
-        all_labels = o.labels()
-        labels = [all_labels[r] for r in idx]
-        entry = {"family": o.name, "group": o.kind, "unit": "px" if o.kind == "image" else "rad", "labels": labels,
-                 "raw": raw.tolist(), "whitened": white.tolist(), "weights": [1.0] * m,
-                 "target_epoch": [ix.targets[t].name for t in tix]}
-        if o.kind == "image":
-            f = np.array([objects[k].camera[CAMERA_INDEX["focal_px"]] for k in keys])
-            asp = np.array([objects[k].camera[CAMERA_INDEX["aspect"]] for k in keys])
-            entry["angular_arcsec"] = arcsec_from_rad(np.arctan(raw / np.column_stack([f, f * asp]))).tolist()
-        else:
-            entry["angular_arcsec"] = arcsec_from_rad(raw).tolist()
-        entries.append(entry)
-        rec = {"name": o.name, "kind": o.kind, "station": stations,
-               "point": [ix.targets[t].name for t in tix], "a_rad": o.a_rad[idx].tolist(),
-               "e_rad": o.e_rad[idx].tolist(), "labels": labels}
-        if o.kind == "image":
-            rec["camera"] = [k[2] for k in keys]
-            rec["mount"] = [mount_name(k[0], k[2]) for k in keys]
-            rec["readings"] = None
-            rec["uv_px"] = o.uv_px[idx].tolist()
-        records.append(rec)
+        rows_all = sorted(per_file[fi])
+        both = len({o.camera[r] is None for r, _ in rows_all}) == 2
+        for telescope in (False, True):
+            rows = [(r, t) for r, t in rows_all if (o.camera[r] is None) == telescope]
+            if rows:
+                name = o.name if not both else f"{o.name} {'readings' if telescope else 'images'}"
+                entry, rec = _file_residuals(ix, o, rows, objects, telescope, name)
+                entries.append(entry)
+                records.append(rec)
     return entries, records
+
+
+def _file_residuals(ix, o, rows, objects, telescope: bool, name: str):
+    """The residual entry and observation record of one file's image rows or its telescope rows."""
+    from theograph.model import project as model_project
+    from theograph.model import sight
+    from theograph.model.parameters import CAMERA_INDEX
+    from theograph.units import arcsec_from_rad
+
+    idx = np.array([r for r, _ in rows], int)
+    tix = np.array([t for _, t in rows], int)
+    p = ix.points[tix]
+    m = idx.size
+    raw = np.zeros((m, 2))
+    L = np.zeros((m, 2, 2))
+    stations = [o.station[r] for r in idx]
+    keys = [_slot_key(o, r) for r in idx]
+    rs = o.pt.sigma_read_rad
+    for key in dict.fromkeys(keys):
+        sel = np.array([k for k, kk in enumerate(keys) if kk == key], int)
+        obj = objects[key]
+        S = np.broadcast_to(obj.station, (sel.size, obj.station.size))
+        a, e = o.a_rad[idx[sel]], o.e_rad[idx[sel]]
+        D = np.zeros((sel.size, 2, 2))
+        D[:, 0, 0], D[:, 1, 1] = rs[idx[sel], 0] ** 2, rs[idx[sel], 1] ** 2
+        if not telescope:
+            M = np.broadcast_to(obj.mount, (sel.size, obj.mount.size))
+            C = np.broadcast_to(obj.camera, (sel.size, obj.camera.size))
+            pr = model_project(S, M, C, a, e, p[sel], obj.distortion, jacobians=True, check_depth=False)
+            raw[sel] = pr.uv - o.uv_px[idx[sel]]
+            Jr = pr.d_read
+            var = np.zeros((sel.size, 2, 2))
+            var[:, 0, 0] = o.pt.sigma_px[idx[sel], 0] ** 2
+            var[:, 1, 1] = o.pt.sigma_px[idx[sel], 1] ** 2
+            if np.any(D):
+                var = var + Jr @ D @ np.swapaxes(Jr, 1, 2)
+        else:
+            sg = sight(S, a, e, p[sel], jacobians=True)
+            raw[sel] = sg.offset
+            Jr = sg.d_read
+            var = Jr @ D @ np.swapaxes(Jr, 1, 2)
+        L[sel] = np.linalg.cholesky(var)
+    white = np.linalg.solve(L, raw[:, :, None])[:, :, 0]
+    all_labels = o.labels()
+    labels = [all_labels[r] for r in idx]
+    entry = {"family": name, "group": "sighting" if telescope else "image", "unit": "rad" if telescope else "px",
+             "labels": labels, "raw": raw.tolist(), "whitened": white.tolist(), "weights": [1.0] * m,
+             "target_epoch": [ix.targets[t].name for t in tix]}
+    if not telescope:
+        f = np.array([objects[k].camera[CAMERA_INDEX["focal_px"]] for k in keys])
+        asp = np.array([objects[k].camera[CAMERA_INDEX["aspect"]] for k in keys])
+        entry["angular_arcsec"] = arcsec_from_rad(np.arctan(raw / np.column_stack([f, f * asp]))).tolist()
+    else:
+        entry["angular_arcsec"] = arcsec_from_rad(raw).tolist()
+    rec = {"name": name, "kind": "sighting" if telescope else "image", "station": stations,
+           "point": [ix.targets[t].name for t in tix], "a_rad": o.a_rad[idx].tolist(),
+           "e_rad": o.e_rad[idx].tolist(), "labels": labels}
+    if not telescope:
+        rec["camera"] = [k[1] for k in keys]
+        rec["mount"] = [mount_name(k[0], k[1]) for k in keys]
+        rec["readings"] = None
+        rec["uv_px"] = o.uv_px[idx].tolist()
+    return entry, rec
 
 
 # ----------------------------------------------------------------------------------- output
@@ -854,7 +880,7 @@ def csv_rows(ix: ProjectIntersection) -> tuple[list[str], list[list]]:
 
 
 def write_intersection_csv(ix: ProjectIntersection, path) -> Path:
-    from theograph.project.writer import write_csv
+    from theograph.files.writer import write_csv
 
     header, rows = csv_rows(ix)
     fr = ix.project.frame
@@ -872,7 +898,7 @@ def write_json(ix: ProjectIntersection, path) -> Path:
     :data:`INDENT_LIMIT` target-epochs, compact beyond (Python's JSON encoder is ~10x faster then)."""
     import json
 
-    from theograph.project.writer import write_text_atomic
+    from theograph.files.writer import write_text_atomic
 
     indent = 1 if len(ix.targets) <= INDENT_LIMIT else None
     return write_text_atomic(path, json.dumps(ix.document, indent=indent, allow_nan=False) + "\n")

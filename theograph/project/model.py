@@ -5,19 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from theograph.kinds.base import Observations
 from theograph.model.parameters import ParameterSet
-from theograph.project.observations import (
-    ApproximatePoints,
-    ControlPoints,
-    Distances,
-    ImageObservations,
-    Sightings,
-)
+from theograph.project.control import ApproximatePoints, ControlPoints
 
 SCHEMA = "theograph.project/1"
-
-Observations = ImageObservations | Sightings | Distances
-
 
 @dataclass
 class FrameSpec:
@@ -89,16 +81,24 @@ class Project:
     def observations_for(self, role: str) -> list[Observations]:
         return [o for o in self.observations if o.role == role]
 
+    def _relative(self, path) -> str:
+        """A file the project names, relative to the project file's directory where it lies below it."""
+        try:
+            return Path(path).resolve().relative_to(self.directory.resolve()).as_posix()
+        except ValueError:
+            return str(path)
+
     def summary(self) -> dict:
         """The project section of a result file."""
         out = {"schema": SCHEMA, "name": self.name, "file": str(self.path.resolve()), "description": self.description,
                "stations": {n: {"cameras": s.cameras} for n, s in self.stations.items()},
                "cameras": {n: {"distortion": c.distortion, "width_px": c.width_px, "height_px": c.height_px}
                            for n, c in self.cameras.items()},
-               "observations": [{"type": o.kind, "file": o.path, "name": o.name, "role": o.role, "count": len(o)}
-                                for o in self.observations]}
+               "observations": [{"type": o.kind, "file": self._relative(o.path), "name": o.name, "role": o.role,
+                                 "count": len(o)} for o in self.observations]}
         if self.control is not None:
-            out["control"] = {"file": self.control.path, "crs": self.control.crs, "count": len(self.control)}
+            out["control"] = {"file": self._relative(self.control.path), "crs": self.control.crs,
+                              "count": len(self.control)}
         if self.frame is not None:
             out["frame"] = {"crs": self.frame.crs, "origin": list(self.frame.origin)}
         else:

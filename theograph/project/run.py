@@ -75,7 +75,7 @@ def _finite_only(obj):
 
 
 def save(solved: Solved, path) -> Path:
-    from theograph.project.writer import default_permissions
+    from theograph.files.writer import default_permissions
 
     path = write_json_atomic(path, solved.data)
     default_permissions(path)  # write_json_atomic's temporary file is private (0600)

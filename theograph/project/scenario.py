@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from theograph import kinds
 from theograph.errors import FileFormatError, GeometryError, InputError
+from theograph.files.params import parameter_set
+from theograph.files.toml import TomlDocument, suggestion
+from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
+from theograph.kinds.image import ImageObservations
+from theograph.kinds.sighting import Sightings
+from theograph.kinds.slope_distance import SlopeDistanceObservations
 from theograph.model import distortion as distortion_models
 from theograph.model import project as project_pixels
 from theograph.model import readings_for_pixel, sight
@@ -29,16 +36,14 @@ from theograph.model.parameters import (
     split_theodolite_camera,
     theodolite_camera_parameters,
 )
-from theograph.project._toml import TomlDocument, suggestion
 from theograph.project.loader import local_frame
 from theograph.project.model import SCHEMA as PROJECT_SCHEMA
-from theograph.project.params import parameter_set
-from theograph.project.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
-from theograph.units import deg_from_rad, rad_from_arcsec, rad_from_deg, wrap_two_pi
+from theograph.units import rad_from_arcsec, rad_from_deg, wrap_two_pi
 
 SCHEMA = "theograph.scenario/1"
 TOP_KEYS = ("schema", "name", "description", "seed", "frame", "noise", "start", "cameras", "stations", "control",
-            "tie", "targets", "solver")
+            "tie", "targets", "observations", "solver")
+PAIR_KEYS = ("type", "name", "from", "to")
 NOISE_DEFAULTS = {"sigma_px": 0.3, "sigma_reading_arcsec": 0.0, "sigma_hz_arcsec": 1.0, "sigma_v_arcsec": 1.0,
                   "sigma_dist_m": 0.002, "control_sigma_m": 0.002}
 START_DEFAULTS = {"position_m": 0.05, "orientation_deg": 0.5, "mount_deg": 0.3, "angle_arcsec": 30.0,
@@ -88,6 +93,19 @@ class Scenario:
     targets: dict[str, np.ndarray]
     seen_by: dict[str, list[str]]
     solver: dict = field(default_factory=dict)
+    pairs: list[PairPlan] = field(default_factory=list)
+
+
+@dataclass
+class PairPlan:
+    """A scenario's ``[[observations]]`` entry: a kind observed from each place of ``frm`` to each other place
+    of ``to`` with noise ``sigma`` (the kind's unit, internal)."""
+
+    kind: object
+    name: str
+    frm: list[str]
+    to: list[str]
+    sigma: float
 
 
 def scenario_directory() -> Path:
@@ -226,10 +244,54 @@ def load_scenario(name_or_path) -> Scenario:
     frame = d.get("frame")
     if control_crs != "local" and frame is None:
         raise doc.error("control coordinates in a CRS need a [frame]", ("control", "crs"))
+    groups["stations"] = list(stations)
     return Scenario(str(file_path), d.get("name", file_path.stem), d.get("description", ""), seed, frame,
                     _numbers(doc, d.get("noise"), NOISE_DEFAULTS, ("noise",)),
                     _numbers(doc, d.get("start"), START_DEFAULTS, ("start",)), cameras, stations, control,
-                    control_crs, tie, targets, seen_by, d.get("solver", {}))
+                    control_crs, tie, targets, seen_by, d.get("solver", {}), _pair_plans(doc, d, groups))
+
+
+def _pair_plans(doc, d, groups) -> list[PairPlan]:
+    """The ``[[observations]]`` entries: ``type`` (a kind simulated from pairs of places), ``from`` and ``to``
+    (lists of names or the groups 'stations', 'control', 'tie', 'all'), ``sigma_<unit>``, ``name``."""
+    from theograph import kinds
+    from theograph.files.entries import ANGLE_KEY_UNITS, LENGTH_KEY_UNITS, unit_value
+
+    entries = d.get("observations", [])
+    if not isinstance(entries, list):
+        raise doc.error("expected [[observations]] entries", ("observations",))
+    out, names = [], set()
+    places = dict(groups)
+    places["all"] = groups["stations"] + groups["all"]
+    for i, e in enumerate(entries):
+        path = ("observations", i)
+        if not isinstance(e, dict):
+            raise doc.error(f"expected a table, got {e!r}", path)
+        try:
+            kind = kinds.get(str(e.get("type")))
+        except InputError as exc:
+            raise doc.error(str(exc), path + ("type",)) from None
+        if not kind.simulated_from_pairs:
+            simulated = [k.name for k in kinds.KINDS.values() if k.simulated_from_pairs]
+            raise doc.error(f"kind {kind.name!r} is not simulated from pairs of places (these are: "
+                            f"{', '.join(simulated)})", path + ("type",))
+        sigma_opt = next(o for o in kind.options if o.name == "sigma")
+        units = tuple(u for u in ANGLE_KEY_UNITS if u != "dms") if sigma_opt.quantity == "angle" else LENGTH_KEY_UNITS
+        allowed = PAIR_KEYS + tuple(f"sigma_{u}" for u in units)
+        for k in e:
+            if k not in allowed:
+                raise doc.error(f"unknown key {k!r}{suggestion(k, allowed)}", path + (k,))
+        sigma = unit_value(doc, e, "sigma", units, path, positive=True, what="sigma")
+        if sigma is None:
+            raise doc.error(f"missing the noise sigma_{units[0]} = ...", path)
+        name = e.get("name", kind.name.replace("-", "_") + "s")
+        if not isinstance(name, str) or name in names:
+            raise doc.error(f"expected a distinct name, got {name!r}", path + ("name",))
+        names.add(name)
+        frm = _names(doc, e.get("from", "stations"), path + ("from",), places)
+        to = _names(doc, e.get("to", "control"), path + ("to",), places)
+        out.append(PairPlan(kind, name, frm, to, sigma))
+    return out
 
 
 # ----------------------------------------------------------------------------------- simulating
@@ -309,8 +371,8 @@ def _image_rows(rng, sc: Scenario, name: str, st: StationTruth, points: list[str
         if not ok[i]:
             continue
         counter[0] += 1
-        rows.append([name, f"{name}-{counter[0]:04d}", p, float(deg_from_rad(wrap_two_pi(a_obs[i]))),
-                     float(deg_from_rad(e_obs[i])), float(uv_obs[i, 0]), float(uv_obs[i, 1]), sig, f])
+        rows.append((name, f"{name}-{counter[0]:04d}", p, float(wrap_two_pi(a_obs[i])), float(e_obs[i]),
+                     float(uv_obs[i, 0]), float(uv_obs[i, 1]), sig, f))
     return rows
 
 
@@ -335,6 +397,43 @@ def _perturb(rng, ps: ParameterSet, start: dict, camera: CameraTruth | None = No
         elif ps.specs[ps.index(n)].unit == "rad":
             out[n] = ps[n] + rng.normal(0, rad_from_arcsec(start["angle_arcsec"]))
     return out
+
+
+def _truth_problem(sc: Scenario):
+    """The scenario's truth as a problem (stations and points), for kinds that predict their values."""
+    from theograph.graph import Problem
+
+    prob = Problem()
+    for name, st in sc.stations.items():
+        prob.add_station(name, split_theodolite_camera(st.params)[0])
+    for grp in (sc.control, sc.tie, sc.targets):
+        for n, v in grp.items():
+            prob.add_point(n, v)
+    return prob
+
+
+def _common(rows) -> tuple:
+    return ("", "", "calibration", list(range(1, len(rows) + 1)), None)
+
+
+def _images(rows: list[tuple], sc: Scenario) -> ImageObservations:
+    st, img, pt, a, e, u, v, sig, face = zip(*rows)
+    return ImageObservations(*_common(rows), list(st), list(img), list(pt), np.array(a), np.array(e),
+                             np.column_stack([u, v]), np.column_stack([sig, sig]), list(face), None,
+                             [sc.stations[s].camera for s in st])
+
+
+def _sightings(rows: list[tuple], sc: Scenario) -> Sightings:
+    st, pt, a, e, sa, se, face = zip(*rows)
+    return Sightings(*_common(rows), list(st), list(pt), np.array(a), np.array(e), np.array(sa), np.array(se),
+                     list(face))
+
+
+def _distances(rows: list[tuple], sc: Scenario) -> SlopeDistanceObservations:
+    st, pt, d, sig = zip(*rows)
+    n = len(rows)
+    return SlopeDistanceObservations(*_common(rows), list(st), list(pt), np.array(d), np.array(sig), np.zeros(n),
+                                     np.zeros(n))
 
 
 def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progress=None) -> SimulatedProject:
@@ -373,14 +472,12 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
             sh, sv = rad_from_arcsec(sc.noise["sigma_hz_arcsec"]), rad_from_arcsec(sc.noise["sigma_v_arcsec"])
             a = a + rng.normal(0, sh, n)
             e = e + rng.normal(0, sv, n)
-            zen = wrap_two_pi(math.pi / 2 - e)
             for i, (p, f) in enumerate(plan):
-                sighting_rows.append([name, p, float(deg_from_rad(wrap_two_pi(a[i]))), float(deg_from_rad(zen[i])),
-                                      sc.noise["sigma_hz_arcsec"], sc.noise["sigma_v_arcsec"], f])
+                sighting_rows.append((name, p, float(wrap_two_pi(a[i])), float(e[i]), sh, sv, f))
         for p in st.distances:
             xyz = st.params.values[[0, 1, 2]]
             dist = float(np.linalg.norm(all_points[p] - xyz)) + rng.normal(0, sc.noise["sigma_dist_m"])
-            distance_rows.append([name, p, dist, sc.noise["sigma_dist_m"]])
+            distance_rows.append((name, p, dist, sc.noise["sigma_dist_m"]))
 
     # control points: surveyed with noise, written in their CRS
     cs = sc.noise["control_sigma_m"]
@@ -398,25 +495,31 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
         rows = [[n, *map(float, c), cs, cs, cs] for n, c in zip(cnames, coords)]
         files.append(write_csv(out / "control.csv", header, rows,
                                f"Control points of scenario {sc.name!r}, crs = {sc.control_crs}"))
-    img_header = ["station", "image", "point", "a_deg", "e_deg", "u_px", "v_px", "sigma_px", "face"]
     entries = []
-    if image_rows:
-        files.append(write_csv(out / "images.csv", img_header, image_rows,
-                               "Image measurements for the calibration (encoder readings in degrees)"))
-        entries.append(("image", "images.csv", "calibration"))
-    if sighting_rows:
-        files.append(write_csv(out / "sightings.csv", ["station", "point", "hz_deg", "zenith_deg",
-                                                       "sigma_hz_arcsec", "sigma_v_arcsec", "face"], sighting_rows,
-                               "Telescope sightings (zenith angles)"))
-        entries.append(("sighting", "sightings.csv", "calibration"))
-    if distance_rows:
-        files.append(write_csv(out / "distances.csv", ["station", "point", "dist_m", "sigma_m"], distance_rows,
-                               "Slope distances from the rotation centre"))
-        entries.append(("distance", "distances.csv", "calibration"))
-    if target_rows:
-        files.append(write_csv(out / "targets.csv", img_header, target_rows,
-                               "Images of the targets, to be intersected with the calibrated stations"))
-        entries.append(("image", "targets.csv", "intersection"))
+    for table, file, role, rows, what in (
+            (_images, "images.csv", "calibration", image_rows, "Image measurements for the calibration"),
+            (_sightings, "sightings.csv", "calibration", sighting_rows, "Telescope sightings (zenith angles)"),
+            (_distances, "distances.csv", "calibration", distance_rows, "Slope distances from the rotation centre"),
+            (_images, "targets.csv", "intersection", target_rows,
+             "Images of the targets, to be intersected with the calibrated stations")):
+        if rows:
+            obs = table(rows, sc)
+            k = kinds.kind_of(obs)
+            files.append(k.write(obs, out / file, what))
+            reading = sc.noise["sigma_reading_arcsec"]
+            entries.append((k, file, role, {"sigma_a_arcsec": reading, "sigma_e_arcsec": reading}
+                            if table is _images and reading > 0 else {}))
+    vectors = {}
+    if sc.pairs:
+        truth_problem = _truth_problem(sc)
+        for plan in sc.pairs:
+            pairs = [(a, b) for a in plan.frm for b in plan.to if a != b]
+            obs = plan.kind.simulate([a for a, _ in pairs], [b for _, b in pairs], plan.sigma, truth_problem, rng,
+                                     plan.name)
+            files.append(plan.kind.write(obs, out / f"{plan.name}.csv", f"{plan.kind.title} (simulated)"))
+            entries.append((plan.kind, f"{plan.name}.csv", "calibration", {}))
+        vectors = {v.name: {"values": truth_problem.value(v).tolist(), "labels": list(v.labels)}
+                   for v in truth_problem.variables if v.kind == "vector"}
     counts = {"images": len(image_rows), "sightings": len(sighting_rows), "distances": len(distance_rows),
               "target_images": len(target_rows), "control_points": len(cnames), "tie_points": len(sc.tie),
               "targets": len(sc.targets)}
@@ -452,15 +555,14 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
         w.set("file", "control.csv")
         if sc.control_crs != "local":
             w.set("crs", sc.control_crs)
-    for kind, file, role in entries:
+    for kind, file, role, options in entries:
         w.array_table("observations")
-        w.set("type", kind)
+        w.set("type", kind.name)
         w.set("file", file)
         if role != "calibration":
             w.set("role", role)
-        if kind == "image" and sc.noise["sigma_reading_arcsec"] > 0:
-            w.set("sigma_a_arcsec", sc.noise["sigma_reading_arcsec"])
-            w.set("sigma_e_arcsec", sc.noise["sigma_reading_arcsec"])
+        for key, value in options.items():
+            w.set(key, value)
     if sc.solver:
         w.table("solver")
         for k, v in sc.solver.items():
@@ -480,7 +582,8 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
                          for n, c in sc.cameras.items()},
              "points": {n: {"xyz_m": v.tolist(), "kind": k} for k, grp in (("control", sc.control), ("tie", sc.tie),
                                                                           ("target", sc.targets))
-                        for n, v in grp.items()}}
+                        for n, v in grp.items()},
+             "vectors": vectors}
     truth_path = write_text_atomic(out / "truth.json", json.dumps(truth, indent=1) + "\n")
     files.append(truth_path)
     return SimulatedProject(out, project_path, truth, files, counts)

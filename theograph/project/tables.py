@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from theograph.project.writer import write_csv
+from theograph.files.writer import write_csv
 from theograph.units import arcsec_from_rad, deg_from_rad
 
 ESTIMATE_COLUMNS = ["variable", "kind", "parameter", "state", "unit", "value", "sigma", "display_unit",

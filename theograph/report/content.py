@@ -112,6 +112,7 @@ class Family:
     uv_px: np.ndarray | None = None
     redundancy: np.ndarray | None = None
     w_test: np.ndarray | None = None
+    kind: str = ""  # the observation kind that made the family ('' for priors made in code)
 
     def __len__(self):
         return len(self.labels)
@@ -366,7 +367,7 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
         if images is None:
             images = [_image_token(lab, s) for lab, s in zip(labels, stations)]
         out.append(Family(i, str(e.get("family", f"family {i + 1}")), group, str(e.get("unit", "")), labels, raw,
-                          whitened, weights, ang, stations, images, uv, red, wt))
+                          whitened, weights, ang, stations, images, uv, red, wt, str(e.get("kind") or "")))
     return out
 
 

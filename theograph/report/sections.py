@@ -282,16 +282,16 @@ def statistics(c: Content, o: Options, test) -> str:
             rms = _rms(f.raw) * scale
             ang = _rms(f.angular_arcsec) if f.angular_arcsec is not None else None
             nw = np.abs(f.normalised)
-            trs.append([f.name, f.group, str(len(f)), str(len(f) * f.dim), f.unit,
+            trs.append([f.name, f.kind or "\u2014", f.group, str(len(f)), str(len(f) * f.dim), f.unit,
                         f"{fmt.significant(rms, 3)} {unit}".strip(),
                         f"{fmt.significant(ang, 3)}{fmt.ARCSEC}" if ang is not None else "\u2014",
                         fmt.significant(_rms(f.whitened), 3),
                         fmt.significant(float(np.max(nw[np.isfinite(nw)])) if np.isfinite(nw).any() else None, 3),
                         str(int(np.sum(_flags(f, slice(None), o.critical)))),
                         str(int(np.sum(f.weights < 0.999)))])
-        html.append(_table(["family", "group", "observations", "rows", "unit", "RMS residual", "RMS angle",
+        html.append(_table(["family", "kind", "group", "observations", "rows", "unit", "RMS residual", "RMS angle",
                             "RMS v/\u03c3", _test_name(c) + " max", f"> {o.critical:.2f}", "down-weighted"],
-                           trs, num_cols=tuple(range(2, 11))))
+                           trs, num_cols=tuple(range(3, 12))))
     html.append("</section>")
     return "".join(html)
 

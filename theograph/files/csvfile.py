@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError, InputError
+from theograph.files.toml import suggestion
 from theograph.geodesy.angles import parse_angle
-from theograph.project._toml import suggestion
 from theograph.units import ANGLE_UNITS, LENGTH_UNITS
 
 ANGLE_SUFFIXES = tuple(sorted(ANGLE_UNITS)) + ("dms",)
@@ -31,12 +31,13 @@ SUFFIXES = {"angle": ANGLE_SUFFIXES, "length": LENGTH_SUFFIXES, "area": AREA_SUF
 @dataclass(frozen=True)
 class Column:
     """One column slot: ``bases`` are alternative names (the first is the canonical one), ``kind`` the
-    quantity ('angle', 'length', 'area', 'px', 'text', 'number')."""
+    quantity ('angle', 'length', 'area', 'px', 'text', 'number'), ``doc`` what it holds."""
 
     slot: str
     kind: str
     bases: tuple[str, ...]
     required: bool = False
+    doc: str = ""
 
     def names(self) -> list[str]:
         out = []

@@ -8,16 +8,11 @@ parameters not named keep their default state (docs/project-format.md).
 
 from __future__ import annotations
 
-import math
-
-from theograph.errors import InputError
-from theograph.geodesy.angles import parse_angle
+from theograph.files.entries import ANGLE_KEY_UNITS, LENGTH_KEY_UNITS, number
+from theograph.files.toml import TomlDocument, suggestion
 from theograph.model.parameters import Fixed, Free, ParameterSet, ParameterSpec, Prior
-from theograph.project._toml import TomlDocument, suggestion
-from theograph.units import ANGLE_UNITS, LENGTH_UNITS, from_internal
+from theograph.units import from_internal
 
-ANGLE_KEY_UNITS = tuple(sorted(ANGLE_UNITS)) + ("dms",)
-LENGTH_KEY_UNITS = tuple(sorted(LENGTH_UNITS))
 STATE_KEYS = ("free", "fixed", "prior")
 
 
@@ -37,31 +32,6 @@ def preferred_key(spec: ParameterSpec) -> tuple[str, str]:
     if spec.unit == "m":
         return f"{spec.name}_m", "m"
     return spec.name, ""
-
-
-def number(doc: TomlDocument, value, path: tuple, unit: str) -> float:
-    """A TOML number (or, for angles, a string such as DMS) in ``unit`` -> internal units."""
-    if isinstance(value, bool):
-        raise doc.error(f"expected a number, got {value!r}", path)
-    if isinstance(value, str):
-        if unit in ANGLE_KEY_UNITS:
-            try:
-                return parse_angle(value, unit)
-            except InputError as exc:
-                raise doc.error(str(exc), path) from None
-        raise doc.error(f"expected a number{' in ' + unit if unit else ''}, got the text {value!r}", path)
-    if not isinstance(value, (int, float)):
-        raise doc.error(f"expected a number{' in ' + unit if unit else ''}, got {value!r}", path)
-    if unit == "dms":
-        raise doc.error(f"a _dms value is text such as \"12°30'15.5\\\"\", got {value!r}", path)
-    v = float(value)
-    if not math.isfinite(v):
-        raise doc.error(f"expected a finite number, got {value!r}", path)
-    if unit in ANGLE_UNITS:
-        return v * ANGLE_UNITS[unit]
-    if unit in LENGTH_UNITS:
-        return v * LENGTH_UNITS[unit]
-    return v
 
 
 def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSet,

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from theograph.files.params import preferred_key
 from theograph.model.parameters import Fixed, Free, ParameterSet, Prior
-from theograph.project.params import preferred_key
 from theograph.units import from_internal
 
 _BARE_RE = re.compile(r"^[A-Za-z0-9_-]+$")

@@ -1,0 +1,216 @@
+"""The registry of observation kinds: every kind in one project and one graph, read, written and checked.
+
+The joint example (theograph/data/joint) holds images, sightings, slope distances, direction sets, zenith
+angles, a GNSS baseline and a parameter prior; this test adds the remaining kinds to a copy of it (pole
+observations made from some of its rows, the laboratory's collimator rows, azimuths, an angle, horizontal
+distances, height differences, coordinates and a point prior computed from the truth), solves everything in
+one graph and checks each family's Jacobians, each kind's write-read round trip and the estimates against
+the truth.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import math
+import pkgutil
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from theograph.factors.check import check_family
+
+import theograph.kinds as kinds
+from theograph.errors import FileFormatError, InputError
+from theograph.project import build_problem, load_project
+from theograph.project.truth import truth_errors
+from theograph.solver import SolverSettings, solve
+
+JOINT = Path(__file__).resolve().parents[1] / "theograph" / "data" / "joint"
+
+
+def _rows(path: Path) -> tuple[list[str], list[str], list[list[str]]]:
+    lines = path.read_text(encoding="utf-8").splitlines()
+    comments = [ln for ln in lines if ln.startswith("#")]
+    body = [ln for ln in lines if ln and not ln.startswith("#")]
+    rows = list(csv.reader(body))
+    return comments, rows[0], rows[1:]
+
+
+def _write(path: Path, header, rows) -> None:
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _positions(truth) -> dict[str, np.ndarray]:
+    out = {n: np.array(p["xyz_m"]) for n, p in truth["points"].items()}
+    for n, s in truth["stations"].items():
+        out[n] = np.array([s["parameters"][c] for c in "xyz"])
+    return out
+
+
+@pytest.fixture(scope="module")
+def all_kinds(tmp_path_factory) -> Path:
+    """A copy of the joint project with every other kind added (see the module docstring)."""
+    d = tmp_path_factory.mktemp("all_kinds")
+    for f in JOINT.iterdir():
+        if f.is_file():
+            shutil.copy(f, d)
+    shutil.copytree(JOINT / "lab", d / "lab")
+    truth = json.loads((JOINT / "truth.json").read_text())
+    pos = _positions(truth)
+    deg = 180 / math.pi
+    # pole: station S2's images and telescope readings of CP4, moved out of images.csv and sightings.csv
+    _, ih, irows = _rows(d / "images.csv")
+    _, sh, srows = _rows(d / "sightings.csv")
+    take = lambda r, h: r[h.index("station")] == "S2" and r[h.index("point")] == "CP4"  # noqa: E731
+    pole = [[r[ih.index(c)] for c in ("station", "camera", "point", "a_deg", "e_deg", "u_px", "v_px")]
+            + [r[ih.index("sigma_u_px")], "", "", r[ih.index("face")]] for r in irows if take(r, ih)]
+    pole += [[r[sh.index("station")], "", r[sh.index("point")], r[sh.index("hz_deg")],
+              repr(90.0 - float(r[sh.index("zenith_deg")])), "", "", "", r[sh.index("sigma_hz_arcsec")],
+              r[sh.index("sigma_v_arcsec")], r[sh.index("face")]] for r in srows if take(r, sh)]
+    assert len(pole) == 20
+    _write(d / "images.csv", ih, [r for r in irows if not take(r, ih)])
+    _write(d / "sightings.csv", sh, [r for r in srows if not take(r, sh)])
+    _write(d / "pole.csv", ["station", "camera", "pole", "a_deg", "e_deg", "u_px", "v_px", "sigma_px",
+                            "sigma_a_arcsec", "sigma_e_arcsec", "face"], pole)
+    # collimator rows of the lab, on the lab's turntable as another station carrying C1
+    shutil.copy(JOINT / "lab" / "collimator.csv", d / "collimator.csv")
+    # error-free geodetic observations computed from the truth
+    def az(a, b):
+        v = pos[b] - pos[a]
+        return math.atan2(v[0], v[1]) % (2 * math.pi)
+
+    _write(d / "azimuths.csv", ["from", "to", "azimuth_deg", "sigma_arcsec"],
+           [["S1", "CP3", az("S1", "CP3") * deg, 2.0], ["S2", "T4", az("S2", "T4") * deg, 2.0]])
+    ang = (az("S2", "T6") - az("S2", "CP5")) % (2 * math.pi)
+    _write(d / "angles.csv", ["at", "bs", "fs", "angle_deg", "sigma_arcsec"], [["S2", "CP5", "T6", ang * deg, 1.5]])
+    hd = lambda a, b: float(np.hypot(*(pos[b] - pos[a])[:2]))  # noqa: E731
+    _write(d / "hdist.csv", ["from", "to", "dist_m", "sigma_m"], [["T1", "T2", hd("T1", "T2"), 0.002],
+                                                                  ["CP1", "T1", hd("CP1", "T1"), 0.002]])
+    _write(d / "levelling.csv", ["from", "to", "dh_m", "sigma_m"],
+           [["T5", "T4", float(pos["T4"][2] - pos["T5"][2]), 0.001]])
+    _write(d / "coordinates.csv", ["point", "x_m", "y_m", "sigma_m"],
+           [["T3", float(pos["T3"][0]), float(pos["T3"][1]), 0.01]])
+    _write(d / "point_prior.csv", ["point", "x_m", "y_m", "z_m", "sigma_x_m", "sigma_y_m", "sigma_z_m"],
+           [["T6", *map(float, pos["T6"]), 0.05, 0.05, 0.05]])
+    text = (d / "project.toml").read_text()
+    text = text.replace('[stations.S2]', '[stations.LAB]\ncamera = "C1"\nfree = ["orientation", "index_error", '
+                        '"tilt_x", "mount_yaw", "mount_roll"]\nfixed = ["x", "y", "z", "mount_pitch"]\n\n'
+                        '[stations.S2]')
+    # the lab's result would count the collimator rows twice: keep the prior on k1 only
+    text = text.replace('parameters = ["focal_px", "cx_px", "cy_px", "k1"]', 'parameters = ["k1"]')
+    for kind, file, extra in (("pole", "pole.csv", ""), ("collimator", "collimator.csv", ""),
+                              ("azimuth", "azimuths.csv", ""), ("angle", "angles.csv", ""),
+                              ("horizontal-distance", "hdist.csv", ""), ("height-difference", "levelling.csv", ""),
+                              ("coordinates", "coordinates.csv", ""), ("point-prior", "point_prior.csv", "")):
+        text += f'\n[[observations]]\ntype = "{kind}"\nfile = "{file}"\n{extra}'
+    (d / "project.toml").write_text(text)
+    (d / "truth.json").write_text(json.dumps(truth))
+    return d / "project.toml"
+
+
+@pytest.fixture(scope="module")
+def solved(all_kinds):
+    project = load_project(all_kinds)
+    built = build_problem(project)
+    return project, built, solve(built.problem, SolverSettings(max_iterations=50))
+
+
+def test_every_module_of_the_package_is_registered():
+    found = {m.name for m in pkgutil.iter_modules(kinds.__path__) if not m.name.startswith("_") and m.name != "base"}
+    assert found == set(kinds.MODULES)
+    for m in kinds.MODULES:
+        k = importlib.import_module(f"theograph.kinds.{m}").KIND
+        assert kinds.get(k.name) is k and all(kinds.get(a) is k for a in k.aliases)
+        assert k.residuals is not None and k.title and k.constrains
+    with pytest.raises(InputError, match="did you mean 'sighting'"):
+        kinds.get("sightings")
+
+
+def test_every_kind_in_one_graph(solved):
+    project, built, result = solved
+    made = {f.kind for f in built.problem.families if f.kind}
+    assert made == set(kinds.KINDS), set(kinds.KINDS) - made
+    assert result.converged
+    truth = json.loads((Path(project.path).parent / "truth.json").read_text())
+    from theograph.project.run import result_dict
+
+    errors = truth_errors(result_dict(project, built, result), truth)
+    assert len(errors) > 60
+    assert max(e.ratio for e in errors) < 4.0, errors[:3]
+
+
+def test_every_family_of_the_joint_graph_passes_the_jacobian_check(solved):
+    _, built, _ = solved
+    problem = built.problem.copy(built.problem.families)  # the solved problem, at the solution
+    for fam in problem.families:
+        if fam.kind:
+            check_family(fam, problem, seed=3, scale=0.5).assert_ok()
+
+
+def test_every_kind_writes_what_it_reads(solved, tmp_path):
+    project, _, _ = solved
+    seen = set()
+    for o in project.observations:
+        kind = kinds.kind_of(o)
+        if not kind.reads_csv:
+            continue
+        seen.add(kind.name)
+        path = kind.write(o, tmp_path / f"{o.name}.csv")
+        again = kinds.read_file(kind.name, path, name=o.name, **_options(o))
+        for field, value in vars(o).items():
+            if field in ("path", "lines", "header", "camera"):
+                continue
+            other = getattr(again, field)
+            if isinstance(value, np.ndarray):
+                np.testing.assert_allclose(other, value, rtol=1e-12, atol=1e-12, err_msg=f"{kind.name}.{field}")
+            else:
+                assert other == value, (kind.name, field)
+    assert seen == {k.name for k in kinds.KINDS.values() if k.reads_csv}
+
+
+def _options(o) -> dict:
+    """Entry options a file does not carry itself."""
+    if o.kind == "sighting":
+        return {"centring_sigma": o.centring_sigma_m}
+    if o.kind == "collimator":
+        return {}
+    return {}
+
+
+def test_kinds_command_lists_every_kind_and_column(capsys):
+    from theograph.cli import main
+    from theograph.kinds.base import spelled
+
+    assert main(["kinds"]) == 0
+    out = capsys.readouterr().out
+    for k in kinds.KINDS.values():
+        assert f"\n{k.name}" in "\n" + out
+        for c in k.columns:
+            assert spelled(c) in out
+    assert main(["kinds", "--json", "gnss-vector"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [k["name"] for k in data["kinds"]] == ["gnss-vector"]
+    assert main(["kinds", "gnss-vectors"]) == 2
+
+
+@pytest.mark.parametrize("kind, header, row, field, words", [
+    ("direction", "from,to,direction_deg", "S1,CP1,10.0", "sigma_arcsec", "no standard deviation"),
+    ("angle", "at,bs,fs,angle_deg,sigma_arcsec", "S1,CP1,S1,10.0,1", "fs", "three different places"),
+    ("gnss-vector", "from,to,dx_m,dy_m,dz_m,sigma_x_m", "S1,S2,1,2,3,0.01", "sigma_y_m", "come together"),
+    ("coordinates", "point,x_m,sigma_z_m", "T1,1.0,0.01", "sigma_z_m", "without a column"),
+    ("pole", "station,pole,a_deg,e_deg,u_px", "S1,CP1,1,2,3", "v_px", "come together"),
+    ("slope-distance", "from,to,dist_m,sigma_m", "S1,S1,10,0.01", "to", "the same place"),
+])
+def test_kind_files_with_mistakes_name_line_and_column(tmp_path, kind, header, row, field, words):
+    path = tmp_path / "bad.csv"
+    path.write_text(f"{header}\n{row}\n")
+    with pytest.raises(FileFormatError) as err:
+        kinds.read_file(kind, path)
+    e = err.value
+    assert Path(e.path).name == "bad.csv" and e.field == field and words in str(e), str(e)

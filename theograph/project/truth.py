@@ -1,0 +1,97 @@
+"""Estimates against a simulation's truth (``truth.json``, schema ``theograph.truth/1``): the error of every
+estimated value over its standard deviation, what a simulation study reports."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from theograph.errors import FileFormatError
+from theograph.units import wrap_pi
+
+SCHEMA = "theograph.truth/1"
+
+
+@dataclass(frozen=True)
+class TruthError:
+    """One estimated value: ``label`` ('S1.orientation', 'T3.x'), ``unit``, ``estimate``, ``truth``,
+    ``error`` = estimate - truth (angles wrapped), ``sigma`` and ``ratio`` = |error| / sigma."""
+
+    label: str
+    unit: str
+    estimate: float
+    truth: float
+    error: float
+    sigma: float
+
+    @property
+    def ratio(self) -> float:
+        return abs(self.error) / self.sigma if self.sigma > 0 else math.inf
+
+
+def read_truth(path) -> dict:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileFormatError("file not found", path=str(path)) from None
+    except (OSError, ValueError) as exc:
+        raise FileFormatError(f"not a JSON file: {exc}", path=str(path)) from None
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+        raise FileFormatError(f"expected schema {SCHEMA!r}, got {data.get('schema') if isinstance(data, dict) else data!r}",
+                              path=str(path), field="schema")
+    return data
+
+
+def truth_errors(result: dict, truth: dict) -> list[TruthError]:
+    """Every value the result estimated (with a finite sigma) that the truth knows, worst ratio first."""
+    out = []
+    for section in ("stations", "mounts", "cameras"):
+        for name, entry in (result.get(section) or {}).items():
+            known = ((truth.get(section) or {}).get(name) or {}).get("parameters") or {}
+            for pname, p in entry["parameters"].items():
+                if pname in known and p.get("state") != "fixed" and p.get("sigma"):
+                    out.append(_error(f"{name}.{pname}", p["unit"], p["value"], known[pname], p["sigma"]))
+    for name, entry in (result.get("points") or {}).items():
+        known = (truth.get("points") or {}).get(name)
+        if known is None or entry.get("fixed") or entry.get("cov_m2") is None:
+            continue
+        for k, axis in enumerate("xyz"):
+            s = entry["sigma_m"][k]
+            if s:
+                out.append(_error(f"{name}.{axis}", "m", entry["xyz_m"][k], known["xyz_m"][k], s))
+    cov = result.get("covariance") or {}
+    for name, entry in (result.get("vectors") or {}).items():
+        known = (truth.get("vectors") or {}).get(name)
+        if known is None or name not in cov:
+            continue
+        labels, m = cov[name]["labels"], cov[name]["matrix"]
+        for i, lab in enumerate(labels):
+            k = list(entry["labels"]).index(lab)
+            unit = "rad" if lab.endswith("orientation") else ""
+            if m[i][i]:
+                out.append(_error(lab, unit, entry["values"][k], known["values"][k], math.sqrt(m[i][i])))
+    return sorted(out, key=lambda e: -e.ratio)
+
+
+def _error(label, unit, est, true, sigma) -> TruthError:
+    err = float(wrap_pi(est - true)) if unit == "rad" else float(est - true)
+    return TruthError(label, unit, float(est), float(true), err, float(sigma))
+
+
+def format_truth(errors: list[TruthError], source: str, worst: int = 5) -> str:
+    if not errors:
+        return f"Against the truth ({source}): no estimated value is in the truth file"
+    ratios = np.array([e.ratio for e in errors])
+    lines = [f"Against the truth ({source}): {len(errors)} estimated values, |error|/sigma: max "
+             f"{ratios.max():.2f} ({errors[0].label}), RMS {math.sqrt(float(np.mean(ratios ** 2))):.2f}; "
+             f"{int(np.sum(ratios > 3))} above 3"]
+    for e in errors[:worst]:
+        scale, unit = {"rad": (206264.806, "\""), "m": (1000.0, " mm")}.get(e.unit, (1.0, ""))
+        lines.append(f"  {e.label:24s} error {e.error * scale:+10.3f}{unit}  sigma {e.sigma * scale:9.3f}{unit}  "
+                     f"ratio {e.ratio:5.2f}")
+    return "\n".join(lines)
