@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from theograph.factors.projection import ProjectionFactors
 
-from theograph.collimator_lab import (
+from theograph.documents.doc001.rigorous import (
     LabSettings,
     lab_prior,
     simulate_lab_readings,
@@ -44,7 +44,7 @@ CAMERA_FREE = ("focal_px", "cx_px", "cy_px", "k1")
 
 
 def lab_calibration(seed: int = 1):
-    """Simulate and solve the lab; returns the :class:`~theograph.collimator_lab.LabCalibration`."""
+    """Simulate and solve the lab; returns the :class:`~theograph.documents.doc001.rigorous.LabCalibration`."""
     camera = camera_parameters(dict(DEFAULT_CAMERA))
     turntable, mount = split_theodolite_camera(theodolite_camera_parameters(LAB_TURNTABLE))
     readings = simulate_lab_readings(camera, turntable, mount, axes="two", n_a=13, n_e=11, image_size_px=IMAGE_SIZE_PX,

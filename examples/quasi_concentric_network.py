@@ -5,7 +5,7 @@ markers, then intersection of three check points seen by two of them.  Run:
 Set-up (simulated; the numbers are the document's where it gives them):
 
 - World: the document's W (origin at the centre of the field on the ground, X horizontal towards the field,
-  Y up, Z to the right); internally theograph's ENU via :mod:`theograph.methods.conversions`
+  Y up, Z to the right); internally theograph's ENU via :mod:`theograph.documents.doc000.conversions`
   (X_W north, Y_W up, Z_W east).
 - Three stations at the document's plan positions (X, Z) = left (-37.0619, -47.3143), middle (-110.0070,
   0.0087), right (-36.9063, 47.2215), about 1 m high, with the focal lengths, k and mount angles of its
@@ -37,8 +37,8 @@ import numpy as np
 from theograph.factors.priors import PointPriors, ReadingPriors
 from theograph.factors.projection import ProjectionFactors
 
-from theograph.graph import Problem
-from theograph.methods.conversions import (
+from theograph.documents.doc000.baseline import Doc000Observations, Doc000Params, calibrate_doc000
+from theograph.documents.doc000.conversions import (
     doc000_covariance_from_parameters,
     doc000_covariance_from_world,
     doc000_from_parameters,
@@ -47,7 +47,7 @@ from theograph.methods.conversions import (
     doc000_readings_from_model,
     doc000_to_parameters,
 )
-from theograph.methods.quasi_concentric import Doc000Observations, Doc000Params, calibrate_doc000
+from theograph.graph import Problem
 from theograph.model import camera_pose, project, readings_for_pixel
 from theograph.model.parameters import THEODOLITE_CAMERA_PARAMETERS, ParameterSet, camera_specs
 from theograph.rotations import direction_from_angles

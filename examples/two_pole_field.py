@@ -20,8 +20,7 @@ import math
 
 import numpy as np
 
-from theograph.experiments.two_pole import lm_covariance, simulate_sightings
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     PARAM_NAMES,
     Doc002Params,
     TwoPoleMeasurements,
@@ -29,7 +28,13 @@ from theograph.methods.two_pole import (
     reprojection_mean_abs,
     two_pole_linear,
 )
-from theograph.simulate.two_pole_scenario import (
+from theograph.documents.doc002.experiment import lm_covariance, simulate_sightings
+from theograph.documents.doc002.rigorous import (
+    TwoPoleSettings,
+    calibrate_two_pole,
+    measurements_from_doc002,
+)
+from theograph.documents.doc002.scenario import (
     FIELD_MEAN_ABS_LINEAR_PX,
     FIELD_MEAN_ABS_OPTIMISED_PX,
     TABLE1_LINEAR,
@@ -37,11 +42,6 @@ from theograph.simulate.two_pole_scenario import (
     FieldSettings,
     default_lm_fixed,
     field_section42,
-)
-from theograph.twopole import (
-    TwoPoleSettings,
-    calibrate_two_pole,
-    measurements_from_doc002,
 )
 from theograph.units import deg_from_rad, rad_from_arcsec
 

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from theograph.factors.check import central_differences
 
-from theograph.errors import InputError, ObservabilityError
-from theograph.methods.collimator import (
+from theograph.documents.doc001.baseline import (
     fit_precision_angle,
     precision_angle_partials,
     propagate_precision_angle,
     truncation_bias,
 )
+from theograph.errors import InputError, ObservabilityError
 from theograph.units import rad_from_arcsec, rad_from_deg
 
 F_M = 0.050

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from theograph.errors import ConvergenceError, InputError, ObservabilityError
-from theograph.methods.collimator import (
+from theograph.documents.doc001.baseline import (
     CollimatorBench,
     consistency_adjustment,
     fit_precision_angle,
@@ -15,7 +14,7 @@ from theograph.methods.collimator import (
     pooled_fit,
     run_pagm,
 )
-from theograph.simulate.collimator_bench import (
+from theograph.documents.doc001.scenario import (
     DOCUMENT_TABLE1,
     BenchNoise,
     CollimatorCameraTruth,
@@ -26,6 +25,7 @@ from theograph.simulate.collimator_bench import (
     reproduce_table1,
     table1_scenario,
 )
+from theograph.errors import ConvergenceError, InputError, ObservabilityError
 from theograph.units import rad_from_deg
 
 TRUTH = CollimatorCameraTruth(principal_distance_m=0.05, x0_m=0.1e-3, y0_m=-0.05e-3)

@@ -10,6 +10,10 @@ import pytest
 from theograph.factors.check import batched_central_differences
 from theograph.factors.collimator import CollimatorFactors
 
+from theograph.documents.doc001.scenario import (
+    CollimatorCameraTruth,
+    SimulatedCollimatorBench,
+)
 from theograph.errors import GeometryError, InputError
 from theograph.graph import Problem
 from theograph.model import (
@@ -25,10 +29,6 @@ from theograph.model.directions import (
     project_direction,
 )
 from theograph.model.parameters import CAMERA_NAMES, MOUNT_INDEX, MOUNT_NAMES, STATION_INDEX, STATION_NAMES
-from theograph.simulate.collimator_bench import (
-    CollimatorCameraTruth,
-    SimulatedCollimatorBench,
-)
 
 RNG = np.random.default_rng(7)
 # Readings: face left and face right, large angles and elevations beyond 90 deg.

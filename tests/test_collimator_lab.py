@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from theograph.factors.priors import JointParameterPrior
 
-from theograph.collimator_lab import (
+from theograph.documents.doc001.rigorous import (
     CollimatorReadings,
     LabSettings,
     build_lab_problem,

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from theograph.cli import main as cli_main
-from theograph.experiments.collimator import (
+from theograph.documents.doc001.baseline import run_pagm
+from theograph.documents.doc001.experiment import (
     METHODS,
     RecordingAxis,
     StudyPayload,
@@ -24,10 +25,9 @@ from theograph.experiments.collimator import (
     truth_parameters,
     write_csv,
 )
+from theograph.documents.doc001.scenario import realistic_scenario, table1_scenario
 from theograph.experiments.runner import Trial
-from theograph.methods.collimator import run_pagm
 from theograph.model.directions import project_direction
-from theograph.simulate.collimator_bench import realistic_scenario, table1_scenario
 
 
 def test_recording_the_bench_changes_nothing_and_records_what_a_driver_sees():

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.methods import conversions as cv
-from theograph.methods.quasi_concentric import (
+from theograph.documents.doc000 import conversions as cv
+from theograph.documents.doc000.baseline import (
     Doc000Params,
     project_doc000,
     rotation_c_wp,
 )
+from theograph.errors import InputError
 from theograph.model import camera_pose, project
 from theograph.rotations import angles_from_direction, is_rotation
 from theograph.units import wrap_pi

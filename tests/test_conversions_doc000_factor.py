@@ -2,12 +2,17 @@
 
 import numpy as np
 import pytest
-from theograph.factors.doc000 import Doc000Residuals, add_doc000_parameters, doc000_params_from_result, doc000_problem
 
+from theograph.documents.doc000.baseline import PARAM_NAMES, calibrate_doc000, initial_values_doc000
+from theograph.documents.doc000.family import (
+    Doc000Residuals,
+    add_doc000_parameters,
+    doc000_params_from_result,
+    doc000_problem,
+)
+from theograph.documents.doc000.scenario import QuasiConcentricScenarioSettings, make_quasi_concentric_scenario
 from theograph.errors import InputError
 from theograph.graph import Problem
-from theograph.methods.quasi_concentric import PARAM_NAMES, calibrate_doc000, initial_values_doc000
-from theograph.simulate.quasi_concentric_scenario import QuasiConcentricScenarioSettings, make_quasi_concentric_scenario
 from theograph.solver import SolverSettings, solve
 
 

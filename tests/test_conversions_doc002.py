@@ -6,8 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.methods.conversions import (
+from theograph.documents.doc002.baseline import (
+    Doc002Camera,
+    Doc002Params,
+    project_doc002,
+    rigid_invariants,
+)
+from theograph.documents.doc002.conversions import (
     M_TELESCOPE_T1,
     R_ENU_DOC002,
     doc002_angles_from_telescope_camera,
@@ -21,12 +26,7 @@ from theograph.methods.conversions import (
     doc002_telescope_from_camera,
     doc002_to_parameters,
 )
-from theograph.methods.two_pole import (
-    Doc002Camera,
-    Doc002Params,
-    project_doc002,
-    rigid_invariants,
-)
+from theograph.errors import InputError
 from theograph.model import project, sight, world_from_telescope
 from theograph.rotations import direction_from_angles, is_rotation, rot_y, rot_z
 

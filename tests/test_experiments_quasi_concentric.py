@@ -7,11 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from theograph.documents.doc000 import experiment as qx
+from theograph.documents.doc000.baseline import calibrate_doc000, initial_values_doc000, refine_doc000
+from theograph.documents.doc000.scenario import QuasiConcentricScenarioSettings, make_quasi_concentric_scenario
 from theograph.errors import InputError
-from theograph.experiments import quasi_concentric as qx
 from theograph.experiments.runner import Trial
-from theograph.methods.quasi_concentric import calibrate_doc000, initial_values_doc000, refine_doc000
-from theograph.simulate.quasi_concentric_scenario import QuasiConcentricScenarioSettings, make_quasi_concentric_scenario
 
 
 def test_sweep_definitions_are_the_documents():

@@ -242,9 +242,8 @@ def scaled():
 
 
 def doc000_residuals():
-    from theograph.factors.doc000 import Doc000Residuals, add_doc000_parameters
-
-    from theograph.simulate.quasi_concentric_scenario import make_quasi_concentric_scenario
+    from theograph.documents.doc000.family import Doc000Residuals, add_doc000_parameters
+    from theograph.documents.doc000.scenario import make_quasi_concentric_scenario
 
     sc = make_quasi_concentric_scenario(rng=1)
     p = Problem()
@@ -253,9 +252,8 @@ def doc000_residuals():
 
 
 def doc002_reprojection():
-    from theograph.factors.doc002 import Doc002ReprojectionFactors, add_doc002_parameters
-
-    from theograph.simulate.two_pole_scenario import simulate_section41
+    from theograph.documents.doc002.family import Doc002ReprojectionFactors, add_doc002_parameters
+    from theograph.documents.doc002.scenario import simulate_section41
 
     sc = simulate_section41(np.random.default_rng(2))
     p = Problem()

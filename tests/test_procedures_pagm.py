@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from theograph.documents.doc001.baseline import PagmSettings, run_pagm
+from theograph.documents.doc001.procedure import TurntableBench, TurntableBenchSettings
+from theograph.documents.doc001.scenario import BenchNoise, CollimatorCameraTruth, SimulatedCollimatorBench
 from theograph.errors import InputError, InstrumentError
 from theograph.instruments import FlirPtu
 from theograph.instruments.simulated import SimulatedFlirPtu
-from theograph.methods.collimator import PagmSettings, run_pagm
 from theograph.model import camera_parameters, station_parameters
-from theograph.procedures.pagm_driver import TurntableBench, TurntableBenchSettings
 from theograph.simulate.camera_images import DevicePose, IdealPointer, SensorModel, SimulatedCamera, Star
-from theograph.simulate.collimator_bench import BenchNoise, CollimatorCameraTruth, SimulatedCollimatorBench
 from theograph.units import rad_from_arcsec, rad_from_deg
 
 W, H, PITCH, F = 1600, 24, 10e-6, 0.05

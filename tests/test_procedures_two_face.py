@@ -8,21 +8,21 @@ import math
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.instruments import LeicaGeoCom
-from theograph.instruments.simulated import SimulatedGeoComStation
-from theograph.methods.conversions import (
+from theograph.documents.doc002.baseline import Doc002Camera, Doc002Params, two_pole_linear
+from theograph.documents.doc002.conversions import (
     doc002_camera_to_parameters,
     doc002_from_parameters,
     doc002_points_to_world,
     doc002_to_parameters,
 )
-from theograph.methods.two_pole import Doc002Camera, Doc002Params, two_pole_linear
+from theograph.documents.doc002.procedure import TwoFaceSettings, pole_pointings, run_two_face
+from theograph.documents.doc002.rigorous import calibrate_two_pole
+from theograph.documents.doc002.scenario import FieldSettings, table1_params
+from theograph.errors import InputError
+from theograph.instruments import LeicaGeoCom
+from theograph.instruments.simulated import SimulatedGeoComStation
 from theograph.model import project
-from theograph.procedures.two_face import TwoFaceSettings, pole_pointings, run_two_face
 from theograph.simulate.camera_images import DevicePose, PoleTop, SensorModel, SimulatedCamera, SimulatedOperator
-from theograph.simulate.two_pole_scenario import FieldSettings, table1_params
-from theograph.twopole import calibrate_two_pole
 from theograph.units import rad_from_arcsec, rad_from_deg, wrap_pi
 
 FIELD = FieldSettings()
@@ -150,7 +150,7 @@ def test_doc002_pixels_are_mirrored_about_u0(session):
 
 
 def test_rigorous_calibration_recovers_the_truth(session):
-    """theograph.twopole on the measurement set (images with their measured covariances + sightings):
+    """theograph.documents.doc002.rigorous on the measurement set (images with their measured covariances + sightings):
     every document parameter within 4 sigma of the truth, residuals at the noise level."""
     truth, _ = doc002_from_parameters(TRUTH)
     res = calibrate_two_pole(session.measurement_set())

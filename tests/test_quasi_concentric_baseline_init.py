@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from theograph.errors import InputError, ObservabilityError
-from theograph.methods import quasi_concentric as qc
-from theograph.rotations import exp_so3, nearest_rotation, skew
-from theograph.simulate.quasi_concentric_scenario import (
+from theograph.documents.doc000 import baseline as qc
+from theograph.documents.doc000.scenario import (
     QuasiConcentricScenarioSettings,
     make_quasi_concentric_scenario,
 )
+from theograph.errors import InputError, ObservabilityError
+from theograph.rotations import exp_so3, nearest_rotation, skew
 
 
 def _exact(angles_deg=(3.0, 3.0, 3.0, 3.0), **kw):

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.methods import quasi_concentric as qc
-from theograph.simulate.quasi_concentric_scenario import (
+from theograph.documents.doc000 import baseline as qc
+from theograph.documents.doc000.scenario import (
     DEFAULT_PLACEMENTS_PX,
     QuasiConcentricScenarioSettings,
     make_quasi_concentric_scenario,
     tian_grid_points,
 )
+from theograph.errors import InputError
 from theograph.units import arcsec_from_rad
 
 ERROR_KEYS = ("f_px", "k", "alpha_arcsec", "beta_arcsec", "gamma_arcsec", "rho_arcsec",

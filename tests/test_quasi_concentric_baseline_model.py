@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from theograph.factors.check import central_differences
 
-from theograph.errors import GeometryError, InputError
-from theograph.methods import quasi_concentric as qc
-from theograph.simulate.quasi_concentric_scenario import (
+from theograph.documents.doc000 import baseline as qc
+from theograph.documents.doc000.scenario import (
     QuasiConcentricScenarioSettings,
     make_quasi_concentric_scenario,
 )
+from theograph.errors import GeometryError, InputError
 
 RNG = np.random.default_rng(20120705)
 ANGLES = RNG.uniform(-1.2, 1.2, size=7)

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from theograph.factors.check import central_differences
 
-from theograph.errors import GeometryError, InputError
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     MODELS,
     Doc002Camera,
     Doc002Observations,
@@ -21,8 +20,9 @@ from theograph.methods.two_pole import (
     residuals_doc002,
     rigid_invariants,
 )
+from theograph.documents.doc002.scenario import FieldSettings, SimulationSettings, field_section42, simulate_section41
+from theograph.errors import GeometryError, InputError
 from theograph.rotations import rot_y, rot_z
-from theograph.simulate.two_pole_scenario import FieldSettings, SimulationSettings, field_section42, simulate_section41
 
 D2R = math.pi / 180.0
 CAM = Doc002Camera(10000.0, 10000.0, 1000.0, 1000.0, 2000, 2000)

@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from theograph.errors import InputError, ObservabilityError
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     Doc002Camera,
     PoleImage,
     TwoPoleMeasurements,
@@ -18,7 +17,8 @@ from theograph.methods.two_pole import (
     t_z_from_face_left,
     two_pole_linear,
 )
-from theograph.simulate.two_pole_scenario import SimulationSettings, simulate_section41
+from theograph.documents.doc002.scenario import SimulationSettings, simulate_section41
+from theograph.errors import InputError, ObservabilityError
 
 CAM = Doc002Camera(10000.0, 10000.0, 1000.0, 1000.0, 2000, 2000)
 D2R = math.pi / 180.0
@@ -107,7 +107,7 @@ def test_pointing_reduction_and_nominal_image_selection():
     meas = sc.measurements
     exact = two_pole_linear(meas).params
     # move the three nominal images off by 0.02 deg and re-project: the first-order reduction compensates
-    from theograph.methods.two_pole import project_doc002
+    from theograph.documents.doc002.baseline import project_doc002
     moved = []
     for k, im in enumerate(meas.images):
         if np.all(sc.offsets[k] == 0.0):

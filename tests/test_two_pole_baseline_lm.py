@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     PARAM_NAMES,
     parameter_errors,
     refine_doc002,
@@ -14,7 +13,7 @@ from theograph.methods.two_pole import (
     rigid_invariants,
     two_pole_linear,
 )
-from theograph.simulate.two_pole_scenario import (
+from theograph.documents.doc002.scenario import (
     FIELD_MEAN_ABS_OPTIMISED_PX,
     STUDIES,
     TABLE1_OPTIMISED,
@@ -25,6 +24,7 @@ from theograph.simulate.two_pole_scenario import (
     run_trial,
     simulate_section41,
 )
+from theograph.errors import InputError
 
 
 def test_lm_recovers_truth_face_signed_noise_free():

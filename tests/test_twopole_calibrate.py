@@ -1,4 +1,4 @@
-"""Rigorous two-pole calibration (theograph/twopole.py): exact recovery on noise-free data, the index-error
+"""Rigorous two-pole calibration (theograph/documents/doc002/rigorous.py): exact recovery on noise-free data, the index-error
 gauge without sightings, the document's LM in the graph, the Monte-Carlo check of the reported sigmas, and
 surveyed coordinates under priors."""
 
@@ -6,29 +6,28 @@ import json
 
 import numpy as np
 import pytest
-from theograph.factors.doc002 import Doc002ReprojectionFactors, add_doc002_parameters
 from theograph.factors.priors import PointPriors
 
-from theograph.errors import InputError
-from theograph.experiments.two_pole import simulate_sightings
-from theograph.graph import Problem
-from theograph.methods.conversions import doc002_to_parameters
-from theograph.methods.two_pole import Doc002Params, refine_doc002, two_pole_linear
-from theograph.model import Prior, sight
-from theograph.simulate.two_pole_scenario import (
+from theograph.documents.doc002.baseline import Doc002Params, refine_doc002, two_pole_linear
+from theograph.documents.doc002.conversions import doc002_to_parameters
+from theograph.documents.doc002.experiment import simulate_sightings
+from theograph.documents.doc002.family import Doc002ReprojectionFactors, add_doc002_parameters
+from theograph.documents.doc002.rigorous import (
+    TwoPoleSettings,
+    build_two_pole_problem,
+    calibrate_two_pole,
+    measurements_from_doc002,
+)
+from theograph.documents.doc002.scenario import (
     FieldSettings,
     SimulationSettings,
     field_section42,
     simulate_section41,
 )
+from theograph.errors import InputError
+from theograph.graph import Problem
+from theograph.model import Prior, readings_for_sighting, sight
 from theograph.solver import SolverSettings, solve
-from theograph.twopole import (
-    TwoPoleSettings,
-    build_two_pole_problem,
-    calibrate_two_pole,
-    measurements_from_doc002,
-    sighting_readings,
-)
 from theograph.units import rad_from_arcsec
 
 SIGMA_S = float(rad_from_arcsec(2.0))
@@ -145,7 +144,7 @@ def test_sighting_readings_put_the_crosshair_on_the_point():
     st["trunnion_tilt"] = 2e-4
     p = np.array([[30.0, 80.0, 2.0], [-50.0, -200.0, 5.0]])
     for face in ("left", "right"):
-        a, e = sighting_readings(st, p, face)
+        a, e = readings_for_sighting(st, p, face)
         s = sight(np.tile(st.values[:15], (2, 1)), a, e, p, jacobians=False)
         np.testing.assert_allclose(s.offset, 0.0, atol=1e-12)
         assert np.all((np.cos(e) < 0) == (face == "right"))

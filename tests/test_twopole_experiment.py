@@ -1,4 +1,4 @@
-"""The section 4.1 studies (theograph/experiments/two_pole.py), the CLI module, and the section 4.2 example."""
+"""The section 4.1 studies (theograph/documents/doc002/experiment.py), the CLI module, and the section 4.2 example."""
 
 import argparse
 import csv
@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from scripts import EXAMPLES, load_script
 
-from theograph.experiments.runner import Trial
-from theograph.experiments.two_pole import (
+from theograph.documents.doc002.experiment import (
     KEYS,
     METHODS,
     TrialPayload,
@@ -21,6 +20,7 @@ from theograph.experiments.two_pole import (
     study_trial,
     write_csv,
 )
+from theograph.experiments.runner import Trial
 
 
 def test_levels_are_the_documents():

@@ -4,16 +4,16 @@ file, line and field."""
 import numpy as np
 import pytest
 
-from theograph.errors import FileFormatError
-from theograph.experiments.two_pole import simulate_sightings
-from theograph.methods.conversions import doc002_points_to_world
-from theograph.simulate.two_pole_scenario import FieldSettings, field_section42
-from theograph.twopole import (
+from theograph.documents.doc002.conversions import doc002_points_to_world
+from theograph.documents.doc002.experiment import simulate_sightings
+from theograph.documents.doc002.rigorous import (
     calibrate_two_pole,
     load_two_pole_measurements,
     measurements_from_doc002,
     save_two_pole_measurements,
 )
+from theograph.documents.doc002.scenario import FieldSettings, field_section42
+from theograph.errors import FileFormatError
 from theograph.units import rad_from_arcsec
 
 

@@ -6,21 +6,21 @@ import math
 
 import numpy as np
 import pytest
-from theograph.factors.doc002 import Doc002ReprojectionFactors, add_doc002_parameters
 
-from theograph.errors import ObservabilityError
-from theograph.experiments.two_pole import simulate_sightings
-from theograph.graph import Problem
-from theograph.methods.conversions import doc002_to_parameters
-from theograph.methods.two_pole import two_pole_linear
-from theograph.simulate.two_pole_scenario import FieldSettings, field_section42
-from theograph.solver import SolverSettings, solve
-from theograph.twopole import (
+from theograph.documents.doc002.baseline import two_pole_linear
+from theograph.documents.doc002.conversions import doc002_to_parameters
+from theograph.documents.doc002.experiment import simulate_sightings
+from theograph.documents.doc002.family import Doc002ReprojectionFactors, add_doc002_parameters
+from theograph.documents.doc002.rigorous import (
     TwoPoleSettings,
     build_two_pole_problem,
     measurements_from_doc002,
     two_pole_observability,
 )
+from theograph.documents.doc002.scenario import FieldSettings, field_section42
+from theograph.errors import ObservabilityError
+from theograph.graph import Problem
+from theograph.solver import SolverSettings, solve
 from theograph.units import rad_from_arcsec
 
 SIGMA_S = float(rad_from_arcsec(2.0))
@@ -103,7 +103,7 @@ def test_solver_raises_the_same_words_and_reports_when_asked(field):
 
 
 def test_document_lm_in_the_graph_reports_h_and_c_y(field):
-    # The document's own parameters in the graph (factors/doc002.py): with h free the rigid eq (5) leaves
+    # The document's own parameters in the graph (theograph/documents/doc002/family.py): with h free the rigid eq (5) leaves
     # h and c_y inseparable, and the report says so in the document's names.
     sc, _, _, _ = field
     lin = two_pole_linear(sc.measurements)

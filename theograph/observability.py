@@ -358,3 +358,64 @@ def _units_of(problem, labels) -> list[str]:
         v = problem.by_name[name]
         out.append(v.units[v.labels.index(lab)])
     return out
+
+
+# ----- estimable functions of the instrument parameters -------------------------------------------------
+def information_matrix(problem, evaluated=None, *, exclude_parameter_priors: bool = False):
+    """Information matrix (n, n) of the estimated instrument parameters (every variable but the points; the
+    points eliminated, a Schur complement by GTSAM), with their labels and units: ``(H, labels, units)``.
+    With :func:`scaled_null_space` and :func:`estimable` it answers whether a *function* of parameters is
+    determined when the parameters themselves are not (document 002's h + c_y)."""
+    evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True, robust=False)
+    if exclude_parameter_priors:
+        evaluated = [e for e in evaluated if e[0].name != "parameter priors"]
+    gfg = problem.linear_graph(evaluated)
+    seen = {int(k) for _, lin, _ in evaluated for idx, J in lin.slots if J is not None for k in np.asarray(idx)}
+    rest = [v for v in problem.variables if v.kind != "point" and v.dim > 0]
+    # a variable no factor touches (the mount without images) has no row or column in GTSAM's Hessian: its
+    # information is zero
+    in_graph = [v for v in rest if v.key in seen]
+    points = [v for v in problem.variables if v.kind == "point" and v.dim > 0]
+    order = gtsam.Ordering()
+    for v in in_graph:
+        order.push_back(v.key)
+    if points:
+        po = gtsam.Ordering()
+        for v in points:
+            po.push_back(v.key)
+        _, remaining = gfg.eliminatePartialMultifrontal(po)
+        H_seen, _ = remaining.hessian(order)
+    else:
+        H_seen, _ = gfg.hessian(order)
+    labels, units, pos = [], [], []
+    for v in rest:
+        if v.key in seen:
+            pos += list(range(len(labels), len(labels) + v.dim))
+        labels += list(v.estimated_labels())
+        units += [u for u, m in zip(v.units, v.mask) if m]
+    H = np.zeros((len(labels), len(labels)))
+    H[np.ix_(pos, pos)] = H_seen
+    return H, labels, units
+
+
+def scaled_null_space(H):
+    """Null space on the unit-diagonal scale: (scales s (n,), null vectors (n, k) of ``s H s``, eigenvalues).
+
+    A parameter nothing depends on has a zero diagonal; its scale is 1, its row zero, so it is a null
+    vector too."""
+    d = np.diag(H).copy()
+    s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+    Hs = H * s[:, None] * s[None, :]
+    ev, V = np.linalg.eigh(0.5 * (Hs + Hs.T))
+    return s, V[:, ev < NULL_TOL], ev
+
+
+def estimable(rows, s, V0, tol=1e-6) -> np.ndarray:
+    """(R,) bool: linear functions ``rows`` (R, n) of the parameters are estimable (orthogonal to the null
+    space) -- judged on the unit-diagonal scale."""
+    if V0.shape[1] == 0:
+        return np.ones(rows.shape[0], bool)
+    rs = rows * s[None, :]
+    norm = np.linalg.norm(rs, axis=1)
+    proj = np.linalg.norm(rs @ V0, axis=1)
+    return (norm > 0) & (proj <= tol * np.maximum(norm, 1e-300))

@@ -44,8 +44,8 @@ def _is_two_pole(path: Path) -> bool:
 
 
 def run_two_pole(args):
+    from theograph.documents.doc002.rigorous import calibrate_two_pole, load_two_pole_measurements
     from theograph.results import save_result
-    from theograph.twopole import calibrate_two_pole, load_two_pole_measurements
 
     progress = progress_for(args)
     progress(f"loading two-pole measurements {args.project}")

@@ -25,7 +25,7 @@ HELP = "document 001: precision angle method, PAGM and rigorous graph vs princip
 
 def register(subparsers):
     """Add the ``collimator`` parser to an argparse subparsers object; returns the parser."""
-    from theograph.experiments.collimator import STUDY_NAMES
+    from theograph.documents.doc001.experiment import STUDY_NAMES
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--study", choices=[*STUDY_NAMES, "all"], default="all", help="which study (default: all)")
@@ -45,7 +45,7 @@ def register(subparsers):
 
 def headline(result) -> dict:
     """{method: {parameter: {rms_um, bias_um, reported_sigma_um}}} at the study's last level."""
-    from theograph.experiments.collimator import METHODS, STUDY_LEVEL_UNIT
+    from theograph.documents.doc001.experiment import METHODS, STUDY_LEVEL_UNIT
 
     key = STUDY_LEVEL_UNIT[result.study]
     last = result.levels[-1]
@@ -61,7 +61,7 @@ def headline(result) -> dict:
 
 def run(args) -> int:
     """Run the studies named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
-    from theograph.experiments.collimator import (
+    from theograph.documents.doc001.experiment import (
         METHOD_TITLES,
         METHODS,
         STUDY_NAMES,

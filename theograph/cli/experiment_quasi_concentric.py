@@ -23,7 +23,7 @@ HELP = "document 000 section 5.1 sweeps: document LM vs rigorous model (CSV + SV
 
 def register(subparsers):
     """Add the ``quasi-concentric`` parser to an argparse subparsers object; returns the parser."""
-    from theograph.experiments.quasi_concentric import SWEEPS
+    from theograph.documents.doc000.experiment import SWEEPS
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--sweep", choices=[*SWEEPS, "all"], default="all",
@@ -46,7 +46,7 @@ def register(subparsers):
 
 def run(args) -> int:
     """Run the sweeps named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
-    from theograph.experiments.quasi_concentric import DOCUMENT_SWEEPS, ERROR_KEYS, ratios, run_all
+    from theograph.documents.doc000.experiment import DOCUMENT_SWEEPS, ERROR_KEYS, ratios, run_all
 
     if args.trials < 1:
         raise InputError(f"--trials must be >= 1, got {args.trials}")

@@ -1,7 +1,7 @@
 """Kind ``collimator``: document 001's star images at turntable angles (a camera calibrated in the lab).
 
-Fu, Zhang, "Laboratory calibration of the interior orientation of a camera with a collimator and a precision
-turntable" (2019): a collimator shows a star at infinity; the camera on the turntable is turned to angles
+Yuan Guoqin et al., "Laboratory calibration method of interior orientation elements" (patent CN102494698B,
+2014): a collimator shows a star at infinity; the camera on the turntable is turned to angles
 A, E and the star's image centroid (u, v) is measured.  The star is a fixed direction in the world frame
 (``star_azimuth``, ``star_elevation``; default north, level), so the rows need no points.
 """

@@ -1,6 +1,7 @@
 """Kind ``pole``: document 002's field observations of pole tops, camera images and telescope readings.
 
-Kuang, Li, Zhang, "Calibration of a T-type theodolite-camera with two poles" (2021): the instrument points at
+Liu Yaodeng, Lü Yaowen et al., "Projection centre and triple difference detection method of T-type
+photoelectric theodolite" (2024), section 4.2: the instrument points at
 each surveyed pole top, face left and face right, and either takes an image (the pole top's pixel position
 at the readings) or reads the circles with the telescope's crosshair on it.  One file holds both: rows with
 ``u``/``v`` are images (one pole top per image), rows without are telescope readings.  The pole tops are

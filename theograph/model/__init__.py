@@ -7,6 +7,7 @@ from theograph.model.instrument import (  # noqa: F401
     corrected_readings,
     project,
     readings_for_pixel,
+    readings_for_sighting,
     sight,
     world_from_station,
     world_from_telescope,

@@ -486,3 +486,39 @@ def readings_for_pixel(station, mount, camera, p_world, target_uv, distortion: s
         a -= step[:, 0]
         e -= step[:, 1]
     return a, e
+
+
+def readings_for_sighting(station, p_world, face, iterations: int = 20, tol_rad: float = 1e-14):
+    """Telescope readings (a_read, e_read) (N,) rad that put the crosshair exactly on ``p_world`` (N, 3) m.
+
+    ``station`` (N, 15) or (15,) station parameters (a theodolite-camera's first 15 values will do);
+    ``face`` (N,) or one of 'left'/'right' (or booleans, True = face right; face right reads (A + pi, pi - E)).
+    Newton's method on :func:`sight`, started at the pointing of the ideal instrument."""
+    from theograph.errors import InputError
+    from theograph.model.parameters import ParameterSet
+    from theograph.rotations import angles_from_direction
+
+    p_world = np.asarray(p_world, float).reshape(-1, 3)
+    n = p_world.shape[0]
+    station = np.asarray(station.values if isinstance(station, ParameterSet) else station, float)
+    station = np.broadcast_to(station[..., :N_STATION], (n, N_STATION)) if station.ndim == 1 else \
+        station[:, :N_STATION]
+    face = np.broadcast_to(np.asarray(face), (n,))
+    if face.dtype.kind in "US":
+        if not set(face.tolist()) <= {"left", "right"}:
+            raise InputError(f"face must be 'left' or 'right', got {sorted(set(face.tolist()))}")
+        right = face == "right"
+    else:
+        right = face.astype(bool)
+    az, el = angles_from_direction(p_world - station[:, _XYZ])
+    a = az - station[:, _S["orientation"]]
+    e = np.asarray(el, float) - station[:, _S["index_error"]]
+    a = np.where(right, a + np.pi, a)
+    e = np.where(right, np.pi - e, e)
+    for _ in range(iterations):
+        sg = sight(station, a, e, p_world, jacobians=True)
+        if np.max(np.abs(sg.offset)) < tol_rad:
+            break
+        step = np.linalg.solve(sg.d_read, sg.offset[..., None])[..., 0]
+        a, e = a - step[:, 0], e - step[:, 1]
+    return a, e

@@ -314,3 +314,16 @@ def split_station_values(values: dict[str, float]) -> tuple[dict[str, float], di
     st = {k: v for k, v in values.items() if k not in MOUNT_INDEX}
     mt = {k: v for k, v in values.items() if k in MOUNT_INDEX}
     return st, mt
+
+
+def parameter_values(ps, names, what: str) -> np.ndarray:
+    """The values (n,) of a :class:`ParameterSet` with parameters ``names`` or of an (n,) array; InputError
+    naming ``what`` for anything else."""
+    if isinstance(ps, ParameterSet):
+        if ps.names != names:
+            raise InputError(f"expected {what} parameters, got {list(ps.names)}")
+        return ps.values
+    v = np.asarray(ps, float).reshape(-1)
+    if v.shape != (len(names),):
+        raise InputError(f"expected {len(names)} {what} parameter values, got shape {v.shape}")
+    return v

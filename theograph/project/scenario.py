@@ -29,7 +29,7 @@ from theograph.kinds.sighting import Sightings
 from theograph.kinds.slope_distance import SlopeDistanceObservations
 from theograph.model import distortion as distortion_models
 from theograph.model import project as project_pixels
-from theograph.model import readings_for_pixel, sight
+from theograph.model import readings_for_pixel, readings_for_sighting
 from theograph.model.parameters import (
     ParameterSet,
     camera_parameters,
@@ -295,28 +295,6 @@ def _pair_plans(doc, d, groups) -> list[PairPlan]:
 
 
 # ----------------------------------------------------------------------------------- simulating
-def readings_for_sighting(station: np.ndarray, p_world: np.ndarray, face_right: np.ndarray,
-                          iterations: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Telescope readings (a, e) (N,) that put the crosshair on ``p_world`` (N, 3) (Newton on
-    :func:`theograph.model.sight`), face left or right."""
-    from theograph.model.parameters import STATION_INDEX
-    from theograph.rotations import angles_from_direction
-
-    d = p_world - station[:, [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]]
-    az, el = angles_from_direction(d)
-    a = az - station[:, STATION_INDEX["orientation"]]
-    e = np.asarray(el, float).copy()
-    a = np.where(face_right, a + math.pi, a)
-    e = np.where(face_right, math.pi - e, e)
-    for _ in range(iterations):
-        s = sight(station, a, e, p_world)
-        if np.max(np.abs(s.offset)) < 1e-14:
-            break
-        step = np.linalg.solve(s.d_read, s.offset[..., None])[..., 0]
-        a, e = a - step[:, 0], e - step[:, 1]
-    return a, e
-
-
 @dataclass
 class SimulatedProject:
     """Where :func:`simulate` wrote the project, and the truth (internal units)."""

@@ -563,9 +563,9 @@ class SimulatedOperator:
 
     def readings(self, p_world, face: str) -> tuple[float, float]:
         """Exact sighting readings (a, e) [rad] of ``p_world`` in ``face`` (Newton on the sighting model)."""
-        from theograph.twopole import sighting_readings
+        from theograph.model import readings_for_sighting
 
-        a, e = sighting_readings(self.station, np.asarray(p_world, float)[None], face)
+        a, e = readings_for_sighting(self.station, np.asarray(p_world, float)[None], face)
         return float(a[0]), float(e[0])
 
     def aim(self, p_world, face: str) -> tuple[float, float]:

@@ -58,7 +58,7 @@ def make_joint(out_dir, progress=None) -> Path:
 
 def _lab(lab: Path, cam) -> Path:
     """The collimator calibration of camera ``cam`` (its truth): files, solution and truth in ``lab``."""
-    from theograph.collimator_lab import simulate_lab_readings
+    from theograph.documents.doc001.rigorous import simulate_lab_readings
     from theograph.kinds.collimator import KIND as COLLIMATOR
     from theograph.kinds.collimator import CollimatorObservations
     from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters

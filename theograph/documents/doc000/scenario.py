@@ -1,7 +1,7 @@
 """Simulation of document 000, section 5.1: a quasi-concentric theodolite-camera calibrated on 9 control points.
 
 All geometry is in the document's frames (world W: Y up, X and Z horizontal; see
-:mod:`theograph.methods.quasi_concentric`).  The 9 control points form a 3 x 3 ("tian", 田) grid on the plane
+:mod:`theograph.documents.doc000.baseline`).  The 9 control points form a 3 x 3 ("tian", 田) grid on the plane
 X_W = ``distance_m`` in front of the camera; each point is imaged once per placement, with the turntable
 readings (A, E) computed from the model so that the point lands exactly at ``principal_point + offset``.
 The document does not say where in the frame it imaged its points; the default (centre plus four diagonal
@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.errors import InputError
-from theograph.methods.quasi_concentric import (
+from theograph.documents.doc000.baseline import (
     Doc000Observations,
     Doc000Params,
     pointing_for_pixel_doc000,
     project_doc000,
 )
+from theograph.errors import InputError
 from theograph.units import rad_from_arcsec, rad_from_deg
 
 DEFAULT_PLACEMENTS_PX = ((0.0, 0.0), (-384.0, -384.0), (384.0, 384.0), (-192.0, 192.0), (192.0, -192.0))

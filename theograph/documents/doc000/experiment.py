@@ -1,9 +1,9 @@
 """The five sweeps of document 000, section 5.1, for the document's method and for the rigorous model.
 
-Each trial simulates the section-5.1 calibration (:mod:`theograph.simulate.quasi_concentric_scenario`) and
+Each trial simulates the section-5.1 calibration (:mod:`theograph.documents.doc000.scenario`) and
 calibrates it twice from the same data and the same initial values (the document's steps 1-2):
 
-- **document**: the document's LM (:func:`theograph.methods.quasi_concentric.refine_doc000`) on
+- **document**: the document's LM (:func:`theograph.documents.doc000.baseline.refine_doc000`) on
   (f, k, alpha, beta, gamma, rho, O_C), control points and readings taken as exact; reported sigmas are its
   a-posteriori covariance ``sigma0^2 (J^T J)^-1``;
 - **rigorous**: theograph's model in the graph (:func:`rigorous_problem`): the station (rotation centre,
@@ -12,7 +12,7 @@ calibrates it twice from the same data and the same initial values (the document
   encoder readings are variables under :class:`~theograph.factors.priors.ReadingPriors` with the encoder
   sigma (errors in variables); image points weighted with the image sigma; optionally the eccentricity
   under a prior.  Reported sigmas are the a-priori covariance (the noise levels are known), propagated to
-  the document's parameters (:func:`theograph.methods.conversions.doc000_covariance_from_parameters`).
+  the document's parameters (:func:`theograph.documents.doc000.conversions.doc000_covariance_from_parameters`).
 
 Both are compared in the document's parameters (errors: f [px], k, angles [arcsec], O_C [mm]).
 """
@@ -26,33 +26,27 @@ from pathlib import Path
 
 import numpy as np
 
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
-from theograph.factors.priors import PointPriors, ReadingPriors
-from theograph.factors.projection import ProjectionFactors
-from theograph.graph import Problem
-from theograph.methods.conversions import (
-    doc000_covariance_from_parameters,
-    doc000_from_parameters,
-    doc000_points_to_world,
-    doc000_readings_to_model,
-    doc000_to_parameters,
-)
-from theograph.methods.quasi_concentric import (
+from theograph.documents.doc000.baseline import (
     PARAM_NAMES,
     angular_reprojection_rms_arcsec,
     initial_values_doc000,
     parameter_errors_doc000,
     refine_doc000,
 )
-from theograph.model.parameters import split_theodolite_camera
-from theograph.simulate.quasi_concentric_scenario import (
+from theograph.documents.doc000.conversions import (
+    doc000_points_to_world,
+    doc000_to_parameters,
+)
+from theograph.documents.doc000.rigorous import RigorousSettings, calibrate_rigorous, rigorous_problem  # noqa: F401
+from theograph.documents.doc000.scenario import (
     QuasiConcentricScenario,
     QuasiConcentricScenarioSettings,
     make_quasi_concentric_scenario,
 )
-from theograph.solver import SolverSettings, solve
-from theograph.units import arcsec_from_rad, rad_from_arcsec
+from theograph.errors import InputError, TheographError
+from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.model.parameters import split_theodolite_camera
+from theograph.units import arcsec_from_rad
 
 #: Error / sigma keys in PARAM_NAMES order, with units (as :func:`parameter_errors_doc000` names them).
 ERROR_KEYS = ("f_px", "k", "alpha_arcsec", "beta_arcsec", "gamma_arcsec", "rho_arcsec", "o_cx_mm", "o_cy_mm",
@@ -98,19 +92,6 @@ DOCUMENT_SWEEPS = ("object-noise", "image-noise", "centre-noise", "encoder-noise
 
 
 @dataclass(frozen=True)
-class RigorousSettings:
-    """The rigorous model's choices.  ``eccentricity_sigma_m``: None holds the eccentricity at zero (the
-    simulated instrument is concentric: the document puts O_C at the rotation centre); a value estimates
-    ecc_x, ecc_y, ecc_z under a zero-mean prior of that sigma.  ``image_sigma_floor_px`` keeps the weights
-    finite at zero image noise.  ``estimate_k``: k1 free (as in the document's LM)."""
-
-    eccentricity_sigma_m: float | None = None
-    estimate_k: bool = True
-    image_sigma_floor_px: float = 1e-3
-    max_iterations: int = 50
-
-
-@dataclass(frozen=True)
 class TrialPayload:
     """What a sweep trial needs: the scenario settings of its level and the models' settings."""
 
@@ -150,74 +131,6 @@ def with_eccentricity(scenario: QuasiConcentricScenario, ecc_m) -> QuasiConcentr
                          f"(off by {np.max(np.abs(uv - scenario.uv_true)):.3g} px)")
     enc_true = np.stack([a, e], axis=1)
     return _replace(scenario, enc_true=enc_true, enc_given=enc_true + (scenario.enc_given - scenario.enc_true))
-
-
-# ----- the rigorous model --------------------------------------------------------------------------------
-
-def rigorous_problem(scenario: QuasiConcentricScenario, initial, settings: RigorousSettings | None = None
-                     ) -> Problem:
-    """The rigorous graph of one section-5.1 data set, started at ``initial`` (Doc000Params, e.g. the
-    document's linear initial values).
-
-    Variables: station ``S`` (x, y, z, orientation, mount free; ecc under a prior if asked), camera ``C``
-    (focal_px, k1), points ``P0``..``P8`` (fixed when the object noise is zero, else under PointPriors),
-    readings ``R0``.. (one per image, under ReadingPriors, when the encoder noise is non-zero).  World: ENU
-    via :func:`theograph.methods.conversions.doc000_points_to_world`."""
-    rs = settings or RigorousSettings()
-    s = scenario.settings
-    station, camera = doc000_to_parameters(initial, scenario.principal_point,
-                                           camera_free=("focal_px", "k1") if rs.estimate_k else ("focal_px",))
-    if rs.eccentricity_sigma_m is not None:
-        for name in ("ecc_x", "ecc_y", "ecc_z"):
-            station.prior(name, 0.0, rs.eccentricity_sigma_m)
-    problem = Problem()
-    station, mount = split_theodolite_camera(station)
-    problem.add_station("S", station)
-    problem.add_mount("S", "C", mount)
-    problem.add_camera("C", camera, "image_radial")
-    names = [f"P{i}" for i in range(scenario.points_w_given.shape[0])]
-    given = doc000_points_to_world(scenario.points_w_given)
-    sigma_obj = 1e-3 * s.object_noise_mm
-    problem.add_points(names, given, fixed=sigma_obj == 0.0)
-    if sigma_obj > 0.0:
-        problem.add_family(PointPriors(names, given, sigma_m=sigma_obj))
-    a, e = doc000_readings_to_model(scenario.enc_given[:, 0], scenario.enc_given[:, 1])
-    n = a.shape[0]
-    readings = None
-    sigma_enc = float(rad_from_arcsec(s.encoder_noise_arcsec))
-    if sigma_enc > 0.0:
-        readings = [f"R{i}" for i in range(n)]
-        for nm, ai, ei in zip(readings, a, e):
-            problem.add_readings(nm, ai, ei)
-        problem.add_family(ReadingPriors(readings, a, e, sigma_enc))
-    problem.add_family(ProjectionFactors("S", "C", [names[j] for j in scenario.point_index], a, e,
-                                         scenario.uv_obs, max(s.image_noise_px, rs.image_sigma_floor_px),
-                                         readings=readings, name="images"))
-    return problem
-
-
-def _rigorous_labels(problem: Problem):
-    """Estimated station, mount and camera labels of the rigorous problem, and their conversion-label
-    names (station and mount parameters by name, camera ones as 'camera.<name>')."""
-    labels = [lab for v in ("S", "S/C", "C") for lab in problem[v].estimated_labels()]
-    conv = ["camera." + lab[2:] if lab.startswith("C.") else lab.rpartition(".")[2] for lab in labels]
-    return labels, conv
-
-
-def calibrate_rigorous(scenario: QuasiConcentricScenario, initial, settings: RigorousSettings | None = None):
-    """Solve :func:`rigorous_problem`; returns ``(Doc000Params estimate, covariance (9, 9) of the document's
-    parameters (a priori, internal units), SolveResult)``."""
-    rs = settings or RigorousSettings()
-    problem = rigorous_problem(scenario, initial, rs)
-    result = solve(problem, SolverSettings(max_iterations=rs.max_iterations, covariance="parameters"))
-    st, cam = np.concatenate([problem.value("S"), problem.value("S/C")]), problem.value("C")
-    est, _ = doc000_from_parameters(st, cam, approximate=True)
-    labels, conv = _rigorous_labels(problem)
-    got, cov = result.joint_covariance(["S", "S/C", "C"])
-    if list(got) != labels:  # the conversion Jacobian's columns must be the covariance's
-        raise InputError(f"joint covariance labels {got} differ from {labels}")
-    cov9 = doc000_covariance_from_parameters(st, cam, conv, cov)
-    return est, cov9, result
 
 
 # ----- one trial ---------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The three studies of document 002, section 4.1 (figures 5-7), for the document's methods and the rigorous
 graph, plus the Monte-Carlo check of the rigorous model's reported sigmas.
 
-Each trial simulates one section-4.1 data set (:func:`theograph.simulate.two_pole_scenario.simulate_section41`:
+Each trial simulates one section-4.1 data set (:func:`theograph.documents.doc002.scenario.simulate_section41`:
 K = 10000 px, 2000 x 2000 px, g, h, c_x, c_y ~ U(-2, 2) deg, t_y, t_z ~ U(-0.5, 0.5) m, poles at 90 / 270 m,
 36 images: 3 x 3 pointings per pole and face) in the rigid reading of eq (5) -- the physics the rigorous
 model describes, see docs/method-002.md -- and calibrates it five ways from the same images:
@@ -10,7 +10,7 @@ model describes, see docs/method-002.md -- and calibrates it five ways from the 
 - ``lin_eq5``: the first-order consequences of the rigid eq (5) (variant 'eq5': h = 0, h + c_y in c_y);
 - ``lm``: the document's LM on eq (14) from ``lin`` (t_x free, h held at its linear value: in the rigid
   model only h + c_y is determined, ``default_lm_fixed``);
-- ``rig``: the rigorous graph from the images alone (:func:`theograph.twopole.calibrate_two_pole`): the
+- ``rig``: the rigorous graph from the images alone (:func:`theograph.documents.doc002.rigorous.calibrate_two_pole`): the
   index error is held at zero (images determine only h + c_y), so h and c_y are not compared and t_x, t_y
   are given for that h;
 - ``rigs``: the rigorous graph with telescope sightings added (each pole sighted once per face, readings
@@ -31,10 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
-from theograph.methods.conversions import doc002_to_parameters
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     N_PARAMS,
     PARAM_NAMES,
     Doc002Params,
@@ -42,18 +39,21 @@ from theograph.methods.two_pole import (
     refine_doc002,
     two_pole_linear,
 )
-from theograph.simulate.two_pole_scenario import (
+from theograph.documents.doc002.conversions import doc002_to_parameters
+from theograph.documents.doc002.rigorous import (
+    TwoPoleSettings,
+    calibrate_two_pole,
+    measurements_from_doc002,
+)
+from theograph.documents.doc002.scenario import (
     STUDIES,
     SimulationSettings,
     default_lm_fixed,
     simulate_section41,
 )
-from theograph.twopole import (
-    TwoPoleSettings,
-    calibrate_two_pole,
-    measurements_from_doc002,
-    sighting_readings,
-)
+from theograph.errors import InputError, TheographError
+from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.model import readings_for_sighting
 from theograph.units import rad_from_arcsec
 
 #: Compared quantities: the document's eight parameters and h + c_y (the one the images determine).
@@ -121,7 +121,7 @@ def simulate_sightings(rng, truth: Doc002Params, ms, sigma_rad: float, station_w
     plus Gaussian reading noise ``sigma_rad``."""
     st = doc002_to_parameters(truth, station_w=station_w)
     rows = [(p, f) for p in ms.poles_m for f in ("left", "right")]
-    a, e = sighting_readings(st, np.array([ms.poles_m[p] for p, _ in rows]), [f for _, f in rows])
+    a, e = readings_for_sighting(st, np.array([ms.poles_m[p] for p, _ in rows]), [f for _, f in rows])
     a = a + rng.normal(size=a.shape) * sigma_rad
     e = e + rng.normal(size=e.shape) * sigma_rad
     return [(p, float(ai), float(ei)) for (p, _), ai, ei in zip(rows, a, e)]

@@ -1,7 +1,7 @@
 """Document 001 study: the linearised precision angle method, PAGM and the rigorous collimator graph on the
 same simulated data, against principal-point offset and field angle, and in the Table 1 scenario.
 
-Every trial runs one simulated bench (:class:`theograph.simulate.collimator_bench.SimulatedCollimatorBench`,
+Every trial runs one simulated bench (:class:`theograph.documents.doc001.scenario.SimulatedCollimatorBench`,
 rigorous physics, independent of the factor graph's model code) through the document's PAGM procedure with
 ``n_groups`` groups (4, as in Table 1) on the x axis, recording what a turntable driver would: the absolute
 encoder reading and both image coordinates of every measurement (:class:`RecordingAxis`).  On that one data
@@ -11,12 +11,12 @@ set it evaluates
   its eq (7)-(8) sigmas;
 - ``pagm``: PAGM over all groups (consistency adjustment "minimise"), with its formal u and a-posteriori u;
 - ``pooled``: eq (3) fitted to all groups at once (the linear model with all the data; reference);
-- ``rig1``: the rigorous factor graph (:func:`theograph.collimator_lab.solve_lab`, one-axis model) on group
+- ``rig1``: the rigorous factor graph (:func:`theograph.documents.doc001.rigorous.solve_lab`, one-axis model) on group
   1's data only, i.e. the same data as ``pa``;
 - ``rig``: the rigorous graph on all groups' data, i.e. the same data as ``pagm``;
 
 and compares x0 and f (errors against the truth, um).  The theoretical error of the linearised model
-(eq 2 with d_alpha ~ x0/f) is :func:`theograph.methods.collimator.truncation_bias` on the plan: exact for
+(eq 2 with d_alpha ~ x0/f) is :func:`theograph.documents.doc001.baseline.truncation_bias` on the plan: exact for
 ``pa``; for ``pooled`` the group-1 error divided by the number of groups (later groups are zeroed within
 noise of the principal point, where the truncation error vanishes); none for ``pagm`` (see
 :func:`theory`); zero for the rigorous model.
@@ -34,16 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
-from theograph.collimator_lab import CollimatorReadings, LabSettings, solve_lab
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
-from theograph.methods.collimator import pooled_fit, run_pagm, truncation_bias
-from theograph.model.parameters import camera_parameters, station_parameters
-from theograph.simulate.collimator_bench import (
+from theograph.documents.doc001.baseline import pooled_fit, run_pagm, truncation_bias
+from theograph.documents.doc001.rigorous import CollimatorReadings, LabSettings, solve_lab
+from theograph.documents.doc001.scenario import (
     CollimatorScenario,
     realistic_scenario,
     table1_scenario,
 )
+from theograph.errors import InputError, TheographError
+from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.model.parameters import camera_parameters, station_parameters
 from theograph.units import from_internal, rad_from_deg
 
 __all__ = [
@@ -101,7 +101,7 @@ class Record:
 
 
 class RecordingAxis:
-    """One axis of a simulated bench in the :class:`~theograph.methods.collimator.CollimatorBench` protocol
+    """One axis of a simulated bench in the :class:`~theograph.documents.doc001.baseline.CollimatorBench` protocol
     that records, as a real turntable driver could, every zero setting and every measurement with absolute
     encoder readings and both image coordinates (:class:`Record`).  Random draws are the same as those of
     ``bench.axis(...)``, so PAGM gives identical numbers through either."""

@@ -10,9 +10,9 @@ too: an ``aim(pole, p_world, face)`` callback puts the crosshair on the pole top
 :class:`theograph.simulate.camera_images.SimulatedOperator`) and the readings are recorded.
 
 The result, :class:`TwoFaceSession`, gives the measurement set of the rigorous calibration
-(:meth:`TwoFaceSession.measurement_set` -> :class:`theograph.twopole.TwoPoleMeasurementSet`: ENU world,
+(:meth:`TwoFaceSession.measurement_set` -> :class:`theograph.documents.doc002.rigorous.TwoPoleMeasurementSet`: ENU world,
 OpenCV pixels, raw readings) and of the document's own method (:meth:`TwoFaceSession.doc002_measurements`
--> :class:`theograph.methods.two_pole.TwoPoleMeasurements`: the document's frame W (X north, Y up, Z east)
+-> :class:`theograph.documents.doc002.baseline.TwoPoleMeasurements`: the document's frame W (X north, Y up, Z east)
 and its pixel raster, mirrored left-right about u0 relative to OpenCV's -- docs/method-002.md section 7).
 
 The readings used for an image are the mean of one reading just before and one just after the exposure;
@@ -27,9 +27,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from theograph.documents.doc002.baseline import (
+    Doc002Camera,
+    PoleImage,
+    TwoPoleMeasurements,
+    face_right_pointing,
+    pole_direction,
+)
 from theograph.errors import ConvergenceError, InputError, InstrumentError
 from theograph.instruments.base import AngleReading, wrap_azimuth, wrap_elevation
-from theograph.methods.two_pole import Doc002Camera, PoleImage, TwoPoleMeasurements, face_right_pointing, pole_direction
 from theograph.model.parameters import ParameterSet
 from theograph.procedures.measure import measure_pole
 from theograph.units import rad_from_arcsec, rad_from_deg, wrap_pi
@@ -67,7 +73,7 @@ class Pointing:
 
 def _directions(station_m, poles_m: dict) -> dict:
     """Eq (6) for every pole, computed in the document's frame (it is the ENU azimuth and elevation)."""
-    from theograph.methods.conversions import doc002_points_from_world
+    from theograph.documents.doc002.conversions import doc002_points_from_world
 
     st_w = doc002_points_from_world(np.asarray(station_m, float))
     return {name: pole_direction(st_w, doc002_points_from_world(np.asarray(p, float)))
@@ -176,12 +182,12 @@ class TwoFaceSession:
 
     def measurement_set(self, *, sigma_px=None, sigma_floor_px: float = 0.0, station_sigma_m=0.0,
                         pole_sigma_m=0.0, with_sightings: bool = True):
-        """The :class:`theograph.twopole.TwoPoleMeasurementSet` of the session (ENU, OpenCV pixels).
+        """The :class:`theograph.documents.doc002.rigorous.TwoPoleMeasurementSet` of the session (ENU, OpenCV pixels).
 
         sigma_px: image sigma (scalar or (u, v)) for every image; None (default): each measurement's own
         sigma, with ``sigma_floor_px`` added in quadrature (pointing and model errors the fit cannot see).
         station_sigma_m, pole_sigma_m: survey sigmas (0 = exact)."""
-        from theograph.twopole import TwoPoleMeasurementSet
+        from theograph.documents.doc002.rigorous import TwoPoleMeasurementSet
 
         obs = [o for o in self.observations]
         if not obs and not self.sightings:
@@ -214,7 +220,7 @@ class TwoFaceSession:
         in W (X north, Y up, Z east); pixels in the document's raster (``raster='mirrored'``: u_doc = 2 u0 -
         u, v_doc = v; 'unmirrored': as measured).  Needs exactly two poles and a distortion-free camera
         (the document's K has no distortion)."""
-        from theograph.methods.conversions import doc002_pixels_from_opencv, doc002_points_from_world
+        from theograph.documents.doc002.conversions import doc002_pixels_from_opencv, doc002_points_from_world
 
         if len(self.poles_m) != 2:
             raise InputError(f"document 002's method uses exactly two poles; the session has {sorted(self.poles_m)}")

@@ -29,15 +29,10 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import gtsam
 import numpy as np
 
-from theograph.errors import FileFormatError, InputError
-from theograph.factors.priors import ParameterPriors, PointPriors
-from theograph.factors.projection import ProjectionFactors
-from theograph.factors.sighting import SightingFactors
-from theograph.graph import Problem
-from theograph.methods.conversions import (
+from theograph.documents.doc002.baseline import Doc002Params, TwoPoleMeasurements
+from theograph.documents.doc002.conversions import (
     DOC002_MODEL_PARAMETERS,
     DOC002_PARAM_NAMES,
     doc002_camera_to_parameters,
@@ -46,8 +41,11 @@ from theograph.methods.conversions import (
     doc002_pixels_to_opencv,
     doc002_points_to_world,
 )
-from theograph.methods.two_pole import Doc002Params, TwoPoleMeasurements
-from theograph.model import sight
+from theograph.errors import FileFormatError, InputError
+from theograph.factors.priors import ParameterPriors, PointPriors
+from theograph.factors.projection import ProjectionFactors
+from theograph.factors.sighting import SightingFactors
+from theograph.graph import Problem
 from theograph.model.parameters import (
     CAMERA_PARAMETERS,
     N_STATION,
@@ -59,7 +57,13 @@ from theograph.model.parameters import (
 from theograph.model.parameters import THEODOLITE_CAMERA_INDEX as STATION_INDEX
 from theograph.model.parameters import THEODOLITE_CAMERA_NAMES as STATION_NAMES
 from theograph.model.parameters import theodolite_camera_parameters as station_parameters
-from theograph.observability import NULL_TOL, ObservabilityReport, analyse_with_priors
+from theograph.observability import (
+    ObservabilityReport,
+    analyse_with_priors,
+    estimable,
+    information_matrix,
+    scaled_null_space,
+)
 from theograph.result import Result
 from theograph.solver import SolverSettings, solve
 from theograph.units import (
@@ -193,34 +197,6 @@ class TwoPoleMeasurementSet:
         return np.where(np.cos(e) < 0.0, "right", "left")
 
 
-def sighting_readings(station, p_world, face, *, iterations: int = 20, tol_rad: float = 1e-13):
-    """Readings (a_read, e_read) (N,) [rad] that put the telescope crosshair exactly on ``p_world`` (N, 3)
-    [m] in ``face`` ('left'/'right', one or (N,)), for a station ParameterSet or (21,) values: Newton's
-    method on :func:`theograph.model.sight`, started at the nominal pointing."""
-    s = station.values if isinstance(station, ParameterSet) else np.asarray(station, float).reshape(-1)
-    s = s[:N_STATION]  # the telescope: a theodolite-camera's mount does not matter
-    p = np.asarray(p_world, float).reshape(-1, 3)
-    n = p.shape[0]
-    faces = np.broadcast_to(np.asarray(face), (n,))
-    if not set(faces.tolist()) <= {"left", "right"}:
-        raise InputError(f"face must be 'left' or 'right', got {sorted(set(faces.tolist()))}")
-    S = np.tile(s, (n, 1))
-    d = p - s[[STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]]
-    az = np.arctan2(d[:, 0], d[:, 1]) - s[STATION_INDEX["orientation"]]
-    el = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1])) - s[STATION_INDEX["index_error"]]
-    right = faces == "right"
-    a = np.where(right, az + np.pi, az)
-    e = np.where(right, np.pi - el, el)
-    for _ in range(iterations):
-        sg = sight(S, a, e, p, jacobians=True)
-        if np.max(np.abs(sg.offset)) < tol_rad:
-            break
-        step = np.linalg.solve(sg.d_read, sg.offset[..., None])[..., 0]
-        a = a - step[:, 0]
-        e = e - step[:, 1]
-    return np.mod(a, 2.0 * np.pi), e
-
-
 def measurements_from_doc002(meas: TwoPoleMeasurements, *, sigma_px=1.0, raster: str = "mirrored",
                              station_sigma_m=0.0, pole_sigma_m=0.0, sightings=None,
                              sighting_sigma_rad=None) -> TwoPoleMeasurementSet:
@@ -346,64 +322,6 @@ def _instrument_values(problem: Problem) -> np.ndarray:
     return np.concatenate([problem.value(STATION), problem.value(MOUNT)])
 
 
-def information_matrix(problem: Problem, evaluated=None, *, exclude_parameter_priors: bool = False):
-    """Information matrix (n, n) of the estimated station and camera parameters (points eliminated, Schur
-    complement by GTSAM), with their labels and units: ``(H, labels, units)``."""
-    evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True, robust=False)
-    if exclude_parameter_priors:
-        evaluated = [e for e in evaluated if e[0].name != "parameter priors"]
-    gfg = problem.linear_graph(evaluated)
-    seen = {int(k) for _, lin, _ in evaluated for idx, J in lin.slots if J is not None for k in np.asarray(idx)}
-    rest = [v for v in problem.variables if v.kind != "point" and v.dim > 0]
-    # a variable no factor touches (the mount without images) has no row or column in GTSAM's Hessian: its
-    # information is zero
-    in_graph = [v for v in rest if v.key in seen]
-    points = [v for v in problem.variables if v.kind == "point" and v.dim > 0]
-    order = gtsam.Ordering()
-    for v in in_graph:
-        order.push_back(v.key)
-    if points:
-        po = gtsam.Ordering()
-        for v in points:
-            po.push_back(v.key)
-        _, remaining = gfg.eliminatePartialMultifrontal(po)
-        H_seen, _ = remaining.hessian(order)
-    else:
-        H_seen, _ = gfg.hessian(order)
-    labels, units, pos = [], [], []
-    for v in rest:
-        if v.key in seen:
-            pos += list(range(len(labels), len(labels) + v.dim))
-        labels += list(v.estimated_labels())
-        units += [u for u, m in zip(v.units, v.mask) if m]
-    H = np.zeros((len(labels), len(labels)))
-    H[np.ix_(pos, pos)] = H_seen
-    return H, labels, units
-
-
-def _null_space(H):
-    """Null space on the unit-diagonal scale: (scales s (n,), null vectors (n, k) of ``s H s``, eigenvalues).
-
-    A parameter nothing depends on has a zero diagonal; its scale is 1, its row zero, so it is a null
-    vector too."""
-    d = np.diag(H).copy()
-    s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-    Hs = H * s[:, None] * s[None, :]
-    ev, V = np.linalg.eigh(0.5 * (Hs + Hs.T))
-    return s, V[:, ev < NULL_TOL], ev
-
-
-def _estimable(rows, s, V0, tol=1e-6) -> np.ndarray:
-    """(R,) bool: linear functions ``rows`` (R, n) of the parameters are estimable (orthogonal to the null
-    space) -- judged on the unit-diagonal scale."""
-    if V0.shape[1] == 0:
-        return np.ones(rows.shape[0], bool)
-    rs = rows * s[None, :]
-    norm = np.linalg.norm(rs, axis=1)
-    proj = np.linalg.norm(rs @ V0, axis=1)
-    return (norm > 0) & (proj <= tol * np.maximum(norm, 1e-300))
-
-
 def _doc_rows(station_values, names):
     """Jacobian rows (9, n) of the document's parameters + h + c_y w.r.t. the station parameters ``names``."""
     J = doc002_jacobian(station_values, names)
@@ -449,17 +367,17 @@ def two_pole_observability(ms: TwoPoleMeasurementSet, settings: TwoPoleSettings 
     evaluated = problem.evaluate(jacobians=True, robust=False)
     report = analyse_with_priors(problem, evaluated)
     H, labels, _ = information_matrix(problem, evaluated)
-    s, V0, ev = _null_space(H)
+    s, V0, ev = scaled_null_space(H)
     Hs = H * s[:, None] * s[None, :]
     C = np.linalg.pinv(Hs, rcond=1e-12, hermitian=True) * s[:, None] * s[None, :]
-    est = _estimable(np.eye(len(labels)), s, V0)
+    est = estimable(np.eye(len(labels)), s, V0)
     sigma = {lab: (float(np.sqrt(C[i, i])) if est[i] else math.nan) for i, lab in enumerate(labels)}
     mine = (STATION + ".", MOUNT + ".")
     names = [lab.rpartition(".")[2] for lab in labels if lab.startswith(mine)]
     idx = [i for i, lab in enumerate(labels) if lab.startswith(mine)]
     rows = np.zeros((len(DOC_KEYS), len(labels)))
     rows[:, idx] = _doc_rows(_instrument_values(problem), names)
-    ok = _estimable(rows, s, V0) & (np.abs(rows).sum(axis=1) > 0)
+    ok = estimable(rows, s, V0) & (np.abs(rows).sum(axis=1) > 0)
     dsig = {k: (float(np.sqrt(max(rows[j] @ C @ rows[j], 0.0))) if ok[j] else math.nan)
             for j, k in enumerate(DOC_KEYS)}
     return TwoPoleObservability(report, labels, ev, sigma, dsig, tuple(k for k, o in zip(DOC_KEYS, ok) if o))
@@ -587,10 +505,10 @@ def calibrate_two_pole(measurements: TwoPoleMeasurementSet, settings: TwoPoleSet
     if result.undetermined:
         # which document parameters the undetermined directions leave alone (h + c_y, for one)
         H, hlabels, _ = information_matrix(problem)
-        s, V0, _ = _null_space(H)
+        s, V0, _ = scaled_null_space(H)
         rows_h = np.zeros((len(DOC_KEYS), len(hlabels)))
         rows_h[:, [hlabels.index(lab) for lab in labels]] = rows
-        ok &= _estimable(rows_h, s, V0)
+        ok &= estimable(rows_h, s, V0)
     dsig, status = {}, {}
     for j, k in enumerate(DOC_KEYS):
         touches_held = k in ("h",) and "index_error" in held
@@ -872,6 +790,5 @@ __all__ = [
     "measurements_from_doc002",
     "resolve_free",
     "save_two_pole_measurements",
-    "sighting_readings",
     "two_pole_observability",
 ]

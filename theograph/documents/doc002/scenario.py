@@ -1,7 +1,7 @@
 """Scenarios of document 002 (two-pole T-type theodolite calibration): the section 4.1 simulation, the section
 4.2 field geometry, one Monte-Carlo trial of the three studies of section 4.1, and the section 4.2 reprojection
 statistics.  Geometry is in the document's frames (W: X north, Y up, Z east; see
-:mod:`theograph.methods.two_pole`).
+:mod:`theograph.documents.doc002.baseline`).
 
 Pointings: every pole is imaged in each face at the nominal pointing of eq (6) / eq (10) (needed by the linear
 method) plus at the other offsets of a grid (section 3.4 step 4 says only "according to the field of view";
@@ -18,8 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.errors import InputError
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     MODELS,
     Doc002Camera,
     Doc002Params,
@@ -35,6 +34,7 @@ from theograph.methods.two_pole import (
     reprojection_mean_abs,
     two_pole_linear,
 )
+from theograph.errors import InputError
 from theograph.units import rad_from_deg, wrap_two_pi
 
 
@@ -209,7 +209,7 @@ def field_section42(rng: np.random.Generator, settings: FieldSettings | None = N
 @dataclass
 class TrialResult:
     """One trial: truth, linear estimate, LM refinement (or None) and their absolute errors (dicts of
-    :func:`theograph.methods.two_pole.parameter_errors`, rad and m)."""
+    :func:`theograph.documents.doc002.baseline.parameter_errors`, rad and m)."""
 
     truth: Doc002Params
     linear: LinearEstimate

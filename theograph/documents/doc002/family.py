@@ -1,7 +1,7 @@
 """Document 002's reprojection residual (eq 14) as a factor family, so that the document's own LM runs in the
 graph: one vector variable holds the document's eight parameters (g, h, c_x, c_y, roll [rad], t_x, t_y,
 t_z [m]), and every pole-top image is one 2-row factor on it, evaluated in one batched call of
-:func:`theograph.methods.two_pole.residuals_doc002` (analytic Jacobian).
+:func:`theograph.documents.doc002.baseline.residuals_doc002` (analytic Jacobian).
 
 Use :func:`add_doc002_parameters` to create the vector variable (labels ``NAME.g`` ... ``NAME.t_z``, units
 rad/m, chosen components held fixed), then add a :class:`Doc002ReprojectionFactors`.  The solver's
@@ -12,10 +12,8 @@ reports that h and c_y (with t_x, t_y) cannot be separated.
 from __future__ import annotations
 
 import numpy as np
-from theograph.factors.base import Linearized, NamedFamily, whitening_from_sigma
 
-from theograph.errors import InputError
-from theograph.methods.two_pole import (
+from theograph.documents.doc002.baseline import (
     MODELS,
     N_PARAMS,
     PARAM_NAMES,
@@ -23,6 +21,8 @@ from theograph.methods.two_pole import (
     Doc002Params,
     residuals_doc002,
 )
+from theograph.errors import InputError
+from theograph.factors.base import Linearized, NamedFamily, whitening_from_sigma
 from theograph.rotations import apply
 
 #: Units of the document's parameters, in PARAM_NAMES order.

@@ -3,7 +3,7 @@ turntable through a :class:`~theograph.instruments.base.Pointer` driver and meas
 camera images with :mod:`theograph.targets`.
 
 ``run_pagm(TurntableBench(pointer, camera, settings), pagm_settings)`` then runs the document's PAGM
-(:func:`theograph.methods.collimator.run_pagm`) unchanged.
+(:func:`theograph.documents.doc001.baseline.run_pagm`) unchanged.
 
 Geometry.  One image axis is scanned by one turntable axis: ``axis='x'`` (image u) by the azimuth / pan
 axis (a), ``axis='y'`` (image v) by the elevation / tilt axis (e); the other axis stays at
@@ -115,7 +115,7 @@ class ZeroRecord:
 
 
 class TurntableBench:
-    """:class:`theograph.methods.collimator.CollimatorBench` on a turntable driver and a camera.
+    """:class:`theograph.documents.doc001.baseline.CollimatorBench` on a turntable driver and a camera.
 
     pointer: a :class:`~theograph.instruments.base.Pointer` (FlirPtu, PelcoD, LeicaGeoCom, IdealPointer);
     camera: an :class:`ImageSource`; settings: :class:`TurntableBenchSettings`.

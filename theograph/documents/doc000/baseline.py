@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from theograph.documents._marquardt import marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
-from theograph.methods._marquardt import marquardt
 from theograph.rotations import generator, nearest_rotation, rot_x, rot_y, rot_z, skew
 from theograph.units import arcsec_from_rad, wrap_pi
 
@@ -606,7 +606,7 @@ def parameter_errors_doc000(estimate: Doc000Params, truth: Doc000Params, prefix:
 def run_trial_doc000(scenario, *, rotation: str = "cayley", factor_out_axis_swap: bool = True,
                      estimate_k: bool = True, max_iter: int = 100) -> dict:
     """One Monte-Carlo trial: the document's algorithm (linear init + LM) on a scenario from
-    :func:`theograph.simulate.quasi_concentric_scenario.make_quasi_concentric_scenario`.
+    :func:`theograph.documents.doc000.scenario.make_quasi_concentric_scenario`.
 
     Returns a flat dict of floats: signed final errors (``f_px``, ``k``, ``alpha_arcsec`` ... ``rho_arcsec``,
     ``o_cx_mm`` ...), the same for the initial values with prefix ``init_``, ``reproj_x_arcsec`` and

@@ -1,8 +1,8 @@
 """Document 000's residual (eqs 24-32) as a factor family, so that the document's own LM runs in the graph.
 
 The document's parameters (f, k, alpha, beta, gamma, rho, O_C) are one *vector* variable of the problem
-(9 components in :data:`theograph.methods.quasi_concentric.PARAM_NAMES` order, units px, 1, rad x 4, m x 3);
-the family evaluates :func:`theograph.methods.quasi_concentric.residuals_doc000` for all images at once,
+(9 components in :data:`theograph.documents.doc000.baseline.PARAM_NAMES` order, units px, 1, rad x 4, m x 3);
+the family evaluates :func:`theograph.documents.doc000.baseline.residuals_doc000` for all images at once,
 with the document's analytic Jacobian.  Control points and readings are constants here, exactly as in the
 document (its residual takes ``d`` from the measured image point, see docs/method-000.md 4.3).
 """
@@ -10,16 +10,16 @@ document (its residual takes ``d`` from the measured image point, see docs/metho
 from __future__ import annotations
 
 import numpy as np
-from theograph.factors.base import Linearized, NamedFamily, whitening_from_sigma
 
-from theograph.errors import InputError
-from theograph.methods.quasi_concentric import (
+from theograph.documents.doc000.baseline import (
     N_PARAMS,
     PARAM_NAMES,
     Doc000Observations,
     Doc000Params,
     residuals_doc000,
 )
+from theograph.errors import InputError
+from theograph.factors.base import Linearized, NamedFamily, whitening_from_sigma
 from theograph.units import arcsec_from_rad
 
 DOC000_UNITS = ("px", "1", "rad", "rad", "rad", "rad", "m", "m", "m")

@@ -17,7 +17,7 @@ Noise: image centroid noise ``sigma_x_m`` per coordinate and measurement; turnta
 ``sigma_zero_m`` (the star lands at target + N(0, sigma_zero) when the zero is set).
 
 The experiments :func:`reproduce_table1` and :func:`monte_carlo_pagm` run the document's PAGM
-(:mod:`theograph.methods.collimator`) on this bench; see docs/method-001.md for what they show.
+(:mod:`theograph.documents.doc001.baseline`) on this bench; see docs/method-001.md for what they show.
 """
 
 from __future__ import annotations
@@ -26,13 +26,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from theograph.errors import GeometryError, InputError
-from theograph.methods.collimator import (
+from theograph.documents.doc001.baseline import (
     PagmResult,
     PagmSettings,
     pooled_fit,
     run_pagm,
 )
+from theograph.errors import GeometryError, InputError
 from theograph.rotations import rot_x, rot_y
 from theograph.units import from_internal, rad_from_arcsec, rad_from_deg
 
@@ -74,7 +74,7 @@ class SimulatedCollimatorBench:
     """Collimator + two-axis turntable + camera.  Axis 0 ('x') is encoder a, axis 1 ('y') is encoder b.
 
     State: true encoder angles and the true encoder position of each axis's zero.  :meth:`axis` returns a
-    one-axis view that implements :class:`theograph.methods.collimator.CollimatorBench`.
+    one-axis view that implements :class:`theograph.documents.doc001.baseline.CollimatorBench`.
     """
 
     def __init__(self, truth: CollimatorCameraTruth, noise: BenchNoise = BenchNoise(), *, seed=None):

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from theograph.documents._marquardt import marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
-from theograph.methods._marquardt import marquardt
 from theograph.rotations import generator, rot_x, rot_y, rot_z
 from theograph.units import wrap_pi, wrap_two_pi
 
