@@ -1,16 +1,15 @@
-"""The interim two-pole measurement format: round trip, the document's frame and raster, errors that name the
-file, line and field."""
+"""Document 002's measurement set as an ordinary project: round trip, the document's mirrored raster through
+the pole kind, errors that name the file, line and field."""
 
 import numpy as np
 import pytest
 
-from theograph.documents.doc002.conversions import doc002_points_to_world
 from theograph.documents.doc002.experiment import simulate_sightings
 from theograph.documents.doc002.rigorous import (
     calibrate_two_pole,
     load_two_pole_measurements,
     measurements_from_doc002,
-    save_two_pole_measurements,
+    write_two_pole_project,
 )
 from theograph.documents.doc002.scenario import FieldSettings, field_section42
 from theograph.errors import FileFormatError
@@ -29,9 +28,9 @@ def data():
                                         sighting_sigma_rad=float(rad_from_arcsec(2.0)))
 
 
-def test_round_trip_and_calibrate_from_the_file(tmp_path, data):
+def test_round_trip_and_calibrate_from_the_project(tmp_path, data):
     _, ms = data
-    path = save_two_pole_measurements(ms, tmp_path / "field.toml")
+    path = write_two_pole_project(ms, tmp_path)
     back = load_two_pole_measurements(path)
     np.testing.assert_allclose(back.station_m, ms.station_m)
     np.testing.assert_allclose(back.station_sigma_m, ms.station_sigma_m)
@@ -44,75 +43,52 @@ def test_round_trip_and_calibrate_from_the_file(tmp_path, data):
     np.testing.assert_allclose(back.sighting_e_rad, ms.sighting_e_rad, atol=1e-15)
     np.testing.assert_allclose(back.sighting_sigma_rad, ms.sighting_sigma_rad, rtol=1e-12)
     assert back.image_pole == ms.image_pole and back.camera.values.tolist() == ms.camera.values.tolist()
-    a, b = calibrate_two_pole(ms), calibrate_two_pole(path)
+    a, b = calibrate_two_pole(ms), calibrate_two_pole(back)
     np.testing.assert_allclose(b.doc002.as_vector(), a.doc002.as_vector(), atol=1e-12)
 
 
-def test_document_frame_and_mirrored_raster(tmp_path, data):
+def test_the_documents_mirrored_raster(tmp_path, data):
     sc, ms = data
-    meas = sc.measurements
-    rows = ["pole,a_gon,e_gon,u_px,v_px"]
-    for im in meas.images:
-        rows.append(f"{im.pole},{im.a * 200 / np.pi!r},{im.e * 200 / np.pi!r},{im.u!r},{im.v!r}")
-    (tmp_path / "img.csv").write_text("# the document's pixels\n" + "\n".join(rows) + "\n")
-    st, nr, fr = meas.station, meas.near_pole, meas.far_pole
-    (tmp_path / "p.toml").write_text(f"""
-format = "theograph.two-pole/1"
-frame = "doc002"
-[camera]
-focal_px = 9750.0
-cx_px = 640.0
-cy_px = 400.0
-raster = "doc002-mirrored"
-[station]
-xyz_m = {[float(x) for x in st]}
-[poles.near]
-xyz_m = {[float(x) for x in nr]}
-[poles.far]
-xyz_m = {[float(x) for x in fr]}
-[images]
-file = "img.csv"
-sigma_px = 0.33
-""")
-    got = load_two_pole_measurements(tmp_path / "p.toml")
-    np.testing.assert_allclose(got.station_m, doc002_points_to_world(st))
+    path = write_two_pole_project(ms.without_sightings(), tmp_path)
+    text = (tmp_path / "poles.csv").read_text().splitlines()
+    header = text[1].split(",")
+    iu = header.index("u_px")
+    rows = []
+    for line in text[2:]:
+        cells = line.split(",")
+        cells[iu] = repr(2 * 640.0 - float(cells[iu]))  # the document's pixels: mirrored about u0
+        rows.append(",".join(cells))
+    (tmp_path / "poles.csv").write_text("\n".join(text[:2] + rows) + "\n")
+    project = path.read_text().replace('type = "pole"', 'type = "pole"\nraster = "mirrored"')
+    path.write_text(project.replace('fixed = ["focal_px"]', 'fixed = ["focal_px", "cx_px"]'))
+    got = load_two_pole_measurements(path)
     np.testing.assert_allclose(got.image_uv_px, ms.image_uv_px, atol=1e-9)
-    np.testing.assert_allclose(got.image_e_rad, ms.image_e_rad, atol=1e-14)
-    assert np.all(got.image_sigma_px == 0.33)
     res = calibrate_two_pole(got)
     assert res.held == ("index_error",)
     assert res.h_plus_c_y == pytest.approx(sc.truth.h + sc.truth.c_y, abs=4 * res.doc002_sigma["h_plus_c_y"])
+    path.write_text(project.replace('fixed = ["focal_px"]', 'free = ["cx_px"]\nfixed = ["focal_px"]', 1)
+                    .replace("free = []\n", ""))
+    with pytest.raises(FileFormatError, match="must then be fixed") as exc:
+        load_two_pole_measurements(path)
+    assert exc.value.field == "u_px"
 
 
-def test_errors_name_file_line_and_field(tmp_path):
-    (tmp_path / "img.csv").write_text("pole,a_deg,e_deg,u_px,v_px\nnear,1.0,0.5,600,400\nnear,1.0,abc,600,400\n")
-    base = """
-format = "theograph.two-pole/1"
-[camera]
-focal_px = 9750.0
-cx_px = 640.0
-cy_px = 400.0
-[station]
-xyz_m = [0, 0, 0]
-[poles.near]
-xyz_m = [10, 90, 1]
-[images]
-file = "img.csv"
-"""
-    (tmp_path / "a.toml").write_text(base)
-    with pytest.raises(FileFormatError, match="e_deg: expected a number, got 'abc'") as exc:
-        load_two_pole_measurements(tmp_path / "a.toml")
-    assert exc.value.line == 3 and exc.value.field == "e_deg"
-    (tmp_path / "b.toml").write_text(base.replace("cx_px = 640.0\n", ""))
-    with pytest.raises(FileFormatError, match="missing camera.cx_px"):
-        load_two_pole_measurements(tmp_path / "b.toml")
-    (tmp_path / "img2.csv").write_text("pole,a,e_deg,u_px,v_px\nnear,1.0,0.5,600,400\n")
-    (tmp_path / "c.toml").write_text(base.replace("img.csv", "img2.csv"))
-    with pytest.raises(FileFormatError, match="angle unit"):
-        load_two_pole_measurements(tmp_path / "c.toml")
-    (tmp_path / "img3.csv").write_text("pole,a_deg,e_deg,u_px,v_px\nnear,1.0,0.5,600,400\n")
-    (tmp_path / "d.toml").write_text(base.replace("[poles.near]", "[poles.middle]").replace("img.csv", "img3.csv"))
-    with pytest.raises(FileFormatError, match="unknown poles"):
-        load_two_pole_measurements(tmp_path / "d.toml")
-    with pytest.raises(FileFormatError, match="file not found"):
+def test_errors_name_file_line_and_field(tmp_path, data):
+    _, ms = data
+    path = write_two_pole_project(ms, tmp_path)
+    lines = (tmp_path / "poles.csv").read_text().splitlines()
+    lines[3] = lines[3].replace(",left", ",right")
+    (tmp_path / "poles.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(FileFormatError, match="does not match") as exc:
+        load_two_pole_measurements(path)
+    assert exc.value.line == 4 and exc.value.field == "face"
+    (tmp_path / "poles.csv").write_text("station,pole,a_deg,e_deg\nS,near,1.0,0.5\n")
+    with pytest.raises(FileFormatError, match="telescope reading sigma") as exc:
+        load_two_pole_measurements(path)
+    assert exc.value.line == 2
+    path.write_text(path.read_text().replace('[control]\nfile = "control.csv"\n', ""))
+    (tmp_path / "poles.csv").write_text("station,pole,a_deg,e_deg,sigma_a_arcsec,sigma_e_arcsec\nS,near,1.0,0.5,2,2\n")
+    with pytest.raises(FileFormatError, match=r"\[control\]"):
+        load_two_pole_measurements(path)
+    with pytest.raises(FileFormatError, match="not found"):
         load_two_pole_measurements(tmp_path / "nope.toml")

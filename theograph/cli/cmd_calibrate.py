@@ -17,9 +17,7 @@ def register(subparsers) -> None:
         epilog="exit codes: 0 solved, 2 invalid input (the message names file, line and field),\n"
                "            3 the data cannot determine the unknowns, or no convergence\n"
                "example:\n  theograph calibrate sim/project.toml --out sim/results")
-    p.add_argument("project", type=Path,
-                   help="project file (.toml, schema theograph.project/1), or a two-pole measurement file "
-                        "(format theograph.two-pole/1, document 002's method; see docs/observability-002.md)")
+    p.add_argument("project", type=Path, help="project file (.toml, schema theograph.project/1)")
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default: 'results' next to the project file)")
     p.add_argument("--check", action="store_true", help="only load and validate the project; solve nothing")
@@ -34,45 +32,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _is_two_pole(path: Path) -> bool:
-    """A two-pole measurement file declares ``format = "theograph.two-pole/1"`` in its first lines."""
-    try:
-        head = path.read_text(encoding="utf-8", errors="replace")[:4000]
-    except OSError:
-        return False
-    return any(line.replace(" ", "").startswith('format="theograph.two-pole/') for line in head.splitlines())
-
-
-def run_two_pole(args):
-    from theograph.documents.doc002.rigorous import calibrate_two_pole, load_two_pole_measurements
-    from theograph.results import save_result
-
-    progress = progress_for(args)
-    progress(f"loading two-pole measurements {args.project}")
-    ms = load_two_pole_measurements(args.project)
-    if args.check:
-        if args.json:
-            emit_json({"ok": True, "format": "theograph.two-pole/1"})
-        else:
-            say(args, f"{args.project}: valid two-pole measurement file")
-        return 0
-    res = calibrate_two_pole(ms)
-    out = args.out if args.out is not None else args.project.parent / "results"
-    out.mkdir(parents=True, exist_ok=True)
-    path = save_result(res.solve, out / "calibration.json", project={"name": args.project.stem,
-                                                                      "kind": "two-pole (document 002)"})
-    progress(f"wrote {path}")
-    if args.json:
-        emit_json({**res.to_dict(), "result_file": str(path)})
-    else:
-        say(args, res.text())
-        say(args, f"result: {path}")
-    return 0 if res.converged else EXIT_UNSOLVED
-
-
 def run(args):
-    if _is_two_pole(args.project):
-        return run_two_pole(args)
     from theograph.project import load_project
     from theograph.project.run import format_estimates, format_points, format_statistics, save, solve_project, summary
     from theograph.project.tables import write_tables

@@ -342,6 +342,10 @@ def load_project(path) -> Project:
         path = candidates[0]
     doc = TomlDocument(path)
     data = doc.data
+    if str(data.get("format", "")).startswith("theograph.two-pole/"):
+        raise doc.error("this is the retired interim two-pole format; a two-pole calibration is an ordinary project "
+                        "with 'pole' observations (theograph/data/two_pole/project.toml is document 002's field "
+                        "data in it; docs/experiment-002.md section 6 shows the layout)", ("format",))
     check_keys(doc, data, TOP_KEYS, ())
     schema = data.get("schema")
     if schema != SCHEMA:

@@ -18,13 +18,13 @@ faces; docs/observability-002.md): without sightings :func:`calibrate_two_pole` 
 starting value and says so, and the result reports h + c_y, which the images do determine.
 
 Input: :class:`TwoPoleMeasurementSet` (ENU world, OpenCV pixels), built in code, converted from the document's
-frames with :func:`measurements_from_doc002`, or read with :func:`load_two_pole_measurements` (interim TOML +
-CSV format, documented there and in docs/experiment-002.md).
+frames with :func:`measurements_from_doc002`, or read from a project (``pole`` observations, the pole tops as
+control) with :func:`load_two_pole_measurements`; :func:`write_two_pole_project` writes one
+(docs/experiment-002.md section 8).
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,7 +50,7 @@ from theograph.model.parameters import (
     CAMERA_PARAMETERS,
     N_STATION,
     ParameterSet,
-    camera_parameters,
+    Prior,
     join_theodolite_camera,
     split_theodolite_camera,
 )
@@ -69,9 +69,6 @@ from theograph.solver import SolverSettings, solve
 from theograph.units import (
     arcsec_from_rad,
     deg_from_rad,
-    rad_from_arcsec,
-    split_unit_suffix,
-    to_internal,
 )
 
 STATION = "S"
@@ -538,246 +535,116 @@ def calibrate_two_pole(measurements: TwoPoleMeasurementSet, settings: TwoPoleSet
 
 
 # --------------------------------------------------------------------------------------------------------------
-# Interim file format
+# As an ordinary project
 # --------------------------------------------------------------------------------------------------------------
 
-FORMAT_DOC = """\
-Interim two-pole measurement format (until the project-file format covers it): one TOML file
+def write_two_pole_project(ms: TwoPoleMeasurementSet, out_dir, *, name: str = "two-pole",
+                           description: str = "", settings: TwoPoleSettings | None = None) -> Path:
+    """``ms`` as an ordinary project in ``out_dir``: ``project.toml`` (station ``S`` carrying camera ``C``
+    with fixed intrinsics, the station position under its survey sigma, the document's eight parameters
+    free as :func:`resolve_free` decides), ``control.csv`` (the pole tops with their survey sigmas) and
+    ``poles.csv`` (kind ``pole``: the images and the telescope readings).  ``theograph calibrate`` solves
+    it as :func:`calibrate_two_pole` does."""
+    from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
+    from theograph.kinds.pole import KIND as POLE
+    from theograph.kinds.pole import PoleObservations
 
-    format = "theograph.two-pole/1"
-    frame = "enu"                 # or "doc002": the document's W (X north, Y up, Z east)
-    [camera]
-    focal_px = 9750.0             # aspect (default 1), cx_px, cy_px; width_px, height_px
-    cx_px = 640.0
-    cy_px = 400.0
-    raster = "opencv"             # or "doc002-mirrored": pixels mirrored about cx_px (document 002)
-    [station]
-    xyz_m = [-220.32, 190.044, 4745.37]
-    sigma_m = 0.005               # scalar or [sx, sy, sz]; 0 or absent = exact
-    [poles.near]
-    xyz_m = [-192.79, 191.34, 4834.15]
-    sigma_m = 0.005
-    [poles.far]
-    xyz_m = [47.28, 192.66, 4791.45]
-    [images]
-    file = "images.csv"           # relative to the TOML file
-    sigma_px = 0.5                # default for rows without a sigma column
-    [sightings]                   # optional
-    file = "sightings.csv"
-    sigma_arcsec = 2.0
-
-images.csv columns: pole, a_<unit>, e_<unit> (deg, gon, rad, ...; raw encoder readings, face right as
-(A + 180 deg, 180 deg - E)), u_px, v_px, optional sigma_px (or sigma_u_px, sigma_v_px).
-sightings.csv columns: pole, a_<unit>, e_<unit>, optional sigma_<unit> or sigma_a_<unit>, sigma_e_<unit>.
-Lines starting with '#' are comments.
-"""
-
-_FORMAT = "theograph.two-pole/1"
-
-
-def _read_csv(path: Path):
-    if not path.exists():
-        raise FileFormatError(f"file not found: {path}", path=str(path))
-    with path.open(newline="") as fh:
-        lines = [(i + 1, ln) for i, ln in enumerate(fh.read().splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise FileFormatError("empty CSV file", path=str(path))
-    rows = list(csv.reader([ln for _, ln in lines]))
-    header = [h.strip() for h in rows[0]]
-    return header, [(lines[i][0], [c.strip() for c in r]) for i, r in enumerate(rows[1:], start=1)]
-
-
-def _column(header, path, base, required=True):
-    """(index, unit) of the column named base_<unit> (or base)."""
-    for i, h in enumerate(header):
-        b, u = split_unit_suffix(h)
-        if b == base:
-            return i, (u or "")
-        if h == base:
-            return i, ""
-    if required:
-        raise FileFormatError(f"missing column {base}_<unit>; header is {header}", path=str(path), field=base)
-    return None, None
-
-
-def _number(cell, path, line, name):
-    try:
-        v = float(cell)
-    except ValueError:
-        raise FileFormatError(f"{name}: expected a number, got {cell!r}", path=str(path), line=line,
-                              field=name) from None
-    if not math.isfinite(v):
-        raise FileFormatError(f"{name}: non-finite value {cell!r}", path=str(path), line=line, field=name)
-    return v
-
-
-def _angle_unit(unit, path, name):
-    if unit in ("", "px", "m", "mm", "cm", "km", "um"):
-        raise FileFormatError(f"column {name} needs an angle unit suffix (_deg, _gon, _rad, ...), got {unit!r}",
-                              path=str(path), field=name)
-    return unit
+    settings = settings or TwoPoleSettings()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    free, held = resolve_free(ms, settings)
+    st = _station_parameters(ms, free, held)
+    station, mount = split_theodolite_camera(st)
+    m, k = ms.n_images, ms.n_sightings
+    faces = list(ms.faces("image")) + list(ms.faces("sighting"))
+    obs = PoleObservations("", "poles", "calibration", list(range(1, m + k + 1)), None, [STATION] * (m + k),
+                           ms.image_pole + ms.sighting_pole, np.concatenate([ms.image_a_rad, ms.sighting_a_rad]),
+                           np.concatenate([ms.image_e_rad, ms.sighting_e_rad]),
+                           np.vstack([ms.image_uv_px, np.full((k, 2), np.nan)]),
+                           np.vstack([ms.image_sigma_px, np.zeros((k, 2))]),
+                           np.vstack([np.zeros((m, 2)), ms.sighting_sigma_rad]), faces,
+                           np.arange(m + k) < m, [CAMERA] * m + [None] * k)
+    POLE.write(obs, out / "poles.csv", "Document 002's pole observations: images (u, v) and telescope readings, "
+                                       "both faces")
+    rows = []
+    for pole, xyz in ms.poles_m.items():
+        sig = ms.pole_sigma_m[pole]
+        rows.append([pole, *map(float, xyz), *(float(x) if x > 0 else None for x in sig)])
+    write_csv(out / "control.csv", ["point", "x_m", "y_m", "z_m", "sigma_x_m", "sigma_y_m", "sigma_z_m"], rows,
+              "Surveyed pole tops (rows without sigmas are exact)")
+    w = TomlWriter()
+    w.comment("Document 002 (Liu Yaodeng et al. 2024): a T-type theodolite-camera calibrated from two surveyed\n"
+              "poles, face left and face right.  Written by theograph.documents.doc002.rigorous.write_two_pole_project.")
+    w.set("schema", "theograph.project/1")
+    w.set("name", name)
+    if description:
+        w.set("description", description)
+    w.table("cameras", CAMERA)
+    w.set("distortion", ms.distortion)
+    if ms.image_size_px[0] and ms.image_size_px[1]:
+        w.set("width_px", int(ms.image_size_px[0]))
+        w.set("height_px", int(ms.image_size_px[1]))
+    parameter_lines(w, ms.camera)
+    w.table("stations", STATION)
+    w.set("camera", CAMERA)
+    parameter_lines(w, join_theodolite_camera(station, mount))
+    w.table("control")
+    w.set("file", "control.csv")
+    w.array_table("observations")
+    w.set("type", POLE.name)
+    w.set("file", "poles.csv")
+    return write_text_atomic(out / "project.toml", w.text())
 
 
 def load_two_pole_measurements(path) -> TwoPoleMeasurementSet:
-    """Read the interim two-pole format (see :data:`FORMAT_DOC`); errors name the file, line and field."""
-    import tomllib
+    """The measurement set of a two-pole project (one station carrying one camera, ``pole`` observations,
+    the pole tops in ``[control]``), e.g. the one :func:`write_two_pole_project` writes; errors name the file,
+    line and field."""
+    from theograph.kinds.pole import PoleObservations
+    from theograph.project import load_project
 
-    path = Path(path)
+    project = load_project(path)
+    poles = [o for o in project.observations if isinstance(o, PoleObservations)]
+    where = str(project.path)
+    if len(project.stations) != 1 or not poles:
+        raise FileFormatError("a two-pole project has one station and 'pole' observations", path=where)
+    (sname, spec), = project.stations.items()
+    if spec.camera is None:
+        raise FileFormatError(f"station {sname!r} carries {len(spec.mounts)} cameras; a two-pole project has one",
+                              path=where, field=f"stations.{sname}")
+    if project.control is None:
+        raise FileFormatError("the pole tops belong in [control] (surveyed coordinates and sigmas)", path=where)
+    c = project.control
+    cam = project.cameras[spec.camera]
+    st = join_theodolite_camera(spec.params, spec.mounts[spec.camera])
+    sig = np.array([st.states[n].sigma if isinstance(st.states[n], Prior) else 0.0 for n in ("x", "y", "z")])
+    pole_sig = {n: np.sqrt(np.diag(c.cov_m2[i])) for i, n in enumerate(c.names)}
+    kw = {"image_pole": [], "image_a_rad": [], "image_e_rad": [], "image_uv_px": [], "image_sigma_px": [],
+          "sighting_pole": [], "sighting_a_rad": [], "sighting_e_rad": [], "sighting_sigma_rad": []}
+    for o in poles:
+        img, tel = np.flatnonzero(o.image), np.flatnonzero(~o.image)
+        kw["image_pole"] += [o.point[r] for r in img]
+        kw["sighting_pole"] += [o.point[r] for r in tel]
+        for key, arr in (("image_a_rad", o.a_rad[img]), ("image_e_rad", o.e_rad[img]), ("image_uv_px", o.uv_px[img]),
+                         ("image_sigma_px", o.sigma_px[img]), ("sighting_a_rad", o.a_rad[tel]),
+                         ("sighting_e_rad", o.e_rad[tel]), ("sighting_sigma_rad", o.sigma_read_rad[tel])):
+            kw[key].append(arr)
+    for key in ("image_a_rad", "image_e_rad", "sighting_a_rad", "sighting_e_rad"):
+        kw[key] = np.concatenate(kw[key])
+    for key in ("image_uv_px", "image_sigma_px", "sighting_sigma_rad"):
+        kw[key] = np.vstack(kw[key])
+    initial = {n: float(st[n]) for n in st.names if st[n] != 0.0 and n not in ("x", "y", "z")}
     try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(f"file not found: {path}", path=str(path)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise FileFormatError(f"not valid TOML: {exc}", path=str(path)) from None
-    if doc.get("format", _FORMAT) != _FORMAT:
-        raise FileFormatError(f"format must be {_FORMAT!r}, got {doc.get('format')!r}", path=str(path), field="format")
-    frame = doc.get("frame", "enu")
-    if frame not in ("enu", "doc002"):
-        raise FileFormatError(f"frame must be 'enu' or 'doc002', got {frame!r}", path=str(path), field="frame")
-    conv = doc002_points_to_world if frame == "doc002" else (lambda p: np.asarray(p, float))
-
-    def req(table, key, where):
-        if key not in table:
-            raise FileFormatError(f"missing {where}.{key}", path=str(path), field=f"{where}.{key}")
-        return table[key]
-
-    cam_t = req(doc, "camera", "")
-    cam = camera_parameters({"focal_px": float(req(cam_t, "focal_px", "camera")),
-                             "aspect": float(cam_t.get("aspect", 1.0)), "cx_px": float(req(cam_t, "cx_px", "camera")),
-                             "cy_px": float(req(cam_t, "cy_px", "camera"))})
-    cam.fix(*cam.names)
-    raster = cam_t.get("raster", "opencv")
-    if raster not in ("opencv", "doc002-mirrored"):
-        raise FileFormatError(f"camera.raster must be 'opencv' or 'doc002-mirrored', got {raster!r}",
-                              path=str(path), field="camera.raster")
-    st_t = req(doc, "station", "")
-    station = conv(_vec3("station.xyz_m", req(st_t, "xyz_m", "station")))
-    st_sig = _vec3("station.sigma_m", st_t.get("sigma_m", 0.0))
-    poles_t = req(doc, "poles", "")
-    poles, pole_sig = {}, {}
-    for name, t in poles_t.items():
-        poles[name] = conv(_vec3(f"poles.{name}.xyz_m", req(t, "xyz_m", f"poles.{name}")))
-        pole_sig[name] = _vec3(f"poles.{name}.sigma_m", t.get("sigma_m", 0.0))
-    if frame == "doc002":   # sigmas per axis follow the axes
-        st_sig = np.abs(doc002_points_to_world(st_sig))
-        pole_sig = {k: np.abs(doc002_points_to_world(v)) for k, v in pole_sig.items()}
-    kw = {}
-    if "images" in doc:
-        t = doc["images"]
-        p = path.parent / req(t, "file", "images")
-        header, rows = _read_csv(p)
-        ip, _ = _column(header, p, "pole")
-        ia, ua = _column(header, p, "a")
-        ie, ue = _column(header, p, "e")
-        iu, _ = _column(header, p, "u")
-        iv, _ = _column(header, p, "v")
-        isg, _ = _column(header, p, "sigma", required=False)
-        isu, _ = _column(header, p, "sigma_u", required=False)
-        isv, _ = _column(header, p, "sigma_v", required=False)
-        ua, ue = _angle_unit(ua, p, "a"), _angle_unit(ue, p, "e")
-        default = float(t.get("sigma_px", 0.5))
-        pole, a, e, uv, sg = [], [], [], [], []
-        for line, r in rows:
-            if len(r) != len(header):
-                raise FileFormatError(f"expected {len(header)} cells, got {len(r)}", path=str(p), line=line)
-            pole.append(r[ip])
-            a.append(float(to_internal(_number(r[ia], p, line, header[ia]), ua)))
-            e.append(float(to_internal(_number(r[ie], p, line, header[ie]), ue)))
-            uv.append((_number(r[iu], p, line, header[iu]), _number(r[iv], p, line, header[iv])))
-            if isu is not None and isv is not None:
-                sg.append((_number(r[isu], p, line, header[isu]), _number(r[isv], p, line, header[isv])))
-            elif isg is not None:
-                v = _number(r[isg], p, line, header[isg])
-                sg.append((v, v))
-            else:
-                sg.append((default, default))
-        uv = np.array(uv, float).reshape(-1, 2)
-        if raster == "doc002-mirrored":
-            uv[:, 0] = 2.0 * cam["cx_px"] - uv[:, 0]
-        kw.update(image_pole=pole, image_a_rad=a, image_e_rad=e, image_uv_px=uv, image_sigma_px=np.array(sg))
-    if "sightings" in doc:
-        t = doc["sightings"]
-        p = path.parent / req(t, "file", "sightings")
-        header, rows = _read_csv(p)
-        ip, _ = _column(header, p, "pole")
-        ia, ua = _column(header, p, "a")
-        ie, ue = _column(header, p, "e")
-        isg, us = _column(header, p, "sigma", required=False)
-        isa, usa = _column(header, p, "sigma_a", required=False)
-        ise, use = _column(header, p, "sigma_e", required=False)
-        ua, ue = _angle_unit(ua, p, "a"), _angle_unit(ue, p, "e")
-        default = float(rad_from_arcsec(float(t.get("sigma_arcsec", 2.0))))
-        pole, a, e, sg = [], [], [], []
-        for line, r in rows:
-            if len(r) != len(header):
-                raise FileFormatError(f"expected {len(header)} cells, got {len(r)}", path=str(p), line=line)
-            pole.append(r[ip])
-            a.append(float(to_internal(_number(r[ia], p, line, header[ia]), ua)))
-            e.append(float(to_internal(_number(r[ie], p, line, header[ie]), ue)))
-            if isa is not None and ise is not None:
-                sg.append((float(to_internal(_number(r[isa], p, line, header[isa]), usa)),
-                           float(to_internal(_number(r[ise], p, line, header[ise]), use))))
-            elif isg is not None:
-                v = float(to_internal(_number(r[isg], p, line, header[isg]), us))
-                sg.append((v, v))
-            else:
-                sg.append((default, default))
-        kw.update(sighting_pole=pole, sighting_a_rad=a, sighting_e_rad=e, sighting_sigma_rad=np.array(sg))
-    size = (int(cam_t.get("width_px", 0)), int(cam_t.get("height_px", 0)))
-    try:
-        return TwoPoleMeasurementSet(station_m=station, poles_m=poles, camera=cam, station_sigma_m=st_sig,
-                                     pole_sigma_m=pole_sig, image_size_px=size, **kw)
-    except FileFormatError:
-        raise
+        return TwoPoleMeasurementSet(station_m=np.array([st[n] for n in ("x", "y", "z")]),
+                                     poles_m={n: c.xyz_m[i] for i, n in enumerate(c.names)}, camera=cam.params.copy(),
+                                     station_sigma_m=sig, pole_sigma_m=pole_sig, distortion=cam.distortion,
+                                     image_size_px=(cam.width_px or 0, cam.height_px or 0), initial=initial, **kw)
     except InputError as exc:
-        raise FileFormatError(str(exc), path=str(path)) from None
-
-
-def save_two_pole_measurements(ms: TwoPoleMeasurementSet, path) -> Path:
-    """Write ``ms`` in the interim format (ENU, OpenCV raster; angles in degrees): ``path`` (.toml) plus
-    ``<stem>_images.csv`` and ``<stem>_sightings.csv`` beside it.  Returns the TOML path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def arr(v):
-        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
-
-    c = ms.camera
-    lines = [f'format = "{_FORMAT}"', 'frame = "enu"', "", "[camera]", f"focal_px = {c['focal_px']!r}",
-             f"aspect = {c['aspect']!r}", f"cx_px = {c['cx_px']!r}", f"cy_px = {c['cy_px']!r}",
-             f"width_px = {int(ms.image_size_px[0])}", f"height_px = {int(ms.image_size_px[1])}", 'raster = "opencv"',
-             "", "[station]", f"xyz_m = {arr(ms.station_m)}", f"sigma_m = {arr(ms.station_sigma_m)}"]
-    for name, p in ms.poles_m.items():
-        lines += ["", f'[poles."{name}"]', f"xyz_m = {arr(p)}", f"sigma_m = {arr(ms.pole_sigma_m[name])}"]
-    if ms.n_images:
-        f = path.with_name(path.stem + "_images.csv")
-        with f.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["pole", "a_deg", "e_deg", "u_px", "v_px", "sigma_u_px", "sigma_v_px"])
-            for i in range(ms.n_images):
-                w.writerow([ms.image_pole[i], repr(float(deg_from_rad(ms.image_a_rad[i]))),
-                            repr(float(deg_from_rad(ms.image_e_rad[i]))), repr(float(ms.image_uv_px[i, 0])),
-                            repr(float(ms.image_uv_px[i, 1])), repr(float(ms.image_sigma_px[i, 0])),
-                            repr(float(ms.image_sigma_px[i, 1]))])
-        lines += ["", "[images]", f'file = "{f.name}"']
-    if ms.n_sightings:
-        f = path.with_name(path.stem + "_sightings.csv")
-        with f.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["pole", "a_deg", "e_deg", "sigma_a_arcsec", "sigma_e_arcsec"])
-            for i in range(ms.n_sightings):
-                w.writerow([ms.sighting_pole[i], repr(float(deg_from_rad(ms.sighting_a_rad[i]))),
-                            repr(float(deg_from_rad(ms.sighting_e_rad[i]))),
-                            repr(float(arcsec_from_rad(ms.sighting_sigma_rad[i, 0]))),
-                            repr(float(arcsec_from_rad(ms.sighting_sigma_rad[i, 1])))])
-        lines += ["", "[sightings]", f'file = "{f.name}"']
-    path.write_text("\n".join(lines) + "\n")
-    return path
+        raise FileFormatError(str(exc), path=where) from None
 
 
 __all__ = [
     "DOC_KEYS",
-    "FORMAT_DOC",
     "STATION_NAMES",
     "TwoPoleMeasurementSet",
     "TwoPoleObservability",
@@ -789,6 +656,6 @@ __all__ = [
     "load_two_pole_measurements",
     "measurements_from_doc002",
     "resolve_free",
-    "save_two_pole_measurements",
+    "write_two_pole_project",
     "two_pole_observability",
 ]
