@@ -235,7 +235,7 @@ def joint_parameter_prior():
 
 
 def scaled():
-    from theograph.statistics import _Scaled
+    from theograph.reweighting import _Scaled
 
     p, fam = sighting()
     return p, _Scaled(fam, 2.5)

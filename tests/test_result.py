@@ -10,11 +10,11 @@ from test_solver import calibration_problem
 from theograph.factors.priors import PointPriors
 from theograph.factors.sighting import SightingFactors
 
+from theograph.covariances import Covariances, _dense_covariance
 from theograph.datum import InnerConstraints, datum_defect, with_inner_constraints
 from theograph.errors import IndeterminateError, InputError, ObservabilityError
 from theograph.graph import Problem
 from theograph.model import station_parameters
-from theograph.result import Covariances, _dense_covariance
 from theograph.rotations import angles_from_direction
 from theograph.simulate.single_station import single_station
 from theograph.solver import SolverSettings, solve

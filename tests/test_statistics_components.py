@@ -6,8 +6,9 @@ import scipy.stats
 from test_statistics_tests import SIG_D, network  # noqa: E402  (same directory)
 
 from theograph.errors import InputError
+from theograph.reweighting import variance_components
 from theograph.solver import solve
-from theograph.statistics import confidence_ellipse, point_confidence, variance_components
+from theograph.statistics import confidence_ellipse, point_confidence
 
 
 def test_wrong_a_priori_sigma_is_recovered():

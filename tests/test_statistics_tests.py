@@ -151,7 +151,7 @@ def test_correlated_rows_w_test_finds_the_biased_component():
 
 
 def test_robust_reweighting_is_an_alternative_to_testing():
-    from theograph.statistics import robust_adjustment
+    from theograph.reweighting import robust_adjustment
 
     clean = network(seed=1)
     solve(clean)
