@@ -96,6 +96,8 @@ def all_kinds(tmp_path_factory) -> Path:
            [["T5", "T4", float(pos["T4"][2] - pos["T5"][2]), 0.001]])
     _write(d / "coordinates.csv", ["point", "x_m", "y_m", "sigma_m"],
            [["T3", float(pos["T3"][0]), float(pos["T3"][1]), 0.01]])
+    _write(d / "scale_bar.csv", ["from", "to", "length_m", "sigma_m"],
+           [["T1", "T5", float(np.linalg.norm(pos["T5"] - pos["T1"])), 0.0005]])
     _write(d / "point_prior.csv", ["point", "x_m", "y_m", "z_m", "sigma_x_m", "sigma_y_m", "sigma_z_m"],
            [["T6", *map(float, pos["T6"]), 0.05, 0.05, 0.05]])
     text = (d / "project.toml").read_text()
@@ -107,7 +109,8 @@ def all_kinds(tmp_path_factory) -> Path:
     for kind, file, extra in (("pole", "pole.csv", ""), ("collimator", "collimator.csv", ""),
                               ("azimuth", "azimuths.csv", ""), ("angle", "angles.csv", ""),
                               ("horizontal-distance", "hdist.csv", ""), ("height-difference", "levelling.csv", ""),
-                              ("coordinates", "coordinates.csv", ""), ("point-prior", "point_prior.csv", "")):
+                              ("coordinates", "coordinates.csv", ""), ("point-prior", "point_prior.csv", ""),
+                              ("scale-bar", "scale_bar.csv", "")):
         text += f'\n[[observations]]\ntype = "{kind}"\nfile = "{file}"\n{extra}'
     (d / "project.toml").write_text(text)
     (d / "truth.json").write_text(json.dumps(truth))

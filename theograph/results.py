@@ -1,4 +1,4 @@
-"""Result files: a solve written as JSON (schema ``theograph.result/1``) and read back as a calibration.
+"""Result files: a solve written as JSON (schema ``theograph.result/2``; ``/1`` files are read too) and read back as a calibration.
 
 A result file holds everything a reader or a later job needs: estimates with sigmas and units, states,
 covariance blocks, statistics, the observability report, the iteration log and per-observation residuals.

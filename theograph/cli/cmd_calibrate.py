@@ -13,7 +13,7 @@ def register(subparsers) -> None:
         formatter_class=HelpFormatter,
         description="Load and validate a project file and its observation files, adjust every station,\n"
                     "camera and point in one solve, print the estimates with sigmas and the observability\n"
-                    "report, and write calibration.json (schema theograph.result/1) with CSV tables.",
+                    "report, and write calibration.json (schema theograph.result/2) with CSV tables.",
         epilog="exit codes: 0 solved, 2 invalid input (the message names file, line and field),\n"
                "            3 the data cannot determine the unknowns, or no convergence\n"
                "example:\n  theograph calibrate sim/project.toml --out sim/results")

@@ -11,7 +11,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "report", help="write the HTML report of a result file (parameters, statistics, residual plots)",
         formatter_class=HelpFormatter,
-        description="Write one self-contained HTML page per result file (schema theograph.result/1):\n"
+        description="Write one self-contained HTML page per result file (schema theograph.result/2):\n"
                     "project summary, parameter tables with sigmas and units, statistics and the global\n"
                     "test, observability findings, residual plots per station and per image, error\n"
                     "ellipses of points, the blunder list and the iteration log.  The page needs no\n"

@@ -20,7 +20,7 @@ def register(subparsers) -> None:
         epilog="examples:\n"
                "  theograph view demo-out/calibration.json --intersection demo-out/intersection.json\n"
                "  theograph view results/calibration.json --rrd calib.rrd --confidence 0.99 --spawn")
-    p.add_argument("result", type=Path, help="result file (schema theograph.result/1)")
+    p.add_argument("result", type=Path, help="result file (schema theograph.result/2)")
     p.add_argument("--rrd", type=Path, default=None, help="recording to write (default: RESULT with suffix .rrd)")
     p.add_argument("--spawn", action="store_true", help="open the rerun viewer on the recording afterwards")
     p.add_argument("--confidence", type=float, default=0.95,

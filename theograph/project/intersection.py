@@ -4,7 +4,7 @@ The project's ``role = "intersection"`` image and sighting files are grouped int
 target at one epoch), each intersected from the stations that see it by the batched forward intersection
 :func:`theograph.intersection.intersect` (all target-epochs in one vectorised Gauss-Newton), with the
 calibration's uncertainty neglected or propagated.  The result is one dictionary (schema
-``theograph.result/1`` with an ``intersection`` section of schema ``theograph.intersection/1``, see
+``theograph.result/2`` with an ``intersection`` section of schema ``theograph.intersection/1``, see
 docs/intersection.md), readable by :func:`theograph.results.read_result`, ``theograph report`` and
 ``theograph view``, and a CSV table.
 

@@ -1,7 +1,7 @@
 """Solving a project and recording the result: what ``theograph calibrate`` and ``theograph demo`` do.
 
 :func:`solve_project` builds the problem of one role and solves it with the project's solver settings;
-:func:`result_dict` makes the result-file dictionary (schema ``theograph.result/1``, via
+:func:`result_dict` makes the result-file dictionary (schema ``theograph.result/2``, via
 :func:`theograph.results.result_to_dict`) with the project summary and each station's camera, so that
 :func:`theograph.results.load_calibration` gets the station-camera pairs back.  :func:`format_estimates`
 prints estimates with sigmas and units for people; :func:`summary` is the ``--json`` summary.

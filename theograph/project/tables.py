@@ -1,6 +1,6 @@
 """CSV tables of a result: parameter estimates, point coordinates with covariances, residuals.
 
-The tables are made from a result *dictionary* (schema ``theograph.result/1``: from
+The tables are made from a result *dictionary* (schema ``theograph.result/2``: from
 :func:`theograph.results.result_to_dict` or :func:`theograph.results.read_result`), so they can be written
 right after a solve or later from a saved result file.  The JSON file stays the complete record; these are
 for spreadsheets and quick looks.

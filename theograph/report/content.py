@@ -1,4 +1,4 @@
-"""What a report shows, read and checked from a result file (schema ``theograph.result/1``).
+"""What a report shows, read and checked from a result file (schema ``theograph.result/2``).
 
 :func:`load_content` reads the file with :func:`theograph.results.read_result` and turns the sections the
 report uses into plain objects (numpy arrays, internal units).  Every malformed field raises

@@ -1,6 +1,6 @@
 """Test values that a result file lacks, added from the solve that made it.
 
-A result file (``theograph.result/1``) stores residuals but not redundancy numbers or Baarda's w-test
+A result file (``theograph.result/2``) stores residuals but not redundancy numbers or Baarda's w-test
 values.  :func:`enrich_result_dict` computes them from the :class:`~theograph.solver.SolveResult` with
 :func:`theograph.statistics.observation_statistics` and stores them in each residual entry as
 ``redundancy`` (M, m), ``w_test`` (M, m) and ``mdb`` (M, m) (minimal detectable bias, the row's unit);

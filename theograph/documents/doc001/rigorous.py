@@ -401,7 +401,7 @@ class LabCalibration:
         return _json_ready(d)
 
     def save(self, path) -> Path:
-        """Write the result file (schema theograph.result/1) with a ``collimator_lab`` section."""
+        """Write the result file (schema theograph.result/2) with a ``collimator_lab`` section."""
         return save_result(self.result, path, project={"kind": "collimator-lab"},
                            extra={"collimator_lab": self.summary()})
 
