@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from theograph.files.csvfile import Column
+from theograph.kinds import _rows
 from theograph.kinds.base import BuildContext, ObservationKind, Observations, Option, Ref, arcsec, degrees
 from theograph.units import from_internal, wrap_two_pi
 
@@ -69,14 +70,7 @@ class TwoPointKind(ObservationKind):
         t.match(list(self.columns))
         opt = source.options
         v = t.values("value", positive=self.positive)
-        if t.has("sigma"):
-            s = t.values("sigma", required=opt["sigma"] is None, default=opt["sigma"], positive=True)
-        elif opt["sigma"] is not None:
-            s = np.full(len(t), opt["sigma"])
-        else:
-            unit = "arcsec" if self.quantity == "angle" else "m"
-            raise t.error(f"no standard deviation: add a column 'sigma_{unit}' or sigma_{unit} = ... in the "
-                          "project file", column=f"sigma_{unit}")
+        s = _rows.value_sigmas(t, opt["sigma"], self.quantity)
         if self.ppm:
             s = s + (opt["sigma_ppm"] or 0.0) * 1e-6 * np.abs(v)
         m = len(t)

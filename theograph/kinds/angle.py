@@ -9,6 +9,7 @@ import numpy as np
 
 from theograph.factors.geodetic import Angles
 from theograph.files.csvfile import Column
+from theograph.kinds import _rows
 from theograph.kinds.base import ObservationKind, Observations, Option, Ref, ResidualSpec, arcsec, degrees
 
 
@@ -46,13 +47,7 @@ class AngleKind(ObservationKind):
         t = source.table
         t.match(list(self.columns))
         opt = source.options
-        if t.has("sigma"):
-            s = t.values("sigma", required=opt["sigma"] is None, default=opt["sigma"], positive=True)
-        elif opt["sigma"] is not None:
-            s = np.full(len(t), opt["sigma"])
-        else:
-            raise t.error("no standard deviation: add a column 'sigma_arcsec' or sigma_arcsec = ... in the "
-                          "project file", column="sigma_arcsec")
+        s = _rows.value_sigmas(t, opt["sigma"], "angle")
         obs = AngleObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("at"),
                                 t.texts("bs"), t.texts("fs"), t.values("angle"), s)
         for r, trio in enumerate(zip(obs.at, obs.bs, obs.fs)):

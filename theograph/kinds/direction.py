@@ -16,6 +16,7 @@ import numpy as np
 
 from theograph.factors.geodetic import Directions, azimuth_and_gradient
 from theograph.files.csvfile import Column
+from theograph.kinds import _rows
 from theograph.kinds._twopoint import FROM, TO
 from theograph.kinds.base import (
     BuildContext,
@@ -75,13 +76,7 @@ class DirectionKind(ObservationKind):
         t = source.table
         t.match(list(self.columns))
         opt = source.options
-        if t.has("sigma"):
-            s = t.values("sigma", required=opt["sigma"] is None, default=opt["sigma"], positive=True)
-        elif opt["sigma"] is not None:
-            s = np.full(len(t), opt["sigma"])
-        else:
-            raise t.error("no standard deviation: add a column 'sigma_arcsec' or sigma_arcsec = ... in the "
-                          "project file", column="sigma_arcsec")
+        s = _rows.value_sigmas(t, opt["sigma"], "angle")
         sets = [c or source.name for c in t.texts("set", required=False)] if t.has("set") else [source.name] * len(t)
         obs = DirectionObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("from"),
                                     t.texts("to"), sets, t.values("direction"), s, opt["orientation"] or "set")
