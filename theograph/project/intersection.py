@@ -195,10 +195,10 @@ def calibration_source(calibration) -> CalibrationSource:
                                  {n: (p.values.copy(), cal.distortion.get(n, "brown")) for n, p in cal.cameras.items()},
                                  {n: ps.values.copy() for n, (_, _, ps) in cal.mounts.items()},
                                  dict(cal.covariance), None, Path(calibration))
+    from theograph.project.run import Solved
     from theograph.result import Result
 
-    result = getattr(calibration, "result", calibration)
-    data = getattr(calibration, "data", None)
+    result, data = (calibration.result, calibration.data) if isinstance(calibration, Solved) else (calibration, None)
     if not isinstance(result, Result):
         raise InputError(f"a calibration must be a result file, a solved project or a Result, got "
                          f"{type(calibration).__name__}")

@@ -102,13 +102,15 @@ def _content(result, source, project) -> Content:
         return load_content(result)
     if isinstance(result, dict):
         return content_from_dict(result, source or "(result in memory)")
-    if hasattr(result, "problem") and hasattr(result, "residuals"):  # a SolveResult
+    from theograph.result import Result
+
+    if isinstance(result, Result):
         from theograph.report.enrich import enrich_result_dict
         from theograph.results import result_to_dict
 
         data = enrich_result_dict(result_to_dict(result, project or {"name": "unnamed project"}), result)
         return content_from_dict(data, source or "(solve in memory)")
-    raise InputError(f"a report needs a result file, a result dictionary or a SolveResult; got "
+    raise InputError(f"a report needs a result file, a result dictionary or a Result; got "
                      f"{type(result).__name__}")
 
 
