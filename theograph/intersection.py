@@ -534,8 +534,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
-        ev, V = np.linalg.eigh(0.5 * (cc.matrix + cc.matrix.T))
-        Lcal = V * np.sqrt(np.maximum(ev, 0.0))[None, :]  # Sigma = Lcal Lcal^T
+        # G Sigma G^T directly: a factor of Sigma (near-singular where parameters correlate tightly) would
+        # clip its round-off-negative eigenvalues and move the result by more than the round-off
+        Scal = 0.5 * (cc.matrix + cc.matrix.T)
     pts = np.full((T, 3), np.nan)
     cov_m = np.full((T, 3, 3), np.nan)
     cov_c = np.full((T, 3, 3), np.nan) if calibration == "propagate" else None
@@ -602,7 +603,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         cov_m[sl] = np.where(good[:, None, None], np.moveaxis(Ninv, 2, 0), np.nan)
         chi2[sl] = np.where(good, chi, np.nan)
         if calibration == "propagate":
-            Gs = np.zeros((n, 3, Lcal.shape[0]))
+            Gs = np.zeros((n, 3, Scal.shape[0]))
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
                     continue
@@ -627,8 +628,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 Gk = -np.stack([Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
                                 for i in range(3)])  # (3, p, n)
                 Gs[sel[:, None], :, glob[None, :]] += np.moveaxis(Gk, 2, 0).swapaxes(1, 2)
-            Mg = (Gs.reshape(3 * n, -1) @ Lcal).reshape(n, 3, -1)
-            cc_ = np.einsum("nik,njk->nij", Mg, Mg)
+            Mg = (Gs.reshape(3 * n, -1) @ Scal).reshape(n, 3, -1)
+            cc_ = np.einsum("nik,njk->nij", Mg, Gs)
+            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 1, 2))
             cov_c[sl] = np.where(good[:, None, None], cc_, np.nan)
             if sens is not None:
                 sens[sl] = np.where(good[:, None, None], Gs, np.nan)
