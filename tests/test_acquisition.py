@@ -8,7 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from theograph.acquisition import (
+from theograph.errors import FileFormatError, InputError
+from theograph.instruments import AngleReading, interpolate_readings
+from theograph.kinds import read_file
+from theograph.procedures.acquisition import (
     ExposureRecord,
     ImagePointRecord,
     Session,
@@ -20,9 +23,6 @@ from theograph.acquisition import (
     write_project_file,
     write_readings_csv,
 )
-from theograph.errors import FileFormatError, InputError
-from theograph.instruments import AngleReading, interpolate_readings
-from theograph.kinds import read_file
 from theograph.simulate.camera_images import DevicePose, IdealPointer, marker_wall_scene
 from theograph.units import rad_from_arcsec, wrap_pi
 

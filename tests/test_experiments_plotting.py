@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from theograph.errors import InputError
-from theograph.plotting import Axes, Series, figure_svg, line_plot, log_ticks, nice_ticks, save_svg
+from theograph.report.plotting import Axes, Series, figure_svg, line_plot, log_ticks, nice_ticks, save_svg
 
 NS = {"s": "http://www.w3.org/2000/svg"}
 

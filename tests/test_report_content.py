@@ -64,7 +64,7 @@ def deficient_result():
 
 def demo_results(out: Path):
     """The three-station demo project (calibration and intersection result files)."""
-    from theograph.demo import run_demo
+    from theograph.cli.demo import run_demo
 
     run_demo(out, extras=False)
     return out / "calibration.json", out / "intersection.json"

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    from theograph.demo import run_demo
+    from theograph.cli.demo import run_demo
 
     out = tmp_path_factory.mktemp("demo")
     run_demo(out, extras=False)
@@ -112,7 +112,7 @@ sys.meta_path.insert(0, Block())
 
 def test_core_and_cli_run_without_rerun(demo):
     code = BLOCK_RERUN + f"""
-import theograph, theograph.graph, theograph.solver, theograph.results, theograph.model, theograph.demo
+import theograph, theograph.graph, theograph.solver, theograph.results, theograph.model, theograph.cli.demo
 import theograph.simulate.single_station, theograph.project
 import theograph.viz, theograph.viz.scene, theograph.viz.geometry   # numpy-only parts
 scene = theograph.viz.scene.scene_from({str(demo / 'calibration.json')!r})

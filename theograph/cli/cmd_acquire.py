@@ -191,9 +191,9 @@ def run(args):
 
     import numpy as np
 
-    from theograph.acquisition import Throttled, record_session, take_sightings, write_project_file
     from theograph.errors import InputError, TheographError
     from theograph.files.writer import write_csv, write_text_atomic
+    from theograph.procedures.acquisition import Throttled, record_session, take_sightings, write_project_file
     from theograph.units import rad_from_arcsec
 
     _check_args(args)

@@ -1,4 +1,4 @@
-"""``theograph demo --out DIR``: the embedded example end to end (see theograph/demo.py)."""
+"""``theograph demo --out DIR``: the embedded example end to end (see theograph/cli/demo.py)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def register(subparsers) -> None:
 
 def run(args):
     from theograph.cli.cmd_simulate import check_writable
-    from theograph.demo import format_demo, run_demo
+    from theograph.cli.demo import format_demo, run_demo
     from theograph.errors import InputError
 
     if args.seed is not None and args.seed < 0:

@@ -15,10 +15,10 @@ from types import SimpleNamespace
 import numpy as np
 import scipy.stats
 
-from theograph.plotting import Axes, Series, figure_svg, line_plot
 from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
+from theograph.report.plotting import Axes, Series, figure_svg, line_plot
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
     from theograph import statistics as _statistics
@@ -77,11 +77,11 @@ def _kv(rows: list[tuple[str, str]]) -> str:
 
 
 def _inline_svg(svg_text: str, prefix: str) -> str:
-    """An SVG document from theograph.plotting as an inline element with document-unique ids."""
+    """An SVG document from theograph.report.plotting as an inline element with document-unique ids."""
     s = svg_text
     if s.startswith("<?xml"):
         s = s.split("\n", 1)[1]
-    # theograph.plotting numbers its clip paths from 0 in every figure; ids must be unique in a page.
+    # theograph.report.plotting numbers its clip paths from 0 in every figure; ids must be unique in a page.
     return s.replace('id="clip', f'id="{prefix}clip').replace("url(#clip", f"url(#{prefix}clip")
 
 

@@ -1,6 +1,6 @@
 """Inline SVG plots with equal axis scales: residual vectors, residuals in the image, error ellipses.
 
-Line-type plots (the iteration log, histograms) come from :mod:`theograph.plotting`; these are the plots it
+Line-type plots (the iteration log, histograms) come from :mod:`theograph.report.plotting`; these are the plots it
 does not draw: scatter plots whose axes must share one scale (a residual vector's direction matters),
 arrows at image positions, and a plan view with error ellipses.  Every function returns one ``<svg>``
 element as text, to be placed inside HTML (no XML prolog); all text is escaped.
@@ -16,7 +16,7 @@ from html import escape
 
 import numpy as np
 
-from theograph.plotting import PALETTE, nice_ticks
+from theograph.report.plotting import PALETTE, nice_ticks
 
 FRAME_COLOR = "#334455"
 POINT_COLOR = PALETTE[0]

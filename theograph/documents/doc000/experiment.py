@@ -279,7 +279,7 @@ _PANELS = (("f_px", "f error [px]"), ("k", "k error"), ("alpha_arcsec", "alpha [
 def plot_sweep(result: SweepResult, path=None) -> str:
     """SVG figure of a sweep: one panel per parameter with the RMS error of both models (solid) and their
     mean reported sigma (dashed), against the swept level.  Returns the SVG text; writes it to ``path``."""
-    from theograph.plotting import Axes, Series, figure_svg
+    from theograph.report.plotting import Axes, Series, figure_svg
 
     sw = result.sweep
     x = result.column(f"level_{sw.unit}")

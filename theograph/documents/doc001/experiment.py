@@ -376,7 +376,7 @@ _COLORS = {"pa": "#d62728", "pagm": "#ff7f0e", "pooled": "#8c564b", "rig1": "#17
 def plot_study(result: StudyResult, path=None) -> str:
     """SVG: for x0 and f, the RMS error of each method (solid), the |bias| of pa, pagm and rig (dashed) and
     the theoretical error of the linearised model (dotted) against the swept level.  Returns the SVG text."""
-    from theograph.plotting import Axes, Series, figure_svg
+    from theograph.report.plotting import Axes, Series, figure_svg
 
     key = STUDY_LEVEL_UNIT[result.study]
     panels = []
@@ -398,7 +398,7 @@ def plot_study(result: StudyResult, path=None) -> str:
                      title=f"Document 001, {result.study} study: RMS error, |bias| and linearisation theory "
                            f"({int(result.rows[0]['n_trials'])} trials per level)")
     if path is not None:
-        from theograph.plotting import save_svg
+        from theograph.report.plotting import save_svg
 
         save_svg(svg, path)
     return svg

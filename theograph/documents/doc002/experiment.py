@@ -276,7 +276,7 @@ def _floor(y, floor=1e-3):
 def plot_study(result: StudyResult, path=None) -> str:
     """SVG, the figure 5-7 equivalent: one panel per parameter, the mean |error| of every method against the
     swept level (log scale: the methods differ by orders of magnitude).  Returns the SVG text."""
-    from theograph.plotting import Axes, Series, figure_svg
+    from theograph.report.plotting import Axes, Series, figure_svg
 
     st = result.study
     x = result.column(f"level_{STUDY_UNITS[st]}")
@@ -300,7 +300,7 @@ def plot_study(result: StudyResult, path=None) -> str:
 def plot_sigma_check(result: StudyResult, path=None) -> str:
     """SVG: mean reported sigma / RMS error of the rigorous runs per parameter against the level (1 = the
     reported sigmas are right)."""
-    from theograph.plotting import Axes, Series, figure_svg
+    from theograph.report.plotting import Axes, Series, figure_svg
 
     st = result.study
     x = result.column(f"level_{STUDY_UNITS[st]}")
