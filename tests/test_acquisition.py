@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 
+from theograph import kinds
 from theograph.errors import FileFormatError, InputError
 from theograph.instruments import AngleReading, interpolate_readings
 from theograph.kinds import read_file
@@ -121,7 +122,7 @@ def test_project_file_for_a_session_loads(tmp_path):
     cam = camera_parameters({"focal_px": 1000.0, "cx_px": 320.0, "cy_px": 240.0})
     write_project_file(tmp_path / "project.toml", name="t", station="S7", station_params=st, camera_name="C",
                        camera_params=cam, width_px=640, height_px=480, control_file="control.csv",
-                       observations=(("image", "images.csv"), ("sighting", "sightings.csv")))
+                       observations=((kinds.get("image"), "images.csv"), (kinds.get("sighting"), "sightings.csv")))
     pr = load_project(tmp_path / "project.toml")
     assert [o.name for o in pr.observations] and sum(len(o) for o in pr.observations) == 8
 

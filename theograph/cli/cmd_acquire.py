@@ -269,7 +269,10 @@ def run(args):
         rows = [[k, *map(float, v)] for k, v in scene.control_m.items()]
         written.append(write_csv(args.out / "control.csv", ["point", "x_m", "y_m", "z_m"], rows,
                                  "Control points of the simulated marker wall (exact: fixed)"))
-        obs = [(k, f.name) for k, f in (("image", files.images), ("sighting", files.sightings)) if f is not None]
+        from theograph.kinds.image import KIND as IMAGE
+        from theograph.kinds.sighting import KIND as SIGHTING
+
+        obs = [(k, f.name) for k, f in ((IMAGE, files.images), (SIGHTING, files.sightings)) if f is not None]
         if obs:
             written.append(write_project_file(
                 args.out / "project.toml", name=f"acquire-{args.device}", station=args.station,

@@ -207,11 +207,13 @@ class Session:
                              _asec(s.sigma_rad[1]), face, f"t_s={r.timestamp_s:.6f}"])
             files.sightings = write_csv(out / "sightings.csv", SIGHTINGS_HEADER, rows,
                                         f"Telescope sightings of station {self.station} (elevation readings)")
+        from theograph.kinds.image import KIND as IMAGE
+        from theograph.kinds.sighting import KIND as SIGHTING
+
         lines = []
-        if files.images is not None:
-            lines += ["[[observations]]", 'type = "image"', 'file = "images.csv"', ""]
-        if files.sightings is not None:
-            lines += ["[[observations]]", 'type = "sighting"', 'file = "sightings.csv"', ""]
+        for kind, written in ((IMAGE, files.images), (SIGHTING, files.sightings)):
+            if written is not None:
+                lines += ["[[observations]]", f'type = "{kind.name}"', f'file = "{written.name}"', ""]
         if lines:
             files.observations = write_text_atomic(out / "observations.toml",
                                                    "# Observation files of this session, for a project file\n"
@@ -521,10 +523,10 @@ def take_sightings(pointer, session: Session, points, *, faces=("left",), aim: C
 
 def write_project_file(path, *, name: str, station: str, station_params, camera_name: str, camera_params,
                        width_px: int, height_px: int, distortion: str = "brown", control_file: str | None = None,
-                       observations=(("image", "images.csv"),), comment: str | None = None) -> Path:
+                       observations=None, comment: str | None = None) -> Path:
     """A project file (schema theograph.project/1) for one station with one camera: values and states from
     the two ParameterSets (starting values; their free/fixed/prior states), the control-point file and the
-    observation files (``(type, file)`` pairs, relative to the project file)."""
+    observation files (``(kind, file)`` pairs, relative to the project file; default the images file)."""
     from theograph.files.writer import TomlWriter, parameter_lines, write_text_atomic
     from theograph.project.model import SCHEMA
 
@@ -544,9 +546,13 @@ def write_project_file(path, *, name: str, station: str, station_params, camera_
     if control_file:
         w.table("control")
         w.set("file", control_file)
+    if observations is None:
+        from theograph.kinds.image import KIND as IMAGE
+
+        observations = ((IMAGE, "images.csv"),)
     for kind, file in observations:
         w.array_table("observations")
-        w.set("type", kind)
+        w.set("type", kind.name)
         w.set("file", file)
     return write_text_atomic(path, w.text())
 

@@ -626,12 +626,12 @@ def images(c: Content, o: Options) -> str:
     html = ['<section id="images"><h2>Residuals per image</h2>']
     groups = {}
     for f in c.families:
-        if f.group != "image":
+        if f.unit != "px":  # families of pixel observations: images, pole images, collimator stars
             continue
         for j, (s, img) in enumerate(zip(f.stations, f.images)):
             if img is not None:
                 groups.setdefault((f.index, s, img), []).append(j)
-    img_fams = [f for f in c.families if f.group == "image"]
+    img_fams = [f for f in c.families if f.unit == "px"]
     if not img_fams:
         html.append("<p>There are no image observations.</p></section>")
         return "".join(html)

@@ -33,6 +33,7 @@ LAB_TURNTABLE = {"orientation": 0.0071, "index_error": -0.0043, "tilt_x": 0.0012
 
 def make_joint(out_dir, progress=None) -> Path:
     """Write the joint example into ``out_dir`` (see the module docstring); returns the project file."""
+    from theograph.kinds.parameter_prior import KIND as PRIOR
     from theograph.project.scenario import load_scenario, simulate
 
     out = Path(out_dir)
@@ -46,7 +47,7 @@ def make_joint(out_dir, progress=None) -> Path:
     text = sim.project.read_text(encoding="utf-8")
     w = TomlWriter()
     w.array_table("observations")
-    w.set("type", "parameter-prior")
+    w.set("type", PRIOR.name)
     w.set("name", "lab_prior")
     w.set("file", str(lab_result.relative_to(out)))
     w.set("map", {"C1": "C1"})
@@ -98,7 +99,7 @@ def _lab(lab: Path, cam) -> Path:
     lab_start.fix(*lab_start.names).free("orientation", "index_error", "tilt_x", "mount_yaw", "mount_roll")
     parameter_lines(w, lab_start)
     w.array_table("observations")
-    w.set("type", "collimator")
+    w.set("type", COLLIMATOR.name)
     w.set("file", "collimator.csv")
     write_text_atomic(lab / "project.toml", w.text())
     solved = solve_project(load_project(lab / "project.toml"))
