@@ -21,6 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from theograph.blas import single_threaded
+from theograph.model.parameters import Prior
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
@@ -328,6 +329,17 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     return rep
 
 
+def _quantity(value: float, unit: str) -> str:
+    """A sigma in the unit people read: arc seconds for angles, millimetres for lengths."""
+    from theograph.units import arcsec_from_rad
+
+    if unit == "rad":
+        return f"{float(arcsec_from_rad(value)):.3g}\""
+    if unit == "m":
+        return f"{value * 1000:.3g} mm"
+    return f"{value:.3g} {unit}".strip()
+
+
 def analyse_with_priors(problem, evaluated, system=None) -> ObservabilityReport:
     """Full analysis, plus 'prior-only' findings for parameters that only their priors determine."""
     rep = analyse(problem, evaluated, system=system)
@@ -335,6 +347,8 @@ def analyse_with_priors(problem, evaluated, system=None) -> ObservabilityReport:
     if not has_param_priors or not rep.ok:
         return rep
     data = analyse(problem, evaluated, exclude_parameter_priors=True)
+    with_prior = {v.labels[i] for v in problem.variables if v.params is not None
+                  for i, n in enumerate(v.params.names) if v.mask[i] and isinstance(v.params.states[n], Prior)}
     for f in data.findings:
         if f.kind in ("undetermined", "unobserved"):
             f.kind = "prior-only"
@@ -344,10 +358,14 @@ def analyse_with_priors(problem, evaluated, system=None) -> ObservabilityReport:
         # determined by the data, but so poorly that the prior does the work
         for lab, unit, s_data, s_all in zip(rep.labels, _units_of(problem, rep.labels), data.sigmas, rep.sigmas):
             if np.isfinite(s_data) and s_data > PRIOR_DOMINATED * s_all:
+                own = lab in with_prior
+                whose = "its prior" if own else f"the priors on {', '.join(sorted(with_prior)[:3])}" + (
+                    ", ..." if len(with_prior) > 3 else "")
                 rep.findings.append(Finding(
                     "prior-dominated", [lab], [1.0], [unit],
-                    f"{lab} is determined mainly by its prior: the data alone give a sigma of {s_data:.3g} {unit}, "
-                    f"{s_data / s_all:.0f} times the {s_all:.3g} {unit} with the prior.", 0.0, float(s_data)))
+                    f"{lab} is determined mainly by {whose}: without {'it' if own else 'them'} the data give a "
+                    f"sigma of {_quantity(s_data, unit)}, {s_data / s_all:.0f} times the {_quantity(s_all, unit)} "
+                    f"with {'it' if own else 'them'}.", 0.0, float(s_data)))
     return rep
 
 

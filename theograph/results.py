@@ -124,7 +124,8 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
                 entry["sigma_m"] = [_finite_or_none(s) for s in np.sqrt(np.diag(c))]
             points[v.name] = entry
         else:
-            vectors[v.name] = {"kind": v.kind, "labels": list(v.labels), "values": prob.value(v).tolist()}
+            vectors[v.name] = {"kind": v.kind, "labels": list(v.labels), "units": list(v.units),
+                               "values": prob.value(v).tolist()}
         if v.name in result.marginals and v.kind != "point":
             c = result.marginals[v.name]
             covariance[v.name] = {"labels": list(v.estimated_labels()),

@@ -93,6 +93,26 @@ def _clean(obj):
     return obj
 
 
+def output_directory(path, option: str = "--out", create: bool = True):
+    """``path`` as a directory to write into, made if needed (``create``; else only checked, for commands
+    that write nothing when they fail); InputError (exit code 2) naming ``option`` when it is a file or
+    cannot be made."""
+    from pathlib import Path
+
+    from theograph.errors import InputError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {path} exists and is not a directory")
+    if not create:
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {path}: cannot make the directory ({exc.strerror or exc})") from None
+    return path
+
+
 def say(args, text: str = "") -> None:
     """Human output on stdout, suppressed under ``--json``."""
     if not getattr(args, "json", False):

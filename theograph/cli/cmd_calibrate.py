@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import EXIT_UNSOLVED, HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import (
+    EXIT_UNSOLVED,
+    HelpFormatter,
+    add_output_options,
+    emit_json,
+    output_directory,
+    progress_for,
+    say,
+)
 
 
 def register(subparsers) -> None:
@@ -20,7 +28,8 @@ def register(subparsers) -> None:
     p.add_argument("project", type=Path, help="project file (.toml, schema theograph.project/1)")
     p.add_argument("--out", type=Path, default=None,
                    help="output directory (default: 'results' next to the project file)")
-    p.add_argument("--check", action="store_true", help="only load and validate the project; solve nothing")
+    p.add_argument("--check", action="store_true",
+                   help="only load and validate the project and compute its starting values; solve nothing")
     p.add_argument("--hold-undetermined", action="store_true",
                    help="solve even when the data cannot determine some parameters, holding those at their "
                         "starting values (they are reported); default: stop with exit code 3")
@@ -49,6 +58,10 @@ def run(args):
     progress(f"project {project.name!r}: {len(project.stations)} station(s), {len(project.cameras)} camera(s), "
              + ", ".join(f"{k} ({v})" for k, v in n_obs.items()))
     if args.check:
+        from theograph.project import build_problem
+
+        # the starting values too: a point nothing locates is found here, before any solve
+        build_problem(project, "calibration") if project.observations_for("calibration") else None
         if args.json:
             emit_json({"ok": True, "project": project.summary()})
         else:
@@ -56,8 +69,7 @@ def run(args):
         return 0
     solved = solve_project(project, "calibration", progress=progress,
                            on_deficiency="report" if args.hold_undetermined else None)
-    out = args.out if args.out is not None else project.directory / "results"
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_directory(args.out if args.out is not None else project.directory / "results")
     path = save(solved, out / "calibration.json")
     frame = project.frame.frame if project.frame else None
     tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
@@ -97,6 +109,7 @@ def run(args):
         say(args, f"result: {path}")
         for t in tables:
             say(args, f"table:  {t}")
+        say(args, f"next: theograph report {path}   (an HTML page; theograph view {path} for a 3-D recording)")
     if not converged:
         import sys
 

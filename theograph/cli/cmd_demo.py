@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -30,6 +30,7 @@ def run(args):
 
     if args.seed is not None and args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
+    output_directory(args.out)
     check_writable(args.out / "project")
     result = run_demo(args.out, seed=args.seed, progress=progress_for(args), extras=not args.no_extras)
     if args.json:

@@ -6,7 +6,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from theograph.cli import EXIT_UNSOLVED, HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import (
+    EXIT_UNSOLVED,
+    HelpFormatter,
+    add_output_options,
+    emit_json,
+    output_directory,
+    progress_for,
+    say,
+)
 
 
 def register(subparsers) -> None:
@@ -68,8 +76,7 @@ def run(args):
 
     if args.rows < 0:
         raise InputError(f"--rows must be >= 0, got {args.rows}")
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out} exists and is not a directory")
+    output_directory(args.out, create=False)
     progress = progress_for(args)
     progress(f"loading {args.project}")
     project = load_project(args.project)

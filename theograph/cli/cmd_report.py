@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -42,7 +42,7 @@ def run(args):
     progress = progress_for(args)
     options = Options(confidence=args.confidence, aposteriori=args.aposteriori, alpha=args.alpha,
                       max_blunders=args.blunders)
-    out = args.out if args.out is not None else args.result[0].parent / "report"
+    out = output_directory(args.out if args.out is not None else args.result[0].parent / "report", create=False)
     stems = [r.stem for r in args.result]
     if len(set(stems)) != len(stems):
         from theograph.errors import InputError

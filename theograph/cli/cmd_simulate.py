@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
 
 MARK = "# Simulated by theograph"
 
@@ -60,6 +60,7 @@ def run(args):
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     progress = progress_for(args)
     sc = load_scenario(args.scenario)
+    output_directory(args.out)
     check_writable(args.out)
     sim = simulate(sc, args.out, seed=args.seed, progress=progress)
     if args.json:

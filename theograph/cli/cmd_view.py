@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -81,7 +81,7 @@ def run(args):
         scene = merge(scene, scene_from(args.intersection, ix_problem, scaled_covariance=args.scaled))
     style = layers.style_for(scene, args.confidence, args.residual_scale, args.max_images, args.ellipsoid_scale)
     progress(f"writing {rrd}")
-    rrd.parent.mkdir(parents=True, exist_ok=True)
+    output_directory(rrd.parent, "--rrd's directory")
     write_scene(scene, style, rrd)
     im = scene.images
     info = {"ok": True, "rrd": str(rrd), "stations": len(scene.stations), "points": len(scene.points),

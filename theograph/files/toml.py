@@ -122,6 +122,8 @@ def dotted(path: tuple) -> str:
 def suggestion(name: str, known) -> str:
     """' (did you mean 'x'?)' or a list of what is allowed."""
     known = sorted(known)
+    if not known:
+        return "; there are none"
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
     if close:
         return f"; did you mean {close[0]!r}?"

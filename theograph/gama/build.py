@@ -25,9 +25,9 @@ import numpy as np
 from theograph.datum import InnerConstraints, datum_defect, describe_datum, with_inner_constraints
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors import geodetic as G
-from theograph.gama.approx import WorldObservation, approximate, require_all
 from theograph.gama.axes import GamaAxes
 from theograph.gama.gkf import GamaNetwork, GamaObservation, read_gkf, row_scales, stdev_to_internal
+from theograph.geodesy.approximate import WorldObservation, approximate, require_all
 from theograph.graph import Problem
 from theograph.solver import SolverSettings, solve
 from theograph.units import cc_from_rad, gon_from_rad

@@ -98,6 +98,16 @@ class TwoPointKind(ObservationKind):
         obs.value = wrap_two_pi(value) if self.circular else value
         return obs
 
+    approximation = None  # the measurement in theograph.geodesy.approximate's terms, if it helps it
+
+    def approximations(self, obs):
+        if self.approximation is None:
+            return []
+        from theograph.geodesy.approximate import WorldObservation
+
+        return [WorldObservation(self.approximation, a, b, float(v), from_dh=float(h0), to_dh=float(h1))
+                for a, b, v, h0, h1 in zip(obs.frm, obs.to, obs.value, obs.from_dh, obs.to_dh)]
+
     def references(self, obs):
         return [Ref("from", "place", obs.frm, "from"), Ref("to", "place", obs.to, "to")]
 

@@ -59,6 +59,12 @@ class AngleKind(ObservationKind):
     def references(self, obs):
         return [Ref("at", "place", obs.at, "at"), Ref("bs", "place", obs.bs, "bs"), Ref("fs", "place", obs.fs, "fs")]
 
+    def approximations(self, obs):
+        from theograph.geodesy.approximate import WorldObservation
+
+        return [WorldObservation("angle", a, None, float(v), bs=b, fs=f)
+                for a, b, f, v in zip(obs.at, obs.bs, obs.fs, obs.angle_rad)]
+
     def families(self, obs, ctx):
         return [Angles(obs.at, obs.bs, obs.fs, obs.angle_rad, obs.sigma_rad, name=obs.name,
                        group=self.residuals.group, robust=ctx.robust(obs), labels=obs.labels())]

@@ -27,6 +27,7 @@ class AzimuthKind(TwoPointKind):
     ppm = False
     positive = False
     circular = True
+    approximation = "azimuth"
     residuals = ResidualSpec("azimuth", "rad", ("",), "computed minus observed azimuth")
     table_class = AzimuthObservations
 

@@ -10,8 +10,9 @@ families they make in a :class:`~theograph.graph.Problem`, and what the solver r
 - :meth:`ObservationKind.pointings`: rows that are lines of sight from a station (images, sightings); they
   give starting values of unknown points and are what ``theograph intersect`` intersects;
 - :meth:`ObservationKind.ranges`: distances from a station or point to a point (polar starting values);
-- :meth:`ObservationKind.positions`, :meth:`ObservationKind.offsets`: approximate coordinates of points and
-  coordinate differences between places (starting values);
+- :meth:`ObservationKind.positions`, :meth:`ObservationKind.offsets`, :meth:`ObservationKind.approximations`:
+  approximate coordinates of points, coordinate differences between places and geodetic measurements
+  (starting values);
 - :meth:`ObservationKind.prepare`: extra variables (a direction set's orientation, an image's readings);
 - :meth:`ObservationKind.write`: the observations as the kind's CSV file (simulators and converters).
 """
@@ -243,6 +244,12 @@ class ObservationKind:
         """(from, to, p_to - p_from (3,) m) of rows that measure a coordinate difference (starting values)."""
         return []
 
+    def approximations(self, obs) -> list:
+        """The rows as :class:`theograph.geodesy.approximate.WorldObservation` objects, for approximate
+        coordinates of points that no line of sight locates (polar points from oriented direction sets and
+        distances, intersections of directions, heights from zenith angles)."""
+        return []
+
     def prepare(self, obs, ctx: BuildContext) -> None:
         """Add variables the rows need beyond stations, mounts, cameras and points (after the points have
         their starting values)."""
@@ -280,12 +287,14 @@ class ObservationKind:
         lines.append("  entry keys (besides type, file, name, role, robust):" if self.options else
                      "  entry keys: type, file, name, role, robust")
         for o in self.options:
+            choices = f": {' | '.join(o.choices)}" if o.choices else ""
             default = "" if o.default is None else f" (default {o.default!r})"
-            lines.append(_row(o.spelled(), f"{o.doc}{default}"))
+            lines.append(_row(o.spelled(), f"{o.doc}{choices}{default}"))
         if self.residuals is not None:
             r = self.residuals
             comps = ", ".join(c for c in r.components if c) or "one value"
-            lines.append(f"  residuals: {r.what}; {comps} in {r.unit}; group {r.group!r}")
+            unit = "the parameters' own units" if r.unit == "internal" else r.unit
+            lines.append(f"  residuals: {r.what}; {comps} in {unit}; group {r.group!r}")
         return "\n".join(lines)
 
 

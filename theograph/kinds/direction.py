@@ -119,6 +119,12 @@ class DirectionKind(ObservationKind):
         obs.direction_rad = wrap_two_pi(raw[:, 0] + 1.0 + rng.normal(0.0, sigma, m))
         return obs
 
+    def approximations(self, obs):
+        from theograph.geodesy.approximate import WorldObservation
+
+        return [WorldObservation("direction", a, b, float(d), set_id=n)
+                for a, b, d, n in zip(obs.frm, obs.to, obs.direction_rad, obs.orientation_names())]
+
     def families(self, obs, ctx):
         return [Directions(obs.frm, obs.to, obs.orientation_names(), obs.direction_rad, obs.sigma_rad,
                            name=obs.name, group=self.residuals.group, robust=ctx.robust(obs), labels=obs.labels())]

@@ -98,6 +98,11 @@ class GnssVectorKind(ObservationKind):
         up[:, 2] = obs.to_dh - obs.from_dh
         return list(zip(obs.frm, obs.to, obs.d_m - up))
 
+    def approximations(self, obs):
+        from theograph.geodesy.approximate import WorldObservation
+
+        return [WorldObservation("vector", a, b, d) for a, b, d in self.offsets(obs)]
+
     def families(self, obs, ctx):
         return [Vectors(obs.frm, obs.to, obs.d_m, cov_m2=obs.cov_m2, from_dh=obs.from_dh, to_dh=obs.to_dh,
                         name=obs.name, group=self.residuals.group, robust=ctx.robust(obs), labels=obs.labels())]

@@ -27,6 +27,7 @@ class HeightDifferenceKind(TwoPointKind):
     heights = False
     ppm = False
     positive = False
+    approximation = "dh"
     residuals = ResidualSpec("levelling", "m", ("",), "computed minus observed height-difference")
     table_class = HeightDifferenceObservations
 

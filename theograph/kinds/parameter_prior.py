@@ -78,6 +78,14 @@ class ParameterPriorKind(ObservationKind):
             if not isinstance(v, str):
                 raise source.entry_error(f"map: expected the result's variable name for {k!r}, got {v!r}", "map")
         params = _estimated(cal)
+        if opt["parameters"] is not None:
+            from theograph.files.toml import suggestion
+
+            known = sorted({n for names in params.values() for n in names})
+            for n in opt["parameters"]:
+                if n not in known:
+                    raise source.entry_error(f"parameters: the result estimated no parameter {n!r}"
+                                             f"{suggestion(n, known)}", "parameters")
         entries, labels = [], []
         for mine, theirs in mapping.items():
             if theirs not in params:
@@ -105,19 +113,35 @@ class ParameterPriorKind(ObservationKind):
                 raise source.entry_error(f"scaled = true, but {path} has no variance factor", "scaled")
             cov = cov * cal.variance_factor
         cov = cov * float(opt["inflate"] or 1.0) ** 2
-        return ParameterPriorObservations(path, source.name, source.role, [0], source.robust, entries, mean, cov,
-                                          joint)
+        obs = ParameterPriorObservations(path, source.name, source.role, [0], source.robust, entries, mean, cov,
+                                         joint)
+        obs.entry = (source.doc, source.key_path)  # where the entry stands in the project file, for check()
+        return obs
 
     def references(self, obs):
         return [Ref("variable", "variable", obs.variables, "map")]
 
     def check(self, obs, project):
-        known = set(project.stations) | set(project.cameras) | {
-            f"{s}/{c}" for s, st in project.stations.items() for c in st.cameras}
+        doc, key_path = obs.__dict__.get("entry", (None, ()))
+
+        def error(message, key):
+            if doc is not None:
+                return doc.error(message, key_path + (key,))
+            return FileFormatError(message, path=obs.path)
+
+        sets = {**{n: s.params for n, s in project.stations.items()}, **{n: c.params for n, c in project.cameras.items()},
+                **{f"{s}/{c}": m for s, st in project.stations.items() for c, m in st.mounts.items()}}
         for v in obs.variables:
-            if v not in known:
-                raise FileFormatError(f"the prior {obs.name!r} names {v!r}, which is no station, mount or camera of "
-                                      "this project (give map = {{PROJECT_NAME = \"RESULT_NAME\"}})", path=obs.path)
+            if v not in sets:
+                from theograph.files.toml import suggestion
+
+                raise error(f"map: {v!r} is no station, mount or camera of this project{suggestion(v, sets)} "
+                            "(map = {PROJECT_NAME = \"RESULT_NAME\"})", "map")
+        for v, n in obs.entries:
+            ps = sets[v]
+            if n not in ps.names or not ps.estimated_mask[ps.index(n)]:
+                raise error(f"the prior is on {v}.{n}, which this project holds fixed; free it (free = "
+                            f"[..., \"{n}\"] in its table) or leave it out of 'parameters'", "parameters")
 
     def families(self, obs, ctx):
         missing = [v for v in obs.variables if v not in ctx.problem.by_name]

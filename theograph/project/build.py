@@ -79,10 +79,11 @@ def _calibration_sets(calibration):
     return st, mt, cam, dist
 
 
-def _used(project: Project, observations) -> tuple[list[str], dict[str, tuple[str, str]], list[str], list[str]]:
-    """(stations, mounts {name: (station, camera)}, cameras, points) the observations name, in project order
-    (stations, cameras) and order of first appearance (mounts, points)."""
-    stations, points = set(), {}
+def _used(project: Project, observations):
+    """(stations, mounts {name: (station, camera)}, cameras, points, pointed) the observations name, in
+    project order (stations, cameras) and order of first appearance (mounts, points); ``pointed``: the
+    stations whose readings something observes (images, sightings), not only their position."""
+    stations, points, pointed = set(), {}, set()
     pairs: dict[tuple[str, str], None] = {}
     for o in observations:
         kind = kinds.kind_of(o)
@@ -90,6 +91,8 @@ def _used(project: Project, observations) -> tuple[list[str], dict[str, tuple[st
             for n in ref.names:
                 if ref.what == "station" or (ref.what in ("place", "variable") and n in project.stations):
                     stations.add(n)
+                    if ref.what != "place":
+                        pointed.add(n)
                 elif ref.what in ("point", "place"):
                     points.setdefault(n, None)
         for pair in kind.mounts(o):
@@ -98,7 +101,8 @@ def _used(project: Project, observations) -> tuple[list[str], dict[str, tuple[st
     order = list(project.stations)
     used_stations = sorted(stations, key=order.index)
     used_cameras = sorted({c for _, c in pairs}, key=list(project.cameras).index)
-    return used_stations, {mount_name(s, c): (s, c) for s, c in pairs}, used_cameras, list(points)
+    pointed |= {s for s, _ in pairs}
+    return used_stations, {mount_name(s, c): (s, c) for s, c in pairs}, used_cameras, list(points), pointed
 
 
 def build_problem(project: Project, role: str = "calibration", calibration=None) -> Built:
@@ -106,7 +110,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     observations = project.observations_for(role)
     if not observations:
         raise InputError(f"the project {project.name!r} has no observation files with role = {role!r}")
-    used_stations, mounts, used_cameras, observed = _used(project, observations)
+    used_stations, mounts, used_cameras, observed, pointed = _used(project, observations)
     prob = Problem()
     if role == "intersection":
         if calibration is None:
@@ -128,7 +132,13 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
             prob.add_camera(c, cal_cam[c].copy().fix(*cal_cam[c].names), cal_dist.get(c, "brown"))
     else:
         for s in used_stations:
-            prob.add_station(s, project.stations[s].params.copy())
+            spec = project.stations[s]
+            ps = spec.params.copy()
+            if s not in pointed:
+                # only a place here (distances, directions in sets, baselines end at its rotation centre):
+                # nothing observes its circles or axes, so what the file leaves in its default state is held
+                ps.fix(*[n for n in ps.estimated_names() if n not in ("x", "y", "z") and n not in spec.stated])
+            prob.add_station(s, ps)
         for name, (s, c) in mounts.items():
             prob.add_mount(s, c, project.stations[s].mounts[c].copy())
         for c in used_cameras:
@@ -248,32 +258,73 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
         unresolved[p] = ("no line of sight" if count[p] == 0 else "only one ray" if count[p] < 2
                          else "only parallel rays")
     if unresolved:
-        _carry_offsets(problem, observations, out, unresolved)
+        _approximate(problem, observations, out, unresolved)
     for p, why in unresolved.items():
         if p in out:
             continue
-        at = f" ({where[p]})" if p in where else ""
-        raise ObservabilityError(f"point {p!r}{at} has {why} and no distance or baseline from a known place: it "
-                                 "cannot be located; observe it from a second station or give its coordinates "
-                                 "(as control, or in [points])")
+        _cannot_locate(project, observations, p, why, where.get(p))
     return out
 
 
-def _carry_offsets(problem, observations, out, unresolved) -> None:
-    """Start points along coordinate differences (GNSS baselines) from places already placed."""
-    offsets = [x for o in observations for x in kinds.kind_of(o).offsets(o)]
+def _approximate(problem, observations, out, unresolved) -> None:
+    """Place points along geodetic observations from places already placed: polar points from oriented
+    direction sets (or azimuths, angles) and distances, intersections of two directions, GNSS baselines,
+    heights from zenith angles and levelling (:func:`theograph.geodesy.approximate.approximate`)."""
+    from theograph.geodesy.approximate import approximate
 
-    def known(name):
-        if name in out:
-            return out[name]
-        var = problem.by_name.get(name)
-        return None if var is None else problem.value(var)[:3]
+    wobs = [w for o in observations for w in kinds.kind_of(o).approximations(o)]
+    if not wobs:
+        return
+    xy, z, orientation = {}, {}, {}
+    for v in problem.variables:
+        if v.kind in ("station", "point"):
+            xyz = problem.value(v)[:3]
+            xy[v.name], z[v.name] = xyz[:2].copy(), float(xyz[2])
+        if v.kind == "station":
+            orientation[v.name] = float(problem.value(v)[STATION_INDEX["orientation"]])
+    for n, xyz in out.items():
+        xy[n], z[n] = np.asarray(xyz[:2], float), float(xyz[2])
+    for n in unresolved:  # not yet placed: the problem has no variable for them
+        xy.pop(n, None)
+        z.pop(n, None)
+    approximate(xy, z, wobs, orientation)
+    for n in unresolved:
+        if n in xy:
+            # a point placed in plan only (no zenith angle, levelling or baseline): at the height of the place
+            # it was observed from
+            height = z.get(n)
+            if height is None:
+                frm = next((w.frm for w in wobs if w.to == n and w.frm in z), None)
+                height = z[frm] if frm is not None else 0.0
+            out[n] = np.array([xy[n][0], xy[n][1], height])
 
-    changed = True
-    while changed:
-        changed = False
-        for frm, to, d in offsets:
-            for a, b, sign in ((frm, to, 1.0), (to, frm, -1.0)):
-                if b in unresolved and b not in out and known(a) is not None:
-                    out[b] = known(a) + sign * np.asarray(d, float)
-                    changed = True
+
+def _cannot_locate(project, observations, name: str, why: str, where: str | None):
+    """Raise the error for a point nothing locates: a FileFormatError (exit code 2) where its name is
+    probably a misspelt station or control point, else an ObservabilityError naming the first row."""
+    import difflib
+
+    first = None
+    for o in observations:
+        for ref in kinds.kind_of(o).references(o):
+            for r, n in enumerate(ref.names):
+                if n == name:
+                    first = (o, r, ref.column)
+                    break
+            if first:
+                break
+        if first:
+            break
+    known = list(project.stations) + (list(project.control.names) if project.control is not None else [])
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    if close and first is not None:
+        o, r, column = first
+        what = "station" if close[0] in project.stations else "control point"
+        raise o.error(f"{name!r} is no station or control point and nothing else locates it; did you mean "
+                      f"the {what} {close[0]!r}?", r, column)
+    at = where or (first[0].where(first[1]) if first else None)
+    raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} has {why} and no polar measurement, "
+                             "intersection or baseline from a known place: it cannot be located; observe it "
+                             "from a second station or give its coordinates (as control, or in [points])")
+
+

@@ -176,7 +176,8 @@ def _stations(doc, data, cameras, frame) -> dict:
                 raise doc.error(str(exc), path + ("crs",)) from None
             for k, v in zip("xyz", xyz):
                 station[k] = float(v)
-        out[name] = StationSpec(name, station, mounts, string(doc, s, "description", path, "") or "")
+        out[name] = StationSpec(name, station, mounts, string(doc, s, "description", path, "") or "",
+                                frozenset(_state_names(s)))
     return out
 
 
@@ -312,9 +313,11 @@ def _cross_check(project: Project) -> None:
             if n in reserved:
                 raise FileFormatError(f"point name {n!r} is also a {reserved[n]} name; rename one", path=c.path,
                                       line=c.lines[r], field="point")
+    observed: set[str] = set()
     for o in project.observations:
         kind = kinds.kind_of(o)
         for ref in kind.references(o):
+            observed.update(ref.names)
             for r, n in enumerate(ref.names):
                 if ref.what == "station":
                     if n not in project.stations:
@@ -327,6 +330,26 @@ def _cross_check(project: Project) -> None:
                 elif n in project.cameras or (ref.what == "point" and n in project.stations):
                     raise o.error(f"point name {n!r} is also a {reserved[n]} name; rename one", r, ref.column)
         kind.check(o, project)
+    _check_approximate(project, observed, reserved)
+
+
+def _check_approximate(project: Project, observed: set[str], reserved: dict) -> None:
+    """``[points]`` rows give starting values of unknown points: a station's or camera's name, or a name no
+    observation uses (a misspelt point), is an error."""
+    a = project.approximate
+    if a is None:
+        return
+    for r, n in enumerate(a.names):
+        if n in reserved:
+            raise FileFormatError(f"{n!r} is a {reserved[n]}, not a point; a station's position goes in its "
+                                  "[stations] table", path=a.path, line=a.lines[r], field="point")
+        if n not in observed:
+            import difflib
+
+            close = difflib.get_close_matches(n, sorted(observed), n=1, cutoff=0.5)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise FileFormatError(f"no observation names the point {n!r}{hint}", path=a.path, line=a.lines[r],
+                                  field="point")
 
 
 # ----------------------------------------------------------------------------------- entry point

@@ -34,13 +34,14 @@ class CameraSpec:
 
 @dataclass
 class StationSpec:
-    """A station: its own parameters and, per camera it carries, that camera's mount parameters."""
+    """A station: its own parameters and, per camera it carries, that camera's mount parameters; ``stated``
+    the parameters whose state the project file gives (the others have their default state)."""
 
     name: str
     params: ParameterSet
     mounts: dict[str, ParameterSet] = field(default_factory=dict)
     description: str = ""
-
+    stated: frozenset = frozenset()  # the parameters its table names in free, fixed or prior
     @property
     def cameras(self) -> list[str]:
         return list(self.mounts)

@@ -89,7 +89,7 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
         s = None
     if unit == "rad":
         if name == "orientation":
-            val = f"{deg_from_rad(v):.6f} deg"
+            val = f"{deg_from_rad(v) % 360.0:.6f} deg"  # an azimuth: shown in [0, 360)
         else:
             val = f"{arcsec_from_rad(v):.2f}\""
         sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
@@ -112,23 +112,55 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
         for var, entry in data.get(section, {}).items():
             cam = (f" (camera {entry['camera']} on station {entry['station']})" if section == "mounts"
                    else f" (cameras {', '.join(entry['cameras'])})" if entry.get("cameras") else "")
+            shown = [(name, p) for name, p in entry["parameters"].items()
+                     if show_fixed or p.get("state") != "fixed"]
+            if not shown:
+                lines.append(f"{title} {var}{cam}: every parameter fixed")
+                continue
             lines.append(f"{title} {var}{cam}")
             lines.append(f"  {'parameter':<15} {'estimate':>20} {'sigma':>14}  state")
-            for name, p in entry["parameters"].items():
-                if p.get("state") == "fixed" and not show_fixed:
-                    continue
+            for name, p in shown:
                 val, sig = _fmt_param(name, p)
                 lines.append(f"  {name:<15} {val:>20} {sig:>14}  {p.get('state', '')}")
+    from theograph.project.tables import vector_estimates
+
+    vectors = vector_estimates(data)
+    if vectors:
+        lines.append("Orientations of the direction sets (and other vector unknowns)")
+        lines.append(f"  {'unknown':<30} {'estimate':>20} {'sigma':>14}")
+        for var, name, unit, value, sigma in vectors:
+            val, sig = _fmt_param(name, {"value": value, "sigma": sigma, "unit": unit})
+            lines.append(f"  {var + '.' + name:<30} {val:>20} {sig:>14}")
     return "\n".join(lines)
 
 
 def format_statistics(data: dict) -> str:
     st, so = data["statistics"], data["solver"]
     s0 = st.get("sigma0")
-    return (f"{'converged' if so['converged'] else 'NOT converged'} ({so['reason']}) after "
+    text = (f"{'converged' if so['converged'] else 'NOT converged'} ({so['reason']}) after "
             f"{len(so['iterations'])} iterations in {so['seconds']:.2f} s; "
             f"{st['n_rows']} residual rows, {st['n_parameters']} unknowns, {st['dof']} degrees of freedom, "
             f"sigma0 = {'n/a' if s0 is None else f'{s0:.3f}'}")
+    test = global_test_text(st)
+    return text if test is None else text + "\n" + test
+
+
+def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
+    """The global test in words: the variance factor against its two-sided chi-square bounds (None without
+    redundancy)."""
+    import scipy.stats
+
+    dof, vf = statistics.get("dof"), statistics.get("variance_factor")
+    if not dof or vf is None:
+        return None
+    lo = scipy.stats.chi2.ppf(alpha / 2, dof) / dof
+    hi = scipy.stats.chi2.ppf(1 - alpha / 2, dof) / dof
+    if lo <= vf <= hi:
+        return (f"global test: variance factor {vf:.3f} within [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): "
+                "the residuals agree with the a-priori sigmas")
+    why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests in "
+           "'theograph report')" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
+    return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
 
 
 def format_points(data: dict, names=None, truth: dict | None = None) -> str:

@@ -118,17 +118,19 @@ def shipped_scenarios() -> list[str]:
 
 
 def scenario_path(name_or_path) -> Path:
+    """A scenario file: a path to a .toml file, else the shipped scenario of that name (a directory or file
+    of the same name in the working directory does not hide it)."""
     p = Path(name_or_path)
+    shipped = scenario_directory() / f"{name_or_path}.toml"
+    if p.suffix != ".toml" and not p.is_file() and shipped.is_file():
+        return shipped
     if p.suffix == ".toml" or p.exists():
         if not p.is_file():
             raise FileFormatError("scenario file not found", path=str(p))
         return p
-    shipped = scenario_directory() / f"{name_or_path}.toml"
-    if not shipped.is_file():
-        names = shipped_scenarios()
-        raise InputError(f"no shipped scenario {str(name_or_path)!r}{suggestion(str(name_or_path), names)} "
-                         f"(shipped: {', '.join(names)}; or give a path to a scenario .toml file)")
-    return shipped
+    names = shipped_scenarios()
+    raise InputError(f"no shipped scenario {str(name_or_path)!r}{suggestion(str(name_or_path), names)} "
+                     f"(shipped: {', '.join(names)}; or give a path to a scenario .toml file)")
 
 
 # ----------------------------------------------------------------------------------- reading
@@ -226,6 +228,13 @@ def load_scenario(name_or_path) -> Scenario:
         placements = s.get("placements", 5)
         if not isinstance(placements, int) or not 1 <= placements <= len(PLACEMENTS):
             raise doc.error(f"expected 1 .. {len(PLACEMENTS)}, got {placements!r}", path + ("placements",))
+        sightings = _names(doc, s.get("sightings", "none"), path + ("sightings",), groups)
+        if camera is None and not sightings:
+            # only a place (distances, direction sets, baselines): what the table leaves in its default state
+            # is held, as a project holds it (theograph.project.build)
+            stated = {n for k in ("free", "fixed") for n in ([s[k]] if isinstance(s.get(k), str) else s.get(k, []))}
+            stated |= set(s.get("prior", {}))
+            ps.fix(*[n for n in ps.estimated_names() if n not in ("x", "y", "z") and n not in stated])
         stations[name] = StationTruth(ps, camera, images, _faces(doc, s.get("faces", ["left", "right"]),
                                                                  path + ("faces",)), placements,
                                       _names(doc, s.get("sightings", "none"), path + ("sightings",), groups),

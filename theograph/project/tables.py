@@ -30,8 +30,8 @@ ESTIMATE_COLUMNS = ["variable", "kind", "parameter", "state", "unit", "value", "
 
 def _display(name: str, unit: str, value: float, sigma):
     if unit == "rad":
-        if name == "orientation":
-            return "deg", float(deg_from_rad(value)), None if sigma is None else float(deg_from_rad(sigma))
+        if name == "orientation":  # an azimuth: shown in [0, 360)
+            return "deg", float(deg_from_rad(value)) % 360.0, None if sigma is None else float(deg_from_rad(sigma))
         return "arcsec", float(arcsec_from_rad(value)), None if sigma is None else float(arcsec_from_rad(sigma))
     if unit == "m":
         return "m", value, sigma
@@ -48,7 +48,31 @@ def estimate_rows(result: dict) -> list[list]:
                     sigma = 0.0
                 du, dv, ds = _display(name, p["unit"], p["value"], sigma)
                 rows.append([var, kind, name, p.get("state", ""), p["unit"], p["value"], sigma, du, dv, ds])
+    for var, name, unit, value, sigma in vector_estimates(result):
+        du, dv, ds = _display(name, unit, value, sigma)
+        rows.append([var, "vector", name, "free", unit, value, sigma, du, dv, ds])
     return rows
+
+
+def vector_estimates(result: dict) -> list[tuple]:
+    """(variable, component, unit, value, sigma or None) of the result's vector variables (a direction set's
+    orientation is ``ori:STATION:SET``, component ``orientation``, rad)."""
+    out = []
+    cov = result.get("covariance") or {}
+    for var, entry in (result.get("vectors") or {}).items():
+        if entry.get("kind") != "vector":
+            continue
+        block = cov.get(var) or {}
+        labels = list(block.get("labels") or [])
+        units = entry.get("units") or [""] * len(entry["labels"])
+        for label, unit, value in zip(entry["labels"], units, entry["values"]):
+            sigma = None
+            if label in labels:
+                i = labels.index(label)
+                var_i = block["matrix"][i][i]
+                sigma = None if var_i is None else float(var_i) ** 0.5
+            out.append((var, label.rpartition(".")[2], unit or "", float(value), sigma))
+    return out
 
 
 def write_estimates_csv(result: dict, path) -> Path:

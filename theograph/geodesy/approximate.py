@@ -1,6 +1,7 @@
-"""Approximate coordinates for points that a Gama file lists without (some of) them.
+"""Approximate coordinates of points from geodetic observations (starting values of an adjustment).
 
-Works in the world frame with observations already in internal units.  Repeats until nothing changes:
+Used for GNU Gama networks that list points without coordinates and for project points that no line of
+sight locates.  Works in the world frame with observations already in internal units.  Repeats until nothing changes:
 orient direction sets on known points; place points by polar measurement (oriented direction or azimuth
 plus a horizontal distance, or a slope distance with a zenith angle), by intersecting two oriented
 directions, from vectors, observed coordinates and height differences; heights from zenith angles.
