@@ -29,7 +29,8 @@ def _missing_name(args):
 
 # --------------------------------------------------------------------- shared by the experiment modules
 def add_study_options(p, trials_csv: bool = True) -> None:
-    """The options every Monte-Carlo experiment has: seed, Dask scheduler, per-trial CSV, JSON summary."""
+    """The options every Monte-Carlo experiment has: seed, Dask scheduler, per-trial CSV, JSON summary,
+    quiet."""
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0); results are deterministic")
     if trials_csv:
         p.add_argument("--no-trials-csv", action="store_true", help="do not write the per-trial CSV files")
@@ -38,6 +39,8 @@ def add_study_options(p, trials_csv: bool = True) -> None:
                         "'distributed' extra)")
     if not any(a.dest == "json" for a in p._actions):
         p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    if not any(a.dest == "quiet" for a in p._actions):
+        p.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
 
 
 def dask_client(address):

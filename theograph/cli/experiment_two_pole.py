@@ -74,6 +74,8 @@ def run(args) -> int:
     studies = list(STUDY_NAMES) if args.study == "all" else [args.study]
 
     def progress(name, done, total):
+        if getattr(args, "quiet", False):
+            return
         if done == total or done % max(1, total // 20) == 0:
             print(f"{name}: {done}/{total} trials", file=sys.stderr, flush=True)
 
