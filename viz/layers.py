@@ -441,7 +441,8 @@ def summary_text(scene: Scene, style: Style) -> str:
         r = im.residual_px[good]
         rms = float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if len(r) else float("nan")
         lines += [f"- {len(im)} image observations in {im.n_images} images ({int(np.sum(im.face == 'right'))} "
-                  f"face right), RMS residual of the unflagged {rms:.3g} px, {int(im.flagged.sum())} flagged."]
+                  f"face right), RMS length of the unflagged 2-D residuals {rms:.3g} px, {int(im.flagged.sum())} "
+                  "flagged."]
         if im.n_images > style.max_images:
             lines.append(f"- Frusta of {style.max_images} of the {im.n_images} images are drawn (those with "
                          "flagged observations, the rest evenly spread); `sensor/` holds every observation.")

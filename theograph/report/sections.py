@@ -289,7 +289,7 @@ def statistics(c: Content, o: Options, test) -> str:
                         fmt.significant(float(np.max(nw[np.isfinite(nw)])) if np.isfinite(nw).any() else None, 3),
                         str(int(np.sum(_flags(f, slice(None), o.critical)))),
                         str(int(np.sum(f.weights < 0.999)))])
-        html.append(_table(["family", "kind", "group", "observations", "rows", "unit", "RMS residual", "RMS angle",
+        html.append(_table(["family", "kind", "group", "observations", "rows", "unit", "RMS residual (per row)", "RMS angle",
                             "RMS v/\u03c3", _test_name(c) + " max", f"> {o.critical:.2f}", "down-weighted"],
                            trs, num_cols=tuple(range(3, 12))))
     html.append("</section>")
