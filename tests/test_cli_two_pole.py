@@ -42,3 +42,10 @@ def test_the_retired_two_pole_format_says_what_replaced_it(tmp_path, capsys):
     assert main(["calibrate", str(old)]) == 2
     err = capsys.readouterr().err
     assert "old.toml" in err and "'pole' observations" in err and "Traceback" not in err
+
+
+def test_a_shipped_project_writes_nothing_into_the_package(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["calibrate", str(SHIPPED), "-q"]) == 0
+    assert (tmp_path / "field-section-4.2-results" / "calibration.json").is_file()
+    assert not (SHIPPED.parent / "results").exists()

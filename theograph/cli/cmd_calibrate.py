@@ -41,6 +41,22 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def default_output(directory: Path, name: str, progress) -> Path:
+    """'results' beside the project file; for a project shipped inside theograph's package (the examples in
+    theograph/data), '<name>-results' in the working directory instead: nothing is written into the
+    package."""
+    import theograph
+
+    package = Path(theograph.__file__).resolve().parent
+    try:
+        directory.resolve().relative_to(package)
+    except ValueError:
+        return directory / "results"
+    out = Path.cwd() / f"{name}-results"
+    progress(f"the project is one of theograph's shipped examples: writing to {out} (give --out to choose)")
+    return out
+
+
 def run(args):
     from theograph.project import load_project
     from theograph.project.run import format_estimates, format_points, format_statistics, save, solve_project, summary
@@ -69,7 +85,8 @@ def run(args):
         return 0
     solved = solve_project(project, "calibration", progress=progress,
                            on_deficiency="report" if args.hold_undetermined else None)
-    out = output_directory(args.out if args.out is not None else project.directory / "results")
+    out = output_directory(args.out if args.out is not None else default_output(project.directory, project.name,
+                                                                                  progress))
     path = save(solved, out / "calibration.json")
     frame = project.frame.frame if project.frame else None
     tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
