@@ -61,6 +61,15 @@ def test_calibrate_solves_every_kind_within_its_sigmas(calibrated, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert len(summary["truth"]["errors"]) == 66
     assert summary["truth"]["max_ratio"] < 3.5
+    # the observation tests and the strong correlations are in the result file and in the text output
+    assert data["tests"]["critical_w"] == pytest.approx(3.29, abs=0.01) and data["tests"]["largest_w"]
+    images = next(r for r in data["residuals"] if r["family"] == "images")
+    assert len(images["w_test"]) == len(images["labels"]) and len(images["redundancy"][0]) == 2
+    pairs = {frozenset((c["a"], c["b"])) for c in data["correlations"]}
+    assert frozenset(("S1/C1.mount_yaw", "C1.cx_px")) in pairs  # a principal point and a rotation look alike
+    assert main(["calibrate", str(JOINT / "project.toml"), "--out", str(calibrated), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "w-tests (alpha 0.001, critical 3.29)" in text and "Strongly correlated parameters" in text
 
 
 def test_report_and_recording_show_every_kind(calibrated, capsys):

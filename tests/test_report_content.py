@@ -22,8 +22,8 @@ import scipy.stats
 from scripts import EXAMPLES, load_script
 
 from theograph.errors import FileFormatError, InputError
-from theograph.report import Options, enrich_result_dict, render_report, write_report
-from theograph.results import result_to_dict, save_result, write_json_atomic
+from theograph.report import Options, render_report, write_report
+from theograph.results import add_test_values, result_to_dict, save_result, write_json_atomic
 
 BLUNDER_OBS = 37
 BLUNDER_PX = (6.0, -4.0)
@@ -121,7 +121,7 @@ def example(tmp_path_factory):
 def blunder(tmp_path_factory):
     d = tmp_path_factory.mktemp("blunder")
     result, label = blunder_result()
-    data = enrich_result_dict(result_to_dict(result, {"name": "planted blunder"}), result)
+    data = add_test_values(result_to_dict(result, {"name": "planted blunder"}), result)
     return result, label, write_json_atomic(d / "blunder.json", data)
 
 

@@ -329,3 +329,72 @@ def load_calibration(path) -> Calibration:
                                                                for row in jc["matrix"]], float))
     cal.variance_factor = (data.get("statistics") or {}).get("variance_factor")
     return cal
+
+
+# ----- test values and correlations ------------------------------------------------------------------------
+STATISTICS_ROW_LIMIT = 50_000  # residual rows up to which calibrate adds test values by default
+
+
+def _clean(a: np.ndarray) -> list:
+    return [[None if not math.isfinite(x) else float(x) for x in row] for row in np.asarray(a, float)]
+
+
+def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.80) -> dict:
+    """Add ``redundancy``, ``w_test`` and ``mdb`` (M, m) to the residual entries of ``data`` (the dictionary of
+    :func:`result_to_dict` for ``result``) from :func:`theograph.statistics.observation_statistics`, and a
+    ``tests`` section (the test's alpha, critical w, the number of flagged rows); returns ``data``.  Leaves the
+    values out when they cannot be computed (no degrees of freedom)."""
+    from theograph.errors import TheographError
+    from theograph.statistics import observation_statistics
+
+    entries = data.get("residuals", [])
+    if result.dof <= 0:
+        return data
+    try:
+        st = observation_statistics(result, alpha=alpha, power=power)
+    except (TheographError, np.linalg.LinAlgError):
+        return data
+    rows: dict[str, list[int]] = {}
+    for i, name in enumerate(st.family):
+        rows.setdefault(name, []).append(i)
+    for entry in entries:
+        idx = rows.get(entry.get("family"))
+        if not idx:
+            continue
+        idx = np.array(idx)
+        M = len(entry["labels"])
+        m = len(entry["raw"][0]) if M and isinstance(entry["raw"][0], list) else 1
+        obs, comp = st.obs[idx], st.row_in_obs[idx]
+        if obs.max(initial=-1) >= M or comp.max(initial=-1) >= m:
+            continue  # two families of one name: the rows cannot be told apart
+        for key, values in (("redundancy", st.redundancy), ("w_test", st.w), ("mdb", st.mdb)):
+            a = np.full((M, m), np.nan)
+            a[obs, comp] = values[idx]
+            entry[key] = _clean(a)
+    flagged = np.flatnonzero(np.abs(st.w) > st.critical_w)
+    worst = np.argsort(-np.nan_to_num(np.abs(st.w), nan=-1.0))[:10]
+    data["tests"] = {"alpha": alpha, "power": power, "critical_w": float(st.critical_w), "flagged": int(flagged.size),
+                     "largest_w": [{"label": st.labels[i], "family": st.family[i], "w": float(st.w[i]),
+                                    "redundancy": float(st.redundancy[i])} for i in worst if np.isfinite(st.w[i])]}
+    return data
+
+
+def strong_correlations(result, threshold: float = 0.95, limit: int = 2000) -> list[dict]:
+    """Pairs of estimated station, mount and camera parameters with |correlation| >= ``threshold``, strongest
+    first (empty above ``limit`` parameters or without covariances)."""
+    names = [v.name for v in result.problem.variables if v.kind in ("station", "mount", "camera") and v.dim]
+    n = sum(result.problem[nm].dim for nm in names)
+    if not names or n > limit or result.covariances is None:
+        return []
+    labels, C = result.joint_covariance(names)
+    C = np.asarray(C, float)
+    d = np.sqrt(np.diag(C))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        R = C / np.outer(d, d)
+    out = []
+    iu = np.triu_indices(len(labels), 1)
+    for i, j in zip(*iu):
+        rho = R[i, j]
+        if np.isfinite(rho) and abs(rho) >= threshold:
+            out.append({"a": labels[i], "b": labels[j], "correlation": float(rho)})
+    return sorted(out, key=lambda x: -abs(x["correlation"]))

@@ -344,9 +344,9 @@ def _result_dict(result_or_path):
                 raise InputError(f"a result dictionary needs a {key!r} section; got keys {sorted(result_or_path)}")
         return result_or_path, None, {}, "<dict>"
     if isinstance(result_or_path, Result):
-        from theograph.report.enrich import enrich_result_dict
+        from theograph.results import add_test_values
 
-        data = enrich_result_dict(result_to_dict(result_or_path), result_or_path)  # with its w-tests
+        data = add_test_values(result_to_dict(result_or_path), result_or_path)  # with its w-tests
         return data, result_or_path.problem, {}, "<Result>"
     raise InputError(f"expected a result file path, a result dictionary or a Result, got "
                      f"{type(result_or_path).__name__}")

@@ -34,11 +34,30 @@ def register(subparsers) -> None:
                    help="solve even when the data cannot determine some parameters, holding those at their "
                         "starting values (they are reported); default: stop with exit code 3")
     p.add_argument("--show-fixed", action="store_true", help="also print the fixed parameters")
+    p.add_argument("--statistics", choices=("auto", "always", "never"), default="auto",
+                   help="redundancy numbers, Baarda's w-tests and MDBs per observation in the result and the "
+                        "output ('auto': up to 50000 residual rows, where they take seconds)")
     p.add_argument("--truth", type=Path, default=None, metavar="TRUTH.json",
                    help="a simulation's truth (truth.json of 'theograph simulate'): print every estimate's "
                         "error over its sigma")
     add_output_options(p)
     p.set_defaults(func=run)
+
+
+def _add_statistics(solved, mode: str, progress) -> None:
+    """Test values and strong correlations into the result dictionary (see --statistics)."""
+    from theograph.results import STATISTICS_ROW_LIMIT, add_test_values, strong_correlations
+
+    result, data = solved.result, solved.data
+    data["correlations"] = strong_correlations(result)
+    if mode == "never":
+        return
+    if mode == "auto" and result.n_rows > STATISTICS_ROW_LIMIT:
+        progress(f"observation tests skipped: {result.n_rows} residual rows (more than {STATISTICS_ROW_LIMIT}; "
+                 "--statistics always computes them)")
+        return
+    progress("observation tests: redundancy numbers, w-tests, MDB")
+    add_test_values(data, result)
 
 
 def default_output(directory: Path, name: str, progress) -> Path:
@@ -59,7 +78,16 @@ def default_output(directory: Path, name: str, progress) -> Path:
 
 def run(args):
     from theograph.project import load_project
-    from theograph.project.run import format_estimates, format_points, format_statistics, save, solve_project, summary
+    from theograph.project.run import (
+        format_correlations,
+        format_estimates,
+        format_points,
+        format_statistics,
+        format_tests,
+        save,
+        solve_project,
+        summary,
+    )
     from theograph.project.tables import write_tables
 
     progress = progress_for(args)
@@ -87,6 +115,7 @@ def run(args):
                            on_deficiency="report" if args.hold_undetermined else None)
     out = output_directory(args.out if args.out is not None else default_output(project.directory, project.name,
                                                                                   progress))
+    _add_statistics(solved, args.statistics, progress)
     path = save(solved, out / "calibration.json")
     frame = project.frame.frame if project.frame else None
     tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
@@ -118,6 +147,10 @@ def run(args):
             say(args, "")
         say(args, "Observability: " + (solved.result.observability.text() if solved.result.observability else "n/a"))
         say(args, "")
+        for text in (format_tests(data), format_correlations(data)):
+            if text:
+                say(args, text)
+                say(args, "")
         if errors is not None:
             from theograph.project.truth import format_truth
 

@@ -163,6 +163,32 @@ def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
     return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
 
 
+def format_tests(data: dict, show: int = 5) -> str:
+    """Baarda's w-tests in words: how many rows are flagged, the largest ones ('' without them)."""
+    t = data.get("tests")
+    if not t:
+        return ""
+    lines = [f"w-tests (alpha {t['alpha']:g}, critical {t['critical_w']:.2f}): {t['flagged']} residual row(s) "
+             f"flagged" + (", largest:" if t["largest_w"] else "")]
+    for e in t["largest_w"][:show]:
+        mark = "  <- check" if abs(e["w"]) > t["critical_w"] else ""
+        lines.append(f"  {e['label']:<44} w = {e['w']:+7.2f}  redundancy {e['redundancy']:.2f}{mark}")
+    return "\n".join(lines)
+
+
+def format_correlations(data: dict, show: int = 10) -> str:
+    """The strongly correlated parameter pairs ('' when there are none)."""
+    c = data.get("correlations") or []
+    if not c:
+        return ""
+    lines = ["Strongly correlated parameters (|correlation| >= 0.95; the data hardly tell them apart):"]
+    for e in c[:show]:
+        lines.append(f"  {e['a']:<28} {e['b']:<28} {e['correlation']:+.4f}")
+    if len(c) > show:
+        lines.append(f"  ... and {len(c) - show} more pairs (in the result file's 'correlations')")
+    return "\n".join(lines)
+
+
 def format_points(data: dict, names=None, truth: dict | None = None) -> str:
     """Point coordinates with sigmas (mm) and, with ``truth`` {name: xyz}, the errors (mm)."""
     lines = [f"  {'point':<8} {'x_m':>11} {'y_m':>11} {'z_m':>11}   {'sigma x/y/z mm':>20}"

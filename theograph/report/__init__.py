@@ -10,9 +10,8 @@ and the iteration log.  See docs/report.md.
 """
 
 from theograph.report.content import Content, content_from_dict, load_content
-from theograph.report.enrich import enrich_result_dict
 from theograph.report.page import render_html, render_report, write_report, write_text_atomic
 from theograph.report.sections import Options
 
-__all__ = ["Content", "Options", "content_from_dict", "enrich_result_dict", "load_content", "render_html",
+__all__ = ["Content", "Options", "content_from_dict", "load_content", "render_html",
            "render_report", "write_report", "write_text_atomic"]

@@ -105,10 +105,9 @@ def _content(result, source, project) -> Content:
     from theograph.result import Result
 
     if isinstance(result, Result):
-        from theograph.report.enrich import enrich_result_dict
-        from theograph.results import result_to_dict
+        from theograph.results import add_test_values, result_to_dict
 
-        data = enrich_result_dict(result_to_dict(result, project or {"name": "unnamed project"}), result)
+        data = add_test_values(result_to_dict(result, project or {"name": "unnamed project"}), result)
         return content_from_dict(data, source or "(solve in memory)")
     raise InputError(f"a report needs a result file, a result dictionary or a Result; got "
                      f"{type(result).__name__}")
