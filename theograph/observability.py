@@ -401,7 +401,10 @@ def information_matrix(problem, evaluated=None, *, exclude_parameter_priors: boo
         po = gtsam.Ordering()
         for v in points:
             po.push_back(v.key)
-        _, remaining = gfg.eliminatePartialMultifrontal(po)
+        from theograph.graph import gtsam_errors
+
+        with gtsam_errors(problem, "eliminating the points for the information matrix"):
+            _, remaining = gfg.eliminatePartialMultifrontal(po)
         H_seen, _ = remaining.hessian(order)
     else:
         H_seen, _ = gfg.hessian(order)
