@@ -148,6 +148,24 @@ def test_every_kind_in_one_graph(solved):
     assert max(e.ratio for e in errors) < 4.0, errors[:3]
 
 
+def test_the_report_and_the_recording_show_every_kind(all_kinds, tmp_path, capsys):
+    from theograph.viz import read_recording
+
+    from theograph.cli import main
+
+    out = tmp_path / "out"
+    assert main(["calibrate", str(all_kinds), "--out", str(out), "-q"]) == 0
+    printed = capsys.readouterr().out
+    result = out / "calibration.json"
+    assert f"next: theograph report {result}" in printed and f"theograph view {result}" in printed
+    assert main(["report", str(result), "--out", str(out), "-q"]) == 0
+    assert main(["view", str(result), "--rrd", str(out / "all.rrd"), "-q"]) == 0
+    html = (out / "calibration.html").read_text()
+    text = read_recording(out / "all.rrd").values("/summary", "TextDocument:text")[-1]
+    for kind in kinds.KINDS:
+        assert f">{kind}<" in html and f"| {kind} |" in text, kind
+
+
 def test_every_family_of_the_joint_graph_passes_the_jacobian_check(solved):
     _, built, _ = solved
     problem = built.problem.copy(built.problem.families)  # the solved problem, at the solution
@@ -167,7 +185,7 @@ def test_every_kind_writes_what_it_reads(solved, tmp_path):
         path = kind.write(o, tmp_path / f"{o.name}.csv")
         again = kinds.read_file(kind.name, path, name=o.name, **_options(o))
         for field, value in vars(o).items():
-            if field in ("path", "lines", "header", "camera"):
+            if field in ("path", "lines", "header", "entry", "camera"):  # where it was read from, not what
                 continue
             other = getattr(again, field)
             if isinstance(value, np.ndarray):

@@ -379,22 +379,19 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
     return data
 
 
-def strong_correlations(result, threshold: float = 0.95, limit: int = 2000) -> list[dict]:
+def strong_correlations(data: dict, threshold: float = 0.95) -> list[dict]:
     """Pairs of estimated station, mount and camera parameters with |correlation| >= ``threshold``, strongest
-    first (empty above ``limit`` parameters or without covariances)."""
-    names = [v.name for v in result.problem.variables if v.kind in ("station", "mount", "camera") and v.dim]
-    n = sum(result.problem[nm].dim for nm in names)
-    if not names or n > limit or result.covariances is None:
+    first, from the result dictionary's ``joint_covariance`` (empty where it has none: above
+    :data:`JOINT_LIMIT` parameters, or with undetermined parameters)."""
+    jc = data.get("joint_covariance")
+    if not jc:
         return []
-    labels, C = result.joint_covariance(names)
-    C = np.asarray(C, float)
+    labels = jc["labels"]
+    C = np.array([[np.nan if x is None else x for x in row] for row in jc["matrix"]], float)
     d = np.sqrt(np.diag(C))
     with np.errstate(invalid="ignore", divide="ignore"):
         R = C / np.outer(d, d)
-    out = []
-    iu = np.triu_indices(len(labels), 1)
-    for i, j in zip(*iu):
-        rho = R[i, j]
-        if np.isfinite(rho) and abs(rho) >= threshold:
-            out.append({"a": labels[i], "b": labels[j], "correlation": float(rho)})
+    i, j = np.triu_indices(len(labels), 1)
+    keep = np.flatnonzero(np.isfinite(R[i, j]) & (np.abs(R[i, j]) >= threshold))
+    out = [{"a": labels[i[k]], "b": labels[j[k]], "correlation": float(R[i[k], j[k]])} for k in keep]
     return sorted(out, key=lambda x: -abs(x["correlation"]))

@@ -49,7 +49,7 @@ def _add_statistics(solved, mode: str, progress) -> None:
     from theograph.results import STATISTICS_ROW_LIMIT, add_test_values, strong_correlations
 
     result, data = solved.result, solved.data
-    data["correlations"] = strong_correlations(result)
+    data["correlations"] = strong_correlations(data)
     if mode == "never":
         return
     if mode == "auto" and result.n_rows > STATISTICS_ROW_LIMIT:
@@ -104,8 +104,9 @@ def run(args):
     if args.check:
         from theograph.project import build_problem
 
-        # the starting values too: a point nothing locates is found here, before any solve
-        build_problem(project, "calibration") if project.observations_for("calibration") else None
+        if project.observations_for("calibration"):
+            # the starting values too: a point nothing locates is found here, before any solve
+            build_problem(project, "calibration")
         if args.json:
             emit_json({"ok": True, "project": project.summary()})
         else:
@@ -159,7 +160,8 @@ def run(args):
         say(args, f"result: {path}")
         for t in tables:
             say(args, f"table:  {t}")
-        say(args, f"next: theograph report {path}   (an HTML page; theograph view {path} for a 3-D recording)")
+        say(args, f"next: theograph report {path}")
+        say(args, f"      theograph view {path}")
     if not converged:
         import sys
 

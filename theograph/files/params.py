@@ -34,6 +34,17 @@ def preferred_key(spec: ParameterSpec) -> tuple[str, str]:
     return spec.name, ""
 
 
+def stated_parameters(table: dict) -> set[str]:
+    """The parameters whose state a table gives (named in ``free``, ``fixed`` or ``prior``)."""
+    out = set()
+    for key in ("free", "fixed"):
+        v = table.get(key, [])
+        out.update([v] if isinstance(v, str) else [n for n in v if isinstance(n, str)] if isinstance(v, list) else [])
+    if isinstance(table.get("prior"), dict):
+        out.update(table["prior"])
+    return out
+
+
 def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSet,
                   other_keys: tuple[str, ...], unknown_hint: str = "") -> ParameterSet:
     """Read values and states of ``base``'s parameters from ``table`` (a station or camera table).

@@ -12,17 +12,14 @@ FACES = {"left": "left", "l": "left", "i": "left", "1": "left", "fl": "left",
          "right": "right", "r": "right", "ii": "right", "2": "right", "fr": "right"}
 
 
-def faces(table: CsvTable, e_rad: np.ndarray, what: str, rows=None) -> list[str]:
-    """Face of each row from the 'face' column (checked against the elevation reading) or the reading.
-
-    ``rows``: the table rows ``e_rad`` belongs to (default all)."""
-    rows = range(len(table)) if rows is None else rows
+def faces(table: CsvTable, e_rad: np.ndarray, what: str) -> list[str]:
+    """Face of each row from the 'face' column (checked against the elevation reading) or the reading."""
     from_reading = ["left" if math.cos(e) >= 0 else "right" for e in e_rad]
     if not table.has("face"):
         return from_reading
     cells = table.cells("face")
     out = []
-    for r, guess, e in zip(rows, from_reading, e_rad):
+    for r, (guess, e) in enumerate(zip(from_reading, e_rad)):
         text = cells[r]
         if text == "":
             out.append(guess)
@@ -49,12 +46,17 @@ def sigmas(table: CsvTable, slot: str, default: float | None, what: str, file_ke
     return np.full(len(table), float(default))
 
 
-def pixel_sigmas(table: CsvTable, default: float | None) -> np.ndarray:
-    """(N, 2) px from 'sigma_px' or the pair 'sigma_u_px', 'sigma_v_px' (or the entry's ``sigma_px``)."""
+def check_pixel_sigma_columns(table: CsvTable) -> None:
+    """'sigma_px' or the pair 'sigma_u_px', 'sigma_v_px', not both, not half the pair."""
     if table.has("sigma") and (table.has("sigma_u") or table.has("sigma_v")):
         raise table.error("give either 'sigma_px' or 'sigma_u_px' and 'sigma_v_px', not both", column="sigma_px")
     if table.has("sigma_u") != table.has("sigma_v"):
         raise table.error("'sigma_u_px' and 'sigma_v_px' come together", column="sigma_u_px")
+
+
+def pixel_sigmas(table: CsvTable, default: float | None) -> np.ndarray:
+    """(N, 2) px from 'sigma_px' or the pair 'sigma_u_px', 'sigma_v_px' (or the entry's ``sigma_px``)."""
+    check_pixel_sigma_columns(table)
     if table.has("sigma_u"):
         return np.column_stack([sigmas(table, "sigma_u", default, "pixel sigma", "sigma_u_px"),
                                 sigmas(table, "sigma_v", default, "pixel sigma", "sigma_v_px")])
@@ -62,22 +64,24 @@ def pixel_sigmas(table: CsvTable, default: float | None) -> np.ndarray:
     return np.column_stack([s, s])
 
 
-def resolve_cameras(obs, project, *, column: str = "camera") -> None:
-    """Fill in each row's camera (``obs.camera``, None where the file names none) from its station when the
-    station carries one camera, and check that the station carries the named one."""
-    for r, (s, cam) in enumerate(zip(obs.station, obs.camera)):
+def resolve_cameras(obs, project, rows=None, *, column: str = "camera") -> None:
+    """Fill in the camera of each row (``obs.camera``, None where the file names none; ``rows``, default
+    all) from its station when the station carries one camera, and check that the station carries the named
+    one."""
+    for r in range(len(obs)) if rows is None else rows:
+        s, cam = obs.station[r], obs.camera[r]
         st = project.stations[s]
         if cam is None:
             if not st.mounts:
                 raise obs.error(f"station {s!r} has images but no camera; add camera = \"...\" to "
-                                f"[stations.{s}] in the project file", r, "station")
+                                f"[stations.{s}] in the project file", int(r), "station")
             if st.camera is None:
                 raise obs.error(f"station {s!r} carries the cameras {', '.join(st.cameras)}: name the camera of "
-                                "each image in a 'camera' column", r, column)
+                                "each image in a 'camera' column", int(r), column)
             obs.camera[r] = st.camera
         elif cam not in st.mounts:
             raise obs.error(f"station {s!r} carries no camera {cam!r} (it carries {', '.join(st.cameras) or 'none'})",
-                            r, column)
+                            int(r), column)
 
 
 def check_sensor(obs, project, rows=None) -> None:
@@ -113,13 +117,8 @@ def check_unique(obs, keys, describe) -> None:
 def value_sigmas(table: CsvTable, default: float | None, quantity: str, slot: str = "sigma") -> np.ndarray:
     """A kind's one sigma column (N,) in internal units, empty cells and a missing column taking the entry's
     ``default``; without either an error naming the column to add."""
-    if table.has(slot):
-        return table.values(slot, required=default is None, default=default, positive=True)
-    if default is not None:
-        return np.full(len(table), float(default))
     unit = "arcsec" if quantity == "angle" else "m"
-    raise table.error(f"no standard deviation: add a column '{slot}_{unit}' or {slot}_{unit} = ... in the "
-                      "project file", column=f"{slot}_{unit}")
+    return sigmas(table, slot, default, "standard deviation", f"{slot}_{unit}")
 
 
 _AXES = ("x", "y", "z")

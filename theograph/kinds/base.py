@@ -120,6 +120,18 @@ class Observations:
         """Remember how the file named each column slot (``a`` -> ``a_gon``), for errors found later."""
         self.header = {slot: m.name for slot, m in table.matched.items()}
 
+    def attach_entry(self, doc, key_path: tuple) -> None:
+        """Remember where the ``[[observations]]`` entry stands in the project file, for errors about its
+        keys found later (:meth:`entry_error`)."""
+        self.entry = (doc, key_path)
+
+    def entry_error(self, message: str, key: str) -> FileFormatError:
+        """An error about the entry's key ``key`` (its project-file line where known, else this file)."""
+        doc, key_path = self.__dict__.get("entry", (None, ()))
+        if doc is not None:
+            return doc.error(message, key_path + (key,))
+        return FileFormatError(message, path=self.path, field=key)
+
     def row_label(self, r: int) -> str:
         return f"{basename(self.path)}:{self.lines[r]}"
 

@@ -107,18 +107,20 @@ class ImageKind(ObservationKind):
         return Pointings(np.arange(m), list(obs.station), list(obs.camera), list(obs.point), list(obs.image),
                          obs.a_rad, obs.e_rad, obs.uv_px, obs.sigma_px, rs, obs.labels())
 
-    def _reading_names(self, obs):
-        return [f"{obs.name}:{s}/{c}/{i}" for s, c, i in zip(obs.station, obs.camera, obs.image)]
+    def _readings(self, obs) -> tuple[list[str], dict[str, int]]:
+        """The reading variable of each row (one per image) and, per variable, the first row of its image."""
+        per_row = [f"{obs.name}:{s}/{c}/{i}" for s, c, i in zip(obs.station, obs.camera, obs.image)]
+        first: dict[str, int] = {}
+        for row, name in enumerate(per_row):
+            first.setdefault(name, row)
+        return per_row, first
 
     def prepare(self, obs, ctx):
         if obs.reading_sigma_rad is None:
             return
         # Encoder noise is one error per image, shared by all points of that image: the readings of each
         # image are a variable, observed once (errors in variables), not noise added to every point.
-        first: dict[str, int] = {}
-        for row, name in enumerate(self._reading_names(obs)):
-            first.setdefault(name, row)
-        for name, row in first.items():
+        for name, row in self._readings(obs)[1].items():
             ctx.problem.add_readings(name, obs.a_rad[row], obs.e_rad[row])
 
     def families(self, obs, ctx):
@@ -126,10 +128,7 @@ class ImageKind(ObservationKind):
         if obs.reading_sigma_rad is None:
             return [ProjectionFactors(obs.station, cams, obs.point, obs.a_rad, obs.e_rad, obs.uv_px, obs.sigma_px,
                                       name=obs.name, robust=ctx.robust(obs), labels=obs.labels())]
-        per_row = self._reading_names(obs)
-        first: dict[str, int] = {}
-        for row, name in enumerate(per_row):
-            first.setdefault(name, row)
+        per_row, first = self._readings(obs)
         rows = np.array(list(first.values()), int)
         priors = ReadingPriors(list(first), obs.a_rad[rows], obs.e_rad[rows], obs.reading_sigma_rad[rows],
                                name=f"{obs.name} encoder readings")

@@ -113,34 +113,25 @@ class ParameterPriorKind(ObservationKind):
                 raise source.entry_error(f"scaled = true, but {path} has no variance factor", "scaled")
             cov = cov * cal.variance_factor
         cov = cov * float(opt["inflate"] or 1.0) ** 2
-        obs = ParameterPriorObservations(path, source.name, source.role, [0], source.robust, entries, mean, cov,
-                                         joint)
-        obs.entry = (source.doc, source.key_path)  # where the entry stands in the project file, for check()
-        return obs
+        return ParameterPriorObservations(path, source.name, source.role, [0], source.robust, entries, mean, cov,
+                                          joint)
 
     def references(self, obs):
         return [Ref("variable", "variable", obs.variables, "map")]
 
     def check(self, obs, project):
-        doc, key_path = obs.__dict__.get("entry", (None, ()))
-
-        def error(message, key):
-            if doc is not None:
-                return doc.error(message, key_path + (key,))
-            return FileFormatError(message, path=obs.path)
-
         sets = {**{n: s.params for n, s in project.stations.items()}, **{n: c.params for n, c in project.cameras.items()},
                 **{f"{s}/{c}": m for s, st in project.stations.items() for c, m in st.mounts.items()}}
         for v in obs.variables:
             if v not in sets:
                 from theograph.files.toml import suggestion
 
-                raise error(f"map: {v!r} is no station, mount or camera of this project{suggestion(v, sets)} "
+                raise obs.entry_error(f"map: {v!r} is no station, mount or camera of this project{suggestion(v, sets)} "
                             "(map = {PROJECT_NAME = \"RESULT_NAME\"})", "map")
         for v, n in obs.entries:
             ps = sets[v]
             if n not in ps.names or not ps.estimated_mask[ps.index(n)]:
-                raise error(f"the prior is on {v}.{n}, which this project holds fixed; free it (free = "
+                raise obs.entry_error(f"the prior is on {v}.{n}, which this project holds fixed; free it (free = "
                             f"[..., \"{n}\"] in its table) or leave it out of 'parameters'", "parameters")
 
     def families(self, obs, ctx):

@@ -98,8 +98,7 @@ class PoleKind(ObservationKind):
         sig_px = np.zeros((m, 2))
         sig_read = np.zeros((m, 2))
         img_rows, tel_rows = np.flatnonzero(image), np.flatnonzero(~image)
-        if t.has("sigma") and (t.has("sigma_u") or t.has("sigma_v")):
-            raise t.error("give either 'sigma_px' or 'sigma_u_px' and 'sigma_v_px', not both", column="sigma_px")
+        _rows.check_pixel_sigma_columns(t)
         if t.has("sigma_u"):
             sig_px[:] = np.column_stack([_column(t, "sigma_u", opt["sigma_px"]), _column(t, "sigma_v", opt["sigma_px"])])
         else:
@@ -127,10 +126,7 @@ class PoleKind(ObservationKind):
         rows = self._images(obs)
         if not rows.size:
             return
-        sub = _Rows(obs, rows)
-        _rows.resolve_cameras(sub, project)
-        for k, r in enumerate(rows):
-            obs.camera[r] = sub.camera[k]
+        _rows.resolve_cameras(obs, project, rows)
         if obs.raster == "mirrored":
             for r in rows:
                 cam = project.cameras[obs.camera[r]]
@@ -170,10 +166,10 @@ class PoleKind(ObservationKind):
         header = ["station", "camera", "pole", "a_deg", "e_deg", "u_px", "v_px", "sigma_u_px", "sigma_v_px",
                   "sigma_a_arcsec", "sigma_e_arcsec", "face"]
         rows = []
+        a_deg, e_deg = degrees(obs.a_rad), degrees(obs.e_rad)
         for r in range(len(obs)):
             im = bool(obs.image[r])
-            rows.append([obs.station[r], obs.camera[r] or "", obs.point[r], degrees(obs.a_rad[r:r + 1])[0],
-                         degrees(obs.e_rad[r:r + 1])[0]]
+            rows.append([obs.station[r], obs.camera[r] or "", obs.point[r], a_deg[r], e_deg[r]]
                         + ([float(obs.uv_px[r, 0]), float(obs.uv_px[r, 1]), float(obs.sigma_px[r, 0]),
                             float(obs.sigma_px[r, 1]), None, None] if im else
                            [None, None, None, None] + arcsec(obs.sigma_read_rad[r]))
@@ -192,18 +188,6 @@ def _require(t, sig, rows, what, column):
         if not (np.all(np.isfinite(sig[r])) and np.all(sig[r] > 0)):
             raise t.error(f"no {what} for this row: fill the cell or give a default in the project file", int(r),
                           column)
-
-
-class _Rows:
-    """A view of some rows of pole observations with the attributes camera resolution reads."""
-
-    def __init__(self, obs, rows):
-        self._obs, self._rows = obs, rows
-        self.station = [obs.station[r] for r in rows]
-        self.camera = [obs.camera[r] for r in rows]
-
-    def error(self, message, k, column):
-        return self._obs.error(message, int(self._rows[k]), column)
 
 
 KIND = PoleKind()

@@ -27,7 +27,7 @@ from theograph.graph import Problem
 from theograph.kinds.base import basename
 from theograph.model import camera_pose, world_from_telescope
 from theograph.model.parameters import INTRINSIC_INDEX, STATION_INDEX, ParameterSet, mount_name
-from theograph.project.model import Project
+from theograph.project.model import Project, held_as_a_place
 
 _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
 
@@ -133,12 +133,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     else:
         for s in used_stations:
             spec = project.stations[s]
-            ps = spec.params.copy()
-            if s not in pointed:
-                # only a place here (distances, directions in sets, baselines end at its rotation centre):
-                # nothing observes its circles or axes, so what the file leaves in its default state is held
-                ps.fix(*[n for n in ps.estimated_names() if n not in ("x", "y", "z") and n not in spec.stated])
-            prob.add_station(s, ps)
+            prob.add_station(s, spec.params.copy() if s in pointed else held_as_a_place(spec.params, spec.stated))
         for name, (s, c) in mounts.items():
             prob.add_mount(s, c, project.stations[s].mounts[c].copy())
         for c in used_cameras:

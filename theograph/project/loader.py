@@ -27,7 +27,7 @@ from theograph.files.entries import (
     unit_value,
 )
 from theograph.files.entries import file as file_path
-from theograph.files.params import parameter_set
+from theograph.files.params import parameter_set, stated_parameters
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.model import distortion as distortion_models
 from theograph.model.parameters import (
@@ -144,8 +144,8 @@ def _stations(doc, data, cameras, frame) -> dict:
         if camera is not None:
             mounts[camera] = mount
         else:
-            given = [n for n in MOUNT_NAMES if any(k == n or k.startswith(n + "_") for k in s)
-                     or n in _state_names(s)]
+            stated = stated_parameters(s)
+            given = [n for n in MOUNT_NAMES if any(k == n or k.startswith(n + "_") for k in s) or n in stated]
             if given:
                 raise doc.error(f"{given[0]!r} is a camera mount parameter, but station {name!r} names no camera; "
                                 f"add camera = \"...\" or give it in [stations.{name}.cameras.CAMERA]",
@@ -177,17 +177,7 @@ def _stations(doc, data, cameras, frame) -> dict:
             for k, v in zip("xyz", xyz):
                 station[k] = float(v)
         out[name] = StationSpec(name, station, mounts, string(doc, s, "description", path, "") or "",
-                                frozenset(_state_names(s)))
-    return out
-
-
-def _state_names(table: dict) -> set[str]:
-    out = set()
-    for key in ("free", "fixed"):
-        v = table.get(key, [])
-        out.update([v] if isinstance(v, str) else [n for n in v if isinstance(n, str)] if isinstance(v, list) else [])
-    if isinstance(table.get("prior"), dict):
-        out.update(table["prior"])
+                                frozenset(stated_parameters(s)))
     return out
 
 
@@ -240,6 +230,7 @@ def _observations(doc, data, base, frame):
         obs = kind.read(source)
         if source.table is not None:
             obs.attach_header(source.table)
+        obs.attach_entry(doc, path)
         out.append(obs)
     return out
 

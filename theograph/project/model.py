@@ -52,6 +52,14 @@ class StationSpec:
         return next(iter(self.mounts)) if len(self.mounts) == 1 else None
 
 
+def held_as_a_place(params: ParameterSet, stated) -> ParameterSet:
+    """A station's parameters where the observations use it only as a place (distances, direction sets,
+    baselines start or end at its rotation centre): nothing observes its circles or axes, so every parameter
+    but the position that its table leaves in the default state (not in ``stated``) is held (a copy)."""
+    ps = params.copy()
+    return ps.fix(*[n for n in ps.estimated_names() if n not in ("x", "y", "z") and n not in stated])
+
+
 @dataclass
 class SolverSpec:
     method: str = "lm"

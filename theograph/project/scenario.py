@@ -21,7 +21,7 @@ import numpy as np
 
 from theograph import kinds
 from theograph.errors import FileFormatError, GeometryError, InputError
-from theograph.files.params import parameter_set
+from theograph.files.params import parameter_set, stated_parameters
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 from theograph.kinds.image import ImageObservations
@@ -38,6 +38,7 @@ from theograph.model.parameters import (
 )
 from theograph.project.loader import local_frame
 from theograph.project.model import SCHEMA as PROJECT_SCHEMA
+from theograph.project.model import held_as_a_place
 from theograph.units import rad_from_arcsec, rad_from_deg, wrap_two_pi
 
 SCHEMA = "theograph.scenario/1"
@@ -229,15 +230,11 @@ def load_scenario(name_or_path) -> Scenario:
         if not isinstance(placements, int) or not 1 <= placements <= len(PLACEMENTS):
             raise doc.error(f"expected 1 .. {len(PLACEMENTS)}, got {placements!r}", path + ("placements",))
         sightings = _names(doc, s.get("sightings", "none"), path + ("sightings",), groups)
-        if camera is None and not sightings:
-            # only a place (distances, direction sets, baselines): what the table leaves in its default state
-            # is held, as a project holds it (theograph.project.build)
-            stated = {n for k in ("free", "fixed") for n in ([s[k]] if isinstance(s.get(k), str) else s.get(k, []))}
-            stated |= set(s.get("prior", {}))
-            ps.fix(*[n for n in ps.estimated_names() if n not in ("x", "y", "z") and n not in stated])
+        if camera is None and not sightings:  # only a place: held as a project holds it
+            ps = held_as_a_place(ps, stated_parameters(s))
         stations[name] = StationTruth(ps, camera, images, _faces(doc, s.get("faces", ["left", "right"]),
                                                                  path + ("faces",)), placements,
-                                      _names(doc, s.get("sightings", "none"), path + ("sightings",), groups),
+                                      sightings,
                                       _names(doc, s.get("distances", "none"), path + ("distances",), groups),
                                       _faces(doc, s.get("target_faces", ["left"]), path + ("target_faces",)))
     if not stations:
