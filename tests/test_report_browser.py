@@ -57,7 +57,7 @@ def test_the_rendered_page_shows_parameters_values_and_the_observability_sentenc
     text = page_text(dump_dom(page, tmp_path / "profile"))
     assert "Adjustment report: demo" in text
     for s, entry in data["stations"].items():
-        assert f"Station {s} (camera {entry['camera']})" in text
+        assert f"Station {s} (cameras {', '.join(entry['cameras'])})" in text
     for c, entry in data["cameras"].items():
         f = entry["parameters"]["focal_px"]
         assert f"{f['value']:.2f} px" in text and f"{f['sigma']:.3f} px" in text
@@ -77,7 +77,7 @@ def test_an_undetermined_parameter_is_explained_on_the_rendered_page(tmp_path):
     page = write_report(save_result(result, tmp_path / "deficient.json"), tmp_path)
     text = page_text(dump_dom(page, tmp_path / "profile"))
     msg = result.observability.findings[0].message
-    assert msg in text and "Only S1.index_error + S1.mount_pitch is determined" in msg
+    assert msg in text and "Only S1.index_error + S1/C1.mount_pitch is determined" in msg
     assert "index_error" in text and text.count("undetermined") >= 3
 
 
