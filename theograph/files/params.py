@@ -45,6 +45,11 @@ def stated_parameters(table: dict) -> set[str]:
     return out
 
 
+def given_values(table: dict, specs) -> set[str]:
+    """The parameters of ``specs`` whose value a table gives (by any of their unit keys)."""
+    return {spec.name for spec in specs if any(key in table for key, _ in value_keys(spec))}
+
+
 def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSet,
                   other_keys: tuple[str, ...], unknown_hint: str = "") -> ParameterSet:
     """Read values and states of ``base``'s parameters from ``table`` (a station or camera table).

@@ -80,14 +80,16 @@ class TomlWriter:
         return "\n".join(self.lines).rstrip() + "\n"
 
 
-def parameter_lines(w: TomlWriter, ps: ParameterSet, default_free: dict[str, bool] | None = None) -> None:
-    """Values (non-zero ones, and every estimated one) and states of ``ps`` into the current table.
+def parameter_lines(w: TomlWriter, ps: ParameterSet, default_free: dict[str, bool] | None = None,
+                    omit=()) -> None:
+    """Values (non-zero ones, and every estimated one, except those named in ``omit``) and states of ``ps``
+    into the current table.
 
     ``default_free``: what the loader assumes for parameters not named (defaults: the specs' own)."""
     default_free = default_free or {s.name: s.default_free for s in ps.specs}
     for spec, value in zip(ps.specs, ps.values):
         st = ps.states[spec.name]
-        if value == 0.0 and isinstance(st, Fixed) and spec.name != "aspect":
+        if spec.name in omit or (value == 0.0 and isinstance(st, Fixed) and spec.name != "aspect"):
             continue
         if spec.name == "aspect" and value == 1.0:
             continue

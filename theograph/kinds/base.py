@@ -19,6 +19,7 @@ families they make in a :class:`~theograph.graph.Problem`, and what the solver r
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -134,6 +135,19 @@ class Observations:
 
     def row_label(self, r: int) -> str:
         return f"{basename(self.path)}:{self.lines[r]}"
+
+    def with_reading_signs(self, signs: dict) -> Observations:
+        """A copy whose encoder readings ``a_rad``, ``e_rad`` (M,) are multiplied by their station's
+        ``signs`` (station -> (azimuth sign, elevation sign)); the observations themselves when the kind has
+        no readings.  ``station`` is one name or (M,) names."""
+        if not all(hasattr(self, f) for f in ("station", "a_rad", "e_rad")):
+            return self
+        st = [self.station] * len(self) if isinstance(self.station, str) else list(self.station)
+        sa = np.array([signs.get(s, (1.0, 1.0))[0] for s in st])
+        se = np.array([signs.get(s, (1.0, 1.0))[1] for s in st])
+        out = copy.copy(self)  # keeps the remembered header and entry (instance attributes)
+        out.a_rad, out.e_rad = np.asarray(self.a_rad) * sa, np.asarray(self.e_rad) * se
+        return out
 
 
 @dataclass

@@ -9,6 +9,7 @@ from theograph.model.instrument import (  # noqa: F401
     readings_for_pixel,
     readings_for_sighting,
     sight,
+    station_angles,
     world_from_station,
     world_from_telescope,
 )

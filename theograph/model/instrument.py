@@ -195,6 +195,17 @@ def world_from_station(station):
             @ rot_y(station[:, _S["tilt_y"]]))
 
 
+def station_angles(R_world_station: np.ndarray) -> tuple[float, float, float]:
+    """``(orientation, tilt_x, tilt_y)`` rad of a station frame (3, 3) in the world: the inverse of
+    :func:`world_from_station` (``R = rot_z(-orientation) rot_x(tilt_x) rot_y(tilt_y)``), with
+    ``tilt_x`` in [-pi/2, pi/2] and orientation in [0, 2 pi)."""
+    R = np.asarray(R_world_station, float)
+    tilt_x = float(np.arcsin(np.clip(R[2, 1], -1.0, 1.0)))
+    tilt_y = float(np.arctan2(-R[2, 0], R[2, 2]))
+    orientation = float(np.mod(-np.arctan2(-R[0, 1], R[1, 1]), 2.0 * np.pi))
+    return orientation, tilt_x, tilt_y
+
+
 def world_from_telescope(station, a_read, e_read, station_index=None):
     """``R_world_telescope`` (N, 3, 3) for raw readings (N,) and station vectors (N, 21) (or (S, 21) with a
     ``station_index`` (N,))."""
@@ -458,6 +469,25 @@ def sight(station, a_read, e_read, p_world, jacobians: bool = True) -> Sighting:
     return Sighting(offset, dist, *geo.pullback(G))
 
 
+def _ideal_readings(station, p_world):
+    """Raw readings (N,) that point the ideal line of sight (no axis errors, no eccentricity) at ``p_world``
+    (N, 3): the direction in the station frame, its angles unscaled by the encoder scale errors (the
+    azimuth taken in (-pi, pi] then: a head with a scale error counts from its zero).  Newton's method
+    from here removes the small rest (index error, axis errors, eccentricity, mount)."""
+    from theograph.rotations import angles_from_direction
+
+    d = p_world - station[:, _XYZ]
+    tilted = np.any(station[:, [_S["tilt_x"], _S["tilt_y"]]] != 0.0)
+    if not tilted:
+        az, el = angles_from_direction(d)
+        az = az - station[:, _S["orientation"]]
+    else:
+        az, el = angles_from_direction(apply_transpose(world_from_station(station), d))
+    scale_a, scale_e = station[:, _S["scale_a"]], station[:, _S["scale_e"]]
+    az = np.where(scale_a != 0.0, np.mod(az + np.pi, 2.0 * np.pi) - np.pi, az)
+    return az / (1.0 + scale_a), el / (1.0 + scale_e)
+
+
 def readings_for_pixel(station, mount, camera, p_world, target_uv, distortion: str = "brown",
                        a0=None, e0=None, iterations: int = 20, tol_px: float = 1e-9):
     """Encoder readings (a_read, e_read) (N,) that image ``p_world`` (N,3) at ``target_uv`` (N,2) px.
@@ -469,12 +499,7 @@ def readings_for_pixel(station, mount, camera, p_world, target_uv, distortion: s
     p_world = np.asarray(p_world, float)
     target_uv = np.asarray(target_uv, float)
     if a0 is None or e0 is None:
-        from theograph.rotations import angles_from_direction
-
-        d = p_world - station[:, _XYZ]
-        az, el = angles_from_direction(d)
-        a0 = az - station[:, _S["orientation"]]
-        e0 = el
+        a0, e0 = _ideal_readings(station, p_world)
     a = np.array(a0, float).reshape(-1).copy()
     e = np.array(e0, float).reshape(-1).copy()
     for _ in range(iterations):

@@ -46,6 +46,7 @@ class Built:
     families: list[str] = field(default_factory=list)
     mounts: dict[str, tuple[str, str]] = field(default_factory=dict)
     unused_stations: list[str] = field(default_factory=list)  # in the project, but without observations
+    starts: object = None  # theograph.project.starting.Starts of a calibration: how its starting values were found
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -105,11 +106,18 @@ def _used(project: Project, observations):
     return used_stations, {mount_name(s, c): (s, c) for s, c in pairs}, used_cameras, list(points), pointed
 
 
-def build_problem(project: Project, role: str = "calibration", calibration=None) -> Built:
-    """The adjustment problem of the project's ``role`` observations (see the module docstring)."""
-    observations = project.observations_for(role)
-    if not observations:
+def build_problem(project: Project, role: str = "calibration", calibration=None, starts=None) -> Built:
+    """The adjustment problem of the project's ``role`` observations (see the module docstring).  A
+    calibration starts from ``starts`` (:class:`theograph.project.starting.Starts`; default: the values the
+    project gives, the others computed by :func:`theograph.project.starting.starting_values`)."""
+    if not project.observations_for(role):
         raise InputError(f"the project {project.name!r} has no observation files with role = {role!r}")
+    if role != "intersection":
+        from theograph.project.starting import starting_values
+
+        starts = starts if starts is not None else starting_values(project, role)
+        project = starts.project
+    observations = project.observations_for(role)
     used_stations, mounts, used_cameras, observed, pointed = _used(project, observations)
     prob = Problem()
     if role == "intersection":
@@ -151,7 +159,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None)
     for p in tie:
         prob.add_point(p, start[p])
     built = Built(prob, role, used_stations, used_cameras, control_names, tie, mounts=mounts,
-                  unused_stations=[s for s in project.stations if s not in used_stations])
+                  unused_stations=[s for s in project.stations if s not in used_stations], starts=starts)
     prior = [p for p in control_names if not control.fixed[cidx[p]]]
     if prior:
         idx = [cidx[p] for p in prior]

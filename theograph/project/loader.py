@@ -27,7 +27,7 @@ from theograph.files.entries import (
     unit_value,
 )
 from theograph.files.entries import file as file_path
-from theograph.files.params import parameter_set, stated_parameters
+from theograph.files.params import given_values, parameter_set, stated_parameters
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.model import distortion as distortion_models
 from theograph.model.parameters import (
@@ -44,7 +44,8 @@ TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "co
             "observations", "solver")
 FRAME_KEYS = ("crs", "origin", "allow_ballpark", "description")
 CAMERA_KEYS = ("distortion", "width_px", "height_px", "description")
-STATION_KEYS = ("camera", "cameras", "description", "crs", "position")
+STATION_KEYS = ("camera", "cameras", "description", "crs", "position", "azimuth_counts", "elevation_counts")
+SENSES = {"azimuth_counts": ("clockwise", "counterclockwise"), "elevation_counts": ("up", "down")}
 MOUNT_KEYS = ("description",)
 CONTROL_KEYS = ("file", "crs", "cov_units") + tuple(f"sigma_{u}" for u in LENGTH_KEY_UNITS)
 POINTS_KEYS = ("file",)
@@ -104,14 +105,15 @@ def _cameras(doc, data) -> dict[str, CameraSpec]:
         base = camera_parameters(None, distortion)
         ps = parameter_set(doc, c, path, base, CAMERA_KEYS,
                            f" (the {distortion!r} distortion model has {', '.join(base.names[4:]) or 'no coefficients'})")
-        if ps["focal_px"] <= 0:
+        given = frozenset(given_values(c, base.specs))
+        if ps["focal_px"] <= 0 and ("focal_px" in given or "focal_px" not in ps.estimated_names()):
             raise doc.error(f"camera {name!r} needs a positive 'focal_px', got {ps['focal_px']!r}", path + ("focal_px",))
         w, h = integer(doc, c, "width_px", path), integer(doc, c, "height_px", path)
         if w is not None and "cx_px" not in c:
             ps["cx_px"] = (w - 1) / 2.0
         if h is not None and "cy_px" not in c:
             ps["cy_px"] = (h - 1) / 2.0
-        out[name] = CameraSpec(name, ps, distortion, w, h, string(doc, c, "description", path, "") or "")
+        out[name] = CameraSpec(name, ps, distortion, w, h, string(doc, c, "description", path, "") or "", given)
     return out
 
 
@@ -138,7 +140,9 @@ def _stations(doc, data, cameras, frame) -> dict:
             raise doc.error("give either camera = \"NAME\" (its mount in this table) or [stations."
                             f"{name}.cameras.NAME] tables (one per camera), not both", path + ("cameras",))
         # the station's own parameters, and (with one camera) that camera's mount, share the station table
-        ps = parameter_set(doc, s, path, theodolite_camera_parameters(), STATION_KEYS)
+        base = theodolite_camera_parameters()
+        ps = parameter_set(doc, s, path, base, STATION_KEYS)
+        valued = given_values(s, base.specs)
         station, mount = split_theodolite_camera(ps)
         mounts = {}
         if camera is not None:
@@ -157,6 +161,7 @@ def _stations(doc, data, cameras, frame) -> dict:
                 if not isinstance(mt, dict):
                     raise doc.error(f"expected a table [stations.{name}.cameras.{cam_name}], got {mt!r}", mpath)
                 mounts[cam_name] = parameter_set(doc, mt, mpath, mount_parameters(), MOUNT_KEYS)
+                valued |= given_values(mt, mounts[cam_name].specs)
         if "position" in s or "crs" in s:
             crs = string(doc, s, "crs", path)
             pos = s.get("position")
@@ -176,8 +181,12 @@ def _stations(doc, data, cameras, frame) -> dict:
                 raise doc.error(str(exc), path + ("crs",)) from None
             for k, v in zip("xyz", xyz):
                 station[k] = float(v)
+            valued |= {"x", "y", "z"}
+        senses = tuple(1.0 if string(doc, s, key, path, choices[0], choices) == choices[0] else -1.0
+                       for key, choices in SENSES.items())
         out[name] = StationSpec(name, station, mounts, string(doc, s, "description", path, "") or "",
-                                frozenset(stated_parameters(s)))
+                                frozenset(stated_parameters(s)), frozenset(valued), senses,
+                                any(key in s for key in SENSES))
     return out
 
 
@@ -381,4 +390,18 @@ def load_project(path) -> Project:
     project = Project(path, name, string(doc, data, "description", (), "") or "", frame, cameras, stations,
                       control, approx, observations, _solver(doc, data))
     _cross_check(project)
-    return project
+    return with_reading_senses(project)
+
+
+def with_reading_senses(project: Project, senses: dict | None = None) -> Project:
+    """The project with every reading of a station multiplied by its senses (``senses``: station ->
+    (azimuth, elevation) signs, default each station's own), so that inside the azimuth counts clockwise
+    and the elevation up whatever the head does (a copy; the project is not changed)."""
+    import dataclasses
+
+    senses = senses or {n: s.senses for n, s in project.stations.items()}
+    if all(v == (1.0, 1.0) for v in senses.values()):
+        return project
+    observations = [o.with_reading_signs(senses) for o in project.observations]
+    stations = {n: dataclasses.replace(s, senses=senses.get(n, s.senses)) for n, s in project.stations.items()}
+    return dataclasses.replace(project, observations=observations, stations=stations)

@@ -30,6 +30,7 @@ class CameraSpec:
     width_px: int | None = None
     height_px: int | None = None
     description: str = ""
+    given: frozenset = frozenset()  # the parameters whose values its table gives (the others start at defaults)
 
 
 @dataclass
@@ -42,6 +43,11 @@ class StationSpec:
     mounts: dict[str, ParameterSet] = field(default_factory=dict)
     description: str = ""
     stated: frozenset = frozenset()  # the parameters its table names in free, fixed or prior
+    given: frozenset = frozenset()  # the parameters (station and mounts) whose values its tables give
+    # (+1 or -1, +1 or -1): the azimuth reading counts clockwise (+1) or counterclockwise seen from above the
+    # head, the elevation reading up (+1) or down; readings are multiplied by them when read
+    senses: tuple = (1.0, 1.0)
+    senses_stated: bool = False  # azimuth_counts or elevation_counts is in its table
     @property
     def cameras(self) -> list[str]:
         return list(self.mounts)

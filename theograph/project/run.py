@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.results import result_to_dict, write_json_atomic
@@ -46,8 +47,75 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
                  f"{built.problem.structure.n_estimated} unknowns")
         if built.unused_stations:
             progress(f"not in this solve (no {role} observations): {', '.join(built.unused_stations)}")
-    result = solve(built.problem, settings)
-    return Solved(project, built, result, result_dict(project, built, result))
+    if progress and built.starts is not None:
+        for note in built.starts.notes:
+            progress("starting values: " + note.text())
+    try:
+        result = solve(built.problem, settings)
+    except (GeometryError, ConvergenceError) as exc:
+        # a start in the wrong basin often ends with points behind the camera: other hypotheses may not
+        if built.starts is None or not built.starts.alternatives:
+            raise
+        result = exc
+    restarts = []
+    if role != "intersection":
+        built, result, restarts = _restart_if_implausible(project, role, built, result, settings, progress)
+    solved = Solved(project, built, result, result_dict(project, built, result))
+    if built.starts is not None:
+        solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
+                                          "hypothesis": built.starts.hypothesis, "restarts": restarts}
+    return solved
+
+
+def _check(project: Project, built: Built, result) -> list[str]:
+    from theograph.project.plausibility import implausible
+
+    cams = {c: (project.cameras[c].width_px, project.cameras[c].height_px) for c in built.cameras}
+    starts = {c: float(built.starts.project.cameras[c].params["focal_px"]) for c in built.cameras}
+    return implausible(built.problem, result, cams, starts)
+
+
+def _restart_if_implausible(project, role, built, result, settings, progress):
+    """When the solution looks like a wrong minimum (:mod:`theograph.project.plausibility`), or ``result`` is
+    the error the solve ended with, solve again from each alternative starting hypothesis and keep the best:
+    a plausible solution before an implausible one, then the lower cost.  Re-raises the first error when
+    every hypothesis fails.  Returns (built, result, restarts: what was tried, for the result file)."""
+    from theograph.errors import TheographError
+    from theograph.project.starting import Starts
+    from theograph.solver import solve
+
+    failed = isinstance(result, Exception)
+    if failed and (built.starts is None or not built.starts.alternatives):
+        raise result
+    reasons = [str(result)] if failed else _check(project, built, result)
+    if not reasons or built.starts is None or not built.starts.alternatives:
+        return built, result, [{"hypothesis": 0, "cost": result.cost, "implausible": reasons}] if reasons else []
+    if progress:
+        what = "the solve failed" if failed else "the solution looks implausible"
+        progress(f"{what} ({'; '.join(reasons)}): restarting from {len(built.starts.alternatives)} other starting "
+                 "hypotheses")
+    tried = [] if failed else [(True, result.cost, 0, built, result)]
+    log = [{"hypothesis": 0, "error": reasons[0]} if failed else {"hypothesis": 0, "cost": result.cost,
+                                                                  "implausible": reasons}]
+    for k, alt in enumerate(built.starts.alternatives, start=1):
+        try:
+            b = build_problem(alt, role, starts=Starts(alt, built.starts.notes, [], k))
+            r = solve(b.problem, settings)
+        except TheographError as exc:
+            log.append({"hypothesis": k, "error": str(exc)})
+            continue
+        why = _check(project, b, r)
+        log.append({"hypothesis": k, "cost": r.cost, "implausible": why})
+        tried.append((bool(why), r.cost, k, b, r))
+    if not tried:
+        raise result
+    tried.sort(key=lambda t: (t[0], t[1]))
+    _, cost, k, b, r = tried[0]
+    if progress:
+        progress(f"kept starting hypothesis {k} (cost {cost:.6g}; " + ", ".join(
+            f"hypothesis {e['hypothesis']}: " + (f"cost {e['cost']:.6g}" if "cost" in e else e["error"])
+            for e in log if e["hypothesis"] != k) + ")")
+    return b, r, log
 
 
 def result_dict(project: Project, built: Built, result) -> dict:

@@ -46,11 +46,15 @@ TOP_KEYS = ("schema", "name", "description", "seed", "frame", "noise", "start", 
             "tie", "targets", "observations", "solver")
 PAIR_KEYS = ("type", "name", "from", "to")
 NOISE_DEFAULTS = {"sigma_px": 0.3, "sigma_reading_arcsec": 0.0, "sigma_hz_arcsec": 1.0, "sigma_v_arcsec": 1.0,
-                  "sigma_dist_m": 0.002, "control_sigma_m": 0.002}
+                  "sigma_dist_m": 0.002, "control_sigma_m": 0.002, "pixel_step_px": 0.0}
+# given = false: the project leaves out the starting values calibrate computes itself (positions,
+# orientations, levelling, mount rotations, focal lengths) and the stations' encoder senses
 START_DEFAULTS = {"position_m": 0.05, "orientation_deg": 0.5, "mount_deg": 0.3, "angle_arcsec": 30.0,
-                  "focal_fraction": 0.02}
+                  "focal_fraction": 0.02, "given": True}
+COMPUTED = ("x", "y", "z", "orientation", "tilt_x", "tilt_y", "mount_pitch", "mount_yaw", "mount_roll", "focal_px")
+SENSE_KEYS = {"azimuth_counts": ("clockwise", "counterclockwise"), "elevation_counts": ("up", "down")}
 STATION_PLAN_KEYS = ("camera", "description", "images", "faces", "placements", "sightings", "distances",
-                     "target_faces")
+                     "target_faces") + tuple(SENSE_KEYS)
 CAMERA_KEYS = ("distortion", "width_px", "height_px", "description")
 # Where in the frame a point is placed, as fractions of width and height: centre, then corners and edges.
 PLACEMENTS = ((0.5, 0.5), (0.12, 0.12), (0.88, 0.12), (0.12, 0.88), (0.88, 0.88), (0.5, 0.12), (0.5, 0.88),
@@ -75,6 +79,7 @@ class StationTruth:
     sightings: list[str]
     distances: list[str]
     target_faces: list[str]
+    senses: dict = field(default_factory=dict)  # azimuth_counts / elevation_counts as the scenario gives them
 
 
 @dataclass
@@ -174,6 +179,11 @@ def _numbers(doc, table, defaults, path) -> dict:
     for k, v in (table or {}).items():
         if k not in defaults:
             raise doc.error(f"unknown key {k!r}{suggestion(k, defaults)}", path + (k,))
+        if isinstance(defaults[k], bool):
+            if not isinstance(v, bool):
+                raise doc.error(f"expected true or false, got {v!r}", path + (k,))
+            out[k] = v
+            continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
             raise doc.error(f"expected a number >= 0, got {v!r}", path + (k,))
         out[k] = float(v)
@@ -232,11 +242,18 @@ def load_scenario(name_or_path) -> Scenario:
         sightings = _names(doc, s.get("sightings", "none"), path + ("sightings",), groups)
         if camera is None and not sightings:  # only a place: held as a project holds it
             ps = held_as_a_place(ps, stated_parameters(s))
+        senses = {}
+        for key, choices in SENSE_KEYS.items():
+            if key in s:
+                if s[key] not in choices:
+                    raise doc.error(f"expected one of {', '.join(map(repr, choices))}, got {s[key]!r}", path + (key,))
+                senses[key] = s[key]
         stations[name] = StationTruth(ps, camera, images, _faces(doc, s.get("faces", ["left", "right"]),
                                                                  path + ("faces",)), placements,
                                       sightings,
                                       _names(doc, s.get("distances", "none"), path + ("distances",), groups),
-                                      _faces(doc, s.get("target_faces", ["left"]), path + ("target_faces",)))
+                                      _faces(doc, s.get("target_faces", ["left"]), path + ("target_faces",)),
+                                      senses)
     if not stations:
         raise doc.error("no stations", ("stations",))
     seen_by = {}
@@ -348,14 +365,23 @@ def _image_rows(rng, sc: Scenario, name: str, st: StationTruth, points: list[str
     ok = np.all(np.abs(uv - target) < 1e-6, axis=1)
     sig = sc.noise["sigma_px"]
     uv_obs = uv + rng.normal(0, sig, uv.shape)
+    step = sc.noise["pixel_step_px"]
+    if step > 0:  # pixels clicked or detected on a grid: the quantisation adds step^2 / 12 of variance
+        uv_obs = np.round(uv_obs / step) * step
+        sig = math.sqrt(sig * sig + step * step / 12.0)
     ra = rad_from_arcsec(sc.noise["sigma_reading_arcsec"])
-    a_obs = a + (rng.normal(0, ra, n) if ra > 0 else 0.0)
-    e_obs = e + (rng.normal(0, ra, n) if ra > 0 else 0.0)
+    # the head's own readings: negated where it counts its pan counterclockwise or its tilt down
+    sa = -1.0 if st.senses.get("azimuth_counts") == "counterclockwise" else 1.0
+    se = -1.0 if st.senses.get("elevation_counts") == "down" else 1.0
+    a_obs = sa * (a + (rng.normal(0, ra, n) if ra > 0 else 0.0))
+    e_obs = se * (e + (rng.normal(0, ra, n) if ra > 0 else 0.0))
     for i, (p, f, _) in enumerate(plan):
         if not ok[i]:
             continue
         counter[0] += 1
-        rows.append((name, f"{name}-{counter[0]:04d}", p, float(wrap_two_pi(a_obs[i])), float(e_obs[i]),
+        # a head with an encoder scale error counts from its zero: its readings stay signed (unwrapped)
+        reading = a_obs[i] if st.params["scale_a"] != 0.0 else wrap_two_pi(a_obs[i])
+        rows.append((name, f"{name}-{counter[0]:04d}", p, float(reading), float(e_obs[i]),
                      float(uv_obs[i, 0]), float(uv_obs[i, 1]), sig, f))
     return rows
 
@@ -381,6 +407,11 @@ def _perturb(rng, ps: ParameterSet, start: dict, camera: CameraTruth | None = No
         elif ps.specs[ps.index(n)].unit == "rad":
             out[n] = ps[n] + rng.normal(0, rad_from_arcsec(start["angle_arcsec"]))
     return out
+
+
+def _omitted(sc: Scenario) -> tuple:
+    """The parameters whose values the written project leaves out (calibrate computes them)."""
+    return () if sc.start["given"] else COMPUTED
 
 
 def _truth_problem(sc: Scenario):
@@ -525,7 +556,7 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
         w.set("distortion", cam.distortion)
         w.set("width_px", cam.width_px)
         w.set("height_px", cam.height_px)
-        parameter_lines(w, _perturb(rng, cam.params, sc.start, cam))
+        parameter_lines(w, _perturb(rng, cam.params, sc.start, cam), omit=_omitted(sc))
     for name, st in sc.stations.items():
         w.table("stations", name)
         start = _perturb(rng, st.params, sc.start)
@@ -533,7 +564,10 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
             w.set("camera", st.camera)
         else:  # a station without a camera has no mount: its table holds the station's own parameters
             start = split_theodolite_camera(start)[0]
-        parameter_lines(w, start)
+        if sc.start["given"]:
+            for key, value in st.senses.items():
+                w.set(key, value)
+        parameter_lines(w, start, omit=_omitted(sc))
     if cnames:
         w.table("control")
         w.set("file", "control.csv")

@@ -1,0 +1,215 @@
+"""Starting values of a project's stations and cameras that its file does not give.
+
+A station table may leave out its position (``x_m``, ``y_m``, ``z_m``), its ``orientation`` and its
+levelling, and a camera table its ``focal_px``: :func:`starting_values` computes them from the lines of
+sight (images and telescope sightings) of the station to control points (and points with approximate
+coordinates in ``[points]``), with :func:`theograph.starting.station.station_hypotheses`.  It also finds the
+encoder senses of a station whose table does not state them (``azimuth_counts``, ``elevation_counts``).
+What it computed, and how, is in :attr:`Starts.notes` (the result file and the report carry them); the
+other hypotheses, worse fits, are kept as whole alternative projects (:attr:`Starts.alternatives`) for a
+restart when a solve ends implausibly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from theograph import kinds
+from theograph.errors import GeometryError, InputError
+from theograph.model import station_angles
+from theograph.model.parameters import Free
+from theograph.project.loader import with_reading_senses
+from theograph.project.model import Project
+from theograph.starting.station import SENSES, CameraStart, Lines, StationHypothesis, station_hypotheses
+from theograph.units import deg_from_rad
+
+POSE = ("x", "y", "z", "orientation")
+LEVELLING = ("tilt_x", "tilt_y")
+_LEVEL_RAD = np.radians(0.5)  # a fitted tilt beyond this is no levelled instrument
+_ALTERNATIVES = 3
+
+
+@dataclass(frozen=True)
+class StartNote:
+    """How the starting values of ``parameters`` of ``variable`` (a station or camera) were found."""
+
+    variable: str
+    parameters: tuple
+    how: str
+
+    def text(self) -> str:
+        return f"{self.variable}: {', '.join(self.parameters)}: {self.how}"
+
+    def to_dict(self) -> dict:
+        return {"variable": self.variable, "parameters": list(self.parameters), "how": self.how}
+
+
+@dataclass
+class Starts:
+    """The project with its starting values filled in, the notes on how, and alternative projects from
+    the other hypotheses (best first)."""
+
+    project: Project
+    notes: list[StartNote] = field(default_factory=list)
+    alternatives: list[Project] = field(default_factory=list)
+    hypothesis: int = 0  # which hypothesis per station this is (0: the best)
+
+
+def _known_points(project: Project) -> dict[str, np.ndarray]:
+    out = {}
+    if project.approximate is not None:
+        out.update({n: np.asarray(x, float) for n, x in zip(project.approximate.names, project.approximate.xyz_m)})
+    if project.control is not None:
+        out.update({n: np.asarray(x, float) for n, x in zip(project.control.names, project.control.xyz_m)})
+    return out
+
+
+def _lines(pointings: list, station: str, known: dict) -> Lines:
+    cam, a, e, uv, xyz = [], [], [], [], []
+    for pt in pointings:
+        for i in range(len(pt)):
+            if pt.station[i] == station and pt.point[i] in known:
+                cam.append(pt.camera[i])
+                a.append(pt.a_rad[i])
+                e.append(pt.e_rad[i])
+                uv.append(pt.uv_px[i])
+                xyz.append(known[pt.point[i]])
+    return Lines(cam, np.array(a), np.array(e), np.array(uv).reshape(-1, 2), np.array(xyz).reshape(-1, 3))
+
+
+def _free(params, name: str) -> bool:
+    return isinstance(params.states[name], Free)
+
+
+def _needs(project: Project, station: str, lines: Lines) -> tuple[list[str], list[str]]:
+    """(pose parameters, cameras' focal lengths) to compute: free, and without a value in the file (a held
+    parameter without a value is zero, as the file format says)."""
+    spec = project.stations[station]
+    pose = [n for n in POSE if n not in spec.given and _free(spec.params, n)]
+    focal = sorted({c for c in lines.camera if c is not None and "focal_px" not in project.cameras[c].given})
+    return pose, focal
+
+
+def _camera_starts(project: Project, cameras, focal: dict) -> dict:
+    out = {}
+    for c in cameras:
+        cs = project.cameras[c]
+        v = cs.params.values.copy()
+        known = "focal_px" in cs.given or c in focal
+        if c in focal:
+            v[0] = focal[c]
+        width = cs.width_px if cs.width_px is not None else 2.0 * v[2] + 1.0
+        out[c] = CameraStart(v, cs.distortion, known, float(width))
+    return out
+
+
+def _describe(h: StationHypothesis, lines: Lines, others: list[StationHypothesis]) -> str:
+    n_points = len(np.unique(np.round(lines.point_xyz_m, 6), axis=0))
+    nxt = f"; the next hypothesis fits {deg_from_rad(others[0].rms_rad):.2g} deg" if others else ""
+    return (f"resection of {len(lines)} line(s) of sight to {n_points} known point(s), fit "
+            f"{deg_from_rad(h.rms_rad):.2g} deg RMS (eccentricity and lens distortion neglected){nxt}")
+
+
+def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str], focal_cams: list[str],
+           lines: Lines, rest: list[StationHypothesis], notes: list[StartNote] | None) -> Project:
+    """The project with station ``station`` started from hypothesis ``h`` (notes appended to ``notes``)."""
+    spec = project.stations[station]
+    params = spec.params.copy()
+    orientation, tilt_x, tilt_y = station_angles(h.resection.R_world_sensor)
+    found = dict(zip(("x", "y", "z"), h.resection.p_world_sensor.tolist()))
+    found["orientation"] = orientation
+    for n in pose:
+        params[n] = found[n]
+    level, freed = [], []
+    if pose and not set(LEVELLING) & spec.given and (
+            max(abs(tilt_x), abs(tilt_y)) > _LEVEL_RAD or bool(set(LEVELLING) & set(params.estimated_names()))):
+        for n, v in zip(LEVELLING, (tilt_x, tilt_y)):
+            params[n] = v
+            level.append(n)
+            if n not in params.estimated_names() and n not in spec.stated:
+                params.set_state(n, Free())
+                freed.append(n)
+    stations = dict(project.stations)
+    stations[station] = dataclasses.replace(spec, params=params)
+    cameras = dict(project.cameras)
+    for c in focal_cams:
+        if c in h.focal_px and "focal_px" not in cameras[c].given:
+            cs = cameras[c]
+            ps = cs.params.copy()
+            ps["focal_px"] = float(h.focal_px[c])
+            cameras[c] = dataclasses.replace(cs, params=ps, given=cs.given | {"focal_px"})
+            if notes is not None:
+                fov = deg_from_rad(2.0 * np.arctan(_camera_starts(project, [c], {})[c].width_px / 2.0
+                                                   / h.focal_px[c]))
+                notes.append(StartNote(c, ("focal_px",), f"{h.focal_px[c]:.1f} px (field of view {fov:.1f} deg), "
+                                                         f"scanned in the resection of station {station}"))
+    out = dataclasses.replace(project, stations=stations, cameras=cameras)
+    if not spec.senses_stated and h.senses != (1.0, 1.0):
+        out = with_reading_senses(out, {station: h.senses})
+    if notes is not None:
+        if pose:
+            notes.append(StartNote(station, tuple(pose), _describe(h, lines, rest)))
+        if level:
+            why = (f"; freed: the vertical axis is not along the world's z (state {', '.join(freed)} in "
+                   f"[stations.{station}] to decide)" if freed else "")
+            notes.append(StartNote(station, tuple(level), f"{deg_from_rad(tilt_x):.2f}, {deg_from_rad(tilt_y):.2f} "
+                                                          f"deg from the resection{why}"))
+        if not spec.senses_stated and h.senses != (1.0, 1.0):
+            words = [w for w, s in zip(('azimuth_counts = "counterclockwise"', 'elevation_counts = "down"'),
+                                       h.senses) if s < 0]
+            notes.append(StartNote(station, ("senses",), (
+                f"the readings fit only with {' and '.join(words)} (detected; put it in [stations.{station}] to "
+                "state it)")))
+    return out
+
+
+def starting_values(project: Project, role: str = "calibration") -> Starts:
+    """Fill in the starting values the project leaves out (see the module docstring).  Raises InputError for
+    a station or camera whose values are missing and cannot be computed (no lines of sight to 4 known
+    points), naming what to give."""
+    pointings = [pt for o in project.observations_for(role) if (pt := kinds.kind_of(o).pointings(o)) is not None]
+    pointed = {s for pt in pointings for s in pt.station}
+    used_cameras = {c for pt in pointings for c in pt.camera if c is not None}
+    known = _known_points(project)
+    work: list[tuple[str, list, list, Lines, list]] = []
+    focal_pending: set[str] = set()
+    for s, spec in project.stations.items():
+        if s not in pointed:
+            continue
+        lines = _lines(pointings, s, known)
+        pose, focal = _needs(project, s, lines)
+        if not (pose or [c for c in focal if c not in focal_pending]):
+            continue
+        try:
+            cams = _camera_starts(project, {c for c in lines.camera if c is not None}, {})
+            senses = [(1.0, 1.0)] if spec.senses_stated else list(SENSES)
+            hyps = station_hypotheses(spec.params.values, {c: m.values for c, m in spec.mounts.items()}, cams,
+                                      lines, senses)
+        except GeometryError as exc:
+            if focal:
+                raise InputError(f"camera {focal[0]!r} has no focal_px, and station {s!r} cannot compute one from "
+                                 f"its {len(lines)} line(s) of sight to known points ({exc}); give focal_px in "
+                                 f"[cameras.{focal[0]}]") from None
+            continue  # the position and orientation stay at the file's defaults (zero)
+        focal_pending.update(focal)
+        work.append((s, pose, focal, lines, hyps))
+    for c in sorted(used_cameras - focal_pending):
+        if "focal_px" not in project.cameras[c].given:
+            raise InputError(f"camera {c!r} has no focal_px, and no station carrying it has lines of sight to "
+                             f"known points to compute one from; give focal_px in [cameras.{c}]")
+    notes: list[StartNote] = []
+    best = project
+    for s, pose, focal, lines, hyps in work:
+        best = _apply(best, s, hyps[0], pose, focal, lines, hyps[1:], notes)
+    alternatives = []
+    for k in range(1, _ALTERNATIVES + 1):
+        if not any(len(h) > k for *_, h in work):
+            break
+        alt = project
+        for s, pose, focal, lines, hyps in work:
+            alt = _apply(alt, s, hyps[min(k, len(hyps) - 1)], pose, focal, lines, [], None)
+        alternatives.append(alt)
+    return Starts(best, notes, alternatives)

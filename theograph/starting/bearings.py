@@ -1,0 +1,84 @@
+"""Position and rotation of a central sensor from bearings to known points (a spatial resection).
+
+A theodolite-camera whose readings and pixels give, in the station frame, the direction to each control
+point it observed is a *central* sensor: all its lines of sight pass through the rotation centre (up to the
+camera's eccentricity, a few centimetres).  Its directions may span a hemisphere or more, so they are no
+single pinhole image; :func:`central_resection` turns the bearings within 78 deg of their mean direction into
+a virtual pinhole image and solves it with OpenCV's SQPnP (a globally optimal PnP), then measures the fit on
+every bearing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from theograph.errors import GeometryError
+
+_MIN_COS = 0.2  # bearings further than ~78 deg from the virtual camera's axis are not used in the PnP
+
+
+@dataclass(frozen=True)
+class Resection:
+    """``R_world_sensor`` (3, 3) and ``p_world_sensor`` (3,) m; ``angle_rad`` (N,) the angle between each
+    bearing as rotated into the world and the direction to its point; ``rms_rad`` their RMS."""
+
+    R_world_sensor: np.ndarray
+    p_world_sensor: np.ndarray
+    angle_rad: np.ndarray
+    rms_rad: float
+
+
+def _axis(b: np.ndarray) -> np.ndarray:
+    """A direction most bearings (N, 3) lie around: their mean, or (when they surround the sensor) the
+    bearing with the most others within 60 deg."""
+    m = b.sum(axis=0)
+    if np.linalg.norm(m) > 0.3 * len(b):
+        return m / np.linalg.norm(m)
+    near = (b @ b.T > 0.5).sum(axis=1)
+    return b[int(np.argmax(near))]
+
+
+def _virtual_frame(z: np.ndarray) -> np.ndarray:
+    """Rows: x, y, z of a right-handed frame with ``z`` (3,) as its third axis."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z])
+
+
+def bearing_angles(R_world_sensor, p_world_sensor, bearings, points) -> np.ndarray:
+    """Angles (N,) rad between ``bearings`` (N, 3, sensor frame) rotated into the world and the directions
+    from ``p_world_sensor`` to ``points`` (N, 3) m."""
+    d = points - p_world_sensor
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pred = bearings @ np.asarray(R_world_sensor).T
+    # atan2 of sine and cosine: arccos of the cosine alone loses half the digits near zero
+    return np.arctan2(np.linalg.norm(np.cross(d, pred), axis=1), np.sum(d * pred, axis=1))
+
+
+def central_resection(bearings: np.ndarray, points: np.ndarray) -> Resection:
+    """Resect a central sensor from unit ``bearings`` (N, 3, sensor frame) to ``points`` (N, 3, world
+    frame, m); the same point may appear in several rows.  Raises GeometryError when fewer than 4 distinct
+    points lie within the usable cone of directions."""
+    b = np.asarray(bearings, float)
+    P = np.asarray(points, float)
+    R_vs = _virtual_frame(_axis(b))
+    bv = b @ R_vs.T
+    use = bv[:, 2] > _MIN_COS
+    distinct = len(np.unique(np.round(P[use], 6), axis=0))
+    if distinct < 4:
+        raise GeometryError(f"{distinct} distinct control point(s) within 78 deg of the mean line of sight; a "
+                            "resection needs at least 4")
+    img = bv[use, :2] / bv[use, 2:]
+    ok, rvec, tvec = cv2.solvePnP(P[use].reshape(-1, 1, 3), img.reshape(-1, 1, 2), np.eye(3), None,
+                                  flags=cv2.SOLVEPNP_SQPNP)
+    if not ok:
+        raise GeometryError(f"the resection of {distinct} control points found no solution")
+    R_vw = cv2.Rodrigues(rvec)[0]
+    R_ws = (R_vs.T @ R_vw).T
+    p = (-R_vw.T @ tvec).reshape(3)
+    ang = bearing_angles(R_ws, p, b, P)
+    return Resection(R_ws, p, ang, float(np.sqrt(np.mean(ang * ang))))
