@@ -13,3 +13,9 @@ def test_single_station_calibration_recovers_the_truth():
     assert out["result"].converged
     assert out["max_normalised_error"] < 4.0
     assert np.isfinite(out["result"].sigma0)
+
+
+def test_starting_values_reach_the_global_minimum_of_random_instruments():
+    out = load("starting_values_success").main(trials=2, seed=5, verbose=False)
+    for kind in ("pan-tilt", "theodolite"):
+        assert out[kind]["success"] == 2, out[kind]["rows"]

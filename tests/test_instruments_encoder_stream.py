@@ -147,15 +147,17 @@ def test_reader_survives_unplug():
         before = rd.read()
         sim.unplug(0.15)
         got = None
-        t_end = time.monotonic() + 2.0
-        while got is None and time.monotonic() < t_end:
+        t_end = time.monotonic() + 10.0
+        # lines buffered before the unplug may still be read first on a loaded machine: read until a line
+        # comes after the reader has reopened the link
+        while not (got is not None and rd.link.reopened >= 1) and time.monotonic() < t_end:
             try:
                 got = rd.read()
             except Exception:  # disconnected / timeout while the device is away
                 time.sleep(0.02)
         # later than before the unplug (how many lines were lost depends on the machine's load)
-        assert got is not None and got.seq > before.seq
         assert rd.link.reopened >= 1
+        assert got is not None and got.seq > before.seq
         rd.close()
 
 

@@ -169,3 +169,26 @@ def test_an_implausible_solution_restarts_from_the_next_hypothesis(tmp_path):
     assert log[0].get("error") or log[0]["implausible"], log[0]
     assert kept_built.starts.hypothesis == 1 and kept.sigma0 < 1.3
     assert log[1]["implausible"] == []
+
+
+def test_a_model_held_too_rigid_is_told_from_blunders(tmp_path, capsys):
+    sim = _scenario(tmp_path, "pan_tilt")
+    rigid = sim.project.with_name("rigid.toml")
+    rigid.write_text(sim.project.read_text().replace('"scale_a", "scale_e", ', ""))
+    assert main(["calibrate", str(rigid), "--out", str(tmp_path / "rigid")]) == 0
+    out = capsys.readouterr().out
+    assert "global test REJECTED" in out and "a model error rather than blunders" in out
+    assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "free")]) == 0
+    out = capsys.readouterr().out
+    assert "model error" not in out and "blunders;" not in out
+    # one gross blunder among good images: the flagged row carries the misfit
+    images = sim.directory / "images.csv"
+    lines = images.read_text().splitlines()
+    head = [i for i, ln in enumerate(lines) if ln.startswith("station")][0]
+    cells = lines[head + 5].split(",")
+    cells[6] = str(float(cells[6]) + 25.0)  # u_px
+    lines[head + 5] = ",".join(cells)
+    images.write_text("\n".join(lines) + "\n")
+    assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "blunder")]) == 0
+    out = capsys.readouterr().out
+    assert "probably blunders; check them first" in out

@@ -339,6 +339,9 @@ def _clean(a: np.ndarray) -> list:
     return [[None if not math.isfinite(x) else float(x) for x in row] for row in np.asarray(a, float)]
 
 
+MIN_REDUNDANCY = 0.01
+
+
 def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.80) -> dict:
     """Add ``redundancy``, ``w_test`` and ``mdb`` (M, m) to the residual entries of ``data`` (the dictionary of
     :func:`result_to_dict` for ``result``) from :func:`theograph.statistics.observation_statistics`, and a
@@ -371,11 +374,18 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
             a = np.full((M, m), np.nan)
             a[obs, comp] = values[idx]
             entry[key] = _clean(a)
-    flagged = np.flatnonzero(np.abs(st.w) > st.critical_w)
-    worst = np.argsort(-np.nan_to_num(np.abs(st.w), nan=-1.0))[:10]
+    # a row the others hardly check (redundancy below MIN_REDUNDANCY: a control point far more precise than
+    # what observes it) has a w-test that no blunder of a detectable size moves: it is not tested
+    controlled = np.nan_to_num(st.redundancy) >= MIN_REDUNDANCY
+    w = np.where(controlled, np.nan_to_num(np.abs(st.w), nan=-1.0), -1.0)
+    flagged = np.flatnonzero(w > st.critical_w)
+    worst = [i for i in np.argsort(-w)[:10] if w[i] >= 0]
+    share = float(np.sum(w[flagged] ** 2) / np.sum(w[w > 0] ** 2)) if flagged.size else 0.0
     data["tests"] = {"alpha": alpha, "power": power, "critical_w": float(st.critical_w), "flagged": int(flagged.size),
+                     "uncontrolled": int(np.sum(~controlled)), "min_redundancy": MIN_REDUNDANCY,
+                     "flagged_share": share,
                      "largest_w": [{"label": st.labels[i], "family": st.family[i], "w": float(st.w[i]),
-                                    "redundancy": float(st.redundancy[i])} for i in worst if np.isfinite(st.w[i])]}
+                                    "redundancy": float(st.redundancy[i])} for i in worst]}
     return data
 
 

@@ -241,7 +241,29 @@ def format_tests(data: dict, show: int = 5) -> str:
     for e in t["largest_w"][:show]:
         mark = "  <- check" if abs(e["w"]) > t["critical_w"] else ""
         lines.append(f"  {e['label']:<44} w = {e['w']:+7.2f}  redundancy {e['redundancy']:.2f}{mark}")
+    if t.get("uncontrolled"):
+        lines.append(f"  ({t['uncontrolled']} row(s) with redundancy below {t['min_redundancy']:g} are not tested: "
+                     "the other observations hardly check them)")
+    diagnosis = misfit_diagnosis(data)
+    if diagnosis:
+        lines.append(diagnosis)
     return "\n".join(lines)
+
+
+def misfit_diagnosis(data: dict, alpha: float = 0.05) -> str | None:
+    """When the global test says the residuals are too large: blunders (a few rows carry most of the misfit)
+    or a model error (the misfit is spread over many rows), in words; None when the test passes."""
+    st, t = data.get("statistics") or {}, data.get("tests")
+    text = global_test_text(st, alpha)
+    if not t or not text or "larger than the sigmas" not in text:
+        return None
+    if t["flagged"] and t.get("flagged_share", 0.0) >= 0.5:
+        return (f"  The {t['flagged']} flagged row(s) carry {100 * t['flagged_share']:.0f} % of the misfit: "
+                "probably blunders; check them first.")
+    return (f"  The misfit is spread over many rows ({t['flagged']} flagged, carrying "
+            f"{100 * t.get('flagged_share', 0.0):.0f} % of it): a model error rather than blunders, e.g. a parameter "
+            "held fixed that the data need (encoder scale or eccentricity, axis errors, lens distortion), or "
+            "sigmas too small.")
 
 
 def format_correlations(data: dict, show: int = 10) -> str:

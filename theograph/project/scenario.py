@@ -362,7 +362,9 @@ def _image_rows(rng, sc: Scenario, name: str, st: StationTruth, points: list[str
         uv = project_pixels(S, M, C, a, e, P, cam.distortion, jacobians=False).uv
     except GeometryError as exc:
         raise InputError(f"scenario station {name!r}: a planned image cannot see its point ({exc})") from None
-    ok = np.all(np.abs(uv - target) < 1e-6, axis=1)
+    # an image that the instrument cannot take in its planned face (the target beyond the zenith) is dropped
+    in_face = np.where(right, np.abs(e - math.pi) < math.pi / 2, np.abs(e) < math.pi / 2)
+    ok = np.all(np.abs(uv - target) < 1e-6, axis=1) & in_face
     sig = sc.noise["sigma_px"]
     uv_obs = uv + rng.normal(0, sig, uv.shape)
     step = sc.noise["pixel_step_px"]
