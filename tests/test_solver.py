@@ -257,3 +257,38 @@ def test_the_untaken_last_step_would_not_have_lowered_the_cost_by_the_tolerance(
     # and against a solve to a far tighter tolerance
     tight = solve(calibration_problem(sc), SolverSettings(relative_tolerance=1e-15, absolute_tolerance=0.0))
     assert -1e-12 * res.cost <= res.cost - tight.cost < tol
+
+
+def test_variance_inflation_is_the_inverse_diagonal_of_the_unit_diagonal_information_on_both_paths():
+    from theograph.observability import INFLATION_LIMIT, analyse_information
+
+    rng = np.random.default_rng(11)
+    J = rng.normal(size=(80, 5)) * np.array([1e3, 1.0, 1e-2, 5.0, 1.0])
+    J[:, 3] = J[:, 2] * 400.0 + 0.05 * rng.normal(size=80)  # p3 and p2 correlated: inflated variances
+    H = J.T @ J
+    d = np.sqrt(np.diag(H))
+    want = np.diag(np.linalg.inv(H / d[:, None] / d[None, :]))
+    labels, units = [f"p{i}" for i in range(5)], ["m"] * 5
+    rep = analyse_information(H, labels, units)
+    np.testing.assert_allclose(rep.inflation, want, rtol=1e-8)
+    listed = {lab for lab, v, _ in rep.inflated()}
+    assert listed == {labels[i] for i in np.flatnonzero(want >= INFLATION_LIMIT)} == {"p2", "p3"}
+    assert "Variance inflated" in rep.text() and "p3" in rep.text()
+    assert [e["parameter"] for e in rep.to_dict()["inflated"]] == [lab for lab, _, _ in rep.inflated()]
+    # two parameters correlated by rho: an inflation of 1 / (1 - rho^2), here through the eigenvector path
+    rho = 1 - 1e-8
+    two = analyse_information(np.array([[1.0, rho], [rho, 1.0]]), ["a", "b"], ["m", "m"])
+    assert [f.kind for f in two.findings] == ["weak"]
+    np.testing.assert_allclose(two.inflation, 1 / (1 - rho**2), rtol=1e-6)
+
+
+def test_the_observability_of_the_result_is_that_of_the_solution():
+    from theograph.observability import analyse_with_priors
+
+    sc = single_station(seed=4)
+    p = calibration_problem(sc)
+    start = analyse_with_priors(p, p.evaluate(jacobians=True))
+    res = solve(p, SolverSettings(covariance="none"))
+    at_solution = analyse_with_priors(p, p.evaluate(jacobians=True))
+    np.testing.assert_allclose(res.observability.sigmas, at_solution.sigmas, rtol=1e-9)
+    assert not np.allclose(start.sigmas, at_solution.sigmas, rtol=1e-6)

@@ -25,6 +25,7 @@ from theograph.model.parameters import Prior
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
+INFLATION_LIMIT = 100.0  # a parameter whose variance its correlations inflate this much is listed as weak
 COMPONENT_TOL = 0.03  # components of a unit direction smaller than this are not named
 PRIOR_DOMINATED = 10.0  # a parameter whose data-only sigma is this many times its sigma with priors
 
@@ -57,6 +58,9 @@ class ObservabilityReport:
     findings: list[Finding] = field(default_factory=list)
     sigmas: np.ndarray | None = None  # a-priori sigma of each parameter from this information (inf: none)
     information: np.ndarray | None = field(default=None, repr=False)  # unit-diagonal, when kept
+    # (n,) variance inflation of each parameter: its variance over what it would be were it uncorrelated
+    # with the others, diag(Hs^-1) of the unit-diagonal information (1: independent; inf: undetermined)
+    inflation: np.ndarray | None = None
 
     @property
     def eigenvalues(self) -> np.ndarray:
@@ -83,11 +87,27 @@ class ObservabilityReport:
                 out.update(f.parameters)
         return out
 
+    def inflated(self, limit: float = INFLATION_LIMIT) -> list[tuple[str, float, float]]:
+        """(label, variance inflation, sigma) of the determined parameters whose inflation is ``limit`` or
+        more, largest first: determined, but only through their correlation with others."""
+        if self.inflation is None:
+            return []
+        sig = self.sigmas if self.sigmas is not None else np.full(len(self.labels), np.nan)
+        rows = [(lab, float(v), float(s)) for lab, v, s in zip(self.labels, self.inflation, sig)
+                if np.isfinite(v) and v >= limit]
+        return sorted(rows, key=lambda r: -r[1])
+
     def text(self) -> str:
         if not self.findings:
-            return (f"All {len(self.labels)} estimated parameters are determined by the data "
-                    f"(scaled condition number {self.condition:.3g}).")
-        lines = [f.message for f in self.findings]
+            lines = [f"All {len(self.labels)} estimated parameters are determined by the data "
+                     f"(scaled condition number {self.condition:.3g})."]
+        else:
+            lines = [f.message for f in self.findings]
+        weak = self.inflated()
+        if weak:
+            shown = ", ".join(f"{lab} {v:.3g}" for lab, v, _ in weak[:8]) + (", ..." if len(weak) > 8 else "")
+            lines.append(f"Variance inflated {INFLATION_LIMIT:g} times or more by correlations (the data separate "
+                         f"these only weakly from others): {shown}.")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -97,7 +117,10 @@ class ObservabilityReport:
                 "findings": [dict(kind=f.kind, parameters=f.parameters, coefficients=f.coefficients,
                                   units=f.units, message=f.message, eigenvalue=float(f.eigenvalue),
                                   sigma=f.sigma if f.sigma is None or np.isfinite(f.sigma) else None)
-                             for f in self.findings]}
+                             for f in self.findings],
+                "inflation_limit": INFLATION_LIMIT,
+                "inflated": [{"parameter": lab, "inflation": v, "sigma": sg if np.isfinite(sg) else None}
+                             for lab, v, sg in self.inflated()]}
 
 
 def _sparse_basis(V: np.ndarray) -> np.ndarray:
@@ -187,7 +210,9 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
             if 1.0 / np.sum(var) >= weak_tol:
                 sigmas = np.full(len(labels), np.inf)
                 sigmas[keep] = np.sqrt(var) * s
-                return ObservabilityReport(labels, None, findings, sigmas, information=Hs)
+                inflation = np.full(len(labels), np.inf)
+                inflation[keep] = var
+                return ObservabilityReport(labels, None, findings, sigmas, information=Hs, inflation=inflation)
         # Divide and conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
         ev, V = scipy.linalg.eigh(Hs, driver="evd")
     for tol_kind, sel in ((kind_null, ev < null_tol), ("weak", (ev >= null_tol) & (ev < weak_tol))):
@@ -209,8 +234,13 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     sigmas = np.full(len(labels), np.inf)
     ok = ev >= null_tol
     # diag(H^-1) from the eigen-decomposition of the unit-diagonal matrix, over the determined directions
-    sigmas[keep] = np.sqrt(np.sum(V[:, ok] ** 2 / ev[ok], axis=1)) * s if np.all(ok) else np.inf
-    return ObservabilityReport(labels, ev, findings, sigmas)
+    var = np.sum(V[:, ok] ** 2 / ev[ok], axis=1)
+    sigmas[keep] = np.sqrt(var) * s if np.all(ok) else np.inf
+    inflation = np.full(len(labels), np.inf)
+    # a parameter that a null direction moves is undetermined: no finite inflation
+    touched = np.any(np.abs(V[:, ~ok]) > COMPONENT_TOL, axis=1) if not np.all(ok) else np.zeros(keep.size, bool)
+    inflation[keep] = np.where(touched, np.inf, var)
+    return ObservabilityReport(labels, ev, findings, sigmas, inflation=inflation)
 
 
 def point_information(problem, evaluated) -> tuple[np.ndarray, np.ndarray]:

@@ -237,8 +237,14 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
                                                                               use_robust, records, system)
     if not np.isfinite(cost):
         raise ConvergenceError("the cost is not finite at the solution")
-    if not linearised and settings.covariance != "none":
+    if not linearised and (settings.covariance != "none" or (report is not None and not held)):
         evaluated = problem.evaluate(jacobians=True, robust=phases[-1])
+    system = None
+    if report is not None and not held:
+        # The analysis at the starting values decided whether to solve; the one at the solution is what the
+        # covariances rest on (a direction may be weaker there, or a start near a singular pose misleading).
+        system = problem.linear_system(evaluated)
+        report = analyse_with_priors(problem, evaluated, system)
     residuals = []
     for f, lin, w in evaluated:
         if isinstance(f, ParameterPriors) and not len(f):
@@ -249,7 +255,7 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
     covariances, marginals = None, {}
     if settings.covariance != "none":
         _log(settings, "computing covariances")
-        covariances, marginals = marginal_covariances(problem, evaluated, settings.covariance, undetermined)
+        covariances, marginals = marginal_covariances(problem, evaluated, settings.covariance, undetermined, system)
     if held:
         # The held parameters stay at their start values; their covariance rows are NaN (undetermined).
         held_masks = {var.key: var.mask.copy() for var, _ in held}
@@ -267,15 +273,17 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
                   time.perf_counter() - t0)
 
 
-def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", undetermined=frozenset()):
+def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", undetermined=frozenset(),
+                         system=None):
     """Marginal covariances (a-priori, internal units^2) of every estimated variable at the current values.
 
     Returns ``(covariances, {variable name: (d, d) covariance})`` where ``covariances`` (a
     :class:`~theograph.result.Covariances`) answers joint queries; ``which='parameters'`` skips points.
-    Parameters in ``undetermined`` get NaN rows and columns.
+    Parameters in ``undetermined`` get NaN rows and columns.  ``system``: the linear system of ``evaluated``
+    where the caller has it.
     """
     evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True)
-    cov = Covariances.from_system(problem, problem.linear_system(evaluated))
+    cov = Covariances.from_system(problem, system if system is not None else problem.linear_system(evaluated))
     out = {}
     for v in problem.variables:
         if v.dim == 0 or (which == "parameters" and v.kind == "point"):
