@@ -171,10 +171,14 @@ def test_dead_stream_stops_early_and_keeps_what_it_had():
         rd = EncoderStreamReader(sim.url, timeout_s=0.05)
         first = record_stream(rd, n=5)
         sim.running = False
+        time.sleep(0.05)  # a line being written when the stream stopped still arrives
+        last = max(m.meta["seq"] for m in sim.messages())
         rec = record_stream(rd, duration_s=5.0, max_consecutive_errors=3)
         rd.close()
     assert first.complete and len(first.readings) == 5
-    assert rec.stopped_early and "no line" in rec.stop_reason and rec.readings == []
+    assert rec.stopped_early and "no line" in rec.stop_reason
+    # what it kept are lines sent before the stream went silent (on a loaded machine some are still buffered)
+    assert all(r.seq <= last for r in rec.readings)
 
 
 def test_arguments():

@@ -192,3 +192,21 @@ def test_a_model_held_too_rigid_is_told_from_blunders(tmp_path, capsys):
     assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "blunder")]) == 0
     out = capsys.readouterr().out
     assert "probably blunders; check them first" in out
+
+
+def test_rough_starting_values_in_the_file_that_fail_are_replaced_by_computed_ones(tmp_path, capsys):
+    import json
+
+    sim = _scenario(tmp_path, "pan_tilt")
+    rough = sim.project.with_name("rough.toml")
+    # the position right, the head's orientation 160 deg off and its levelling left at zero
+    rough.write_text(sim.project.read_text().replace('camera = "PTZ"\n', 'camera = "PTZ"\norientation_deg = 300.0\n'
+                                                     'x_m = 1.2\ny_m = -0.7\nz_m = 0.9\n'))
+    assert main(["calibrate", str(rough), "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert "the solve failed (images: " in err and "behind the camera" in err and "images.csv:" in err
+    assert "restarting from" in err and "kept starting hypothesis" in err
+    data = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    sv = data["starting_values"]
+    assert sv["hypothesis"] >= 1 and sv["restarts"][0]["hypothesis"] == 0 and "error" in sv["restarts"][0]
+    assert data["statistics"]["sigma0"] < 1.3

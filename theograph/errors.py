@@ -56,7 +56,14 @@ class IndeterminateError(ObservabilityError):
 
 
 class GeometryError(InputError):
-    """A configuration that cannot be imaged or computed (e.g. a point behind the camera)."""
+    """A configuration that cannot be imaged or computed (e.g. a point behind the camera).  ``rows``: the
+    observations (indices into what was computed) it concerns, where known, and ``what`` the message without
+    its location, for a caller that can name them better."""
+
+    def __init__(self, message: str, rows=None, what: str | None = None):
+        super().__init__(message)
+        self.rows = rows
+        self.what = what
 
 
 class ConvergenceError(TheographError):

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.linalg
 
 from theograph.blas import single_threaded
-from theograph.errors import IndeterminateError, InputError
+from theograph.errors import GeometryError, IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
 from theograph.model.parameters import (
     MOUNT_PARAMETERS,
@@ -331,7 +331,16 @@ class Problem:
         return [self._evaluate_family(fam, jacobians, robust) for fam in self.families]
 
     def _evaluate_family(self, fam, jacobians: bool, robust: bool):
-        lin = fam.evaluate(self, jacobians)
+        try:
+            lin = fam.evaluate(self, jacobians)
+        except GeometryError as exc:
+            rows, labels = exc.rows, fam.labels()
+            if exc.what is None or rows is None or not len(rows) or int(rows[0]) >= len(labels):
+                raise
+            # name the observation (its file and line) instead of an index into the family
+            raise GeometryError(f"{fam.name}: {exc.what}, first {labels[int(rows[0])]}: the current values of the "
+                                "station, mount or camera face away from it (give better starting values, or "
+                                "leave the values out for calibrate to compute them)") from None
         w = np.ones(lin.residual.shape[0])
         if robust and fam.robust is not None:
             w = fam.robust.weight(np.linalg.norm(lin.residual, axis=1))

@@ -387,7 +387,8 @@ def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "
     if check_depth and np.any(z <= 0.0):
         bad = np.flatnonzero(z <= 0.0)
         raise GeometryError(f"{bad.size} point(s) behind the camera (depth <= 0), first at observation "
-                            f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m")
+                            f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m", rows=bad,
+                            what=f"{bad.size} point(s) behind the camera (depth <= 0)")
     inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
     xn = p_c[:, :2] * inv_z[:, None]
     coef = camera[:, N_INTRINSICS:]

@@ -111,10 +111,24 @@ def _restart_if_implausible(project, role, built, result, settings, progress):
         raise result
     tried.sort(key=lambda t: (t[0], t[1]))
     _, cost, k, b, r = tried[0]
+    for e in log:
+        e["kept"] = e["hypothesis"] == k
+    # another plausible minimum whose cost is within 1 % (but not the same minimum, 1e-6): the data hardly
+    # prefer one; the user should know
+    close = [t for t in tried[1:] if not t[0] and 1e-6 < (t[1] - cost) / max(cost, 1e-300) < 0.01]
+    if close:
+        log.append({"close_minima": [t[2] for t in close],
+                    "note": f"hypothesis {close[0][2]} ends in another minimum whose cost is within "
+                            f"{100 * (close[0][1] - cost) / cost:.2g} % of the kept one"})
     if progress:
-        progress(f"kept starting hypothesis {k} (cost {cost:.6g}; " + ", ".join(
-            f"hypothesis {e['hypothesis']}: " + (f"cost {e['cost']:.6g}" if "cost" in e else e["error"])
-            for e in log if e["hypothesis"] != k) + ")")
+        def short(text):
+            return text if len(text) <= 90 else text[:87] + "..."
+
+        progress(f"kept starting hypothesis {k} (cost {cost:.6g}); " + "; ".join(
+            f"hypothesis {e['hypothesis']}: " + (f"cost {e['cost']:.6g}" if "cost" in e else short(e["error"]))
+            for e in log if "hypothesis" in e and e["hypothesis"] != k))
+        if close:
+            progress(log[-1]["note"])
     return b, r, log
 
 

@@ -114,8 +114,11 @@ def _describe(h: StationHypothesis, lines: Lines, others: list[StationHypothesis
 
 
 def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str], focal_cams: list[str],
-           lines: Lines, rest: list[StationHypothesis], notes: list[StartNote] | None) -> Project:
-    """The project with station ``station`` started from hypothesis ``h`` (notes appended to ``notes``)."""
+           lines: Lines, rest: list[StationHypothesis], notes: list[StartNote] | None,
+           override: bool = False) -> Project:
+    """The project with station ``station`` started from hypothesis ``h`` (notes appended to ``notes``):
+    ``pose`` and ``focal_cams`` name what is set; ``override``: also where the file gives a value (an
+    alternative start, after the file's own values failed)."""
     spec = project.stations[station]
     params = spec.params.copy()
     orientation, tilt_x, tilt_y = station_angles(h.resection.R_world_sensor)
@@ -124,7 +127,7 @@ def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str]
     for n in pose:
         params[n] = found[n]
     level, freed = [], []
-    if pose and not set(LEVELLING) & spec.given and (
+    if pose and (override or not set(LEVELLING) & spec.given) and (
             max(abs(tilt_x), abs(tilt_y)) > _LEVEL_RAD or bool(set(LEVELLING) & set(params.estimated_names()))):
         for n, v in zip(LEVELLING, (tilt_x, tilt_y)):
             params[n] = v
@@ -136,7 +139,7 @@ def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str]
     stations[station] = dataclasses.replace(spec, params=params)
     cameras = dict(project.cameras)
     for c in focal_cams:
-        if c in h.focal_px and "focal_px" not in cameras[c].given:
+        if c in h.focal_px and (override or "focal_px" not in cameras[c].given):
             cs = cameras[c]
             ps = cs.params.copy()
             ps["focal_px"] = float(h.focal_px[c])
@@ -174,15 +177,14 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
     pointed = {s for pt in pointings for s in pt.station}
     used_cameras = {c for pt in pointings for c in pt.camera if c is not None}
     known = _known_points(project)
-    work: list[tuple[str, list, list, Lines, list]] = []
+    work: list[tuple] = []
     focal_pending: set[str] = set()
     for s, spec in project.stations.items():
         if s not in pointed:
             continue
         lines = _lines(pointings, s, known)
         pose, focal = _needs(project, s, lines)
-        if not (pose or [c for c in focal if c not in focal_pending]):
-            continue
+        focal = [c for c in focal if c not in focal_pending]
         try:
             cams = _camera_starts(project, {c for c in lines.camera if c is not None}, {})
             senses = [(1.0, 1.0)] if spec.senses_stated else list(SENSES)
@@ -193,23 +195,31 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
                 raise InputError(f"camera {focal[0]!r} has no focal_px, and station {s!r} cannot compute one from "
                                  f"its {len(lines)} line(s) of sight to known points ({exc}); give focal_px in "
                                  f"[cameras.{focal[0]}]") from None
-            continue  # the position and orientation stay at the file's defaults (zero)
+            continue  # the position and orientation stay at the file's values (or defaults: zero)
         focal_pending.update(focal)
-        work.append((s, pose, focal, lines, hyps))
+        every_pose = [n for n in POSE if _free(spec.params, n)]
+        every_focal = sorted({c for c in lines.camera if c is not None and _free(project.cameras[c].params,
+                                                                                   "focal_px")})
+        work.append((s, pose, focal, lines, hyps, every_pose, every_focal))
     for c in sorted(used_cameras - focal_pending):
         if "focal_px" not in project.cameras[c].given:
             raise InputError(f"camera {c!r} has no focal_px, and no station carrying it has lines of sight to "
                              f"known points to compute one from; give focal_px in [cameras.{c}]")
     notes: list[StartNote] = []
     best = project
-    for s, pose, focal, lines, hyps in work:
-        best = _apply(best, s, hyps[0], pose, focal, lines, hyps[1:], notes)
+    for s, pose, focal, lines, hyps, _, _ in work:
+        if pose or focal:
+            best = _apply(best, s, hyps[0], pose, focal, lines, hyps[1:], notes)
+    # Alternatives for a restart: every free pose and focal length from the computed hypotheses, the file's
+    # values too (they may be what put the solve in the wrong basin); the best hypothesis first where the
+    # file gave values, then the next ones.
+    gave = any(set(ep) - set(p) or set(ef) - set(f) for _, p, f, _, _, ep, ef in work)
     alternatives = []
-    for k in range(1, _ALTERNATIVES + 1):
-        if not any(len(h) > k for *_, h in work):
+    for k in range(0 if gave else 1, _ALTERNATIVES + 1):
+        if k and not any(len(w[4]) > k for w in work):
             break
         alt = project
-        for s, pose, focal, lines, hyps in work:
-            alt = _apply(alt, s, hyps[min(k, len(hyps) - 1)], pose, focal, lines, [], None)
+        for s, _, _, lines, hyps, every_pose, every_focal in work:
+            alt = _apply(alt, s, hyps[min(k, len(hyps) - 1)], every_pose, every_focal, lines, [], None, True)
         alternatives.append(alt)
     return Starts(best, notes, alternatives)
