@@ -66,7 +66,11 @@ def test_json_coordinates_and_sigmas_match_gama(capsys, name, as_gama):
     for o, (_, _, gon) in zip(s["orientations"], ref.orientations):
         assert abs(o["value_gon"] - gon) < 2e-6  # Gama prints 1e-6 gon
     c = s["comparison"]
-    assert c["agrees"] and c["dof"] == {"theograph": ref.dof, "gama": ref.dof} and c["notes"] == []
+    assert c["agrees"] and c["dof"] == {"theograph": ref.dof, "gama": ref.dof} and c["differences"] == []
+    # Gama prints covariances of 'en' with left-handed angles for its y-reflected frame, and says nothing else
+    assert [n for n in c["notes"] if "y reflected" not in n] == []
+    assert bool(c["notes"]) == (s["axes_xy"] == "en")
+    assert c["max_sigma0_relative"] < 1e-3
     assert c["max_coordinate_mm"] < 0.01 and c["max_sigma_mm"] < 0.01
     assert c["max_residual_mm"] < 0.01 and c["max_residual_cc"] < 0.01 and c["max_orientation_cc"] < 0.01
     assert s["datum"]
@@ -80,7 +84,7 @@ def test_text_output(capsys):
     assert "dof = 4, s0 = 3.96124" in out and "sigmas a posteriori" in out
     assert "datum: free network: inner constraints" in out
     assert re.search(r"^  4 +999\.99231 +0\.01668 +- +1\.93/1\.97/-$", out, re.M), out
-    assert "orientation" in out and "agrees within 0.01 mm / 0.01 cc" in out
+    assert "orientation" in out and "agrees within 0.01 mm / 0.01 cc / s0 0.001 relative" in out
     assert "adjusting" in err  # progress on stderr
     code, out, err = _run(capsys, "gama", GAMA / "local_3d.gkf", "-q")
     assert code == 0 and err == "" and "Compared with" not in out and "sigmas a priori" in out

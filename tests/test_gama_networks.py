@@ -3,8 +3,9 @@
 The data live outside the repository (../shared/peer-data/gnu-gama relative to the repo root, see its
 README); the tests skip with a message where it is absent.  Tolerances: coordinates, their standard
 deviations and length residuals 0.01 mm, angular residuals and orientation shifts 0.01 cc, a-posteriori
-sigma 0.01 (sigma-apr units) or Gama's printed digits; redundancy numbers to the precision of Gama's
-printed f (3 decimals in %), standardised residuals to their 3 printed decimals.
+sigma 1e-3 relative; redundancy numbers to the precision of Gama's printed f (3 decimals in %),
+standardised residuals to their 3 printed decimals.  The same tolerances hold when every approximate
+coordinate of the adjusted points is removed and theograph computes the starting values.
 """
 
 from pathlib import Path
@@ -32,14 +33,55 @@ def test_matches_gama(name):
     from theograph.gama.compare import compare
 
     adj, ref = _adjust(name)
-    c = compare(adj, ref, name)
-    assert not c.notes, c.notes
+    _assert_matches(compare(adj, ref, name))
+
+
+def _assert_matches(c):
+    assert not c.differences, c.differences
     assert c.dof[0] == c.dof[1]
     assert c.coordinates_mm <= 0.01, c.row()
     assert c.sigma_mm <= 0.01, c.row()
     assert c.residual_mm <= 0.01 and c.residual_cc <= 0.01, c.row()
     assert c.orientation_cc <= 0.01, c.row()  # Gama prints orientations to 1e-6 gon = 0.01 cc
-    assert abs(c.sigma0[0] - c.sigma0[1]) <= 0.01, c.row()
+    assert c.sigma0_rel <= 1e-3, c.row()
+    assert c.covariance_rel <= 2e-3, c.row()  # in Gama's sign convention; s0^2 scales it
+    assert c.ok()
+
+
+# Networks that distances alone tie to two fixed points (or to four coplanar ones): without approximate
+# coordinates they are determined only up to a mirror image; one rough coordinate (metres off) decides.
+MIRRORED = {"krumm/2D/Benning82_Distance_fix.gkf": ("3", (5.0, -3.0, None)),
+            "krumm/2D/Ghilani14_5_Distance_fix.gkf": ("Campus", (5.0, -3.0, None)),
+            "krumm/3D/Wolf_3D_Distance_fix.gkf": ("P", (None, None, -30.0))}
+
+
+@needs_data
+@pytest.mark.parametrize("name", FILES)
+def test_matches_gama_from_computed_starting_values(name):
+    """Every approximate coordinate of the adjusted points removed (constrained ones stay: they are a free
+    network's datum): the starting values computed from the observations lead to Gama's results."""
+    from theograph.errors import FileFormatError
+    from theograph.gama.build import adjust
+    from theograph.gama.compare import compare
+    from theograph.gama.gkf import read_gkf
+    from theograph.gama.results import read_gama_result
+
+    path = GAMA / name
+    net = read_gkf(path)
+    ref = read_gama_result(path.with_suffix(".xml"))
+    hint = None
+    if name in MIRRORED:
+        with pytest.raises(FileFormatError, match="mirror images") as e:
+            adjust(net, covariance_as_gama=True, ignore_approximate=True)
+        pid, offset = MIRRORED[name]
+        assert f"({pid}" in str(e.value) or f" {pid}:" in str(e.value) or f", {pid}" in str(e.value)
+        p = net.points[pid]
+        hint = {pid: tuple(None if d is None else v + d for v, d in zip((p.x, p.y, p.z), offset))}
+    adj = adjust(net, covariance_as_gama=True, ignore_approximate=True, approximate_xyz=hint)
+    stripped = [q for q, pt in net.points.items() if pt.adjusted - pt.fixed - pt.constrained]
+    computed = set(adj.gp.starting_values) | set(hint or ())
+    assert set(stripped) <= computed | {q for q in stripped if q not in adj.gp.problem.by_name}
+    _assert_matches(compare(adj, ref, name))
 
 
 def _row_map(adj):

@@ -26,7 +26,7 @@ def _gkf(axes="ne", angles="left-handed", extra_points="", extra_obs="", sigma_a
 
     def bearing(a, b):
         d = np.subtract(WORLD[b], WORLD[a])
-        return float(ax.gama_bearing(math.atan2(d[0], d[1])))
+        return float(ax.gama_azimuth(math.atan2(d[0], d[1])))
 
     obs = []
     for stand, targets in (("A", "BPC"), ("B", "APC"), ("C", "ABP")):

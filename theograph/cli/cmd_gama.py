@@ -21,7 +21,8 @@ def register(subparsers) -> None:
                     "Gama's adjustment XML: coordinates, their sigmas and residuals (mm), angular residuals\n"
                     "and orientation shifts (cc), s0.  Sigmas are scaled as Gama scales them (a-priori or\n"
                     "a-posteriori, the file's sigma-act).",
-        epilog="exit codes: 0 adjusted, 2 invalid file (the message names file, line and attribute),\n"
+        epilog="exit codes: 0 adjusted, 2 invalid file (the message names file, line and attribute) or points\n"
+               "            the observations cannot locate (the message says what they are missing),\n"
                "            3 datum defect without constrained points, or no convergence\n"
                "examples:\n"
                "  theograph gama krumm/2D/Benning85.gkf\n"
@@ -32,6 +33,9 @@ def register(subparsers) -> None:
     p.add_argument("--gama-covariance", action="store_true",
                    help="read vector and coordinate covariances of right-handed axes-xy as gama-local does "
                         "(y reflected in the matrix, see docs/network.md) instead of rigorously")
+    p.add_argument("--ignore-approximate", action="store_true",
+                   help="compute the starting values of all adjusted coordinates from the observations, "
+                        "ignoring the approximate coordinates in the file (fixed and constrained ones stay)")
     add_output_options(p)
     p.set_defaults(func=run)
 
@@ -72,6 +76,7 @@ def _fmt_number(v: float, digits: int) -> str:
 
 def run(args):
     from theograph.gama import adjust, compare, read_gama_result, read_gkf
+    from theograph.gama.compare import SIGMA0_RELATIVE
 
     progress = progress_for(args)
     progress(f"reading {args.network}")
@@ -82,7 +87,7 @@ def run(args):
         ref = read_gama_result(args.compare)
     n_obs = sum(o.n_rows for o in net.observations)
     progress(f"{len(net.points)} points, {n_obs} observation rows ({', '.join(sorted(net.kinds()))}); adjusting")
-    adj = adjust(net, covariance_as_gama=args.gama_covariance)
+    adj = adjust(net, covariance_as_gama=args.gama_covariance, ignore_approximate=args.ignore_approximate)
     res = adj.result
     coords = _coordinates(adj)
     oris = _orientations(adj)
@@ -95,6 +100,7 @@ def run(args):
         "sigma_scale": scale, "datum": adj.gp.datum_text,
         "points": {pid: {ax: {"value_m": v, "sigma_mm": s} for ax, (v, s) in d.items()} for pid, d in coords.items()},
         "orientations": [{"point": frm, "value_gon": g, "sigma_cc": s} for frm, g, s in oris],
+        "computed_starting_values": dict(adj.gp.starting_values),
     }
     cmp = None
     if ref is not None:
@@ -105,7 +111,9 @@ def run(args):
             "max_coordinate_mm": cmp.coordinates_mm, "max_sigma_mm": cmp.sigma_mm,
             "max_covariance_relative": cmp.covariance_rel, "max_residual_mm": cmp.residual_mm,
             "max_residual_cc": cmp.residual_cc, "max_orientation_cc": cmp.orientation_cc,
-            "agrees": cmp.ok(), "tolerance": {"mm": 0.01, "cc": 0.01}, "notes": list(cmp.notes)}
+            "max_sigma0_relative": cmp.sigma0_rel, "agrees": cmp.ok(),
+            "tolerance": {"mm": 0.01, "cc": 0.01, "sigma0_relative": SIGMA0_RELATIVE},
+            "differences": list(cmp.differences), "notes": list(cmp.notes)}
     if args.json:
         emit_json(summary)
     else:
@@ -115,6 +123,13 @@ def run(args):
         say(args, f"  {'converged' if res.converged else 'NOT converged'} ({res.reason}); dof = {adj.dof}, "
                   f"s0 = {adj.sigma0:.6g} (sigma-apr {net.sigma_apr:g}); sigmas {scale}")
         say(args, f"  datum: {adj.gp.datum_text}")
+        if adj.gp.starting_values:
+            computed = list(adj.gp.starting_values.items())
+            say(args, f"  starting values computed for {len(computed)} point(s):")
+            for pid, how in computed[:20]:
+                say(args, f"    {pid}: {how}")
+            if len(computed) > 20:
+                say(args, f"    ... and {len(computed) - 20} more (--json lists them all)")
         say(args, "")
         say(args, f"  {'point':<12} {'x_m':>15} {'y_m':>15} {'z_m':>13}   {'sigma x/y/z mm':>22}")
         for pid, d in coords.items():
@@ -133,10 +148,13 @@ def run(args):
             say(args, f"  coordinates {cmp.coordinates_mm:.2e} mm, sigmas {cmp.sigma_mm:.2e} mm, "
                       f"residuals {cmp.residual_mm:.2e} mm and {cmp.residual_cc:.2e} cc, orientation shifts "
                       f"{cmp.orientation_cc:.2e} cc")
+            for d in cmp.differences:
+                say(args, f"  difference: {d}")
             for n in cmp.notes:
                 say(args, f"  note: {n}")
-            say(args, "  " + ("agrees within 0.01 mm / 0.01 cc" if cmp.ok() else
-                              "DIFFERS by more than 0.01 mm / 0.01 cc (or in dof / s0)"))
+            tol = f"0.01 mm / 0.01 cc / s0 {SIGMA0_RELATIVE:g} relative"
+            say(args, "  " + (f"agrees within {tol}" if cmp.ok() else
+                              f"DIFFERS by more than {tol} (or in dof, points, orientations, observations)"))
     if not res.converged:
         import sys
 

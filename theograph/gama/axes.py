@@ -3,17 +3,21 @@
 Gama's ``axes-xy`` names the world directions of its x and y axes ('ne': x north, y east, the geodetic
 default; 'en': x east, y north; 'sw', ...), z is always up.  ``angles`` gives the sense in which directions,
 angles and azimuths are counted: 'left-handed' = clockwise seen from above, 'right-handed' = counter-
-clockwise.  Bearings start at whichever positive axis turns into the other positive axis by +90 degrees in
-that sense (x for 'ne' and 'sw', y for 'en'); checked against Gama's own output: the orientation shifts of
-``triangle-1`` ('sw') and the azimuths of the Krumm examples ('en').
+clockwise.
 
-So a Gama bearing ``t`` is the world azimuth ``zero_azimuth + sense * t`` (world azimuths clockwise from
-north), and a Gama angle ``a`` is the world angle ``sense * a``.
+Azimuths count from north for every ``axes-xy``: gama-local compares an observed azimuth ``a`` with the
+bearing ``s`` of its (internal, for inconsistent axes and angles y-reflected) x axis towards y as
+``s = a + xNorthAngle``, where xNorthAngle is 0, 100, 200, 300 gon for x pointing north, west, south, east
+(``PointData::xNorthAngle``, negated for right-handed angles), which makes ``a`` the angle from north in
+the sense of ``angles``.  So a Gama azimuth ``a`` is the world azimuth ``sense * a`` (world azimuths
+clockwise from north; checked on the Krumm azimuths ('en') and Gama's 'sw' example azimuths), and a Gama
+direction or angle ``a`` is the world angle ``sense * a``.  Gama prints orientation shifts as bearings
+from its +x towards +y in the input axes (:meth:`GamaAxes.orientation_from_world`, checked on 'en', 'sw'
+and 'ne' results).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,17 +58,6 @@ class GamaAxes:
         ex, ey = (_WORLD[c] for c in self.axes_xy)
         return np.array([[ex[0], ey[0], 0.0], [ex[1], ey[1], 0.0], [0.0, 0.0, 1.0]])
 
-    @property
-    def zero_azimuth(self) -> float:
-        """World azimuth (rad, clockwise from north) of Gama's bearing zero."""
-        ex, ey = (np.array(_WORLD[c]) for c in self.axes_xy)
-        if self.sense > 0:
-            turn = lambda v: np.array([v[1], -v[0]])  # noqa: E731  (clockwise by 90 degrees)
-        else:
-            turn = lambda v: np.array([-v[1], v[0]])  # noqa: E731
-        zero = ex if np.allclose(turn(ex), ey) else ey
-        return float(wrap_two_pi(math.atan2(zero[0], zero[1])))
-
     def to_world(self, xyz) -> np.ndarray:
         """Gama (..., 3) -> world (..., 3)."""
         return np.asarray(xyz, float) @ self.T.T
@@ -72,11 +65,13 @@ class GamaAxes:
     def from_world(self, xyz) -> np.ndarray:
         return np.asarray(xyz, float) @ self.T
 
-    def world_azimuth(self, bearing_rad):
-        return self.zero_azimuth + self.sense * np.asarray(bearing_rad, float)
+    def world_azimuth(self, azimuth_rad):
+        """World azimuth (rad, clockwise from north) of a Gama azimuth (rad, from north in Gama's sense)."""
+        return wrap_two_pi(self.sense * np.asarray(azimuth_rad, float))
 
-    def gama_bearing(self, azimuth_rad):
-        return wrap_two_pi(self.sense * (np.asarray(azimuth_rad, float) - self.zero_azimuth))
+    def gama_azimuth(self, azimuth_rad):
+        """Inverse of :meth:`world_azimuth`."""
+        return wrap_two_pi(self.sense * np.asarray(azimuth_rad, float))
 
     def orientation_from_world(self, azimuth_rad):
         """Gama's printed orientation shift (rad) of a circle zero with world azimuth ``azimuth_rad``: its
@@ -85,6 +80,14 @@ class GamaAxes:
         u = np.stack([np.sin(az), np.cos(az)], axis=-1)
         ex, ey = (np.array(_WORLD[c]) for c in self.axes_xy)
         return wrap_two_pi(np.arctan2(u @ ey, u @ ex))
+
+    def world_from_orientation(self, orientation_rad):
+        """Inverse of :meth:`orientation_from_world`: the world azimuth (rad) of a Gama orientation shift
+        (e.g. the ``orientation`` attribute of a direction set)."""
+        t = np.asarray(orientation_rad, float)
+        ex, ey = (np.array(_WORLD[c]) for c in self.axes_xy)
+        u = np.cos(t)[..., None] * ex + np.sin(t)[..., None] * ey
+        return wrap_two_pi(np.arctan2(u[..., 0], u[..., 1]))
 
     def world_index(self, axis: str) -> tuple[int, float]:
         """(world component, sign) of Gama's 'x', 'y' or 'z'."""

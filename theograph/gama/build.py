@@ -23,11 +23,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from theograph.datum import InnerConstraints, datum_defect, describe_datum, with_inner_constraints
-from theograph.errors import InputError, ObservabilityError
+from theograph.errors import FileFormatError, InputError, ObservabilityError
 from theograph.factors import geodetic as G
 from theograph.gama.axes import GamaAxes
-from theograph.gama.gkf import GamaNetwork, GamaObservation, read_gkf, row_scales, stdev_to_internal
-from theograph.geodesy.approximate import WorldObservation, approximate, require_all
+from theograph.gama.gkf import (
+    GamaNetwork,
+    GamaObservation,
+    read_gkf,
+    row_scales,
+    stdev_to_internal,
+    without_approximate,
+)
+from theograph.geodesy.approximate import WorldObservation, locate
 from theograph.graph import Problem
 from theograph.solver import SolverSettings, solve
 from theograph.units import cc_from_rad, gon_from_rad
@@ -59,6 +66,7 @@ class GamaProblem:
     rows: list = field(default_factory=list)
     datum: InnerConstraints | None = None
     datum_text: str = ""
+    starting_values: dict = field(default_factory=dict)  # id -> how its computed starting values were found
 
 
 def _world_value(o: GamaObservation, axes: GamaAxes):
@@ -136,11 +144,18 @@ def _is_block_diagonal(C: np.ndarray, sizes: list[int]) -> bool:
 
 
 def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
-                  covariance_as_gama: bool = False) -> GamaProblem:
+                  covariance_as_gama: bool = False, ignore_approximate: bool = False) -> GamaProblem:
     """The network as a Problem (not yet solved).  ``approximate_xyz``: id -> Gama (x, y, z) replacing the
     file's coordinates of adjusted points as starting values (e.g. Gama's own approximations).
     ``covariance_as_gama``: read vector/coordinate covariance matrices of right-handed axes the way
-    gama-local does (y reflected, see :func:`_covariance_transform`) instead of rigorously."""
+    gama-local does (y reflected, see :func:`_covariance_transform`) instead of rigorously.
+    ``ignore_approximate``: compute the starting values of every adjusted coordinate from the observations
+    (:func:`theograph.geodesy.approximate.locate`), as if the file gave none, and the orientations of the
+    direction sets too; constrained coordinates (capitals) are kept, they define a free network's datum.
+    Raises FileFormatError (file and line of the first such point) naming the points that cannot be
+    located and what they are missing."""
+    if ignore_approximate:
+        network = without_approximate(network)
     axes = GamaAxes(network.axes_xy, network.angles)
     T = axes.T
     used = set()
@@ -173,16 +188,23 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
             need_xy.add(pid)
         if "z" in p.adjusted or "z" in p.fixed:
             need_z.add(pid)
+    observed = set()
     for cl in network.clusters:
         for o in cl.observations:
             if o.kind == "coordinates":
                 comps, vals, _ = _coordinate_world(o, axes)
                 if "x" in comps and o.frm not in xy:
                     xy[o.frm] = vals[:2]
+                    observed.add(o.frm)
                 if "z" in comps and o.frm not in z:
                     z[o.frm] = vals[-1]
-    orient0 = approximate(xy, z, wobs)
-    require_all(sorted(used | need_xy | need_z), xy, z, need_xy, need_z)
+                    observed.add(o.frm)
+    found = locate(xy, z, wobs, want_xy=need_xy, want_z=need_z)
+    if found.unresolved:
+        first = min(found.unresolved, key=lambda n: network.points[n].line if n in network.points else 0)
+        raise FileFormatError(found.message(), path=network.path,
+                              line=network.points[first].line if first in network.points else None)
+    xy, z, orient0 = found.xy, found.z, found.orientation
     prob = Problem()
     for pid in sorted(network.points, key=lambda k: list(network.points).index(k)):
         p = network.points[pid]
@@ -198,6 +220,12 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
         w[2] = z.get(pid, 0.0)
         prob.add_point(pid, w, mask=[("xy" in p.adjusted), ("xy" in p.adjusted), ("z" in p.adjusted)])
     gp = GamaProblem(network, axes, prob)
+    for pid in network.points:
+        parts = (["its observed coordinates"] if pid in observed else []) + (
+            [found.how[pid]] if pid in found.how else []) + (
+            [f"height: {found.how[pid + '.z']}"] if pid + ".z" in found.how else [])
+        if parts:
+            gp.starting_values[pid] = "; ".join(parts)
     # ---- orientation unknowns
     set_names = {}
     counts: dict[str, int] = {}
@@ -208,7 +236,7 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
             name = f"ori:{cl.frm}:{k}"
             w0 = orient0.get(ci)
             if cl.orientation is not None:
-                w0 = float(axes.world_azimuth(cl.orientation))
+                w0 = float(axes.world_from_orientation(cl.orientation))
             if w0 is None:
                 raise InputError(f"{network.path}: the direction set at {cl.frm!r} (line {cl.line}) cannot be "
                                  f"oriented: no target has approximate coordinates")
@@ -252,7 +280,7 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
         for j, o in enumerate(cl.observations):
             key = o.kind if o.kind != "coordinates" else ("coordinates", _coordinate_world(o, axes)[0])
             by_kind.setdefault(key, []).append(j)
-        starts = np.concatenate([[0], np.cumsum(sizes)])
+        starts = np.concatenate([[0], np.cumsum([o.n_rows for o in cl.observations])])
         for key, js in by_kind.items():
             items = [(cl.observations[j], ci, None) for j in js]
             members.append(_make_family(key, items, axes, set_names,
@@ -425,15 +453,16 @@ class GamaAdjustment:
 
 
 def adjust(network, settings: SolverSettings | None = None, approximate_xyz: dict | None = None,
-           covariance_as_gama: bool = False) -> GamaAdjustment:
-    """Read (if a path) and adjust a Gama network; returns a :class:`GamaAdjustment`.
+           covariance_as_gama: bool = False, ignore_approximate: bool = False) -> GamaAdjustment:
+    """Read (if a path) and adjust a Gama network; returns a :class:`GamaAdjustment`.  The options are those
+    of :func:`build_problem`.
 
     Default settings iterate to convergence (Gauss-Newton/LM to a relative cost change of 1e-14); GNU Gama
     stops once its linearisation test passes, so results may differ in the last digits.
     """
     if not isinstance(network, GamaNetwork):
         network = read_gkf(network)
-    gp = build_problem(network, approximate_xyz, covariance_as_gama)
+    gp = build_problem(network, approximate_xyz, covariance_as_gama, ignore_approximate)
     settings = settings or SolverSettings(relative_tolerance=1e-14, absolute_tolerance=1e-20, max_iterations=50)
     res = solve(gp.problem, settings)
     res = with_inner_constraints(res)

@@ -21,6 +21,7 @@ converts to internal units and the world frame.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import xml.parsers.expat
@@ -213,8 +214,9 @@ class _Reader:
         if m:
             sign = -1.0 if m.group(1) == "-" else 1.0
             d, mi, s = float(m.group(2)), float(m.group(3)), float(m.group(4))
-            if mi >= 60 or s >= 60:
-                raise self.error(f"minutes and seconds must be below 60 in {raw!r}", node, name)
+            # 60 itself is a rounded 59.99...; gama-local reads any value, beyond 60 is a typing error
+            if mi > 60 or s > 60:
+                raise self.error(f"minutes and seconds must not exceed 60 in {raw!r}", node, name)
             return sign * float(rad_from_dms(d, mi, s)), "arcsec"
         return float(rad_from_gon(self.number(node, name))), "cc"
 
@@ -271,7 +273,7 @@ class _Reader:
             elif c.tag == "vectors":
                 clusters.append(self.simple_cluster(c, "vectors", "vec", sigma_apr))
             elif c.tag == "coordinates":
-                clusters.append(self.simple_cluster(c, "coordinates", "point", sigma_apr))
+                clusters.append(self.simple_cluster(c, "coordinates", "point", sigma_apr, points))
             else:
                 raise self.error(f"unsupported element <{c.tag}> in <points-observations>", c)
         for cl in clusters:
@@ -362,8 +364,9 @@ class _Reader:
 
     def obs_cluster(self, node, defaults: GamaDefaults, sigma_apr: float) -> GamaCluster:
         frm = self.ident(node, "from", required=False)
-        ori = node.attrib.get("orientation")
-        orientation = float(rad_from_gon(float(ori))) if ori not in (None, "") else None
+        ori = self.number(node, "orientation", required=False)
+        orientation = float(rad_from_gon(ori)) if ori is not None else None
+        from_dh = self.number(node, "from_dh", False, 0.0)  # the instrument height of the whole set
         obs = []
         for c in node.children:
             if c.tag == "cov-mat":
@@ -389,7 +392,7 @@ class _Reader:
                 else:
                     val = self.number(c, "val")
                 o = GamaObservation(kind, f, to, val, self._stdev(c), angle_unit=unit,
-                                    from_dh=self.number(c, "from_dh", False, 0.0),
+                                    from_dh=self.number(c, "from_dh", False, from_dh),
                                     to_dh=self.number(c, "to_dh", False, 0.0), text_value=c.attrib["val"],
                                     line=c.line)
                 if kind == "direction" and frm is not None and f != frm:
@@ -419,7 +422,7 @@ class _Reader:
         self._check_stdevs(cl)
         return cl
 
-    def simple_cluster(self, node, kind, child_tag, sigma_apr) -> GamaCluster:
+    def simple_cluster(self, node, kind, child_tag, sigma_apr, points=None) -> GamaCluster:
         obs = []
         for c in node.children:
             if c.tag == "cov-mat":
@@ -445,6 +448,9 @@ class _Reader:
                     raise self.error("an observed coordinate point needs x, y and/or z", c)
                 if ("x" in vals) != ("y" in vals):
                     raise self.error("observed coordinates need both x and y (or neither)", c)
+                # as in gama-local, a point here is also declared: its fix/adj flags count and its
+                # observed coordinates are its approximate ones
+                self.point(c, points)
                 obs.append(GamaObservation("coordinates", self.ident(c, "id"), None, vals, None, line=c.line))
         if not obs:
             raise self.error(f"<{kind}> without observations", node)
@@ -468,6 +474,22 @@ class _Reader:
 def read_gkf(path) -> GamaNetwork:
     """Read a gama-local XML input file.  Raises :class:`FileFormatError` with file, line and field."""
     return _Reader(Path(path)).read()
+
+
+def without_approximate(network: GamaNetwork) -> GamaNetwork:
+    """A copy of ``network`` without its approximate values: the coordinates of adjusted points (x and y
+    of 'xy', z of 'z') and the sets' ``orientation`` attributes.  Fixed and constrained coordinates stay:
+    they are the datum."""
+    out = copy.deepcopy(network)
+    for p in out.points.values():
+        free = p.adjusted - p.fixed - p.constrained
+        if "xy" in free:
+            p.x = p.y = None
+        if "z" in free:
+            p.z = None
+    for cl in out.clusters:
+        cl.orientation = None
+    return out
 
 
 def stdev_to_internal(o: GamaObservation) -> float:

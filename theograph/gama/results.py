@@ -86,8 +86,8 @@ _OBS_TAGS = {"direction": "direction", "distance": "distance", "angle": "angle",
              "coordinate-x": "coordinates", "coordinate-y": "coordinates", "coordinate-z": "coordinates"}
 
 
-def _child(node: _Node, tag: str) -> _Node | None:
-    for c in node.children:
+def _child(node: _Node | None, tag: str) -> _Node | None:
+    for c in (node.children if node is not None else []):
         if c.tag == tag:
             return c
     return None
@@ -110,7 +110,14 @@ def _float(node, tag, path, default=None):
         raise FileFormatError(f"<{tag}> {t!r} is not a number", path=path, line=node.line) from None
 
 
-def _points(node: _Node | None):
+def _number(node: _Node, path: str) -> float:
+    try:
+        return float(node.text)
+    except ValueError:
+        raise FileFormatError(f"<{node.tag}> {node.text.strip()!r} is not a number", path=path, line=node.line) from None
+
+
+def _points(node: _Node | None, path: str):
     out, constrained, order = {}, {}, []
     if node is None:
         return out, constrained, order
@@ -122,7 +129,7 @@ def _points(node: _Node | None):
         for c in p.children:
             if c.tag.lower() in ("x", "y", "z"):
                 ax = c.tag.lower()
-                vals[ax] = float(c.text)
+                vals[ax] = _number(c, path)
                 order.append((pid, ax))
                 if c.tag.isupper():
                     constrained.setdefault(pid, set()).add(ax)
@@ -154,9 +161,9 @@ def read_gama_result(path) -> GamaResult:
         lower=_float(sd, "lower", p, 0.0), upper=_float(sd, "upper", p, 0.0), test=test,
         confidence_scale=_float(sd, "confidence-scale", p, 0.0))
     coords = _child(root, "coordinates")
-    res.fixed, _, _ = _points(_child(coords, "fixed"))
-    res.approximate, _, _ = _points(_child(coords, "approximate"))
-    res.adjusted, res.constrained, order = _points(_child(coords, "adjusted"))
+    res.fixed, _, _ = _points(_child(coords, "fixed"), p)
+    res.approximate, _, _ = _points(_child(coords, "approximate"), p)
+    res.adjusted, res.constrained, order = _points(_child(coords, "adjusted"), p)
     oris = _child(coords, "orientation-shifts")
     counts: dict[str, int] = {}
     for o in (oris.children if oris else []):
@@ -170,15 +177,13 @@ def read_gama_result(path) -> GamaResult:
     if cm is not None:
         dim = int(_float(cm, "dim", p))
         band = int(_float(cm, "band", p))
-        vals = [float(c.text) for c in cm.children if c.tag == "flt"]
-        C = np.zeros((dim, dim))
-        k = 0
-        for i in range(dim):
-            for j in range(i, min(i + band, dim - 1) + 1):
-                C[i, j] = C[j, i] = vals[k]
-                k += 1
-        if k != len(vals):
+        vals = [_number(c, p) for c in cm.children if c.tag == "flt"]
+        cells = [(i, j) for i in range(dim) for j in range(i, min(i + band, dim - 1) + 1)]
+        if dim < 0 or band < 0 or len(cells) != len(vals):
             raise FileFormatError(f"cov-mat dim={dim} band={band} holds {len(vals)} numbers", path=p, line=cm.line)
+        C = np.zeros((max(dim, 0), max(dim, 0)))
+        for (i, j), v in zip(cells, vals):
+            C[i, j] = C[j, i] = v
         res.cov = C
         labels = list(order)
         seen: dict[str, int] = {}
