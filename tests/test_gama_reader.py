@@ -1,6 +1,7 @@
 """The .gkf reader and the Gama axes conventions on synthetic files (no peer data needed)."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -109,12 +110,26 @@ def test_cov_mat_band_and_constrained_flags(tmp_path):
     ('<vectors><vec from="A" to="B" dx="1" dy="1" dz="1"/></vectors>', "cov-mat"),
     ('<coordinates><point id="A" x="1" y="1"/><cov-mat dim="3" band="0">1 1 1</cov-mat></coordinates>', "dim=3"),
     ('<foo/>', "unsupported element"),
+    ('<point id="Q" x="1" adj="xy"/>', "only one of x and y"),
+    ('<obs from="A"><direction to="A" val="0"/></obs>', "names the same point twice"),
+    ('<obs><distance from="A" to="B" val="-5"/></obs>', "positive length"),
+    ('<obs from="A"><distance to="B" val="5"/><distance to="C" val="6"/><cov-mat dim="2" band="1">1 2 1</cov-mat>'
+     '</obs>', "not positive definite"),
 ])
 def test_errors_carry_file_and_line(tmp_path, snippet, match):
     text = _gkf(extra_obs="\n" + snippet)
     with pytest.raises(FileFormatError, match=match) as e:
         read_gkf(_write(tmp_path, text))
     assert e.value.path and e.value.line is not None and e.value.line > 3
+
+
+def test_undeclared_observed_point_and_bad_parameters(tmp_path):
+    text = _gkf(extra_obs='\n<obs from="A"><direction to="B" val="0"/><direction to="Z" val="30"/></obs>')
+    with pytest.raises(FileFormatError, match="'Z' is observed here but has no x, y") as e:
+        adjust(_write(tmp_path, text))
+    assert e.value.line == text.splitlines().index(next(ln for ln in text.splitlines() if '"Z"' in ln)) + 1
+    with pytest.raises(FileFormatError, match="sigma-apr=0 must be positive"):
+        read_gkf(_write(tmp_path, _gkf().replace('sigma-apr="10"', 'sigma-apr="0"'), "s.gkf"))
 
 
 def test_not_xml_and_missing_stdev(tmp_path):
@@ -135,7 +150,8 @@ def test_free_network_without_datum_points_is_refused(tmp_path):
 
 
 def test_missing_approximate_coordinates_are_computed(tmp_path):
-    text = _gkf().replace('<point id="P" x=', '<point id="P" xx=')
+    text = re.sub(r'(<point id="P") x="[^"]*" y="[^"]*"', r"\1", _gkf())
+    assert 'id="P" adj' in text
     a = adjust(_write(tmp_path, text))
     ref = adjust(_write(tmp_path, _gkf(), "ref.gkf"))
     assert np.allclose(a.gp.problem.value("P"), ref.gp.problem.value("P"), atol=1e-8)

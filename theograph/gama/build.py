@@ -204,16 +204,22 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
         first = min(found.unresolved, key=lambda n: network.points[n].line if n in network.points else 0)
         raise FileFormatError(found.message(), path=network.path,
                               line=network.points[first].line if first in network.points else None)
-    xy, z, orient0 = found.xy, found.z, found.orientation
+    # a point neither fixed nor adjusted is a constant: it keeps the coordinates the file gives it, if any
+    declared = need_xy | need_z
+    xy = {k: v for k, v in found.xy.items() if k in declared or k in xy}
+    z = {k: v for k, v in found.z.items() if k in declared or k in z}
+    orient0 = found.orientation
     prob = Problem()
     for pid in sorted(network.points, key=lambda k: list(network.points).index(k)):
         p = network.points[pid]
         if pid not in used and not (p.adjusted or p.fixed):
             continue
-        if pid not in xy and pid in used and any(o.kind in ("direction", "angle", "distance", "azimuth",
-                                                            "s-distance", "z-angle", "vector")
-                                                 for o in network.observations if pid in (o.frm, o.to, o.bs, o.fs)):
-            raise InputError(f"{network.path}: point {pid!r} has no horizontal coordinates but is observed")
+        plan = [o for o in network.observations if pid in (o.frm, o.to, o.bs, o.fs) and o.kind in
+                ("direction", "angle", "distance", "azimuth", "s-distance", "z-angle", "vector")]
+        if pid not in xy and plan:
+            raise FileFormatError(f"point {pid!r} is observed here but has no x, y and is neither fixed nor "
+                                  f"adjusted in x, y: declare it (<point id=\"{pid}\" adj=\"xy\"/>) or give its "
+                                  f"coordinates", path=network.path, line=plan[0].line)
         w = np.zeros(3)
         if pid in xy:
             w[:2] = xy[pid]

@@ -253,6 +253,9 @@ class _Reader:
             conf_pr = float(params.get("conf-pr", 0.95))
         except ValueError:
             raise self.error("sigma-apr and conf-pr must be numbers", net, "parameters") from None
+        if not sigma_apr > 0 or not 0 < conf_pr < 1:
+            raise self.error(f"sigma-apr={sigma_apr:g} must be positive and conf-pr={conf_pr:g} between 0 and 1",
+                             net, "parameters")
         sigma_act = params.get("sigma-act", "aposteriori")
         if sigma_act not in ("apriori", "aposteriori"):
             raise self.error(f"sigma-act={sigma_act!r}; expected 'apriori' or 'aposteriori'", net, "sigma-act")
@@ -305,8 +308,10 @@ class _Reader:
     def point(self, node, points):
         pid = self.ident(node, "id")
         p = points.get(pid) or GamaPoint(pid, line=node.line)
-        for ax in "xyz":
-            v = self.number(node, ax, required=False)
+        given = {ax: self.number(node, ax, required=False) for ax in "xyz"}
+        if (given["x"] is None) != (given["y"] is None):
+            raise self.error(f"point {pid!r} gives only one of x and y", node, "y" if given["x"] is not None else "x")
+        for ax, v in given.items():
             if v is not None:
                 setattr(p, ax, v)
         for attr in ("fix", "adj"):
@@ -357,7 +362,21 @@ class _Reader:
             for j in range(i, min(i + band, dim - 1) + 1):
                 C[i, j] = C[j, i] = vals[k]
                 k += 1
+        try:
+            np.linalg.cholesky(C)
+        except np.linalg.LinAlgError:
+            raise self.error(f"cov-mat dim={dim} band={band} is not positive definite", c) from None
         return C
+
+    def check(self, o: GamaObservation, node) -> GamaObservation:
+        """Refuse what no adjustment can use: sights from a point to itself, lengths that are not positive."""
+        ends = [o.frm, o.bs, o.fs] if o.kind == "angle" else [o.frm, o.to]
+        if len(set(ends)) < len(ends):
+            raise self.error(f"<{node.tag}> from {o.frm!r} names the same point twice ({', '.join(map(repr, ends))})",
+                             node)
+        if o.kind in ("distance", "s-distance") and not o.value > 0:
+            raise self.error(f"<{node.tag}> val={o.text_value!r} must be a positive length", node, "val")
+        return o
 
     def _stdev(self, node):
         return self.number(node, "stdev", required=False)
@@ -409,7 +428,7 @@ class _Reader:
                                    "azimuth": defaults.azimuth}[kind]
             else:
                 raise self.error(f"unsupported observation <{c.tag}> in <obs>", c)
-            obs.append(o)
+            obs.append(self.check(o, c))
         dirs = [o for o in obs if o.kind == "direction"]
         if dirs and frm is None:
             # Gama needs one stand point per direction set; take it from the directions themselves.
@@ -434,13 +453,14 @@ class _Reader:
                 stdev = self._stdev(c)
                 if stdev is None and dist is not None:
                     stdev = sigma_apr * math.sqrt(dist)
-                obs.append(GamaObservation("dh", self.ident(c, "from"), self.ident(c, "to"), self.number(c, "val"),
-                                           stdev, dist_km=dist, text_value=c.attrib.get("val", ""), line=c.line))
+                obs.append(self.check(GamaObservation("dh", self.ident(c, "from"), self.ident(c, "to"),
+                                                      self.number(c, "val"), stdev, dist_km=dist,
+                                                      text_value=c.attrib.get("val", ""), line=c.line), c))
             elif kind == "vectors":
                 d = np.array([self.number(c, "dx"), self.number(c, "dy"), self.number(c, "dz")])
-                obs.append(GamaObservation("vector", self.ident(c, "from"), self.ident(c, "to"), d, None,
-                                           from_dh=self.number(c, "from_dh", False, 0.0),
-                                           to_dh=self.number(c, "to_dh", False, 0.0), line=c.line))
+                obs.append(self.check(GamaObservation("vector", self.ident(c, "from"), self.ident(c, "to"), d, None,
+                                                      from_dh=self.number(c, "from_dh", False, 0.0),
+                                                      to_dh=self.number(c, "to_dh", False, 0.0), line=c.line), c))
             else:
                 vals = {ax: self.number(c, ax, False) for ax in "xyz"}
                 vals = {k: v for k, v in vals.items() if v is not None}
