@@ -133,3 +133,18 @@ def test_datum_defect_without_constrained_points_is_exit_3(capsys, tmp_path):
     s = json.loads(out)
     assert code == 3 and s["ok"] is False and "datum defect" in s["error"] and "constrained" in s["error"]
     assert _error_line(err) == f"theograph: error: {s['error']}"
+
+
+@needs_data
+def test_starting_values_computed_from_the_observations(capsys):
+    """Niemeier's free stations: with --ignore-approximate both stations are located by resection from
+    their directions and distances, and the result still agrees with Gama's."""
+    gkf = GAMA / "krumm" / "2D" / "Niemeier_DistanceDirection_fix.gkf"
+    code, out, err = _run(capsys, "gama", gkf, "--ignore-approximate", "--compare", gkf.with_suffix(".xml"),
+                          "--json", "-q")
+    s = json.loads(out)
+    assert code == 0 and s["comparison"]["agrees"] and s["comparison"]["differences"] == []
+    assert set(s["computed_starting_values"]) == {"Z108", "Z110"}
+    assert all(v.startswith("free station") for v in s["computed_starting_values"].values())
+    code, out, err = _run(capsys, "gama", gkf, "--ignore-approximate")
+    assert code == 0 and "starting values computed for 2 point(s):" in out and "Z108: free station" in out

@@ -11,8 +11,9 @@ What is read (GNU Gama manual, chapter "XML input data format for gama-local"):
   ``adj`` (``XY``, ``Z``) mark *constrained* coordinates (the datum of a free network);
 - clusters: ``<obs [from=] [orientation=]>`` with ``direction``, ``distance``, ``angle``, ``s-distance``,
   ``z-angle``, ``azimuth``, ``dh``; ``<height-differences>`` with ``dh`` (``dist`` km: sigma = sigma-apr
-  sqrt(D)); ``<vectors>`` with ``vec``; ``<coordinates>`` with ``point``; each optionally with a
-  ``<cov-mat dim= band=>`` (upper band by rows).
+  sqrt(D)); ``<vectors>`` with ``vec``; ``<coordinates>`` with ``point`` (as in gama-local, also a
+  declaration of the point: its ``fix``/``adj`` count); each optionally with a ``<cov-mat dim= band=>``
+  (upper band by rows, positive definite).
 
 Values stay as Gama writes them: metres, gons (or degrees for 'd-m-s' strings), standard deviations in mm
 and cc (arc seconds for angles given in degrees), covariances in mm^2/cc^2.  :mod:`theograph.gama.build`
