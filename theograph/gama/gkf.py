@@ -11,8 +11,9 @@ What is read (GNU Gama manual, chapter "XML input data format for gama-local"):
   ``adj`` (``XY``, ``Z``) mark *constrained* coordinates (the datum of a free network);
 - clusters: ``<obs [from=] [orientation=]>`` with ``direction``, ``distance``, ``angle``, ``s-distance``,
   ``z-angle``, ``azimuth``, ``dh``; ``<height-differences>`` with ``dh`` (``dist`` km: sigma = sigma-apr
-  sqrt(D)); ``<vectors>`` with ``vec``; ``<coordinates>`` with ``point``; each optionally with a
-  ``<cov-mat dim= band=>`` (upper band by rows).
+  sqrt(D)); ``<vectors>`` with ``vec``; ``<coordinates>`` with ``point`` (as in gama-local, also a
+  declaration of the point: its ``fix``/``adj`` count); each optionally with a ``<cov-mat dim= band=>``
+  (upper band by rows, positive definite).
 
 Values stay as Gama writes them: metres, gons (or degrees for 'd-m-s' strings), standard deviations in mm
 and cc (arc seconds for angles given in degrees), covariances in mm^2/cc^2.  :mod:`theograph.gama.build`
@@ -21,6 +22,7 @@ converts to internal units and the world frame.
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import xml.parsers.expat
@@ -213,8 +215,9 @@ class _Reader:
         if m:
             sign = -1.0 if m.group(1) == "-" else 1.0
             d, mi, s = float(m.group(2)), float(m.group(3)), float(m.group(4))
-            if mi >= 60 or s >= 60:
-                raise self.error(f"minutes and seconds must be below 60 in {raw!r}", node, name)
+            # 60 itself is a rounded 59.99...; gama-local reads any value, beyond 60 is a typing error
+            if mi > 60 or s > 60:
+                raise self.error(f"minutes and seconds must not exceed 60 in {raw!r}", node, name)
             return sign * float(rad_from_dms(d, mi, s)), "arcsec"
         return float(rad_from_gon(self.number(node, name))), "cc"
 
@@ -251,6 +254,9 @@ class _Reader:
             conf_pr = float(params.get("conf-pr", 0.95))
         except ValueError:
             raise self.error("sigma-apr and conf-pr must be numbers", net, "parameters") from None
+        if not sigma_apr > 0 or not 0 < conf_pr < 1:
+            raise self.error(f"sigma-apr={sigma_apr:g} must be positive and conf-pr={conf_pr:g} between 0 and 1",
+                             net, "parameters")
         sigma_act = params.get("sigma-act", "aposteriori")
         if sigma_act not in ("apriori", "aposteriori"):
             raise self.error(f"sigma-act={sigma_act!r}; expected 'apriori' or 'aposteriori'", net, "sigma-act")
@@ -271,7 +277,7 @@ class _Reader:
             elif c.tag == "vectors":
                 clusters.append(self.simple_cluster(c, "vectors", "vec", sigma_apr))
             elif c.tag == "coordinates":
-                clusters.append(self.simple_cluster(c, "coordinates", "point", sigma_apr))
+                clusters.append(self.simple_cluster(c, "coordinates", "point", sigma_apr, points))
             else:
                 raise self.error(f"unsupported element <{c.tag}> in <points-observations>", c)
         for cl in clusters:
@@ -303,8 +309,10 @@ class _Reader:
     def point(self, node, points):
         pid = self.ident(node, "id")
         p = points.get(pid) or GamaPoint(pid, line=node.line)
-        for ax in "xyz":
-            v = self.number(node, ax, required=False)
+        given = {ax: self.number(node, ax, required=False) for ax in "xyz"}
+        if (given["x"] is None) != (given["y"] is None):
+            raise self.error(f"point {pid!r} gives only one of x and y", node, "y" if given["x"] is not None else "x")
+        for ax, v in given.items():
             if v is not None:
                 setattr(p, ax, v)
         for attr in ("fix", "adj"):
@@ -355,15 +363,30 @@ class _Reader:
             for j in range(i, min(i + band, dim - 1) + 1):
                 C[i, j] = C[j, i] = vals[k]
                 k += 1
+        try:
+            np.linalg.cholesky(C)
+        except np.linalg.LinAlgError:
+            raise self.error(f"cov-mat dim={dim} band={band} is not positive definite", c) from None
         return C
+
+    def check(self, o: GamaObservation, node) -> GamaObservation:
+        """Refuse what no adjustment can use: sights from a point to itself, lengths that are not positive."""
+        ends = [o.frm, o.bs, o.fs] if o.kind == "angle" else [o.frm, o.to]
+        if len(set(ends)) < len(ends):
+            raise self.error(f"<{node.tag}> from {o.frm!r} names the same point twice ({', '.join(map(repr, ends))})",
+                             node)
+        if o.kind in ("distance", "s-distance") and not o.value > 0:
+            raise self.error(f"<{node.tag}> val={o.text_value!r} must be a positive length", node, "val")
+        return o
 
     def _stdev(self, node):
         return self.number(node, "stdev", required=False)
 
     def obs_cluster(self, node, defaults: GamaDefaults, sigma_apr: float) -> GamaCluster:
         frm = self.ident(node, "from", required=False)
-        ori = node.attrib.get("orientation")
-        orientation = float(rad_from_gon(float(ori))) if ori not in (None, "") else None
+        ori = self.number(node, "orientation", required=False)
+        orientation = float(rad_from_gon(ori)) if ori is not None else None
+        from_dh = self.number(node, "from_dh", False, 0.0)  # the instrument height of the whole set
         obs = []
         for c in node.children:
             if c.tag == "cov-mat":
@@ -389,7 +412,7 @@ class _Reader:
                 else:
                     val = self.number(c, "val")
                 o = GamaObservation(kind, f, to, val, self._stdev(c), angle_unit=unit,
-                                    from_dh=self.number(c, "from_dh", False, 0.0),
+                                    from_dh=self.number(c, "from_dh", False, from_dh),
                                     to_dh=self.number(c, "to_dh", False, 0.0), text_value=c.attrib["val"],
                                     line=c.line)
                 if kind == "direction" and frm is not None and f != frm:
@@ -406,7 +429,7 @@ class _Reader:
                                    "azimuth": defaults.azimuth}[kind]
             else:
                 raise self.error(f"unsupported observation <{c.tag}> in <obs>", c)
-            obs.append(o)
+            obs.append(self.check(o, c))
         dirs = [o for o in obs if o.kind == "direction"]
         if dirs and frm is None:
             # Gama needs one stand point per direction set; take it from the directions themselves.
@@ -419,7 +442,7 @@ class _Reader:
         self._check_stdevs(cl)
         return cl
 
-    def simple_cluster(self, node, kind, child_tag, sigma_apr) -> GamaCluster:
+    def simple_cluster(self, node, kind, child_tag, sigma_apr, points=None) -> GamaCluster:
         obs = []
         for c in node.children:
             if c.tag == "cov-mat":
@@ -431,13 +454,14 @@ class _Reader:
                 stdev = self._stdev(c)
                 if stdev is None and dist is not None:
                     stdev = sigma_apr * math.sqrt(dist)
-                obs.append(GamaObservation("dh", self.ident(c, "from"), self.ident(c, "to"), self.number(c, "val"),
-                                           stdev, dist_km=dist, text_value=c.attrib.get("val", ""), line=c.line))
+                obs.append(self.check(GamaObservation("dh", self.ident(c, "from"), self.ident(c, "to"),
+                                                      self.number(c, "val"), stdev, dist_km=dist,
+                                                      text_value=c.attrib.get("val", ""), line=c.line), c))
             elif kind == "vectors":
                 d = np.array([self.number(c, "dx"), self.number(c, "dy"), self.number(c, "dz")])
-                obs.append(GamaObservation("vector", self.ident(c, "from"), self.ident(c, "to"), d, None,
-                                           from_dh=self.number(c, "from_dh", False, 0.0),
-                                           to_dh=self.number(c, "to_dh", False, 0.0), line=c.line))
+                obs.append(self.check(GamaObservation("vector", self.ident(c, "from"), self.ident(c, "to"), d, None,
+                                                      from_dh=self.number(c, "from_dh", False, 0.0),
+                                                      to_dh=self.number(c, "to_dh", False, 0.0), line=c.line), c))
             else:
                 vals = {ax: self.number(c, ax, False) for ax in "xyz"}
                 vals = {k: v for k, v in vals.items() if v is not None}
@@ -445,6 +469,9 @@ class _Reader:
                     raise self.error("an observed coordinate point needs x, y and/or z", c)
                 if ("x" in vals) != ("y" in vals):
                     raise self.error("observed coordinates need both x and y (or neither)", c)
+                # as in gama-local, a point here is also declared: its fix/adj flags count and its
+                # observed coordinates are its approximate ones
+                self.point(c, points)
                 obs.append(GamaObservation("coordinates", self.ident(c, "id"), None, vals, None, line=c.line))
         if not obs:
             raise self.error(f"<{kind}> without observations", node)
@@ -468,6 +495,22 @@ class _Reader:
 def read_gkf(path) -> GamaNetwork:
     """Read a gama-local XML input file.  Raises :class:`FileFormatError` with file, line and field."""
     return _Reader(Path(path)).read()
+
+
+def without_approximate(network: GamaNetwork) -> GamaNetwork:
+    """A copy of ``network`` without its approximate values: the coordinates of adjusted points (x and y
+    of 'xy', z of 'z') and the sets' ``orientation`` attributes.  Fixed and constrained coordinates stay:
+    they are the datum."""
+    out = copy.deepcopy(network)
+    for p in out.points.values():
+        free = p.adjusted - p.fixed - p.constrained
+        if "xy" in free:
+            p.x = p.y = None
+        if "z" in free:
+            p.z = None
+    for cl in out.clusters:
+        cl.orientation = None
+    return out
 
 
 def stdev_to_internal(o: GamaObservation) -> float:
