@@ -4,7 +4,8 @@ stopped in a local minimum far from the instrument's truth; these checks catch t
 - a principal point off the sensor;
 - a camera's projection centre further from the rotation centre than a tenth of the station's shortest line
   of sight (the eccentricity of a camera on a theodolite or pan-tilt head is centimetres);
-- a focal length that moved by more than a factor of two from its start;
+- a focal length that is not positive (a mirror-image solution) or moved by more than a factor of two from its
+  start;
 - sigma0 above 3 (the residuals three times the stated noise: a wrong minimum, or a model error).
 """
 
@@ -51,7 +52,9 @@ def implausible(problem, result, cameras: dict, starts: dict) -> list[str]:
         if w is not None and h is not None and not (0.0 <= cx <= w and 0.0 <= cy <= h):
             reasons.append(f"the principal point of {c} ({cx:.1f}, {cy:.1f}) px is off its {w} x {h} px sensor")
         f0, f = starts.get(c), vec[INTRINSIC_INDEX["focal_px"]]
-        if f0 and not (f0 / FOCAL_FACTOR <= f <= f0 * FOCAL_FACTOR):
+        if f <= 0:
+            reasons.append(f"the focal length of {c} is {f:.1f} px: a mirror image of the solution")
+        elif f0 and not (f0 / FOCAL_FACTOR <= f <= f0 * FOCAL_FACTOR):
             reasons.append(f"the focal length of {c} moved from {f0:.1f} px to {f:.1f} px")
     shortest = _shortest_sights(problem)
     for v, vec in values.values():

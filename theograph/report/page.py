@@ -68,7 +68,8 @@ footer { margin-top: 40px; color: var(--muted); font-size: 12px; border-top: 1px
 @media print { nav { display: none; } h2 { break-before: auto; } figure { break-inside: avoid; } }
 """
 
-SECTIONS = (("summary", "Summary"), ("statistics", "Statistics"), ("observability", "Observability"),
+SECTIONS = (("summary", "Summary"), ("starting", "Starting values"), ("statistics", "Statistics"),
+            ("observability", "Observability"),
             ("parameters", "Parameters"), ("points", "Points"), ("residuals", "Residuals per station"),
             ("images", "Per image"), ("blunders", "Blunder list"), ("iterations", "Iteration log"))
 
@@ -84,7 +85,7 @@ def render_html(content: Content, options: S.Options | None = None) -> str:
         raise InputError(f"the number of listed blunders must be >= 0, got {o.max_blunders}")
     test = S.global_test(content, o)
     body = [S.header(content, o, test), S.contents(list(SECTIONS)), S.summary(content, o),
-            S.statistics(content, o, test), S.observability(content, o), S.parameters(content, o),
+            S.starting(content, o), S.statistics(content, o, test), S.observability(content, o), S.parameters(content, o),
             S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
             S.iterations(content, o)]
     version = content.data.get("theograph_version", "")

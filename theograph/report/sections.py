@@ -350,6 +350,13 @@ def observability(c: Content, o: Options) -> str:
             html.append(f'<li><span class="kind {e(f.get("kind", ""))}">{e(f.get("kind", "finding"))}</span> '
                         f'{e(f["message"])}{extra}</li>')
         html.append("</ul>")
+    inflated = obs.get("inflated") or []
+    if inflated:
+        html.append(f"<p>Determined, but only weakly separated from others: the variance of these parameters is "
+                    f"inflated {e(fmt.significant(obs.get('inflation_limit', 100.0), 3))} times or more by their "
+                    "correlations (the correlations are in the parameter tables' correlation matrix).</p>")
+        html.append(_table(["parameter", "variance inflation"],
+                           [[r["parameter"], fmt.significant(r["inflation"], 3)] for r in inflated[:30]]))
     und = [f"{v.name}.{p.name}" for v in c.stations + c.cameras for p in v.parameters if p.undetermined]
     if und:
         html.append(f"<p>Marked undetermined in the tables below: {e(', '.join(und))}. Their values are not "
@@ -360,6 +367,30 @@ def observability(c: Content, o: Options) -> str:
 
 
 # ----------------------------------------------------------------------------------- parameters
+def starting(c: Content, o: Options) -> str:
+    """How the starting values the project file did not give were found, and any restart."""
+    sv = c.data.get("starting_values") or {}
+    notes, restarts = sv.get("notes") or [], sv.get("restarts") or []
+    html = ['<section id="starting"><h2>Starting values</h2>']
+    if not notes and not restarts:
+        html.append("<p>The project file gives every starting value; none was computed.</p></section>")
+        return "".join(html)
+    if notes:
+        html.append(_table(["variable", "parameters", "how"],
+                           [[n["variable"], ", ".join(n["parameters"]), n["how"]] for n in notes]))
+    if restarts:
+        rows = [[str(r["hypothesis"]) + (" (kept)" if r.get("kept") else ""),
+                 fmt.significant(r["cost"], 6) if "cost" in r else "failed",
+                 "; ".join(r.get("implausible") or []) or r.get("error", "plausible")]
+                for r in restarts if "hypothesis" in r]
+        html.append("<p>The first solve ended implausibly or failed; it was restarted from the other starting "
+                    "hypotheses and the best kept.</p>")
+        html.append(_table(["hypothesis", "cost", "outcome"], rows))
+        html += [f"<p class=warnbox>{e(r['note'])}</p>" for r in restarts if "note" in r]
+    html.append("</section>")
+    return "".join(html)
+
+
 def _state_text(p) -> str:
     if p.state == "prior":
         if p.prior_value is not None:
