@@ -100,6 +100,29 @@ def test_calibrate_text_shows_units_and_observability(simulated, tmp_path, capsy
     assert "valid" in capsys.readouterr().out
 
 
+def test_calibrate_prints_the_robust_scale_and_warns_when_many_are_downweighted(simulated, tmp_path, capsys):
+    proj = _edit(simulated, tmp_path / "rob", 'type = "sighting"', 'type = "sighting"\nrobust = "tukey"')
+    assert main(["calibrate", str(proj), "--out", str(tmp_path / "r1"), "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "Robust estimation:" in out and "estimated from the residuals" in out and "WARNING" not in out
+    # 6 of the 40 sightings 30" off in Hz (sigma 1"): 15 % down-weighted, more than blunders usually are
+    rows = (proj.parent / "sightings.csv").read_text().splitlines()
+    data = [i for i, r in enumerate(rows) if r.startswith("TS")]
+    for i in data[1:40:7]:
+        cells = rows[i].split(",")
+        cells[2] = repr(float(cells[2]) + 30.0 / 3600.0)
+        rows[i] = ",".join(cells)
+    (proj.parent / "sightings.csv").write_text("\n".join(rows) + "\n")
+    assert main(["calibrate", str(proj), "--out", str(tmp_path / "r2"), "--json", "-q"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    (g,) = s["robust"]
+    assert g["group"] == "sighting" and g["scaling"] == "estimated" and g["n_observations"] == len(data)
+    assert g["n_downweighted"] >= 6 and s["warnings"] == [g["warning"]] and "down-weighted" in g["warning"]
+    assert read_result(s["result"])["robust"][0]["warning"] == g["warning"]
+    assert main(["calibrate", str(proj), "--out", str(tmp_path / "r3"), "-q"]) == 0
+    assert f"WARNING: {g['warning']}" in capsys.readouterr().out
+
+
 def test_invalid_project_exits_2_with_file_line_field(simulated, tmp_path, capsys):
     bad = _edit(simulated, tmp_path / "bad", 'free = ["x", "y", "z", "orientation"',
                 'free = ["x", "y", "z", "orientatoin"')

@@ -143,6 +143,15 @@ def test_built_problem_has_every_family_and_point(tmp_path):
     assert prob["ST/CAM"].params["ecc_z"] == pytest.approx(0.035)
 
 
+def test_robust_key_gives_the_kernel_and_its_scaling(tmp_path):
+    text = PROJECT.replace('type = "image"', 'type = "image"\nrobust = {kernel = "huber", k = 2.0, scale = "a-priori"}')
+    text = text.replace('type = "sighting"', 'type = "sighting"\nrobust = "tukey"')
+    fams = {f.name: f.robust for f in build_problem(load_project(write_project(tmp_path, text))).problem.families}
+    assert (fams["images"].name, fams["images"].k, fams["images"].scaling) == ("huber", 2.0, "a-priori")
+    assert (fams["sightings"].name, fams["sightings"].k, fams["sightings"].scaling) == ("tukey", 4.6851, "estimated")
+    assert fams["distances"] is None
+
+
 def test_control_points_in_a_map_grid_reach_the_local_frame(tmp_path):
     # The origin itself, in UTM 50N by pyproj directly, must land at the local origin.
     from pyproj import Transformer
@@ -184,6 +193,8 @@ BROKEN = [
     ("project.toml", 'schema = "theograph.project/1"', 'schema = "theograph.project/9"', "project.toml", 0,
      "schema", "expected schema"),
     ("project.toml", "[control]", "[controls]", "project.toml", 0, "controls", "did you mean 'control'"),
+    ("project.toml", 'type = "image"', 'type = "image"\nrobust = {kernel = "tukey", scale = "fixed"}', "project.toml",
+     1, "observations[0].robust.scale", "expected one of 'estimated', 'a-priori', got 'fixed'"),
     ("project.toml", "origin = [116.4, 39.9, 50.0]", "origin = [116.4, 39.9]", "project.toml", 0, "frame.origin",
      "expected 3 numbers"),
     ("project.toml", 'free = ["orientation", "collimation"]', 'free = ["orientation", "collimation"]\n'

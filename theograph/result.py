@@ -57,7 +57,9 @@ class Result:
     ``problem`` is a frozen snapshot of the problem at the solution; ``residuals`` per family;
     ``marginals`` variable name -> marginal covariance (a priori, internal units^2) of its estimated
     components; ``covariances`` answers joint queries (None when none were computed); ``undetermined``
-    the labels held at their start values because the data cannot determine them (NaN sigmas)."""
+    the labels held at their start values because the data cannot determine them (NaN sigmas); ``robust``
+    per robust observation group its scale and down-weighted observations
+    (:class:`theograph.robust.RobustGroup`, with a warning where too many were down-weighted)."""
 
     problem: object
     converged: bool
@@ -74,6 +76,7 @@ class Result:
     undetermined: frozenset[str] = frozenset()
     seconds: float = 0.0
     datum: str = ""  # words for a datum correction applied to the covariances ('' for none)
+    robust: tuple = ()
 
     # ----- statistics ------------------------------------------------------------------------------
     @property

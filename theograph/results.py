@@ -161,6 +161,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
         "covariance": covariance,
         "residuals": residuals,
         **({"joint_covariance": joint} if joint else {}),
+        **({"robust": [g.to_dict() for g in result.robust]} if result.robust else {}),
     }
     if observations:
         out["observations"] = observations_section(prob)

@@ -4,7 +4,8 @@
   ``sigma_k^2 = v_k^T P_k v_k / r_k`` (``r_k`` the group's redundancy from
   :func:`theograph.statistics.observation_statistics`), re-solving with re-scaled weights until the components
   settle (equivalent at convergence to Helmert/BIQUE for block-diagonal groups);
-- :func:`robust_adjustment`: least squares, then the robust kernel on the chosen groups, re-solved.
+- :func:`robust_adjustment`: least squares, then the robust kernel on the chosen groups, re-solved (its
+  scale estimated from the residuals by default, :mod:`theograph.robust`).
 """
 
 from __future__ import annotations
@@ -168,7 +169,9 @@ def variance_components(problem, groups=None, settings=None, max_iterations: int
 class RobustAdjustment:
     """A robust (IRLS) solution as the alternative to testing: ``result``, per observation its final
     ``weights`` (concatenated over the robustified families, one per observation) with ``labels``;
-    ``downweighted`` the observations with weight below 0.5, smallest first."""
+    ``downweighted`` the observations with weight below :data:`theograph.robust.DOWNWEIGHTED`, smallest
+    first; ``groups`` per group the scale used and the count down-weighted (``result.robust``), with
+    ``warnings`` where more than a tenth of a group was."""
 
     result: object
     labels: list
@@ -177,19 +180,31 @@ class RobustAdjustment:
 
     @property
     def downweighted(self) -> np.ndarray:
-        idx = np.flatnonzero(self.weights < 0.5)
+        from theograph.robust import DOWNWEIGHTED
+
+        idx = np.flatnonzero(self.weights < DOWNWEIGHTED)
         return idx[np.argsort(self.weights[idx])]
+
+    @property
+    def groups(self) -> tuple:
+        return self.result.robust
+
+    @property
+    def warnings(self) -> list[str]:
+        return [g.warning for g in self.groups if g.warning]
 
 
 def robust_adjustment(problem, kernel: str = "huber", k: float | None = None, groups=None, settings=None,
-                      keep: bool = False) -> RobustAdjustment:
+                      keep: bool = False, scaling: str = "estimated") -> RobustAdjustment:
     """Solve with a robust kernel (:func:`theograph.robust.kernel`) on the families of ``groups`` (default:
     all except priors and datum).  The solver converges by least squares first, then re-weights.
-    ``keep``: leave the kernels on the families (otherwise the previous ones are restored)."""
+    ``scaling``: 'estimated' (the residual scale per group from the data, re-estimated while iterating) or
+    'a-priori' (the threshold ``k`` in a-priori sigmas).  ``keep``: leave the kernels on the families
+    (otherwise the previous ones are restored)."""
     from theograph.robust import kernel as make_kernel
     from theograph.solver import SolverSettings, solve
 
-    kern = make_kernel(kernel, k)
+    kern = make_kernel(kernel, k, scaling)
     fams = [f for f in problem.families if f.group not in SKIP_GROUPS and not f.is_prior
             and (groups is None or f.group in groups)]
     if not fams:

@@ -19,6 +19,7 @@ from theograph.factors.priors import ParameterPriors
 from theograph.graph import Problem
 from theograph.observability import analyse_with_priors
 from theograph.result import Covariances, FamilyResiduals, IterationRecord, Result, expand_held
+from theograph.robust import SCALE_TOLERANCE, rescale, reset_scales, robust_groups
 
 
 @dataclass
@@ -104,7 +105,11 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
     Jacobians (most steps are accepted, and an accepted step's evaluation is then the next linearisation).
     Where the linear model predicts a decrease too small to go on, an undamped least-squares step is not
     taken (the current point is the solution); any other such step is evaluated without Jacobians and is
-    the last, if the cost confirms the prediction."""
+    the last, if the cost confirms the prediction.  In the robust phase the kernels' scales are estimated
+    from the residuals at the start and after every accepted step; it ends only once they have settled."""
+    n_unknowns = problem.structure.n_estimated
+    if robust:
+        evaluated, _ = rescale(evaluated, _n_rows(evaluated, problem), n_unknowns)
     cost = problem.cost(evaluated, robust=robust)
     # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
     # at a lower cost: the robust phase starts damped, next to the least-squares solution.
@@ -162,6 +167,14 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                     evaluated = problem.reweight(evaluated, robust)
                     cost = problem.cost(evaluated, robust=robust)
                 linearised = not last
+                if robust:
+                    evaluated, moved = rescale(evaluated, _n_rows(evaluated, problem), n_unknowns)
+                    if moved > SCALE_TOLERANCE:
+                        decrease = np.inf  # the cost itself changed with the scale: not the end yet
+                        if last:
+                            evaluated = problem.evaluate(jacobians=True, robust=True)
+                            linearised = True
+                    cost = problem.cost(evaluated, robust=robust)
                 system = None
                 lam = lam * 0.1 if lam > 0 else 0.0
                 _log(settings, f"iteration {it}: cost {cost:.9g}, lambda {lam:.2g}")
@@ -201,6 +214,7 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
     if st.n_estimated == 0:
         raise InputError("nothing to estimate: every parameter is fixed")
     problem.reweight()  # observation weights that depend on the state: at the starting values
+    reset_scales(problem)  # the robust scales are this solve's own estimates
     evaluated = problem.evaluate(jacobians=True, robust=False)
     n_rows = _n_rows(evaluated, problem)
     if n_rows < st.n_estimated:
@@ -270,7 +284,7 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
         covariances = covariances.with_held(covariances.held, snapshot)
     return Result(snapshot, converged, reason, tuple(records), cost_initial, cost, n_rows, st.n_estimated,
                   report, tuple(residuals), marginals, covariances, frozenset(undetermined),
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0, robust=robust_groups(evaluated, n_rows, st.n_estimated))
 
 
 def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", undetermined=frozenset(),

@@ -82,6 +82,7 @@ def run(args):
         format_correlations,
         format_estimates,
         format_points,
+        format_robust,
         format_statistics,
         format_tests,
         save,
@@ -139,6 +140,9 @@ def run(args):
     else:
         say(args, format_statistics(data))
         say(args, "")
+        if data.get("robust"):
+            say(args, format_robust(data))
+            say(args, "")
         say(args, format_estimates(data, show_fixed=args.show_fixed))
         say(args, "")
         unknown = [n for n, p in data["points"].items() if p.get("kind") == "unknown"]

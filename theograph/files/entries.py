@@ -12,6 +12,7 @@ from pathlib import Path
 from theograph.errors import InputError
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.geodesy.angles import parse_angle
+from theograph.robust import ESTIMATED, SCALINGS
 from theograph.units import ANGLE_UNITS, LENGTH_UNITS
 
 ROBUST_KERNELS = ("huber", "cauchy", "tukey")
@@ -111,21 +112,24 @@ def file(doc: TomlDocument, table: dict, path: tuple, base: Path) -> Path:
 
 
 def robust(doc, table, path):
+    """The entry's ``robust`` key: ``(kernel, k or None, scaling)``, or None without one."""
     value = table.get("robust")
     if value is None:
         return None
+    where = path + ("robust",)
+    scaling = ESTIMATED
     if isinstance(value, str):
         kernel, k = value, None
     elif isinstance(value, dict):
-        check_keys(doc, value, ("kernel", "k"), path + ("robust",))
-        kernel = string(doc, value, "kernel", path + ("robust",))
+        check_keys(doc, value, ("kernel", "k", "scale"), where)
+        kernel = string(doc, value, "kernel", where)
         k = value.get("k")
         if k is not None and (isinstance(k, bool) or not isinstance(k, (int, float)) or k <= 0):
-            raise doc.error(f"expected a positive number, got {k!r}", path + ("robust", "k"))
+            raise doc.error(f"expected a positive number, got {k!r}", where + ("k",))
+        scaling = string(doc, value, "scale", where, ESTIMATED, SCALINGS)
     else:
-        raise doc.error(f"expected a kernel name or {{kernel = .., k = ..}}, got {value!r}", path + ("robust",))
+        raise doc.error(f"expected a kernel name or {{kernel = .., k = .., scale = ..}}, got {value!r}", where)
     if kernel not in ROBUST_KERNELS:
-        raise doc.error(f"unknown robust kernel {kernel!r}; expected one of {', '.join(ROBUST_KERNELS)}",
-                        path + ("robust",))
-    return (kernel, None if k is None else float(k))
+        raise doc.error(f"unknown robust kernel {kernel!r}; expected one of {', '.join(ROBUST_KERNELS)}", where)
+    return (kernel, None if k is None else float(k), scaling)
 

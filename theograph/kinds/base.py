@@ -101,7 +101,7 @@ class Observations:
     name: str
     role: str
     lines: list[int]
-    robust: tuple[str, float | None] | None
+    robust: tuple[str, float | None, str] | None  # kernel, threshold, scaling (theograph.robust.kernel)
 
     kind: ClassVar[str] = "observations"  # the kind's name, set by each kind's table class
 
@@ -190,7 +190,7 @@ class BuildContext:
     def robust(self, obs: Observations):
         from theograph.robust import kernel
 
-        return None if obs.robust is None else kernel(obs.robust[0], obs.robust[1])
+        return None if obs.robust is None else kernel(*obs.robust)
 
 
 @dataclass

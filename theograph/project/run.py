@@ -213,6 +213,18 @@ def format_statistics(data: dict) -> str:
     return text if test is None else text + "\n" + test
 
 
+def format_robust(data: dict) -> str:
+    """Per robust observation group: the kernel, the scale it used (estimated or a priori), how many
+    observations it down-weighted, and a WARNING line where that was more than a tenth ('' without robust
+    kernels)."""
+    groups = data.get("robust") or []
+    if not groups:
+        return ""
+    lines = ["Robust estimation:"] + [f"  {g['text']}" for g in groups]
+    lines += [f"WARNING: {g['warning']}" for g in groups if g["warning"]]
+    return "\n".join(lines)
+
+
 def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
     """The global test in words: the variance factor against its two-sided chi-square bounds (None without
     redundancy)."""
@@ -311,6 +323,8 @@ def summary(data: dict, result_path=None) -> dict:
             "reason": data["solver"]["reason"], "iterations": len(data["solver"]["iterations"]),
             "sigma0": st.get("sigma0"), "dof": st["dof"], "n_rows": st["n_rows"], "n_parameters": st["n_parameters"],
             "observability": {"ok": obs.get("ok"), "findings": [f["message"] for f in obs.get("findings", [])]},
+            "robust": data.get("robust", []),
+            "warnings": [g["warning"] for g in data.get("robust", []) if g["warning"]],
             "result": None if result_path is None else str(result_path), "estimates": est,
             "points": {n: {"xyz_m": p["xyz_m"], "sigma_m": p.get("sigma_m")} for n, p in data["points"].items()
                        if not p.get("fixed")}}
