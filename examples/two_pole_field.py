@@ -28,7 +28,7 @@ from theograph.documents.doc002.baseline import (
     reprojection_mean_abs,
     two_pole_linear,
 )
-from theograph.documents.doc002.experiment import lm_covariance, simulate_sightings
+from theograph.documents.doc002.experiment import simulate_sightings
 from theograph.documents.doc002.rigorous import (
     TwoPoleSettings,
     calibrate_two_pole,
@@ -88,7 +88,7 @@ def main(seed: int = 7, survey_sigma_m: float = 0.005, sighting_sigma_arcsec: fl
     lin5 = two_pole_linear(meas, variant="eq5")
     fixed = default_lm_fixed("rigid") + ("t_x",)
     lm = refine_doc002(obs, lin.params, model="rigid", t_x="fixed", fixed=default_lm_fixed("rigid"))
-    C = lm_covariance(lm, fixed)
+    C = lm.covariance
     lm_sigma = {k: (math.nan if k in fixed else float(np.sqrt(C[i, i]))) for i, k in enumerate(PARAM_NAMES)}
     lm_sigma["h_plus_c_y"] = lm_sigma["c_y"]   # h held: h + c_y moves with c_y
 

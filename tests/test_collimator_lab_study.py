@@ -84,6 +84,8 @@ def test_study_rows_csv_and_plot(tmp_path):
     assert big["pa"]["theory_um"] == pytest.approx(21.7, rel=0.02)
     assert big["pa"]["bias_um"] == pytest.approx(big["pa"]["theory_um"], abs=2.0)
     assert abs(big["rig"]["bias_um"]) < 1.0 and big["rig"]["n_ok"] == 3
+    assert all(r["n_failed"] == 0 == r["n_errors"] for r in res.rows)
+    assert all(t[f"{m}_failure"] == "" for t in res.trials for m in METHODS)
     path = write_csv(res, tmp_path / "c.csv")
     header = path.read_text().splitlines()[0].split(",")
     for col in ("x0_mm", "method", "parameter", "bias_um", "scatter_um", "rms_um", "reported_sigma_um", "theory_um"):
@@ -100,3 +102,21 @@ def test_command_line(tmp_path, capsys):
     assert summary["studies"]["table1"]["levels"] == [pytest.approx(0.1)]
     assert (out / "collimator_table1.csv").exists() and (out / "collimator_table1_trials.csv").exists()
     assert cli_main(["experiment", "collimator", "--study", "table1", "--trials", "1", "--out", str(out)]) == 2
+
+
+def test_a_failing_rigorous_fit_is_recorded_with_its_reason(monkeypatch):
+    from theograph.documents.doc001 import experiment
+
+    def indeterminate(readings, settings, camera):
+        if settings.zeros == "shared":  # the 'rigabs' fit: GTSAM's own exception, as its wrapper raises it
+            raise RuntimeError("Indeterminant linear system detected while working near variable 0")
+        return real(readings, settings, camera=camera)
+
+    real = experiment.solve_lab
+    monkeypatch.setattr(experiment, "solve_lab", indeterminate)
+    res = run_study("offset", trials=2, levels=(0.5,), workers=1, seed=2)
+    assert {t["rigabs_failure"] for t in res.trials} == {"RuntimeError: Indeterminant linear system detected "
+                                                         "while working near variable 0"}
+    rows = {(r["method"], r["parameter"]): r for r in res.rows}
+    assert rows["rigabs", "f"]["n_failed"] == 2 == rows["rigabs", "f"]["n_errors"] and rows["rigabs", "f"]["n_ok"] == 0
+    assert rows["rig", "f"]["n_failed"] == 0 and rows["rig", "f"]["n_ok"] == 2

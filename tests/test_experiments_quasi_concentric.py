@@ -115,12 +115,63 @@ def test_failed_trials_are_reported_not_raised():
     s = QuasiConcentricScenarioSettings(placements_px=((0.0, 0.0),), image_noise_px=0.0)
     out = qx.sweep_trial(Trial(0, 0.0, 0, 1, qx.TrialPayload(s)))
     assert out["doc_converged"] == 0.0 and out["rig_converged"] == 0.0 and np.isnan(out["doc_f_px"])
+    assert out["doc_failure"] == out["rig_failure"] and out["doc_failure"].startswith("initial values: Observab")
     # With noise the initial values exist but the document's LM does not converge (f and k are not
-    # separable from one radius): the trial is kept, flagged, and left out of the statistics.
+    # separable from one radius): the trial is kept, flagged with its reason, and left out of the statistics.
     noisy = qx.sweep_trial(Trial(0, 0.3, 0, 1, qx.TrialPayload(replace(s, image_noise_px=0.3))))
     assert noisy["doc_converged"] == 0.0 and np.isfinite(noisy["doc_f_px"])
+    assert noisy["doc_failure"].startswith("not converged: ")
     rows = qx.summarise(qx.SWEEPS["image-noise"], [[out, noisy]])
     assert rows[0]["n_trials"] == 2 and rows[0]["doc_converged"] == 0 and np.isnan(rows[0]["doc_rms_f_px"])
+    assert rows[0]["doc_failed"] == 2 and rows[0]["doc_errors"] == 1 and rows[0]["rig_failed"] == 2
+
+
+ONE_RADIUS = ((0.0, 0.0), (-384.0, -384.0), (384.0, -384.0), (-384.0, 384.0), (384.0, 384.0))
+
+
+def test_one_radius_design_the_document_lm_says_it_did_not_converge_and_why():
+    # Issue 15: f and k inseparable from one radius; with 0.3 px noise the LM crawls towards k ~ 200 (f ~ 13800
+    # px after 100 iterations) and used to return that with a finite sigma and nothing said.
+    sc = make_quasi_concentric_scenario(QuasiConcentricScenarioSettings(placements_px=ONE_RADIUS), rng=4)
+    init, _ = initial_values_doc000(sc.observations(), sc.f_init, sc.o_c_given)
+    ref = refine_doc000(sc.observations(), init)
+    assert not ref.converged and ref.iterations == 100 and abs(ref.params.f - 20000.0) > 3000.0
+    assert ref.reason == "100 iterations reached before a tolerance was met"
+    assert len(ref.warnings) == 1 and "did not converge" in ref.warnings[0]
+    assert "the last step moved mainly f, k:" in ref.warnings[0]
+    # Noise-free the normal matrix is singular along (f, k): their sigmas are unbounded, the rest are not.
+    exact = make_quasi_concentric_scenario(QuasiConcentricScenarioSettings(placements_px=ONE_RADIUS,
+                                                                           image_noise_px=0.0), rng=4)
+    init, _ = initial_values_doc000(exact.observations(), exact.f_init, exact.o_c_given)
+    ref = refine_doc000(exact.observations(), init)
+    sig = np.sqrt(np.diag(ref.covariance))
+    assert ref.converged and ref.unbounded == ("f", "k") and np.all(np.isinf(sig[:2])) and np.all(np.isfinite(sig[2:]))
+    assert ref.warnings == (ref.warnings[0],) and ref.warnings[0].startswith("The data cannot separate f, k")
+    # the trial's row carries both: sigma inf where unbounded, the reason where the LM did not converge
+    row = qx.sweep_trial(Trial(0, 0.0, 0, 1, qx.TrialPayload(replace(exact.settings))))
+    assert np.isinf(row["doc_sigma_f_px"]) and np.isinf(row["doc_sigma_k"]) and np.isfinite(row["doc_sigma_o_cx_mm"])
+    assert row["rig_failure"].startswith("ObservabilityError: The data cannot determine every parameter")
+
+
+def test_an_error_in_one_model_is_recorded_and_the_sweep_goes_on(monkeypatch):
+    calls = []
+
+    def indeterminate(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:  # GTSAM's own exception, as its Python wrapper raises it
+            raise RuntimeError("Indeterminant linear system detected while working near variable 7 (Symbol: 7).")
+        return real(*args, **kwargs)
+
+    real = qx.calibrate_rigorous
+    monkeypatch.setattr(qx, "calibrate_rigorous", indeterminate)
+    res = qx.run_sweep("image-noise", trials=3, levels=(0.3,), workers=1)
+    assert [t["rig_failure"] for t in res.trials] == [
+        "", "RuntimeError: Indeterminant linear system detected while working near variable 7 (Symbol: 7).", ""]
+    assert res.rows[0]["rig_failed"] == 1 and res.rows[0]["rig_errors"] == 1 and res.rows[0]["rig_converged"] == 2
+    assert res.rows[0]["doc_failed"] == 0 and res.rows[0]["doc_converged"] == 3
+    monkeypatch.setattr(qx, "calibrate_rigorous", lambda *a, **k: {}["a mistake in the code"])
+    with pytest.raises(KeyError):  # mistakes in the code are not failures of a model
+        qx.sweep_trial(Trial(0, 0.3, 0, 1, qx.TrialPayload(QuasiConcentricScenarioSettings())))
     with pytest.raises(InputError, match="unknown sweep"):
         qx.run_sweep("nonsense")
     with pytest.raises(InputError, match="levels_per_sweep"):

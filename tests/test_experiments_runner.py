@@ -6,8 +6,18 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from theograph.errors import InputError
-from theograph.experiments.runner import Trial, example_trial, group_by_level, plan_trials, run_trials, trial_seed
+from theograph.errors import ConvergenceError, InputError
+from theograph.experiments.runner import (
+    Trial,
+    attempt,
+    example_trial,
+    failure_counts,
+    group_by_level,
+    not_converged,
+    plan_trials,
+    run_trials,
+    trial_seed,
+)
 
 
 def strip(results):
@@ -71,3 +81,19 @@ def test_dask_local_cluster_gives_the_same_results():
         got2 = run_trials(example_trial, plan, client=client, progress=lambda d, n: seen.append(d))
     assert strip(got) == strip(serial) and strip(got2) == strip(serial)
     assert seen == list(range(1, 11))
+
+
+def test_attempt_records_failures_and_lets_mistakes_through():
+    assert attempt(divmod, 7, 2) == ((3, 1), "")
+
+    def fails(exc):
+        raise exc
+
+    assert attempt(fails, ConvergenceError("no minimum\nsecond line")) == (None, "ConvergenceError: no minimum")
+    assert attempt(fails, RuntimeError("Indeterminant linear system"))[1] == "RuntimeError: Indeterminant linear system"
+    assert attempt(fails, np.linalg.LinAlgError("Singular matrix"))[1] == "LinAlgError: Singular matrix"
+    for mistake in (TypeError("x"), NotImplementedError("y"), KeyError("z")):
+        with pytest.raises(type(mistake)):
+            attempt(fails, mistake)
+    rows = [{"m_failure": ""}, {"m_failure": not_converged("100 iterations")}, {"m_failure": "RuntimeError: a"}, {}]
+    assert failure_counts(rows, "m") == {"m_failed": 2, "m_errors": 1}

@@ -50,6 +50,15 @@ def test_lm_recovers_rigid_invariants_noise_free():
         assert got[name] == pytest.approx(want[name], abs=1e-10), name
     np.testing.assert_allclose(got["t_pitched"], want["t_pitched"], atol=1e-8)
     assert lm.params.t_z == pytest.approx(sc.truth.t_z, abs=1e-8)
+    # h and c_y are not separately determined: their sigmas are unbounded, and the LM says so
+    sig = np.sqrt(np.diag(lm.covariance))
+    assert lm.unbounded == ("h", "c_y") and np.all(np.isinf(sig[[1, 3]])) and np.all(np.isfinite(sig[[0, 2, 4, 7]]))
+    assert lm.warnings == (lm.warnings[0],) and lm.warnings[0].startswith("The data cannot separate h, c_y")
+    held = refine_doc002(sc.measurements.to_observations(), lin.params, model="rigid", fixed=("h",))
+    assert held.unbounded == () and held.warnings == () and held.covariance[1, 1] == 0.0
+    short = refine_doc002(sc.measurements.to_observations(), lin.params, model="rigid", fixed=("h",), max_iter=1)
+    assert not short.converged and short.reason == "1 iterations reached before a tolerance was met"
+    assert short.warnings[0].startswith("the document's LM did not converge: 1 iterations reached")
 
 
 def test_lm_t_x_modes():

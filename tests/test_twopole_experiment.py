@@ -49,7 +49,7 @@ def test_noise_free_trial_separates_the_methods():
 @pytest.mark.parametrize("study,level", [("tx", 1.5), ("near-distance", 27.0)])
 def test_other_studies_run(study, level):
     out = study_trial(Trial(0, level, 0, 3, TrialPayload(study)))
-    assert all(out[f"{m}_ok"] == 1.0 for m in METHODS)
+    assert all(out[f"{m}_ok"] == 1.0 and out[f"{m}_failure"] == "" for m in METHODS)
     assert abs(out["rigs_t_z"]) < 0.05 and abs(out["rigs_h"]) < 1e-4
 
 
@@ -109,3 +109,23 @@ def test_field_example_table():
     assert rp["rig"][0] < rp["linear_eq5"][0] + 0.1
     assert rp["linear"][0] > 5.0   # printed eqs (12)-(13) leave the face-right parallax (~2 f t_z / L1 / 2)
     assert "determined" in _example().format_table(out)
+
+
+def test_a_failing_method_is_recorded_with_its_reason_and_the_study_goes_on(monkeypatch):
+    from theograph.documents.doc002 import experiment
+
+    real = experiment.calibrate_two_pole
+
+    def indeterminate(data, settings):
+        if data.sighting_pole:  # the 'rigs' run: GTSAM's own exception, as its Python wrapper raises it
+            raise RuntimeError("Indeterminant linear system detected while working near variable 3")
+        return real(data, settings)
+
+    monkeypatch.setattr(experiment, "calibrate_two_pole", indeterminate)
+    res = run_study("noise", trials=2, levels=(0.5,), workers=1)
+    assert [t["rigs_failure"] for t in res.trials] == ["RuntimeError: Indeterminant linear system detected while "
+                                                      "working near variable 3"] * 2
+    row = res.rows[0]
+    assert row["rigs_ok"] == 0 and row["rigs_failed"] == 2 and row["rigs_errors"] == 2 and math.isnan(
+        row["rigs_t_z_mm_rms"])
+    assert row["rig_ok"] == 2 and row["rig_failed"] == 0 and row["lm_failed"] == 0

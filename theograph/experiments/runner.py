@@ -15,6 +15,10 @@ Executors, chosen by :func:`run_trials`:
   top-level code under ``if __name__ == "__main__":``;
 - ``client=``: a ``dask.distributed.Client`` (anything with ``map`` and ``gather``) for studies too large
   for one machine (``pip install "theograph[distributed]"``), or any :class:`concurrent.futures.Executor`.
+
+A method that fails inside a trial does not end the study: :func:`attempt` runs it and returns the
+failure's reason instead, which the trial records in its row (a ``<method>_failure`` field, '' when it
+succeeded); :func:`failure_counts` counts them per level for the summary.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from theograph.errors import InputError
+from theograph.errors import InputError, TheographError
 
 
 @dataclass(frozen=True)
@@ -152,6 +156,42 @@ def group_by_level(trials: Sequence[Trial], results: Sequence) -> list[list]:
     for t, r in zip(trials, results):
         out[t.level_index].append(r)
     return out
+
+
+#: What :func:`attempt` records as a method's failure: the project's errors, and what GTSAM (whose Python
+#: wrapper raises plain RuntimeError) and numpy's linear algebra raise.  Programming errors propagate.
+TRIAL_FAILURES = (TheographError, RuntimeError, np.linalg.LinAlgError)
+
+
+def failure_reason(exc: BaseException) -> str:
+    """A failure in a trial's row: the exception's class and the first line of its message."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def attempt(fn: Callable, *args, **kwargs) -> tuple[Any, str]:
+    """``(fn(*args, **kwargs), '')``, or ``(None, reason)`` where it raises one of :data:`TRIAL_FAILURES`
+    (not NotImplementedError or RecursionError, which are RuntimeErrors but mistakes in the code)."""
+    try:
+        return fn(*args, **kwargs), ""
+    except (NotImplementedError, RecursionError):
+        raise
+    except TRIAL_FAILURES as exc:
+        return None, failure_reason(exc)
+
+
+def not_converged(reason: str) -> str:
+    """The failure of a method that ran but did not converge."""
+    return f"not converged: {reason}"
+
+
+def failure_counts(trials: Sequence[dict], method: str) -> dict:
+    """``{method}_failed`` (trials whose ``{method}_failure`` is not empty) and ``{method}_errors`` (of
+    those, the ones that raised an error rather than not converging), for a level's summary row."""
+    reasons = [t.get(f"{method}_failure", "") for t in trials]
+    failed = [r for r in reasons if r]
+    return {f"{method}_failed": len(failed),
+            f"{method}_errors": sum(1 for r in failed if not r.startswith(not_converged("")))}
 
 
 def example_trial(trial: Trial) -> dict:

@@ -27,12 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.documents._marquardt import marquardt
+from theograph.documents._marquardt import a_posteriori_covariance, marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.rotations import generator, nearest_rotation, rot_x, rot_y, rot_z, skew
 from theograph.units import arcsec_from_rad, wrap_pi
 
 PARAM_NAMES = ("f", "k", "alpha", "beta", "gamma", "rho", "o_cx", "o_cy", "o_cz")
+PARAM_UNITS = ("px", "1", "rad", "rad", "rad", "rad", "m", "m", "m")
 N_PARAMS = len(PARAM_NAMES)
 
 #: Axis swap of eq (9): camera z = auxiliary x (optical axis), camera y = -auxiliary y, camera x = auxiliary z.
@@ -496,16 +497,21 @@ def initial_values_doc000(obs: Doc000Observations, f_init: float, o_c, *, rotati
 class Doc000Refinement:
     """LM result.  params: estimate; residuals (N, 2) [px] (computed - measured); jacobian (N, 2, 9);
     cost = 0.5 sum r^2 [px^2]; sigma0_px = sqrt(sum r^2 / (2N - 9)); covariance (9, 9) = sigma0^2 (J^T J)^-1
-    in PARAM_NAMES units (None when J^T J is singular); iterations; converged."""
+    in PARAM_NAMES units (zero rows and columns for held parameters, inf for ``unbounded`` ones: those in a
+    combination the data do not determine); iterations; converged; ``reason`` why the LM stopped;
+    ``warnings`` in words: no convergence, parameters the data cannot (or can hardly) separate."""
 
     params: Doc000Params
     residuals: np.ndarray
     jacobian: np.ndarray
     cost: float
     sigma0_px: float
-    covariance: np.ndarray | None
+    covariance: np.ndarray
     iterations: int
     converged: bool
+    reason: str = ""
+    unbounded: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
 
 def refine_doc000(obs: Doc000Observations, initial: Doc000Params, *, max_iter: int = 100,
@@ -532,22 +538,18 @@ def refine_doc000(obs: Doc000Observations, initial: Doc000Params, *, max_iter: i
         r, J = residual_fn(p, obs)
         return r, J[:, :, free]
 
-    run = marquardt(fn, initial.as_vector(), free, lambda0=lambda0, max_iter=max_iter, step_tol=step_tol_px,
-                    cost_rtol=cost_rtol)
-    p, J, cost, it = run.p, run.J, run.cost, run.iterations
     # no descent step at any damping: converged only where the gradient has vanished
-    converged = run.converged or (run.stalled and run.grad_max <= 1e-9 * max(np.sqrt(2.0 * cost), 1e-12))
+    run = marquardt(fn, initial.as_vector(), free, lambda0=lambda0, max_iter=max_iter, step_tol=step_tol_px,
+                    cost_rtol=cost_rtol, grad_rtol=1e-9)
+    p, J, cost, it = run.p, run.J, run.cost, run.iterations
     dof = n_obs - n_free
     sigma0 = float(np.sqrt(2.0 * cost / dof)) if dof > 0 else float("nan")
-    scale = np.linalg.norm(J, axis=0)
-    scale[scale == 0.0] = 1.0
-    Hs = (J / scale).T @ (J / scale)
-    cov = None
-    if np.linalg.cond(Hs) < 1e12:
-        cov = np.zeros((N_PARAMS, N_PARAMS))
-        cov[np.ix_(free, free)] = sigma0**2 * np.linalg.inv(Hs) / np.outer(scale, scale)
+    prec = a_posteriori_covariance(J, sigma0, free, PARAM_NAMES, PARAM_UNITS)
+    warning = run.warning(PARAM_NAMES, "the document's LM")
+    warnings = ((warning,) if warning else ()) + prec.warnings
     r_full, J_full = residual_fn(p, obs)
-    return Doc000Refinement(Doc000Params.from_vector(p), r_full, J_full, cost, sigma0, cov, it, converged)
+    return Doc000Refinement(Doc000Params.from_vector(p), r_full, J_full, cost, sigma0, prec.covariance, it,
+                            run.converged, run.reason, prec.unbounded, warnings)
 
 
 # --------------------------------------------------------------------------------------------------------------

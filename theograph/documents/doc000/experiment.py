@@ -43,8 +43,17 @@ from theograph.documents.doc000.scenario import (
     QuasiConcentricScenarioSettings,
     make_quasi_concentric_scenario,
 )
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.errors import InputError
+from theograph.experiments.runner import (
+    Trial,
+    attempt,
+    failure_counts,
+    group_by_level,
+    not_converged,
+    plan_trials,
+    run_trials,
+    write_rows_csv,
+)
 from theograph.model.parameters import split_theodolite_camera
 from theograph.units import arcsec_from_rad
 
@@ -135,26 +144,29 @@ def with_eccentricity(scenario: QuasiConcentricScenario, ecc_m) -> QuasiConcentr
 
 # ----- one trial ---------------------------------------------------------------------------------------
 
-def _nan_block(prefix):
+def _nan_block(prefix, failure: str):
     out = {f"{prefix}_{k}": math.nan for k in ERROR_KEYS}
     out.update({f"{prefix}_sigma_{k}": math.nan for k in ERROR_KEYS})
     out.update({f"{prefix}_reproj_x_arcsec": math.nan, f"{prefix}_reproj_y_arcsec": math.nan,
-                f"{prefix}_converged": 0.0})
+                f"{prefix}_converged": 0.0, f"{prefix}_failure": failure})
     return out
 
 
-def _block(prefix, est, truth, cov, reproj):
+def _block(prefix, est, truth, cov, reproj, converged: bool, reason: str):
     out = {f"{prefix}_{k}": v for k, v in parameter_errors_doc000(est, truth).items()}
     sig = (np.full(9, math.nan) if cov is None else np.sqrt(np.maximum(np.diag(cov), 0.0))) * _SCALE
     out.update({f"{prefix}_sigma_{k}": float(v) for k, v in zip(ERROR_KEYS, sig)})
     out[f"{prefix}_reproj_x_arcsec"], out[f"{prefix}_reproj_y_arcsec"] = reproj
+    out[f"{prefix}_converged"] = 1.0 if converged else 0.0
+    out[f"{prefix}_failure"] = "" if converged else not_converged(reason)
     return out
 
 
 def sweep_trial(trial: Trial) -> dict:
-    """One trial of a sweep (module-level, picklable): signed errors, reported sigmas, eq (33) RMS and a
-    convergence flag for both models (keys ``doc_*`` and ``rig_*``).  A model that fails (no initial
-    values, no convergence) gives NaN errors and ``*_converged = 0``."""
+    """One trial of a sweep (module-level, picklable): signed errors, reported sigmas (inf where the
+    document's LM finds them unbounded), eq (33) RMS and a convergence flag for both models (keys ``doc_*``
+    and ``rig_*``).  A model that fails (no initial values, an error, no convergence) says why in
+    ``*_failure`` ('' for none); a model without an estimate gives NaN errors and ``*_converged = 0``."""
     payload: TrialPayload = trial.payload
     sc = make_quasi_concentric_scenario(payload.scenario, rng=trial.seed)
     if payload.eccentricity_mm:
@@ -162,27 +174,26 @@ def sweep_trial(trial: Trial) -> dict:
     obs = sc.observations()
     out = {"level": trial.level, "trial": float(trial.trial), "seed": float(trial.seed)}
     fixed = () if payload.estimate_k else ("k",)
-    try:
-        init, _ = initial_values_doc000(obs, sc.f_init, sc.o_c_given)
-    except TheographError:
-        out.update(_nan_block("doc"))
-        out.update(_nan_block("rig"))
+    initial, why = attempt(initial_values_doc000, obs, sc.f_init, sc.o_c_given)
+    if initial is None:
+        out.update(_nan_block("doc", f"initial values: {why}"))
+        out.update(_nan_block("rig", f"initial values: {why}"))
         return out
-    try:
-        ref = refine_doc000(obs, init, fixed=fixed)
+    init, _ = initial
+    ref, why = attempt(refine_doc000, obs, init, fixed=fixed)
+    if ref is None:
+        out.update(_nan_block("doc", why))
+    else:
         reproj = angular_reprojection_rms_arcsec(ref.residuals, ref.params.f)
-        out.update(_block("doc", ref.params, sc.truth, ref.covariance, reproj))
-        out["doc_converged"] = 1.0 if ref.converged else 0.0
-    except TheographError:
-        out.update(_nan_block("doc"))
-    try:
-        est, cov9, res = calibrate_rigorous(sc, init, replace(payload.rigorous, estimate_k=payload.estimate_k))
+        out.update(_block("doc", ref.params, sc.truth, ref.covariance, reproj, ref.converged, ref.reason))
+    rig, why = attempt(calibrate_rigorous, sc, init, replace(payload.rigorous, estimate_k=payload.estimate_k))
+    if rig is None:
+        out.update(_nan_block("rig", why))
+    else:
+        est, cov9, res = rig
         ang = res.family("images").angular_arcsec
         reproj = tuple(float(v) for v in np.sqrt(np.mean(ang**2, axis=0)))
-        out.update(_block("rig", est, sc.truth, cov9, reproj))
-        out["rig_converged"] = 1.0 if res.converged else 0.0
-    except TheographError:
-        out.update(_nan_block("rig"))
+        out.update(_block("rig", est, sc.truth, cov9, reproj, res.converged, res.reason))
     return out
 
 
@@ -203,14 +214,16 @@ class SweepResult:
 
 def summarise(sweep: Sweep, per_level: list[list[dict]]) -> list[dict]:
     """CSV rows: ``level_<unit>``, ``n_trials``, then per model m in (doc, rig): ``m_converged`` (count),
-    ``m_rms_<key>`` (RMS of the error over converged trials), ``m_sigma_<key>`` (quadratic mean of the
-    reported sigma: sqrt of the mean reported variance), ``m_reproj_x_arcsec``/``_y`` (RMS of eq 33)."""
+    ``m_failed`` (trials with a failure: no convergence or an error) and ``m_errors`` (of those, an error
+    raised), ``m_rms_<key>`` (RMS of the error over converged trials), ``m_sigma_<key>`` (quadratic mean of
+    the reported sigma: sqrt of the mean reported variance), ``m_reproj_x_arcsec``/``_y`` (RMS of eq 33)."""
     rows = []
     for level, trials in zip(sweep.levels, per_level):
         row = {f"level_{sweep.unit}": level, "n_trials": len(trials)}
         for m in MODELS:
             ok = [t for t in trials if t[f"{m}_converged"] == 1.0 and np.isfinite(t[f"{m}_f_px"])]
             row[f"{m}_converged"] = len(ok)
+            row.update(failure_counts(trials, m))
             for k in ERROR_KEYS:
                 e = np.array([t[f"{m}_{k}"] for t in ok])
                 s = np.array([t[f"{m}_sigma_{k}"] for t in ok])

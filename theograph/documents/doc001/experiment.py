@@ -41,8 +41,17 @@ from theograph.documents.doc001.scenario import (
     realistic_scenario,
     table1_scenario,
 )
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.errors import InputError
+from theograph.experiments.runner import (
+    Trial,
+    attempt,
+    failure_counts,
+    group_by_level,
+    not_converged,
+    plan_trials,
+    run_trials,
+    write_rows_csv,
+)
 from theograph.model.parameters import camera_parameters, station_parameters
 from theograph.units import from_internal, rad_from_deg
 
@@ -229,48 +238,65 @@ def study_scenarios(study: str, *, x0_mm: float | None = None, levels=None) -> t
 
 def _rigorous(readings: CollimatorReadings, scenario: CollimatorScenario, x0_start_m: float, f_start_m: float,
               per_group: bool):
-    """Rigorous one-axis fit; returns (x0 error, f error, sigma x0, sigma f) in um, or NaNs on failure."""
+    """Rigorous one-axis fit; returns (x0 error, f error, sigma x0, sigma f) in um (NaNs on failure), the
+    converged flag and the failure ('' for none)."""
     pitch = scenario.pixel_pitch_m
     centre = (np.asarray(readings.image_size_px, float) - 1.0) / 2.0
     cam0 = camera_parameters({"focal_px": f_start_m / pitch, "cx_px": centre[0] + x0_start_m / pitch,
                               "cy_px": float(np.median(readings.uv_px[:, 1]))})
-    try:
-        lab = solve_lab(readings, LabSettings(axes="one", zeros="per_group" if per_group else "shared",
-                                              on_deficiency="raise"), camera=cam0)
-    except (TheographError, RuntimeError):  # RuntimeError: GTSAM's indeterminate-system exception
-        return (math.nan,) * 4 + (0.0,)
+    lab, why = attempt(solve_lab, readings, LabSettings(axes="one", zeros="per_group" if per_group else "shared",
+                                                        on_deficiency="raise"), camera=cam0)
+    if lab is None:
+        return (math.nan,) * 4 + (0.0, why)
     f_m = lab.value("focal_px") * pitch
     x0_m = (lab.value("cx_px") - centre[0]) * pitch
     return (_um(x0_m - scenario.x0_m), _um(f_m - scenario.principal_distance_m),
-            _um(lab.sigma("cx_px") * pitch), _um(lab.sigma("focal_px") * pitch), float(lab.result.converged))
+            _um(lab.sigma("cx_px") * pitch), _um(lab.sigma("focal_px") * pitch), float(lab.result.converged),
+            "" if lab.result.converged else not_converged(lab.result.reason))
+
+
+def _failed(out: dict, methods, why: str) -> dict:
+    """Every method in ``methods`` failed for ``why``: NaN errors and sigmas."""
+    for m in methods:
+        out.update({f"{m}_{p}_{q}_um": math.nan for p in ("x0", "f") for q in ("err", "sigma")})
+        out.update({f"{m}_ok": 0.0, f"{m}_failure": why})
+    return out
 
 
 def collimator_trial(trial: Trial) -> dict:
     """One Monte-Carlo trial (module level, for worker processes): errors (um) and reported sigmas (um) of
-    every method in :data:`METHODS`, keys ``<method>_<x0|f>_err_um`` and ``<method>_<x0|f>_sigma_um``."""
+    every method in :data:`METHODS`, keys ``<method>_<x0|f>_err_um`` and ``<method>_<x0|f>_sigma_um``, and
+    ``<method>_failure`` (why it failed, '' when it did not)."""
     pl: StudyPayload = trial.payload
     sc = pl.scenario
     bench = sc.make_bench(trial.seed)
     axis = RecordingAxis(bench, 0)
     settings = sc.pagm_settings(fixed_groups=pl.n_groups, require_termination=False)
-    res = run_pagm(axis, settings)
     out = {"level": trial.level, "trial": trial.trial, "seed": trial.seed}
+    res, why = attempt(run_pagm, axis, settings)
+    if res is None:  # the document's procedure measured nothing usable: no method has data
+        return _failed(out, METHODS, f"PAGM: {why}")
     g1 = res.groups[0]
     out.update(pa_x0_err_um=_um(g1.x0_m - sc.x0_m), pa_f_err_um=_um(g1.f_m - sc.principal_distance_m),
-               pa_x0_sigma_um=_um(g1.sigmas.sigma_x0_m), pa_f_sigma_um=_um(g1.sigmas.sigma_f_m))
+               pa_x0_sigma_um=_um(g1.sigmas.sigma_x0_m), pa_f_sigma_um=_um(g1.sigmas.sigma_f_m), pa_failure="")
     adj = res.adjustment
     out.update(pagm_x0_err_um=_um(adj.x0_m - sc.x0_m), pagm_f_err_um=_um(adj.f_m - sc.principal_distance_m),
                pagm_x0_sigma_um=_um(adj.u_x0_m), pagm_f_sigma_um=_um(adj.u_f_m),
-               pagm_x0_sigma_apost_um=_um(adj.u_x0_apost_m), pagm_f_sigma_apost_um=_um(adj.u_f_apost_m))
-    x0p, fp = pooled_fit(res.groups)
-    out.update(pooled_x0_err_um=_um(x0p - sc.x0_m), pooled_f_err_um=_um(fp - sc.principal_distance_m),
-               pooled_x0_sigma_um=math.nan, pooled_f_sigma_um=math.nan)
+               pagm_x0_sigma_apost_um=_um(adj.u_x0_apost_m), pagm_f_sigma_apost_um=_um(adj.u_f_apost_m),
+               pagm_failure="")
+    pooled, why = attempt(pooled_fit, res.groups)
+    if pooled is None:
+        _failed(out, ("pooled",), why)
+    else:
+        x0p, fp = pooled
+        out.update(pooled_x0_err_um=_um(x0p - sc.x0_m), pooled_f_err_um=_um(fp - sc.principal_distance_m),
+                   pooled_x0_sigma_um=math.nan, pooled_f_sigma_um=math.nan, pooled_failure="")
     for key, groups, zeros, per_group in (("rig1", {1}, True, True), ("rig", None, True, True),
                                           ("rigabs", None, False, False)):
         rd = readings_from_records(axis.records, sc, groups=groups, zero_settings=zeros)
-        ex, ef, sx, sf, ok = _rigorous(rd, sc, g1.x0_m, g1.f_m, per_group)
+        ex, ef, sx, sf, ok, why = _rigorous(rd, sc, g1.x0_m, g1.f_m, per_group)
         out.update({f"{key}_x0_err_um": ex, f"{key}_f_err_um": ef, f"{key}_x0_sigma_um": sx,
-                    f"{key}_f_sigma_um": sf, f"{key}_ok": ok})
+                    f"{key}_f_sigma_um": sf, f"{key}_ok": ok, f"{key}_failure": why})
     return out
 
 
@@ -314,7 +340,8 @@ def summarise(study: str, levels, scenarios, per_level, n_groups: int) -> list[d
     """CSV rows, one per level, method and parameter: ``bias_um`` (mean error), ``scatter_um`` (std of the
     error), ``rms_um``, ``reported_sigma_um`` (median reported sigma: eq 7/8 for pa, formal u for pagm,
     a-priori covariance for the rigorous runs), ``reported_sigma_apost_um`` (PAGM only), ``sigma_ratio``
-    (scatter / reported sigma), ``theory_um`` (the model's noise-free error), ``n_ok``."""
+    (scatter / reported sigma), ``theory_um`` (the model's noise-free error), ``n_ok``, ``n_failed`` (trials
+    whose method failed: no convergence or an error) and ``n_errors`` (of those, an error raised)."""
     rows = []
     for level, sc, trials in zip(levels, scenarios, per_level):
         th = theory(sc, n_groups)
@@ -328,9 +355,11 @@ def summarise(study: str, levels, scenarios, per_level, n_groups: int) -> list[d
                 sa = sa[np.isfinite(sa)]
                 scatter = float(np.std(e, ddof=1)) if e.size > 1 else math.nan
                 sig = float(np.median(s)) if s.size else math.nan
+                fails = failure_counts(trials, m)
                 rows.append({
                     "study": study, STUDY_LEVEL_UNIT[study]: float(level), "method": m, "parameter": par,
-                    "n_trials": len(trials), "n_ok": len(ok),
+                    "n_trials": len(trials), "n_ok": len(ok), "n_failed": fails[f"{m}_failed"],
+                    "n_errors": fails[f"{m}_errors"],
                     "bias_um": float(np.mean(e)) if e.size else math.nan,
                     "bias_se_um": scatter / math.sqrt(e.size) if e.size > 1 else math.nan,
                     "scatter_um": scatter, "rms_um": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan,

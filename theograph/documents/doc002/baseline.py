@@ -38,12 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.documents._marquardt import marquardt
+from theograph.documents._marquardt import a_posteriori_covariance, marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.rotations import generator, rot_x, rot_y, rot_z
 from theograph.units import wrap_pi, wrap_two_pi
 
 PARAM_NAMES = ("g", "h", "c_x", "c_y", "roll", "t_x", "t_y", "t_z")
+PARAM_UNITS = ("rad", "rad", "rad", "rad", "rad", "m", "m", "m")
 N_PARAMS = len(PARAM_NAMES)
 MODELS = ("rigid", "face_signed")
 LINEAR_VARIANTS = ("document", "eq5")
@@ -508,7 +509,10 @@ class Doc002Refinement:
     """Result of :func:`refine_doc002`: ``params``; residuals (N, 2) [px] and Jacobian (N, 2, 8) at the
     solution; ``cost`` = 0.5 sum r^2 [px^2]; ``sigma0`` [px]; ``iterations``; ``converged``; ``rank`` of the
     column-scaled Jacobian of the free parameters and ``n_free`` (rank < n_free: some combination, e.g.
-    h + c_y in the rigid model, is not determined and kept at its initial split by the damping)."""
+    h + c_y in the rigid model, is not determined and kept at its initial split by the damping);
+    ``covariance`` (8, 8) ``sigma0^2 (J^T J)^-1`` (zero rows for held parameters, inf for the ``unbounded``
+    ones, in a combination the data do not determine; not reported by the document); ``reason`` why the LM
+    stopped; ``warnings`` in words: no convergence, parameters the data cannot (or can hardly) separate."""
 
     params: Doc002Params
     residuals: np.ndarray
@@ -519,6 +523,10 @@ class Doc002Refinement:
     converged: bool
     rank: int
     n_free: int
+    covariance: np.ndarray | None = None
+    reason: str = ""
+    unbounded: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
 
 def refine_doc002(obs: Doc002Observations, initial: Doc002Params, *, model: str = "rigid",
@@ -557,17 +565,21 @@ def refine_doc002(obs: Doc002Observations, initial: Doc002Params, *, model: str 
         return r.reshape(-1), J[:, :, free].reshape(-1, n_free)
 
     run = marquardt(fn, initial.as_vector(), free, lambda0=lambda0, max_iter=max_iter, step_tol=step_tol,
-                    cost_rtol=cost_rtol, project=project_bounds)
+                    cost_rtol=cost_rtol, project=project_bounds, grad_rtol=1e-9)
     p, J, cost, it = run.p, run.J, run.cost, run.iterations
-    converged = run.converged or run.stalled  # stalled: no descent at any damping, a (possibly bounded) minimum
+    # a stall of the bounded t_x: no descent within the bounds, a bounded minimum
+    converged = run.converged or (run.stalled and t_x == "bounded")
     scale = np.linalg.norm(J, axis=0)
     scale[scale == 0.0] = 1.0
     sv = np.linalg.svd(J / scale, compute_uv=False)
     rank = int(np.sum(sv > 1e-7 * sv[0])) if sv.size else 0
     dof = 2 * len(obs) - n_free
     sigma0 = float(np.sqrt(2.0 * cost / dof)) if dof > 0 else float("nan")
+    prec = a_posteriori_covariance(J, sigma0, free, PARAM_NAMES, PARAM_UNITS)
+    warning = "" if converged else run.warning(PARAM_NAMES, "the document's LM")
     r_full, J_full = residuals_doc002(p, obs, model=model)
-    return Doc002Refinement(Doc002Params.from_vector(p), r_full, J_full, cost, sigma0, it, converged, rank, n_free)
+    return Doc002Refinement(Doc002Params.from_vector(p), r_full, J_full, cost, sigma0, it, converged, rank, n_free,
+                            prec.covariance, run.reason, prec.unbounded, ((warning,) if warning else ()) + prec.warnings)
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -32,10 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from theograph.documents.doc002.baseline import (
-    N_PARAMS,
     PARAM_NAMES,
     Doc002Params,
-    Doc002Refinement,
     refine_doc002,
     two_pole_linear,
 )
@@ -51,8 +49,17 @@ from theograph.documents.doc002.scenario import (
     default_lm_fixed,
     simulate_section41,
 )
-from theograph.errors import InputError, TheographError
-from theograph.experiments.runner import Trial, group_by_level, plan_trials, run_trials, write_rows_csv
+from theograph.errors import InputError
+from theograph.experiments.runner import (
+    Trial,
+    attempt,
+    failure_counts,
+    group_by_level,
+    not_converged,
+    plan_trials,
+    run_trials,
+    write_rows_csv,
+)
 from theograph.model import readings_for_sighting
 from theograph.units import rad_from_arcsec
 
@@ -95,21 +102,11 @@ def _errors(est: Doc002Params, truth: Doc002Params) -> dict:
     return out
 
 
-def lm_covariance(ref: Doc002Refinement, fixed) -> np.ndarray:
-    """A-posteriori covariance (8, 8) of the document's LM, ``sigma0^2 (J^T J)^-1`` over its free parameters
-    (zero rows for held ones; inf where J^T J is singular).  Not reported by the document; for the tables."""
-    free = np.array([n not in fixed for n in PARAM_NAMES])
-    J = ref.jacobian.reshape(-1, N_PARAMS)[:, free]
-    C = np.zeros((N_PARAMS, N_PARAMS))
-    try:
-        C[np.ix_(free, free)] = ref.sigma0**2 * np.linalg.inv(J.T @ J)
-    except np.linalg.LinAlgError:
-        C[np.ix_(free, free)] = np.inf
-    return C
-
-
-def _block(prefix, errors, sigmas=None, ok=True) -> dict:
-    out = {f"{prefix}_ok": 1.0 if ok else 0.0}
+def _block(prefix, errors, sigmas=None, failure: str = "") -> dict:
+    """A method's part of a trial's row: ``<prefix>_ok``, ``<prefix>_failure`` (why it failed, '' when it
+    did not), its errors and sigmas (NaN for a failed method)."""
+    ok = not failure
+    out = {f"{prefix}_ok": 1.0 if ok else 0.0, f"{prefix}_failure": failure}
     for k in KEYS:
         out[f"{prefix}_{k}"] = errors.get(k, math.nan) if ok else math.nan
         out[f"{prefix}_sigma_{k}"] = (sigmas.get(k, math.nan) if (ok and sigmas) else math.nan)
@@ -129,7 +126,8 @@ def simulate_sightings(rng, truth: Doc002Params, ms, sigma_rad: float, station_w
 
 def study_trial(trial: Trial) -> dict:
     """One trial (module-level, picklable): signed errors [rad, m] and reported sigmas of every method
-    (keys ``<method>_<key>``, ``<method>_sigma_<key>``, ``<method>_ok``)."""
+    (keys ``<method>_<key>``, ``<method>_sigma_<key>``, ``<method>_ok``, ``<method>_failure``: why it
+    failed, '' when it did not)."""
     pl: TrialPayload = trial.payload
     spec = STUDIES[STUDY_NAMES[pl.study]]
     kw = {**spec.fixed, spec.parameter: trial.level}
@@ -142,40 +140,38 @@ def study_trial(trial: Trial) -> dict:
            "in_image": float(np.mean(sc.in_image)), "f_px": s.f_px}
     lin = None
     for name, variant in (("lin", "document"), ("lin_eq5", "eq5")):
-        try:
-            est = two_pole_linear(sc.measurements, variant=variant)
-            out.update(_block(name, _errors(est.params, truth)))
-            if name == "lin":
-                lin = est
-        except TheographError:
-            out.update(_block(name, {}, ok=False))
+        est, why = attempt(two_pole_linear, sc.measurements, variant=variant)
+        out.update(_block(name, {}, failure=why) if est is None else _block(name, _errors(est.params, truth)))
+        if name == "lin":
+            lin = est
     if lin is None:
-        out.update(_block("lm", {}, ok=False))
+        out.update(_block("lm", {}, failure="no linear estimate to start from"))
     else:
         fixed = default_lm_fixed(pl.model)
-        try:
-            ref = refine_doc002(sc.measurements.to_observations(), lin.params, model=pl.model, t_x="free",
-                                fixed=fixed)
-            C = lm_covariance(ref, fixed)
+        ref, why = attempt(refine_doc002, sc.measurements.to_observations(), lin.params, model=pl.model,
+                           t_x="free", fixed=fixed)
+        if ref is None:
+            out.update(_block("lm", {}, failure=why))
+        else:
+            C = ref.covariance
             sig = {k: float(np.sqrt(C[i, i])) if k not in fixed else math.nan for i, k in enumerate(PARAM_NAMES)}
-            out.update(_block("lm", _errors(ref.params, truth), sig, ok=ref.converged))
-        except TheographError:
-            out.update(_block("lm", {}, ok=False))
+            out.update(_block("lm", _errors(ref.params, truth), sig,
+                              "" if ref.converged else not_converged(ref.reason)))
     sigma = max(float(kw["sigma_px"]), pl.sigma_floor_px)
     ms = measurements_from_doc002(sc.measurements, sigma_px=sigma)
     sights = simulate_sightings(rng, truth, ms, float(rad_from_arcsec(pl.sighting_sigma_arcsec)))
     for name, data in (("rig", ms), ("rigs", measurements_from_doc002(
             sc.measurements, sigma_px=sigma, sightings=sights,
             sighting_sigma_rad=float(rad_from_arcsec(pl.sighting_sigma_arcsec))))):
-        try:
-            res = calibrate_two_pole(data, TwoPoleSettings())
-            err = _errors(res.doc002, truth)
-            for k, st in res.doc002_status.items():
-                if st in ("held", "undetermined") or (name == "rig" and k == "c_y"):
-                    err[k] = math.nan
-            out.update(_block(name, err, res.doc002_sigma, ok=res.converged))
-        except TheographError:
-            out.update(_block(name, {}, ok=False))
+        res, why = attempt(calibrate_two_pole, data, TwoPoleSettings())
+        if res is None:
+            out.update(_block(name, {}, failure=why))
+            continue
+        err = _errors(res.doc002, truth)
+        for k, st in res.doc002_status.items():
+            if st in ("held", "undetermined") or (name == "rig" and k == "c_y"):
+                err[k] = math.nan
+        out.update(_block(name, err, res.doc002_sigma, "" if res.converged else not_converged(res.solve.reason)))
     return out
 
 
@@ -198,13 +194,15 @@ def summarise(study: str, levels, per_level, f_px: float = 10000.0) -> list[dict
     """CSV rows: ``level_<unit>``, ``n_trials``; per method m and key k (unit u = mm or pxang):
     ``m_k_u_mae`` (mean |error|, the document's statistic), ``m_k_u_rms``; for m in RIGOROUS also
     ``m_k_u_sigma`` (mean reported sigma) and ``m_k_ratio`` (mean reported sigma / RMS error); ``m_ok``
-    (trials that converged)."""
+    (trials that converged), ``m_failed`` and ``m_errors`` (trials that failed, and of those the ones that
+    raised an error rather than not converging)."""
     rows = []
     for level, trials in zip(levels, per_level):
         row = {f"level_{STUDY_UNITS[study]}": level, "n_trials": len(trials)}
         for m in METHODS:
             ok = [t for t in trials if t[f"{m}_ok"] == 1.0]
             row[f"{m}_ok"] = len(ok)
+            row.update(failure_counts(trials, m))
             for k in KEYS:
                 u, sc = _unit(k), _scale(k, f_px)
                 e = np.array([t[f"{m}_{k}"] for t in ok], float) * sc
@@ -373,7 +371,6 @@ __all__ = [
     "StudyResult",
     "TrialPayload",
     "headline",
-    "lm_covariance",
     "plot_sigma_check",
     "plot_study",
     "read_csv",
