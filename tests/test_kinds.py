@@ -166,6 +166,18 @@ def test_the_report_and_the_recording_show_every_kind(all_kinds, tmp_path, capsy
         assert f">{kind}<" in html and f"| {kind} |" in text, kind
 
 
+def test_observations_between_two_points_take_the_statistics_off_the_point_elimination(solved):
+    """Scale bars, levelling and angles between points couple two points: no arrow-shaped normal matrix."""
+    from theograph.leverage import hat_blocks_by_points
+    from theograph.statistics import observation_statistics
+
+    _, built, result = solved
+    evaluated = result.problem.evaluate(jacobians=True, robust=False)
+    assert hat_blocks_by_points(result, evaluated) is None
+    st = observation_statistics(result)
+    assert np.all((st.redundancy > -1e-9) & (st.redundancy < 1 + 1e-9))
+
+
 def test_every_family_of_the_joint_graph_passes_the_jacobian_check(solved):
     _, built, _ = solved
     problem = built.problem.copy(built.problem.families)  # the solved problem, at the solution

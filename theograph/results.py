@@ -333,7 +333,7 @@ def load_calibration(path) -> Calibration:
 
 
 # ----- test values and correlations ------------------------------------------------------------------------
-STATISTICS_ROW_LIMIT = 50_000  # residual rows up to which calibrate adds test values by default
+STATISTICS_ROW_LIMIT = 250_000  # residual rows up to which calibrate adds test values by default
 
 
 def _clean(a: np.ndarray) -> list:

@@ -309,7 +309,12 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
     prob = result.problem
     robust = any(f.robust is not None for f in prob.families)
     evaluated = prob.evaluate(jacobians=True, robust=robust)
-    cof = _Cofactors(result, evaluated, dense_limit)
+    from theograph.leverage import hat_blocks_by_points
+
+    # by eliminating the points in numpy where the network allows it (one dense Schur complement); else
+    # from the cofactor blocks of every observation's variables
+    by_points = hat_blocks_by_points(result, evaluated)
+    cof = _Cofactors(result, evaluated, dense_limit) if by_points is None else None
     d0 = delta0(alpha, power)
     dof = result.dof
     s0 = result.sigma0 if dof > 0 and result.variance_factor > 0 else float("nan")
@@ -320,7 +325,7 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
         if fam.group in SKIP_GROUPS or (not include_priors and fam.is_prior) or lin.residual.size == 0:
             continue
         M, m = lin.residual.shape
-        H = hat_blocks(result, evaluated, cof, fi)  # whitened, weighted
+        H = by_points[fi] if by_points is not None else hat_blocks(result, evaluated, cof, fi)  # whitened, weighted
         R = np.eye(m)[None] - H
         Wf = _whitening(fam, prob)  # (M, m, m) raw -> whitened
         sw = np.sqrt(w)
@@ -379,7 +384,12 @@ def mdb_effect(result, stats: ObservationStatistics, row: int, dense_limit: int 
     prob = result.problem
     robust = any(f.robust is not None for f in prob.families)
     evaluated = prob.evaluate(jacobians=True, robust=robust)
-    cof = _Cofactors(result, evaluated, dense_limit)
+    from theograph.leverage import hat_blocks_by_points
+
+    # by eliminating the points in numpy where the network allows it (one dense Schur complement); else
+    # from the cofactor blocks of every observation's variables
+    by_points = hat_blocks_by_points(result, evaluated)
+    cof = _Cofactors(result, evaluated, dense_limit) if by_points is None else None
     fi, obs, j = int(stats.family_index[row]), int(stats.obs[row]), int(stats.row_in_obs[row])
     fam, lin, w = evaluated[fi]
     M, m = lin.residual.shape

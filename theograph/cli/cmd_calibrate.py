@@ -36,7 +36,7 @@ def register(subparsers) -> None:
     p.add_argument("--show-fixed", action="store_true", help="also print the fixed parameters")
     p.add_argument("--statistics", choices=("auto", "always", "never"), default="auto",
                    help="redundancy numbers, Baarda's w-tests and MDBs per observation in the result and the "
-                        "output ('auto': up to 50000 residual rows, where they take seconds)")
+                        "output ('auto': up to 250000 residual rows, where they take seconds)")
     p.add_argument("--truth", type=Path, default=None, metavar="TRUTH.json",
                    help="a simulation's truth (truth.json of 'theograph simulate'): print every estimate's "
                         "error over its sigma")
