@@ -148,3 +148,25 @@ def test_starting_values_computed_from_the_observations(capsys):
     assert all(v.startswith("free station") for v in s["computed_starting_values"].values())
     code, out, err = _run(capsys, "gama", gkf, "--ignore-approximate")
     assert code == 0 and "starting values computed for 2 point(s):" in out and "Z108: free station" in out
+
+
+@needs_data
+def test_observation_tests_are_printed_and_match_gamas_redundancy(capsys):
+    from theograph.gama.compare import gama_redundancy
+    from theograph.gama.results import read_gama_result
+
+    code, out, _ = _run(capsys, "gama", GAMA / "krumm/2D/Benning85.gkf", "--json")
+    assert code == 0
+    s = json.loads(out)
+    t = s["observation_tests"]
+    rows = t["rows"]
+    # the redundancy numbers add up to the degrees of freedom, and match Gama's f (as a multiset: Gama
+    # lists its observations in its own order)
+    assert sum(r["redundancy"] for r in rows) == pytest.approx(s["dof"], abs=1e-9)
+    ref = read_gama_result(GAMA / "krumm/2D/Benning85.xml")
+    ours = sorted(r["redundancy"] for r in rows)
+    theirs = sorted(gama_redundancy(g) for g in ref.observations)
+    assert len(ours) == len(theirs)
+    assert max(abs(a - b) for a, b in zip(ours, theirs)) < 6e-5
+    code, out, _ = _run(capsys, "gama", GAMA / "krumm/2D/Benning85.gkf")
+    assert "observation tests (alpha 0.001): Baarda w with the a-priori sigmas" in out and "r %" in out

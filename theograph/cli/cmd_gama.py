@@ -70,6 +70,34 @@ def _orientations(adj) -> list[tuple[str, float, float]]:
     return [(frm, gon, float(s)) for (frm, gon), s in zip(ori, sig)]
 
 
+def _tests(adj) -> dict | None:
+    """Per observation row: residual, redundancy number, Baarda's w (a-priori sigma), Pope's tau (a-posteriori
+    s0) and the MDB, in Gama's units (mm, cc); None without redundancy or where they cannot be computed."""
+    import numpy as np
+
+    from theograph.errors import TheographError
+    from theograph.statistics import observation_statistics
+    from theograph.units import cc_from_rad
+
+    if adj.dof <= 0:
+        return None
+    try:
+        st = observation_statistics(adj.result)
+    except (TheographError, np.linalg.LinAlgError):
+        return None
+
+    def shown(value, unit):
+        return float(cc_from_rad(value)) if unit == "rad" else float(value) * 1000.0 if unit == "m" else float(value)
+
+    rows = [{"label": st.labels[i], "unit": {"rad": "cc", "m": "mm"}.get(st.unit[i], st.unit[i]),
+             "residual": shown(st.residual[i], st.unit[i]), "redundancy": float(st.redundancy[i]),
+             "w": float(st.w[i]), "tau": float(st.tau[i]), "mdb": shown(st.mdb[i], st.unit[i])}
+            for i in range(len(st))]
+    flagged = [r for r in rows if math.isfinite(r["w"]) and abs(r["w"]) > st.critical_w]
+    return {"alpha": st.alpha, "critical_w": float(st.critical_w), "critical_tau": float(st.critical_tau),
+            "flagged": len(flagged), "rows": rows}
+
+
 def _fmt_number(v: float, digits: int) -> str:
     return f"{v:.{digits}f}" if math.isfinite(v) else "n/a"
 
@@ -102,6 +130,9 @@ def run(args):
         "orientations": [{"point": frm, "value_gon": g, "sigma_cc": s} for frm, g, s in oris],
         "computed_starting_values": dict(adj.gp.starting_values),
     }
+    tests = _tests(adj)
+    if tests is not None:
+        summary["observation_tests"] = tests
     cmp = None
     if ref is not None:
         cmp = compare(adj, ref, str(args.network))
@@ -141,6 +172,19 @@ def run(args):
             say(args, f"  {'orientation':<12} {'shift_gon':>15} {'sigma_cc':>10}")
             for frm, g, s in oris:
                 say(args, f"  {frm:<12} {g:>15.6f} {s:>10.2f}")
+        if tests is not None:
+            say(args, "")
+            say(args, f"  observation tests (alpha {tests['alpha']:g}): Baarda w with the a-priori sigmas (critical "
+                      f"{tests['critical_w']:.2f}), Pope tau with s0 (critical {tests['critical_tau']:.2f}); "
+                      f"{tests['flagged']} row(s) flagged by w; the largest:")
+            say(args, f"  {'observation':<34} {'residual':>12} {'r %':>6} {'w':>7} {'tau':>7} {'MDB':>10}")
+            worst = sorted(tests["rows"], key=lambda r: -abs(r["w"]) if math.isfinite(r["w"]) else 0.0)[:10]
+            for r in worst:
+                mark = "  <- check" if math.isfinite(r["w"]) and abs(r["w"]) > tests["critical_w"] else ""
+                say(args, f"  {r['label'][:34]:<34} {r['residual']:>9.3f} {r['unit']:<2} {100 * r['redundancy']:>6.1f} "
+                          f"{r['w']:>+7.2f} {r['tau']:>+7.2f} {r['mdb']:>7.2f} {r['unit']:<2}{mark}")
+            if len(tests["rows"]) > 10:
+                say(args, f"  ({len(tests['rows'])} rows in all; --json lists them)")
         if cmp is not None:
             say(args, "")
             say(args, f"Compared with {args.compare} (theograph - Gama, largest absolute differences):")

@@ -200,7 +200,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
                 lines.append(f"{title} {var}{cam}: every parameter fixed")
                 continue
             lines.append(f"{title} {var}{cam}")
-            lines.append(f"  {'parameter':<15} {'estimate':>20} {'sigma':>14}  state")
+            lines.append(f"  {'parameter':<15} {'estimate':>20} {'a-priori sigma':>14}  state")
             for name, p in shown:
                 val, sig = _fmt_param(name, p)
                 lines.append(f"  {name:<15} {val:>20} {sig:>14}  {p.get('state', '')}")
@@ -209,7 +209,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
     vectors = vector_estimates(data)
     if vectors:
         lines.append("Orientations of the direction sets (and other vector unknowns)")
-        lines.append(f"  {'unknown':<30} {'estimate':>20} {'sigma':>14}")
+        lines.append(f"  {'unknown':<30} {'estimate':>20} {'a-priori sigma':>14}")
         for var, name, unit, value, sigma in vectors:
             val, sig = _fmt_param(name, {"value": value, "sigma": sigma, "unit": unit})
             lines.append(f"  {var + '.' + name:<30} {val:>20} {sig:>14}")
@@ -307,14 +307,14 @@ def format_correlations(data: dict, show: int = 10) -> str:
 
 def format_points(data: dict, names=None, truth: dict | None = None) -> str:
     """Point coordinates with sigmas (mm) and, with ``truth`` {name: xyz}, the errors (mm)."""
-    lines = [f"  {'point':<8} {'x_m':>11} {'y_m':>11} {'z_m':>11}   {'sigma x/y/z mm':>20}"
+    lines = [f"  {'point':<8} {'x_m':>11} {'y_m':>11} {'z_m':>11}   {'a-priori sigma x/y/z mm':>23}"
              + ("   error x/y/z mm" if truth else "")]
     for n in names if names is not None else data["points"]:
         p = data["points"][n]
         xyz = p["xyz_m"]
         sig = p.get("sigma_m") or [None] * 3
         sigs = "/".join("-" if s is None else f"{s * 1000:.1f}" for s in sig)
-        line = f"  {n:<8} {xyz[0]:>11.4f} {xyz[1]:>11.4f} {xyz[2]:>11.4f}   {sigs:>20}"
+        line = f"  {n:<8} {xyz[0]:>11.4f} {xyz[1]:>11.4f} {xyz[2]:>11.4f}   {sigs:>23}"
         if truth and n in truth:
             err = "/".join(f"{(a - b) * 1000:+.1f}" for a, b in zip(xyz, truth[n]))
             line += f"   {err}"

@@ -112,7 +112,8 @@ def write_points_csv(result: dict, path, frame=None, crs: str | None = None) -> 
             cc = extra[1][i]
             row += [_f(math.sqrt(cc[k, k])) if has_cov and np.isfinite(cc[k, k]) else None for k in range(3)]
         rows.append(row)
-    note = "Points in the local frame (m)" + (f"; *_crs in {crs}" if extra is not None else "")
+    note = ("Points in the local frame (m), a-priori sigmas and covariances (scale by sigma0^2 for a-posteriori)"
+            + (f"; *_crs in {crs}" if extra is not None else ""))
     return write_csv(path, header, rows, note)
 
 
