@@ -288,7 +288,7 @@ def test_the_observability_of_the_result_is_that_of_the_solution():
     sc = single_station(seed=4)
     p = calibration_problem(sc)
     start = analyse_with_priors(p, p.evaluate(jacobians=True))
-    res = solve(p, SolverSettings(covariance="none"))
+    res = solve(p, SolverSettings())
     at_solution = analyse_with_priors(p, p.evaluate(jacobians=True))
     np.testing.assert_allclose(res.observability.sigmas, at_solution.sigmas, rtol=1e-9)
     assert not np.allclose(start.sigmas, at_solution.sigmas, rtol=1e-6)

@@ -251,10 +251,10 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
                                                                               use_robust, records, system)
     if not np.isfinite(cost):
         raise ConvergenceError("the cost is not finite at the solution")
-    if not linearised and (settings.covariance != "none" or (report is not None and not held)):
+    if not linearised and settings.covariance != "none":
         evaluated = problem.evaluate(jacobians=True, robust=phases[-1])
     system = None
-    if report is not None and not held:
+    if report is not None and not held and settings.covariance != "none":
         # The analysis at the starting values decided whether to solve; the one at the solution is what the
         # covariances rest on (a direction may be weaker there, or a start near a singular pose misleading).
         system = problem.linear_system(evaluated)
