@@ -210,3 +210,23 @@ def test_rough_starting_values_in_the_file_that_fail_are_replaced_by_computed_on
     sv = data["starting_values"]
     assert sv["hypothesis"] >= 1 and sv["restarts"][0]["hypothesis"] == 0 and "error" in sv["restarts"][0]
     assert data["statistics"]["sigma0"] < 1.3
+
+
+def test_misidentified_points_do_not_spoil_the_resection():
+    rng = np.random.default_rng(21)
+    R, C = exp_so3(rng.normal(size=3)), rng.normal(size=3) * 3
+    d = rng.normal(size=(12, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 0.5
+    pts = C + (d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(5, 30, (12, 1))) @ R.T
+    P = np.repeat(pts, 5, axis=0)
+    b = (P - C) @ R
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b += rng.normal(0, 2e-4, b.shape)
+    # three rows name the wrong point (a clicking or labelling mistake)
+    wrong = np.array([3, 17, 40])
+    P_named = P.copy()
+    P_named[wrong] = P[(wrong + 10) % len(P)]
+    r = central_resection(b / np.linalg.norm(b, axis=1, keepdims=True), P_named)
+    assert set(np.flatnonzero(~r.inlier)) == set(wrong)
+    np.testing.assert_allclose(r.p_world_sensor, C, atol=5e-3)
+    assert r.rms_rad < 5e-4 and r.outliers == 3

@@ -344,7 +344,9 @@ MIN_REDUNDANCY = 0.01
 
 
 def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.80) -> dict:
-    """Add ``redundancy``, ``w_test`` and ``mdb`` (M, m) to the residual entries of ``data`` (the dictionary of
+    """Add ``redundancy``, ``w_test`` (Baarda, a-priori sigma), ``tau_test`` (Pope, sigma0), ``mdb`` (the minimal
+    detectable bias, the row's unit) and ``bnr`` (external reliability: the bias-to-noise ratio of the MDB's
+    effect on the parameters) (M, m) to the residual entries of ``data`` (the dictionary of
     :func:`result_to_dict` for ``result``) from :func:`theograph.statistics.observation_statistics`, and a
     ``tests`` section (the test's alpha, critical w, the number of flagged rows); returns ``data``.  Leaves the
     values out when they cannot be computed (no degrees of freedom)."""
@@ -371,7 +373,8 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
         obs, comp = st.obs[idx], st.row_in_obs[idx]
         if obs.max(initial=-1) >= M or comp.max(initial=-1) >= m:
             continue  # two families of one name: the rows cannot be told apart
-        for key, values in (("redundancy", st.redundancy), ("w_test", st.w), ("mdb", st.mdb)):
+        for key, values in (("redundancy", st.redundancy), ("w_test", st.w), ("tau_test", st.tau), ("mdb", st.mdb),
+                            ("bnr", st.bnr)):
             a = np.full((M, m), np.nan)
             a[obs, comp] = values[idx]
             entry[key] = _clean(a)

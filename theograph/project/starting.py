@@ -109,8 +109,10 @@ def _camera_starts(project: Project, cameras, focal: dict) -> dict:
 def _describe(h: StationHypothesis, lines: Lines, others: list[StationHypothesis]) -> str:
     n_points = len(np.unique(np.round(lines.point_xyz_m, 6), axis=0))
     nxt = f"; the next hypothesis fits {deg_from_rad(others[0].rms_rad):.2g} deg" if others else ""
+    out = h.resection.outliers
+    left = f"; {out} line(s) of sight left out as far off the fit (a misidentified point?)" if out else ""
     return (f"resection of {len(lines)} line(s) of sight to {n_points} known point(s), fit "
-            f"{deg_from_rad(h.rms_rad):.2g} deg RMS (eccentricity and lens distortion neglected){nxt}")
+            f"{deg_from_rad(h.rms_rad):.2g} deg RMS (eccentricity and lens distortion neglected){left}{nxt}")
 
 
 def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str], focal_cams: list[str],

@@ -123,28 +123,48 @@ def _f(x):
 
 
 RESIDUAL_COLUMNS = ["family", "group", "observation", "unit", "r1", "r2", "r3", "w1", "w2", "w3", "w_norm",
-                    "weight"]
+                    "weight", "redundancy1", "redundancy2", "redundancy3", "w_test1", "w_test2", "w_test3",
+                    "mdb1", "mdb2", "mdb3"]
+_TESTS = ("redundancy", "w_test", "mdb")  # per component, where calibrate computed them (else empty)
+
+
+def _three(a, i) -> list:
+    """Row ``i`` of an (M, m) array as 3 cells (None beyond m, and for NaN)."""
+    vals = [None if v is None or not math.isfinite(float(v)) else float(v) for v in list(a[i])[:3]]
+    return vals + [None] * (3 - len(vals))
 
 
 def residual_rows(result: dict) -> list[list]:
     rows = []
     for fam in result.get("residuals", []):
         unit = fam["unit"]
-        raw = np.asarray(fam["raw"], float).reshape(len(fam["labels"]), -1)
-        wh = np.asarray(fam["whitened"], float).reshape(len(fam["labels"]), -1)
+        M = len(fam["labels"])
+        raw = np.asarray(fam["raw"], float).reshape(M, -1)
+        wh = np.asarray(fam["whitened"], float).reshape(M, -1)
+        tests = {}
+        for k in _TESTS:
+            v = fam.get(k)
+            tests[k] = (np.asarray([[np.nan if x is None else x for x in (row if isinstance(row, list) else [row])]
+                                    for row in v], float).reshape(M, -1) if v is not None else None)
+        scale = 1.0
         if unit == "rad":
             raw, unit = arcsec_from_rad(raw), "arcsec"
+            scale = float(arcsec_from_rad(1.0))
         norm = np.linalg.norm(wh, axis=1)
         for i, lab in enumerate(fam["labels"]):
-            r = [float(v) for v in raw[i][:3]] + [None] * (3 - min(3, raw.shape[1]))
-            w = [float(v) for v in wh[i][:3]] + [None] * (3 - min(3, wh.shape[1]))
-            rows.append([fam["family"], fam["group"], lab, unit, *r, *w, float(norm[i]), float(fam["weights"][i])])
+            extra = []
+            for k in _TESTS:
+                t = tests[k]
+                extra += [None] * 3 if t is None else _three(t * scale if k == "mdb" else t, i)
+            rows.append([fam["family"], fam["group"], lab, unit, *_three(raw, i), *_three(wh, i), float(norm[i]),
+                         float(fam["weights"][i]), *extra])
     return rows
 
 
 def write_residuals_csv(result: dict, path) -> Path:
     return write_csv(path, RESIDUAL_COLUMNS, residual_rows(result),
-                     "Residuals (predicted - observed): r* in 'unit', w* whitened (dimensionless)")
+                     "Residuals (predicted - observed): r* in 'unit', w* whitened (dimensionless); redundancy*, "
+                     "w_test* (Baarda, a-priori sigma) and mdb* (in 'unit') where calibrate computed them")
 
 
 def write_tables(result: dict, directory, frame=None, crs: str | None = None, prefix: str = "",

@@ -18,17 +18,31 @@ import numpy as np
 from theograph.errors import GeometryError
 
 _MIN_COS = 0.2  # bearings further than ~78 deg from the virtual camera's axis are not used in the PnP
+_OUTLIER_MIN_RAD = np.radians(0.5)  # a bearing this close to the fit is never left out
+_SCORE_CAP_RAD = np.radians(5.0)
 
 
 @dataclass(frozen=True)
 class Resection:
     """``R_world_sensor`` (3, 3) and ``p_world_sensor`` (3,) m; ``angle_rad`` (N,) the angle between each
-    bearing as rotated into the world and the direction to its point; ``rms_rad`` their RMS."""
+    bearing as rotated into the world and the direction to its point; ``inlier`` (N,) the bearings the fit
+    kept (a misidentified point or a wrong reading is left out); ``rms_rad`` the RMS angle over them."""
 
     R_world_sensor: np.ndarray
     p_world_sensor: np.ndarray
     angle_rad: np.ndarray
     rms_rad: float
+    inlier: np.ndarray | None = None
+
+    @property
+    def outliers(self) -> int:
+        return 0 if self.inlier is None else int(np.sum(~self.inlier))
+
+    @property
+    def score(self) -> float:
+        """RMS angle with each angle capped at 5 deg: how hypotheses are ranked, so that a few blunders do
+        not outweigh a fit that is right for all the other lines of sight."""
+        return float(np.sqrt(np.mean(np.minimum(self.angle_rad, _SCORE_CAP_RAD) ** 2)))
 
 
 def _axis(b: np.ndarray) -> np.ndarray:
@@ -59,26 +73,46 @@ def bearing_angles(R_world_sensor, p_world_sensor, bearings, points) -> np.ndarr
     return np.arctan2(np.linalg.norm(np.cross(d, pred), axis=1), np.sum(d * pred, axis=1))
 
 
-def central_resection(bearings: np.ndarray, points: np.ndarray) -> Resection:
-    """Resect a central sensor from unit ``bearings`` (N, 3, sensor frame) to ``points`` (N, 3, world
-    frame, m); the same point may appear in several rows.  Raises GeometryError when fewer than 4 distinct
-    points lie within the usable cone of directions."""
-    b = np.asarray(bearings, float)
-    P = np.asarray(points, float)
-    R_vs = _virtual_frame(_axis(b))
-    bv = b @ R_vs.T
-    use = bv[:, 2] > _MIN_COS
-    distinct = len(np.unique(np.round(P[use], 6), axis=0))
-    if distinct < 4:
-        raise GeometryError(f"{distinct} distinct control point(s) within 78 deg of the mean line of sight; a "
-                            "resection needs at least 4")
-    img = bv[use, :2] / bv[use, 2:]
+def _distinct(P: np.ndarray) -> int:
+    return len(np.unique(np.round(P, 6), axis=0))
+
+
+def _sqpnp(b, P, R_vs, use):
+    """(R_world_sensor, p_world_sensor) from the bearings ``use`` (N,) bool, or None."""
+    bv = b[use] @ R_vs.T
+    img = bv[:, :2] / bv[:, 2:]
     ok, rvec, tvec = cv2.solvePnP(P[use].reshape(-1, 1, 3), img.reshape(-1, 1, 2), np.eye(3), None,
                                   flags=cv2.SOLVEPNP_SQPNP)
     if not ok:
-        raise GeometryError(f"the resection of {distinct} control points found no solution")
+        return None
     R_vw = cv2.Rodrigues(rvec)[0]
-    R_ws = (R_vs.T @ R_vw).T
-    p = (-R_vw.T @ tvec).reshape(3)
-    ang = bearing_angles(R_ws, p, b, P)
-    return Resection(R_ws, p, ang, float(np.sqrt(np.mean(ang * ang))))
+    return (R_vs.T @ R_vw).T, (-R_vw.T @ tvec).reshape(3)
+
+
+def central_resection(bearings: np.ndarray, points: np.ndarray) -> Resection:
+    """Resect a central sensor from unit ``bearings`` (N, 3, sensor frame) to ``points`` (N, 3, world
+    frame, m); the same point may appear in several rows.  Bearings whose angle to the first fit exceeds
+    five times the median (and 0.5 deg) are left out and the rest fitted again.  Raises GeometryError when
+    fewer than 4 distinct points lie within the usable cone of directions."""
+    b = np.asarray(bearings, float)
+    P = np.asarray(points, float)
+    R_vs = _virtual_frame(_axis(b))
+    use = (b @ R_vs.T)[:, 2] > _MIN_COS
+    distinct = _distinct(P[use])
+    if distinct < 4:
+        raise GeometryError(f"{distinct} distinct control point(s) within 78 deg of the mean line of sight; a "
+                            "resection needs at least 4")
+    fit = _sqpnp(b, P, R_vs, use)
+    if fit is None:
+        raise GeometryError(f"the resection of {distinct} control points found no solution")
+    ang = bearing_angles(*fit, b, P)
+    inlier = ang <= max(5.0 * float(np.median(ang[use])), _OUTLIER_MIN_RAD)
+    keep = use & inlier
+    if not inlier.all() and _distinct(P[keep]) >= 4:
+        refit = _sqpnp(b, P, R_vs, keep)
+        if refit is not None:
+            fit = refit
+            ang = bearing_angles(*fit, b, P)
+            inlier = ang <= max(5.0 * float(np.median(ang[keep])), _OUTLIER_MIN_RAD)
+    rms = float(np.sqrt(np.mean(ang[inlier] ** 2))) if inlier.any() else float(np.sqrt(np.mean(ang * ang)))
+    return Resection(fit[0], fit[1], ang, rms, inlier)

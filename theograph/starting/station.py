@@ -141,7 +141,7 @@ def _scan(bearings: _Bearings, unknown: list, known: dict) -> list[tuple[dict, R
 
     def rms(fov):
         r = _fit(bearings, focal_for(fov))
-        return np.inf if r is None else r.rms_rad
+        return np.inf if r is None else r.score
 
     grid = [rms(f) for f in _FIELDS_OF_VIEW]
     out = []
@@ -165,7 +165,7 @@ def _scan(bearings: _Bearings, unknown: list, known: dict) -> list[tuple[dict, R
         r = _fit(bearings, focal)
         if r is not None:
             out.append((focal, r))
-    return sorted(out, key=lambda fr: fr[1].rms_rad)
+    return sorted(out, key=lambda fr: fr[1].score)
 
 
 def station_hypotheses(station: np.ndarray, mounts: dict, cameras: dict, lines: Lines,
@@ -194,4 +194,4 @@ def station_hypotheses(station: np.ndarray, mounts: dict, cameras: dict, lines: 
         central_resection(_Bearings(station, mounts, cameras, lines, senses[0])(
             {**known, **{c: cameras[c].width_px for c in unknown}}), lines.point_xyz_m)
         raise GeometryError("the lines of sight to the control points fit no station position and rotation")
-    return sorted(out, key=lambda h: h.rms_rad)
+    return sorted(out, key=lambda h: h.resection.score)
