@@ -107,7 +107,9 @@ def run(args):
 
         if project.observations_for("calibration"):
             # the starting values too: a point nothing locates is found here, before any solve
-            build_problem(project, "calibration")
+            built = build_problem(project, "calibration")
+            for note in built.starts.notes:
+                progress("starting values: " + note.text())
         if args.json:
             emit_json({"ok": True, "project": project.summary()})
         else:
