@@ -143,8 +143,21 @@ def test_a_camera_without_focal_length_and_nothing_to_compute_it_from_is_a_clear
     code = main(["calibrate", str(sim.project), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2, err
-    assert "camera 'PTZ' has no focal_px" in err and "give focal_px in [cameras.PTZ]" in err
+    assert "station 'HEAD' cannot compute its starting values" in err and "a resection needs at least 4" in err
+    assert "add known points, or give focal_px in [cameras.PTZ] and x_m, y_m, z_m, orientation_deg" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_wrongly_stated_encoder_sense_is_named_with_the_one_that_fits(tmp_path, capsys):
+    sim = _scenario(tmp_path, "pan_tilt")
+    wrong = sim.project.with_name("wrong.toml")
+    wrong.write_text(sim.project.read_text().replace('camera = "PTZ"\n', 'camera = "PTZ"\nazimuth_counts = "clockwise"\n'))
+    code = main(["calibrate", str(wrong), "--check"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert ('the readings do not fit with azimuth_counts = "clockwise" and elevation_counts = "up" as the project '
+            'states') in err
+    assert 'they fit with azimuth_counts = "counterclockwise" and elevation_counts = "up"' in err
 
 
 def test_an_implausible_solution_restarts_from_the_next_hypothesis(tmp_path):
@@ -191,7 +204,7 @@ def test_a_model_held_too_rigid_is_told_from_blunders(tmp_path, capsys):
     images.write_text("\n".join(lines) + "\n")
     assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "blunder")]) == 0
     out = capsys.readouterr().out
-    assert "probably blunders; check them first" in out
+    assert "probably a blunder there" in out and f"images.csv:{head + 6} " in out.split("probably a blunder")[0]
 
 
 def test_rough_starting_values_in_the_file_that_fail_are_replaced_by_computed_ones(tmp_path, capsys):
@@ -230,3 +243,22 @@ def test_misidentified_points_do_not_spoil_the_resection():
     assert set(np.flatnonzero(~r.inlier)) == set(wrong)
     np.testing.assert_allclose(r.p_world_sensor, C, atol=5e-3)
     assert r.rms_rad < 5e-4 and r.outliers == 3
+
+
+def test_the_plausibility_check_names_each_sign_of_a_wrong_minimum(tmp_path):
+    from theograph.model.parameters import STATION_INDEX
+    from theograph.project.plausibility import implausible
+    from theograph.project.run import solve_project
+
+    sim = _scenario(tmp_path, "pan_tilt")
+    solved = solve_project(load_project(sim.project), covariance="none")
+    prob, res = solved.built.problem, solved.result
+    cams, starts = {"PTZ": (320, 240)}, {"PTZ": float(prob.value("PTZ")[0])}
+    assert implausible(prob, res, cams, starts) == []
+    prob.full[prob["HEAD"].offset + STATION_INDEX["scale_e"]] = -1.96
+    prob.full[prob["PTZ"].offset + 2] = 400.0  # cx_px off the 320 px sensor
+    prob.full[prob["HEAD/PTZ"].offset + 4] = 0.9  # ecc_y: beyond a tenth of a 1.5 m sight
+    reasons = " | ".join(implausible(prob, res, cams, {"PTZ": starts["PTZ"] / 3}))
+    for words in ("elevation encoder of HEAD has a scale error of -196 %", "principal point of PTZ (400.0",
+                  "projection centre of HEAD/PTZ is 0.9", "focal length of PTZ moved"):
+        assert words in reasons, reasons

@@ -340,7 +340,7 @@ def _clean(a: np.ndarray) -> list:
     return [[None if not math.isfinite(x) else float(x) for x in row] for row in np.asarray(a, float)]
 
 
-MIN_REDUNDANCY = 0.01
+MIN_REDUNDANCY = 0.03
 
 
 def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.80) -> dict:
@@ -379,7 +379,7 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
             a[obs, comp] = values[idx]
             entry[key] = _clean(a)
     # a row the others hardly check (redundancy below MIN_REDUNDANCY: a control point far more precise than
-    # what observes it) has a w-test that no blunder of a detectable size moves: it is not tested
+    # what observes it) is not tested: its w is dominated by what the rest of the network does to it
     controlled = np.nan_to_num(st.redundancy) >= MIN_REDUNDANCY
     w = np.where(controlled, np.nan_to_num(np.abs(st.w), nan=-1.0), -1.0)
     flagged = np.flatnonzero(w > st.critical_w)
@@ -387,6 +387,8 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
     share = float(np.sum(w[flagged] ** 2) / np.sum(w[w > 0] ** 2)) if flagged.size else 0.0
     data["tests"] = {"alpha": alpha, "power": power, "critical_w": float(st.critical_w), "flagged": int(flagged.size),
                      "uncontrolled": int(np.sum(~controlled)), "min_redundancy": MIN_REDUNDANCY,
+                     "tested": int(np.sum(controlled)),
+                     "untested": [st.labels[i] for i in np.flatnonzero(~controlled)[:20]],
                      "flagged_share": share,
                      "largest_w": [{"label": st.labels[i], "family": st.family[i], "w": float(st.w[i]),
                                     "redundancy": float(st.redundancy[i])} for i in worst]}

@@ -83,6 +83,7 @@ def run(args):
         format_estimates,
         format_points,
         format_robust,
+        format_starting,
         format_statistics,
         format_tests,
         save,
@@ -142,6 +143,9 @@ def run(args):
     else:
         say(args, format_statistics(data))
         say(args, "")
+        if format_starting(data):
+            say(args, format_starting(data))
+            say(args, "")
         if data.get("robust"):
             say(args, format_robust(data))
             say(args, "")
@@ -168,6 +172,10 @@ def run(args):
             say(args, f"table:  {t}")
         say(args, f"next: theograph report {path}")
         say(args, f"      theograph view {path}")
+        if project.observations_for("intersection"):
+            # the targets of this project, with the calibration just made
+            say(args, f"      theograph intersect {args.project} --calibration {path} --out "
+                      f"{out / 'intersection'}")
     if not converged:
         import sys
 

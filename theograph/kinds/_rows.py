@@ -90,7 +90,7 @@ def check_sensor(obs, project, rows=None) -> None:
         cam = project.cameras[obs.camera[r]]
         for k, size, col in ((0, cam.width_px, "u"), (1, cam.height_px, "v")):
             if size is not None and not (-0.5 <= obs.uv_px[r, k] <= size - 0.5):
-                raise obs.error(f"{obs.uv_px[r, k]!r} px is outside the sensor of camera {cam.name!r} "
+                raise obs.error(f"{float(obs.uv_px[r, k]):g} px is outside the sensor of camera {cam.name!r} "
                                 f"(0 .. {size - 1} px)", r, col)
 
 

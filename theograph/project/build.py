@@ -319,7 +319,9 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
         if first:
             break
     known = list(project.stations) + (list(project.control.names) if project.control is not None else [])
-    close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    # 't1' for 'T1' is a misspelling too: compare without case first
+    close = [k for k in known if k.lower() == name.lower()] or difflib.get_close_matches(name, known, n=1,
+                                                                                           cutoff=0.6)
     if close and first is not None:
         o, r, column = first
         what = "station" if close[0] in project.stations else "control point"

@@ -6,6 +6,7 @@ stopped in a local minimum far from the instrument's truth; these checks catch t
   of sight (the eccentricity of a camera on a theodolite or pan-tilt head is centimetres);
 - a focal length that is not positive (a mirror-image solution) or moved by more than a factor of two from its
   start;
+- an encoder scale error beyond 30 % (a wrong encoder sense absorbed into the scale);
 - sigma0 above 3 (the residuals three times the stated noise: a wrong minimum, or a model error).
 """
 
@@ -16,6 +17,7 @@ import numpy as np
 from theograph.model.parameters import INTRINSIC_INDEX
 
 SIGMA0_LIMIT = 3.0
+SCALE_LIMIT = 0.3
 FOCAL_FACTOR = 2.0
 ECC_FRACTION = 0.1
 
@@ -58,6 +60,12 @@ def implausible(problem, result, cameras: dict, starts: dict) -> list[str]:
             reasons.append(f"the focal length of {c} moved from {f0:.1f} px to {f:.1f} px")
     shortest = _shortest_sights(problem)
     for v, vec in values.values():
+        if v.kind == "station":
+            for n in ("scale_a", "scale_e"):
+                x = vec[v.params.index(n)]
+                if abs(x) > SCALE_LIMIT:
+                    reasons.append(f"the {'azimuth' if n == 'scale_a' else 'elevation'} encoder of {v.name} has a "
+                                   f"scale error of {100 * x:.0f} % (a reading counting the other way?)")
         if v.kind != "mount":
             continue
         s = v.name.partition("/")[0]

@@ -17,7 +17,7 @@ from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.results import result_to_dict, write_json_atomic
-from theograph.units import arcsec_from_rad, deg_from_rad
+from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
 
 
 @dataclass
@@ -55,7 +55,7 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
     except (GeometryError, ConvergenceError) as exc:
         # a start in the wrong basin often ends with points behind the camera: other hypotheses may not
         if built.starts is None or not built.starts.alternatives:
-            raise
+            _raise_with_starts(exc, built)
         result = exc
     restarts = []
     if role != "intersection":
@@ -63,8 +63,35 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
     solved = Solved(project, built, result, result_dict(project, built, result))
     if built.starts is not None:
         solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
-                                          "hypothesis": built.starts.hypothesis, "restarts": restarts}
+                                          "hypothesis": built.starts.hypothesis, "restarts": restarts,
+                                          "warnings": _start_warnings(built, restarts)}
     return solved
+
+
+def _raise_with_starts(exc: Exception, built: Built):
+    """Re-raise ``exc``, naming the starting values that could not be computed (they started at zero)."""
+    missing = [n.text() for n in (built.starts.notes if built.starts is not None else []) if n.computed is False]
+    if not missing:
+        raise exc
+    raise type(exc)(f"{exc}; {'; '.join(missing)}") from None
+
+
+def _start_warnings(built: Built, restarts: list) -> list[str]:
+    """What the user must know about where the solution started: a solution every start left implausible,
+    or the project file's own starting values replaced by computed ones."""
+    out = []
+    kept = next((r for r in restarts if r.get("kept")), None)
+    if restarts and kept is None and restarts[0].get("implausible"):
+        kept = restarts[0]
+    if kept is not None and kept.get("implausible"):
+        out.append("the solution looks implausible (" + "; ".join(kept["implausible"]) + ")"
+                   + (" from every starting hypothesis" if len(restarts) > 1 else "")
+                   + ": check the largest w-tests for gross blunders (a misidentified point, a mistyped pixel) "
+                   "or try robust = \"huber\"; a model that cannot represent the instrument ends the same way")
+    if kept is not None and kept.get("hypothesis", 0) > 0 and built.starts.gave:
+        out.append(f"the project file's starting values {'failed' if 'error' in restarts[0] else 'ended implausibly'}"
+                   f"; the solution started from computed values instead (hypothesis {kept['hypothesis']})")
+    return out
 
 
 def _check(project: Project, built: Built, result) -> list[str]:
@@ -165,6 +192,9 @@ def save(solved: Solved, path) -> Path:
 
 
 # ----------------------------------------------------------------------------------- for people
+LARGE_ANGLE_RAD = rad_from_deg(1.0)  # angle estimates from here on are printed in degrees, not arc seconds
+
+
 def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     v, s, unit = p["value"], p.get("sigma"), p["unit"]
     if p.get("undetermined"):
@@ -172,6 +202,8 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     if unit == "rad":
         if name == "orientation":
             val = f"{deg_from_rad(v) % 360.0:.6f} deg"  # an azimuth: shown in [0, 360)
+        elif abs(v) >= LARGE_ANGLE_RAD:  # a head mounted tilted, a camera turned on its mount: degrees
+            val = f"{deg_from_rad(v):.6f} deg"
         else:
             val = f"{arcsec_from_rad(v):.2f}\""
         sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
@@ -227,6 +259,18 @@ def format_statistics(data: dict) -> str:
     return text if test is None else text + "\n" + test
 
 
+def format_starting(data: dict) -> str:
+    """What calibrate computed as starting values, in one line, and WARNING lines ('' when nothing)."""
+    sv = data.get("starting_values") or {}
+    notes = [n for n in sv.get("notes", []) if n.get("computed", True)]
+    lines = []
+    if notes:
+        lines.append("Starting values computed: " + "; ".join(f"{n['variable']} ({', '.join(n['parameters'])})"
+                                                            for n in notes) + " (how: the result's starting_values)")
+    lines += [f"WARNING: {w}" for w in sv.get("warnings", [])]
+    return "\n".join(lines)
+
+
 def format_robust(data: dict) -> str:
     """Per robust observation group: the kernel, the scale it used (estimated or a priori), how many
     observations it down-weighted, and a WARNING line where that was more than a tenth ('' without robust
@@ -268,8 +312,9 @@ def format_tests(data: dict, show: int = 5) -> str:
         mark = "  <- check" if abs(e["w"]) > t["critical_w"] else ""
         lines.append(f"  {e['label']:<44} w = {e['w']:+7.2f}  redundancy {e['redundancy']:.2f}{mark}")
     if t.get("uncontrolled"):
+        named = ", ".join(t.get("untested", [])[:4]) + (", ..." if t["uncontrolled"] > 4 else "")
         lines.append(f"  ({t['uncontrolled']} row(s) with redundancy below {t['min_redundancy']:g} are not tested: "
-                     "the other observations hardly check them)")
+                     f"the other observations hardly check them: {named})")
     diagnosis = misfit_diagnosis(data)
     if diagnosis:
         lines.append(diagnosis)
@@ -283,13 +328,20 @@ def misfit_diagnosis(data: dict, alpha: float = 0.05) -> str | None:
     text = global_test_text(st, alpha)
     if not t or not text or "larger than the sigmas" not in text:
         return None
-    if t["flagged"] and t.get("flagged_share", 0.0) >= 0.5:
+    few = max(3, int(0.05 * max(1, t.get("tested", 0))))
+    if t["flagged"] and t["flagged"] <= few and t.get("flagged_share", 0.0) >= 0.5:
         return (f"  The {t['flagged']} flagged row(s) carry {100 * t['flagged_share']:.0f} % of the misfit: "
                 "probably blunders; check them first.")
-    return (f"  The misfit is spread over many rows ({t['flagged']} flagged, carrying "
-            f"{100 * t.get('flagged_share', 0.0):.0f} % of it): a model error rather than blunders, e.g. a parameter "
-            "held fixed that the data need (encoder scale or eccentricity, axis errors, lens distortion), or "
-            "sigmas too small.")
+    top = t.get("largest_w", [])
+    if t["flagged"] and len(top) > 1 and abs(top[0]["w"]) >= 2.0 * abs(top[1]["w"]):
+        # one gross error raises its neighbours' w too (it is spread by the adjustment): it stands out
+        return (f"  The largest w ({top[0]['w']:+.1f}, {top[0]['label']}) stands far above the next "
+                f"({top[1]['w']:+.1f}): probably a blunder there, which raises the others' w too; check it first.")
+    spread = (f"{t['flagged']} flagged, carrying {100 * t.get('flagged_share', 0.0):.0f} % of it"
+              if t["flagged"] <= few else f"{t['flagged']} of {t.get('tested', '?')} tested rows flagged")
+    return (f"  The misfit is spread over many rows ({spread}): a model error rather than blunders, e.g. a "
+            "parameter held fixed that the data need (encoder scale or eccentricity, axis errors, lens "
+            "distortion), or sigmas too small.")
 
 
 def format_correlations(data: dict, show: int = 10) -> str:
@@ -338,7 +390,8 @@ def summary(data: dict, result_path=None) -> dict:
             "sigma0": st.get("sigma0"), "dof": st["dof"], "n_rows": st["n_rows"], "n_parameters": st["n_parameters"],
             "observability": {"ok": obs.get("ok"), "findings": [f["message"] for f in obs.get("findings", [])]},
             "robust": data.get("robust", []),
-            "warnings": [g["warning"] for g in data.get("robust", []) if g["warning"]],
+            "warnings": [g["warning"] for g in data.get("robust", []) if g["warning"]]
+                        + list((data.get("starting_values") or {}).get("warnings", [])),
             "result": None if result_path is None else str(result_path), "estimates": est,
             "points": {n: {"xyz_m": p["xyz_m"], "sigma_m": p.get("sigma_m")} for n, p in data["points"].items()
                        if not p.get("fixed")}}

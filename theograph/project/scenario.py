@@ -544,7 +544,10 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
     # project file
     w = TomlWriter()
     w.comment(f"Simulated by theograph from scenario {sc.name!r} with seed {seed}.\n"
-              "Starting values are the truth scattered by the scenario's [start] sigmas; truth.json has the truth.")
+              + ("Starting values are the truth scattered by the scenario's [start] sigmas; truth.json has the truth."
+                 if sc.start["given"] else
+                 "The positions, orientations, levelling, mount rotations, focal lengths and encoder senses are left "
+                 "out:\ncalibrate computes them; truth.json has the truth."))
     w.set("schema", PROJECT_SCHEMA)
     w.set("name", sc.name)
     if sc.description:

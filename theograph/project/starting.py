@@ -27,6 +27,8 @@ from theograph.starting.station import SENSES, CameraStart, Lines, StationHypoth
 from theograph.units import deg_from_rad
 
 POSE = ("x", "y", "z", "orientation")
+_KEYS = {"x": "x_m", "y": "y_m", "z": "z_m", "orientation": "orientation_deg"}
+_SENSE_WORDS = (("azimuth_counts", "clockwise", "counterclockwise"), ("elevation_counts", "up", "down"))
 LEVELLING = ("tilt_x", "tilt_y")
 _LEVEL_RAD = np.radians(0.5)  # a fitted tilt beyond this is no levelled instrument
 _ALTERNATIVES = 3
@@ -39,12 +41,14 @@ class StartNote:
     variable: str
     parameters: tuple
     how: str
+    computed: bool = True  # False: the file does not give them and they could not be computed (zero)
 
     def text(self) -> str:
         return f"{self.variable}: {', '.join(self.parameters)}: {self.how}"
 
     def to_dict(self) -> dict:
-        return {"variable": self.variable, "parameters": list(self.parameters), "how": self.how}
+        return {"variable": self.variable, "parameters": list(self.parameters), "how": self.how,
+                "computed": self.computed}
 
 
 @dataclass
@@ -56,6 +60,7 @@ class Starts:
     notes: list[StartNote] = field(default_factory=list)
     alternatives: list[Project] = field(default_factory=list)
     hypothesis: int = 0  # which hypothesis per station this is (0: the best)
+    gave: bool = False  # the file gave starting values that the alternatives replace
 
 
 def _known_points(project: Project) -> dict[str, np.ndarray]:
@@ -171,6 +176,27 @@ def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str]
     return out
 
 
+def _sense_keys(senses) -> str:
+    return " and ".join(f'{key} = "{plus if s > 0 else minus}"' for (key, plus, minus), s in zip(_SENSE_WORDS, senses))
+
+
+def _check_stated_senses(station: str, spec, hyps: list[StationHypothesis]) -> list[StationHypothesis]:
+    """The hypotheses under the stated senses (the readings are already read with them); InputError when the
+    readings fit far better another way: the stated senses are wrong."""
+    stated = [h for h in hyps if h.senses == (1.0, 1.0)]
+    best = hyps[0]
+    if best.senses != (1.0, 1.0) and (not stated or (
+            stated[0].resection.score > 3.0 * best.resection.score
+            and stated[0].resection.score > np.radians(2.0))):
+        actual = tuple(a * b for a, b in zip(spec.senses, best.senses))
+        fit = f" (fit {deg_from_rad(stated[0].rms_rad):.2g} deg RMS)" if stated else ""
+        raise InputError(f"station {station!r}: the readings do not fit with {_sense_keys(spec.senses)} as the "
+                         f"project states{fit}; they fit with {_sense_keys(actual)} "
+                         f"({deg_from_rad(best.rms_rad):.2g} deg): correct [stations.{station}], or leave the keys "
+                         "out for calibrate to detect them")
+    return stated or hyps
+
+
 def starting_values(project: Project, role: str = "calibration") -> Starts:
     """Fill in the starting values the project leaves out (see the module docstring).  Raises InputError for
     a station or camera whose values are missing and cannot be computed (no lines of sight to 4 known
@@ -180,6 +206,7 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
     used_cameras = {c for pt in pointings for c in pt.camera if c is not None}
     known = _known_points(project)
     work: list[tuple] = []
+    pending: list[StartNote] = []  # values neither given nor computable
     focal_pending: set[str] = set()
     for s, spec in project.stations.items():
         if s not in pointed:
@@ -189,15 +216,23 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
         focal = [c for c in focal if c not in focal_pending]
         try:
             cams = _camera_starts(project, {c for c in lines.camera if c is not None}, {})
-            senses = [(1.0, 1.0)] if spec.senses_stated else list(SENSES)
+            # stated senses are tried too: readings that fit only another way mean the statement is wrong
             hyps = station_hypotheses(spec.params.values, {c: m.values for c, m in spec.mounts.items()}, cams,
-                                      lines, senses)
+                                      lines, list(SENSES))
         except GeometryError as exc:
+            what = [f"focal_px in [cameras.{c}]" for c in focal] + (
+                [f"{', '.join(_KEYS[n] for n in pose)} (and tilt_x, tilt_y, azimuth_counts, elevation_counts "
+                 f"where they matter) in [stations.{s}]"] if pose else [])
             if focal:
-                raise InputError(f"camera {focal[0]!r} has no focal_px, and station {s!r} cannot compute one from "
-                                 f"its {len(lines)} line(s) of sight to known points ({exc}); give focal_px in "
-                                 f"[cameras.{focal[0]}]") from None
-            continue  # the position and orientation stay at the file's values (or defaults: zero)
+                raise InputError(f"station {s!r} cannot compute its starting values from its {len(lines)} line(s) "
+                                 f"of sight to known points ({exc}): add known points, or give "
+                                 f"{' and '.join(what)}") from None
+            if pose:
+                pending.append(StartNote(s, tuple(pose), f"not in the file and not computable ({exc}): they start "
+                                                         f"at zero; give {what[0]}", computed=False))
+            continue
+        if spec.senses_stated:
+            hyps = _check_stated_senses(s, spec, hyps)
         focal_pending.update(focal)
         every_pose = [n for n in POSE if _free(spec.params, n)]
         every_focal = sorted({c for c in lines.camera if c is not None and _free(project.cameras[c].params,
@@ -207,7 +242,7 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
         if "focal_px" not in project.cameras[c].given:
             raise InputError(f"camera {c!r} has no focal_px, and no station carrying it has lines of sight to "
                              f"known points to compute one from; give focal_px in [cameras.{c}]")
-    notes: list[StartNote] = []
+    notes: list[StartNote] = list(pending)
     best = project
     for s, pose, focal, lines, hyps, _, _ in work:
         if pose or focal:
@@ -224,4 +259,4 @@ def starting_values(project: Project, role: str = "calibration") -> Starts:
         for s, _, _, lines, hyps, every_pose, every_focal in work:
             alt = _apply(alt, s, hyps[min(k, len(hyps) - 1)], every_pose, every_focal, lines, [], None, True)
         alternatives.append(alt)
-    return Starts(best, notes, alternatives)
+    return Starts(best, notes, alternatives, gave=gave)
