@@ -135,8 +135,10 @@ def scenario_path(name_or_path) -> Path:
             raise FileFormatError("scenario file not found", path=str(p))
         return p
     names = shipped_scenarios()
-    raise InputError(f"no shipped scenario {str(name_or_path)!r}{suggestion(str(name_or_path), names)} "
-                     f"(shipped: {', '.join(names)}; or give a path to a scenario .toml file)")
+    hint = suggestion(str(name_or_path), names)
+    hint = hint if "did you mean" in hint else ""  # the list of shipped ones follows anyway
+    raise InputError(f"no shipped scenario {str(name_or_path)!r}{hint} (shipped: {', '.join(names)}; or give a "
+                     "path to a scenario .toml file)")
 
 
 # ----------------------------------------------------------------------------------- reading
