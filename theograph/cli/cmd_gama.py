@@ -17,10 +17,13 @@ def register(subparsers) -> None:
                     "distances, zenith angles, height differences, vectors, coordinate clusters), adjust it\n"
                     "on theograph's factor graph and print the adjusted coordinates with their standard\n"
                     "deviations in Gama's axes and units (m, mm, gon, cc), the orientation shifts, s0, the\n"
-                    "degrees of freedom and the datum.  With --compare, also the largest differences from\n"
-                    "Gama's adjustment XML: coordinates, their sigmas and residuals (mm), angular residuals\n"
-                    "and orientation shifts (cc), s0.  Sigmas are scaled as Gama scales them (a-priori or\n"
-                    "a-posteriori, the file's sigma-act).",
+                    "degrees of freedom, the global chi-square test of the variance factor (at the file's\n"
+                    "conf-pr) and the datum; then per observation (line, ends and kind) its residual,\n"
+                    "redundancy number, Baarda's w and Pope's tau with a mark where they exceed their critical\n"
+                    "values, and the MDB (rows the others hardly check are not tested).  With --compare, also\n"
+                    "the largest differences from Gama's adjustment XML: coordinates, their sigmas and\n"
+                    "residuals (mm), angular residuals and orientation shifts (cc), s0.  Sigmas are scaled as\n"
+                    "Gama scales them (a-priori or a-posteriori, the file's sigma-act).",
         epilog="exit codes: 0 adjusted, 2 invalid file (the message names file, line and attribute) or points\n"
                "            the observations cannot locate (the message says what they are missing),\n"
                "            3 datum defect without constrained points, or no convergence\n"
@@ -70,41 +73,61 @@ def _orientations(adj) -> list[tuple[str, float, float]]:
     return [(frm, gon, float(s)) for (frm, gon), s in zip(ori, sig)]
 
 
-def _tests(adj) -> dict | None:
-    """Per observation row: residual, redundancy number, Baarda's w (a-priori sigma), Pope's tau (a-posteriori
-    s0) and the MDB, in Gama's units (mm, cc); None without redundancy or where they cannot be computed."""
-    import numpy as np
-
-    from theograph.errors import TheographError
-    from theograph.statistics import observation_statistics
-    from theograph.units import cc_from_rad
-
-    if adj.dof <= 0:
-        return None
-    try:
-        st = observation_statistics(adj.result)
-    except (TheographError, np.linalg.LinAlgError):
-        return None
-
-    def shown(value, unit):
-        return float(cc_from_rad(value)) if unit == "rad" else float(value) * 1000.0 if unit == "m" else float(value)
-
-    rows = [{"label": st.labels[i], "unit": {"rad": "cc", "m": "mm"}.get(st.unit[i], st.unit[i]),
-             "residual": shown(st.residual[i], st.unit[i]), "redundancy": float(st.redundancy[i]),
-             "w": float(st.w[i]), "tau": float(st.tau[i]), "mdb": shown(st.mdb[i], st.unit[i])}
-            for i in range(len(st))]
-    flagged = [r for r in rows if math.isfinite(r["w"]) and abs(r["w"]) > st.critical_w]
-    return {"alpha": st.alpha, "critical_w": float(st.critical_w), "critical_tau": float(st.critical_tau),
-            "flagged": len(flagged), "rows": rows}
-
-
 def _fmt_number(v: float, digits: int) -> str:
     return f"{v:.{digits}f}" if math.isfinite(v) else "n/a"
 
 
+def _global_test(adj) -> dict | None:
+    """The chi-square test of the variance factor at the file's conf-pr, with Gama's ratio s0 / sigma-apr and
+    its bounds; None without redundancy."""
+    from theograph.project.run import global_test_text
+    from theograph.statistics import global_test
+
+    if adj.dof <= 0:
+        return None
+    gt = global_test(adj.result, alpha=1.0 - adj.network.conf_pr)
+    verdict = "passed" if gt.passed else "too large" if gt.variance_factor > gt.upper else "too small"
+    return {"dof": gt.dof, "alpha": gt.alpha, "variance_factor": gt.variance_factor, "lower": gt.lower,
+            "upper": gt.upper, "ratio": gt.sigma0, "ratio_bounds": list(gt.ratio_bounds), "passed": gt.passed,
+            "verdict": verdict, "p_value": gt.p_value,
+            "text": global_test_text({"dof": gt.dof, "variance_factor": gt.variance_factor}, alpha=gt.alpha)}
+
+
+def _say_tests(args, tests, show: int = 10) -> None:
+    """The observation-test table: the largest tested w first, then the rows not tested."""
+    say(args, "")
+    say(args, f"  observation tests (alpha {tests.alpha:g}): Baarda w with the a-priori sigmas (critical "
+              f"{tests.critical_w:.2f}), Pope tau with s0 (critical {_fmt_number(tests.critical_tau, 2)}); "
+              f"{len(tests.flagged('w'))} row(s) flagged by w, {len(tests.flagged('tau'))} by tau"
+              + (f"; {tests.not_tested} row(s) not tested (redundancy below {tests.min_redundancy:g}: the other "
+                 "observations hardly check them)" if tests.not_tested else ""))
+    if not tests.tau_can_reject:
+        say(args, f"  the tau test cannot reject here: with {tests.dof} degree(s) of freedom |tau| is at most "
+                  f"sqrt({tests.dof}) = {tests.tau_max:.2f} and "
+                  + (f"its critical value is {tests.critical_tau:.2f}" if math.isfinite(tests.critical_tau)
+                     else "no critical value exists"))
+    tested = sorted((r for r in tests.rows if r.tested), key=lambda r: -abs(r.w))
+    untested = [r for r in tests.rows if not r.tested]
+    say(args, f"  {'line':>5} {'observation':<18} {'kind':<17} {'residual':>12} {'r %':>6} {'w':>7} {'tau':>7} "
+              f"{'MDB':>11}")
+    for r in tested[:show] + untested[:show]:
+        stats = f"{r.w:>+7.2f} {r.tau:>+7.2f}" if r.tested else f"{'not tested':>15}"
+        mark = [t for t, hit in (("w", r.flagged_w), ("tau", r.flagged_tau)) if hit]
+        say(args, f"  {r.line:>5} {r.observation[:18]:<18} {r.kind_text:<17} {r.residual:>9.3f} {r.unit:<2} "
+                  f"{100 * r.redundancy:>6.1f} {stats} {r.mdb if math.isfinite(r.mdb) else '-':>8.4} {r.unit:<2}"
+                  + (f"  <- {', '.join(mark)}" if mark else ""))
+    if len(tested) > show or len(untested) > show:
+        say(args, f"  ({len(tests.rows)} rows in all; --json lists them)")
+
+
 def run(args):
+    import textwrap
+
     from theograph.gama import adjust, compare, read_gama_result, read_gkf
+    from theograph.gama.build import covariance_convention_matters
     from theograph.gama.compare import SIGMA0_RELATIVE
+    from theograph.gama.statistics import observation_tests
+    from theograph.gama.text import approximate_text
 
     progress = progress_for(args)
     progress(f"reading {args.network}")
@@ -130,12 +153,25 @@ def run(args):
         "orientations": [{"point": frm, "value_gon": g, "sigma_cc": s} for frm, g, s in oris],
         "computed_starting_values": dict(adj.gp.starting_values),
     }
-    tests = _tests(adj)
+    ignored = adj.gp.ignored
+    if ignored is not None:
+        summary["ignore_approximate"] = {
+            "ignored_coordinates": [f"{pid}.{ax}" for pid, ax in ignored.dropped],
+            "ignored_orientations": list(ignored.orientations),
+            "kept_constrained": [f"{pid}.{ax}" for pid, ax in ignored.constrained], "text": approximate_text(ignored)}
+    gtest = _global_test(adj)
+    if gtest is not None:
+        summary["global_test"] = gtest
+    tests = observation_tests(adj)
     if tests is not None:
-        summary["observation_tests"] = tests
-    cmp = None
+        summary["observation_tests"] = tests.to_dict()
+    cmp, hints = None, []
     if ref is not None:
         cmp = compare(adj, ref, str(args.network))
+        if not cmp.ok() and not adj.gp.covariance_as_gama and covariance_convention_matters(net):
+            hints.append(f"gama-local reads the vector and coordinate covariances of a right-handed axes-xy "
+                         f"('{net.axes_xy}') with y reflected (their xy and yz correlations change sign); "
+                         "--gama-covariance reads them that way: try it to see whether that explains the difference")
         summary["comparison"] = {
             "gama_file": str(args.compare), "dof": {"theograph": cmp.dof[0], "gama": cmp.dof[1]},
             "sigma0": {"theograph": cmp.sigma0[0], "gama": cmp.sigma0[1]},
@@ -144,16 +180,23 @@ def run(args):
             "max_residual_cc": cmp.residual_cc, "max_orientation_cc": cmp.orientation_cc,
             "max_sigma0_relative": cmp.sigma0_rel, "agrees": cmp.ok(),
             "tolerance": {"mm": 0.01, "cc": 0.01, "sigma0_relative": SIGMA0_RELATIVE},
-            "differences": list(cmp.differences), "notes": list(cmp.notes)}
+            "differences": list(cmp.differences), "notes": list(cmp.notes), "hints": hints}
     if args.json:
         emit_json(summary)
     else:
-        say(args, f"GNU Gama network {args.network}" + (f": {summary['description'][:100]}" if summary["description"] else ""))
+        desc = textwrap.shorten(summary["description"], 100, placeholder=" ...")
+        say(args, f"GNU Gama network {args.network}" + (f": {desc}" if desc else ""))
         say(args, f"  axes-xy {net.axes_xy}, angles {net.angles}; {len(coords)} adjusted point(s), {n_obs} "
                   f"observation rows")
         say(args, f"  {'converged' if res.converged else 'NOT converged'} ({res.reason}); dof = {adj.dof}, "
                   f"s0 = {adj.sigma0:.6g} (sigma-apr {net.sigma_apr:g}); sigmas {scale}")
+        if gtest is not None:
+            lo, hi = gtest["ratio_bounds"]
+            say(args, f"  {gtest['text']}")
+            say(args, f"    (as Gama prints it: s0 / sigma-apr = {gtest['ratio']:.3f}, accepted in [{lo:.3f}, {hi:.3f}])")
         say(args, f"  datum: {adj.gp.datum_text}")
+        if ignored is not None:
+            say(args, f"  --ignore-approximate: {approximate_text(ignored)}")
         if adj.gp.starting_values:
             computed = list(adj.gp.starting_values.items())
             say(args, f"  starting values computed for {len(computed)} point(s):")
@@ -173,18 +216,7 @@ def run(args):
             for frm, g, s in oris:
                 say(args, f"  {frm:<12} {g:>15.6f} {s:>10.2f}")
         if tests is not None:
-            say(args, "")
-            say(args, f"  observation tests (alpha {tests['alpha']:g}): Baarda w with the a-priori sigmas (critical "
-                      f"{tests['critical_w']:.2f}), Pope tau with s0 (critical {tests['critical_tau']:.2f}); "
-                      f"{tests['flagged']} row(s) flagged by w; the largest:")
-            say(args, f"  {'observation':<34} {'residual':>12} {'r %':>6} {'w':>7} {'tau':>7} {'MDB':>10}")
-            worst = sorted(tests["rows"], key=lambda r: -abs(r["w"]) if math.isfinite(r["w"]) else 0.0)[:10]
-            for r in worst:
-                mark = "  <- check" if math.isfinite(r["w"]) and abs(r["w"]) > tests["critical_w"] else ""
-                say(args, f"  {r['label'][:34]:<34} {r['residual']:>9.3f} {r['unit']:<2} {100 * r['redundancy']:>6.1f} "
-                          f"{r['w']:>+7.2f} {r['tau']:>+7.2f} {r['mdb']:>7.2f} {r['unit']:<2}{mark}")
-            if len(tests["rows"]) > 10:
-                say(args, f"  ({len(tests['rows'])} rows in all; --json lists them)")
+            _say_tests(args, tests)
         if cmp is not None:
             say(args, "")
             say(args, f"Compared with {args.compare} (theograph - Gama, largest absolute differences):")
@@ -199,6 +231,8 @@ def run(args):
             tol = f"0.01 mm / 0.01 cc / s0 {SIGMA0_RELATIVE:g} relative"
             say(args, "  " + (f"agrees within {tol}" if cmp.ok() else
                               f"DIFFERS by more than {tol} (or in dof, points, orientations, observations)"))
+            for h in hints:
+                say(args, f"  hint: {h}")
     if not res.converged:
         import sys
 

@@ -3,7 +3,9 @@ result XML and compare.
 
 ``read_gkf(path)`` -> :class:`~theograph.gama.gkf.GamaNetwork`; ``adjust(path)`` ->
 :class:`~theograph.gama.build.GamaAdjustment` (coordinates, covariances, residuals in Gama's axes and
-units); ``read_gama_result(path)``; ``compare(adjustment, result)``.  See docs/network.md.
+units); ``read_gama_result(path)``; ``compare(adjustment, result)``;
+:func:`theograph.gama.statistics.observation_tests` (w, tau, MDB per Gama observation row).  See
+docs/network.md.
 """
 
 from theograph.gama.build import GamaAdjustment, adjust, build_problem  # noqa: F401

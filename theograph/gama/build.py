@@ -22,18 +22,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from theograph.datum import InnerConstraints, datum_defect, describe_datum, with_inner_constraints
+from theograph.datum import InnerConstraints, datum_defect, with_inner_constraints
 from theograph.errors import FileFormatError, InputError, ObservabilityError
 from theograph.factors import geodetic as G
 from theograph.gama.axes import GamaAxes
 from theograph.gama.gkf import (
+    ApproximateValues,
     GamaNetwork,
     GamaObservation,
+    approximate_values,
     read_gkf,
     row_scales,
     stdev_to_internal,
     without_approximate,
 )
+from theograph.gama.text import datum_text
 from theograph.geodesy.approximate import WorldObservation, locate
 from theograph.graph import Problem
 from theograph.solver import SolverSettings, solve
@@ -67,6 +70,8 @@ class GamaProblem:
     datum: InnerConstraints | None = None
     datum_text: str = ""
     starting_values: dict = field(default_factory=dict)  # id -> how its computed starting values were found
+    covariance_as_gama: bool = False  # vector/coordinate covariances read as gama-local reads them
+    ignored: ApproximateValues | None = None  # what ignore_approximate left out (None without it)
 
 
 def _world_value(o: GamaObservation, axes: GamaAxes):
@@ -121,17 +126,33 @@ def _row_transform(o: GamaObservation, axes: GamaAxes) -> np.ndarray:
     return np.eye(1)
 
 
+def _gama_reflection(o: GamaObservation, axes: GamaAxes) -> np.ndarray:
+    """(rows,) signs gama-local 2.18 gives the covariance rows of ``o``: -1 for the y rows of vectors and
+    observed coordinates of a right-handed ``axes-xy`` (it reflects y internally for right-handed axes but
+    keeps the file's covariance matrix, see docs/network.md), +1 otherwise."""
+    if not axes.right_handed or o.kind not in ("vector", "coordinates"):
+        return np.ones(o.n_rows)
+    return np.array([-1.0 if ga == "y" else 1.0 for ga in ("xyz" if o.kind == "vector" else o.value)])
+
+
 def _covariance_transform(o: GamaObservation, axes: GamaAxes, as_gama: bool) -> np.ndarray:
-    """world_cov_rows = B @ gama_cov_rows.  With ``as_gama``, a right-handed ``axes-xy`` reflects y in the
-    covariance of vectors and observed coordinates first, as gama-local 2.18 does (it reflects y internally
-    for right-handed axes but keeps the file's covariance matrix); see docs/network.md."""
+    """world_cov_rows = B @ gama_cov_rows; with ``as_gama`` y reflected first as gama-local does
+    (:func:`_gama_reflection`)."""
     B = _row_transform(o, axes)
-    if not as_gama or not axes.right_handed or o.kind not in ("vector", "coordinates"):
-        return B
-    if o.kind == "vector":
-        return B @ np.diag([1.0, -1.0, 1.0])
-    d = np.array([-1.0 if ga == "y" else 1.0 for ga in o.value])
-    return B * d[None, :]
+    return B * _gama_reflection(o, axes)[None, :] if as_gama else B
+
+
+def covariance_convention_matters(network: GamaNetwork) -> bool:
+    """Whether reading the covariances as gama-local does (``covariance_as_gama``) changes any of them: a
+    right-handed ``axes-xy`` with vector or coordinate covariances that correlate a y row with another."""
+    axes = GamaAxes(network.axes_xy, network.angles)
+    for cl in network.clusters:
+        if cl.cov is None:
+            continue
+        d = np.concatenate([_gama_reflection(o, axes) for o in cl.observations])
+        if np.any(cl.cov * d[:, None] * d[None, :] != cl.cov):
+            return True
+    return False
 
 
 def _is_block_diagonal(C: np.ndarray, sizes: list[int]) -> bool:
@@ -154,7 +175,9 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
     direction sets too; constrained coordinates (capitals) are kept, they define a free network's datum.
     Raises FileFormatError (file and line of the first such point) naming the points that cannot be
     located and what they are missing."""
+    ignored = None
     if ignore_approximate:
+        ignored = approximate_values(network)
         network = without_approximate(network)
     axes = GamaAxes(network.axes_xy, network.angles)
     T = axes.T
@@ -225,7 +248,7 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
             w[:2] = xy[pid]
         w[2] = z.get(pid, 0.0)
         prob.add_point(pid, w, mask=[("xy" in p.adjusted), ("xy" in p.adjusted), ("z" in p.adjusted)])
-    gp = GamaProblem(network, axes, prob)
+    gp = GamaProblem(network, axes, prob, covariance_as_gama=covariance_as_gama, ignored=ignored)
     for pid in network.points:
         parts = (["its observed coordinates"] if pid in observed else []) + (
             [found.how[pid]] if pid in found.how else []) + (
@@ -321,7 +344,7 @@ def build_problem(network: GamaNetwork, approximate_xyz: dict | None = None,
                 f"condition(s)) and no constrained coordinates: fix points or mark datum points with capital "
                 f"letters (adj=\"XY\", \"Z\")")
         gp.datum = prob.add_family(InnerConstraints(prob, defect, constrained))
-    gp.datum_text = describe_datum(prob)
+    gp.datum_text = datum_text(network, axes, prob.by_name, gp.datum)
     return gp
 
 
@@ -331,7 +354,7 @@ def _make_family(key, items, axes: GamaAxes, set_names: dict, name: str):
     cov = None if items[0][2] is None else np.stack([it[2] for it in items])
     # A member of a correlated cluster still needs some sigma for its own whitening; it is never used.
     sig = cov if cov is not None else 1.0
-    labels = [_label(o) for o in obs]
+    labels = [observation_label(o) for o in obs]
     frm = [o.frm for o in obs]
     to = [o.to for o in obs]
     vals = [_world_value(o, axes) for o in obs]
@@ -361,9 +384,10 @@ def _make_family(key, items, axes: GamaAxes, set_names: dict, name: str):
     return G.CoordinateObservations(frm, values, components=comps, cov_m2=c, name=name, labels=labels)
 
 
-def _label(o: GamaObservation) -> str:
+def observation_label(o: GamaObservation) -> str:
+    """An observation's ends: '2->3'; 'stand: back->fore' for angles; the point for observed coordinates."""
     if o.kind == "angle":
-        return f"{o.frm}:{o.bs}->{o.fs}"
+        return f"{o.frm}: {o.bs}->{o.fs}"
     if o.kind == "coordinates":
         return f"{o.frm}"
     return f"{o.frm}->{o.to}"

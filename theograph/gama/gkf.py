@@ -497,13 +497,47 @@ def read_gkf(path) -> GamaNetwork:
     return _Reader(Path(path)).read()
 
 
+def _dropped_axes(p: GamaPoint) -> set:
+    """The coordinates ('xy', 'z') of ``p`` that count as approximate values: adjusted, neither fixed nor
+    constrained (fixed and constrained coordinates are the datum)."""
+    return p.adjusted - p.fixed - p.constrained
+
+
+def _given(p: GamaPoint, axes: str) -> bool:
+    return (p.x is not None or p.y is not None) if axes == "xy" else p.z is not None
+
+
+@dataclass
+class ApproximateValues:
+    """What :func:`without_approximate` takes out of a network and what it keeps.  ``dropped``: (point id,
+    'xy' | 'z') approximate coordinates the file gives for adjusted points; ``constrained``: (point id,
+    'xy' | 'z') constrained coordinates the file gives, kept because they are a free network's datum;
+    ``orientations``: the stand points of direction sets with an ``orientation`` attribute (dropped)."""
+
+    dropped: list
+    constrained: list
+    orientations: list
+
+
+def approximate_values(network: GamaNetwork) -> ApproximateValues:
+    """The approximate values of ``network`` that :func:`without_approximate` drops and the constrained
+    coordinates it keeps."""
+    dropped, constrained = [], []
+    for pid, p in network.points.items():
+        for axes in ("xy", "z"):
+            if not _given(p, axes) or axes not in p.adjusted or axes in p.fixed:
+                continue
+            (dropped if axes in _dropped_axes(p) else constrained).append((pid, axes))
+    return ApproximateValues(dropped, constrained, [cl.frm for cl in network.clusters if cl.orientation is not None])
+
+
 def without_approximate(network: GamaNetwork) -> GamaNetwork:
     """A copy of ``network`` without its approximate values: the coordinates of adjusted points (x and y
     of 'xy', z of 'z') and the sets' ``orientation`` attributes.  Fixed and constrained coordinates stay:
-    they are the datum."""
+    they are the datum (:func:`approximate_values` says what goes and what stays)."""
     out = copy.deepcopy(network)
     for p in out.points.values():
-        free = p.adjusted - p.fixed - p.constrained
+        free = _dropped_axes(p)
         if "xy" in free:
             p.x = p.y = None
         if "z" in free:
