@@ -296,8 +296,8 @@ def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
     if lo <= vf <= hi:
         return (f"global test: variance factor {vf:.3f} within [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): "
                 "the residuals agree with the a-priori sigmas")
-    why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests in "
-           "'theograph report')" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
+    why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests "
+           "below)" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
     return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
 
 
