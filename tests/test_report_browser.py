@@ -7,13 +7,22 @@ Skipped, with a message, only when no Chromium is installed (Debian: ``apt-get i
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 
 import cv2
 import numpy as np
 import pytest
-from test_report_content import deficient_result, demo_results, page_text
+from test_report_content import (
+    deficient_result,
+    demo_results,
+    message_in_arcsec,
+    page_text,
+    pan_tilt_result,
+    parameter_cells,
+    table_rows,
+)
 
 from theograph.report import write_report
 from theograph.report.svg import FRAME_COLOR
@@ -76,9 +85,43 @@ def test_an_undetermined_parameter_is_explained_on_the_rendered_page(tmp_path):
     result = deficient_result()
     page = write_report(save_result(result, tmp_path / "deficient.json"), tmp_path)
     text = page_text(dump_dom(page, tmp_path / "profile"))
-    msg = result.observability.findings[0].message
+    shift, msg = message_in_arcsec(result.observability.findings[0])
     assert msg in text and "Only S1.index_error + S1/C1.mount_pitch is determined" in msg
+    assert shift == "\u22121\u2033 in S1.index_error, +1\u2033 in S1/C1.mount_pitch"
     assert "index_error" in text and text.count("undetermined") >= 3
+
+
+def test_the_rendered_page_shows_untested_rows_the_solution_beside_the_starting_values_and_lens_meanings(tmp_path):
+    import scipy.stats
+
+    from theograph.model.parameters import camera_specs
+
+    path = pan_tilt_result(tmp_path / "run")
+    data = json.loads(path.read_text())
+    dom = dump_dom(write_report(path, tmp_path / "report"), tmp_path / "profile")
+    text = page_text(dom)
+    t = data["tests"]
+    n_rows = sum(np.asarray(r["raw"], float).size for r in data["residuals"])
+    assert (f"{t['uncontrolled']} of {n_rows} residual rows are not tested (redundancy below {t['min_redundancy']:g}: "
+            "the other observations hardly check them)") in text
+    listed = table_rows(dom, "untested")
+    assert listed and all(r[6] == "not tested" and r[8].startswith("not tested (redundancy below") for r in listed)
+    assert not {r[1] for r in listed} & {r[1] for r in table_rows(dom, "blunders")}
+    # the lens coefficients mean what the camera's own model says
+    for (cam, name), cells in parameter_cells(dom).items():
+        if cam in data["cameras"]:
+            specs = {q.name: q.description for q in camera_specs(data["cameras"][cam]["distortion"])}
+            assert cells[4] == specs[name]
+    # each starting-value note beside the solution of its parameters, in the tables' units
+    rows = table_rows(dom, "starting")
+    assert len(rows) == len(data["starting_values"]["notes"])
+    tilt = next(r for r in rows if r[1] == "tilt_x, tilt_y")
+    assert len(re.findall(r"tilt_[xy] = \u2212?\d+\.\d+\u00b0 \(", tilt[3])) == 2 and "solution (final estimate)" in text
+    st = data["statistics"]
+    lo, hi = scipy.stats.chi2.ppf([0.025, 0.975], st["dof"]) / st["dof"]
+    vf = st["variance_factor"]
+    word = ("passed", "in") if lo <= vf <= hi else ("FAILED", "outside")
+    assert f"{word[0]}: {vf:.4g} {word[1]} [{lo:.4g}, {hi:.4g}]" in text
 
 
 def _frames(img: np.ndarray, color: str) -> list[tuple[int, int, int, int]]:

@@ -62,6 +62,18 @@ def deficient_result():
     return solve(ex.build(sc), SolverSettings(on_deficiency="report", max_iterations=30))
 
 
+def pan_tilt_result(out: Path) -> Path:
+    """The pan_tilt scenario simulated and calibrated from the image size alone: calibrate computes the
+    starting values (its notes are in the result), and the control points, far more precise than the
+    images, have residual rows with redundancy numbers too small to be tested."""
+    from theograph.cli import main
+    from theograph.project.scenario import load_scenario, scenario_path, simulate
+
+    sim = simulate(load_scenario(scenario_path("pan_tilt")), out / "project")
+    assert main(["calibrate", str(sim.project), "--out", str(out / "out"), "-q"]) == 0
+    return out / "out" / "calibration.json"
+
+
 def demo_results(out: Path):
     """The three-station demo project (calibration and intersection result files)."""
     from theograph.cli.demo import run_demo
@@ -108,6 +120,45 @@ def page_text(markup: str) -> str:
     return " ".join(" ".join(p.parts).split())
 
 
+def section_of(page: str, sid: str, next_sid: str) -> str:
+    """The markup from the element with id ``sid`` to the one with id ``next_sid``."""
+    return page[page.index(f'id="{sid}"'):page.index(f'id="{next_sid}"')]
+
+
+def table_rows(markup: str, cls: str) -> list[list[str]]:
+    """The visible text of each cell of the body rows of the tables of class ``cls`` in ``markup``."""
+    out = []
+    for table in re.findall(rf'<table class="{cls}">(.*?)</table>', markup, re.S):
+        body = table.split("<tbody>", 1)[1]
+        out += [[page_text(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", r, re.S)]
+                for r in re.findall(r"<tr[^>]*>(.*?)</tr>", body, re.S)]
+    return out
+
+
+def parameter_cells(page: str) -> dict[tuple[str, str], list[str]]:
+    """(variable, parameter) -> cells (name, estimate, sigma, state, meaning) of the parameter tables."""
+    out = {}
+    section = section_of(page, "parameters", "points")
+    for var, chunk in re.findall(r'<h[34] id="(?:station|mount|camera)-([^"]+)">(.*?)(?=<h[34] id=|$)', section, re.S):
+        for row in table_rows(chunk, "params"):
+            out[(html.unescape(var), row[0])] = row
+    return out
+
+
+def _minus(text: str) -> str:
+    return text.replace("-", "\u2212")
+
+
+def message_in_arcsec(finding) -> tuple[str, str]:
+    """(shift, message) of a finding with angles only, as the report should show them: the shift in
+    arcseconds, scaled to 1\u2033 in its largest component, in place of the analysis' shift in rad."""
+    cmax = max(abs(c) for c in finding.coefficients)
+    assert set(finding.units) == {"rad"}
+    shift = ", ".join(f"{_minus(f'{c / cmax:+.3g}')}\u2033 in {n}"
+                      for c, n in zip(finding.coefficients, finding.parameters))
+    return shift, re.sub(r"\([^()]* rad in [^()]*\)", f"({shift})", finding.message)
+
+
 # ----------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
@@ -115,6 +166,12 @@ def example(tmp_path_factory):
     result = example_result()
     path = save_result(result, d / "calibration.json", project={"name": "single station <example> & co"})
     return result, path
+
+
+@pytest.fixture(scope="module")
+def pan_tilt(tmp_path_factory):
+    path = pan_tilt_result(tmp_path_factory.mktemp("pan_tilt"))
+    return json.loads(path.read_text()), path
 
 
 @pytest.fixture(scope="module")
@@ -160,13 +217,173 @@ def test_statistics_and_global_test_match_an_independent_chi_square(example, tmp
     vf = result.variance_factor
     assert f"[{lo:.4g}, {hi:.4g}]" in text
     assert f"{dof} degrees of freedom" in text
-    verdict = "inside" if lo <= vf <= hi else "outside"
+    passed = lo <= vf <= hi
+    verdict = "inside" if passed else "outside"
     assert f"The variance factor {vf:.4g} (\u03c3\u2080 = {math.sqrt(vf):.4g}) is {verdict}" in text
+    assert f"{'passed' if passed else 'FAILED'}: {vf:.4g} {'in' if passed else 'outside'} [{lo:.4g}, {hi:.4g}]" in text
     assert f"All {result.n_parameters} estimated parameters are determined by the data" in text
     # Iteration log: every iteration's cost, and the initial cost.
     for it in result.iterations:
         assert f"{it.cost:.8g}"[:6] in text
     assert "Iteration log" in text and "start" in text
+
+
+def test_a_failed_global_test_says_the_variance_factor_is_outside_the_interval(example, tmp_path):
+    result, path = example
+    data = json.loads(Path(path).read_text())
+    for r in data["residuals"]:  # residuals 1.5 times their sigmas: the variance factor 2.25 times larger
+        r["whitened"] = (1.5 * np.asarray(r["whitened"], float)).tolist()
+    text = page_text(write_report(write_json_atomic(tmp_path / "loud.json", data), tmp_path).read_text(encoding="utf-8"))
+    dof = result.dof
+    lo, hi = scipy.stats.chi2.ppf([0.025, 0.975], dof) / dof
+    vf = 2.25 * result.variance_factor
+    assert vf > hi
+    assert f"FAILED: {vf:.4g} outside [{lo:.4g}, {hi:.4g}]" in text
+    assert f"{vf:.4g} in [" not in text
+    assert f"The variance factor {vf:.4g} (\u03c3\u2080 = {math.sqrt(vf):.4g}) is outside" in text
+
+
+def test_camera_coefficients_are_described_by_the_cameras_own_distortion_model(example, tmp_path):
+    from theograph.model.distortion import get
+    from theograph.model.parameters import INTRINSIC_PARAMETERS
+
+    _, path = example
+    data = json.loads(Path(path).read_text())
+    intrinsics = {q.name: q.description for q in INTRINSIC_PARAMETERS}
+    for model in ("brown", "fisheye", "image_radial", "no_such_model"):
+        data["cameras"]["C1"]["distortion"] = model
+        page = write_report(write_json_atomic(tmp_path / f"{model}.json", data), tmp_path / model).read_text(
+            encoding="utf-8")
+        meaning = {name: cells[4] for (var, name), cells in parameter_cells(page).items() if var == "C1"}
+        assert "k1" in meaning and meaning["focal_px"] == intrinsics["focal_px"]
+        coefficients = {c.name: c.description for c in get(model).coefficients} if model != "no_such_model" else {}
+        for name, text in meaning.items():
+            want = intrinsics.get(name) or (f"{coefficients[name]} ({model})" if name in coefficients else "")
+            assert text == want, (model, name)
+        # the tooltip of the name says the same
+        assert f'<span title="{html.escape(meaning["k1"])}">k1</span>' in page
+    brown = get("brown").coefficients[0].description
+    assert brown == "radial distortion, r^2 term" and "document 000" in get("image_radial").coefficients[0].description
+
+
+def test_rows_below_the_minimum_redundancy_are_not_tested_and_not_ranked(pan_tilt, tmp_path):
+    from theograph.results import MIN_REDUNDANCY
+
+    data, path = pan_tilt
+    fams = {r["family"]: r for r in data["residuals"]}
+
+    def arrays(key):
+        return {k: np.array(r[key], dtype=float).reshape(len(r["labels"]), -1) for k, r in fams.items()}
+
+    red, w = arrays("redundancy"), arrays("w_test")
+    for d, min_r in ((data, data["tests"]["min_redundancy"]), ({k: v for k, v in data.items() if k != "tests"},
+                                                              MIN_REDUNDANCY)):
+        page = write_report(write_json_atomic(tmp_path / "pt.json", d), tmp_path / str(min_r)).read_text(
+            encoding="utf-8")
+        section = section_of(page, "blunders", "iterations")
+        text = page_text(section)
+        tested = {k: np.nan_to_num(r) >= min_r for k, r in red.items()}
+        n_untested = sum(int(np.sum(~m)) for m in tested.values())
+        n_rows = sum(m.size for m in tested.values())
+        if d is data:  # calibrate counted the same rows
+            assert n_untested == data["tests"]["uncontrolled"] > 0
+        assert (f"{n_untested} of {n_rows} residual rows are not tested (redundancy below {min_r:g}: the other "
+                "observations hardly check them)") in text
+        # The ranking: observations with a tested row, by their largest tested |w|.
+        ranked = sorted(((float(np.max(np.abs(w[k][j][tested[k][j]]))), lab) for k, r in fams.items()
+                         for j, lab in enumerate(r["labels"]) if tested[k][j].any()), reverse=True)
+        rows = table_rows(section, "blunders")
+        assert [r[1] for r in rows] == [lab for _, lab in ranked[:25]]
+        by_label = {lab: (k, j) for k, r in fams.items() for j, lab in enumerate(r["labels"])}
+        for r in rows:
+            k, j = by_label[r[1]]
+            cells = [_minus(f"{x:.2f}") if ok else "not tested" for x, ok in zip(w[k][j], tested[k][j])]
+            assert r[6] == (cells[0] if len(cells) == 1 else "(" + ", ".join(cells) + ")")
+            assert ("not tested where marked" in r[8]) == (not tested[k][j].all())
+        # Observations with no row tested: named in the text, listed after the ranking with the reason.
+        none = [lab for k, r in fams.items() for j, lab in enumerate(r["labels"]) if not tested[k][j].any()]
+        assert none and f"No row of {len(none)} observation(s) is tested: {', '.join(none[:5])}" in text
+        listed = table_rows(section, "untested")
+        assert [r[1] for r in listed] == none[:25]
+        for r in listed:
+            assert r[6] == "not tested"
+            assert r[8] == f"not tested (redundancy below {min_r:g}: the other observations hardly check it)"
+        # The family table counts them per family and leaves them out of its largest |w|.
+        stats = {r[0]: r for r in re.findall(r"<tr>(.*?)</tr>", section_of(page, "statistics", "observability"), re.S)
+                 for r in [[page_text(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", r, re.S)]] if r}
+        for k in fams:
+            assert stats[k][11] == str(int(np.sum(~tested[k])))
+            assert stats[k][9] == (f"{np.max(np.abs(w[k][tested[k]])):#.3g}" if tested[k].any() else "n/a")
+    # calibrate's own ranking of the rows (labelled "<observation>.<component>") agrees with the report's
+    top = list(dict.fromkeys(e["label"].rsplit(".", 1)[0] for e in data["tests"]["largest_w"]))
+    assert [r[1] for r in rows][:len(top)] == top
+
+
+def test_starting_values_are_shown_with_the_solution_labelled_as_such(pan_tilt, tmp_path):
+    data, path = pan_tilt
+    page = write_report(path, tmp_path).read_text(encoding="utf-8")
+    section = section_of(page, "starting", "statistics")
+    text = page_text(section)
+    assert "The result file does not store the starting values themselves" in text
+    assert "it is not the starting value" in text
+    header = [page_text(h) for h in re.findall(r"<th[^>]*>(.*?)</th>", section, re.S)]
+    assert header == ["variable", "parameters", "how the starting value was found", "solution (final estimate)"]
+    rows = table_rows(section, "starting")
+    notes = data["starting_values"]["notes"]
+    assert [r[:3] for r in rows] == [[n["variable"], ", ".join(n["parameters"]), n["how"]] for n in notes]
+    cells = parameter_cells(page)
+    variables = {**data["stations"], **data["mounts"], **data["cameras"]}
+    for n, r in zip(notes, rows):
+        entries = variables.get(n["variable"], {}).get("parameters", {})
+        shown = [f"{q} = {cells[(n['variable'], q)][1]} \u00b1 {cells[(n['variable'], q)][2]}"
+                 for q in n["parameters"] if q in entries]
+        assert r[3] == (" ".join(shown) if shown else "\u2014"), r
+    # The angles in degrees, as in the parameter table and as calibrate's note gives the starting tilt.
+    tilt = next(r for n, r in zip(notes, rows) if n["parameters"] == ["tilt_x", "tilt_y"])
+    station = data["stations"][notes[rows.index(tilt)]["variable"]]["parameters"]
+    start = [float(x) for x in re.findall(r"-?\d+\.\d+", tilt[2])]
+    assert len(start) == 2 and "deg" in tilt[2]
+    for name, s0 in zip(("tilt_x", "tilt_y"), start):
+        v, sig = math.degrees(station[name]["value"]), math.degrees(station[name]["sigma"])
+        dec = 1 - math.floor(math.log10(sig))
+        assert f"{name} = {_minus(f'{v:.{dec}f}')}\u00b0" in tilt[3]
+        assert f"\u00b1 {sig * 3600:.0f}\u2033" in tilt[3]
+        assert abs(v - s0) < 3.0  # the start is within a few degrees of the solution: the same unit
+    focal = next(r for r in rows if r[1] == "focal_px")
+    assert re.match(r"\d+\.\d px", focal[2]) and re.match(r"focal_px = \d+\.\d px", focal[3])
+
+
+def test_observability_shifts_are_in_the_units_of_the_tables(example, tmp_path):
+    from theograph.observability import _describe
+
+    _, path = example
+    data = json.loads(Path(path).read_text())
+    two = dict(kind="weak", parameters=["S1.x", "S1.orientation"], coefficients=[1.0, -0.0123], units=["m", "rad"],
+               eigenvalue=3e-8, sigma=0.0042)
+    one = dict(kind="weak", parameters=["S1.orientation"], coefficients=[1.0], units=["rad"], eigenvalue=2e-8,
+               sigma=2.5e-5)
+    for f in (two, one):  # the messages as the observability analysis writes them (in rad and m)
+        f["message"] = _describe(f["kind"], f["parameters"], f["units"], f["coefficients"], f["eigenvalue"],
+                                 f["sigma"])
+    assert "rad in S1.orientation" in two["message"] and "rad)" in one["message"]
+    data["observability"]["findings"] = [two, one]
+    page = write_report(write_json_atomic(tmp_path / "weak.json", data), tmp_path).read_text(encoding="utf-8")
+    items = [page_text(li) for li in re.findall(r"<li>(.*?)</li>", section_of(page, "observability", "parameters"),
+                                                 re.S)]
+
+    def arcsec(rad):
+        return rad * 180.0 / math.pi * 3600.0
+
+    # the direction scaled to 1 mm in S1.x: the orientation moves 0.0123 rad per metre, so per millimetre
+    turn = _minus(f"{arcsec(-0.0123) / 1000.0:+.3g}")
+    assert f"a change of (+1 mm in S1.x, {turn}\u2033 in S1.orientation) is hardly seen by the data" in items[0]
+    assert f"(\u03c3 along it: {0.0042 * 1000:#.3g} mm in S1.x)" in items[0]
+    assert f"(sigma {arcsec(2.5e-5):#.3g}\u2033)" in items[1]
+    assert f"(\u03c3 along it: {arcsec(2.5e-5):#.3g}\u2033)" in items[1]
+    assert not any(re.search(r"\brad\b", t) for t in items)
+    # The parameter table shows the orientation in degrees and its sigma in arcseconds: the units people read.
+    ori = parameter_cells(page)[("S1", "orientation")]
+    assert ori[1].endswith('")') and "\u00b0" in ori[1] and ori[2].endswith("\u2033")
 
 
 def test_text_from_the_file_is_escaped_and_the_page_is_self_contained(example, tmp_path):
@@ -224,7 +441,12 @@ def test_observability_findings_are_given_in_words_and_parameters_flagged(tmp_pa
     page = write_report(path, tmp_path).read_text(encoding="utf-8")
     text = page_text(page)
     for f in result.observability.findings:
-        assert f.message in text
+        # the same sentence with the shift in arcseconds, scaled to 1" in its largest component
+        shift, message = message_in_arcsec(f)
+        assert f"({shift})" in text and message in text
+    assert "(\u22121\u2033 in S1.index_error, +1\u2033 in S1/C1.mount_pitch)" in text
+    assert " rad " not in text
+    assert "Marked undetermined in the tables below: S1.index_error, S1/C1.mount_pitch." in text
     assert "The data do not determine everything" in text
     rows = re.findall(r'<tr class="undetermined">(.*?)</tr>', page, re.S)
     names = sorted(page_text(r).split()[0] for r in rows)

@@ -13,7 +13,9 @@ lists ``stations`` (M,), ``images`` (M,) and ``uv_px`` (M, 2) (the observed pixe
 them the station
 is the label's token that names a station of the result (or the only station), and the image is the token
 after it in the project files' label format ``"<file>:<line> <station> <image> <point>"``.  Optional
-``redundancy`` (M, m) (redundancy numbers) and ``w_test`` (M, m) (Baarda's w) are shown where present.
+``redundancy`` (M, m) (redundancy numbers) and ``w_test`` (M, m) (Baarda's w) are shown where present; a
+row whose redundancy number is below the ``tests`` section's ``min_redundancy`` (calibrate's
+:data:`theograph.results.MIN_REDUNDANCY` where the file has none) is not tested, and has no test value.
 """
 
 from __future__ import annotations
@@ -24,21 +26,27 @@ from pathlib import Path
 
 import numpy as np
 
-from theograph.errors import FileFormatError
-from theograph.results import read_result
-
-try:  # parameter meanings, for the tables' tooltips; the report works without them
-    from theograph.model.distortion import MODELS
-    from theograph.model.parameters import MOUNT_PARAMETERS, STATION_PARAMETERS, camera_specs
-
-    DESCRIPTIONS = {("station", s.name): s.description for s in STATION_PARAMETERS}
-    DESCRIPTIONS.update({("mount", s.name): s.description for s in MOUNT_PARAMETERS})
-    for _model in MODELS:
-        DESCRIPTIONS.update({("camera", s.name): s.description for s in camera_specs(_model)})
-except ImportError:  # pragma: no cover
-    DESCRIPTIONS = {}
+from theograph.errors import FileFormatError, InputError
+from theograph.model.parameters import INTRINSIC_PARAMETERS, MOUNT_PARAMETERS, STATION_PARAMETERS, camera_specs
+from theograph.results import MIN_REDUNDANCY, read_result
 
 STATES = ("free", "fixed", "prior")
+
+
+def descriptions(kind: str, distortion: str | None = None) -> dict[str, str]:
+    """Parameter name -> meaning for a variable of ``kind`` ('station', 'mount' or 'camera').  A camera's
+    coefficients are described by its own distortion model (``k1`` means different things in different
+    models); without a model this version knows, only the intrinsics are described."""
+    if kind == "station":
+        specs = STATION_PARAMETERS
+    elif kind == "mount":
+        specs = MOUNT_PARAMETERS
+    else:
+        try:
+            specs = camera_specs(distortion) if distortion is not None else INTRINSIC_PARAMETERS
+        except InputError:
+            specs = INTRINSIC_PARAMETERS
+    return {s.name: s.description for s in specs}
 
 
 @dataclass
@@ -96,7 +104,8 @@ class Family:
     """Residuals of one factor family.  ``raw`` (M, m) in internal ``unit`` (predicted - observed),
     ``whitened`` (M, m) normalised by the a-priori sigmas, ``weights`` (M,) robust-kernel weights,
     ``angular_arcsec`` (M, m) or None; per observation ``stations``/``images`` (None where unknown);
-    optional ``uv_px`` (M, 2), ``redundancy`` and ``w_test`` (M, m)."""
+    optional ``uv_px`` (M, 2), ``redundancy`` and ``w_test`` (M, m).  ``min_redundancy``: the redundancy
+    number below which a residual row is not tested (the other observations hardly check it)."""
 
     index: int
     name: str
@@ -113,6 +122,7 @@ class Family:
     redundancy: np.ndarray | None = None
     w_test: np.ndarray | None = None
     kind: str = ""  # the observation kind that made the family ('' for priors made in code)
+    min_redundancy: float = MIN_REDUNDANCY
 
     def __len__(self):
         return len(self.labels)
@@ -122,15 +132,26 @@ class Family:
         return self.raw.shape[1]
 
     @property
+    def tested(self) -> np.ndarray:
+        """(M, m) bool: the residual rows that are tested, those whose redundancy number is at least
+        ``min_redundancy`` (every row without redundancy numbers)."""
+        if self.redundancy is None:
+            return np.ones(self.raw.shape, bool)
+        return np.nan_to_num(self.redundancy) >= self.min_redundancy
+
+    @property
     def normalised(self) -> np.ndarray:
         """(M, m) test values: Baarda's w where the result holds it (or redundancy numbers to compute it),
-        else the whitened residual v / sigma (smaller than w, since sigma_v < sigma)."""
+        else the whitened residual v / sigma (smaller than w, since sigma_v < sigma); NaN for the rows that
+        are not tested (:attr:`tested`)."""
         if self.w_test is not None:
-            return self.w_test
-        if self.redundancy is not None:
+            values = self.w_test
+        elif self.redundancy is not None:
             with np.errstate(divide="ignore", invalid="ignore"):
-                return np.where(self.redundancy > 1e-12, self.whitened / np.sqrt(self.redundancy), np.nan)
-        return self.whitened
+                values = np.where(self.redundancy > 1e-12, self.whitened / np.sqrt(self.redundancy), np.nan)
+        else:
+            return self.whitened
+        return np.where(self.tested, values, np.nan)
 
 
 @dataclass
@@ -226,7 +247,7 @@ def _nan_for_none(v):
 
 
 # ----------------------------------------------------------------------------------- sections
-def _parameters(rd: _Reader, entries, kind: str, where: str) -> list[Parameter]:
+def _parameters(rd: _Reader, entries, meanings: dict[str, str], where: str) -> list[Parameter]:
     if not isinstance(entries, dict):
         rd.fail(where, f"expected an object of parameters, got {type(entries).__name__}")
     out = []
@@ -243,7 +264,7 @@ def _parameters(rd: _Reader, entries, kind: str, where: str) -> list[Parameter]:
         if state not in STATES:
             rd.fail(f"{w}.state", f"expected one of {', '.join(STATES)}; got {state!r}")
         p = Parameter(name, value, sigma, unit, state, undetermined=bool(e.get("undetermined", False)),
-                      description=DESCRIPTIONS.get((kind, name), ""))
+                      description=meanings.get(name, ""))
         if state == "prior":
             p.prior_value = rd.number(e, "prior_value", w, optional=True)
             p.prior_sigma = rd.number(e, "prior_sigma", w, optional=True)
@@ -274,10 +295,14 @@ def _variables(rd: _Reader, data: dict, section: str, kind: str, cov: dict) -> l
         where = f"{section}.{name}"
         if not isinstance(entry, dict):
             rd.fail(where, f"expected an object, got {type(entry).__name__}")
-        params = _parameters(rd, entry.get("parameters", {}), kind, f"{where}.parameters")
+        distortion = entry.get("distortion")
+        if distortion is not None and not isinstance(distortion, str):
+            rd.fail(f"{where}.distortion", f"expected the name of a distortion model, got {distortion!r}")
+        params = _parameters(rd, entry.get("parameters", {}), descriptions(kind, distortion),
+                             f"{where}.parameters")
         labels, corr = _correlation(rd, cov, name)
         out.append(Variable(name, kind, params, cameras=list(entry.get("cameras") or []),
-                            distortion=entry.get("distortion"), station=entry.get("station"),
+                            distortion=distortion, station=entry.get("station"),
                             camera=entry.get("camera"), corr_labels=labels, correlation=corr))
     return out
 
@@ -334,6 +359,9 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
     entries = rd.section(data, "residuals", kind=list, default=[])
     names = set(station_names)
     records = _records(rd, data)
+    # the minimum the file's tests used (calibrate writes it), else the one calibrate uses now
+    min_r = rd.number(rd.section(data, "tests", default={}), "min_redundancy", "tests", optional=True)
+    min_r = MIN_REDUNDANCY if min_r is None else min_r
     out = []
     for i, e in enumerate(entries):
         where = f"residuals[{i}]"
@@ -367,7 +395,7 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
         if images is None:
             images = [_image_token(lab, s) for lab, s in zip(labels, stations)]
         out.append(Family(i, str(e.get("family", f"family {i + 1}")), group, str(e.get("unit", "")), labels, raw,
-                          whitened, weights, ang, stations, images, uv, red, wt, str(e.get("kind") or "")))
+                          whitened, weights, ang, stations, images, uv, red, wt, str(e.get("kind") or ""), min_r))
     return out
 
 
@@ -407,6 +435,11 @@ def content_from_dict(data: dict, path) -> Content:
         if not isinstance(f, list) or any(not isinstance(x, dict) or not isinstance(x.get("message"), str)
                                           for x in f):
             rd.fail("observability.findings", "expected a list of objects with a 'message'")
+    notes = rd.section(data, "starting_values", default={}).get("notes") or []
+    if not isinstance(notes, list) or any(
+            not isinstance(n, dict) or not isinstance(n.get("variable"), str) or not isinstance(n.get("how"), str)
+            or not isinstance(n.get("parameters"), list) for n in notes):
+        rd.fail("starting_values.notes", "expected a list of objects {variable, parameters, how}")
     project = rd.section(data, "project", default={})
     return Content(Path(path), data, project, solver, stats, obs, stations, cameras, points, families, mounts)
 

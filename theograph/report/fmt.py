@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import math
 
-from theograph.units import arcsec_from_rad, deg_from_rad, format_dms
+import numpy as np
+
+from theograph.units import arcsec_from_rad, deg_from_rad, format_dms, from_internal, rad_from_deg
 
 ARCSEC = "\u2033"  # double prime
 DEG = "\u00b0"
 MINUS = "\u2212"
-LARGE_ANGLE_RAD = math.radians(1.0)  # angles at least this large are shown in degrees
+LARGE_ANGLE_RAD = float(rad_from_deg(1.0))  # angles at least this large are shown in degrees
 
 
 def _minus(text: str) -> str:
@@ -122,7 +124,7 @@ def sigma_with_unit(sigma: float | None, unit: str) -> str:
     if unit == "rad":
         return f"{sigma_text(float(arcsec_from_rad(sigma)))}{ARCSEC}"
     if unit == "m":
-        return f"{sigma_text(sigma * 1000.0)} mm"
+        return f"{sigma_text(mm(sigma))} mm"
     if unit == "px":
         return f"{sigma_text(sigma)} px"
     return significant(sigma, 3)
@@ -135,10 +137,55 @@ def quantity(value: float | None, unit: str) -> str:
     if unit == "rad":
         return f"{significant(float(arcsec_from_rad(value)), 3)}{ARCSEC}"
     if unit == "m":
-        return f"{significant(value * 1000.0, 3)} mm"
+        return f"{significant(mm(value), 3)} mm"
     if unit == "px":
         return f"{significant(value, 3)} px"
     return significant(value, 3)
+
+
+def mm(length_m: float) -> float:
+    """A length in metres in millimetres."""
+    return float(from_internal(length_m, "mm"))
+
+
+def _display(value: float, unit: str) -> tuple[float, str]:
+    """(number, suffix) of a quantity of any size in its display unit."""
+    if unit == "rad":
+        if abs(value) >= LARGE_ANGLE_RAD:
+            return float(deg_from_rad(value)), DEG
+        return float(arcsec_from_rad(value)), ARCSEC
+    if unit == "m":
+        return mm(value), " mm"
+    return value, "" if unit in ("1", "", "internal") else f" {unit}"
+
+
+def amount(value: float | None, unit: str) -> str:
+    """A quantity of any size in the display unit: angles in arcseconds, from 1° on in degrees;
+    lengths in millimetres; pixels in pixels (three significant digits)."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    x, suffix = _display(value, unit)
+    return significant(x, 3) + suffix
+
+
+def shift_terms(coefficients, units) -> list[str]:
+    """A direction in parameter space in the units people read: one signed term per component.
+
+    ``coefficients`` (n,) in the parameters' internal ``units`` (n,) ('rad', 'm', 'px', '1'); a direction
+    has no size of its own, so it is scaled to make its largest component one display unit (1″, 1 mm,
+    1 px, 1), and each component is shown in its display unit with up to three significant digits."""
+    c = np.asarray(coefficients, float)
+    k = int(np.argmax(np.abs(c)))
+    c = c / display_scale(units[k])[0]
+    out = []
+    for v, u in zip(c, units):
+        x, suffix = _display(float(v), u)
+        out.append(_signed(_trim(significant(x, 3)) + suffix))
+    return out
+
+
+def _signed(text: str) -> str:
+    return text if text.startswith((MINUS, "n/a")) else "+" + text
 
 
 def display_scale(unit: str) -> tuple[float, str]:
@@ -146,7 +193,7 @@ def display_scale(unit: str) -> tuple[float, str]:
     if unit == "rad":
         return float(arcsec_from_rad(1.0)), "arcsec"
     if unit == "m":
-        return 1000.0, "mm"
+        return mm(1.0), "mm"
     if unit == "px":
         return 1.0, "px"
     return 1.0, "" if unit in ("1", "", "internal") else unit

@@ -46,6 +46,8 @@ table.kv { min-width: 380px; }
 .cols { display: flex; flex-wrap: wrap; gap: 10px 36px; align-items: flex-start; }
 tr.undetermined td { background: #fdeeed; }
 tr.suspect td { background: #fff3e0; }
+table.starting td:last-child { white-space: nowrap; }
+table.untested td { color: var(--muted); }
 .badge { font-size: 11px; font-weight: 700; padding: 1px 6px; border-radius: 8px; text-transform: uppercase; }
 .badge.bad { color: #fff; background: var(--bad); }
 .desc { color: var(--muted); font-size: 12px; }

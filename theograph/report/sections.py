@@ -19,6 +19,8 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
+from theograph.results import MIN_REDUNDANCY
+from theograph.units import deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
     from theograph import statistics as _statistics
@@ -259,8 +261,9 @@ def statistics(c: Content, o: Options, test) -> str:
         rows.append(("\u03c3\u2080 (a posteriori, unit weight)", e(f"{st['sigma0']:.4f}")))
     if test is not None:
         rows.append(("Global test (\u03c7\u00b2)", e(f"{'passed' if test.passed else 'FAILED'}: "
-                                                       f"{test.variance_factor:.4g} in [{test.lower:.4g}, "
-                                                       f"{test.upper:.4g}]")))
+                                                       f"{test.variance_factor:.4g} "
+                                                       f"{'in' if test.passed else 'outside'} "
+                                                       f"[{test.lower:.4g}, {test.upper:.4g}]")))
     html = ['<section id="statistics"><h2>Statistics</h2>', _kv(rows)]
     if test is not None:
         html.append(f'<p class="{"good" if test.passed else "warnbox"}">{e(global_test_sentence(test))}</p>')
@@ -288,10 +291,15 @@ def statistics(c: Content, o: Options, test) -> str:
                         fmt.significant(_rms(f.whitened), 3),
                         fmt.significant(float(np.max(nw[np.isfinite(nw)])) if np.isfinite(nw).any() else None, 3),
                         str(int(np.sum(_flags(f, slice(None), o.critical)))),
+                        str(int(np.sum(~f.tested))) if f.redundancy is not None else "\u2014",
                         str(int(np.sum(f.weights < 0.999)))])
         html.append(_table(["family", "kind", "group", "observations", "rows", "unit", "RMS residual (per row)", "RMS angle",
-                            "RMS v/\u03c3", _test_name(c) + " max", f"> {o.critical:.2f}", "down-weighted"],
-                           trs, num_cols=tuple(range(3, 12))))
+                            "RMS v/\u03c3", _test_name(c) + " max", f"> {o.critical:.2f}", "not tested",
+                            "down-weighted"], trs, num_cols=tuple(range(3, 13))))
+        if any(f.redundancy is not None and not f.tested.all() for f in c.families):
+            html.append(f'<p class="note">Rows not tested: those with a redundancy number below '
+                        f"{_min_redundancy(c):g}, which the other observations hardly check; they have no test "
+                        "value (see the blunder list).</p>")
     html.append("</section>")
     return "".join(html)
 
@@ -315,11 +323,75 @@ def _rms(a) -> float:
     return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
 
 
+def _min_redundancy(c: Content) -> float:
+    return next((f.min_redundancy for f in c.families if f.redundancy is not None), MIN_REDUNDANCY)
+
+
+def _untested_why(c: Content, whom: str = "them") -> str:
+    """Why a row is not tested, in words."""
+    return f"redundancy below {_min_redundancy(c):g}: the other observations hardly check {whom}"
+
+
 def _test_name(c: Content) -> str:
     return "|w|" if any(f.w_test is not None or f.redundancy is not None for f in c.families) else "|v/\u03c3|"
 
 
 # ----------------------------------------------------------------------------------- observability
+_NUMBER = r"[+\-](?:\d+(?:\.\d*)?(?:e[+\-]?\d+)?|inf|nan)"
+
+
+def _direction(f: dict) -> tuple[list[str], list[float], list[str]] | None:
+    """(parameters, coefficients, units) of a finding, None where they do not match."""
+    names, coef, units = f.get("parameters"), f.get("coefficients"), f.get("units")
+    if not (isinstance(names, list) and isinstance(coef, list) and isinstance(units, list)) or not names:
+        return None
+    if not len(names) == len(coef) == len(units) or not all(isinstance(x, (int, float)) for x in coef):
+        return None
+    return [str(n) for n in names], [float(x) for x in coef], [str(u) for u in units]
+
+
+def finding_message(f: dict) -> str:
+    """A finding's message with its shift in the units of the parameter tables.
+
+    The observability analysis writes the direction it cannot see in internal units ('+1 rad in
+    S1.index_error', 'sigma 1.2e-05 rad'); its stored ``coefficients`` and ``units`` give the same direction
+    in arcseconds (degrees from 1\u00b0 on) and millimetres (:func:`fmt.shift_terms`), which replace those
+    terms.  A message whose terms are not found keeps its text and gets the converted shift appended."""
+    msg = f["message"]
+    d = _direction(f)
+    if d is None or not any(u in ("rad", "m") for u in d[2]):
+        return msg
+    names, coef, units = d
+    if len(names) == 1:
+        sigma = f.get("sigma")
+        if isinstance(sigma, (int, float)):
+            msg = re.sub(r"\(sigma [0-9.e+\-]+(?: (?:rad|m|px))?\)",
+                         lambda m: f"(sigma {fmt.amount(sigma, units[0])})", msg)
+        return msg
+    terms = fmt.shift_terms(coef, units)
+    out = msg
+    for t, n in zip(terms, names):
+        out, found = re.subn(rf"{_NUMBER}(?: (?:rad|m|px))? in {re.escape(n)}(?=[,)])",
+                             lambda m, t=t, n=n: f"{t} in {n}", out, count=1)
+        if not found:
+            shift = ", ".join(f"{t} in {n}" for t, n in zip(terms, names))
+            return f"{msg} (The shift in the units of the tables: {shift}.)"
+    return out
+
+
+def _finding_sigma(f: dict) -> str | None:
+    """The sigma along a finding's direction in the display unit of its largest component (the component
+    that the stored direction scales to 1), with that component named when there are several."""
+    sigma, d = f.get("sigma"), _direction(f)
+    if not isinstance(sigma, (int, float)) or isinstance(sigma, bool):
+        return None
+    if d is None:
+        return fmt.significant(sigma, 3)
+    names, coef, units = d
+    k = int(np.argmax(np.abs(coef)))
+    return fmt.amount(sigma, units[k]) + (f" in {names[k]}" if len(names) > 1 else "")
+
+
 def observability(c: Content, o: Options) -> str:
     obs = c.observability
     html = ['<section id="observability"><h2>Observability</h2>']
@@ -345,10 +417,11 @@ def observability(c: Content, o: Options) -> str:
                     + "</p><ul class=findings>")
         for f in findings:
             extra = ""
-            if f.get("sigma") is not None and isinstance(f["sigma"], (int, float)):
-                extra = f' <span class="note">(\u03c3 along it: {e(fmt.significant(f["sigma"], 3))})</span>'
+            sigma = _finding_sigma(f)
+            if sigma:
+                extra = f' <span class="note">(\u03c3 along it: {e(sigma)})</span>'
             html.append(f'<li><span class="kind {e(f.get("kind", ""))}">{e(f.get("kind", "finding"))}</span> '
-                        f'{e(f["message"])}{extra}</li>')
+                        f'{e(finding_message(f))}{extra}</li>')
         html.append("</ul>")
     inflated = obs.get("inflated") or []
     if inflated:
@@ -357,7 +430,8 @@ def observability(c: Content, o: Options) -> str:
                     "correlations (the correlations are in the parameter tables' correlation matrix).</p>")
         html.append(_table(["parameter", "variance inflation"],
                            [[r["parameter"], fmt.significant(r["inflation"], 3)] for r in inflated[:30]]))
-    und = [f"{v.name}.{p.name}" for v in c.stations + c.cameras for p in v.parameters if p.undetermined]
+    und = [f"{v.name}.{p.name}" for v in c.stations + c.mounts + c.cameras for p in v.parameters
+           if p.undetermined]
     if und:
         html.append(f"<p>Marked undetermined in the tables below: {e(', '.join(und))}. Their values are not "
                     "determined one by one: the adjustment held the undetermined direction at its starting "
@@ -368,7 +442,9 @@ def observability(c: Content, o: Options) -> str:
 
 # ----------------------------------------------------------------------------------- parameters
 def starting(c: Content, o: Options) -> str:
-    """How the starting values the project file did not give were found, and any restart."""
+    """How the starting values the project file did not give were found, each note beside the solution (the
+    final estimates) of the parameters it names, since the result file does not store the starting values
+    themselves; and any restart."""
     sv = c.data.get("starting_values") or {}
     notes, restarts = sv.get("notes") or [], sv.get("restarts") or []
     html = ['<section id="starting"><h2>Starting values</h2>']
@@ -376,8 +452,20 @@ def starting(c: Content, o: Options) -> str:
         html.append("<p>The project file gives every starting value; none was computed.</p></section>")
         return "".join(html)
     if notes:
-        html.append(_table(["variable", "parameters", "how"],
-                           [[n["variable"], ", ".join(n["parameters"]), n["how"]] for n in notes]))
+        sf = _sigma_factor(c, o)
+        variables = {v.name: v for v in c.stations + c.mounts + c.cameras}
+        html.append("<p>How calibrate found each starting value the project file left out. The result file does "
+                    "not store the starting values themselves: where a note gives them, they are in its text. "
+                    "The last column is the <b>solution</b>, the final estimate of the same parameters in the "
+                    "units of the parameter tables, for comparison; it is not the starting value.</p>")
+        rows = []
+        for n in notes:
+            v = variables.get(n["variable"])
+            found = [q for q in (v.get(name) for name in n["parameters"]) if q is not None] if v else []
+            rows.append([e(n["variable"]), e(", ".join(n["parameters"])), e(n["how"]),
+                         "<br>".join(e(_solution_text(q, sf)) for q in found) or "\u2014"])
+        html.append(_table(["variable", "parameters", "how the starting value was found", "solution (final estimate)"],
+                           rows, cls="starting", raw=True))
     if restarts:
         rows = [[str(r["hypothesis"]) + (" (kept)" if r.get("kept") else ""),
                  fmt.significant(r["cost"], 6) if "cost" in r else "failed",
@@ -389,6 +477,16 @@ def starting(c: Content, o: Options) -> str:
         html += [f"<p class=warnbox>{e(r['note'])}</p>" for r in restarts if "note" in r]
     html.append("</section>")
     return "".join(html)
+
+
+def _solution_text(p, sf: float) -> str:
+    """'name = estimate \u00b1 sigma' of a parameter, formatted as in its parameter table."""
+    if p.undetermined or not p.estimated:
+        why = "undetermined" if p.undetermined else "fixed"
+        return f"{p.name} = {fmt.value_text(p.name, p.value, None, p.unit)} ({why})"
+    sig = None if p.sigma is None else p.sigma * sf
+    text = f"{p.name} = {fmt.value_text(p.name, p.value, sig, p.unit)}"
+    return text if sig is None else f"{text} \u00b1 {fmt.sigma_with_unit(sig, p.unit)}"
 
 
 def _state_text(p) -> str:
@@ -494,13 +592,13 @@ def points(c: Content, o: Options) -> str:
         ell = _ellipse(pt.cov_m2[:2, :2], c, o) if pt.cov_m2 is not None else None
         items.append((pt.name, pt.xyz_m, ell, style))
         sig = np.sqrt(np.clip(np.diag(pt.cov_m2), 0, None)) * sf if pt.cov_m2 is not None else None
-        sig_t = ["\u2014"] * 3 if sig is None else [fmt.sigma_text(s * 1000) for s in sig]
+        sig_t = ["\u2014"] * 3 if sig is None else [fmt.sigma_text(fmt.mm(s)) for s in sig]
         rows.append([pt.name, {"fixed": "fixed", "control": "control (prior)", "unknown": "estimated"}[style],
                      *(fmt.number(x, 4) for x in pt.xyz_m), *sig_t,
-                     fmt.sigma_text(ell[0] * 1000) if ell else "\u2014",
-                     fmt.sigma_text(ell[1] * 1000) if ell else "\u2014",
-                     f"{math.degrees(ell[2]):.1f}{fmt.DEG}" if ell else "\u2014",
-                     fmt.sigma_text(k1 * sig[2] * 1000) if sig is not None else "\u2014"])
+                     fmt.sigma_text(fmt.mm(ell[0])) if ell else "\u2014",
+                     fmt.sigma_text(fmt.mm(ell[1])) if ell else "\u2014",
+                     f"{float(deg_from_rad(ell[2])):.1f}{fmt.DEG}" if ell else "\u2014",
+                     fmt.sigma_text(fmt.mm(k1 * sig[2])) if sig is not None else "\u2014"])
     stations = []
     for s in c.stations:
         if all(s.get(n) is not None for n in ("x", "y", "z")):
@@ -722,20 +820,40 @@ def _vec(items) -> str:
     return items[0] if len(items) == 1 else "(" + ", ".join(items) + ")"
 
 
-def blunders(c: Content, o: Options) -> str:
+def _blunder_cells(f: Family, j: int) -> list[str]:
+    """Residual, angle, test value and redundancy cells of observation ``j`` of ``f`` ('not tested' for
+    the components without a test value because their redundancy is too small)."""
+    scale, unit = fmt.display_scale(f.unit)
+    res = _vec(fmt.significant(x * scale, 3) for x in f.raw[j]) + (f" {unit}" if unit else "")
+    ang = (_vec(fmt.significant(x, 3) for x in f.angular_arcsec[j]) + fmt.ARCSEC
+           if f.angular_arcsec is not None else "\u2014")
+    norm = (_vec(fmt.number(x, 2) if ok else "not tested" for x, ok in zip(f.normalised[j], f.tested[j]))
+            if f.tested[j].any() else "not tested")
+    # two significant digits for small ones: 0.0047 and 0.012 are on either side of a minimum of 0.01
+    red = (_vec(fmt.number(x, 2) if abs(x) >= 0.1 else fmt.significant(x, 2) for x in f.redundancy[j])
+           if f.redundancy is not None else "\u2014")
+    return [res, ang, norm, red]
+
+
+def blunders(c: Content, o: Options, named: int = 5) -> str:
+    """The observations ranked by their largest test value, and those with no row tested (``named`` of
+    them named in the text)."""
     html = ['<section id="blunders"><h2>Blunder list</h2>']
     if not c.families:
         html.append("<p>The result file holds no residuals.</p></section>")
         return "".join(html)
     has_w = any(f.w_test is not None or f.redundancy is not None for f in c.families)
-    entries = []
-    total = 0
+    entries, untested = [], []
+    total = n_rows = n_untested = partly = 0
     for f in c.families:
-        nw = np.abs(f.normalised)
-        worst = _row_max(nw)
+        worst = _row_max(f.normalised)  # NaN where no row of the observation is tested
         total += len(f)
+        n_rows += f.raw.size
+        n_untested += int(np.sum(~f.tested))
+        partly += int(np.sum(f.tested.any(axis=1) & ~f.tested.all(axis=1)))
         for j in np.flatnonzero(np.isfinite(worst)):
             entries.append((float(worst[j]), f, int(j)))
+        untested += [(f, int(j)) for j in np.flatnonzero(~f.tested.any(axis=1))]
     entries.sort(key=lambda t: -t[0])
     n_over = sum(1 for t in entries if t[0] > o.critical)
     name = "Baarda's w-test" if has_w else "the normalised residual v/\u03c3"
@@ -747,25 +865,38 @@ def blunders(c: Content, o: Options) -> str:
                     "than the w-test value v/\u03c3\u1d65 (the residual's own sigma is smaller than the "
                     "observation's); a marginal blunder may therefore stay below the bound.")
     html.append("</p>")
+    if n_untested:
+        first = ", ".join(f.labels[j] for f, j in untested[:named])
+        more = f" and {len(untested) - named} more" if len(untested) > named else ""
+        html.append(f"<p>{n_untested} of {n_rows} residual rows are not tested ({e(_untested_why(c))}): no "
+                    "blunder of a detectable size moves their w, so they have no test value and are not ranked. "
+                    + (f"No row of {len(untested)} observation(s) is tested: {e(first)}{e(more)} (listed after "
+                       "the ranking). " if untested else "")
+                    + (f"{partly} ranked observation(s) have rows not tested, marked in the w column."
+                       if partly else "") + "</p>")
     rows, classes = [], []
     for rank, (t, f, j) in enumerate(entries[:o.max_blunders], 1):
-        scale, unit = fmt.display_scale(f.unit)
-        res = _vec(fmt.significant(x * scale, 3) for x in f.raw[j]) + (f" {unit}" if unit else "")
-        ang = (_vec(fmt.significant(x, 3) for x in f.angular_arcsec[j]) + fmt.ARCSEC
-               if f.angular_arcsec is not None else "\u2014")
-        norm = _vec(fmt.number(x, 2) for x in f.normalised[j])
-        red = _vec(fmt.number(x, 2) for x in f.redundancy[j]) if f.redundancy is not None else "\u2014"
         verdict = []
         if t > o.critical:
             verdict.append("suspect")
         if f.weights[j] < 0.999:
             verdict.append(f"down-weighted to {f.weights[j]:.2f}")
-        rows.append([str(rank), f.labels[j], f.name, f.stations[j] or "\u2014", res, ang, norm, red,
-                     ", ".join(verdict) or "ok"])
+        verdict = ", ".join(verdict) or "ok"
+        if not f.tested[j].all():
+            verdict += f"; not tested where marked (redundancy below {_min_redundancy(c):g})"
+        rows.append([str(rank), f.labels[j], f.name, f.stations[j] or "\u2014", *_blunder_cells(f, j), verdict])
         classes.append("suspect" if t > o.critical else "")
-    html.append(_table(["#", "observation", "family", "station", "residual", "angle",
-                        "w" if has_w else "v/\u03c3", "redundancy", "verdict"], rows, cls="blunders",
-                       row_classes=classes, num_cols=(0, 4, 5, 6, 7)))
+    header = ["#", "observation", "family", "station", "residual", "angle", "w" if has_w else "v/\u03c3",
+              "redundancy", "verdict"]
+    html.append(_table(header, rows, cls="blunders", row_classes=classes, num_cols=(0, 4, 5, 6, 7)))
+    if untested:
+        shown = untested[:o.max_blunders]
+        which = (f"The {len(shown)} observations" if len(shown) == len(untested) else
+                 f"The first {len(shown)} of the {len(untested)} observations")
+        html.append(f"<h3>Not tested</h3><p>{which} with no row tested, in the order of the result file.</p>")
+        html.append(_table(header, [["\u2014", f.labels[j], f.name, f.stations[j] or "\u2014", *_blunder_cells(f, j),
+                                     f"not tested ({_untested_why(c, 'it')})"] for f, j in shown],
+                           cls="untested", num_cols=(4, 5, 6, 7)))
     html.append("</section>")
     return "".join(html)
 

@@ -17,6 +17,7 @@ from html import escape
 import numpy as np
 
 from theograph.report.plotting import PALETTE, nice_ticks
+from theograph.units import deg_from_rad, from_internal
 
 FRAME_COLOR = "#334455"
 POINT_COLOR = PALETTE[0]
@@ -276,7 +277,7 @@ def plan_view(points: list[tuple[str, np.ndarray, tuple[float, float, float] | N
         col = colors.get(style, POINT_COLOR)
         if ab is not None and ab[0] > 0:
             a, b, az = ab
-            rot = math.degrees(az) - 90.0  # SVG rotates clockwise on screen: from +x (east) towards south
+            rot = float(deg_from_rad(az)) - 90.0  # SVG rotates clockwise on screen: from +x (east) towards south
             out.append(f'<ellipse cx="{_t(px)}" cy="{_t(py)}" rx="{_t(a * mag * m.scale)}" '
                        f'ry="{_t(b * mag * m.scale)}" transform="rotate({rot:.3f} {_t(px)} {_t(py)})" '
                        f'fill="{col}" fill-opacity="0.15" stroke="{col}" stroke-width="1.3"/>')
@@ -333,5 +334,5 @@ def _length_text(m: float) -> str:
     if m >= 1:
         return f"{_tick_text(m)} m"
     if m >= 1e-3:
-        return f"{_tick_text(m * 1e3)} mm"
-    return f"{_tick_text(m * 1e6)} \u00b5m"
+        return f"{_tick_text(float(from_internal(m, 'mm')))} mm"
+    return f"{_tick_text(float(from_internal(m, 'um')))} \u00b5m"
