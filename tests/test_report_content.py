@@ -530,8 +530,10 @@ def test_writing_is_atomic(example, tmp_path, monkeypatch):
     def fail(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr("theograph.report.page.os.replace", fail)
-    with pytest.raises(OSError, match="disk full"):
+    from theograph.errors import OutputError
+
+    monkeypatch.setattr("theograph.files.output.os.replace", fail)
+    with pytest.raises(OutputError, match=f"cannot write {first}: disk full"):
         write_report(path, tmp_path, confidence=0.5)
     assert first.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [first.name]

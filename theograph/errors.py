@@ -34,6 +34,15 @@ class FileFormatError(InputError):
         self.field = field
 
 
+class OutputError(TheographError):
+    """A result cannot be written: the output folder is a file, not writable, or its disk is full.  ``path``
+    names the folder or file concerned; nothing was half-written and no earlier file was replaced."""
+
+    def __init__(self, message: str, *, path=None):
+        super().__init__(message)
+        self.path = path
+
+
 class ObservabilityError(TheographError):
     """The data cannot determine some parameters (or only combinations of them).
 

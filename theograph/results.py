@@ -14,8 +14,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -171,24 +169,11 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
 
 
 def write_json_atomic(path, data: dict) -> Path:
-    """Write ``data`` as JSON to ``path`` via a temporary file, so nothing half-written is ever left."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1, allow_nan=False)
-            f.write("\n")
-        # mkstemp makes the file private (0600); give it the permissions a normal file would get
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Write ``data`` as JSON to ``path`` through :func:`~theograph.files.output.write_atomic` (never
+    half-written; an OS error becomes an OutputError naming the path)."""
+    from theograph.files.output import write_atomic
+
+    return write_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")
 
 
 def save_result(result, path, project: dict | None = None, extra: dict | None = None,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import shutil
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from theograph.viz import layers
 from theograph.viz.scene import Scene, merge, scene_from
 
 from theograph.errors import InputError, TheographError
+from theograph.files.output import write_atomic
 
 APPLICATION_ID = "theograph"
 
@@ -77,7 +79,6 @@ def record(result_or_path, rrd_path, confidence: float = 0.95, problem=None, *, 
     path = Path(rrd_path)
     if path.suffix != ".rrd":
         raise InputError(f"a rerun recording must end in .rrd, got {str(path)!r}")
-    path.parent.mkdir(parents=True, exist_ok=True)
     write_scene(scene, style, path)
     if spawn:
         spawn_viewer(path)
@@ -96,18 +97,18 @@ def write_scene(scene: Scene, style: layers.Style, path) -> Path:
     # three times as long; everything is written at disconnect anyway.
     batcher = rr.ChunkBatcherConfig(flush_tick=10.0, flush_num_bytes=1 << 26, flush_num_rows=1 << 20)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()), batcher_config=batcher)
-    # write to a sibling temporary file and rename: a failure never leaves a truncated recording behind
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        rec.save(tmp, default_blueprint=blueprint(scene))
-        log_scene(rec, scene, style)
-        rec.flush()
-        rec.disconnect()
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+
+    def write(tmp: Path) -> None:
+        try:
+            rec.save(tmp, default_blueprint=blueprint(scene))
+            log_scene(rec, scene, style)
+            rec.flush()
+        except RuntimeError as exc:  # rerun's file writer reports a failed write (a full disk) this way
+            raise OSError(errno.EIO, f"rerun could not write the recording ({exc}); is the disk full?") from None
+        finally:
+            rec.disconnect()
+
+    return write_atomic(path, write)
 
 
 def spawn_viewer(rrd_path) -> subprocess.Popen:

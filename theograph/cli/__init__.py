@@ -93,24 +93,14 @@ def _clean(obj):
     return obj
 
 
-def output_directory(path, option: str = "--out", create: bool = True):
-    """``path`` as a directory to write into, made if needed (``create``; else only checked, for commands
-    that write nothing when they fail); InputError (exit code 2) naming ``option`` when it is a file or
-    cannot be made."""
-    from pathlib import Path
+def output_directory(path, option: str = "--out", create: bool = True, estimate: int = 0):
+    """``path`` as a directory to write about ``estimate`` bytes into, made if needed (``create``; else only
+    checked, for commands that write nothing when they fail): OutputError (exit code 2) naming ``option``
+    when it is a file, lies below a file, is not writable, cannot be made or its disk is full (see
+    :func:`theograph.files.output.prepare_folder`)."""
+    from theograph.files.output import prepare_folder
 
-    from theograph.errors import InputError
-
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise InputError(f"{option} {path} exists and is not a directory")
-    if not create:
-        return path
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{option} {path}: cannot make the directory ({exc.strerror or exc})") from None
-    return path
+    return prepare_folder(path, option, estimate, create)
 
 
 def say(args, text: str = "") -> None:

@@ -14,6 +14,10 @@ from theograph.cli import (
     say,
 )
 
+RESULT_NAME = "calibration.json"
+NOT_CONVERGED_NAME = "calibration.not-converged.json"  # the last iterate of a solve that did not converge
+BYTES_PER_OBSERVATION = 2048  # calibration.json and residuals.csv with test values take about 1 kB a row
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -21,7 +25,9 @@ def register(subparsers) -> None:
         formatter_class=HelpFormatter,
         description="Load and validate a project file and its observation files, adjust every station,\n"
                     "camera and point in one solve, print the estimates with sigmas and the observability\n"
-                    "report, and write calibration.json (schema theograph.result/2) with CSV tables.",
+                    "report, and write calibration.json (schema theograph.result/2) with CSV tables; a solve\n"
+                    "that does not converge writes its last iterate to calibration.not-converged.json instead\n"
+                    "(never over an earlier calibration.json) and exits with code 3.",
         epilog="exit codes: 0 solved, 2 invalid input (the message names file, line and field),\n"
                "            3 the data cannot determine the unknowns, or no convergence\n"
                "example:\n  theograph calibrate sim/project.toml --out sim/results")
@@ -116,17 +122,25 @@ def run(args):
         else:
             say(args, f"{args.project}: valid ({sum(n_obs.values())} observations in {len(n_obs)} file(s))")
         return 0
+    # the folder is checked before the solve: one that cannot take the result is reported at once
+    out = output_directory(args.out if args.out is not None else default_output(project.directory, project.name,
+                                                                                  progress),
+                           create=False, estimate=BYTES_PER_OBSERVATION * sum(n_obs.values()))
     solved = solve_project(project, "calibration", progress=progress,
                            on_deficiency="report" if args.hold_undetermined else None)
-    out = output_directory(args.out if args.out is not None else default_output(project.directory, project.name,
-                                                                                  progress))
     _add_statistics(solved, args.statistics, progress)
-    path = save(solved, out / "calibration.json")
-    frame = project.frame.frame if project.frame else None
-    tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
-    progress(f"wrote {path} and {len(tables)} CSV tables")
     data = solved.data
     converged = data["solver"]["converged"]
+    if converged:
+        path = save(solved, out / RESULT_NAME)
+        frame = project.frame.frame if project.frame else None
+        tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
+        progress(f"wrote {path} and {len(tables)} CSV tables")
+    else:
+        # the last iterate is no result: beside an earlier calibration.json, never over it, and no tables
+        path = save(solved, out / NOT_CONVERGED_NAME)
+        tables = []
+        progress(f"wrote the last iterate to {path}")
     errors = None
     if truth is not None:
         from theograph.project.truth import truth_errors
@@ -170,9 +184,10 @@ def run(args):
         say(args, f"result: {path}")
         for t in tables:
             say(args, f"table:  {t}")
-        say(args, f"next: theograph report {path}")
-        say(args, f"      theograph view {path}")
-        if project.observations_for("intersection"):
+        if converged:  # the last iterate of a failed solve is no calibration to go on with
+            say(args, f"next: theograph report {path}")
+            say(args, f"      theograph view {path}")
+        if converged and project.observations_for("intersection"):
             # the targets of this project, with the calibration just made
             say(args, f"      theograph intersect {args.project} --calibration {path} --out "
                       f"{out / 'intersection'}")

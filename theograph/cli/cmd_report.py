@@ -36,13 +36,15 @@ def register(subparsers) -> None:
 
 
 def run(args):
+    from theograph.files.output import write_text_atomic
     from theograph.report import Options
-    from theograph.report.page import prepare_directory, render_report, report_path, write_text_atomic
+    from theograph.report.page import prepare_directory, render_report, report_path
 
     progress = progress_for(args)
     options = Options(confidence=args.confidence, aposteriori=args.aposteriori, alpha=args.alpha,
                       max_blunders=args.blunders)
-    out = output_directory(args.out if args.out is not None else args.result[0].parent / "report", create=False)
+    out = output_directory(args.out if args.out is not None else args.result[0].parent / "report", create=False,
+                           estimate=sum(r.stat().st_size for r in args.result if r.is_file()))
     stems = [r.stem for r in args.result]
     if len(set(stems)) != len(stems):
         from theograph.errors import InputError

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -52,6 +52,7 @@ def _problem(project_path: Path, result_path: Path, calibration_path: Path | Non
 
 def run(args):
     from theograph.errors import InputError, TheographError
+    from theograph.files.output import check_target
 
     if not 0.0 < args.confidence < 1.0:
         raise InputError(f"--confidence must lie strictly between 0 and 1, got {args.confidence}")
@@ -71,6 +72,8 @@ def run(args):
     except ImportError as exc:
         raise TheographError(f"theograph view needs the rerun-sdk package ({exc}); pip install 'rerun-sdk>=0.41,<0.42'")
 
+    # checked before the scene is built; a recording takes about 20 times its result file
+    check_target(rrd, "--rrd", estimate=20 * args.result.stat().st_size if args.result.is_file() else 0)
     progress = progress_for(args)
     progress(f"reading {args.result}")
     problem = _problem(args.project, args.result, None) if args.project else None
@@ -81,7 +84,6 @@ def run(args):
         scene = merge(scene, scene_from(args.intersection, ix_problem, scaled_covariance=args.scaled))
     style = layers.style_for(scene, args.confidence, args.residual_scale, args.max_images, args.ellipsoid_scale)
     progress(f"writing {rrd}")
-    output_directory(rrd.parent, "--rrd's directory")
     write_scene(scene, style, rrd)
     im = scene.images
     info = {"ok": True, "rrd": str(rrd), "stations": len(scene.stations), "points": len(scene.points),

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from theograph.errors import OutputError
 from theograph.project import load_project
 from theograph.project.run import Solved, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
@@ -133,6 +134,8 @@ def _optional_outputs(out: Path, calibration_json: Path, intersection_json: Path
             progress("writing the HTML report")
             written = report.write_report(calibration_json, out / "report")
             files.append(Path(written) if written else out / "report")
+        except OutputError:  # a folder that cannot take the files fails the demo, as for the others
+            raise
         except Exception as exc:  # an optional extra must not fail the demo
             skipped.append(f"report: {type(exc).__name__}: {exc}")
     else:
@@ -148,6 +151,8 @@ def _optional_outputs(out: Path, calibration_json: Path, intersection_json: Path
             rrd = out / "demo.rrd"
             record(calibration_json, rrd, intersection=intersection_json)
             files.append(rrd)
+        except OutputError:
+            raise
         except Exception as exc:
             skipped.append(f"3-D recording: {type(exc).__name__}: {exc}")
     else:

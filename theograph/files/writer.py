@@ -10,16 +10,17 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from theograph.files.output import write_text_atomic
 from theograph.files.params import preferred_key
 from theograph.model.parameters import Fixed, Free, ParameterSet, Prior
 from theograph.units import from_internal
+
+__all__ = ["TomlWriter", "parameter_lines", "toml_key", "write_csv", "write_text_atomic"]
 
 _BARE_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -111,30 +112,6 @@ def parameter_lines(w: TomlWriter, ps: ParameterSet, default_free: dict[str, boo
             else:
                 entry = {"value": st.value, "sigma": st.sigma}
             w.set(f"prior.{n}", entry)
-
-
-def default_permissions(path) -> None:
-    """Give a file made by ``tempfile.mkstemp`` (mode 0600) the permissions of an ordinary new file."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-
-def write_text_atomic(path, text: str) -> Path:
-    """Write ``text`` via a temporary file and a rename, so nothing half-written is ever left."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        default_permissions(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def write_csv(path, header: list[str], rows, comment: str | None = None) -> Path:

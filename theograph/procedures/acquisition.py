@@ -158,10 +158,11 @@ class Session:
         method, encoder_sigma_rad (scalar or (a, e)), time_sigma_s: the interpolation to exposure times;
         sigma_floor_px: added in quadrature to every image point's sigma.  Refuses to overwrite an existing
         readings.csv unless ``overwrite``."""
+        from theograph.files.output import prepare_folder
         from theograph.files.writer import write_csv, write_text_atomic
 
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        prepare_folder(out)
         if (out / "readings.csv").exists() and not overwrite:
             raise InputError(f"{out / 'readings.csv'} exists; choose another directory or allow overwriting")
         files = SessionFiles(out)

@@ -909,7 +909,6 @@ def write_outputs(ix: ProjectIntersection, directory, prefix: str = "intersectio
     from theograph.project.tables import write_residuals_csv
 
     d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
     return [write_json(ix, d / f"{prefix}.json"), write_intersection_csv(ix, d / f"{prefix}.csv"),
             write_residuals_csv(ix.document, d / f"{prefix}_residuals.csv")]
 

@@ -184,11 +184,7 @@ def _finite_only(obj):
 
 
 def save(solved: Solved, path) -> Path:
-    from theograph.files.writer import default_permissions
-
-    path = write_json_atomic(path, solved.data)
-    default_permissions(path)  # write_json_atomic's temporary file is private (0600)
-    return path
+    return write_json_atomic(path, solved.data)
 
 
 # ----------------------------------------------------------------------------------- for people

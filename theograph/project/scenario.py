@@ -21,6 +21,7 @@ import numpy as np
 
 from theograph import kinds
 from theograph.errors import FileFormatError, GeometryError, InputError
+from theograph.files.output import prepare_folder
 from theograph.files.params import parameter_set, stated_parameters
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
@@ -461,7 +462,7 @@ def simulate(scenario: Scenario | str, out_dir, seed: int | None = None, progres
     seed = sc.seed if seed is None else int(seed)
     rng = np.random.default_rng(seed)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_folder(out)
     all_points = {**sc.control, **sc.tie, **sc.targets}
     files: list[Path] = []
     counts: dict[str, int] = {}

@@ -9,10 +9,10 @@ an error never leaves a half-written report behind.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 from theograph.errors import InputError
+from theograph.files.output import prepare_folder, write_text_atomic
 from theograph.report import sections as S
 from theograph.report.content import Content, content_from_dict, load_content
 
@@ -116,22 +116,6 @@ def _content(result, source, project) -> Content:
                      f"{type(result).__name__}")
 
 
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
-
-
 def _options(options: S.Options | None, option_values: dict) -> S.Options:
     if options is not None:
         if option_values:
@@ -160,11 +144,7 @@ def report_path(out_dir, content: Content, result, name: str | None = None) -> P
 
 
 def prepare_directory(out_dir) -> Path:
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"the output directory {str(out)!r} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    return prepare_folder(out_dir, "the output directory")
 
 
 def write_report(result, out_dir, *, name: str | None = None, options: S.Options | None = None,

@@ -291,8 +291,7 @@ def line_plot(series: list[Series], **axes_options) -> str:
 
 
 def save_svg(svg: str, path) -> Path:
-    """Write SVG text to ``path`` (directories created)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(svg, encoding="utf-8")
-    return p
+    """Write SVG text to ``path`` (directories created, atomically)."""
+    from theograph.files.output import write_text_atomic
+
+    return write_text_atomic(path, svg)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from theograph.files.output import prepare_folder
 from theograph.files.writer import TomlWriter, parameter_lines, write_text_atomic
 
 LAB_SEED = 1001
@@ -66,7 +67,7 @@ def _lab(lab: Path, cam) -> Path:
     from theograph.project import load_project
     from theograph.project.run import save, solve_project
 
-    lab.mkdir(parents=True, exist_ok=True)
+    prepare_folder(lab)
     table = theodolite_camera_parameters(LAB_TURNTABLE)
     station, mount = split_theodolite_camera(table)
     readings = simulate_lab_readings(cam.params, station, mount, axes="two", n_a=9, n_e=7, margin=0.05,

@@ -54,6 +54,7 @@ from theograph.experiments.runner import (
     run_trials,
     write_rows_csv,
 )
+from theograph.files.output import write_text_atomic
 from theograph.model.parameters import split_theodolite_camera
 from theograph.units import arcsec_from_rad
 
@@ -310,9 +311,7 @@ def plot_sweep(result: SweepResult, path=None) -> str:
     svg = figure_svg(panels, ncols=3, title=f"{where}: RMS error vs {sw.title} "
                                             f"({int(result.rows[0]['n_trials'])} trials per level)")
     if path is not None:
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(svg)
+        write_text_atomic(path, svg)
     return svg
 
 

@@ -60,6 +60,7 @@ from theograph.experiments.runner import (
     run_trials,
     write_rows_csv,
 )
+from theograph.files.output import write_text_atomic
 from theograph.model import readings_for_sighting
 from theograph.units import rad_from_arcsec
 
@@ -290,8 +291,7 @@ def plot_study(result: StudyResult, path=None) -> str:
     svg = figure_svg(panels, ncols=4, title=f"Document 002 {FIGURES[st]}: mean |error| vs {STUDY_TITLES[st]} "
                                             f"({int(result.rows[0]['n_trials'])} trials per level)")
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(svg)
+        write_text_atomic(path, svg)
     return svg
 
 
@@ -311,8 +311,7 @@ def plot_sigma_check(result: StudyResult, path=None) -> str:
                            ylim=(0.0, 2.0)))
     svg = figure_svg(panels, ncols=4, title=f"Document 002 {FIGURES[st]}: rigorous reported sigma / RMS error")
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(svg)
+        write_text_atomic(path, svg)
     return svg
 
 

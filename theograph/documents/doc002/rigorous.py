@@ -545,13 +545,14 @@ def write_two_pole_project(ms: TwoPoleMeasurementSet, out_dir, *, name: str = "t
     free as :func:`resolve_free` decides), ``control.csv`` (the pole tops with their survey sigmas) and
     ``poles.csv`` (kind ``pole``: the images and the telescope readings).  ``theograph calibrate`` solves
     it as :func:`calibrate_two_pole` does."""
+    from theograph.files.output import prepare_folder
     from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
     from theograph.kinds.pole import KIND as POLE
     from theograph.kinds.pole import PoleObservations
 
     settings = settings or TwoPoleSettings()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_folder(out)
     free, held = resolve_free(ms, settings)
     st = _station_parameters(ms, free, held)
     station, mount = split_theodolite_camera(st)

@@ -1,0 +1,116 @@
+"""Writing output: every file theograph writes goes through :func:`write_atomic`.
+
+Before anything is written the target folder is checked (:func:`prepare_folder`): it exists or can be
+made, it is a folder (not a file, not below a file), it is writable, and its file system has room for an
+estimate of what will be written plus :data:`FREE_RESERVE`.  The file is then written to a temporary file
+in the same folder and renamed over the target (``os.replace``), so a failure leaves neither a half-written
+file nor a damaged earlier one.  Every ``OSError`` becomes an :class:`~theograph.errors.OutputError` naming
+the path (exit code 2 at the command line).  Commands check their folder before they compute, so a folder
+that cannot take the output is reported before any work is done.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from theograph.errors import OutputError
+
+FREE_RESERVE = 1 << 20  # bytes left free beyond the estimate: a file system this full fails the next write
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (a file, when the path lies below a file)."""
+    p = path
+    while not os.path.lexists(p) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def prepare_folder(folder, option: str = "output folder", estimate: int = 0, create: bool = True) -> Path:
+    """Check that ``folder`` can take about ``estimate`` bytes of new files and make it (``create``; else
+    only checked, for a command that writes later, after its computation).  ``option`` names the folder
+    in messages (``--out``).  Raises :class:`OutputError` naming the path."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{option} {folder} exists and is not a directory", path=folder)
+    base = _existing_ancestor(folder)
+    if not base.is_dir():
+        raise OutputError(f"{option} {folder}: {base} is a file, not a directory", path=base)
+    if not os.access(base, os.W_OK | os.X_OK):
+        what = "the folder" if base == folder else f"its nearest existing folder {base}"
+        raise OutputError(f"{option} {folder}: {what} is not writable (permissions or a read-only file system)",
+                          path=base)
+    try:
+        free = shutil.disk_usage(base).free
+    except OSError as exc:
+        raise OutputError(f"{option} {folder}: cannot read the free space ({_reason(exc)})", path=base) from None
+    need = int(estimate) + FREE_RESERVE
+    if free < need:
+        raise OutputError(f"{option} {folder}: not enough free space on its file system ({free} bytes free, "
+                          f"about {need} needed)", path=base)
+    if create:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"{option} {folder}: cannot make the directory ({_reason(exc)})",
+                              path=folder) from None
+    return folder
+
+
+def check_target(path, option: str = "output file", estimate: int = 0, create: bool = False) -> Path:
+    """:func:`prepare_folder` for the folder of the file ``path``, and ``path`` itself not a directory."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{option} {path} is a directory, not a file", path=path)
+    prepare_folder(path.parent, f"{option} {path}: the folder", estimate, create)
+    return path
+
+
+def default_permissions(path) -> None:
+    """Give a file made by ``tempfile.mkstemp`` (mode 0600) the permissions of an ordinary new file."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
+def write_atomic(path, content: str | bytes | Callable[[Path], None], estimate: int | None = None) -> Path:
+    """Write ``content`` to ``path`` (its folder made) atomically and return the path.
+
+    ``content``: text (UTF-8, newlines as given), bytes, or a function that writes the file it is given
+    (a temporary path in the target folder; e.g. a rerun recording).  ``estimate``: bytes the space check
+    expects (default: the size of text or bytes, nothing beyond :data:`FREE_RESERVE` for a function)."""
+    path = Path(path)
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    if estimate is None:
+        estimate = len(data) if isinstance(data, bytes) else 0
+    check_target(path, "cannot write", estimate, create=True)
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        if isinstance(data, bytes):
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+        else:
+            os.close(fd)
+            data(Path(tmp))
+        default_permissions(tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {_reason(exc)}", path=path) from None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """:func:`write_atomic` of text."""
+    return write_atomic(path, text)
