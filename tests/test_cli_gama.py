@@ -94,7 +94,7 @@ def test_text_output(capsys):
 def test_missing_and_malformed_files(capsys, tmp_path):
     code, out, err = _run(capsys, "gama", tmp_path / "none.gkf")
     assert code == 2
-    assert _error_line(err) == f"theograph: error: {tmp_path / 'none.gkf'}: cannot read: No such file or directory"
+    assert _error_line(err) == f"theograph: error: {tmp_path / 'none.gkf'}: file not found"
     bad = tmp_path / "bad.gkf"
     bad.write_text('<?xml version="1.0"?>\n<gama-local>\n<network>\n</gama-local>\n')
     code, out, err = _run(capsys, "gama", bad, "--json", "-q")

@@ -333,7 +333,7 @@ def test_missing_or_invalid_calibration_file(demo, capsys, tmp_path):
     project, cal = demo
     code, out, err = _run(capsys, "intersect", str(project), "--calibration", str(tmp_path / "nope.json"),
                           "--out", str(tmp_path / "o"))
-    assert code == 2 and "nope.json" in _one_error_line(err) and "cannot read result file" in err
+    assert code == 2 and "nope.json" in _one_error_line(err) and "file not found" in err
     bad = tmp_path / "bad.json"
     bad.write_text('{"schema": "theograph.result/1", "stations": {}, "cameras": {}}')
     code, s, err = _json(capsys, "intersect", str(project), "--calibration", str(bad), "--out", str(tmp_path / "o"))

@@ -93,7 +93,7 @@ def test_view_rejects_bad_options(demo, capsys, argv, message):
 
 def test_view_reports_a_missing_or_wrong_file(tmp_path, capsys):
     assert main(["view", str(tmp_path / "nothing.json")]) == 2
-    assert "cannot read result file" in capsys.readouterr().err
+    assert "file not found" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text('{"schema": "something/1"}')
     assert main(["view", str(bad)]) == 2

@@ -23,6 +23,7 @@ import numpy as np
 
 from theograph import __version__
 from theograph.errors import FileFormatError
+from theograph.files.reading import read_input_text
 from theograph.model.parameters import (
     MOUNT_NAMES,
     MOUNT_PARAMETERS,
@@ -199,10 +200,7 @@ def save_result(result, path, project: dict | None = None, extra: dict | None = 
 def read_result(path) -> dict:
     """Read and check a result file; raises :class:`FileFormatError` naming the file and field."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise FileFormatError(f"cannot read result file: {exc.strerror}", path=str(path)) from None
+    text = read_input_text(path)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError, InputError
+from theograph.files.reading import read_input_text
 from theograph.files.toml import suggestion
 from theograph.geodesy.angles import parse_angle
 from theograph.units import ANGLE_UNITS, LENGTH_UNITS
@@ -127,6 +128,17 @@ class CsvTable:
                     raise self.error("empty cell; a name is needed", r, self.column_name(slot))
         return out
 
+    def unique_texts(self, slot: str, what: str) -> list[str]:
+        """The names in ``slot`` (none empty), refusing one that appears twice with both its lines."""
+        out = self.texts(slot)
+        seen: dict[str, int] = {}
+        for r, v in enumerate(out):
+            if v in seen:
+                raise self.error(f"{what} {v!r} appears twice (first on line {self.lines[seen[v]]})", r,
+                                 self.column_name(slot))
+            seen[v] = r
+        return out
+
     def values(self, slot: str, *, required: bool = True, default: float | None = None,
                positive: bool = False) -> np.ndarray:
         """Cells of ``slot`` in internal units (rad, m, m^2, px), (N,).  Empty cells take ``default``
@@ -218,12 +230,7 @@ def _examples(col: Column) -> list[str]:
 def read_csv(path) -> CsvTable:
     """Read ``path``; raises :class:`FileFormatError` for a missing file, no header, ragged rows."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise FileFormatError("file not found", path=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(f"cannot read the file: {exc}", path=str(path)) from None
+    text = read_input_text(path)
     header, header_line, rows, lines = None, None, [], []
     for no, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()

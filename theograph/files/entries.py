@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 from theograph.errors import InputError
+from theograph.files.reading import input_problem
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.geodesy.angles import parse_angle
 from theograph.robust import ESTIMATED, SCALINGS
@@ -106,8 +107,11 @@ def file(doc: TomlDocument, table: dict, path: tuple, base: Path) -> Path:
         raise doc.error("missing key 'file' (a CSV file, relative to the project file)", path)
     p = Path(name)
     p = p if p.is_absolute() else base / p
-    if not p.is_file():
+    problem = input_problem(p)
+    if problem == "file not found":
         raise doc.error(f"the file {str(p)!r} does not exist", path + ("file",))
+    if problem is not None:
+        raise doc.error(f"the file {str(p)!r}: {problem}", path + ("file",))
     return p
 
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import difflib
 import re
 import tomllib
-from pathlib import Path
 
 from theograph.errors import FileFormatError
+from theograph.files.reading import read_input_text
 
 _BARE = r"[A-Za-z0-9_-]+"
 _QUOTED = r'"(?:[^"\\]|\\.)*"|\'[^\']*\''
@@ -80,12 +80,7 @@ class TomlDocument:
     def __init__(self, path, text: str | None = None):
         self.path = str(path)
         if text is None:
-            try:
-                text = Path(path).read_text(encoding="utf-8")
-            except FileNotFoundError:
-                raise FileFormatError("file not found", path=self.path) from None
-            except (OSError, UnicodeDecodeError) as exc:
-                raise FileFormatError(f"cannot read the file: {exc}", path=self.path) from None
+            text = read_input_text(path)
         try:
             self.data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError
+from theograph.files.reading import read_input_bytes
 from theograph.units import rad_from_arcsec, rad_from_cc, rad_from_dms, rad_from_gon
 
 
@@ -46,28 +47,36 @@ class _Node:
 
 
 def _parse_xml(path: Path) -> _Node:
+    """The element tree of ``path`` with line numbers.  Entity declarations are refused (no expansion: an
+    entity bomb or an external entity ends in a message, not in memory or a file read), and character data
+    is collected in pieces and joined once per element (a long text is read in linear time)."""
     root = _Node("#document", {}, 0)
     stack = [root]
+    pieces: list[list[str]] = [[]]
     parser = xml.parsers.expat.ParserCreate(namespace_separator=" ")
+    parser.buffer_text = True
 
     def start(tag, attrib):
         node = _Node(tag.rpartition(" ")[2], dict(attrib), parser.CurrentLineNumber)
         stack[-1].children.append(node)
         stack.append(node)
+        pieces.append([])
 
     def end(tag):
-        stack.pop()
+        stack.pop().text = "".join(pieces.pop())
 
     def chars(data):
-        stack[-1].text += data
+        pieces[-1].append(data)
+
+    def entity(name, *_):
+        raise FileFormatError(f"entity declarations are not accepted (<!ENTITY {name} ...>): gama-local input "
+                              "needs none", path=str(path), line=parser.CurrentLineNumber)
 
     parser.StartElementHandler = start
     parser.EndElementHandler = end
     parser.CharacterDataHandler = chars
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise FileFormatError(f"cannot read: {exc.strerror}", path=str(path)) from None
+    parser.EntityDeclHandler = entity
+    data = read_input_bytes(path)
     try:
         parser.Parse(data, True)
     except xml.parsers.expat.ExpatError as exc:
@@ -267,9 +276,10 @@ class _Reader:
         defaults = self.defaults(po)
         points: dict[str, GamaPoint] = {}
         clusters: list[GamaCluster] = []
+        declared: dict[str, int] = {}  # <point> elements: id -> line
         for c in po.children:
             if c.tag == "point":
-                self.point(c, points)
+                self.point(c, points, declared)
             elif c.tag == "obs":
                 clusters.append(self.obs_cluster(c, defaults, sigma_apr))
             elif c.tag == "height-differences":
@@ -306,8 +316,15 @@ class _Reader:
             setattr(d, name, v)
         return d
 
-    def point(self, node, points):
+    def point(self, node, points, declared=None):
         pid = self.ident(node, "id")
+        if declared is not None:
+            # a repeated id is most often a copy-paste slip (new coordinates under the wrong id), and
+            # letting the later coordinates win moves the whole network without a word
+            if pid in declared:
+                raise self.error(f"point {pid!r} is declared twice (first on line {declared[pid]}); give each "
+                                 "point one <point> element", node, "id")
+            declared[pid] = node.line
         p = points.get(pid) or GamaPoint(pid, line=node.line)
         given = {ax: self.number(node, ax, required=False) for ax in "xyz"}
         if (given["x"] is None) != (given["y"] is None):

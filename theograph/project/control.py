@@ -70,12 +70,7 @@ def read_control_file(path, *, crs: str = "local", frame=None, sigma_m: float | 
     if any(has_cov) and not all(has_cov):
         missing = [f"cov_{k}_m2" for (k, _, _), h in zip(_COV, has_cov) if not h]
         raise t.error(f"the covariance needs all six columns; missing {', '.join(missing)}", column=missing[0])
-    names = t.texts("point")
-    seen: dict[str, int] = {}
-    for r, n in enumerate(names):
-        if n in seen:
-            raise t.error(f"point {n!r} appears twice (first on line {t.lines[seen[n]]})", r, "point")
-        seen[n] = r
+    names = t.unique_texts("point", "point")
     xyz = np.column_stack([t.values(c) for c in ("x", "y", "z")])
     m = len(t)
     cov = np.zeros((m, 3, 3))
@@ -128,4 +123,4 @@ def read_approximate_file(path) -> ApproximatePoints:
     """Columns: point, x_<length>, y_<length>, z_<length> (local frame)."""
     t = read_csv(path)
     t.match([Column("point", "text", ("point",), True)] + [Column(c, "length", (c,), True) for c in "xyz"])
-    return ApproximatePoints(t.path, t.texts("point"), np.column_stack([t.values(c) for c in "xyz"]), t.lines)
+    return ApproximatePoints(t.path, t.unique_texts("point", "point"), np.column_stack([t.values(c) for c in "xyz"]), t.lines)

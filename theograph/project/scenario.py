@@ -20,8 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from theograph import kinds
-from theograph.errors import FileFormatError, GeometryError, InputError
+from theograph.errors import GeometryError, InputError
 from theograph.files.params import parameter_set, stated_parameters
+from theograph.files.reading import check_input
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 from theograph.kinds.image import ImageObservations
@@ -130,9 +131,8 @@ def scenario_path(name_or_path) -> Path:
     shipped = scenario_directory() / f"{name_or_path}.toml"
     if p.suffix != ".toml" and not p.is_file() and shipped.is_file():
         return shipped
-    if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise FileFormatError("scenario file not found", path=str(p))
+    if p.suffix == ".toml" or p.exists() or p.is_symlink():
+        check_input(p)
         return p
     names = shipped_scenarios()
     hint = suggestion(str(name_or_path), names)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError
+from theograph.files.reading import read_input_text
 from theograph.units import wrap_pi
 
 SCHEMA = "theograph.truth/1"
@@ -35,12 +36,11 @@ class TruthError:
 
 def read_truth(path) -> dict:
     path = Path(path)
+    text = read_input_text(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FileFormatError("file not found", path=str(path)) from None
-    except (OSError, ValueError) as exc:
-        raise FileFormatError(f"not a JSON file: {exc}", path=str(path)) from None
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"not valid JSON: {exc.msg}", path=str(path), line=exc.lineno) from None
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
         raise FileFormatError(f"expected schema {SCHEMA!r}, got {data.get('schema') if isinstance(data, dict) else data!r}",
                               path=str(path), field="schema")
