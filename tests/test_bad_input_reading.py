@@ -63,6 +63,7 @@ READERS = [
     Reader("result json (intersect)", "res/calibration.json",
            ("intersect", "{d}/project.toml", "--calibration", "{d}/res/calibration.json", "--out", "{out}")),
     Reader("scenario toml", "scenario.toml", ("simulate", "{d}/scenario.toml", "--out", "{out}")),
+    Reader("two-pole csv", "two_pole/poles.csv", ("calibrate", "{d}/two_pole/project.toml", "--check")),
     Reader("gama gkf", "net.gkf", ("gama", "{d}/net.gkf")),
     Reader("gama result xml", "net.xml", ("gama", "{d}/net.gkf", "--compare", "{d}/net.xml")),
 ]
@@ -71,13 +72,14 @@ READERS = [
 @pytest.fixture(scope="module")
 def valid(tmp_path_factory) -> Path:
     """A folder with one valid input of every reader: a simulated project, its calibration, a scenario,
-    a gama network and a gama result."""
+    the shipped two-pole project, a gama network and a gama result."""
     from theograph.project.scenario import scenario_path
 
     d = tmp_path_factory.mktemp("valid")
     assert main(["simulate", "demo", "--out", str(d), "-q"]) == 0
     assert main(["calibrate", str(d / "project.toml"), "--out", str(d / "res"), "-q", "--statistics", "never"]) == 0
     shutil.copy(scenario_path("demo"), d / "scenario.toml")
+    shutil.copytree(scenario_path("demo").parents[1] / "two_pole", d / "two_pole")
     (d / "net.gkf").write_text(GKF, encoding="utf-8")
     xml = GAMA / "minimal.xml"
     if xml.is_file():
@@ -264,3 +266,36 @@ def test_approximate_point_given_twice(valid, tmp_path, capsys):
         f.write('\n[points]\nfile = "approx.csv"\n')
     check(BadInput("approx.csv/point twice", ("calibrate", d / "project.toml", "--check"), 2,
                    ("approx.csv", "line 4", "line 2", "point")), capsys, watched=[d])
+
+
+# ----- the input layer itself ----------------------------------------------------------------------
+@pytest.mark.parametrize("data, line, column", [
+    (b"ab\ncd\xe9f\n", 2, 3),
+    (b"x\r\n\xc3\xa9\xc3\xa9\xff\r\n", 2, 3),  # columns count characters, not bytes; CRLF lines
+    (b"\xef\xbb\xbf\xff", 1, 1),  # after a byte-order mark
+])
+def test_bad_byte_line_and_column(data, line, column):
+    from theograph.errors import FileFormatError
+    from theograph.files.reading import decode_utf8
+
+    with pytest.raises(FileFormatError) as err:
+        decode_utf8(data, "f.csv")
+    assert err.value.line == line and f"at column {column} " in str(err.value)
+
+
+def test_decoding_drops_the_bom_and_unifies_line_ends():
+    from theograph.files.reading import decode_utf8
+
+    assert decode_utf8("\ufeffa\r\nb\rc\n".encode(), "f") == "a\nb\nc\n"
+
+
+@pytest.mark.parametrize("raw", ["0", "-1", "lots", "inf", "nan"])
+def test_size_limit_variable_must_be_a_positive_number(monkeypatch, raw):
+    from theograph.errors import InputError
+    from theograph.files.reading import max_input_bytes
+
+    monkeypatch.setenv("THEOGRAPH_MAX_INPUT_MB", raw)
+    with pytest.raises(InputError, match="THEOGRAPH_MAX_INPUT_MB"):
+        max_input_bytes()
+    monkeypatch.setenv("THEOGRAPH_MAX_INPUT_MB", "0.5")
+    assert max_input_bytes() == 2**19

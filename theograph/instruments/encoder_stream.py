@@ -24,6 +24,7 @@ import time
 from collections import Counter
 
 from theograph.errors import FileFormatError, InputError
+from theograph.files.reading import check_input
 from theograph.instruments.base import AngleReading, wrap_azimuth, wrap_elevation
 from theograph.instruments.errors import (
     InstrumentChecksumError,
@@ -123,6 +124,7 @@ def read_encoder_log(path, *, angle_unit: str = "deg", require_checksum: bool = 
     field) on the first bad line or on timestamps that do not increase."""
     out: list[AngleReading] = []
     path = os.fspath(path)
+    check_input(path)  # a FIFO or a device would be read for ever
     with open(path, encoding="ascii", errors="replace") as fh:
         for number, line in enumerate(fh, start=1):
             text = line.strip()
