@@ -27,13 +27,15 @@ def register(subparsers) -> None:
 
 def check_writable(directory: Path) -> None:
     """Refuse to overwrite a project.toml that theograph did not simulate."""
-    from theograph.errors import InputError
+    from theograph.errors import InputError, TheographError
+    from theograph.files.reading import read_input_bytes
 
     existing = directory / "project.toml"
-    if existing.exists():
+    if existing.exists() or existing.is_symlink():
         try:
-            head = existing.read_text(encoding="utf-8")[:200]
-        except OSError:
+            # through the input checks: a FIFO or device named project.toml is refused, never read
+            head = read_input_bytes(existing)[:200].decode("utf-8", "replace")
+        except (TheographError, OSError):
             head = ""
         if not head.startswith(MARK):
             raise InputError(f"{existing} exists and was not written by 'theograph simulate'; "
