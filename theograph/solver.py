@@ -8,6 +8,7 @@ the solution, with the explicit ordering points -> readings -> stations -> camer
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -206,7 +207,28 @@ def prepare(problem: Problem) -> None:
 
 
 def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
-    """Adjust ``problem`` in place and return the result with statistics and covariances."""
+    """Adjust ``problem`` in place and return the result with statistics and covariances.  A numerical
+    breakdown of the linear algebra (numpy's LinAlgError in the observability analysis, the covariances or
+    the statistics, on numerically extreme sigmas or coordinates) is a :class:`ConvergenceError` in words."""
+    with numerically():
+        return _solve(problem, settings)
+
+
+@contextlib.contextmanager
+def numerically():
+    """numpy's LinAlgError inside (a singular or non-finite matrix from numerically extreme input) as a
+    :class:`ConvergenceError` that says what to look for."""
+    try:
+        yield
+    except np.linalg.LinAlgError as exc:
+        raise ConvergenceError(
+            f"the adjustment broke down numerically ({exc}): its normal equations cannot be factorised in "
+            "double precision; look for sigmas, coordinates or parameter values of extreme magnitude (the "
+            "input checks refuse those outside theograph.files.ranges) or data that do not determine the "
+            "unknowns") from None
+
+
+def _solve(problem: Problem, settings: SolverSettings | None) -> Result:
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
     _with_parameter_priors(problem)

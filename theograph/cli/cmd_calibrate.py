@@ -22,8 +22,10 @@ def register(subparsers) -> None:
         description="Load and validate a project file and its observation files, adjust every station,\n"
                     "camera and point in one solve, print the estimates with sigmas and the observability\n"
                     "report, and write calibration.json (schema theograph.result/2) with CSV tables.",
-        epilog="exit codes: 0 solved, 2 invalid input (the message names file, line and field),\n"
-               "            3 the data cannot determine the unknowns, or no convergence\n"
+        epilog="exit codes: 0 solved (a solution whose global test rejects sigma0 or that looks implausible\n"
+               "              is printed with a warning), 2 invalid input (the message names file, line and\n"
+               "              field), 3 the data cannot determine the unknowns, no convergence, or with\n"
+               "              --strict a solution the warnings doubt (it is written all the same)\n"
                "example:\n  theograph calibrate sim/project.toml --out sim/results")
     p.add_argument("project", type=Path, help="project file (.toml, schema theograph.project/1)")
     p.add_argument("--out", type=Path, default=None,
@@ -33,6 +35,9 @@ def register(subparsers) -> None:
     p.add_argument("--hold-undetermined", action="store_true",
                    help="solve even when the data cannot determine some parameters, holding those at their "
                         "starting values (they are reported); default: stop with exit code 3")
+    p.add_argument("--strict", action="store_true",
+                   help="exit with code 3 when the global test rejects sigma0 or the solution looks implausible "
+                        "(default: exit 0 with a warning)")
     p.add_argument("--show-fixed", action="store_true", help="also print the fixed parameters")
     p.add_argument("--statistics", choices=("auto", "always", "never"), default="auto",
                    help="redundancy numbers, Baarda's w-tests and MDBs per observation in the result and the "
@@ -79,6 +84,7 @@ def default_output(directory: Path, name: str, progress) -> Path:
 def run(args):
     from theograph.project import load_project
     from theograph.project.run import (
+        doubts,
         format_correlations,
         format_estimates,
         format_points,
@@ -135,6 +141,7 @@ def run(args):
     if args.json:
         s = summary(data, path)
         s["tables"] = [str(t) for t in tables]
+        s["doubts"] = doubts(data)
         if errors is not None:
             s["truth"] = {"file": str(args.truth), "max_ratio": max((e.ratio for e in errors), default=None),
                           "errors": [{"label": e.label, "unit": e.unit, "error": e.error, "sigma": e.sigma,
@@ -176,10 +183,16 @@ def run(args):
             # the targets of this project, with the calibration just made
             say(args, f"      theograph intersect {args.project} --calibration {path} --out "
                       f"{out / 'intersection'}")
-    if not converged:
-        import sys
+    import sys
 
+    if not converged:
         sys.stderr.write(f"theograph: error: the solver did not converge ({data['solver']['reason']}); "
                          f"the last iterate is in {path}\n")
+        return EXIT_UNSOLVED
+    reasons = doubts(data)
+    for why in reasons:
+        sys.stderr.write(f"theograph: warning: {why}\n")
+    if reasons and args.strict:
+        sys.stderr.write(f"theograph: error: --strict: the solution in {path} is doubtful (the warnings above)\n")
         return EXIT_UNSOLVED
     return 0

@@ -9,6 +9,7 @@ parameters not named keep their default state (docs/project-format.md).
 from __future__ import annotations
 
 from theograph.files.entries import ANGLE_KEY_UNITS, LENGTH_KEY_UNITS, number
+from theograph.files.ranges import check_value, parameter_quantity, sigma_quantity
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.model.parameters import Fixed, Free, ParameterSet, ParameterSpec, Prior
 from theograph.units import from_internal
@@ -78,7 +79,8 @@ def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSe
         if spec.name in given:
             raise doc.error(f"{spec.name!r} is given twice ({given[spec.name]!r} and {key!r})", path + (key,))
         given[spec.name] = key
-        ps[spec.name] = number(doc, value, path + (key,), unit)
+        ps[spec.name] = check_value(doc, number(doc, value, path + (key,), unit), path + (key,),
+                                    parameter_quantity(spec.name, spec.unit), unit)
     names = ps.names
     stated: dict[str, str] = {}
     for state in ("free", "fixed"):
@@ -118,6 +120,7 @@ def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSe
                 raise doc.error(f"unknown key {k!r}{suggestion(k, allowed_keys)}", p + (k,))
             x = number(doc, v, p + (k,), unit)
             if what == "value":
+                check_value(doc, x, p + (k,), parameter_quantity(spec.name, spec.unit), unit)
                 if value is not None:
                     raise doc.error("the prior value is given twice", p + (k,))
                 value = x
@@ -126,6 +129,8 @@ def parameter_set(doc: TomlDocument, table: dict, path: tuple, base: ParameterSe
                     raise doc.error("the prior sigma is given twice", p + (k,))
                 if x <= 0:
                     raise doc.error(f"a prior sigma must be positive, got {v!r}", p + (k,))
+                if spec.unit != "1":
+                    check_value(doc, x, p + (k,), sigma_quantity(unit or spec.unit), unit)
                 sigma = x
         if sigma is None:
             example = {"rad": "sigma_arcsec", "m": "sigma_m"}.get(spec.unit, "sigma")

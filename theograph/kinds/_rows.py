@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from theograph.files.csvfile import CsvTable
+from theograph.files.ranges import check_column, checked_values, sigma_quantity
 
 FACES = {"left": "left", "l": "left", "i": "left", "1": "left", "fl": "left",
          "right": "right", "r": "right", "ii": "right", "2": "right", "fr": "right"}
@@ -39,11 +40,24 @@ def sigmas(table: CsvTable, slot: str, default: float | None, what: str, file_ke
     """A sigma column (N,) in internal units, its empty cells (or a missing column) taking the entry's
     ``default``; an error naming ``file_key`` when neither gives one."""
     if table.has(slot):
-        return table.values(slot, required=default is None, default=default, positive=True)
+        v = table.values(slot, required=default is None, default=default, positive=True)
+        check_column(table, slot, v, sigma_quantity(table.matched[slot].unit))
+        return v
     if default is None:
         raise table.error(f"no {what}: add a column {file_key!r} or a default in the project file",
                           column=file_key)
     return np.full(len(table), float(default))
+
+
+def readings(table: CsvTable, a: str = "a", e: str = "e") -> tuple[np.ndarray, np.ndarray]:
+    """The encoder readings A, E (N,) rad of columns ``a`` and ``e``, inside their plausible ranges."""
+    return checked_values(table, a, "reading"), checked_values(table, e, "elevation_reading")
+
+
+def pixels(table: CsvTable, *slots: str, required: bool = True) -> np.ndarray:
+    """(N, len(slots)) px of the pixel columns ``slots`` (NaN for empty cells when not ``required``), inside
+    the plausible range of a pixel coordinate."""
+    return np.column_stack([checked_values(table, s, "pixel", required=required) for s in slots])
 
 
 def check_pixel_sigma_columns(table: CsvTable) -> None:
@@ -155,7 +169,7 @@ def covariances(table: CsvTable, components, default_sigma: float | None) -> np.
         if not all(has_sig):
             missing = [f"{c}_m" for c, h in zip(sig_cols, has_sig) if not h]
             raise table.error(f"the per-axis sigmas come together; missing {', '.join(missing)}", column=missing[0])
-        s = np.column_stack([table.values(c, positive=True) for c in sig_cols])
+        s = np.column_stack([checked_values(table, c, "sigma_length", positive=True) for c in sig_cols])
         cov[:, np.arange(k), np.arange(k)] = s**2
         return cov
     if any(has_cov):

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds.base import BuildContext, ObservationKind, Observations, Option, Ref, arcsec, degrees
 from theograph.units import from_internal, wrap_two_pi
@@ -48,6 +49,7 @@ class TwoPointKind(ObservationKind):
     ppm = False
     positive = False
     circular = False  # values are angles around the full circle (azimuths), written in [0, 360) deg
+    plausible = None  # the value's range in theograph.files.ranges.RANGES (default: 'angle' or 'length')
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
@@ -69,7 +71,7 @@ class TwoPointKind(ObservationKind):
         t = source.table
         t.match(list(self.columns))
         opt = source.options
-        v = t.values("value", positive=self.positive)
+        v = checked_values(t, "value", self.plausible or self.quantity, positive=self.positive)
         s = _rows.value_sigmas(t, opt["sigma"], self.quantity)
         if self.ppm:
             s = s + (opt["sigma_ppm"] or 0.0) * 1e-6 * np.abs(v)

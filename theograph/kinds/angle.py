@@ -9,6 +9,7 @@ import numpy as np
 
 from theograph.factors.geodetic import Angles
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds.base import ObservationKind, Observations, Option, Ref, ResidualSpec, arcsec, degrees
 
@@ -49,7 +50,7 @@ class AngleKind(ObservationKind):
         opt = source.options
         s = _rows.value_sigmas(t, opt["sigma"], "angle")
         obs = AngleObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("at"),
-                                t.texts("bs"), t.texts("fs"), t.values("angle"), s)
+                                t.texts("bs"), t.texts("fs"), checked_values(t, "angle", "angle"), s)
         for r, trio in enumerate(zip(obs.at, obs.bs, obs.fs)):
             if len(set(trio)) < 3:
                 raise obs.error(f"an angle needs three different places, got {', '.join(trio)}", r,

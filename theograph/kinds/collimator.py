@@ -81,13 +81,13 @@ class CollimatorKind(ObservationKind):
         if (opt["sigma_a"] is None) != (opt["sigma_e"] is None):
             raise source.entry_error("turntable angle sigmas come in pairs: sigma_a_<unit> and sigma_e_<unit>",
                                      "sigma_a" if opt["sigma_a"] is not None else "sigma_e")
-        uv = np.column_stack([t.values("u"), t.values("v")])
+        uv = _rows.pixels(t, "u", "v")
         rs = None if opt["sigma_a"] is None else np.tile([opt["sigma_a"], opt["sigma_e"]], (len(t), 1))
         images = t.texts("image") if t.has("image") else [f"line{ln}" for ln in t.lines]
         camera = [c or None for c in t.texts("camera", required=False)] if t.has("camera") else [None] * len(t)
         star = star_direction(opt["star_azimuth"] or 0.0, opt["star_elevation"] or 0.0)
         return CollimatorObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("station"),
-                                      images, t.values("a"), t.values("e"), uv, _rows.pixel_sigmas(t, opt["sigma_px"]),
+                                      images, *_rows.readings(t), uv, _rows.pixel_sigmas(t, opt["sigma_px"]),
                                       camera, star, rs)
 
     def references(self, obs):

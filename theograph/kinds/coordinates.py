@@ -14,6 +14,7 @@ import numpy as np
 
 from theograph.factors.geodetic import CoordinateObservations as CoordinateFactors
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds.base import ObservationKind, Observations, Option, Ref, ResidualSpec
 
@@ -61,7 +62,7 @@ class CoordinatesKind(ObservationKind):
             if c not in comps and (t.has(f"sigma_{c}") or any(t.has(f"cov_{a}{b}") for a in _AXES for b in _AXES
                                                               if c in (a, b))):
                 raise t.error(f"a sigma or covariance of {c} without a column {c}_m", column=f"sigma_{c}_m")
-        xyz = np.column_stack([t.values(c) for c in comps])
+        xyz = np.column_stack([checked_values(t, c, "coordinate") for c in comps])
         cov = _rows.covariances(t, comps, source.options["sigma"])
         return CoordinateObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("point"),
                                       comps, xyz, cov)

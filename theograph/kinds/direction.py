@@ -16,6 +16,7 @@ import numpy as np
 
 from theograph.factors.geodetic import Directions, azimuth_and_gradient
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds._twopoint import FROM, TO
 from theograph.kinds.base import (
@@ -79,7 +80,7 @@ class DirectionKind(ObservationKind):
         s = _rows.value_sigmas(t, opt["sigma"], "angle")
         sets = [c or source.name for c in t.texts("set", required=False)] if t.has("set") else [source.name] * len(t)
         obs = DirectionObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("from"),
-                                    t.texts("to"), sets, t.values("direction"), s, opt["orientation"] or "set")
+                                    t.texts("to"), sets, checked_values(t, "direction", "reading"), s, opt["orientation"] or "set")
         for r, (a, b) in enumerate(zip(obs.frm, obs.to)):
             if a == b:
                 raise obs.error(f"a direction from {a!r} to itself", r, t.column_name("to"))

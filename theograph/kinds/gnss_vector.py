@@ -15,6 +15,7 @@ import numpy as np
 
 from theograph.factors.geodetic import Vectors
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds._twopoint import FROM, HEIGHTS, TO
 from theograph.kinds.base import BuildContext, ObservationKind, Observations, Option, Ref, ResidualSpec
@@ -61,7 +62,7 @@ class GnssVectorKind(ObservationKind):
     def read(self, source):
         t = source.table
         t.match(list(self.columns))
-        d = np.column_stack([t.values(c) for c in ("dx", "dy", "dz")])
+        d = np.column_stack([checked_values(t, c, "coordinate") for c in ("dx", "dy", "dz")])
         cov = _rows.covariances(t, _AXES, source.options["sigma"])
         if (source.options["frame"] or "local") == "ecef":
             if source.frame is None:

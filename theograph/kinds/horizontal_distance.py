@@ -26,6 +26,7 @@ class HorizontalDistanceKind(TwoPointKind):
     heights = False
     ppm = True
     positive = True
+    plausible = "distance"
     approximation = "distance"
     residuals = ResidualSpec("distance", "m", ("",), "computed minus observed horizontal-distance")
     table_class = HorizontalDistanceObservations

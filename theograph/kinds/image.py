@@ -75,8 +75,8 @@ class ImageKind(ObservationKind):
         if (opt["sigma_a"] is None) != (opt["sigma_e"] is None):
             raise source.entry_error("reading sigmas come in pairs: sigma_a_<unit> and sigma_e_<unit>",
                                      "sigma_a" if opt["sigma_a"] is not None else "sigma_e")
-        a, e = t.values("a"), t.values("e")
-        uv = np.column_stack([t.values("u"), t.values("v")])
+        a, e = _rows.readings(t)
+        uv = _rows.pixels(t, "u", "v")
         sig = _rows.pixel_sigmas(t, opt["sigma_px"])
         rs = None
         if t.has("sigma_a") or t.has("sigma_e") or opt["sigma_a"] is not None:

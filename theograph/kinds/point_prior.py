@@ -14,6 +14,7 @@ import numpy as np
 
 from theograph.factors.priors import PointPriors
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds.base import ObservationKind, Observations, Option, Ref, ResidualSpec
 
@@ -49,7 +50,7 @@ class PointPriorKind(ObservationKind):
     def read(self, source):
         t = source.table
         t.match(list(self.columns))
-        xyz = np.column_stack([t.values(c) for c in _AXES])
+        xyz = np.column_stack([checked_values(t, c, "coordinate") for c in _AXES])
         cov = _rows.covariances(t, _AXES, source.options["sigma"])
         obs = PointPriorObservations(t.path, source.name, source.role, t.lines, source.robust, t.texts("point"),
                                      xyz, cov)

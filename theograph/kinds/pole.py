@@ -85,11 +85,10 @@ class PoleKind(ObservationKind):
         t.match(list(self.columns))
         opt = source.options
         m = len(t)
-        a, e = t.values("a"), t.values("e")
+        a, e = _rows.readings(t)
         if t.has("u") != t.has("v"):
             raise t.error("'u_px' and 'v_px' come together", column="u_px" if not t.has("u") else "v_px")
-        u = t.values("u", required=False) if t.has("u") else np.full(m, np.nan)
-        v = t.values("v", required=False) if t.has("v") else np.full(m, np.nan)
+        u, v = _rows.pixels(t, "u", "v", required=False).T if t.has("u") else (np.full(m, np.nan),) * 2
         image = np.isfinite(u)
         for r in np.flatnonzero(image != np.isfinite(v)):
             raise t.error("give both u_px and v_px (an image) or neither (a telescope reading)", int(r),
@@ -179,7 +178,9 @@ class PoleKind(ObservationKind):
 
 def _column(t, slot, default) -> np.ndarray:
     """A sigma column (N,) with empty cells (or no column) taking ``default`` (NaN when None)."""
-    v = t.values(slot, required=False, positive=True) if t.has(slot) else np.full(len(t), np.nan)
+    if not t.has(slot):
+        return np.full(len(t), np.nan if default is None else default)
+    v = _rows.checked_values(t, slot, _rows.sigma_quantity(t.matched[slot].unit), required=False, positive=True)
     return np.where(np.isfinite(v), v, np.nan if default is None else default)
 
 

@@ -29,6 +29,7 @@ class ScaleBarKind(TwoPointKind):
     value_doc = "the bar's certified length between its targets' centres"
     family = SlopeDistances
     positive = True
+    plausible = "distance"
     residuals = ResidualSpec("scale", "m", ("",), "computed minus certified length")
     table_class = ScaleBarObservations
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from theograph.factors.sighting import SightingFactors
 from theograph.files.csvfile import Column
+from theograph.files.ranges import checked_values
 from theograph.kinds import _rows
 from theograph.kinds.base import ObservationKind, Observations, Option, Pointings, Ref, ResidualSpec, arcsec, degrees
 from theograph.units import wrap_two_pi
@@ -62,8 +63,8 @@ class SightingKind(ObservationKind):
         t = source.table
         t.match(list(self.columns))
         opt = source.options
-        a = t.values("hz")
-        vert = t.values("v")
+        a = checked_values(t, "hz", "reading")
+        vert = checked_values(t, "v", "elevation_reading" if t.base("v") == "e" else "zenith_reading")
         e = vert if t.base("v") == "e" else math.pi / 2 - vert
         sa = _rows.sigmas(t, "sigma_hz", opt["sigma_hz"], "horizontal reading sigma", "sigma_hz_arcsec")
         se = _rows.sigmas(t, "sigma_v", opt["sigma_v"], "vertical reading sigma", "sigma_v_arcsec")

@@ -30,6 +30,7 @@ class SlopeDistanceKind(TwoPointKind):
     heights = True
     ppm = True
     positive = True
+    plausible = "distance"
     approximation = "s-distance"
     residuals = ResidualSpec("distance", "m", ("",), "computed minus observed slope-distance")
     table_class = SlopeDistanceObservations

@@ -26,6 +26,7 @@ class ZenithAngleKind(TwoPointKind):
     heights = True
     ppm = False
     positive = False
+    plausible = "zenith"
     approximation = "z-angle"
     residuals = ResidualSpec("zenith", "rad", ("",), "computed minus observed zenith-angle")
     table_class = ZenithAngleObservations

@@ -9,6 +9,7 @@ import numpy as np
 
 from theograph.errors import InputError
 from theograph.files.csvfile import Column, read_csv
+from theograph.files.ranges import check_column, checked_values
 
 
 @dataclass
@@ -76,12 +77,15 @@ def read_control_file(path, *, crs: str = "local", frame=None, sigma_m: float | 
         if n in seen:
             raise t.error(f"point {n!r} appears twice (first on line {t.lines[seen[n]]})", r, "point")
         seen[n] = r
-    xyz = np.column_stack([t.values(c) for c in ("x", "y", "z")])
+    xyz = np.column_stack([checked_values(t, c, "coordinate") for c in ("x", "y", "z")])
+    _check_apart(t, names, xyz)
     m = len(t)
     cov = np.zeros((m, 3, 3))
     fixed = np.ones(m, bool)
     if any(has_sig):
         s = np.column_stack([t.values(f"sigma_{c}", required=False, default=sigma_m) for c in "xyz"])
+        for k, c in enumerate("xyz"):
+            check_column(t, f"sigma_{c}", s[:, k], "sigma_length", skip_zero=True)
         for r in range(m):
             given = np.isfinite(s[r])
             if given.any() and not given.all():
@@ -124,8 +128,21 @@ def read_control_file(path, *, crs: str = "local", frame=None, sigma_m: float | 
     return ControlPoints(t.path, names, xyz, cov, fixed, t.lines, crs, source)
 
 
+def _check_apart(t, names: list[str], xyz: np.ndarray) -> None:
+    """Distinct control points at identical coordinates (M, 3) are one mark copied under two names: their
+    sightings cannot be told apart, and a network of such points is singular."""
+    first: dict[tuple, int] = {}
+    for r, p in enumerate(map(tuple, xyz)):
+        r0 = first.setdefault(p, r)
+        if r0 != r:
+            raise t.error(f"points {names[r0]!r} (line {t.lines[r0]}) and {names[r]!r} have the same coordinates "
+                          f"{list(map(float, p))}: two marks cannot stand at one place (a copied row?)", r,
+                          t.column_name("x"))
+
+
 def read_approximate_file(path) -> ApproximatePoints:
     """Columns: point, x_<length>, y_<length>, z_<length> (local frame)."""
     t = read_csv(path)
     t.match([Column("point", "text", ("point",), True)] + [Column(c, "length", (c,), True) for c in "xyz"])
-    return ApproximatePoints(t.path, t.texts("point"), np.column_stack([t.values(c) for c in "xyz"]), t.lines)
+    xyz = np.column_stack([checked_values(t, c, "coordinate") for c in "xyz"])
+    return ApproximatePoints(t.path, t.texts("point"), xyz, t.lines)

@@ -9,6 +9,7 @@ expected (and, for a misspelt key, the key that was probably meant).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from theograph.files.entries import (
 )
 from theograph.files.entries import file as file_path
 from theograph.files.params import given_values, parameter_set, stated_parameters
+from theograph.files.ranges import check_value, refusal, sigma_quantity
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.model import distortion as distortion_models
 from theograph.model.parameters import (
@@ -39,6 +41,7 @@ from theograph.model.parameters import (
 )
 from theograph.project.control import read_approximate_file, read_control_file
 from theograph.project.model import SCHEMA, CameraSpec, FrameSpec, Project, SolverSpec, StationSpec
+from theograph.units import to_internal
 
 TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "control", "points",
             "observations", "solver")
@@ -70,11 +73,31 @@ def _frame(doc, data) -> FrameSpec | None:
     ballpark = t.get("allow_ballpark", False)
     if not isinstance(ballpark, bool):
         raise doc.error(f"expected true or false, got {ballpark!r}", path + ("allow_ballpark",))
+    check_origin(doc, crs, origin, path + ("origin",))
     try:
         frame = local_frame(tuple(float(v) for v in origin), crs, ballpark)
     except InputError as exc:
         raise doc.error(str(exc), path + ("crs",)) from None
     return FrameSpec(crs, tuple(float(v) for v in origin), ballpark, frame)
+
+
+def check_origin(doc, crs: str, origin: list, path: tuple) -> None:
+    """A geographic origin's longitude and latitude (deg) inside their ranges: a latitude beyond the pole
+    would be folded back silently by the projection."""
+    from theograph.geodesy.crs import as_crs, horizontal_is_geographic
+
+    for k, value in enumerate(origin):
+        if not math.isfinite(value):
+            raise doc.error(f"expected a finite number, got {value!r}", path + (k,))
+    try:
+        if not horizontal_is_geographic(as_crs(crs)):
+            return
+    except InputError:
+        return  # an unknown CRS: local_frame names it
+    for k, (value, quantity) in enumerate(zip(origin, ("longitude", "latitude"))):
+        why = refusal(float(to_internal(float(value), "deg")), quantity, "deg")
+        if why is not None:
+            raise doc.error(f"{why}: origin = {origin!r} in {crs!r} has the longitude first", path + (k,))
 
 
 _FRAMES: dict = {}
@@ -266,6 +289,8 @@ def _options(doc, entry: dict, path: tuple, kind) -> tuple[dict, dict]:
                 raise doc.error(f"expected a positive {o.name.replace('_', ' ')}, got {v!r}", where)
             if not o.positive and x < 0 and ("sigma" in o.name or o.quantity in ("px", "ppm")):
                 raise doc.error(f"expected a {o.name.replace('_', ' ')} >= 0, got {v!r}", where)
+            if o.name.startswith("sigma") and o.quantity != "ppm" and x != 0:
+                check_value(doc, x, where, sigma_quantity(unit), unit)
             values[o.name] = x
         elif o.quantity == "text":
             values[o.name] = string(doc, entry, key, path, None, o.choices or None)

@@ -32,9 +32,10 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
                   on_deficiency: str | None = None, covariance: str = "all") -> Solved:
     """Build and solve the ``role`` observations of ``project``.  Raises ObservabilityError (with a
     report) when the data cannot determine the estimated parameters, unless ``on_deficiency='report'``."""
-    from theograph.solver import SolverSettings, solve
+    from theograph.solver import SolverSettings, numerically, solve
 
-    built = build_problem(project, role, calibration)
+    with numerically():
+        built = build_problem(project, role, calibration)
     sp = project.solver
     settings = SolverSettings(method=sp.method, max_iterations=sp.max_iterations,
                               relative_tolerance=sp.relative_tolerance,
@@ -299,6 +300,18 @@ def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
     why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests "
            "below)" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
     return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
+
+
+def doubts(data: dict, alpha: float = 0.05) -> list[str]:
+    """Why a converged solution is not to be trusted as it stands, in words: the global test rejected
+    (sigma0 far from 1) and the starting-value warnings (a solution that looks implausible); [] when none.
+    ``calibrate`` prints them last and, with ``--strict``, exits with 3."""
+    st = data.get("statistics") or {}
+    out = []
+    text = global_test_text(st, alpha)
+    if text is not None and text.startswith("global test REJECTED"):
+        out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1: {text[len('global test '):]}")
+    return out + list((data.get("starting_values") or {}).get("warnings", []))
 
 
 def format_tests(data: dict, show: int = 5) -> str:

@@ -22,6 +22,7 @@ import numpy as np
 from theograph import kinds
 from theograph.errors import FileFormatError, GeometryError, InputError
 from theograph.files.params import parameter_set, stated_parameters
+from theograph.files.ranges import check_value, sigma_quantity
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 from theograph.kinds.image import ImageObservations
@@ -36,10 +37,10 @@ from theograph.model.parameters import (
     split_theodolite_camera,
     theodolite_camera_parameters,
 )
-from theograph.project.loader import local_frame
+from theograph.project.loader import check_origin, local_frame
 from theograph.project.model import SCHEMA as PROJECT_SCHEMA
 from theograph.project.model import held_as_a_place
-from theograph.units import rad_from_arcsec, rad_from_deg, wrap_two_pi
+from theograph.units import rad_from_arcsec, rad_from_deg, to_internal, wrap_two_pi
 
 SCHEMA = "theograph.scenario/1"
 TOP_KEYS = ("schema", "name", "description", "seed", "frame", "noise", "start", "cameras", "stations", "control",
@@ -152,7 +153,20 @@ def _points(doc, table, path) -> dict[str, np.ndarray]:
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
             raise doc.error(f"expected [x_m, y_m, z_m], got {v!r}", path + ("points", n))
         out[n] = np.array(v, float)
+        for k, x in enumerate(out[n]):
+            check_value(doc, x, path + ("points", n, k), "coordinate", "m")
     return out
+
+
+def _check_apart(doc, points: dict[str, np.ndarray], path: tuple) -> None:
+    """Distinct control points at one place make sightings that no adjustment can tell apart: refused
+    with both names (as in a project's control file)."""
+    first: dict[tuple, str] = {}
+    for n, p in points.items():
+        other = first.setdefault(tuple(p), n)
+        if other != n:
+            raise doc.error(f"control points {other!r} and {n!r} have the same coordinates {p.tolist()}: two marks "
+                            "cannot stand at one place", path + (n,))
 
 
 def _names(doc, value, path, groups: dict[str, list[str]]) -> list[str]:
@@ -186,8 +200,12 @@ def _numbers(doc, table, defaults, path) -> dict:
                 raise doc.error(f"expected true or false, got {v!r}", path + (k,))
             out[k] = v
             continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
-            raise doc.error(f"expected a number >= 0, got {v!r}", path + (k,))
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise doc.error(f"expected a finite number >= 0, got {v!r}", path + (k,))
+        if "sigma" in k and v != 0:
+            unit = k.rsplit("_", 1)[1]
+            check_value(doc, float(to_internal(v, unit)) if unit != "px" else float(v), path + (k,),
+                        sigma_quantity(unit), unit)
         out[k] = float(v)
     return out
 
@@ -211,6 +229,7 @@ def load_scenario(name_or_path) -> Scenario:
         raise doc.error(f"expected a whole number >= 0, got {seed!r}", ("seed",))
     control_t = d.get("control", {})
     control = _points(doc, control_t, ("control",))
+    _check_apart(doc, control, ("control", "points"))
     control_crs = control_t.get("crs", "local")
     tie = _points(doc, d.get("tie", {}), ("tie",))
     targets_t = d.get("targets", {})
@@ -267,6 +286,9 @@ def load_scenario(name_or_path) -> Scenario:
                 raise doc.error(f"{s!r} is not a station with a camera", ("targets", "seen_by", t))
         seen_by[t] = list(lst)
     frame = d.get("frame")
+    origin = frame.get("origin") if isinstance(frame, dict) else None
+    if isinstance(origin, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin):
+        check_origin(doc, frame.get("crs"), origin, ("frame", "origin"))
     if control_crs != "local" and frame is None:
         raise doc.error("control coordinates in a CRS need a [frame]", ("control", "crs"))
     groups["stations"] = list(stations)
@@ -309,6 +331,8 @@ def _pair_plans(doc, d, groups) -> list[PairPlan]:
         sigma = unit_value(doc, e, "sigma", units, path, positive=True, what="sigma")
         if sigma is None:
             raise doc.error(f"missing the noise sigma_{units[0]} = ...", path)
+        key = next(k for k in e if k.startswith("sigma_"))
+        check_value(doc, sigma, path + (key,), sigma_quantity(key[len("sigma_"):]), key[len("sigma_"):])
         name = e.get("name", kind.name.replace("-", "_") + "s")
         if not isinstance(name, str) or name in names:
             raise doc.error(f"expected a distinct name, got {name!r}", path + ("name",))
