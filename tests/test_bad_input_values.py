@@ -200,8 +200,9 @@ def _scenario(tmp_path: Path, old: str, new: str) -> Path:
 def test_scenario_with_coincident_control_points(tmp_path, capsys):
     sc = _scenario(tmp_path, "CP2 = [-8.592, 8.405, 6.483]", "CP2 = [-9.426, -7.041, 9.282]")
     out = tmp_path / "out"
+    line = 1 + next(i for i, ln in enumerate(sc.read_text().splitlines()) if ln.startswith("points = { CP1"))
     check(BadInput("scenario CP2 at CP1", ("simulate", sc, "--out", out), 2,
-                   ("scenario.toml", "line 95", "control.points", "'CP1'", "'CP2'")), capsys,
+                   ("scenario.toml", f"line {line}", "control.points.CP2", "'CP1'", "'CP2'")), capsys,
           watched=[tmp_path])
     assert not out.exists()
 
