@@ -264,3 +264,14 @@ def test_a_good_solution_has_no_doubts(demo, tmp_path, capsys):
     assert main(["calibrate", "-q", str(demo / "project.toml"), "--out", str(tmp_path / "out"),
                  "--statistics", "never", "--strict"]) == 0
     assert "warning" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("focal_px", "20.0", ("focal_px = 20 on a 1280 x 1024 px image", "[0.05 .. 10000]")),
+    ("width_px", "2000000", ("2e+06 px is outside the plausible range of an image side",)),
+])
+def test_focal_length_against_the_image_size(demo, tmp_path, capsys, key, value, words):
+    """A focal length within 1 .. 1e7 px but far from the image size (mm written as px) is refused."""
+    project, line = corrupt(demo, tmp_path, "project.toml", ("cameras.C1", key), value)
+    check(BadInput(f"{key} = {value}", ("calibrate", "--check", project), 2,
+                   ("project.toml", f"line {line}", f"cameras.C1.{key}") + words), capsys, watched=[project.parent])

@@ -70,6 +70,10 @@ RANGES: dict[str, Range] = {
                             "face left reads the zenith angle (0 .. 180 deg), face right 360 deg (or 0) minus "
                             "it: one turn either way", "deg"),
     "latitude": Range("a latitude", -90 * _DEG, 90 * _DEG, "from the south to the north pole", "deg"),
+    "sensor_px": Range("an image side", 1.0, 1e6, "1e6 px is beyond any sensor", "px"),
+    "focal_over_size": Range("a focal length over the image's larger side", 0.05, 1e4,
+                             "below 0.05 the field of view is wider than a 180 deg fisheye's (f = side / pi); "
+                             "above 1e4 narrower than 0.006 deg"),
     "pixel": Range("a pixel coordinate", -1e6, 1e6, "1e6 px is beyond any sensor", "px"),
     "coefficient": Range("a distortion coefficient", -1e6, 1e6,
                          "1e6 bends a ray by more than any lens in normalised coordinates"),
@@ -123,6 +127,19 @@ def parameter_quantity(name: str, unit: str) -> str:
     if unit == "m":
         return "coordinate" if name in ("x", "y", "z") else "length"
     return {"rad": "angle", "px": "pixel"}.get(unit, "coefficient")
+
+
+def check_camera_size(doc, path: tuple, focal_px: float | None, width_px, height_px) -> None:
+    """The image size (px) of the camera table at ``path`` and the focal length (px, None when the table
+    gives none) against it: a focal length far from the image size is a unit mistake (mm for px)."""
+    for key, size in (("width_px", width_px), ("height_px", height_px)):
+        if size is not None:
+            check_value(doc, float(size), path + (key,), "sensor_px")
+    if focal_px is None or width_px is None or height_px is None:
+        return
+    why = refusal(focal_px / max(width_px, height_px), "focal_over_size")
+    if why is not None:
+        raise doc.error(f"focal_px = {focal_px:g} on a {width_px} x {height_px} px image: {why}", path + ("focal_px",))
 
 
 def sigma_quantity(unit: str) -> str:

@@ -29,7 +29,7 @@ from theograph.files.entries import (
 )
 from theograph.files.entries import file as file_path
 from theograph.files.params import given_values, parameter_set, stated_parameters
-from theograph.files.ranges import check_value, refusal, sigma_quantity
+from theograph.files.ranges import check_camera_size, check_value, refusal, sigma_quantity
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.model import distortion as distortion_models
 from theograph.model.parameters import (
@@ -132,6 +132,7 @@ def _cameras(doc, data) -> dict[str, CameraSpec]:
         if ps["focal_px"] <= 0 and ("focal_px" in given or "focal_px" not in ps.estimated_names()):
             raise doc.error(f"camera {name!r} needs a positive 'focal_px', got {ps['focal_px']!r}", path + ("focal_px",))
         w, h = integer(doc, c, "width_px", path), integer(doc, c, "height_px", path)
+        check_camera_size(doc, path, ps["focal_px"] if "focal_px" in given else None, w, h)
         if w is not None and "cx_px" not in c:
             ps["cx_px"] = (w - 1) / 2.0
         if h is not None and "cy_px" not in c:

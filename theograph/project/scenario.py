@@ -22,7 +22,7 @@ import numpy as np
 from theograph import kinds
 from theograph.errors import FileFormatError, GeometryError, InputError
 from theograph.files.params import parameter_set, stated_parameters
-from theograph.files.ranges import check_value, sigma_quantity
+from theograph.files.ranges import check_camera_size, check_value, sigma_quantity
 from theograph.files.toml import TomlDocument, suggestion
 from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 from theograph.kinds.image import ImageObservations
@@ -246,6 +246,7 @@ def load_scenario(name_or_path) -> Scenario:
         w, h = c.get("width_px"), c.get("height_px")
         if not isinstance(w, int) or not isinstance(h, int):
             raise doc.error("a simulated camera needs width_px and height_px", path)
+        check_camera_size(doc, path, ps["focal_px"], w, h)
         cameras[name] = CameraTruth(ps, distortion, w, h)
     stations = {}
     for name, s in d.get("stations", {}).items():
