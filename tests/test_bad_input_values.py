@@ -253,7 +253,7 @@ def test_strict_exits_3_when_the_global_test_rejects(demo, tmp_path, capsys):
         codes.append(main(argv))
         errs.append(capsys.readouterr().err)
     assert codes == [0, 3], errs
-    s0 = float(re.search(r"theograph: warning: sigma0 = ([0-9.]+) is far from 1: REJECTED", errs[0]).group(1))
+    s0 = float(re.search(r"theograph: warning: sigma0 = ([0-9.]+) is far from 1 \(the global test rejects", errs[0]).group(1))
     assert 9.0 < s0 < 11.0
     assert "theograph: error: --strict" in errs[1] and "Traceback" not in errs[1]
     assert (tmp_path / "out" / "calibration.json").exists()

@@ -280,16 +280,21 @@ def format_robust(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _global_bounds(dof: int, alpha: float) -> tuple[float, float]:
+    """The two-sided chi-square acceptance interval of the variance factor."""
+    import scipy.stats
+
+    return scipy.stats.chi2.ppf(alpha / 2, dof) / dof, scipy.stats.chi2.ppf(1 - alpha / 2, dof) / dof
+
+
 def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
     """The global test in words: the variance factor against its two-sided chi-square bounds (None without
     redundancy)."""
-    import scipy.stats
 
     dof, vf = statistics.get("dof"), statistics.get("variance_factor")
     if not dof or vf is None:
         return None
-    lo = scipy.stats.chi2.ppf(alpha / 2, dof) / dof
-    hi = scipy.stats.chi2.ppf(1 - alpha / 2, dof) / dof
+    lo, hi = _global_bounds(dof, alpha)
     if lo <= vf <= hi:
         return (f"global test: variance factor {vf:.3f} within [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): "
                 "the residuals agree with the a-priori sigmas")
@@ -306,7 +311,11 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     out = []
     text = global_test_text(st, alpha)
     if text is not None and text.startswith("global test REJECTED"):
-        out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1: {text[len('global test '):]}")
+        lo, hi = _global_bounds(st["dof"], alpha)
+        why = misfit_diagnosis(data, alpha)
+        out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1 (the global test rejects the variance factor "
+                   f"{st['variance_factor']:.4g}, outside [{lo:.3f}, {hi:.3f}])"
+                   + (f": {why.strip()}" if why else ""))
     return out + list((data.get("starting_values") or {}).get("warnings", []))
 
 
