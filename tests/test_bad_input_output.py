@@ -204,3 +204,25 @@ def test_not_converged_json_names_the_iterate(valid, tmp_path, capsys):
     assert code == 3 and s["converged"] is False
     assert Path(s["result"]) == out / "calibration.not-converged.json" and Path(s["result"]).is_file()
     assert not (out / "calibration.json").exists()
+
+
+def test_a_disk_that_fills_after_the_result_leaves_the_earlier_result_and_tables_whole(valid, tmp_path,
+                                                                                        monkeypatch, capsys):
+    """The result and its tables are one write: a failure at the second file (the first table) must not
+    leave a new calibration.json beside the earlier tables."""
+    folder = tmp_path / "filling"
+    _earlier_result(valid, folder)
+    real, calls = os.replace, []
+
+    def replace(src, dst, *a, **k):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(dst))
+        return real(src, dst, *a, **k)
+
+    monkeypatch.setattr(os, "replace", replace)
+    argv = tuple(COMMANDS[2].argv(valid, folder))
+    check(BadInput("calibrate/fills after the result", argv, expect_code=2, names=("space",)), capsys,
+          watched=[folder])
+    assert len(calls) == 2, calls  # the result was written (into the staging folder) before the failure
+    assert not [p for p in folder.iterdir() if p.name.startswith(".")], list(folder.iterdir())

@@ -138,9 +138,14 @@ def run(args):
     data = solved.data
     converged = data["solver"]["converged"]
     if converged:
-        path = save(solved, out / RESULT_NAME)
+        from theograph.files.output import staged
+
         frame = project.frame.frame if project.frame else None
-        tables = write_tables(solved.data, out, frame, project.frame.crs if project.frame else None)
+        # the result and its tables as one: all of them replace the folder's earlier ones, or none
+        with staged(out) as stage:
+            save(solved, stage / RESULT_NAME)
+            written = write_tables(solved.data, stage, frame, project.frame.crs if project.frame else None)
+        path, tables = out / RESULT_NAME, [out / t.name for t in written]
         progress(f"wrote {path} and {len(tables)} CSV tables")
     else:
         # the last iterate is no result: beside an earlier calibration.json, never over it, and no tables

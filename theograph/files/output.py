@@ -6,7 +6,9 @@ estimate of what will be written plus :data:`FREE_RESERVE`.  The file is then wr
 in the same folder and renamed over the target (``os.replace``), so a failure leaves neither a half-written
 file nor a damaged earlier one.  Every ``OSError`` becomes an :class:`~theograph.errors.OutputError` naming
 the path (exit code 2 at the command line).  Commands check their folder before they compute, so a folder
-that cannot take the output is reported before any work is done.
+that cannot take the output is reported before any work is done.  Several files that belong together (a
+result and its tables) are written into a staging folder first and moved into place only when all of them
+are written (:func:`staged`): a failure on the way leaves the target folder as it was.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from theograph.errors import OutputError
@@ -114,3 +117,28 @@ def write_atomic(path, content: str | bytes | Callable[[Path], None], estimate: 
 def write_text_atomic(path, text: str) -> Path:
     """:func:`write_atomic` of text."""
     return write_atomic(path, text)
+
+
+@contextmanager
+def staged(folder) -> Iterator[Path]:
+    """Write several files as one: yields a hidden staging folder inside ``folder`` (checked, and made, by
+    :func:`prepare_folder`); when the block ends without an error every file in it is moved into
+    ``folder`` (renames within one file system, which need no space), else the staging folder is removed
+    and ``folder`` is as it was."""
+    folder = prepare_folder(folder)
+    try:
+        stage = Path(tempfile.mkdtemp(dir=folder, prefix=".theograph-staging-"))
+    except OSError as exc:
+        raise OutputError(f"cannot write into {folder}: {_reason(exc)}", path=folder) from None
+    try:
+        yield stage
+        files = [p for p in sorted(stage.rglob("*")) if p.is_file()]
+        try:
+            for f in files:
+                target = folder / f.relative_to(stage)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(f, target)
+        except OSError as exc:
+            raise OutputError(f"cannot move the written files into {folder}: {_reason(exc)}", path=folder) from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
