@@ -206,8 +206,10 @@ def test_not_converged_json_names_the_iterate(valid, tmp_path, capsys):
     assert not (out / "calibration.json").exists()
 
 
+@pytest.mark.parametrize("which", [2, 4], ids=["calibrate", "intersect"])
 def test_a_disk_that_fills_after_the_result_leaves_the_earlier_result_and_tables_whole(valid, tmp_path,
-                                                                                        monkeypatch, capsys):
+                                                                                        monkeypatch, capsys,
+                                                                                        which):
     """The result and its tables are one write: a failure at the second file (the first table) must not
     leave a new calibration.json beside the earlier tables."""
     folder = tmp_path / "filling"
@@ -221,8 +223,8 @@ def test_a_disk_that_fills_after_the_result_leaves_the_earlier_result_and_tables
         return real(src, dst, *a, **k)
 
     monkeypatch.setattr(os, "replace", replace)
-    argv = tuple(COMMANDS[2].argv(valid, folder))
-    check(BadInput("calibrate/fills after the result", argv, expect_code=2, names=("space",)), capsys,
-          watched=[folder])
+    argv = tuple(COMMANDS[which].argv(valid, folder))
+    check(BadInput(f"{COMMANDS[which].name}/fills after the result", argv, expect_code=2, names=("space",)),
+          capsys, watched=[folder])
     assert len(calls) == 2, calls  # the result was written (into the staging folder) before the failure
     assert not [p for p in folder.iterdir() if p.name.startswith(".")], list(folder.iterdir())

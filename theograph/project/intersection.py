@@ -905,12 +905,16 @@ def write_json(ix: ProjectIntersection, path) -> Path:
 
 
 def write_outputs(ix: ProjectIntersection, directory, prefix: str = "intersection") -> list[Path]:
-    """``{prefix}.json``, ``{prefix}.csv`` and ``{prefix}_residuals.csv`` into ``directory``."""
+    """``{prefix}.json``, ``{prefix}.csv`` and ``{prefix}_residuals.csv`` into ``directory``, as one: all three
+    replace the folder's earlier ones, or none (:func:`theograph.files.output.staged`)."""
+    from theograph.files.output import staged
     from theograph.project.tables import write_residuals_csv
 
     d = Path(directory)
-    return [write_json(ix, d / f"{prefix}.json"), write_intersection_csv(ix, d / f"{prefix}.csv"),
-            write_residuals_csv(ix.document, d / f"{prefix}_residuals.csv")]
+    with staged(d) as stage:
+        written = [write_json(ix, stage / f"{prefix}.json"), write_intersection_csv(ix, stage / f"{prefix}.csv"),
+                   write_residuals_csv(ix.document, stage / f"{prefix}_residuals.csv")]
+    return [d / f.name for f in written]
 
 
 def format_intersection(ix: ProjectIntersection, max_rows: int = 60) -> str:
