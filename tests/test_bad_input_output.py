@@ -228,3 +228,13 @@ def test_a_disk_that_fills_after_the_result_leaves_the_earlier_result_and_tables
           capsys, watched=[folder])
     assert len(calls) == 2, calls  # the result was written (into the staging folder) before the failure
     assert not [p for p in folder.iterdir() if p.name.startswith(".")], list(folder.iterdir())
+
+
+def test_the_last_iterate_of_a_solve_that_did_not_converge_is_no_calibration(valid, tmp_path, capsys):
+    out = tmp_path / "results"
+    assert main(["calibrate", str(_not_converging(valid, tmp_path)), "--out", str(out), "-q", "--statistics",
+                 "never"]) == 3
+    iterate = out / "calibration.not-converged.json"
+    argv = ("intersect", valid / "project" / "project.toml", "--calibration", iterate, "--out", tmp_path / "ix", "-q")
+    check(BadInput("intersect/not-converged calibration", argv, expect_code=2,
+                   names=(str(iterate), "did not converge", "calibrate again")), capsys, watched=[tmp_path / "ix"])

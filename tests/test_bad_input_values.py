@@ -257,6 +257,15 @@ def test_strict_exits_3_when_the_global_test_rejects(demo, tmp_path, capsys):
     assert 9.0 < s0 < 11.0
     assert "theograph: error: --strict" in errs[1] and "Traceback" not in errs[1]
     assert (tmp_path / "out" / "calibration.json").exists()
+    # the summary of --json says what the exit code says
+    capsys.readouterr()
+    code = main(["calibrate", "-q", str(project / "project.toml"), "--out", str(tmp_path / "out"), "--strict",
+                 "--json"])
+    import json
+
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 3 and summary["ok"] is False and summary["exit_code"] == 3 and summary["doubts"]
+    assert "sigmas look about" in summary["doubts"][0]
 
 
 def test_a_good_solution_has_no_doubts(demo, tmp_path, capsys):

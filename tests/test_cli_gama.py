@@ -360,12 +360,14 @@ def test_compare_hints_at_gama_covariance_where_it_matters(capsys):
     differs for other reasons (another network's result) gets no such hint."""
     gkf = GAMA / "krumm/3D/Ghilani_GNSS_Baselines.gkf"
     code, out, _ = _run(capsys, "gama", gkf, "--compare", gkf.with_suffix(".xml"), "-q")
-    assert code == 0 and "DIFFERS by more than" in out
+    assert code == 3 and "DIFFERS by more than" in out
     assert re.search(r"^  hint: gama-local reads the vector and coordinate covariances of a right-handed axes-xy "
                      r"\('en'\) with y reflected .*--gama-covariance reads them that way", out, re.M), out
     code, out, _ = _run(capsys, "gama", gkf, "--compare", gkf.with_suffix(".xml"), "--json", "-q")
-    c = json.loads(out)["comparison"]
+    s = json.loads(out)
+    c = s["comparison"]
     assert not c["agrees"] and 0.03 < c["max_coordinate_mm"] < 0.05 and len(c["hints"]) == 1
+    assert code == 3 and s["ok"] is False and s["exit_code"] == 3
     code, out, _ = _run(capsys, "gama", gkf, "--compare", gkf.with_suffix(".xml"), "--gama-covariance", "--json", "-q")
     c = json.loads(out)["comparison"]
     assert c["agrees"] and c["hints"] == []

@@ -286,6 +286,12 @@ def _params_from(entries: dict, specs, path: str, where: str) -> ParameterSet:
 def load_calibration(path) -> Calibration:
     """Stations, mounts and cameras of a result file, for use as the calibration of a later job."""
     data = read_result(path)
+    solver = data.get("solver") or {}
+    if solver.get("converged") is False:
+        raise FileFormatError(f"this calibration did not converge ({solver.get('reason', 'no reason given')}): it "
+                              "holds the solver's last iterate, not a calibration to use; calibrate again (see its "
+                              "warnings) and use the calibration.json that writes", path=str(path),
+                              field="solver.converged")
     cal = Calibration(source=str(path))
     for name, st in data["stations"].items():
         cal.stations[name] = _params_from(st.get("parameters", {}), STATION_PARAMETERS, str(path), f"stations.{name}")

@@ -161,6 +161,9 @@ def run(args):
         s = summary(data, path)
         s["tables"] = [str(t) for t in tables]
         s["doubts"] = doubts(data)
+        if not converged or (s["doubts"] and args.strict):
+            # what the exit code says (3), for scripts that read the summary
+            s["ok"], s["exit_code"] = False, EXIT_UNSOLVED
         if errors is not None:
             s["truth"] = {"file": str(args.truth), "max_ratio": max((e.ratio for e in errors), default=None),
                           "errors": [{"label": e.label, "unit": e.unit, "error": e.error, "sigma": e.sigma,
@@ -207,7 +210,9 @@ def run(args):
 
     if not converged:
         sys.stderr.write(f"theograph: error: the solver did not converge ({data['solver']['reason']}); "
-                         f"the last iterate is in {path}\n")
+                         f"the last iterate is in {path}: check the units in the column names (a_deg, a_gon ...), "
+                         "the starting values (leave them out for calibrate to compute), and the largest residuals "
+                         "of the iterate ('theograph report' reads it)\n")
         return EXIT_UNSOLVED
     reasons = doubts(data)
     for why in reasons:

@@ -26,7 +26,8 @@ def register(subparsers) -> None:
                     "Gama scales them (a-priori or a-posteriori, the file's sigma-act).",
         epilog="exit codes: 0 adjusted, 2 invalid file (the message names file, line and attribute) or points\n"
                "            the observations cannot locate (the message says what they are missing),\n"
-               "            3 datum defect without constrained points, or no convergence\n"
+               "            3 datum defect without constrained points, no convergence, or (--compare) the\n"
+               "            adjustment differs from Gama's result\n"
                "examples:\n"
                "  theograph gama krumm/2D/Benning85.gkf\n"
                "  theograph gama local_3d.gkf --compare local_3d.xml --json")
@@ -172,6 +173,8 @@ def run(args):
             hints.append(f"gama-local reads the vector and coordinate covariances of a right-handed axes-xy "
                          f"('{net.axes_xy}') with y reflected (their xy and yz correlations change sign); "
                          "--gama-covariance reads them that way: try it to see whether that explains the difference")
+        if not cmp.ok():  # the exit code (3) in the summary too, for scripts
+            summary["ok"], summary["exit_code"] = False, EXIT_UNSOLVED
         summary["comparison"] = {
             "gama_file": str(args.compare), "dof": {"theograph": cmp.dof[0], "gama": cmp.dof[1]},
             "sigma0": {"theograph": cmp.sigma0[0], "gama": cmp.sigma0[1]},
@@ -237,5 +240,11 @@ def run(args):
         import sys
 
         sys.stderr.write(f"theograph: error: the adjustment did not converge ({res.reason})\n")
+        return EXIT_UNSOLVED
+    if cmp is not None and not cmp.ok():
+        import sys
+
+        sys.stderr.write(f"theograph: error: the adjustment differs from Gama's result {args.compare} "
+                         "(the differences above)\n")
         return EXIT_UNSOLVED
     return 0

@@ -313,10 +313,14 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     if text is not None and text.startswith("global test REJECTED"):
         lo, hi = _global_bounds(st["dof"], alpha)
         why = misfit_diagnosis(data, alpha)
+        why = why.strip() if why else ""
         out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1 (the global test rejects the variance factor "
                    f"{st['variance_factor']:.4g}, outside [{lo:.3f}, {hi:.3f}])"
-                   + (f": {why.strip()}" if why else ""))
-    return out + list((data.get("starting_values") or {}).get("warnings", []))
+                   + (f": {why[0].lower() + why[1:]}" if why else ""))
+    # a solution implausible only for its sigma0 is the doubt above already
+    starts = [w for w in (data.get("starting_values") or {}).get("warnings", [])
+              if not (out and w.startswith("the solution looks implausible (sigma0 =") and ";" not in w.split(")")[0])]
+    return out + starts
 
 
 def format_tests(data: dict, show: int = 5) -> str:
@@ -357,6 +361,12 @@ def misfit_diagnosis(data: dict, alpha: float = 0.05) -> str | None:
                 f"({top[1]['w']:+.1f}): probably a blunder there, which raises the others' w too; check it first.")
     spread = (f"{t['flagged']} flagged, carrying {100 * t.get('flagged_share', 0.0):.0f} % of it"
               if t["flagged"] <= few else f"{t['flagged']} of {t.get('tested', '?')} tested rows flagged")
+    s0 = (data.get("statistics") or {}).get("sigma0")
+    if t.get("tested") and t["flagged"] > 0.3 * t["tested"] and s0:
+        # nearly every row beyond its sigma: the sigmas, before any model term
+        return (f"  The misfit is spread over nearly every row ({spread}): the a-priori sigmas look about "
+                f"{s0:.2g} times too small for these data (or a model error, e.g. a parameter held fixed that the "
+                "data need).")
     return (f"  The misfit is spread over many rows ({spread}): a model error rather than blunders, e.g. a "
             "parameter held fixed that the data need (encoder scale or eccentricity, axis errors, lens "
             "distortion), or sigmas too small.")
