@@ -299,3 +299,16 @@ def test_size_limit_variable_must_be_a_positive_number(monkeypatch, raw):
         max_input_bytes()
     monkeypatch.setenv("THEOGRAPH_MAX_INPUT_MB", "0.5")
     assert max_input_bytes() == 2**19
+
+
+@pytest.mark.parametrize(("name", "text", "words"), [
+    ("empty.toml", "", ("empty.toml", "the file is empty")),
+    ("blank.toml", "\n  \n", ("blank.toml", "the file is empty")),
+    ("images.csv", "station,camera,image\nS1,C1,I1\n", ("images.csv", "line 1", "looks like a CSV file")),
+])
+def test_an_empty_project_or_a_csv_given_as_the_project_is_named_for_what_it_is(tmp_path, capsys, name, text,
+                                                                                 words):
+    path = tmp_path / name
+    path.write_text(text)
+    check(BadInput(f"project/{name}", ("calibrate", path, "--out", tmp_path / "out"), names=words), capsys,
+          watched=[tmp_path / "out"])

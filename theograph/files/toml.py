@@ -81,6 +81,8 @@ class TomlDocument:
         self.path = str(path)
         if text is None:
             text = read_input_text(path)
+        if not text.strip():
+            raise FileFormatError("the file is empty (expected a TOML file with a schema line)", path=self.path)
         try:
             self.data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -88,7 +90,9 @@ class TomlDocument:
             m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
             line = int(m.group(1)) if m else None
             msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", msg)
-            raise FileFormatError(f"not valid TOML: {msg}", path=self.path, line=line) from None
+            hint = (" (this looks like a CSV file: the project is the .toml file that names it)"
+                    if self.path.lower().endswith((".csv", ".txt")) else "")
+            raise FileFormatError(f"not valid TOML: {msg}{hint}", path=self.path, line=line) from None
         self.lines = key_lines(text)
 
     def line_of(self, path: tuple) -> int | None:
