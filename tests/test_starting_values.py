@@ -262,3 +262,16 @@ def test_the_plausibility_check_names_each_sign_of_a_wrong_minimum(tmp_path):
     for words in ("elevation encoder of HEAD has a scale error of -196 %", "principal point of PTZ (400.0",
                   "projection centre of HEAD/PTZ is 0.9", "focal length of PTZ moved"):
         assert words in reasons, reasons
+
+
+def test_a_control_point_misspelt_in_the_images_is_pointed_out(tmp_path, capsys):
+    sim = simulate(load_scenario(scenario_path("demo")), tmp_path / "demo")
+    images = sim.directory / "images.csv"
+    images.write_text(images.read_text().replace(",CP1,", ",CP01,"))
+    assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "out"), "--statistics", "never"]) == 0
+    err = capsys.readouterr().err
+    assert "note: 1 control point(s) are observed by nothing (CP1) while 1 unknown point(s) are adjusted (CP01)" in err
+    assert ("theograph: warning: point 'CP01' is adjusted as an unknown point, and the control point 'CP1' is "
+            "observed by nothing: a misspelling in the observations?") in err
+    assert main(["calibrate", str(sim.project), "--out", str(tmp_path / "strict"), "--statistics", "never",
+                 "--strict"]) == 3

@@ -47,6 +47,8 @@ class Built:
     mounts: dict[str, tuple[str, str]] = field(default_factory=dict)
     unused_stations: list[str] = field(default_factory=list)  # in the project, but without observations
     starts: object = None  # theograph.project.starting.Starts of a calibration: how its starting values were found
+    warnings: list[str] = field(default_factory=list)  # what the build found suspicious (a misnamed point)
+    notes: list[str] = field(default_factory=list)  # what the user should know (control observed by nothing)
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -159,7 +161,8 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
     for p in tie:
         prob.add_point(p, start[p])
     built = Built(prob, role, used_stations, used_cameras, control_names, tie, mounts=mounts,
-                  unused_stations=[s for s in project.stations if s not in used_stations], starts=starts)
+                  unused_stations=[s for s in project.stations if s not in used_stations], starts=starts,
+                  **(_unobserved_control(project, tie, control_names) if role != "intersection" else {}))
     prior = [p for p in control_names if not control.fixed[cidx[p]]]
     if prior:
         idx = [cidx[p] for p in prior]
@@ -300,6 +303,30 @@ def _approximate(problem, observations, out, unresolved) -> None:
                 frm = next((w.frm for w in wobs if w.to == n and w.frm in z), None)
                 height = z[frm] if frm is not None else 0.0
             out[n] = np.array([xy[n][0], xy[n][1], height])
+
+
+def _unobserved_control(project: Project, tie: list[str], observed_control: list[str]) -> dict:
+    """``{"notes": [...], "warnings": [...]}``: control points that nothing observes while unknown points are
+    adjusted (a note), and unknown points whose name is close to such a control point (a warning: probably
+    the control point misspelt in the observations, adjusted as an unknown and its control lost)."""
+    import difflib
+
+    if project.control is None or not tie:
+        return {}
+    unobserved = [c for c in project.control.names if c not in set(observed_control)]
+    if not unobserved:
+        return {}
+    warnings = []
+    for p in tie:
+        close = [c for c in unobserved if c.lower() == p.lower()] or difflib.get_close_matches(p, unobserved, n=1,
+                                                                                               cutoff=0.6)
+        if close:
+            warnings.append(f"point {p!r} is adjusted as an unknown point, and the control point {close[0]!r} is "
+                            "observed by nothing: a misspelling in the observations?")
+    shown = ", ".join(unobserved[:6]) + (", ..." if len(unobserved) > 6 else "")
+    notes = [f"{len(unobserved)} control point(s) are observed by nothing ({shown}) while {len(tie)} unknown "
+             f"point(s) are adjusted ({', '.join(tie[:6])}{', ...' if len(tie) > 6 else ''})"]
+    return {"notes": notes, "warnings": warnings}
 
 
 def _cannot_locate(project, observations, name: str, why: str, where: str | None):

@@ -66,6 +66,13 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
         solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
                                           "hypothesis": built.starts.hypothesis, "restarts": restarts,
                                           "warnings": _start_warnings(built, restarts)}
+    if built.warnings:
+        solved.data["warnings"] = list(built.warnings)
+    if built.notes:
+        solved.data["notes"] = list(built.notes)
+        if progress:
+            for n in built.notes:
+                progress("note: " + n)
     return solved
 
 
@@ -320,7 +327,7 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     # a solution implausible only for its sigma0 is the doubt above already
     starts = [w for w in (data.get("starting_values") or {}).get("warnings", [])
               if not (out and w.startswith("the solution looks implausible (sigma0 =") and ";" not in w.split(")")[0])]
-    return out + starts
+    return out + starts + list(data.get("warnings", []))
 
 
 def format_tests(data: dict, show: int = 5) -> str:
