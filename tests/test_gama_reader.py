@@ -115,6 +115,8 @@ def test_cov_mat_band_and_constrained_flags(tmp_path):
     ('<obs><distance from="A" to="B" val="-5"/></obs>', "positive length"),
     ('<obs from="A"><distance to="B" val="5"/><distance to="C" val="6"/><cov-mat dim="2" band="1">1 2 1</cov-mat>'
      '</obs>', "not positive definite"),
+    ('<obs from="A"><distanse to="B" val="5"/></obs>', "<distanse>.*did you mean 'distance'"),
+    ('<obs from="A"><distance to="B" val="5" stdv="3"/></obs>', "unknown attribute 'stdv'.*did you mean 'stdev'"),
 ])
 def test_errors_carry_file_and_line(tmp_path, snippet, match):
     text = _gkf(extra_obs="\n" + snippet)

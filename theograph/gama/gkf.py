@@ -23,6 +23,7 @@ converts to internal units and the world frame.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 import re
 import xml.parsers.expat
@@ -33,7 +34,11 @@ import numpy as np
 
 from theograph.errors import FileFormatError
 from theograph.files.reading import read_input_bytes
+from theograph.files.toml import suggestion
 from theograph.units import rad_from_arcsec, rad_from_cc, rad_from_dms, rad_from_gon
+
+_OBS_TAGS = ("angle", "direction", "distance", "s-distance", "z-angle", "azimuth", "dh", "cov-mat")
+_OBS_ATTRIBUTES = ("from", "to", "val", "stdev", "from_dh", "to_dh", "bs", "fs", "dist", "extern")
 
 
 # ----- a small XML tree with line numbers ----------------------------------------------------------
@@ -399,6 +404,16 @@ class _Reader:
     def _stdev(self, node):
         return self.number(node, "stdev", required=False)
 
+    def _misspelt_attributes(self, node) -> None:
+        """Refuse an attribute that is not gama-local's but close to one of its names (``stdv`` for ``stdev``):
+        read as unknown, it would be silently ignored.  Attributes far from every known name are left alone."""
+        for name in node.attrib:
+            if name in _OBS_ATTRIBUTES:
+                continue
+            close = difflib.get_close_matches(name, _OBS_ATTRIBUTES, n=1, cutoff=0.75)
+            if close:
+                raise self.error(f"unknown attribute {name!r} of <{node.tag}>; did you mean {close[0]!r}?", node, name)
+
     def obs_cluster(self, node, defaults: GamaDefaults, sigma_apr: float) -> GamaCluster:
         frm = self.ident(node, "from", required=False)
         ori = self.number(node, "orientation", required=False)
@@ -408,6 +423,7 @@ class _Reader:
         for c in node.children:
             if c.tag == "cov-mat":
                 continue
+            self._misspelt_attributes(c)
             f = self.ident(c, "from", required=False, default=frm)
             if c.tag == "angle":
                 if f is None:
@@ -445,7 +461,7 @@ class _Reader:
                         o.stdev = {"direction": defaults.direction, "z-angle": defaults.zenith,
                                    "azimuth": defaults.azimuth}[kind]
             else:
-                raise self.error(f"unsupported observation <{c.tag}> in <obs>", c)
+                raise self.error(f"unsupported observation <{c.tag}> in <obs>{suggestion(c.tag, _OBS_TAGS)}", c)
             obs.append(self.check(o, c))
         dirs = [o for o in obs if o.kind == "direction"]
         if dirs and frm is None:
