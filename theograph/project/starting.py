@@ -168,16 +168,16 @@ def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str]
             notes.append(StartNote(station, tuple(level), f"{deg_from_rad(tilt_x):.2f}, {deg_from_rad(tilt_y):.2f} "
                                                           f"deg from the resection{why}"))
         if not spec.senses_stated and h.senses != (1.0, 1.0):
-            words = [w for w, s in zip(('azimuth_counts = "counterclockwise"', 'elevation_counts = "down"'),
-                                       h.senses) if s < 0]
             notes.append(StartNote(station, ("senses",), (
-                f"the readings fit only with {' and '.join(words)} (detected; put it in [stations.{station}] to "
-                "state it)")))
+                f"the readings fit only with {_sense_keys(h.senses, changed_only=True)} (detected; put it in "
+                f"[stations.{station}] to state it)")))
     return out
 
 
-def _sense_keys(senses) -> str:
-    return " and ".join(f'{key} = "{plus if s > 0 else minus}"' for (key, plus, minus), s in zip(_SENSE_WORDS, senses))
+def _sense_keys(senses, changed_only: bool = False) -> str:
+    """The station keys that state ``senses`` (+1/-1 each), or only those that differ from the default."""
+    return " and ".join(f'{key} = "{plus if s > 0 else minus}"' for (key, plus, minus), s in zip(_SENSE_WORDS, senses)
+                        if not changed_only or s < 0)
 
 
 def _check_stated_senses(station: str, spec, hyps: list[StationHypothesis]) -> list[StationHypothesis]:
