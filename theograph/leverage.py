@@ -58,19 +58,24 @@ def _family_parts(problem, lin, w, pidx, roff, n_r, rows):
     sw = np.sqrt(w[rows])
     for idx, J in lin.slots:
         idx = np.asarray(idx)[rows]
-        for k in np.unique(idx):
-            if k < 0 or (pidx[k] < 0 and roff[k] < 0):
+        # points, all at once: each is fully estimated (3 columns, see _layout), so its Jacobian is the slot's
+        on = np.flatnonzero(idx >= 0)
+        p = np.full(K, -1)
+        p[on] = pidx[idx[on]]
+        at = np.flatnonzero(p >= 0)
+        if at.size:
+            if J.shape[2] != 3 or np.any(point[at] >= 0):
+                return None
+            point[at] = p[at]
+            Jp[at] = J[rows[at]] * sw[at, None, None]
+        # the instrument variables: few, each with its own estimated columns
+        for k in np.unique(idx[on][p[on] < 0]):
+            if roff[k] < 0:
                 continue
             sel = np.flatnonzero(idx == k)
             v = problem.variables[int(k)]
             Jk = J[rows[sel]][:, :, v.mask] * sw[sel, None, None]
-            if pidx[k] >= 0:
-                if np.any(point[sel] >= 0):
-                    return None
-                point[sel] = pidx[k]
-                Jp[sel] = Jk
-            else:
-                Jr[sel, :, roff[k]:roff[k] + Jk.shape[2]] += Jk
+            Jr[sel, :, roff[k]:roff[k] + Jk.shape[2]] += Jk
     return point, Jp, Jr
 
 

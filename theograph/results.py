@@ -21,7 +21,7 @@ import numpy as np
 
 from theograph import __version__
 from theograph.errors import FileFormatError
-from theograph.files.reading import read_input_text
+from theograph.files.reading import read_input_json
 from theograph.model.parameters import (
     MOUNT_NAMES,
     MOUNT_PARAMETERS,
@@ -185,11 +185,7 @@ def save_result(result, path, project: dict | None = None, extra: dict | None = 
 def read_result(path) -> dict:
     """Read and check a result file; raises :class:`FileFormatError` naming the file and field."""
     path = Path(path)
-    text = read_input_text(path)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"not valid JSON: {exc.msg}", path=str(path), line=exc.lineno) from None
+    data = read_input_json(path)
     if not isinstance(data, dict) or data.get("schema") not in SCHEMAS_READ:
         got = data.get("schema") if isinstance(data, dict) else type(data).__name__
         raise FileFormatError(f"expected a result file (schema {SCHEMA!r}), got schema {got!r}", path=str(path),

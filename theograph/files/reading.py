@@ -128,3 +128,14 @@ def decode_utf8(data: bytes, path) -> str:
 def read_input_text(path) -> str:
     """The UTF-8 text of the regular file ``path``; see :func:`read_input_bytes` and :func:`decode_utf8`."""
     return decode_utf8(read_input_bytes(Path(path)), path)
+
+
+def read_input_json(path):
+    """The JSON document in the file ``path`` (read by :func:`read_input_text`); a syntax error is a
+    :class:`FileFormatError` with its line."""
+    import json
+
+    try:
+        return json.loads(read_input_text(path))
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"not valid JSON: {exc.msg}", path=str(path), line=exc.lineno) from None

@@ -17,6 +17,7 @@ import numpy as np
 from theograph.model.parameters import INTRINSIC_INDEX
 
 SIGMA0_LIMIT = 3.0
+SIGMA0_REASON = "sigma0 = "  # how the sigma0 reason begins: the global test reports it too
 SCALE_LIMIT = 0.3
 FOCAL_FACTOR = 2.0
 ECC_FRACTION = 0.1
@@ -74,5 +75,6 @@ def implausible(problem, result, cameras: dict, starts: dict) -> list[str]:
             reasons.append(f"the projection centre of {v.name} is {ecc:.3f} m from the rotation centre, beyond a "
                            f"tenth of the station's shortest line of sight ({shortest[s]:.2f} m)")
     if result.dof > 0 and result.sigma0 > SIGMA0_LIMIT:
-        reasons.append(f"sigma0 = {result.sigma0:.3g} (the residuals are {result.sigma0:.3g} times the stated noise)")
+        reasons.append(f"{SIGMA0_REASON}{result.sigma0:.3g} (the residuals are {result.sigma0:.3g} times the stated "
+                       "noise)")
     return reasons

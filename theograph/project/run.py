@@ -16,6 +16,7 @@ from pathlib import Path
 from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
+from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
 from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
 
@@ -91,8 +92,10 @@ def _start_warnings(built: Built, restarts: list) -> list[str]:
     kept = next((r for r in restarts if r.get("kept")), None)
     if restarts and kept is None and restarts[0].get("implausible"):
         kept = restarts[0]
-    if kept is not None and kept.get("implausible"):
-        out.append("the solution looks implausible (" + "; ".join(kept["implausible"]) + ")"
+    # sigma0 alone is the global test's doubt (see doubts): the warning names the other signs
+    signs = [r for r in (kept or {}).get("implausible", []) if not r.startswith(SIGMA0_REASON)]
+    if signs:
+        out.append("the solution looks implausible (" + "; ".join(signs) + ")"
                    + (" from every starting hypothesis" if len(restarts) > 1 else "")
                    + ": check the largest w-tests for gross blunders (a misidentified point, a mistyped pixel) "
                    "or try robust = \"huber\"; a model that cannot represent the instrument ends the same way")
@@ -324,10 +327,7 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
         out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1 (the global test rejects the variance factor "
                    f"{st['variance_factor']:.4g}, outside [{lo:.3f}, {hi:.3f}])"
                    + (f": {why[0].lower() + why[1:]}" if why else ""))
-    # a solution implausible only for its sigma0 is the doubt above already
-    starts = [w for w in (data.get("starting_values") or {}).get("warnings", [])
-              if not (out and w.startswith("the solution looks implausible (sigma0 =") and ";" not in w.split(")")[0])]
-    return out + starts + list(data.get("warnings", []))
+    return out + list((data.get("starting_values") or {}).get("warnings", [])) + list(data.get("warnings", []))
 
 
 def format_tests(data: dict, show: int = 5) -> str:

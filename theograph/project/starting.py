@@ -73,16 +73,17 @@ def _known_points(project: Project) -> dict[str, np.ndarray]:
 
 
 def _lines(pointings: list, station: str, known: dict) -> Lines:
-    cam, a, e, uv, xyz = [], [], [], [], []
+    """The lines of sight of ``station`` to the points of ``known`` (name -> (3,) m), over all pointings."""
+    parts = []
     for pt in pointings:
-        for i in range(len(pt)):
-            if pt.station[i] == station and pt.point[i] in known:
-                cam.append(pt.camera[i])
-                a.append(pt.a_rad[i])
-                e.append(pt.e_rad[i])
-                uv.append(pt.uv_px[i])
-                xyz.append(known[pt.point[i]])
-    return Lines(cam, np.array(a), np.array(e), np.array(uv).reshape(-1, 2), np.array(xyz).reshape(-1, 3))
+        sel = np.flatnonzero((np.asarray(pt.station) == station) & np.isin(np.asarray(pt.point), list(known)))
+        if sel.size:
+            parts.append((pt, sel))
+    return Lines([pt.camera[i] for pt, sel in parts for i in sel],
+                 np.concatenate([pt.a_rad[sel] for pt, sel in parts]) if parts else np.zeros(0),
+                 np.concatenate([pt.e_rad[sel] for pt, sel in parts]) if parts else np.zeros(0),
+                 np.concatenate([pt.uv_px[sel] for pt, sel in parts]) if parts else np.zeros((0, 2)),
+                 np.array([known[pt.point[i]] for pt, sel in parts for i in sel]).reshape(-1, 3))
 
 
 def _free(params, name: str) -> bool:

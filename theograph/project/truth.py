@@ -3,7 +3,6 @@ estimated value over its standard deviation, what a simulation study reports."""
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import FileFormatError
-from theograph.files.reading import read_input_text
+from theograph.files.reading import read_input_json
 from theograph.units import wrap_pi
 
 SCHEMA = "theograph.truth/1"
@@ -36,11 +35,7 @@ class TruthError:
 
 def read_truth(path) -> dict:
     path = Path(path)
-    text = read_input_text(path)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"not valid JSON: {exc.msg}", path=str(path), line=exc.lineno) from None
+    data = read_input_json(path)
     if not isinstance(data, dict) or data.get("schema") != SCHEMA:
         raise FileFormatError(f"expected schema {SCHEMA!r}, got {data.get('schema') if isinstance(data, dict) else data!r}",
                               path=str(path), field="schema")
