@@ -19,8 +19,9 @@ import importlib
 import json
 import pkgutil
 import sys
-import time
 import traceback
+
+from theograph.progress import Progress  # noqa: F401  (commands take it from here)
 
 EXIT_OK = 0
 EXIT_INTERNAL = 1
@@ -50,23 +51,6 @@ def add_output_options(parser: argparse.ArgumentParser, json_output: bool = True
         parser.add_argument("--json", action="store_true",
                             help="print a JSON summary on stdout instead of text (for scripts)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
-
-
-class Progress:
-    """Progress messages on stderr with the elapsed time: ``progress("solving")``."""
-
-    def __init__(self, quiet: bool = False, stream=None):
-        self.quiet = quiet
-        self.stream = stream
-        self.t0 = time.perf_counter()
-
-    def __call__(self, message: str) -> None:
-        if self.quiet:
-            return
-        stream = self.stream or sys.stderr
-        for line in str(message).splitlines() or [""]:
-            stream.write(f"[{time.perf_counter() - self.t0:6.1f} s] {line}\n")
-        stream.flush()
 
 
 def progress_for(args) -> Progress:
