@@ -5,7 +5,13 @@ import time
 import pytest
 
 from theograph.errors import InputError
-from theograph.instruments import FlirPtu, InstrumentDisconnected, InstrumentRefused, InstrumentTimeout
+from theograph.instruments import (
+    FlirPtu,
+    InstrumentDisconnected,
+    InstrumentProtocolError,
+    InstrumentRefused,
+    InstrumentTimeout,
+)
 from theograph.instruments.simulated import SimulatedFlirPtu
 from theograph.units import arcsec_from_rad, rad_from_deg
 
@@ -122,3 +128,72 @@ def test_command_validation():
         with pytest.raises(InstrumentRefused, match="Illegal"):
             d.command("XYZZY")
         d.close()
+
+
+# -- answers matched to their questions whatever mode the unit starts in ------------------------------------
+
+@pytest.mark.parametrize("echo", [True, False], ids=["echo", "noecho"])
+@pytest.mark.parametrize("verbose", [True, False], ids=["verbose", "terse"])
+def test_late_pan_answer_is_never_taken_for_the_tilt(echo, verbose):
+    with SimulatedFlirPtu(pan_steps=1000, tilt_steps=-300, echo=echo, verbose=verbose) as sim:
+        ptu = FlirPtu(sim.url, timeout_s=0.15, retries=3, retry_wait_s=0.01)
+        assert ptu.verbose and sim.verbose
+        # the first PP answer is held back until just before the TP answer: the driver gave up on it, asked
+        # PP again (answered at once) and then TP, and the late pan answer arrives in front of the tilt's
+        sim.inject("late", after=2)
+        r = ptu.read()
+        assert [m.delivered for m in sim.messages() if m.meta.get("axis")] == ["late", "intact", "intact"]
+        assert float(arcsec_from_rad(r.a_rad)) == pytest.approx(1000 * PAN_RES, rel=1e-12)
+        assert float(arcsec_from_rad(r.e_rad)) == pytest.approx(-300 * TILT_RES, rel=1e-12)
+        assert ptu.faults["stale"] >= 1
+        ptu.close()
+        assert sim.verbose == verbose  # the unit is left in the mode it was found in
+
+
+def test_the_simulator_reproduces_the_fault_with_terse_answers():
+    # forcing terse answers (for a unit without verbose mode) gives the confusion the protocol allows (a pan
+    # count within the tilt limits: one outside them would be refused by the range check)
+    with SimulatedFlirPtu(pan_steps=500, tilt_steps=-300, echo=False, verbose=False) as sim:
+        ptu = FlirPtu(sim.url, timeout_s=0.15, retries=3, retry_wait_s=0.01, verbose_feedback=False)
+        sim.inject("late", after=2)
+        assert ptu.query_steps("PP") == 500
+        assert ptu.query_steps("TP") == 500  # the pan count taken for the tilt
+        ptu.close()
+
+
+def test_a_unit_that_lost_verbose_mode_is_switched_back(sim, ptu):
+    sim.verbose = False  # a power cycle behind the driver's back
+    assert ptu.query_steps("TP") == -300
+    assert sim.verbose
+
+
+# -- limit notices anywhere in the stream -----------------------------------------------------------------
+
+@pytest.mark.parametrize("notice", ["!P", "!T", "!T!P", "!P\r\n"])
+def test_limit_notice_just_before_an_answer_keeps_the_answer(sim, ptu, notice):
+    sim.notice(notice)
+    r = ptu.read()
+    assert float(arcsec_from_rad(r.a_rad)) == pytest.approx(1000 * PAN_RES, rel=1e-12)
+    axes = {"P": "pan", "T": "tilt"}
+    seen = [axes[c] for c in notice.replace("!", "").strip()]
+    assert [ax for _, ax in ptu.limit_notices] == seen
+    assert ptu.faults["limit_notice"] == len(seen) and ptu.faults["retry"] == 0
+    assert set(r.flags) == {f"{ax}_limit" for ax in seen}
+    assert ptu.read().flags == ()
+
+
+# -- answers that cannot be the unit's position -------------------------------------------------------------
+
+def test_limits_are_queried(sim, ptu):
+    assert ptu.pan_limits_steps == (-3090, 3090) and ptu.tilt_limits_steps == (-907, 604)
+
+
+def test_position_outside_the_limits_is_refused_and_read_again(sim, ptu):
+    sim.force_position("tilt", 999999)
+    r = ptu.read()
+    assert float(arcsec_from_rad(r.e_rad)) == pytest.approx(-300 * TILT_RES, rel=1e-12)
+    assert ptu.faults["out_of_range"] == 1 and ptu.faults["retry"] == 1
+    sim.force_position("pan", 999999, count=4)
+    with pytest.raises(InstrumentProtocolError, match="pan position 999999 steps .* outside the unit's range "
+                                                      "-3090..3090"):
+        ptu.read()

@@ -17,6 +17,7 @@ Angle conventions (the same for every driver):
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -24,6 +25,8 @@ from theograph.errors import InputError
 from theograph.units import TWO_PI, wrap_two_pi
 
 FACES = ("left", "right")
+#: what a reading flag looks like (a word, so that a list of them fits one CSV cell, separated by spaces)
+FLAG_NAME = re.compile(r"[A-Za-z0-9_]+")
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,9 @@ class AngleReading:
     seq: the device's own sequence number when the protocol carries one, else None.
     time_window_s: the width of the interval in which the angles were sampled; the sample instant lies in
         [timestamp_s - w/2, timestamp_s + w/2].  0 for streams that timestamp on the device.
+    flags: what the device said about this reading that does not make it wrong but may make it less good,
+        e.g. ``'TMC_ACCURACY_GUARANTEE'`` (a GeoCOM warning code) or ``'pan_limit'`` (a PTU limit notice
+        seen during the reading); empty for a plain reading.  Written into the readings file.
     """
 
     timestamp_s: float
@@ -53,10 +59,14 @@ class AngleReading:
     source: str = ""
     seq: int | None = None
     time_window_s: float = 0.0
+    flags: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.face is not None and self.face not in FACES:
             raise InputError(f"face must be 'left', 'right' or None, got {self.face!r}")
+        bad = [f for f in self.flags if not isinstance(f, str) or not FLAG_NAME.fullmatch(f)]
+        if bad or isinstance(self.flags, str):
+            raise InputError(f"flags must be a tuple of words (letters, digits, '_'), got {self.flags!r}")
 
 
 @runtime_checkable

@@ -15,6 +15,9 @@ for random faults from the seeded generator):
 * ``'drop'`` -- the message is not sent (the driver times out);
 * ``'partial'`` -- only a leading part of the message is sent;
 * ``'delay'`` -- the message is sent ``delay_s`` (default 0.5) late, intact;
+* ``'late'`` -- the message is held back and sent, intact, just before the ``after``-th (default 1) next
+  message of the device: an answer that comes after the driver gave up on it and asked something else,
+  placed by events rather than by time, so a test of it does not depend on the machine's speed;
 * ``'split'`` -- sent in two parts ``gap_s`` (default 0.02) apart (not a fault: tests reassembly);
 * ``'unplug'`` -- the device disappears for ``down_s`` (default 0.3) instead of sending, then comes back
   on a new pty behind the same :attr:`url`.  ``unplug(down_s)`` does the same at once.
@@ -35,11 +38,12 @@ from dataclasses import dataclass, field
 
 from theograph.errors import InputError
 
-FAULT_KINDS = ("garbage", "corrupt", "drop", "partial", "delay", "split", "unplug")
+FAULT_KINDS = ("garbage", "corrupt", "drop", "partial", "delay", "late", "split", "unplug")
 
-#: how the message reached the line: 'intact' (also for 'split'), 'delayed' (intact but late), or lost or
-#: damaged: 'garbage' (intact after noise), 'corrupt', 'drop', 'partial', 'unplugged', 'overflow'
-INTACT = ("intact", "delayed", "garbage")
+#: how the message reached the line: 'intact' (also for 'split'), 'delayed' (intact but late), 'late'
+#: (intact, after later messages), or lost or damaged: 'garbage' (intact after noise), 'corrupt', 'drop',
+#: 'partial', 'unplugged', 'overflow'
+INTACT = ("intact", "delayed", "late", "garbage")
 
 
 @dataclass
@@ -84,6 +88,7 @@ class SimulatedSerialDevice:
         self._lock = threading.RLock()
         self._faults: deque = deque()
         self._later: list[tuple[float, bytes]] = []  # (time, bytes) to write later
+        self._held: list[list] = []  # [messages still to come before it, bytes, SentMessage] ('late')
         self._master: int | None = None
         self._slave: int | None = None
         self._replug_at: float | None = None
@@ -164,6 +169,7 @@ class SimulatedSerialDevice:
         with self._lock:
             # logged before it is written, so a test never sees an answer the log does not have yet
             self.log.append(msg)
+        self._release_held()
         if not self.plugged:
             msg.delivered = "unplugged"
         elif kind is None or kind == "split":
@@ -192,11 +198,25 @@ class SimulatedSerialDevice:
         elif kind == "delay":
             msg.delivered = "delayed"
             self._later.append((time.monotonic() + params.get("delay_s", 0.5), data))
+        elif kind == "late":
+            msg.delivered = "late"
+            self._held.append([max(1, int(params.get("after", 1))), bytes(data), msg])
         elif kind == "unplug":
             msg.delivered = "unplugged"
             self._unplug_now()
             self._replug_at = time.monotonic() + params.get("down_s", 0.3)
         return msg
+
+    def _release_held(self):
+        """Count one more message against every held one; write those whose turn it is."""
+        due = []
+        for held in self._held:
+            held[0] -= 1
+            if held[0] <= 0:
+                due.append(held)
+        for held in due:
+            self._held.remove(held)
+            self._write(held[1], held[2])
 
     # -- pty handling -------------------------------------------------------------------------------------
     def _plug(self):
@@ -223,6 +243,9 @@ class SimulatedSerialDevice:
                 pass
         self._master = self._slave = None
         self._later.clear()
+        for held in self._held:
+            held[2].delivered = "unplugged"
+        self._held.clear()
 
     def _write(self, data: bytes, msg: SentMessage | None = None):
         if self._master is None:

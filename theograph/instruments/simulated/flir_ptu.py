@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections import deque
 
 from theograph.instruments.simulated.base import SimulatedSerialDevice
 from theograph.instruments.simulated.motion import SlewAxes
@@ -15,7 +16,11 @@ class SimulatedFlirPtu(SimulatedSerialDevice):
     limits; echo (``EE``/``ED``) and verbose/terse feedback (``FV``/``FT``) as the real unit.
 
     The true pose ``axes`` is kept in steps (pan, tilt).  Position answers are logged with
-    ``meta = {'axis': 'pan'|'tilt', 'value': steps}``.
+    ``meta = {'axis': 'pan'|'tilt', 'value': steps}``.  ``PN``/``PX``/``TN``/``TX`` answer the limits.
+
+    For tests: :meth:`notice` puts an asynchronous limit notice (``!P``/``!T``, no line end, as the
+    manuals show it) in front of the next answer; :meth:`force_position` makes the next position answers
+    of an axis carry a given number instead of the true one (a damaged or nonsensical answer).
     """
 
     def __init__(self, *, pan_resolution_arcsec: float = 92.5714, tilt_resolution_arcsec: float = 46.2857,
@@ -31,7 +36,19 @@ class SimulatedFlirPtu(SimulatedSerialDevice):
         self.axes = SlewAxes(float(pan_steps), float(tilt_steps), rate_rad_s=rate_steps_s,
                              trajectory=trajectory, shortest_a=False)
         self._rx = bytearray()
+        self._notices = bytearray()
+        self._forced = {"pan": deque(), "tilt": deque()}
         super().__init__(**kwargs)
+
+    def notice(self, text: str = "!P"):
+        """Send ``text`` (a limit notice) right before the next answer, without a line end."""
+        with self._lock:
+            self._notices.extend(text.encode("ascii"))
+
+    def force_position(self, axis: str, steps: int, count: int = 1):
+        """The next ``count`` position answers of ``axis`` ('pan'/'tilt') say ``steps``."""
+        with self._lock:
+            self._forced[axis].extend([int(steps)] * count)
 
     def on_replug(self):
         self._rx.clear()
@@ -51,6 +68,11 @@ class SimulatedFlirPtu(SimulatedSerialDevice):
                 self._command(word)
 
     def _reply(self, text: str, meta: dict | None = None):
+        with self._lock:
+            notices = bytes(self._notices)
+            self._notices.clear()
+        if notices:
+            self.write_raw(notices)
         self.send_message(text.encode("ascii") + b"\r\n", meta)
 
     def _command(self, word: str):
@@ -59,12 +81,20 @@ class SimulatedFlirPtu(SimulatedSerialDevice):
         if word in ("PP", "TP"):
             axis = "pan" if word == "PP" else "tilt"
             value = int(round(pan if word == "PP" else tilt))
+            with self._lock:
+                if self._forced[axis]:
+                    value = self._forced[axis].popleft()
             text = f"* Current {axis.capitalize()} position is {value}" if self.verbose else f"* {value}"
             self._reply(text, {"axis": axis, "value": value, "t_s": t})
         elif word in ("PR", "TR"):
             res = self.pan_resolution_arcsec if word == "PR" else self.tilt_resolution_arcsec
             axis = "Pan" if word == "PR" else "Tilt"
             self._reply(f"* {res:g} seconds arc per {axis} position" if self.verbose else f"* {res:g}")
+        elif word in ("PN", "PX", "TN", "TX"):
+            lo, hi = self.pan_limits if word[0] == "P" else self.tilt_limits
+            which, axis = ("Minimum" if word[1] == "N" else "Maximum"), ("Pan" if word[0] == "P" else "Tilt")
+            value = lo if word[1] == "N" else hi
+            self._reply(f"* {which} {axis} position is {value}" if self.verbose else f"* {value}")
         elif (m := _SET.match(word)) is not None:
             value = int(m.group(2))
             lo, hi = self.pan_limits if m.group(1) == "PP" else self.tilt_limits
