@@ -7,11 +7,14 @@ import pytest
 
 from theograph.instruments import (
     InstrumentDisconnected,
+    InstrumentProtocolError,
     InstrumentRefused,
     InstrumentTimeout,
     LeicaGeoCom,
 )
+from theograph.instruments.geocom import ANGLE_WARNINGS
 from theograph.instruments.simulated import SimulatedGeoComStation, SlewAxes, crc16_arc
+from theograph.units import rad_from_arcsec
 
 HZ0, V0 = 1.234567890123, 1.45
 
@@ -35,6 +38,7 @@ def _reset(request):
     if "station" in request.fixturenames:
         station = request.getfixturevalue("station")
         station._faults.clear()
+        station._angle_answers.clear()
         station.fault_rates = {}
         station.axes = SlewAxes(HZ0, V0)
     yield
@@ -62,8 +66,8 @@ def test_read_maps_hz_v_face_and_compensator(station, tps):
 def test_point_to_face_right_and_across_zero(station, tps):
     tps.point_to(-0.1, math.radians(100.0))  # azimuth just left of 0, elevation past the zenith
     hz, v = station.axes.target(station.now())
-    assert hz == pytest.approx(2 * math.pi - 0.1, abs=1e-6)  # geocompy sends 6 decimals
-    assert v == pytest.approx(2 * math.pi - math.radians(10.0), abs=1e-6)  # V = 350 deg
+    assert hz == pytest.approx(2 * math.pi - 0.1, abs=1e-12)
+    assert v == pytest.approx(2 * math.pi - math.radians(10.0), abs=1e-12)  # V = 350 deg
     r = tps.read()
     assert r.face == "right" and tps.get_face() == "right"
     assert r.a_rad == pytest.approx(2 * math.pi - 0.1, abs=1e-6)
@@ -139,3 +143,40 @@ def test_no_instrument_on_the_line():
     with SimulatedGeoComStation(fault_rates={"drop": 1.0}) as station:
         with pytest.raises(InstrumentTimeout, match="no GeoCOM instrument answers"):
             LeicaGeoCom(station.url, timeout_s=0.05, connect_attempts=1)
+
+
+def test_point_to_sends_the_target_to_better_than_the_instruments_resolution(station, tps):
+    resolution_rad = float(rad_from_arcsec(0.1))  # the finest display resolution of Leica total stations
+    for a, e in [(1.2345678901234, 0.3210987654321), (6.2831853, -0.0000004), (0.0000012, 1.5707961)]:
+        n = len(station.received_targets)
+        tps.point_to(a, e)
+        (hz, v), = station.received_targets[n:]
+        assert abs(hz - a % (2 * math.pi)) < 1e-3 * resolution_rad
+        assert abs(v - (0.5 * math.pi - e) % (2 * math.pi)) < 1e-3 * resolution_rad
+
+
+@pytest.mark.parametrize("rc", sorted(ANGLE_WARNINGS))
+def test_angle_warnings_keep_the_reading_and_flag_it(station, tps, rc):
+    station.answer_angles(rc)
+    faults, retries = tps.faults[ANGLE_WARNINGS[rc]], tps.faults["retry"]
+    r = tps.read()
+    assert r.a_rad == pytest.approx(HZ0, abs=1e-12) and r.flags == (ANGLE_WARNINGS[rc],)
+    assert tps.faults[ANGLE_WARNINGS[rc]] == faults + 1 and tps.faults["retry"] == retries
+    assert tps.read().flags == ()
+
+
+def test_angle_error_code_is_refused(station, tps):
+    station.answer_angles(1290)  # TMC_ANGLE_ERROR: no angle measurement
+    with pytest.raises(InstrumentRefused, match="TMC_ANGLE_ERROR"):
+        tps.read()
+
+
+def test_angle_outside_its_range_is_read_again(station, tps):
+    retries = tps.faults["retry"]
+    station.answer_angles(hz_rad=7.5)
+    r = tps.read()
+    assert r.a_rad == pytest.approx(HZ0, abs=1e-12)
+    assert tps.faults["out_of_range"] == 1 and tps.faults["retry"] == retries + 1
+    station.answer_angles(v_rad=-0.5, count=4)
+    with pytest.raises(InstrumentProtocolError, match=r"outside \[0, 2 pi\) rad: Hz .*, V -0.5"):
+        tps.read()

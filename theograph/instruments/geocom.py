@@ -37,7 +37,7 @@ from theograph.units import TWO_PI
 try:
     from geocompy.communication import Connection as _GeocompyConnection
     from geocompy.geo import GeoCom
-    from geocompy.geo.gcdata import Face, Inclination
+    from geocompy.geo.gcdata import ATR, Face, Inclination, Position
 except ImportError as _err:  # pragma: no cover - exercised only without the dependency
     _GEOCOMPY_IMPORT_ERROR: ImportError | None = _err
     _GeocompyConnection = object
@@ -48,13 +48,40 @@ _TRID = re.compile(r"^%R1Q,\d+,(\d+)")
 _ANSWER_TRID = re.compile(r"^%R1P,\d+,(\d+)")
 _FRAME_START = "%R1P,"
 
-#: RPC return codes that still deliver valid angles (warnings of TMC_GetAngle)
-_ANGLE_WARNINGS = ("TMC_ACCURACY_GUARANTEE", "TMC_NO_FULL_CORRECTION", "TMC_ANGLE_OK",
-                   "TMC_ANGLE_NO_FULL_CORRECTION", "TMC_ANGLE_NO_ACC_GUARANTY")
+#: RPC return codes of TMC_GetAngle that still deliver the angles, by number, with their names in Leica's
+#: GeoCOM reference manual (geocompy names some of them differently); a reading that came with one of them
+#: carries the name in ``AngleReading.flags``
+ANGLE_WARNINGS = {
+    1283: "TMC_NO_FULL_CORRECTION",  # measurement without full correction
+    1284: "TMC_ACCURACY_GUARANTEE",  # accuracy can not be guaranteed
+    1285: "TMC_ANGLE_OK",  # only the angle measurement is valid
+    1288: "TMC_ANGLE_NOT_FULL_CORR",  # only the angles are valid, not fully corrected
+    1289: "TMC_ANGLE_NO_ACC_GUARANTY",  # only the angles are valid, accuracy can not be guaranteed
+}
+#: slack on the range [0, 2 pi) of Hz and V answers (the instrument's own rounding)
+_RANGE_SLACK_RAD = 1e-9
 #: RPC return codes worth repeating
 _TRANSIENT = ("TMC_BUSY", "COM_SRVR_RX_CHECKSUM_ERROR", "COM_CANT_DECODE_REQ", "AUT_DEV_ERROR",
               "AUT_ACCURACY")
 _INCLINATION = {"measure": "MEASURE", "auto": "AUTO", "model": "MODEL"}
+
+
+class _AllDigits(float):
+    """A float that geocompy writes with all the decimals it rounds it to.  geocompy rounds a float argument
+    to the instrument's precision (COM_GetDoublePrecision, 15 decimals by default) and then formats it with
+    ``{:f}``, which keeps 6 decimals: 1e-6 rad, 0.2 arcsec, coarser than the instruments' resolution."""
+
+    ndigits = 15
+
+    def __round__(self, ndigits=None):
+        if ndigits is None:
+            return round(float(self))
+        out = _AllDigits(round(float(self), ndigits))
+        out.ndigits = ndigits
+        return out
+
+    def __format__(self, spec):
+        return format(float(self), f".{self.ndigits}f" if spec == "f" else spec)
 
 
 class GeoComLinkConnection(_GeocompyConnection):
@@ -195,7 +222,10 @@ class LeicaGeoCom(PolledDriver):
             raise
 
     # -- RPC with retries and error mapping ------------------------------------------------------------
-    def _rpc(self, what: str, call, *, accept=("OK",), timeout_s: float | None = None):
+    def _rpc(self, what: str, call, *, accept=("OK",), warnings=(), check=None, timeout_s: float | None = None):
+        """Run ``call`` with retries; the answer is returned when its return code is named in ``accept`` or
+        its number is in ``warnings`` (and ``check(response)``, if given, raises no DriverError; what it
+        raises is retried like any exchange that failed), else mapped to an exception."""
         def once():
             self.connection.timeout_s = self.timeout_s if timeout_s is None else timeout_s
             try:
@@ -207,8 +237,8 @@ class LeicaGeoCom(PolledDriver):
                 self.connection.timeout_s = self.timeout_s
             code = response.error.name
             received = response.response.encode("ascii", errors="replace") if response.response else None
-            if code in accept:
-                return response
+            if code in accept or int(response.error) in warnings:
+                return response if check is None else check(response)
             cause = self.connection.last_error
             if code == "COM_FAILED" and isinstance(cause, DriverError):
                 raise type(cause)(str(cause), received=cause.received)
@@ -247,15 +277,27 @@ class LeicaGeoCom(PolledDriver):
         else:
             call = lambda: self.geocom.tmc.get_angle(self.inclination)  # noqa: E731
             n_values = 2
-        (response, t, window) = self._timed(lambda: self._rpc("angle measurement", call,
-                                                              accept=("OK",) + _ANGLE_WARNINGS))
-        values = response.params
-        if not isinstance(values, tuple) or len(values) != n_values:
-            raise InstrumentProtocolError(f"GeoCOM angle answer without {n_values} values: "
-                                          f"{response.response!r}")
-        hz, v = float(values[0]), float(values[1])
-        if not (math.isfinite(hz) and math.isfinite(v)):
-            raise InstrumentProtocolError(f"GeoCOM angle answer with non-finite angles: {response.response!r}")
+
+        def checked(response):
+            values = response.params
+            if not isinstance(values, tuple) or len(values) != n_values:
+                raise InstrumentProtocolError(f"GeoCOM angle answer without {n_values} values: "
+                                              f"{response.response!r}")
+            hz, v = float(values[0]), float(values[1])
+            if not (math.isfinite(hz) and math.isfinite(v)):
+                raise InstrumentProtocolError(f"GeoCOM angle answer with non-finite angles: {response.response!r}")
+            if not all(-_RANGE_SLACK_RAD <= x < TWO_PI + _RANGE_SLACK_RAD for x in (hz, v)):
+                # not an angle the instrument can read: a damaged digit (no CRC) or a broken instrument
+                self.faults["out_of_range"] += 1
+                raise InstrumentProtocolError(f"GeoCOM angle answer outside [0, 2 pi) rad: Hz {hz!r}, V {v!r} "
+                                              f"in {response.response!r}")
+            return response, values, hz, v
+
+        ((response, values, hz, v), t, window) = self._timed(
+            lambda: self._rpc("angle measurement", call, warnings=tuple(ANGLE_WARNINGS), check=checked))
+        warning = ANGLE_WARNINGS.get(int(response.error))
+        if warning is not None:
+            self.faults[warning] += 1
         e = wrap_elevation(0.5 * math.pi - v)
         if n_values == 9:
             face = "left" if values[8] == Face.F1 else "right"
@@ -264,15 +306,18 @@ class LeicaGeoCom(PolledDriver):
             face = "left" if e < 0.5 * math.pi else "right"
             compensator = None
         return AngleReading(timestamp_s=t, a_rad=wrap_azimuth(hz), e_rad=e, face=face,
-                            compensator=compensator, source=self.source, time_window_s=window)
+                            compensator=compensator, source=self.source, time_window_s=window,
+                            flags=() if warning is None else (warning,))
 
     def point_to(self, a_rad: float, e_rad: float, *, wait: bool = True, precise: bool = False) -> None:
         """AUT_MakePositioning to Hz = a, V = pi/2 - e (face right for e above pi/2).  The instrument
         answers only when it has arrived, so this always waits (``wait`` is accepted for the protocol)."""
         if not (math.isfinite(a_rad) and math.isfinite(e_rad)):
             raise InputError(f"point_to needs finite angles, got a_rad={a_rad!r}, e_rad={e_rad!r}")
-        hz = wrap_azimuth(a_rad)
-        v = (0.5 * math.pi - wrap_elevation(e_rad)) % TWO_PI
-        posmode = "PRECISE" if precise else "NORMAL"
-        self._rpc("positioning", lambda: self.geocom.aut.turn_to(hz, v, posmode, "POSITION"),
+        hz = _AllDigits(wrap_azimuth(a_rad))
+        v = _AllDigits((0.5 * math.pi - wrap_elevation(e_rad)) % TWO_PI)
+        posmode = Position.PRECISE if precise else Position.NORMAL
+        # RPC 9027 AUT_MakePositioning(Hz, V, POSMODE, ATRMODE, 0) as geocompy's aut.turn_to builds it, whose
+        # float() would drop the digits _AllDigits keeps
+        self._rpc("positioning", lambda: self.geocom.request(9027, [hz, v, posmode, ATR.POSITION, 0]),
                   timeout_s=self.positioning_timeout_s)

@@ -33,7 +33,11 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
     ``incline_rad = (cross, length)``, CRC answered when the request carries one.
 
     Angle answers are logged with ``meta = {'rpc': 2003|2107, 'hz': float, 'v': float, 'face': 0|1,
-    'values': [...]}`` where hz and v are the numbers as transmitted.
+    'values': [...]}`` where hz and v are the numbers as transmitted.  ``received_targets`` holds the
+    (Hz, V) of every AUT_MakePositioning as parsed from the request.
+
+    For tests: :meth:`answer_angles` makes the next angle answers carry another return code (a warning
+    such as 1289, or an error) and/or given Hz, V instead of the true ones.
     """
 
     def __init__(self, *, hz_rad: float = 0.0, v_rad: float = 0.5 * math.pi, incline_rad=(1.0e-5, -2.0e-5),
@@ -45,7 +49,16 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
         self.motorised = motorised
         self._rx = bytearray()
         self._pending_answers: list[tuple[float, str, bool]] = []  # (device time, trid, crc)
+        self._angle_answers: list[dict] = []
+        self.received_targets: list[tuple[float, float]] = []
         super().__init__(**kwargs)
+
+    def answer_angles(self, rc: int = RC_OK, hz_rad: float | None = None, v_rad: float | None = None,
+                      count: int = 1):
+        """The next ``count`` angle answers (RPC 2003/2107) carry return code ``rc`` and, where given,
+        ``hz_rad``/``v_rad`` instead of the true pose."""
+        with self._lock:
+            self._angle_answers.extend([{"rc": rc, "hz": hz_rad, "v": v_rad}] * count)
 
     def on_replug(self):
         self._rx.clear()
@@ -90,6 +103,14 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
         t = self.now()
         hz, v = self._pose(t)
         face = 0 if v < math.pi else 1
+        rc = RC_OK
+        if rpc in (2003, 2107):
+            with self._lock:
+                forced = self._angle_answers.pop(0) if self._angle_answers else None
+            if forced is not None:
+                rc = forced["rc"]
+                hz = hz if forced["hz"] is None else forced["hz"]
+                v = v if forced["v"] is None else forced["v"]
         fixed = {0: [], 108: ["15"], 5004: ['"TS-SIM"'], 5003: ["424242"], 110: ["1", "60", "0"],
                  5034: ["9", "0", "0"]}
         if rpc in fixed:
@@ -98,12 +119,12 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
             values = [f"{hz:.12f}", f"{v:.12f}", "0.000004848", str(int(t * 1000)),
                       f"{self.incline_rad[0]:.12f}", f"{self.incline_rad[1]:.12f}", "0.000001",
                       str(int(t * 1000)), str(face)]
-            self._answer(trid, crc, RC_OK, values, {"rpc": 2003, "hz": float(values[0]),
-                                                     "v": float(values[1]), "face": face, "t_s": t})
+            self._answer(trid, crc, rc, values, {"rpc": 2003, "hz": float(values[0]), "rc": rc,
+                                                 "v": float(values[1]), "face": face, "t_s": t})
         elif rpc == 2107:
             values = [f"{hz:.12f}", f"{v:.12f}"]
-            self._answer(trid, crc, RC_OK, values, {"rpc": 2107, "hz": float(values[0]),
-                                                     "v": float(values[1]), "face": face, "t_s": t})
+            self._answer(trid, crc, rc, values, {"rpc": 2107, "hz": float(values[0]), "rc": rc,
+                                                 "v": float(values[1]), "face": face, "t_s": t})
         elif rpc == 2026:
             self._answer(trid, crc, RC_OK, [str(face)])
         elif rpc == 2007:
@@ -120,6 +141,7 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
             except (IndexError, ValueError):
                 self._answer(trid, crc, RC_IVPARAM, [])
                 return
+            self.received_targets.append((target_hz, target_v))
             self.axes.set_target(target_hz, target_v, t)
             # the instrument answers once it has arrived
             self._pending_answers.append((self.axes.arrival_s(), trid, crc))
