@@ -38,14 +38,16 @@ def _readings(n=40, rate=50.0, t0=100.0):
 
 def test_readings_csv_round_trip(tmp_path):
     rs = _readings(5)
-    rs[1] = AngleReading(rs[1].timestamp_s, rs[1].a_rad, 2.9, "right", (1e-5, -2e-5), "geocom:/dev/x", None, 0.01)
+    rs[1] = AngleReading(rs[1].timestamp_s, rs[1].a_rad, 2.9, "right", (1e-5, -2e-5), "geocom:/dev/x", None, 0.01,
+                         ("TMC_ACCURACY_GUARANTEE",))
+    rs[2] = AngleReading(rs[2].timestamp_s, rs[2].a_rad, 0.1, flags=("pan_limit", "tilt_limit"))
     path = write_readings_csv(tmp_path / "r.csv", rs, comment="test")
     back = read_readings_csv(path)
     assert len(back) == len(rs)
     for r, b in zip(rs, back):
         assert b.timestamp_s == r.timestamp_s and b.seq == r.seq and b.face == r.face and b.source == r.source
         assert b.a_rad == pytest.approx(r.a_rad, abs=1e-14) and b.e_rad == pytest.approx(r.e_rad, abs=1e-14)
-        assert b.time_window_s == r.time_window_s
+        assert b.time_window_s == r.time_window_s and b.flags == r.flags
         assert (b.compensator is None) == (r.compensator is None)
     assert back[1].compensator == pytest.approx((1e-5, -2e-5), abs=1e-18)
 
@@ -54,6 +56,10 @@ def test_readings_csv_errors_name_line_and_column(tmp_path):
     p = tmp_path / "bad.csv"
     p.write_text("t_s,a_deg,e_deg\n1.0,10,5\n0.5,11,5\n")
     with pytest.raises(FileFormatError, match="increase") as err:
+        read_readings_csv(p)
+    assert err.value.line == 3
+    p.write_text("t_s,a_deg,e_deg,flags\n1.0,10,5,\n2.0,10,5,TMC_ANGLE_OK bad-flag\n")
+    with pytest.raises(FileFormatError, match="flags must be words") as err:
         read_readings_csv(p)
     assert err.value.line == 3
     p.write_text("t_s,a_deg,elev_deg\n1.0,10,5\n")
@@ -103,7 +109,7 @@ def test_session_files_are_project_observation_files(tmp_path):
     assert sg.e_rad[0] == pytest.approx(math.pi - 0.2) and sg.sigma_e_rad[0] == pytest.approx(9.6e-6)
     info = json.loads(files.session.read_text())
     assert info["counts"] == {"readings": 40, "gaps": 0, "missing_readings": 0, "exposures": 4,
-                              "exposures_used": 3, "image_points": 6, "sightings": 2}
+                              "exposures_used": 3, "image_points": 6, "sightings": 2, "flagged_readings": 0}
     assert 'file = "images.csv"' in files.observations.read_text()
     with pytest.raises(InputError, match="exists"):
         s.write(tmp_path)

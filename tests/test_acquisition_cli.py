@@ -65,6 +65,7 @@ def test_geocom_session_with_sightings_in_both_faces(tmp_path, capsys):
     (["--device", "ptu", "--simulate", "--sight", "CP01", "--faces", "right"], "theodolite"),
     (["--device", "pelco-d", "--simulate", "--sight", "NOPE"], "NOPE"),
     (["--device", "ptu", "--simulate", "--duration", "-1"], "--duration"),
+    (["--device", "ptu", "--simulate", "--max-gap", "0"], "--max-gap"),
 ])
 def test_user_errors_exit_2_with_one_line(tmp_path, capsys, argv, message):
     code = main(["acquire", "--out", str(tmp_path / "x")] + argv)
@@ -77,3 +78,40 @@ def test_refuses_to_overwrite_a_session(tmp_path, capsys):
     (tmp_path / "readings.csv").write_text("t_s,a_deg,e_deg\n")
     assert main(["acquire", "--device", "ptu", "--simulate", "--out", str(tmp_path), "--count", "3"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_a_device_that_goes_away_and_comes_back_is_reported(tmp_path, capsys, monkeypatch):
+    from theograph.cli import cmd_acquire
+
+    down_s = 0.6
+    made = {}
+    simulated_device, driver = cmd_acquire._simulated_device, cmd_acquire._driver
+
+    def capture_sim(*a, **kw):
+        made["sim"], pose = simulated_device(*a, **kw)
+        return made["sim"], pose
+
+    class UnplugsAtTheFifthRead:
+        def __init__(self, inner):
+            self.inner, self.k = inner, 0
+
+        def read(self):
+            self.k += 1
+            if self.k == 5:
+                made["sim"].unplug(down_s)
+            return self.inner.read()
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    monkeypatch.setattr(cmd_acquire, "_simulated_device", capture_sim)
+    monkeypatch.setattr(cmd_acquire, "_driver", lambda *a, **kw: UnplugsAtTheFifthRead(driver(*a, **kw)))
+    out = tmp_path / "s"
+    assert main(["acquire", "--device", "ptu", "--simulate", "--out", str(out), "--count", "12",
+                 "--exposure-period", "0", "--max-gap", "20"]) == 0
+    assert "device gone 1 time(s)" in capsys.readouterr().out
+    info = json.loads((out / "session.json").read_text())
+    assert info["counts"]["readings"] == 12 and not info["stopped_early"]
+    assert info["device_gone"]["times"] == 1 and info["device_gone"]["longest_s"] >= down_s
+    (gap,) = [g for g in info["gaps"] if g["outage_s"] is not None]
+    assert gap["outage_s"] == info["device_gone"]["longest_s"]

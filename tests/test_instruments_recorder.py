@@ -188,3 +188,55 @@ def test_arguments():
         record_stream(FakeReader([]), n=-1)
     empty = record_stream(FakeReader([]), n=0)
     assert empty.readings == [] and empty.complete
+
+
+# -- a device that goes away and comes back ---------------------------------------------------------------
+
+@pytest.mark.parametrize("device", ["polled", "stream"])
+def test_recording_survives_a_two_second_unplug_and_says_how_long(device):
+    down_s = 2.0
+    with (SimulatedPelcoD(seed=3) if device == "polled" else SimulatedEncoderStream(traj, rate_hz=RATE)) as sim:
+        reader = (PelcoD(sim.url, timeout_s=0.05, retries=1, retry_wait_s=0.0) if device == "polled"
+                  else EncoderStreamReader(sim.url, timeout_s=0.05))
+        state = {"k": 0, "replug": None}
+
+        def unplug_at_the_fifth(r):
+            state["k"] += 1
+            if state["k"] == 5:
+                sim.unplug(down_s)
+
+        # the unplug is triggered by a reading and the recording ends by count: nothing here depends on
+        # how fast the machine is
+        rec = record_stream(reader, n=15, callback=unplug_at_the_fifth, error_wait_s=0.01)
+        reader.close()
+        plugs = sim.plug_count
+    assert plugs == 2 and not rec.stopped_early and len(rec.readings) == 15
+    (outage,) = rec.outages_s
+    gap = next(g for g in rec.gaps if g.outage_s is not None)
+    assert gap.after_index >= 4 and gap.end_s is not None
+    # the last reading before it was taken before the unplug, the first after it once the device was back
+    assert outage >= down_s and rec.longest_outage_s == rec.total_outage_s == outage
+    assert any("more failed read(s)" in s for s in gap.reasons) and len(gap.reasons) <= 4
+
+
+def test_a_device_gone_longer_than_max_gap_ends_the_recording():
+    t = [0.0]
+
+    def gap_clock():
+        t[0] += 1.0  # one second per look at the clock
+        return t[0]
+
+    script = [reading(1.0)] + [InstrumentTimeout(f"silence {k}") for k in range(100)]
+    rec = record_stream(FakeReader(script, streaming=False), duration_s=1e9, max_gap_s=10.0, error_wait_s=0.0,
+                        gap_clock=gap_clock)
+    assert rec.stopped_early and "no reading for 10 s (max_gap_s = 10 s)" in rec.stop_reason
+    (gap,) = rec.gaps
+    assert gap.end_s is None and gap.outage_s == 10.0 and rec.errors == 10
+    assert gap.reasons == ("read failed: silence 0", "9 more failed read(s); last: silence 9")
+
+
+def test_max_gap_and_error_count_arguments():
+    with pytest.raises(InputError, match="max_gap_s must be > 0"):
+        record_stream(FakeReader([]), n=1, max_gap_s=0.0)
+    with pytest.raises(InputError, match="max_consecutive_errors must be >= 1"):
+        record_stream(FakeReader([]), n=1, max_consecutive_errors=0)

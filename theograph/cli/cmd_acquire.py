@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--count", type=int, default=None, help="number of readings to record")
     p.add_argument("--rate", type=float, default=None,
                    help="polled devices: readings per second (default: as fast as the device answers)")
+    p.add_argument("--max-gap", type=float, default=30.0, metavar="SECONDS",
+                   help="how long a device that went away (unplugged, switched off) is waited for before the "
+                        "recording ends (default 30)")
     p.add_argument("--station", default="S1", help="station name written into the files (default S1)")
     p.add_argument("--sight", nargs="+", metavar="POINT", default=(),
                    help="after recording, take telescope sightings of these points (the operator aims and "
@@ -78,6 +81,8 @@ def _check_args(args):
         raise InputError(f"--duration must be > 0, got {args.duration}")
     if args.count is not None and args.count < 1:
         raise InputError(f"--count must be >= 1, got {args.count}")
+    if not args.max_gap > 0:
+        raise InputError(f"--max-gap must be > 0 seconds, got {args.max_gap}")
     if args.rate is not None and not args.rate > 0:
         raise InputError(f"--rate must be > 0, got {args.rate}")
     if args.exposure_period < 0:
@@ -230,7 +235,7 @@ def run(args):
             reader, station=args.station, n=args.count, duration_s=args.duration if not args.count else None,
             camera=camera, exposure_period_s=args.exposure_period if camera else None,
             exposure_mode="thread" if args.device == "stream" else "between", measure=measure,
-            method=args.interpolation, encoder_sigma_rad=enc_sigma, progress=progress)
+            method=args.interpolation, encoder_sigma_rad=enc_sigma, progress=progress, max_gap_s=args.max_gap)
         session.meta.update({"device": args.device, "port": None if args.simulate else args.port,
                              "simulated": bool(args.simulate), "source": getattr(driver, "source", ""),
                              "faults": dict(getattr(driver, "faults", {}) or {}),
@@ -299,14 +304,25 @@ def run(args):
     if failure is not None:
         raise type(failure)(f"{failure} (the session recorded so far was written to {args.out})")
     counts = {"readings": len(session.readings), "gaps": len(session.gaps), "exposures": len(session.exposures),
-              "image_points": sum(len(e.points) for e in session.exposures), "sightings": len(session.sightings)}
+              "image_points": sum(len(e.points) for e in session.exposures), "sightings": len(session.sightings),
+              "flagged_readings": sum(1 for r in session.readings if r.flags)}
+    outages = session.outages_s()
+    gone = {"times": len(outages), "total_s": float(sum(outages)), "longest_s": max(outages, default=0.0)}
     if args.json:
         emit_json({"ok": True, "out": str(args.out), "device": args.device, "simulated": bool(args.simulate),
-                   "counts": counts, "stopped_early": session.stopped_early,
+                   "counts": counts, "device_gone": gone, "flags": session.flag_counts(),
+                   "stopped_early": session.stopped_early, "stop_reason": session.stop_reason or None,
                    "files": [str(p) for p in written]})
     else:
         say(args, f"{args.out}: {counts['readings']} readings ({counts['gaps']} gaps), {counts['exposures']} "
                   f"exposures with {counts['image_points']} image points, {counts['sightings']} sightings")
+        if outages:
+            say(args, f"device gone {len(outages)} time(s), {gone['total_s']:.3g} s in all (longest "
+                      f"{gone['longest_s']:.3g} s)")
+        if session.flag_counts():
+            say(args, "flagged readings: " + ", ".join(f"{k} {v}" for k, v in session.flag_counts().items()))
+        if session.stopped_early:
+            say(args, f"recording ended early: {session.stop_reason}")
         if (args.out / "project.toml").exists() and scene is not None:
             say(args, f"next: theograph calibrate {args.out / 'project.toml'}")
     return 0

@@ -6,7 +6,9 @@ sightings.  :class:`Session` holds them; :meth:`Session.write` writes a director
 
 ==================  ====================================================================================
 ``readings.csv``    every encoder reading: ``t_s, a_deg, e_deg, face, seq, window_s, cross_incline_arcsec,
-                    length_incline_arcsec, source`` (read back by :func:`read_readings_csv`)
+                    length_incline_arcsec, source, flags`` (``flags``: what the device said about the
+                    reading, space-separated, e.g. ``TMC_ACCURACY_GUARANTEE``; read back by
+                    :func:`read_readings_csv`)
 ``exposures.csv``   one row per exposure: ``image, t_s``, the readings interpolated to ``t_s`` with their
                     1-sigma (``sigma_*``: total, ``added_sigma_*``: the interpolation's part), the rates,
                     ``face``, ``n_points``, ``status`` (``ok`` or why it was not used)
@@ -18,7 +20,8 @@ sightings.  :class:`Session` holds them; :meth:`Session.write` writes a director
 ``sightings.csv``   project sighting observations: ``station, point, a_deg, e_deg, sigma_a_arcsec,
                     sigma_e_arcsec, face, note`` (``note`` = the reading's time)
 ``observations.toml``  the ``[[observations]]`` tables to paste into a project file
-``session.json``    what was recorded and how (device, source, counts, gaps, driver faults, settings)
+``session.json``    what was recorded and how (device, source, counts, gaps, how long the device was gone,
+                    flagged readings, driver faults, settings)
 ==================  ====================================================================================
 
 Functions: :func:`record_session` (record a reader, exposing a camera between readings),
@@ -39,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import InputError, InstrumentError
-from theograph.instruments.base import AngleReading, wrap_azimuth, wrap_elevation
+from theograph.instruments.base import FLAG_NAME, AngleReading, wrap_azimuth, wrap_elevation
 from theograph.instruments.interpolation import interpolate_readings
 from theograph.instruments.recorder import Gap, Recording, record_stream
 from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_arcsec
@@ -53,7 +56,7 @@ __all__ = [
 
 SESSION_SCHEMA = "theograph.session/1"
 READINGS_HEADER = ["t_s", "a_deg", "e_deg", "face", "seq", "window_s", "cross_incline_arcsec",
-                   "length_incline_arcsec", "source"]
+                   "length_incline_arcsec", "source", "flags"]
 IMAGES_HEADER = ["station", "image", "point", "a_deg", "e_deg", "u_px", "v_px", "sigma_u_px", "sigma_v_px",
                  "sigma_a_arcsec", "sigma_e_arcsec", "face"]
 SIGHTINGS_HEADER = ["station", "point", "a_deg", "e_deg", "sigma_a_arcsec", "sigma_e_arcsec", "face", "note"]
@@ -120,9 +123,21 @@ class Session:
         self.readings.extend(rec.readings)
         for g in rec.gaps:
             self.gaps.append(Gap(g.after_index + offset if g.after_index >= 0 else g.after_index, g.start_s, g.end_s,
-                                 g.n_missing, g.reasons))
+                                 g.n_missing, g.reasons, g.outage_s))
         if rec.stopped_early:
             self.stopped_early, self.stop_reason = True, rec.stop_reason
+
+    def flag_counts(self) -> dict[str, int]:
+        """How many readings carry each flag (AngleReading.flags), by flag."""
+        counts: dict[str, int] = {}
+        for r in self.readings:
+            for f in r.flags:
+                counts[f] = counts.get(f, 0) + 1
+        return dict(sorted(counts.items()))
+
+    def outages_s(self) -> list[float]:
+        """How long the device was gone [s], once per gap in which reads failed."""
+        return [g.outage_s for g in self.gaps if g.outage_s is not None]
 
     def interpolate(self, *, method: str = "linear", encoder_sigma_rad=0.0, time_sigma_s: float = 0.0):
         """Readings at the exposure times.  Returns (InterpolatedAngles for the usable exposures or None,
@@ -219,16 +234,22 @@ class Session:
             files.observations = write_text_atomic(out / "observations.toml",
                                                    "# Observation files of this session, for a project file\n"
                                                    + "\n".join(lines))
+        outages = [g.outage_s for g in self.gaps if g.outage_s is not None]
         info = {
             "schema": SESSION_SCHEMA, "station": self.station, "meta": _jsonable(self.meta),
             "counts": {"readings": len(self.readings), "gaps": len(self.gaps),
                        "missing_readings": sum((g.n_missing or 0) for g in self.gaps),
+                       "flagged_readings": sum(1 for r in self.readings if r.flags),
                        "exposures": len(self.exposures),
                        "exposures_used": sum(1 for _, s in status if s == "ok"),
                        "image_points": len(img_rows), "sightings": len(self.sightings)},
             "span_s": [self.readings[0].timestamp_s, self.readings[-1].timestamp_s] if self.readings else None,
             "gaps": [{"after_index": g.after_index, "start_s": g.start_s, "end_s": g.end_s,
-                      "n_missing": g.n_missing, "reasons": list(g.reasons)} for g in self.gaps],
+                      "n_missing": g.n_missing, "outage_s": g.outage_s, "reasons": list(g.reasons)}
+                     for g in self.gaps],
+            "device_gone": {"times": len(outages), "total_s": float(sum(outages)),
+                            "longest_s": max(outages, default=0.0)},
+            "flags": self.flag_counts(),
             "stopped_early": self.stopped_early, "stop_reason": self.stop_reason,
             "interpolation": {"method": method, "encoder_sigma_arcsec": _asec_pair(encoder_sigma_rad),
                               "time_sigma_s": time_sigma_s, "sigma_floor_px": sigma_floor_px},
@@ -294,7 +315,8 @@ def write_readings_csv(path, readings, comment: str | None = None) -> Path:
     for r in readings:
         ci, li = (None, None) if r.compensator is None else (_asec(r.compensator[0]), _asec(r.compensator[1]))
         rows.append([repr(float(r.timestamp_s)), _deg(r.a_rad), _deg(r.e_rad), r.face or "",
-                     "" if r.seq is None else int(r.seq), float(r.time_window_s), ci, li, r.source])
+                     "" if r.seq is None else int(r.seq), float(r.time_window_s), ci, li, r.source,
+                     " ".join(r.flags)])
     return write_csv(path, READINGS_HEADER, rows, comment)
 
 
@@ -308,7 +330,7 @@ def read_readings_csv(path) -> list[AngleReading]:
              Column("e", "angle", ("e",), True), Column("face", "text", ("face",)),
              Column("seq", "number", ("seq",)), Column("window", "number", ("window_s",)),
              Column("ci", "angle", ("cross_incline",)), Column("li", "angle", ("length_incline",)),
-             Column("source", "text", ("source",))])
+             Column("source", "text", ("source",)), Column("flags", "text", ("flags",))])
     ts, a, e = t.values("t"), t.values("a"), t.values("e")
     n = len(t)
     faces = t.cells("face") if t.has("face") else [""] * n
@@ -317,6 +339,7 @@ def read_readings_csv(path) -> list[AngleReading]:
     ci = t.values("ci", required=False) if t.has("ci") else np.full(n, np.nan)
     li = t.values("li", required=False) if t.has("li") else np.full(n, np.nan)
     src = t.cells("source") if t.has("source") else [""] * n
+    flags = t.cells("flags") if t.has("flags") else [""] * n
     out = []
     for k in range(n):
         face = faces[k].strip().lower() or None
@@ -325,8 +348,12 @@ def read_readings_csv(path) -> list[AngleReading]:
         if k and ts[k] <= ts[k - 1]:
             raise t.error(f"timestamps must increase; {ts[k]!r} follows {ts[k - 1]!r}", k, "t_s")
         comp = None if not (np.isfinite(ci[k]) and np.isfinite(li[k])) else (float(ci[k]), float(li[k]))
+        words = tuple(flags[k].split())
+        if not all(FLAG_NAME.fullmatch(w) for w in words):
+            raise t.error(f"flags must be words of letters, digits and '_' separated by spaces, got {flags[k]!r}",
+                          k, "flags")
         out.append(AngleReading(float(ts[k]), wrap_azimuth(a[k]), wrap_elevation(e[k]), face, comp, src[k],
-                                None if not np.isfinite(seq[k]) else int(seq[k]), float(win[k])))
+                                None if not np.isfinite(seq[k]) else int(seq[k]), float(win[k]), words))
     return out
 
 
@@ -389,7 +416,8 @@ def record_session(reader, *, station: str = "S1", n: int | None = None, duratio
                    exposure_mode: str = "thread", measure: Callable | None = None, method: str = "linear",
                    encoder_sigma_rad=0.0, time_sigma_s: float = 0.0, keep_images: bool = False,
                    progress: Callable[[str], None] | None = None, progress_every_s: float = 1.0,
-                   expected_period_s: float | None = None, image_prefix: str | None = None) -> tuple[Session, list]:
+                   expected_period_s: float | None = None, image_prefix: str | None = None,
+                   max_gap_s: float | None = 30.0) -> tuple[Session, list]:
     """Record ``reader`` for ``n`` readings or ``duration_s`` seconds, exposing ``camera`` meanwhile.
 
     ``duration_s`` is counted in the readings' own time base (from the first reading's timestamp), so a
@@ -403,7 +431,8 @@ def record_session(reader, *, station: str = "S1", n: int | None = None, duratio
     a status and not used.  measure(shot, a_rad, e_rad) -> list
     of ImagePointRecord (or objects with ``name``, ``uv_px``, ``sigma_px``) runs after the recording with
     the readings interpolated to the exposure (``method``, ``encoder_sigma_rad``, ``time_sigma_s``),
-    typically predicting where the targets are and measuring them there.  Returns (Session, shots) --
+    typically predicting where the targets are and measuring them there.  A device that goes away is
+    waited for up to ``max_gap_s`` seconds of wall time (see :func:`record_stream`).  Returns (Session, shots) --
     the shots only with ``keep_images`` (else an empty list).  Progress every ``progress_every_s``.
     """
     if camera is not None and (exposure_every is None) == (exposure_period_s is None):
@@ -448,8 +477,9 @@ def record_session(reader, *, station: str = "S1", n: int | None = None, duratio
             progress(f"{k} readings, {n_shots} exposures; a = {_deg(r.a_rad):.4f} deg, e = {_deg(r.e_rad):.4f} deg")
 
     def on_gap(g):
+        gone = "" if g.outage_s is None else f", device gone for {g.outage_s:.3g} s"
         progress(f"gap after reading {g.after_index}: {g.n_missing if g.n_missing is not None else '?'} missing"
-                 f" ({', '.join(g.reasons) or 'silence'})")
+                 f"{gone} ({', '.join(g.reasons) or 'silence'})")
 
     if camera is not None and exposure_period_s is not None and exposure_mode == "thread":
         thread = _CameraThread(camera, exposure_period_s, delay_s=min(0.5 * exposure_period_s, 0.05))
@@ -457,6 +487,7 @@ def record_session(reader, *, station: str = "S1", n: int | None = None, duratio
     try:
         rec = record_stream(reader, n, duration_s=duration_s, callback=on_reading,
                             expected_period_s=expected_period_s, on_gap=on_gap if progress else None,
+                            max_gap_s=max_gap_s,
                             clock=reading_clock if duration_s is not None else time.monotonic)
     finally:
         if thread is not None:
