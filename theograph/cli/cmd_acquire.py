@@ -306,8 +306,7 @@ def run(args):
     counts = {"readings": len(session.readings), "gaps": len(session.gaps), "exposures": len(session.exposures),
               "image_points": sum(len(e.points) for e in session.exposures), "sightings": len(session.sightings),
               "flagged_readings": sum(1 for r in session.readings if r.flags)}
-    outages = session.outages_s()
-    gone = {"times": len(outages), "total_s": float(sum(outages)), "longest_s": max(outages, default=0.0)}
+    gone = session.device_gone()
     if args.json:
         emit_json({"ok": True, "out": str(args.out), "device": args.device, "simulated": bool(args.simulate),
                    "counts": counts, "device_gone": gone, "flags": session.flag_counts(),
@@ -316,8 +315,8 @@ def run(args):
     else:
         say(args, f"{args.out}: {counts['readings']} readings ({counts['gaps']} gaps), {counts['exposures']} "
                   f"exposures with {counts['image_points']} image points, {counts['sightings']} sightings")
-        if outages:
-            say(args, f"device gone {len(outages)} time(s), {gone['total_s']:.3g} s in all (longest "
+        if gone["times"]:
+            say(args, f"device gone {gone['times']} time(s), {gone['total_s']:.3g} s in all (longest "
                       f"{gone['longest_s']:.3g} s)")
         if session.flag_counts():
             say(args, "flagged readings: " + ", ".join(f"{k} {v}" for k, v in session.flag_counts().items()))

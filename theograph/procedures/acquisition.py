@@ -135,9 +135,15 @@ class Session:
                 counts[f] = counts.get(f, 0) + 1
         return dict(sorted(counts.items()))
 
+    @property
     def outages_s(self) -> list[float]:
         """How long the device was gone [s], once per gap in which reads failed."""
         return [g.outage_s for g in self.gaps if g.outage_s is not None]
+
+    def device_gone(self) -> dict:
+        """``{'times', 'total_s', 'longest_s'}`` of :attr:`outages_s` (as written into session.json)."""
+        outages = self.outages_s
+        return {"times": len(outages), "total_s": float(sum(outages)), "longest_s": max(outages, default=0.0)}
 
     def interpolate(self, *, method: str = "linear", encoder_sigma_rad=0.0, time_sigma_s: float = 0.0):
         """Readings at the exposure times.  Returns (InterpolatedAngles for the usable exposures or None,
@@ -234,7 +240,6 @@ class Session:
             files.observations = write_text_atomic(out / "observations.toml",
                                                    "# Observation files of this session, for a project file\n"
                                                    + "\n".join(lines))
-        outages = [g.outage_s for g in self.gaps if g.outage_s is not None]
         info = {
             "schema": SESSION_SCHEMA, "station": self.station, "meta": _jsonable(self.meta),
             "counts": {"readings": len(self.readings), "gaps": len(self.gaps),
@@ -247,8 +252,7 @@ class Session:
             "gaps": [{"after_index": g.after_index, "start_s": g.start_s, "end_s": g.end_s,
                       "n_missing": g.n_missing, "outage_s": g.outage_s, "reasons": list(g.reasons)}
                      for g in self.gaps],
-            "device_gone": {"times": len(outages), "total_s": float(sum(outages)),
-                            "longest_s": max(outages, default=0.0)},
+            "device_gone": self.device_gone(),
             "flags": self.flag_counts(),
             "stopped_early": self.stopped_early, "stop_reason": self.stop_reason,
             "interpolation": {"method": method, "encoder_sigma_arcsec": _asec_pair(encoder_sigma_rad),
