@@ -129,6 +129,23 @@ class CalibrationCovariance:
             i += m.shape[0]
         return cls(labels, M)
 
+    def propagate(self, G: np.ndarray, labels=None) -> np.ndarray:
+        """``G Sigma G^T`` (N, r, r) for first-order sensitivities ``G`` (N, r, p) of r quantities over the
+        parameters ``labels`` (p,) (default: this covariance's own, in its order); parameters this
+        covariance does not list are taken as exact.  Sigma is used as it is (symmetrised), not through a
+        factor: a factor of a near-singular Sigma (tightly correlated parameters) would clip its
+        round-off-negative eigenvalues and move the result by more than the round-off."""
+        G = np.asarray(G, float)
+        S = 0.5 * (self.matrix + self.matrix.T)
+        if labels is not None:
+            pos = {lab: i for i, lab in enumerate(self.labels)}
+            loc = [k for k, lab in enumerate(labels) if lab in pos]
+            glob = [pos[labels[k]] for k in loc]
+            G, S = G[:, :, loc], S[np.ix_(glob, glob)]
+        n, r = G.shape[:2]
+        C = np.einsum("nik,njk->nij", (G.reshape(n * r, -1) @ S).reshape(n, r, -1), G)
+        return 0.5 * (C + np.swapaxes(C, 1, 2))
+
 
 def stations_from_calibration(cal, names=None, station_camera: dict | None = None):
     """Stations and their calibration covariance from a :class:`theograph.results.Calibration`
@@ -534,9 +551,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
-        # G Sigma G^T directly: a factor of Sigma (near-singular where parameters correlate tightly) would
-        # clip its round-off-negative eigenvalues and move the result by more than the round-off
-        Scal = 0.5 * (cc.matrix + cc.matrix.T)
+        n_cal = len(cc.labels)
     pts = np.full((T, 3), np.nan)
     cov_m = np.full((T, 3, 3), np.nan)
     cov_c = np.full((T, 3, 3), np.nan) if calibration == "propagate" else None
@@ -603,7 +618,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         cov_m[sl] = np.where(good[:, None, None], np.moveaxis(Ninv, 2, 0), np.nan)
         chi2[sl] = np.where(good, chi, np.nan)
         if calibration == "propagate":
-            Gs = np.zeros((n, 3, Scal.shape[0]))
+            Gs = np.zeros((n, 3, n_cal))
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
                     continue
@@ -628,9 +643,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 Gk = -np.stack([Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
                                 for i in range(3)])  # (3, p, n)
                 Gs[sel[:, None], :, glob[None, :]] += np.moveaxis(Gk, 2, 0).swapaxes(1, 2)
-            Mg = (Gs.reshape(3 * n, -1) @ Scal).reshape(n, 3, -1)
-            cc_ = np.einsum("nik,njk->nij", Mg, Gs)
-            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 1, 2))
+            cc_ = cc.propagate(Gs)
             cov_c[sl] = np.where(good[:, None, None], cc_, np.nan)
             if sens is not None:
                 sens[sl] = np.where(good[:, None, None], Gs, np.nan)
