@@ -24,7 +24,7 @@ _EXPORTS = {
     "read_recording": "readback", "Recording": "readback",
     "Style": "layers", "style_for": "layers", "log_world": "layers", "log_stations": "layers",
     "log_points": "layers", "log_rays": "layers", "log_images": "layers", "log_sensors": "layers",
-    "log_convergence": "layers", "log_trajectories": "layers", "log_summary": "layers",
+    "log_convergence": "layers", "log_direction_uncertainty": "layers", "log_trajectories": "layers", "log_summary": "layers",
 }
 
 __all__ = list(_EXPORTS)

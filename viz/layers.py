@@ -20,6 +20,10 @@ the layer is a time series, and returns the entity paths it wrote.  Entity paths
   timeline (solve: 'calibration', 'intersection' or 'adjustment');
 - ``world/trajectories/{T}/path``, ``.../position`` and ``.../ellipsoid`` on the ``time`` timeline
   (seconds), ``trajectories/{T}/sigma_max_mm``;
+- ``world/direction_uncertainty/{S}/{C}/{face}`` the direction-uncertainty map over the pointings (the
+  result's ``direction_uncertainty`` section) at the principal point: a dot per pointing on a sphere
+  about the station, coloured and sized by the major axis of its error ellipse (labels in arc seconds);
+  ``sensor/{C}/direction_uncertainty/{face}`` the map over the image at its pointing, the same way;
 - ``summary``: a markdown text of statistics, legend and scales.
 """
 
@@ -340,6 +344,61 @@ def log_sensors(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str
         paths.append(f"{base}/frame")
         paths += _log_2d(rec, base, im.uv_observed_px[sel], im.uv_reprojected_px[sel], im.flagged[sel],
                          im.face[sel], [f"{im.labels[i]}" for i in np.flatnonzero(sel)], style.residual_scale)
+    return paths
+
+
+def log_direction_uncertainty(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+    """The direction-uncertainty maps (see the module docstring): over the pointings as dots on a sphere
+    of a fifth of the scene's extent about each station (placed along the telescope's line of sight at
+    the readings), over the image as dots at the grid's pixels; colour (log scale over all maps) and size
+    by the major axis, the label gives major x minor in arc seconds."""
+    du = scene.direction_uncertainty.get("cameras") if scene.direction_uncertainty else None
+    if not du:
+        return []
+    faces = ("left", "right")
+    majors = [np.asarray(m[k][f]["major_arcsec"], float).ravel() for m in du.values() for k in ("image", "pointings")
+              for f in faces if f in m[k]]
+    lo, hi = C.sigma_range(np.concatenate(majors))
+    radius = 0.2 * scene.extent_m()
+    paths = []
+    for name, m in du.items():
+        st, cam = m.get("station"), m.get("camera")
+        if st not in scene.stations:
+            continue
+        pts = m["pointings"]
+        A, E = np.meshgrid(np.radians(pts["azimuth_deg"]), np.radians(pts["elevation_deg"]))
+        pixel = pts["pixels"][0]["name"]
+        for face in faces:
+            if face not in pts:
+                continue
+            a, e = (A.ravel(), E.ravel()) if face == "left" else (A.ravel() + np.pi, np.pi - E.ravel())
+            s = np.broadcast_to(scene.stations[st].params, (a.size, scene.stations[st].params.size))
+            los = world_from_telescope(s, a, e)[:, :, 2]
+            major = np.asarray(pts[face]["major_arcsec"], float)[0].ravel()
+            minor = np.asarray(pts[face]["minor_arcsec"], float)[0].ravel()
+            path = f"world/direction_uncertainty/{part(st)}/{part(cam)}/{face}"
+            rec.log(path, rr.Points3D(scene.stations[st].p_world_m + radius * los,
+                                      colors=C.sigma_colors(major, lo, hi),
+                                      radii=0.02 * radius * (0.3 + major / hi),
+                                      labels=[f"{pixel}, face {face}, A {np.degrees(x):.0f}° "
+                                              f"E {np.degrees(y):.0f}°: {p:.2f}\" x {q:.2f}\""
+                                              for x, y, p, q in zip(A.ravel(), E.ravel(), major, minor)]),
+                    static=True)
+            paths.append(path)
+        img = m["image"]
+        uu, vv = np.meshgrid(img["u_px"], img["v_px"])
+        width = float(m.get("image_size_px", [uu.max() + 1])[0])
+        for face in faces:
+            if face not in img:
+                continue
+            major = np.asarray(img[face]["major_arcsec"], float).ravel()
+            minor = np.asarray(img[face]["minor_arcsec"], float).ravel()
+            path = f"sensor/{part(cam)}/direction_uncertainty/{face}"
+            rec.log(path, rr.Points2D(np.column_stack([uu.ravel(), vv.ravel()]), colors=C.sigma_colors(major, lo, hi),
+                                      radii=0.015 * width * (0.3 + major / hi),
+                                      labels=[f"{p:.2f}\" x {q:.2f}\" (face {face})" for p, q in zip(major, minor)]),
+                    static=True)
+            paths.append(path)
     return paths
 
 

@@ -45,6 +45,7 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, style: layers.Style) -> lis
     paths += layers.log_rays(rec, scene, style)
     paths += layers.log_images(rec, scene, style)
     paths += layers.log_sensors(rec, scene, style)
+    paths += layers.log_direction_uncertainty(rec, scene, style)
     paths += layers.log_convergence(rec, scene)
     paths += layers.log_trajectories(rec, scene, style)
     paths += layers.log_summary(rec, scene, style)

@@ -300,6 +300,7 @@ class Scene:
     covariance_scaled: bool = False
     notes: list[str] = field(default_factory=list)
     source: str = ""
+    direction_uncertainty: dict = field(default_factory=dict)  # the result's section of that name
 
     @property
     def statistics(self) -> dict:
@@ -522,7 +523,8 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
     label = role if role in ("calibration", "intersection") else "adjustment"
     solve = Solve(label, stats, _convergence(data), source)
     scene = Scene(stations, cameras, points, mounts, solves=[solve], project=project_sec,
-                  covariance_scaled=scale != 1.0, notes=notes, source=source, families=_families(data))
+                  covariance_scaled=scale != 1.0, notes=notes, source=source, families=_families(data),
+                  direction_uncertainty=dict(data.get("direction_uncertainty") or {}))
     if obs is not None:
         _add_observations(scene, data, obs, w_tests)
     for s in scene.stations.values():
@@ -558,7 +560,8 @@ def merge(first: Scene, second: Scene) -> Scene:
                 trajectories=first.trajectories + second.trajectories, project=first.project or second.project,
                 families=first.families + second.families,
                 covariance_scaled=first.covariance_scaled, notes=first.notes + second.notes,
-                source=f"{first.source} + {second.source}")
+                source=f"{first.source} + {second.source}",
+                direction_uncertainty=first.direction_uncertainty or second.direction_uncertainty)
     out.images = _concat_tables(first.images, second.images, ImageTable, offset="image")
     out.sightings = _concat_tables(first.sightings, second.sightings, SightingTable)
     out.links = _concat_tables(first.links, second.links, LinkTable)

@@ -67,6 +67,8 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
         solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
                                           "hypothesis": built.starts.hypothesis, "restarts": restarts,
                                           "warnings": _start_warnings(built, restarts)}
+    if role == "calibration":
+        _add_direction_maps(solved, progress)
     if built.warnings:
         solved.data["warnings"] = list(built.warnings)
     if built.notes:
@@ -75,6 +77,30 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
             for n in built.notes:
                 progress("note: " + n)
     return solved
+
+
+def _add_direction_maps(solved: Solved, progress) -> None:
+    """The result's ``direction_uncertainty`` section (:mod:`theograph.direction_uncertainty`) for a
+    converged calibration whose cameras' parameters all have covariances; otherwise a note says why not."""
+    from theograph.direction_uncertainty import maps_section
+    from theograph.errors import TheographError
+
+    result = solved.result
+    if not result.converged or result.covariances is None or not solved.built.station_cameras:
+        return
+    if result.undetermined:
+        solved.data.setdefault("notes", []).append(
+            "no direction-uncertainty maps: some parameters are undetermined (held at their starting values)")
+        return
+    cams = solved.project.cameras
+    sizes = {n: (c.width_px, c.height_px) for n, c in cams.items() if c.width_px and c.height_px}
+    try:
+        solved.data["direction_uncertainty"] = maps_section(solved, sizes)
+    except TheographError as exc:
+        solved.data.setdefault("notes", []).append(f"no direction-uncertainty maps: {exc}")
+        return
+    if progress:
+        progress(f"direction-uncertainty maps of {len(solved.data['direction_uncertainty']['cameras'])} camera(s)")
 
 
 def _raise_with_starts(exc: Exception, built: Built):

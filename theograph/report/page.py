@@ -13,6 +13,7 @@ from pathlib import Path
 
 from theograph.errors import InputError
 from theograph.files.output import prepare_folder, write_text_atomic
+from theograph.report import maps as direction_maps
 from theograph.report import sections as S
 from theograph.report.content import Content, content_from_dict, load_content
 
@@ -72,7 +73,7 @@ footer { margin-top: 40px; color: var(--muted); font-size: 12px; border-top: 1px
 
 SECTIONS = (("summary", "Summary"), ("starting", "Starting values"), ("statistics", "Statistics"),
             ("observability", "Observability"),
-            ("parameters", "Parameters"), ("points", "Points"), ("residuals", "Residuals per station"),
+            ("parameters", "Parameters"), ("direction-maps", "Direction uncertainty"), ("points", "Points"), ("residuals", "Residuals per station"),
             ("images", "Per image"), ("blunders", "Blunder list"), ("iterations", "Iteration log"))
 
 
@@ -86,9 +87,11 @@ def render_html(content: Content, options: S.Options | None = None) -> str:
     if o.max_blunders < 0:
         raise InputError(f"the number of listed blunders must be >= 0, got {o.max_blunders}")
     test = S.global_test(content, o)
-    body = [S.header(content, o, test), S.contents(list(SECTIONS)), S.summary(content, o),
+    maps = direction_maps.section(content, o)
+    listed = [s for s in SECTIONS if s[0] != "direction-maps" or maps]
+    body = [S.header(content, o, test), S.contents(listed), S.summary(content, o),
             S.starting(content, o), S.statistics(content, o, test), S.observability(content, o), S.parameters(content, o),
-            S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
+            maps, S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
             S.iterations(content, o)]
     version = content.data.get("theograph_version", "")
     foot = (f"<footer>Written by theograph {S.e(version)} from {S.e(str(content.path))} "
