@@ -21,10 +21,10 @@ An error ellipse is given by its semi-axes (1 sigma, ``major`` >= ``minor``) and
 its major axis from the horizontal towards up.  A horizontal angle at elevation ``el`` is the horizontal
 component over ``cos(el)``.
 
-:func:`maps_section` makes the result file's ``direction_uncertainty`` section (schema
-:data:`SCHEMA`, described in docs/report.md): for every camera on its station, the ellipses over an image
-grid at one pointing and over a grid of pointings (azimuth x elevation readings) at chosen pixels, in
-both faces (face right reads A + 180 deg, 180 deg - E).
+:func:`maps_section` makes the result file's ``direction_uncertainty`` section (schema :data:`SCHEMA`,
+described in docs/direction-uncertainty.md): for every camera on its station, the ellipses over an image
+grid at one pointing and over a grid of pointings (azimuth x elevation readings) at chosen pixels, in both
+faces (face right reads A + 180 deg, 180 deg - E).
 """
 
 from __future__ import annotations

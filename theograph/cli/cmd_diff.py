@@ -16,7 +16,7 @@ def register(subparsers) -> None:
                     "difference, a chi-square test of all common parameters (degrees of freedom, p-value), and\n"
                     "the difference of the world direction measured at a pixel over the image and over a grid\n"
                     "of pointings, in arc seconds, with its ratio to the sigma of the difference.  Angles are\n"
-                    "shown in arc seconds, lengths in mm, pixels in px.  See docs/report.md.",
+                    "shown in arc seconds, lengths in mm, pixels in px.  See docs/direction-uncertainty.md.",
         epilog="exit codes: 0 compared (whatever the test says), 2 a missing or invalid result file, or two\n"
                "              files with no estimated parameter in common\n"
                "example:\n  theograph diff lab/calibration.json field/calibration.json --html diff.html")

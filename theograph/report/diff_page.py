@@ -63,7 +63,7 @@ def render_diff_html(doc: dict) -> str:
                      (_num(p["sigma_difference"], 4 if not su else 2) + su) if p["sigma_difference"] is not None
                      else "n/a", _num(p["ratio"], 2)])
     body = [f"<header><h1>{e(title)}</h1><p class=\"subtitle\">b \u2212 a for the parameters both calibrations "
-            "estimate, and the difference of the world direction measured at a pixel. See docs/report.md.</p>"
+            "estimate, and the difference of the world direction measured at a pixel. See docs/direction-uncertainty.md.</p>"
             "</header>",
             _kv([("a", e(doc["a"])), ("b", e(doc["b"])), ("covariances", e(t["covariance"]))]), verdict,
             "<h2>Parameters</h2>",

@@ -153,7 +153,7 @@ def section(c, o) -> str:
            'readings and the pixel are taken as exact, so a single measurement adds its own reading and pixel noise. '
            'Cells hold the major semi-axis in arc seconds; the ellipse in a cell shows its shape and orientation '
            '(up in the cell is up on the sphere). Calibration errors are common to every measurement: unlike '
-           'noise, they do not average out over repeated measurements. See docs/report.md.</p>']
+           'noise, they do not average out over repeated measurements. See docs/direction-uncertainty.md.</p>']
     for n in du.get("notes") or []:
         out.append(f'<p class="note">{e(n)}</p>')
     for k, (name, cam) in enumerate(du["cameras"].items()):
