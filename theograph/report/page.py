@@ -73,8 +73,9 @@ footer { margin-top: 40px; color: var(--muted); font-size: 12px; border-top: 1px
 
 SECTIONS = (("summary", "Summary"), ("starting", "Starting values"), ("statistics", "Statistics"),
             ("observability", "Observability"),
-            ("parameters", "Parameters"), ("direction-maps", "Direction uncertainty"), ("points", "Points"), ("residuals", "Residuals per station"),
-            ("images", "Per image"), ("blunders", "Blunder list"), ("iterations", "Iteration log"))
+            ("parameters", "Parameters"), ("points", "Points"), ("residuals", "Residuals per station"),
+            ("images", "Per image"), ("blunders", "Blunder list"), ("direction-maps", "Direction uncertainty"),
+            ("iterations", "Iteration log"))
 
 
 def render_html(content: Content, options: S.Options | None = None) -> str:
@@ -91,8 +92,8 @@ def render_html(content: Content, options: S.Options | None = None) -> str:
     listed = [s for s in SECTIONS if s[0] != "direction-maps" or maps]
     body = [S.header(content, o, test), S.contents(listed), S.summary(content, o),
             S.starting(content, o), S.statistics(content, o, test), S.observability(content, o), S.parameters(content, o),
-            maps, S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
-            S.iterations(content, o)]
+            S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
+            maps, S.iterations(content, o)]
     version = content.data.get("theograph_version", "")
     foot = (f"<footer>Written by theograph {S.e(version)} from {S.e(str(content.path))} "
             f"(schema {S.e(content.data.get('schema', ''))}). Frames, units and signs: docs/conventions.md; "
