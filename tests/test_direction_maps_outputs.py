@@ -32,7 +32,7 @@ def test_calibration_json_holds_the_maps_of_every_camera(demo):
             major = np.array(cam["image"][face]["major_arcsec"])
             minor = np.array(cam["image"][face]["minor_arcsec"])
             assert major.shape == (7, 9) and np.all(major >= minor) and np.all(minor > 0)
-            assert np.array(cam["pointings"][face]["orientation_deg"]).shape == (5, 9, 12)
+            assert np.array(cam["pointings"][face]["orientation_deg"]).shape == (5, 7, 8)
         # the station's orientation sigma is a floor of the horizontal uncertainty at the horizon
         st = cam["station"]
         sigma_or = data["stations"][st]["parameters"]["orientation"]["sigma_arcsec"]
@@ -77,4 +77,4 @@ def test_recording_has_the_map_layers(demo):
     pos = rec.values("/world/direction_uncertainty/S1/C1/left", "Points3D:positions").reshape(-1, 3)
     centre = np.array([data["stations"]["S1"]["parameters"][k]["value"] for k in ("x", "y", "z")])
     r = np.linalg.norm(pos - centre, axis=1)
-    assert len(pos) == 9 * 12 and np.allclose(r, r[0])  # on a sphere about the station
+    assert len(pos) == 7 * 8 and np.allclose(r, r[0])  # on a sphere about the station

@@ -55,8 +55,8 @@ class MapSettings:
 
     pointing_deg: tuple[float, float] = (0.0, 0.0)
     image_grid: tuple[int, int] = (9, 7)
-    azimuth_deg: tuple[float, ...] = tuple(float(a) for a in range(0, 360, 30))
-    elevation_deg: tuple[float, ...] = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
+    azimuth_deg: tuple[float, ...] = tuple(float(a) for a in range(0, 360, 45))
+    elevation_deg: tuple[float, ...] = (-40.0, -20.0, 0.0, 20.0, 40.0, 60.0, 80.0)
     pixels: tuple | None = None
 
     def __post_init__(self):
