@@ -101,3 +101,21 @@ def test_cli_bad_input_is_exit_2(files, tmp_path, capsys):
         assert err.startswith("theograph: error:") and "Traceback" not in err and err.count("\n") == 1, err
         assert str(path.name) in err or "in common" in err, err
         assert not (tmp_path / f"{what}.html").exists()
+
+
+def test_a_missing_covariance_is_noted_and_no_test_is_made(files, tmp_path, capsys):
+    a, b, _ = files
+    data = json.loads(b.read_text())
+    data.pop("joint_covariance")
+    data["covariance"] = {}
+    for entry in data["cameras"]["C1"]["parameters"].values():
+        entry["sigma"] = None
+    (tmp_path / "bare.json").write_text(json.dumps(data))
+    d = diff_calibrations(a, tmp_path / "bare.json")
+    assert d.chi2 is None and d.p_value is None
+    text = " ".join(d.notes)
+    assert "no joint covariance" in text and "no chi-square test" in text and "C1.focal_px" in text
+    assert main(["diff", str(a), str(tmp_path / "bare.json"), "--html", str(tmp_path / "bare.html"), "-q"]) == 0
+    assert "No chi-square test" in (tmp_path / "bare.html").read_text()
+    out = capsys.readouterr().out
+    assert "Note: " in out and "n/a" in out

@@ -195,6 +195,10 @@ def diff_calibrations(path_a, path_b, settings: MapSettings = MapSettings()) -> 
                          f"{', '.join(cal_a.cameras) or 'none'} against {', '.join(cal_b.cameras) or 'none'}): "
                          "are they calibrations of the same instrument?")
     notes: list[str] = []
+    one = [lab for lab in ea if lab in eb and lab not in common and (ea[lab][3] == "fixed") != (eb[lab][3] == "fixed")]
+    if one:
+        notes.append(f"{len(one)} parameter(s) estimated in one calibration and fixed in the other are not compared: "
+                     f"{', '.join(one[:8])}{' ...' if len(one) > 8 else ''}")
     for lab in common:
         if ea[lab][2] != eb[lab][2]:
             raise InputError(f"{lab} is in {ea[lab][2]!r} in {path_a} but in {eb[lab][2]!r} in {path_b}")
