@@ -41,7 +41,10 @@ def test_demo_end_to_end(tmp_path, capsys):
         assert Path(f).is_file(), f
     names = {Path(f).name for f in s["files"]}
     assert {"project.toml", "calibration.json", "intersection.json", "intersection.csv", "estimates.csv",
-            "points.csv", "residuals.csv", "targets_points.csv"} <= names
+            "points.csv", "residuals.csv", "targets_points.csv", "calibration.html", "intersection.html"} <= names
+    # the two report pages side by side, each titled with what it is
+    for page, title in (("calibration", "Calibration of demo"), ("intersection", "Intersection of demo")):
+        assert f"<title>{title}</title>" in (tmp_path / "report" / f"{page}.html").read_text(encoding="utf-8")
     # the calibration file is a calibration for a later job, with each station's camera
     c = load_calibration(tmp_path / "calibration.json")
     assert {s: c.station_cameras(s) for s in c.stations} == {"S1": ["C1"], "S2": ["C2"], "S3": ["C3"]}

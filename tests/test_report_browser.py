@@ -55,16 +55,22 @@ def screenshot(page, png, height, profile) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def demo_page(tmp_path_factory):
+def demo_pages(tmp_path_factory):
     d = tmp_path_factory.mktemp("demo")
-    cal, _ = demo_results(d / "run")
-    return json.loads(cal.read_text()), write_report(cal, d / "report")
+    cal, ix = demo_results(d / "run")
+    return {"calibration": (json.loads(cal.read_text()), write_report(cal, d / "report")),
+            "intersection": (json.loads(ix.read_text()), write_report(ix, d / "report"))}
+
+
+@pytest.fixture(scope="module")
+def demo_page(demo_pages):
+    return demo_pages["calibration"]
 
 
 def test_the_rendered_page_shows_parameters_values_and_the_observability_sentence(demo_page, tmp_path):
     data, page = demo_page
     text = page_text(dump_dom(page, tmp_path / "profile"))
-    assert "Adjustment report: demo" in text
+    assert "Calibration of demo" in text
     for s, entry in data["stations"].items():
         assert f"Station {s} (cameras {', '.join(entry['cameras'])})" in text
     for c, entry in data["cameras"].items():
@@ -157,3 +163,25 @@ def test_the_screenshot_is_not_blank_and_the_residual_plots_are_drawn(demo_page,
         # Hundreds of observations per station, markers of radius 2.2 px: far more than 150 pixels unless
         # the points are missing (overlaps reduce the count, but not by that much).
         assert markers > 150, f"residual plot at ({x}, {y}) has only {markers} marker pixels"
+
+
+def test_the_rendered_intersection_page_shows_targets_ellipsoids_and_residual_plots(demo_pages, tmp_path):
+    data, page = demo_pages["intersection"]
+    dom = dump_dom(page, tmp_path / "profile")
+    text = page_text(dom)
+    assert "Intersection of demo" in text and "calibration uncertainty propagated" in text
+    rows = {r[0]: r for r in table_rows(dom, "targets")}
+    for t in data["intersection"]["targets"]:
+        assert rows[t["name"]][5] == " / ".join(f"{1000 * s:.2f}" for s in t["sigma_m"])
+        assert rows[t["name"]][6] == " / ".join(f"{1000 * s:.2f}" for s in t["sigma_measurement_m"])
+    img = screenshot(page, tmp_path / "page.png", 6000, tmp_path / "profile")
+    # per station the residual scatter and the residuals in the image, framed in FRAME_COLOR ...
+    frames = _frames(img, FRAME_COLOR)
+    assert len(frames) == 2 * len(data["stations"]), frames
+    # ... and framed in #333333 the plan view and three panels per target's ellipsoid, each with its outlines
+    panels = _frames(img, "#333333")
+    assert len(panels) == 1 + 3 * len(data["intersection"]["targets"]), panels
+    for x, y, w, h in panels[1:]:
+        inner = img[y + 3:y + h - 3, x + 3:x + w - 3].astype(int)
+        coloured = (inner.max(axis=2) - inner.min(axis=2)) > 60  # the blue and red strokes, not grey or white
+        assert coloured.sum() > 100, f"ellipsoid panel at ({x}, {y}) shows no outline"

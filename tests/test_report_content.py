@@ -491,9 +491,108 @@ def test_multi_station_report_has_a_section_per_station_with_its_residuals(tmp_p
         assert f"Station {s}: images" in text
         assert f"{len(rows)} observations \u00b7 RMS residual {rms:.3g} px" in text
     assert "local east-north-up frame at origin (116.3913, 39.9075, 45) in EPSG:4326" in text
-    ix_page = write_report(ix, tmp_path / "report").read_text(encoding="utf-8")
-    assert ix_page.count("<ellipse") == len(json.loads(ix.read_text())["points"])
-    assert "No station or camera parameter was estimated" in page_text(ix_page)
+    assert "<title>Calibration of demo</title>" in page and "<h1>Calibration of demo</h1>" in page
+
+
+# ----------------------------------------------------------------------------------- the intersection page
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    return demo_results(tmp_path_factory.mktemp("demo"))
+
+
+def _cells(markup: str, cls: str) -> dict[str, list[str]]:
+    return {r[0]: r for r in table_rows(markup, cls)}
+
+
+def test_the_intersection_page_gives_each_target_its_coordinates_and_both_sigmas(demo, tmp_path):
+    _, ix = demo
+    data = json.loads(ix.read_text())
+    page = write_report(ix, tmp_path / "report").read_text(encoding="utf-8")
+    assert "<title>Intersection of demo</title>" in page and "<h1>Intersection of demo</h1>" in page
+    text = page_text(page)
+    for heading in ("Summary", "Targets", "Error ellipses and ellipsoids", "Residuals per station"):
+        assert f"{heading}</h2>" in page
+    assert "Parameters</h2>" not in page and "Iteration log" not in page  # not the calibration's sections
+    assert "calibration uncertainty propagated" in text
+    rows = _cells(page, "targets")
+    k3 = math.sqrt(scipy.stats.chi2.ppf(0.95, 3))
+    assert set(rows) == {t["name"] for t in data["intersection"]["targets"]}
+    for t in data["intersection"]["targets"]:
+        r = rows[t["name"]]
+        assert r[1] == ",".join(t["stations"])
+        assert [float(v.replace("\u2212", "-")) for v in r[2:5]] == pytest.approx(t["xyz_m"], abs=5e-5)
+        prop = [float(v) for v in r[5].split(" / ")]
+        negl = [float(v) for v in r[6].split(" / ")]
+        assert prop == pytest.approx([1000 * s for s in t["sigma_m"]], abs=0.006)
+        assert negl == pytest.approx([1000 * s for s in t["sigma_measurement_m"]], abs=0.006)
+        assert all(p > n for p, n in zip(prop, negl))  # the calibration adds to every sigma
+        growth = max(a / b for a, b in zip(t["sigma_m"], t["sigma_measurement_m"])) - 1
+        assert r[7] == f"+{100 * growth:.0f} %"
+        axes = k3 * np.sqrt(np.linalg.eigvalsh(np.asarray(t["cov_m2"])))[::-1] * 1000
+        assert [float(v) for v in r[8].split(" / ")] == pytest.approx(axes, rel=0.006)
+        assert r[9] == f"{t['chi2']:.3g} / {t['dof']}" and r[10] == "yes"
+    # one plan view with an ellipse per target, one ellipsoid figure per target (3 panels, 2 outlines each)
+    assert page.count("<ellipse") == len(rows)
+    assert page.count('class="plot ellipsoid"') == len(rows)
+    drawn = section_of(page, "ellipses", "residuals")
+    assert len(re.findall(r'<path d="M[^"]*"[^>]*stroke-dasharray="5,3"', drawn)) == 3 * len(rows)  # neglected
+    assert len(re.findall(r'<path d="M[^"]*"[^>]*stroke-width="1.4"/>', drawn)) == 3 * len(rows)  # propagated
+
+
+def test_the_intersection_page_lists_every_residual_per_station(demo, tmp_path):
+    _, ix = demo
+    data = json.loads(ix.read_text())
+    page = write_report(ix, tmp_path / "report").read_text(encoding="utf-8")
+    res = data["residuals"][0]
+    rec = data["observations"]["families"][0]
+    listed = table_rows(page, "ixresiduals")
+    assert len(listed) == len(res["labels"])
+    by_label = {r[1]: r for r in listed}
+    for i, lab in enumerate(res["labels"]):
+        r = by_label[lab]
+        assert r[0] == res["target_epoch"][i]
+        du, dv = (float(v.replace("\u2212", "-")) for v in r[2:4])
+        assert (du, dv) == pytest.approx(res["raw"][i], rel=5e-3, abs=1e-6)  # 3 significant digits
+    for s in data["stations"]:
+        n = sum(1 for x in rec["station"] if x == s)
+        assert f"Station {s}: every residual (targets)" in page_text(page)
+        assert f"Station {s}: targets" in page_text(page) and f"{n} observations" in page_text(page)
+
+
+def test_an_intersection_that_neglected_the_calibration_says_so(demo, tmp_path):
+    from theograph.cli import main
+
+    cal, ix = demo
+    project = json.loads(ix.read_text())["project"]["file"]
+    assert main(["intersect", project, "--calibration", str(cal), "--out", str(tmp_path / "n"), "-q",
+                 "--calibration-uncertainty", "neglect"]) == 0
+    page = write_report(tmp_path / "n" / "intersection.json", tmp_path / "r").read_text(encoding="utf-8")
+    assert "calibration uncertainty neglected" in page_text(page)
+    assert all(r[5] == "\u2014" and r[7] == "\u2014" for r in table_rows(page, "targets"))
+    assert "stroke-dasharray" not in page.split('id="ellipses"')[1].split('id="residuals"')[0]
+
+
+def test_a_malformed_intersection_section_names_the_field(demo, tmp_path):
+    _, ix = demo
+    data = json.loads(ix.read_text())
+    data["intersection"]["targets"][2]["cov_m2"] = [[1.0, 0.0], [0.0, 1.0]]
+    with pytest.raises(FileFormatError, match=r"intersection\.targets\[2\]\.cov_m2': expected shape \(3, 3\)"):
+        write_report(write_json_atomic(tmp_path / "bad.json", data), tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_ellipsoid_outline_is_the_marginal_ellipse_at_the_chi_square_3_quantile():
+    from theograph.report import svg
+
+    cov = np.array([[9.0, 2.0], [2.0, 4.0]])
+    k = math.sqrt(scipy.stats.chi2.ppf(0.95, 3))
+    m = svg._Map((-10.0, 10.0), (-10.0, 10.0), (50.0, 20.0, 120.0, 120.0))
+    pts = np.array([[float(v) for v in p.split(",")] for p in re.findall(r"[ML]([\d.\-]+,[\d.\-]+)",
+                                                                           svg._ellipse_path(m, cov, k))])
+    xy = np.column_stack([(pts[:, 0] - m.ox) / m.scale, (m.oy - pts[:, 1]) / m.scale])  # y up
+    q = np.einsum("ni,ij,nj->n", xy, np.linalg.inv(cov), xy)
+    assert q == pytest.approx(k**2, rel=2e-3)  # on the ellipse (to the path's 0.01 px rounding)
+    assert xy[:, 0].max() == pytest.approx(k * 3.0, rel=2e-3)  # its extent in x is k sigma_x
 
 
 # ----------------------------------------------------------------------------------- errors, writing
@@ -546,7 +645,7 @@ def test_command_line(example, tmp_path, capsys):
     assert main(["report", str(path), "--out", str(tmp_path / "r"), "--json", "-q"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["ok"] and Path(out["reports"][0]["report"]) == tmp_path / "r" / "calibration.html"
-    assert "Adjustment report" in (tmp_path / "r" / "calibration.html").read_text(encoding="utf-8")
+    assert "<title>Adjustment of single station" in (tmp_path / "r" / "calibration.html").read_text(encoding="utf-8")
     data = json.loads(Path(path).read_text())
     del data["points"]
     bad = write_json_atomic(tmp_path / "bad.json", data)

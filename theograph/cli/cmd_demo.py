@@ -13,12 +13,13 @@ def register(subparsers) -> None:
         formatter_class=HelpFormatter,
         description="Simulate field data of three theodolite-cameras around a target volume, calibrate every\n"
                     "station from surveyed control points, intersect eight targets with the calibrated\n"
-                    "stations, write the results (JSON, CSV; HTML report and rerun recording when installed)\n"
+                    "stations, write the results (JSON, CSV; HTML reports of the calibration and the\n"
+                    "intersection and a rerun recording when installed)\n"
                     "and compare everything with the simulation's truth.  Takes a few seconds.",
         epilog="example:\n  theograph demo --out demo-output")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
-    p.add_argument("--no-extras", action="store_true", help="skip the HTML report and the 3-D recording")
+    p.add_argument("--no-extras", action="store_true", help="skip the HTML reports and the 3-D recording")
     add_output_options(p)
     p.set_defaults(func=run)
 

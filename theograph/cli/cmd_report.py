@@ -14,8 +14,11 @@ def register(subparsers) -> None:
         description="Write one self-contained HTML page per result file (schema theograph.result/2):\n"
                     "project summary, parameter tables with sigmas and units, statistics and the global\n"
                     "test, observability findings, residual plots per station and per image, error\n"
-                    "ellipses of points, the blunder list and the iteration log.  The page needs no\n"
-                    "network and no scripts; open it in any browser.  See docs/report.md.",
+                    "ellipses of points, the blunder list and the iteration log.  An intersection result\n"
+                    "(theograph intersect) gets its own page: per target the coordinates, sigmas with the\n"
+                    "calibration's uncertainty neglected and propagated, error ellipses and ellipsoids, and\n"
+                    "the residuals per station.  The page needs no network and no scripts; open it in any\n"
+                    "browser.  See docs/report.md.",
         epilog="exit codes: 0 written, 2 missing or invalid result file (the message names file and field)\n"
                "examples:\n"
                "  theograph report results/calibration.json --out results/report\n"

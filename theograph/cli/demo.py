@@ -8,7 +8,8 @@
    batched forward intersection (:mod:`theograph.project.intersection`), the calibration's uncertainty
    propagated into the targets' covariances (and reported beside the measurement-only sigmas);
 4. write the results (``calibration.json``, ``intersection.json``, CSV tables) and, when the report and
-   visualisation modules are installed, an HTML report and a rerun recording;
+   visualisation modules are installed, the HTML reports of both (``report/calibration.html``,
+   ``report/intersection.html``) and a rerun recording;
 5. compare everything with the simulation's truth, and test the target errors against the neglected and
    the propagated covariances (chi-square over all targets, their common calibration errors included).
 """
@@ -131,9 +132,9 @@ def _optional_outputs(out: Path, calibration_json: Path, intersection_json: Path
         try:
             import theograph.report as report
 
-            progress("writing the HTML report")
-            written = report.write_report(calibration_json, out / "report")
-            files.append(Path(written) if written else out / "report")
+            progress("writing the HTML reports (calibration and intersection)")
+            for result in (calibration_json, intersection_json):
+                files.append(Path(report.write_report(result, out / "report")))
         except OutputError:  # a folder that cannot take the files fails the demo, as for the others
             raise
         except Exception as exc:  # an optional extra must not fail the demo

@@ -1,5 +1,8 @@
 """The report page: one self-contained HTML file (inline CSS and SVG, no scripts, no external assets).
 
+A calibration (or any adjustment) result gets the sections of :mod:`theograph.report.sections`; an
+intersection result (with an ``intersection`` section) its own page (:mod:`theograph.report.intersection`).
+
 :func:`render_html` turns checked :class:`~theograph.report.content.Content` into the page text;
 :func:`write_report` reads a result file (or takes a result dictionary or a solve), renders it completely
 in memory and only then writes it atomically (temporary file in the target directory + ``os.replace``), so
@@ -13,6 +16,7 @@ from pathlib import Path
 
 from theograph.errors import InputError
 from theograph.files.output import prepare_folder, write_text_atomic
+from theograph.report import intersection
 from theograph.report import sections as S
 from theograph.report.content import Content, content_from_dict, load_content
 
@@ -64,6 +68,7 @@ ul.findings li { margin: 4px 0 8px; }
 .figs { display: flex; flex-wrap: wrap; gap: 14px; align-items: flex-start; }
 figure { margin: 0; border: 1px solid var(--rule); border-radius: 4px; padding: 4px; background: #fff; }
 svg { max-width: 100%; height: auto; display: block; }
+.wide { overflow-x: auto; }
 .iters { max-height: 420px; overflow: auto; }
 footer { margin-top: 40px; color: var(--muted); font-size: 12px; border-top: 1px solid var(--rule);
          padding-top: 8px; }
@@ -85,18 +90,21 @@ def render_html(content: Content, options: S.Options | None = None) -> str:
         raise InputError(f"the test level alpha must be between 0 and 1, got {o.alpha!r}")
     if o.max_blunders < 0:
         raise InputError(f"the number of listed blunders must be >= 0, got {o.max_blunders}")
-    test = S.global_test(content, o)
-    body = [S.header(content, o, test), S.contents(list(SECTIONS)), S.summary(content, o),
-            S.starting(content, o), S.statistics(content, o, test), S.observability(content, o), S.parameters(content, o),
-            S.points(content, o), S.residuals(content, o), S.images(content, o), S.blunders(content, o),
-            S.iterations(content, o)]
+    if intersection.is_intersection(content.data):
+        body = intersection.body(content, o)
+    else:
+        test = S.global_test(content, o)
+        body = [S.header(content, o, test), S.contents(list(SECTIONS)), S.summary(content, o),
+                S.starting(content, o), S.statistics(content, o, test), S.observability(content, o),
+                S.parameters(content, o), S.points(content, o), S.residuals(content, o), S.images(content, o),
+                S.blunders(content, o), S.iterations(content, o)]
     version = content.data.get("theograph_version", "")
     foot = (f"<footer>Written by theograph {S.e(version)} from {S.e(str(content.path))} "
             f"(schema {S.e(content.data.get('schema', ''))}). Frames, units and signs: docs/conventions.md; "
             "this page: docs/report.md.</footer>")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-            f"<title>Adjustment report: {S.e(content.name)}</title><style>{CSS}</style></head><body><main>"
+            f"<title>{S.e(S.page_title(content))}</title><style>{CSS}</style></head><body><main>"
             + "\n".join(body) + foot + "</main></body></html>\n")
 
 

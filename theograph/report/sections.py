@@ -88,6 +88,16 @@ def _inline_svg(svg_text: str, prefix: str) -> str:
 
 
 # ----------------------------------------------------------------------------------- header and summary
+_ROLE_TITLES = {"calibration": "Calibration", "intersection": "Intersection"}
+
+
+def page_title(c: Content) -> str:
+    """What the page is: 'Calibration of <project>', 'Intersection of <project>' or, for a result of another
+    role (a network adjustment), 'Adjustment of <project>'."""
+    role = "intersection" if isinstance(c.data.get("intersection"), dict) else c.project.get("role")
+    return f"{_ROLE_TITLES.get(role, 'Adjustment')} of {c.name}"
+
+
 def header(c: Content, o: Options, test) -> str:
     s0 = c.statistics.get("sigma0")
     conv = c.solver.get("converged")
@@ -107,7 +117,7 @@ def header(c: Content, o: Options, test) -> str:
     desc = c.project.get("description")
     role = c.project.get("role")
     sub = " \u00b7 ".join(x for x in (e(desc) if desc else "", f"role: {e(role)}" if role else "") if x)
-    return (f'<header><h1>Adjustment report: {e(c.name)}</h1>'
+    return (f'<header><h1>{e(page_title(c))}</h1>'
             + (f'<p class="subtitle">{sub}</p>' if sub else "")
             + '<p class="chips">' + "".join(f'<span class="chip {k}">{e(t)}</span>' for k, t in chips) + "</p>"
             + "</header>")

@@ -336,3 +336,55 @@ def _length_text(m: float) -> str:
     if m >= 1e-3:
         return f"{_tick_text(float(from_internal(m, 'mm')))} mm"
     return f"{_tick_text(float(from_internal(m, 'um')))} \u00b5m"
+
+
+def _ellipse_path(m: _Map, cov2: np.ndarray, k: float, n: int = 72) -> str:
+    """The SVG path of the ellipse ``x^T cov2^-1 x = k^2`` around the origin (``cov2`` (2, 2) in the
+    plot's units squared)."""
+    w, V = np.linalg.eigh(0.5 * (cov2 + cov2.T))
+    t = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    xy = (V * (k * np.sqrt(np.clip(w, 0.0, None)))) @ np.vstack([np.cos(t), np.sin(t)])
+    px, py = m.x(xy[0]), m.y(xy[1])
+    return "M" + " L".join(f"{_t(a)},{_t(b)}" for a, b in zip(px, py)) + " Z"
+
+
+def ellipsoid_projections(cov_mm2: list[tuple[str, np.ndarray, str, str]], *, k: float, title: str,
+                          clip_id: str, panel: float = 124.0) -> str:
+    """A 3-D confidence ellipsoid seen along the three axes: panels x-y (plan), x-z and y-z.
+
+    ``cov_mm2`` lists (label, covariance (3, 3) in mm^2 of the world frame x east, y north, z up, colour,
+    dash pattern or ''); every ellipsoid is drawn around the origin (the estimate) as its three projections,
+    whose outlines are the ellipses of the 2 x 2 marginal covariances scaled by ``k`` (sqrt of the
+    chi-square quantile with 3 degrees of freedom at the confidence level: the shadow of the ellipsoid).
+    All three panels share one scale, in mm, so the extents compare."""
+    pairs = ((0, 1, "x (east)", "y (north)"), (0, 2, "x (east)", "z (up)"), (1, 2, "y (north)", "z (up)"))
+    ext = max((k * math.sqrt(max(float(c[i, i]), 0.0)) for _, c, _, _ in cov_mm2 for i in range(3)
+               if np.all(np.isfinite(c))), default=1.0)
+    lim = 1.15 * (ext if ext > 0 else 1.0)
+    ticks = nice_ticks(-lim, lim, 5)
+    left, top, gap = 52.0, 26.0, 50.0
+    width = left + 3 * panel + 2 * gap + 10
+    height = top + panel + 62
+    out = _open(width, height, title, "plot ellipsoid")
+    out.append(_title(title, width))
+    for j, (a, b, xl, yl) in enumerate(pairs):
+        m = _Map((-lim, lim), (-lim, lim), (left + j * (panel + gap), top, panel, panel))
+        out += _axes(m, ticks, ticks, f"{xl} [mm]", f"{yl} [mm]", f"{clip_id}{j}")
+        out.append(f'<g clip-path="url(#{clip_id}{j})">')
+        for _, c, col, dash in cov_mm2:
+            if not np.all(np.isfinite(c)):
+                continue
+            d = f' stroke-dasharray="{dash}"' if dash else ""
+            out.append(f'<path d="{_ellipse_path(m, c[np.ix_((a, b), (a, b))], k)}" fill="{col}" '
+                       f'fill-opacity="0.08" stroke="{col}" stroke-width="1.4"{d}/>')
+        out.append(f'<circle cx="{_t(float(m.x(0.0)))}" cy="{_t(float(m.y(0.0)))}" r="2" fill="#222"/></g>')
+        out.append(_frame(m, "#333333"))
+    x = left
+    for label, _, col, dash in cov_mm2:
+        d = f' stroke-dasharray="{dash}"' if dash else ""
+        out.append(f'<line x1="{_t(x)}" y1="{_t(height - 8)}" x2="{_t(x + 22)}" y2="{_t(height - 8)}" '
+                   f'stroke="{col}" stroke-width="1.6"{d}/>')
+        out.append(f'<text x="{_t(x + 28)}" y="{_t(height - 4.5)}" font-size="10">{escape(label)}</text>')
+        x += 40 + 6.0 * len(label)
+    out.append("</svg>")
+    return "\n".join(out)
