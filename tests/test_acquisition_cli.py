@@ -77,3 +77,63 @@ def test_refuses_to_overwrite_a_session(tmp_path, capsys):
     (tmp_path / "readings.csv").write_text("t_s,a_deg,e_deg\n")
     assert main(["acquire", "--device", "ptu", "--simulate", "--out", str(tmp_path), "--count", "3"]) == 2
     assert "--overwrite" in capsys.readouterr().err
+
+
+def _next_step(out: str) -> list[str]:
+    import shlex
+
+    line = next(x for x in out.splitlines() if x.startswith("next: "))
+    argv = shlex.split(line[len("next: "):])
+    assert argv[0] == "theograph"
+    return argv[1:]
+
+
+def test_the_printed_next_step_works_as_printed(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["acquire", "--device", "geocom", "--simulate", "--out", "tps", "--count", "30",
+                 "--sight", "CP01", "CP02", "--faces", "left", "right", "-q"]) == 0
+    assert main(_next_step(capsys.readouterr().out) + ["-q"]) == 0
+
+
+def test_what_the_session_cannot_determine_is_held_in_the_project_and_said(tmp_path, capsys, monkeypatch):
+    """A session of images alone cannot tell the index error from the camera's mount pitch (both tilt the
+    line of sight alike): with both free in the scene's start, the project holds them and says so, and the
+    printed calibrate solves it."""
+    import theograph.simulate.camera_images as ci
+    from theograph.model.parameters import Free
+
+    make = ci.marker_wall_scene
+
+    def scene(*a, **k):
+        sc = make(*a, **k)
+        sc.start_station.states["index_error"] = Free()
+        return sc
+
+    monkeypatch.setattr(ci, "marker_wall_scene", scene)
+    monkeypatch.chdir(tmp_path)
+    assert main(["acquire", "--device", "stream", "--simulate", "--out", "s", "--duration", "1.2",
+                 "--points-per-image", "5"]) == 0
+    cap = capsys.readouterr()
+    assert "note: the session's data cannot determine S1.index_error, S1/C1.mount_pitch" in cap.err
+    text = (tmp_path / "s" / "project.toml").read_text()
+    assert "# Held at their starting values (the session's data cannot determine them): index_error, mount_pitch." \
+        in text
+    assert main(_next_step(cap.out) + ["-q"]) == 0
+
+
+def test_the_help_examples_run_on_the_simulated_devices(tmp_path, capsys, monkeypatch):
+    import re
+    import shlex
+
+    from theograph.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices["acquire"]
+    examples = [shlex.split(x.strip()) for x in sub.epilog.splitlines() if x.strip().startswith("theograph acquire")]
+    assert len(examples) >= 3
+    monkeypatch.chdir(tmp_path)
+    for argv in examples:
+        argv = " ".join(argv[1:])
+        argv = re.sub(r"--port \S+", "--simulate", argv)
+        argv = re.sub(r"--duration \S+", "--duration 0.5", argv)  # the same command, shorter
+        assert main(shlex.split(argv) + ["-q", "--overwrite"]) == 0, argv

@@ -87,6 +87,34 @@ def output_directory(path, option: str = "--out", create: bool = True, estimate:
     return prepare_folder(path, option, estimate, create)
 
 
+def inside_package(path) -> bool:
+    """True when ``path`` lies inside theograph's own package (its shipped examples in theograph/data)."""
+    from pathlib import Path
+
+    import theograph
+
+    package = Path(theograph.__file__).resolve().parent
+    try:
+        Path(path).resolve().relative_to(package)
+    except ValueError:
+        return False
+    return True
+
+
+def default_output(beside, name: str, elsewhere: str, progress):
+    """The default output of a command whose input lies in folder ``beside``: ``beside / name``, but for an
+    input shipped inside theograph's package ``elsewhere`` in the working directory, so that nothing is
+    written into the package or the source tree; says so through ``progress``."""
+    from pathlib import Path
+
+    if not inside_package(beside):
+        return Path(beside) / name
+    out = Path.cwd() / elsewhere
+    progress(f"the input is one of theograph's shipped examples: writing to {out} (give an output option to "
+             "choose)")
+    return out
+
+
 def say(args, text: str = "") -> None:
     """Human output on stdout, suppressed under ``--json``."""
     if not getattr(args, "json", False):

@@ -31,8 +31,10 @@ def register(subparsers) -> None:
                "  theograph acquire --device stream --simulate --out sess --duration 3\n"
                "  theograph calibrate sess/project.toml\n"
                "  theograph acquire --device ptu --port /dev/ttyUSB0 --out run1 --duration 60 --rate 20\n"
-               "  theograph acquire --device geocom --port /dev/ttyUSB0 --out tps --count 1 --sight P1 P2 "
-               "--faces left right")
+               "  theograph acquire --device geocom --port /dev/ttyUSB0 --out tps --count 1 --sight CP01 CP02 "
+               "--faces left right\n"
+               "(each example runs on the simulated devices with --simulate in place of --port ...; the\n"
+               "simulated marker wall's control points are CP01 ... CP45)")
     p.add_argument("--device", required=True, choices=DEVICES, help="instrument protocol")
     p.add_argument("--port", help="serial port or pyserial URL (/dev/ttyUSB0, COM3, socket://host:port, ...)")
     p.add_argument("--baudrate", type=int, default=None, help="baud rate (default: the driver's)")
@@ -186,6 +188,38 @@ def _prompt_aim(progress):
     return aim
 
 
+def hold_undetermined(path, station_params, camera_params, write, progress) -> list[str]:
+    """Solve the project just written at ``path`` and, when its data cannot determine some of the station's
+    or camera's free parameters (few images, a short session), write it again with those held at their
+    starting values (``write(station_params, camera_params, note)`` writes it), so that ``theograph
+    calibrate`` solves it as printed.  Returns the held parameters' names (``S1.mount_pitch``)."""
+    from dataclasses import replace
+
+    from theograph.errors import TheographError
+    from theograph.model.parameters import Fixed, Free
+    from theograph.project import load_project
+    from theograph.project.run import solve_project
+
+    progress("checking that the data determine the project's free parameters")
+    try:
+        solved = solve_project(load_project(path), "calibration", on_deficiency="report", covariance="none")
+    except TheographError:
+        return []  # calibrate will say what is wrong, in its own words
+    report = solved.result.observability
+    labels = sorted(report.undetermined_parameters()) if report is not None else []
+    names = {label.rpartition(".")[2] for label in labels}
+    held = []
+    sets = []
+    for ps in (station_params, camera_params):
+        fix = [n for n in ps.names if n in names and isinstance(ps.states[n], Free)]
+        held += fix
+        sets.append(replace(ps, states={**ps.states, **{n: Fixed() for n in fix}}) if fix else ps)
+    if held:
+        write(*sets, note="\nHeld at their starting values (the session's data cannot determine them): "
+                          + ", ".join(held) + ".")
+    return [lab for lab in labels if lab.rpartition(".")[2] in held]
+
+
 def run(args):
     import json
 
@@ -274,13 +308,21 @@ def run(args):
 
         obs = [(k, f.name) for k, f in ((IMAGE, files.images), (SIGHTING, files.sightings)) if f is not None]
         if obs:
-            written.append(write_project_file(
-                args.out / "project.toml", name=f"acquire-{args.device}", station=args.station,
-                station_params=scene.start_station, camera_name="C1", camera_params=scene.start_camera,
-                width_px=scene.sensor.width_px, height_px=scene.sensor.height_px, control_file="control.csv",
-                observations=obs,
-                comment=f"Written by 'theograph acquire --simulate' ({args.device}); starting values are the "
-                        "truth perturbed,\ntruth.json has the truth."))
+            def project(station_params, camera_params, note=""):
+                return write_project_file(
+                    args.out / "project.toml", name=f"acquire-{args.device}", station=args.station,
+                    station_params=station_params, camera_name="C1", camera_params=camera_params,
+                    width_px=scene.sensor.width_px, height_px=scene.sensor.height_px, control_file="control.csv",
+                    observations=obs,
+                    comment=f"Written by 'theograph acquire --simulate' ({args.device}); starting values are the "
+                            "truth perturbed,\ntruth.json has the truth." + note)
+
+            path = project(scene.start_station, scene.start_camera)
+            held = hold_undetermined(path, scene.start_station, scene.start_camera, project, progress)
+            if held:
+                progress(f"note: the session's data cannot determine {', '.join(held)}: held at their starting "
+                         f"values in {path}")
+            written.append(path)
         from theograph.model.parameters import split_theodolite_camera
 
         st_true, mt_true = split_theodolite_camera(scene.station)

@@ -8,6 +8,7 @@ from theograph.cli import (
     EXIT_UNSOLVED,
     HelpFormatter,
     add_output_options,
+    default_output,
     emit_json,
     output_directory,
     progress_for,
@@ -71,22 +72,6 @@ def _add_statistics(solved, mode: str, progress) -> None:
     add_test_values(data, result)
 
 
-def default_output(directory: Path, name: str, progress) -> Path:
-    """'results' beside the project file; for a project shipped inside theograph's package (the examples in
-    theograph/data), '<name>-results' in the working directory instead: nothing is written into the
-    package."""
-    import theograph
-
-    package = Path(theograph.__file__).resolve().parent
-    try:
-        directory.resolve().relative_to(package)
-    except ValueError:
-        return directory / "results"
-    out = Path.cwd() / f"{name}-results"
-    progress(f"the project is one of theograph's shipped examples: writing to {out} (give --out to choose)")
-    return out
-
-
 def run(args):
     from theograph.project import load_project
     from theograph.project.run import (
@@ -129,8 +114,8 @@ def run(args):
             say(args, f"{args.project}: valid ({sum(n_obs.values())} observations in {len(n_obs)} file(s))")
         return 0
     # the folder is checked before the solve: one that cannot take the result is reported at once
-    out = output_directory(args.out if args.out is not None else default_output(project.directory, project.name,
-                                                                                  progress),
+    out = output_directory(args.out if args.out is not None else
+                           default_output(project.directory, "results", f"{project.name}-results", progress),
                            create=False, estimate=BYTES_PER_OBSERVATION * sum(n_obs.values()))
     solved = solve_project(project, "calibration", progress=progress,
                            on_deficiency="report" if args.hold_undetermined else None)

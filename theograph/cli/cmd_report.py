@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
+from theograph.cli import (
+    HelpFormatter,
+    add_output_options,
+    default_output,
+    emit_json,
+    output_directory,
+    progress_for,
+    say,
+)
 
 
 def register(subparsers) -> None:
@@ -25,7 +33,8 @@ def register(subparsers) -> None:
                "  theograph report calibration.json intersection.json --out report --confidence 0.99")
     p.add_argument("result", nargs="+", type=Path, help="result file(s) written by calibrate/intersect/demo")
     p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default: 'report' next to the first result file); "
+                   help="output directory (default: 'report' next to the first result file; for a result shipped "
+                        "with theograph, '<name>-report' in the working directory); "
                         "the page is named after the result file: calibration.json -> calibration.html")
     p.add_argument("--confidence", type=float, default=0.95,
                    help="confidence level of the point error ellipses (default 0.95)")
@@ -46,7 +55,9 @@ def run(args):
     progress = progress_for(args)
     options = Options(confidence=args.confidence, aposteriori=args.aposteriori, alpha=args.alpha,
                       max_blunders=args.blunders)
-    out = output_directory(args.out if args.out is not None else args.result[0].parent / "report", create=False,
+    first = args.result[0]
+    out = output_directory(args.out if args.out is not None else
+                           default_output(first.parent, "report", f"{first.stem}-report", progress), create=False,
                            estimate=sum(r.stat().st_size for r in args.result if r.is_file()))
     stems = [r.stem for r in args.result]
     if len(set(stems)) != len(stems):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, default_output, emit_json, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -21,7 +21,8 @@ def register(subparsers) -> None:
                "  theograph view demo-out/calibration.json --intersection demo-out/intersection.json\n"
                "  theograph view results/calibration.json --rrd calib.rrd --confidence 0.99 --spawn")
     p.add_argument("result", type=Path, help="result file (schema theograph.result/2)")
-    p.add_argument("--rrd", type=Path, default=None, help="recording to write (default: RESULT with suffix .rrd)")
+    p.add_argument("--rrd", type=Path, default=None, help="recording to write (default: RESULT with suffix .rrd; for a result "
+                        "shipped with theograph, its name with .rrd in the working directory)")
     p.add_argument("--spawn", action="store_true", help="open the rerun viewer on the recording afterwards")
     p.add_argument("--confidence", type=float, default=0.95,
                    help="probability of the covariance ellipsoids, chi-square with 3 dof (default 0.95)")
@@ -62,7 +63,11 @@ def run(args):
         raise InputError(f"--ellipsoid-scale must be positive, got {args.ellipsoid_scale}")
     if args.max_images < 0:
         raise InputError(f"--max-images must be >= 0, got {args.max_images}")
-    rrd = args.rrd if args.rrd is not None else args.result.with_suffix(".rrd")
+    progress = progress_for(args)
+    rrd = args.rrd
+    if rrd is None:
+        rrd = default_output(args.result.parent, args.result.with_suffix(".rrd").name,
+                             args.result.with_suffix(".rrd").name, progress)
     if rrd.suffix != ".rrd":
         raise InputError(f"--rrd must name a .rrd file, got {str(rrd)!r}")
     try:
@@ -74,7 +79,6 @@ def run(args):
 
     # checked before the scene is built; a recording takes about 20 times its result file
     check_target(rrd, "--rrd", estimate=20 * args.result.stat().st_size if args.result.is_file() else 0)
-    progress = progress_for(args)
     progress(f"reading {args.result}")
     problem = _problem(args.project, args.result, None) if args.project else None
     scene = scene_from(args.result, problem, scaled_covariance=args.scaled)
