@@ -1,0 +1,89 @@
+"""No command writes into theograph's package (its shipped examples, the source tree) by default: each
+command runs on a shipped example from a temporary working directory, with the defaults, and the package
+folders are unchanged afterwards; where a command chose the folder itself it wrote into the working
+directory and printed where."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from test_bad_input_reading import GKF
+
+import theograph
+from theograph.cli import main
+
+PACKAGE = Path(theograph.__file__).resolve().parent
+DATA = PACKAGE / "data"
+ROOT = PACKAGE.parent
+
+
+def _snapshot() -> dict[str, tuple[int, int]]:
+    """(size, mtime) of every file of the package and the source folders beside it; Python's bytecode
+    caches are not a command's writing."""
+    out = {}
+    for top in (PACKAGE, ROOT / "factors", ROOT / "viz", ROOT / "examples", ROOT / "docs"):
+        if not top.is_dir():
+            continue
+        for dirpath, dirnames, filenames in os.walk(top):
+            dirnames[:] = [d for d in dirnames if d != "__pycache__"]
+            for f in filenames:
+                p = Path(dirpath) / f
+                st = p.stat()
+                out[str(p.relative_to(ROOT))] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Every command once, from a temporary working directory: {command: (exit code, stdout, cwd)}."""
+    cwd = tmp_path_factory.mktemp("cwd")
+    before = _snapshot()
+    here = os.getcwd()
+    os.chdir(cwd)
+    results = {}
+    try:
+        import io
+        from contextlib import redirect_stdout
+
+        (cwd / "tiny.gkf").write_text(GKF)
+        lab = DATA / "joint" / "lab" / "result.json"
+        commands = {
+            "calibrate": ["calibrate", str(DATA / "two_pole" / "project.toml")],
+            "demo": ["demo", "--out", "demo", "--no-extras"],
+            "simulate": ["simulate", "pan_tilt", "--out", "sim"],
+            "intersect": ["intersect", "demo/project/project.toml", "--calibration", "demo/calibration.json",
+                          "--out", "ix"],
+            "acquire": ["acquire", "--device", "stream", "--simulate", "--out", "sess", "--duration", "0.3"],
+            "report": ["report", str(lab)],
+            "view": ["view", str(lab)],
+            "experiment": ["experiment", "collimator", "--study", "offset", "--trials", "2", "--out", "exp"],
+            "gama": ["gama", "tiny.gkf"],
+        }
+        for name, argv in commands.items():
+            buf = io.StringIO()
+            with redirect_stdout(buf):
+                code = main(argv + ["-q"])
+            results[name] = (code, buf.getvalue(), cwd)
+    finally:
+        os.chdir(here)
+    results["_changed"] = sorted(k for k in set(before) | set(_snapshot()) if before.get(k) != _snapshot().get(k))
+    return results
+
+
+def test_no_command_writes_into_the_package_or_the_source_tree(runs):
+    assert {n: r[0] for n, r in runs.items() if n != "_changed"} == {n: 0 for n in runs if n != "_changed"}
+    assert runs["_changed"] == []
+
+
+@pytest.mark.parametrize("command, written, printed", [
+    ("calibrate", "field-section-4.2-results/calibration.json", "result: "),
+    ("report", "result-report/result.html", "report: "),
+    ("view", "result.rrd", "recording: "),
+])
+def test_a_shipped_examples_output_goes_to_the_working_directory_and_is_printed(runs, command, written, printed):
+    code, out, cwd = runs[command]
+    assert (cwd / written).is_file()
+    line = next(x for x in out.splitlines() if x.startswith(printed))
+    assert Path(line[len(printed):].strip()) == cwd / written
