@@ -35,6 +35,7 @@ from theograph.viz.scene import BLUNDER_WEIGHT, W_TEST_CRITICAL, Scene
 
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
+from theograph.progress import counting
 
 
 def part(name) -> str:
@@ -284,7 +285,7 @@ def chosen_images(im, max_images: int) -> np.ndarray:
     return np.sort(np.concatenate([bad, pick]))
 
 
-def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, progress=None) -> list[str]:
     """One frustum per image (at most ``style.max_images``, see :func:`chosen_images`) at its encoder pose,
     with observed and
     reprojected points and magnified residual arrows in its image plane; frusta blue (face left), orange
@@ -303,22 +304,30 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]
     M = np.array([scene.mounts[k] for k in im.mount[first]]).reshape(len(first), -1)
     R_wc, p_wc = camera_pose(S, M, im.a_rad[first], im.e_rad[first])
     flagged_all = im.flagged
-    for j, k in enumerate(chosen):
-        rows = order[starts[k]:starts[k + 1]]
-        i0 = rows[0]
-        cam = scene.cameras[im.camera[i0]]
-        flagged = flagged_all[rows]
-        color = C.FLAGGED if np.any(flagged) else (C.FACE_RIGHT if im.face[i0] == "right" else C.FACE_LEFT)
-        base = f"world/images/{part(im.station[i0])}/img{k:04d}"
-        rec.log(base, rr.Transform3D(translation=p_wc[j], mat3x3=R_wc[j]),
-                rr.Pinhole(image_from_camera=cam.image_from_camera, resolution=[cam.width_px, cam.height_px],
-                           camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=style.frustum_depth_m,
-                           color=color),
-                static=True)
-        paths.append(base)
-        paths += _log_2d(rec, base, im.uv_observed_px[rows], im.uv_reprojected_px[rows], flagged, im.face[rows],
-                         [f"{im.point[i]} ({im.face[i]})" for i in rows], style.residual_scale)
+    with counting(progress, len(chosen), "images (frusta, points, residuals)") as bar:
+        for j, k in enumerate(chosen):
+            _log_image(rec, scene, style, im, order[starts[k]:starts[k + 1]], k, R_wc[j], p_wc[j], flagged_all,
+                       paths)
+            bar.advance()
     return paths
+
+
+def _log_image(rec, scene, style, im, rows, k, R_wc, p_wc, flagged_all, paths) -> None:
+    """Image ``k`` (observation ``rows``) with its frustum at camera pose (``R_wc`` (3, 3), ``p_wc`` (3,) m,
+    world frame); appends its entity paths to ``paths``."""
+    i0 = rows[0]
+    cam = scene.cameras[im.camera[i0]]
+    flagged = flagged_all[rows]
+    color = C.FLAGGED if np.any(flagged) else (C.FACE_RIGHT if im.face[i0] == "right" else C.FACE_LEFT)
+    base = f"world/images/{part(im.station[i0])}/img{k:04d}"
+    rec.log(base, rr.Transform3D(translation=p_wc, mat3x3=R_wc),
+            rr.Pinhole(image_from_camera=cam.image_from_camera, resolution=[cam.width_px, cam.height_px],
+                       camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=style.frustum_depth_m,
+                       color=color),
+            static=True)
+    paths.append(base)
+    paths += _log_2d(rec, base, im.uv_observed_px[rows], im.uv_reprojected_px[rows], flagged, im.face[rows],
+                     [f"{im.point[i]} ({im.face[i]})" for i in rows], style.residual_scale)
 
 
 def log_sensors(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:

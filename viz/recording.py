@@ -37,13 +37,14 @@ def blueprint(scene: Scene) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Horizontal(main, rrb.Vertical(*right), column_shares=[3, 1]), collapse_panels=True)
 
 
-def log_scene(rec: rr.RecordingStream, scene: Scene, style: layers.Style) -> list[str]:
-    """Every layer of ``scene`` into ``rec``; returns the entity paths written."""
+def log_scene(rec: rr.RecordingStream, scene: Scene, style: layers.Style, progress=None) -> list[str]:
+    """Every layer of ``scene`` into ``rec``; returns the entity paths written.  ``progress``: a progress
+    callable (a bar over the images, the longest layer)."""
     paths = layers.log_world(rec)
     paths += layers.log_stations(rec, scene, style)
     paths += layers.log_points(rec, scene, style)
     paths += layers.log_rays(rec, scene, style)
-    paths += layers.log_images(rec, scene, style)
+    paths += layers.log_images(rec, scene, style, progress)
     paths += layers.log_sensors(rec, scene, style)
     paths += layers.log_convergence(rec, scene)
     paths += layers.log_trajectories(rec, scene, style)
@@ -90,8 +91,9 @@ def record_result(result_path, rrd_path, intersection=None, confidence: float = 
     return record(result_path, rrd_path, confidence, intersection=intersection, **kwargs)
 
 
-def write_scene(scene: Scene, style: layers.Style, path) -> Path:
-    """Write ``scene`` to the .rrd ``path`` with the default blueprint, without a viewer."""
+def write_scene(scene: Scene, style: layers.Style, path, progress=None) -> Path:
+    """Write ``scene`` to the .rrd ``path`` with the default blueprint, without a viewer (``progress``: see
+    :func:`log_scene`)."""
     path = Path(path)
     # Large batches: the default batcher flushes so often that logging hundreds of small images costs
     # three times as long; everything is written at disconnect anyway.
@@ -101,7 +103,9 @@ def write_scene(scene: Scene, style: layers.Style, path) -> Path:
     def write(tmp: Path) -> None:
         try:
             rec.save(tmp, default_blueprint=blueprint(scene))
-            log_scene(rec, scene, style)
+            log_scene(rec, scene, style, progress)
+            if progress:
+                progress("flushing the recording to disk")
             rec.flush()
         except RuntimeError as exc:  # rerun's file writer reports a failed write (a full disk) this way
             raise OSError(errno.EIO, f"rerun could not write the recording ({exc}); is the disk full?") from None

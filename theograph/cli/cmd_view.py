@@ -70,6 +70,7 @@ def run(args):
                              args.result.with_suffix(".rrd").name, progress)
     if rrd.suffix != ".rrd":
         raise InputError(f"--rrd must name a .rrd file, got {str(rrd)!r}")
+    progress("loading the 3-D recording modules (rerun)")
     try:
         from theograph.viz import layers
         from theograph.viz.recording import spawn_viewer, write_scene
@@ -88,7 +89,7 @@ def run(args):
         scene = merge(scene, scene_from(args.intersection, ix_problem, scaled_covariance=args.scaled))
     style = layers.style_for(scene, args.confidence, args.residual_scale, args.max_images, args.ellipsoid_scale)
     progress(f"writing {rrd}")
-    write_scene(scene, style, rrd)
+    write_scene(scene, style, rrd, progress)
     im = scene.images
     info = {"ok": True, "rrd": str(rrd), "stations": len(scene.stations), "points": len(scene.points),
             "images": im.n_images if im is not None else 0, "observations": len(im) if im is not None else 0,

@@ -472,10 +472,15 @@ def record_session(reader, *, station: str = "S1", n: int | None = None, duratio
         interp, status = session.interpolate(method=method, encoder_sigma_rad=encoder_sigma_rad,
                                              time_sigma_s=time_sigma_s)
         if interp is not None:
+            from theograph.progress import counting
+
             res, usable = interp
-            for k, i in enumerate(usable):
-                pts = measure(shots[i], float(res.a_rad[k]), float(res.e_rad[k]))
-                session.exposures[i].points = [_point_record(p) for p in pts]
+            # rendering (simulated cameras) and measuring the targets take longer than the recording
+            with counting(progress, len(usable), "measuring the images") as bar:
+                for k, i in enumerate(usable):
+                    pts = measure(shots[i], float(res.a_rad[k]), float(res.e_rad[k]))
+                    session.exposures[i].points = [_point_record(p) for p in pts]
+                    bar.advance()
         for i, st in status:
             if st != "ok":
                 session.exposures[i].notes = st
