@@ -13,7 +13,7 @@ from theograph.factors.projection import ProjectionFactors
 from theograph.graph import Problem
 from theograph.simulate.single_station import single_station
 from theograph.solver import SolverSettings, solve
-from theograph.units import arcsec_from_rad
+from theograph.units import angle_text, arcsec_from_rad
 
 # The index error is not free: with camera images alone it cannot be told from the mount pitch (both tilt
 # the view about the trunnion axis by the same amount in face left and face right; the solver says so).
@@ -62,8 +62,9 @@ def main(seed: int = 3, verbose: bool = True) -> dict:
         print(f"{'parameter':<16} {'estimate':>16} {'sigma':>12} {'truth':>16} {'error/sigma':>11}")
         for label, (est, sig, true) in rows.items():
             if result.unit(label) == "rad":
-                print(f"{label:<16} {arcsec_from_rad(est):>14.2f}\" {arcsec_from_rad(sig):>10.2f}\" "
-                      f"{arcsec_from_rad(true):>14.2f}\" {(est - true) / sig:>11.2f}")
+                azimuth = label.endswith(".orientation")
+                print(f"{label:<16} {angle_text(est, azimuth=azimuth):>16} {arcsec_from_rad(sig):>10.2f}\" "
+                      f"{angle_text(true, azimuth=azimuth):>16} {(est - true) / sig:>11.2f}")
             else:
                 print(f"{label:<16} {est:>16.5f} {sig:>12.5f} {true:>16.5f} {(est - true) / sig:>11.2f}")
         print(result.observability.text())

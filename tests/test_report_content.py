@@ -358,6 +358,10 @@ def test_observability_shifts_are_in_the_units_of_the_tables(example, tmp_path):
 
     _, path = example
     data = json.loads(Path(path).read_text())
+
+    def arcsec(rad):
+        return rad * 180.0 / math.pi * 3600.0
+
     two = dict(kind="weak", parameters=["S1.x", "S1.orientation"], coefficients=[1.0, -0.0123], units=["m", "rad"],
                eigenvalue=3e-8, sigma=0.0042)
     one = dict(kind="weak", parameters=["S1.orientation"], coefficients=[1.0], units=["rad"], eigenvalue=2e-8,
@@ -365,14 +369,13 @@ def test_observability_shifts_are_in_the_units_of_the_tables(example, tmp_path):
     for f in (two, one):  # the messages as the observability analysis writes them (in rad and m)
         f["message"] = _describe(f["kind"], f["parameters"], f["units"], f["coefficients"], f["eigenvalue"],
                                  f["sigma"])
-    assert "rad in S1.orientation" in two["message"] and "rad)" in one["message"]
+    # the analysis itself writes arcseconds and millimetres (the text the command line prints)
+    assert f'(+1 mm in S1.x, {arcsec(-0.0123) / 1000.0:+.3g}" in S1.orientation)' in two["message"]
+    assert f'(sigma {arcsec(2.5e-5):.3g}")' in one["message"] and "rad" not in one["message"] + two["message"]
     data["observability"]["findings"] = [two, one]
     page = write_report(write_json_atomic(tmp_path / "weak.json", data), tmp_path).read_text(encoding="utf-8")
     items = [page_text(li) for li in re.findall(r"<li>(.*?)</li>", section_of(page, "observability", "parameters"),
                                                  re.S)]
-
-    def arcsec(rad):
-        return rad * 180.0 / math.pi * 3600.0
 
     # the direction scaled to 1 mm in S1.x: the orientation moves 0.0123 rad per metre, so per millimetre
     turn = _minus(f"{arcsec(-0.0123) / 1000.0:+.3g}")

@@ -22,6 +22,7 @@ import scipy.linalg
 
 from theograph.blas import single_threaded
 from theograph.model.parameters import Prior
+from theograph.results import determined_sentence
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
@@ -99,8 +100,7 @@ class ObservabilityReport:
 
     def text(self) -> str:
         if not self.findings:
-            lines = [f"All {len(self.labels)} estimated parameters are determined by the data "
-                     f"(scaled condition number {self.condition:.3g})."]
+            lines = [determined_sentence(self.labels, self.condition)]
         else:
             lines = [f.message for f in self.findings]
         weak = self.inflated()
@@ -141,10 +141,27 @@ def _sparse_basis(V: np.ndarray) -> np.ndarray:
     return B
 
 
+def _display_direction(coef, units) -> list[str]:
+    """A direction (coefficients in the parameters' internal ``units``) in the units people read: angles
+    in arcseconds, lengths in millimetres, scaled so that its largest component (the one the stored
+    direction scales to 1) is one such unit (a direction has no size of its own), as the report does:
+    ``['+1"', '-1"']``."""
+    from theograph.units import arcsec_from_rad
+
+    scale = {"rad": float(arcsec_from_rad(1.0)), "m": 1000.0}
+    words = {"rad": "\"", "m": " mm"}
+    d = np.array([c * scale.get(u, 1.0) for c, u in zip(coef, units)], float)
+    k = int(np.argmax(np.abs(np.asarray(coef, float))))
+    d = d / abs(d[k]) if d[k] else d
+    return [f"{v:+.3g}{words.get(u, (' ' + _UNIT_WORDS.get(u, u)) if _UNIT_WORDS.get(u, u) else '')}"
+            for v, u in zip(d, units)]
+
+
 def _describe(kind, names, units, coef, eigenvalue, sigma) -> str:
+    shown = dict(zip(names, _display_direction(coef, units)))
+
     def term(c, n, u):
-        uw = _UNIT_WORDS.get(u, u)
-        return f"{c:+.3g}{(' ' + uw) if uw else ''} in {n}"
+        return f"{shown[n]} in {n}"
 
     if len(names) == 1:
         n = names[0]
@@ -154,7 +171,7 @@ def _describe(kind, names, units, coef, eigenvalue, sigma) -> str:
             return f"{n} is not determined by the data. Fix it or give it a prior."
         if kind == "prior-only":
             return f"{n} is determined only by its prior, not by the data."
-        return f"{n} is only weakly determined by the data (sigma {sigma:.3g} {units[0]})."
+        return f"{n} is only weakly determined by the data (sigma {_quantity(sigma, units[0])})."
     shift = ", ".join(term(c, n, u) for c, n, u in zip(coef, names, units))
     listed = ", ".join(names)
     if len(names) == 2 and units[0] == units[1]:

@@ -185,7 +185,16 @@ def save_result(result, path, project: dict | None = None, extra: dict | None = 
 def read_result(path) -> dict:
     """Read and check a result file; raises :class:`FileFormatError` naming the file and field."""
     path = Path(path)
-    data = read_input_json(path)
+    try:
+        data = read_input_json(path)
+    except FileFormatError as exc:
+        if exc.line is None:  # not found, not a regular file, not UTF-8: the reader's message says it
+            raise
+        hint = (" (this looks like a project file: 'theograph calibrate' or 'theograph intersect' makes the "
+                "result file from it)" if path.suffix.lower() == ".toml" else "")
+        raise FileFormatError(f"expected a result file (JSON, schema {SCHEMA!r}, written by theograph "
+                              f"calibrate, intersect or demo), got a file that is {str(exc).split(': ', 1)[1]}"
+                              f"{hint}", path=str(path), line=exc.line) from None
     if not isinstance(data, dict) or data.get("schema") not in SCHEMAS_READ:
         got = data.get("schema") if isinstance(data, dict) else type(data).__name__
         raise FileFormatError(f"expected a result file (schema {SCHEMA!r}), got schema {got!r}", path=str(path),
@@ -234,6 +243,21 @@ def _mounts_from_stations(data: dict) -> dict:
     data["stations"], data["mounts"], data["schema"] = stations, mounts, SCHEMA
     return data
 
+
+
+def determined_sentence(labels, condition: float | None) -> str:
+    """'All N estimated parameters are determined by the data (scaled condition number c).' for the
+    estimated ``labels`` of an observability analysis.  Unknowns of one image or one observation set (an
+    image's encoder readings, a direction set's orientation) are named '<observations>:<what>' and not
+    listed in the parameter tables, so the sentence counts them apart."""
+    local = sum(":" in str(lab) for lab in labels)
+    n = len(labels)
+    what = ("parameters are determined by the data" if not local else
+            f"unknowns are determined by the data: {n - local} station, mount and camera parameters and "
+            f"{local} unknowns of single images or observation sets (such as an image's encoder readings)")
+    cond = (f" (scaled condition number {condition:.3g})"
+            if isinstance(condition, (int, float)) and math.isfinite(condition) else "")
+    return f"All {n} estimated {what}{cond}."
 
 @dataclass
 class Calibration:

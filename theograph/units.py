@@ -122,6 +122,30 @@ def wrap_two_pi(rad):
     return np.mod(rad, TWO_PI)
 
 
+LARGE_ANGLE_DEG = 1.0  # angles from here on are shown in degrees, smaller ones in arcseconds
+
+
+def display_angle(rad: float, azimuth: bool = False) -> float:
+    """The angle ``rad`` as shown to people (rad): wrapped to [-pi, pi), an ``azimuth`` to [0, 2 pi), so
+    that a head turned by 180 deg reads -180 deg, not -625050"."""
+    return float(wrap_two_pi(rad) if azimuth else wrap_pi(rad))
+
+
+def is_large_angle(rad: float, azimuth: bool = False) -> bool:
+    """True when :func:`display_angle` of ``rad`` is shown in degrees (an azimuth always is)."""
+    return azimuth or abs(display_angle(rad)) >= float(rad_from_deg(LARGE_ANGLE_DEG))
+
+
+def angle_text(rad: float, *, azimuth: bool = False, decimals_deg: int = 6, decimals_arcsec: int = 2) -> str:
+    """An angle (rad) as text for people: :func:`display_angle`, in degrees from 1 deg on (and every
+    azimuth: ``72.190590 deg``), else in arcseconds (``12.34"``).  The one formatting of angle values on
+    the command line."""
+    shown = display_angle(rad, azimuth)
+    if is_large_angle(rad, azimuth):
+        return f"{float(deg_from_rad(shown)):.{decimals_deg}f} deg"
+    return f"{float(arcsec_from_rad(shown)):.{decimals_arcsec}f}\""
+
+
 ANGLE_UNITS = {
     "rad": 1.0,
     "deg": RAD_PER_DEG,

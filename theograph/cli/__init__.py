@@ -168,7 +168,7 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="theograph", formatter_class=HelpFormatter,
         description="Photogrammetric adjustment of theodolite-cameras on GTSAM factor graphs.",
-        epilog="Start with:  theograph demo --out demo-output\n"
+        epilog="Start with:  theograph demo --out demo-out\n"
                "Exit codes: 0 ok, 2 user error, 3 unobservable or not converged, 1 internal error.")
     parser.add_argument("--version", action="version", version=f"theograph {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)

@@ -16,7 +16,7 @@ def register(subparsers) -> None:
                     "stations, write the results (JSON, CSV; HTML reports of the calibration and the\n"
                     "intersection and a rerun recording when installed)\n"
                     "and compare everything with the simulation's truth.  Takes a few seconds.",
-        epilog="example:\n  theograph demo --out demo-output")
+        epilog="example:\n  theograph demo --out demo-out")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     p.add_argument("--no-extras", action="store_true", help="skip the HTML reports and the 3-D recording")

@@ -29,7 +29,7 @@ from theograph.project import load_project
 from theograph.project.run import Solved, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
-from theograph.units import arcsec_from_rad
+from theograph.units import angle_text, arcsec_from_rad
 
 SCENARIO = "demo"
 
@@ -291,10 +291,8 @@ def format_demo(d: DemoResult) -> str:
     ]
     for p in d.parameters:
         name = p.label.split(".", 1)[1]
-        if p.unit == "rad" and name == "orientation":
-            est = f"{math.degrees(p.estimate) % 360:.5f} deg"
-        elif p.unit == "rad":
-            est = f"{arcsec_from_rad(p.estimate):.1f}\""
+        if p.unit == "rad":
+            est = angle_text(p.estimate, azimuth=name == "orientation", decimals_deg=5, decimals_arcsec=1)
         elif p.unit == "m":
             est = f"{p.estimate:.4f} m"
         else:

@@ -520,7 +520,8 @@ def intersect_project(project, calibration, *, uncertainty: str = "propagate", c
         placement.append(place)
     T, S = len(todo), len(columns)
     progress(f"{len(groups)} target-epoch(s): {T} seen by two or more stations, {len(unresolved)} by one; "
-             f"{S} observation slot(s); calibration uncertainty {uncertainty}d")
+             f"their lines of sight come from {S} distinct station, camera and noise combination(s), "
+             f"each intersected for all target-epochs at once; calibration uncertainty {uncertainty}d")
     pts = np.full((T, 3), np.nan)
     cov_t = np.full((T, 3, 3), np.nan)
     cov_m = np.full((T, 3, 3), np.nan)

@@ -18,7 +18,7 @@ from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
-from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
+from theograph.units import angle_text, arcsec_from_rad
 
 
 @dataclass
@@ -199,7 +199,6 @@ def save(solved: Solved, path) -> Path:
 
 
 # ----------------------------------------------------------------------------------- for people
-LARGE_ANGLE_RAD = rad_from_deg(1.0)  # angle estimates from here on are printed in degrees, not arc seconds
 
 
 def _fmt_param(name: str, p: dict) -> tuple[str, str]:
@@ -207,12 +206,8 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     if p.get("undetermined"):
         s = None
     if unit == "rad":
-        if name == "orientation":
-            val = f"{deg_from_rad(v) % 360.0:.6f} deg"  # an azimuth: shown in [0, 360)
-        elif abs(v) >= LARGE_ANGLE_RAD:  # a head mounted tilted, a camera turned on its mount: degrees
-            val = f"{deg_from_rad(v):.6f} deg"
-        else:
-            val = f"{arcsec_from_rad(v):.2f}\""
+        # an orientation is an azimuth; a head mounted tilted or a camera turned on its mount reads in degrees
+        val = angle_text(v, azimuth=name == "orientation")
         sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
     elif unit == "m":
         val = f"{v:.4f} m"

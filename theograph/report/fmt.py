@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from theograph.units import arcsec_from_rad, deg_from_rad, format_dms, from_internal, rad_from_deg
+from theograph.units import arcsec_from_rad, deg_from_rad, display_angle, format_dms, from_internal, rad_from_deg
+from theograph.units import is_large_angle as _large
 
 ARCSEC = "\u2033"  # double prime
 DEG = "\u00b0"
@@ -72,7 +73,7 @@ def sigma_text(s: float | None) -> str:
 
 
 def is_large_angle(name: str, value: float) -> bool:
-    return name == "orientation" or abs(value) >= LARGE_ANGLE_RAD
+    return _large(value, azimuth=name == "orientation")
 
 
 def _trim(text: str) -> str:
@@ -88,9 +89,11 @@ def value_text(name: str, value: float, sigma: float | None, unit: str) -> str:
         return _value_no_sigma(name, value, unit)
     if unit == "rad":
         if is_large_angle(name, value):
+            shown = display_angle(value, azimuth=name == "orientation")
             s_deg = None if sigma is None else float(deg_from_rad(sigma))
-            d = number(float(deg_from_rad(value)), decimals_for(s_deg, 6))
-            return f"{d}{DEG} ({_minus(format_dms(value, 1))})"
+            d = number(float(deg_from_rad(shown)), decimals_for(s_deg, 6))
+            return f"{d}{DEG} ({_minus(format_dms(shown, 1))})"
+        value = display_angle(value)
         s_as = None if sigma is None else float(arcsec_from_rad(sigma))
         return f"{number(float(arcsec_from_rad(value)), decimals_for(s_as, 2))}{ARCSEC}"
     if unit == "m":
@@ -107,9 +110,10 @@ def value_text(name: str, value: float, sigma: float | None, unit: str) -> str:
 
 def _value_no_sigma(name: str, value: float, unit: str) -> str:
     if unit == "rad":
+        shown = display_angle(value, azimuth=name == "orientation")
         if is_large_angle(name, value):
-            return f"{_trim(number(float(deg_from_rad(value)), 6))}{DEG} ({_minus(format_dms(value, 1))})"
-        return f"{_trim(number(float(arcsec_from_rad(value)), 2))}{ARCSEC}"
+            return f"{_trim(number(float(deg_from_rad(shown)), 6))}{DEG} ({_minus(format_dms(shown, 1))})"
+        return f"{_trim(number(float(arcsec_from_rad(shown)), 2))}{ARCSEC}"
     if unit == "m":
         return f"{_trim(number(value, 4))} m"
     if unit == "px":

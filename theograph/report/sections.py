@@ -19,7 +19,7 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
-from theograph.results import MIN_REDUNDANCY
+from theograph.results import MIN_REDUNDANCY, determined_sentence
 from theograph.units import deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
@@ -363,10 +363,10 @@ def _direction(f: dict) -> tuple[list[str], list[float], list[str]] | None:
 def finding_message(f: dict) -> str:
     """A finding's message with its shift in the units of the parameter tables.
 
-    The observability analysis writes the direction it cannot see in internal units ('+1 rad in
-    S1.index_error', 'sigma 1.2e-05 rad'); its stored ``coefficients`` and ``units`` give the same direction
-    in arcseconds (degrees from 1\u00b0 on) and millimetres (:func:`fmt.shift_terms`), which replace those
-    terms.  A message whose terms are not found keeps its text and gets the converted shift appended."""
+    The observability analysis writes the direction it cannot see in arcseconds and millimetres as plain
+    text ('+1" in S1.index_error', 'sigma 2.5"'); its stored ``coefficients`` and ``units`` give the same
+    direction in the page's typography (degrees from 1\u00b0 on, :func:`fmt.shift_terms`), which replaces
+    those terms.  A message whose terms are not found keeps its text and gets the converted shift appended."""
     msg = f["message"]
     d = _direction(f)
     if d is None or not any(u in ("rad", "m") for u in d[2]):
@@ -375,13 +375,13 @@ def finding_message(f: dict) -> str:
     if len(names) == 1:
         sigma = f.get("sigma")
         if isinstance(sigma, (int, float)):
-            msg = re.sub(r"\(sigma [0-9.e+\-]+(?: (?:rad|m|px))?\)",
+            msg = re.sub(r"\(sigma [0-9.e+\-]+(?: (?:rad|m|mm|px)|\")?\)",
                          lambda m: f"(sigma {fmt.amount(sigma, units[0])})", msg)
         return msg
     terms = fmt.shift_terms(coef, units)
     out = msg
     for t, n in zip(terms, names):
-        out, found = re.subn(rf"{_NUMBER}(?: (?:rad|m|px))? in {re.escape(n)}(?=[,)])",
+        out, found = re.subn(rf"{_NUMBER}(?: (?:rad|m|mm|px)|\")? in {re.escape(n)}(?=[,)])",
                              lambda m, t=t, n=n: f"{t} in {n}", out, count=1)
         if not found:
             shift = ", ".join(f"{t} in {n}" for t, n in zip(terms, names))
@@ -412,10 +412,7 @@ def observability(c: Content, o: Options) -> str:
     labels = obs.get("labels", []) or []
     if not findings:
         if labels:
-            cond = obs.get("condition")
-            ct = f" (scaled condition number {cond:.3g})" if isinstance(cond, (int, float)) else ""
-            html.append(f'<p class="good">All {len(labels)} estimated parameters are determined by the data{e(ct)}.'
-                        "</p>")
+            html.append(f'<p class="good">{e(determined_sentence(labels, obs.get("condition")))}</p>')
         else:
             html.append('<p class="good">No station or camera parameter was estimated, so no instrument '
                         "parameter can be undetermined; every point was fixed by its observations.</p>")
