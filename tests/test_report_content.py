@@ -151,12 +151,13 @@ def _minus(text: str) -> str:
 
 def message_in_arcsec(finding) -> tuple[str, str]:
     """(shift, message) of a finding with angles only, as the report should show them: the shift in
-    arcseconds, scaled to 1\u2033 in its largest component, in place of the analysis' shift in rad."""
+    arcseconds, scaled to 1\u2033 in its largest component, in place of the analysis' plain-text shift
+    ('-1" in S1.index_error, ...')."""
     cmax = max(abs(c) for c in finding.coefficients)
     assert set(finding.units) == {"rad"}
     shift = ", ".join(f"{_minus(f'{c / cmax:+.3g}')}\u2033 in {n}"
                       for c, n in zip(finding.coefficients, finding.parameters))
-    return shift, re.sub(r"\([^()]* rad in [^()]*\)", f"({shift})", finding.message)
+    return shift, re.sub(r'\([^()]*" in [^()]*\)', f"({shift})", finding.message)
 
 
 # ----------------------------------------------------------------------------------- fixtures
