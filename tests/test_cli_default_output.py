@@ -87,3 +87,17 @@ def test_a_shipped_examples_output_goes_to_the_working_directory_and_is_printed(
     assert (cwd / written).is_file()
     line = next(x for x in out.splitlines() if x.startswith(printed))
     assert Path(line[len(printed):].strip()) == cwd / written
+
+
+def test_intersects_printed_next_step_writes_the_intersection_page(runs, capsys):
+    import shlex
+
+    code, out, cwd = runs["intersect"]
+    line = next(x for x in out.splitlines() if x.startswith("next: theograph report "))
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        assert main(shlex.split(line[len("next: theograph "):]) + ["-q"]) == 0
+    finally:
+        os.chdir(here)
+    assert "<h1>Intersection of demo</h1>" in (cwd / "ix" / "report" / "intersection.html").read_text(encoding="utf-8")

@@ -106,6 +106,7 @@ def run(args):
         say(args, "")
         for f in files:
             say(args, f"wrote: {f}")
+        say(args, f"next: theograph report {files[0]}")
     if code:
         sys.stderr.write(f"theograph: error: {'; '.join(problems)}; the {len(ix.targets)} others are in "
                          f"{files[0]}\n")
