@@ -91,4 +91,4 @@ def test_the_help_and_the_readme_name_the_same_demo_folder():
     start = re.search(r"theograph demo --out (\S+)", build_parser().epilog).group(1)
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert f"theograph demo --out {start}" in readme
-    assert set(re.findall(r"theograph demo --out (\S+)", readme)) == {start}
+    assert set(re.findall(r"theograph demo --out ([\w./-]+)", readme)) == {start}
