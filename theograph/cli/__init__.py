@@ -87,6 +87,34 @@ def output_directory(path, option: str = "--out", create: bool = True, estimate:
     return prepare_folder(path, option, estimate, create)
 
 
+def inside_package(path) -> bool:
+    """True when ``path`` lies inside theograph's own package (its shipped examples in theograph/data)."""
+    from pathlib import Path
+
+    import theograph
+
+    package = Path(theograph.__file__).resolve().parent
+    try:
+        Path(path).resolve().relative_to(package)
+    except ValueError:
+        return False
+    return True
+
+
+def default_output(beside, name: str, elsewhere: str, progress):
+    """The default output of a command whose input lies in folder ``beside``: ``beside / name``, but for an
+    input shipped inside theograph's package ``elsewhere`` in the working directory, so that nothing is
+    written into the package or the source tree; says so through ``progress``."""
+    from pathlib import Path
+
+    if not inside_package(beside):
+        return Path(beside) / name
+    out = Path.cwd() / elsewhere
+    progress(f"the input is one of theograph's shipped examples: writing to {out} (give an output option to "
+             "choose)")
+    return out
+
+
 def say(args, text: str = "") -> None:
     """Human output on stdout, suppressed under ``--json``."""
     if not getattr(args, "json", False):
@@ -140,7 +168,7 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="theograph", formatter_class=HelpFormatter,
         description="Photogrammetric adjustment of theodolite-cameras on GTSAM factor graphs.",
-        epilog="Start with:  theograph demo --out demo-output\n"
+        epilog="Start with:  theograph demo --out demo-out\n"
                "Exit codes: 0 ok, 2 user error, 3 unobservable or not converged, 1 internal error.")
     parser.add_argument("--version", action="version", version=f"theograph {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)

@@ -8,7 +8,8 @@
    batched forward intersection (:mod:`theograph.project.intersection`), the calibration's uncertainty
    propagated into the targets' covariances (and reported beside the measurement-only sigmas);
 4. write the results (``calibration.json``, ``intersection.json``, CSV tables) and, when the report and
-   visualisation modules are installed, an HTML report and a rerun recording;
+   visualisation modules are installed, the HTML reports of both (``report/calibration.html``,
+   ``report/intersection.html``) and a rerun recording;
 5. compare everything with the simulation's truth, and test the target errors against the neglected and
    the propagated covariances (chi-square over all targets, their common calibration errors included).
 """
@@ -28,7 +29,7 @@ from theograph.project import load_project
 from theograph.project.run import Solved, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
-from theograph.units import arcsec_from_rad
+from theograph.units import angle_text, arcsec_from_rad
 
 SCENARIO = "demo"
 
@@ -131,9 +132,9 @@ def _optional_outputs(out: Path, calibration_json: Path, intersection_json: Path
         try:
             import theograph.report as report
 
-            progress("writing the HTML report")
-            written = report.write_report(calibration_json, out / "report")
-            files.append(Path(written) if written else out / "report")
+            progress("writing the HTML reports (calibration and intersection)")
+            for result in (calibration_json, intersection_json):
+                files.append(Path(report.write_report(result, out / "report")))
         except OutputError:  # a folder that cannot take the files fails the demo, as for the others
             raise
         except Exception as exc:  # an optional extra must not fail the demo
@@ -290,10 +291,8 @@ def format_demo(d: DemoResult) -> str:
     ]
     for p in d.parameters:
         name = p.label.split(".", 1)[1]
-        if p.unit == "rad" and name == "orientation":
-            est = f"{math.degrees(p.estimate) % 360:.5f} deg"
-        elif p.unit == "rad":
-            est = f"{arcsec_from_rad(p.estimate):.1f}\""
+        if p.unit == "rad":
+            est = angle_text(p.estimate, azimuth=name == "orientation", decimals_deg=5, decimals_arcsec=1)
         elif p.unit == "m":
             est = f"{p.estimate:.4f} m"
         else:
