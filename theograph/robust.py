@@ -134,9 +134,9 @@ def norm_median(m: int) -> float:
     """Median of the norm of an ``m``-dimensional standard normal vector, sqrt of chi-square's median:
     0.67449 for m = 1 (its inverse is the MAD factor 1.4826), sqrt(2 ln 2) = 1.17741 for m = 2 (the
     Rayleigh distribution of an isotropic 2-D residual's norm)."""
-    import scipy.stats
+    from theograph.distributions import chi2_quantile
 
-    return float(np.sqrt(scipy.stats.chi2.ppf(0.5, int(m))))
+    return float(np.sqrt(chi2_quantile(0.5, int(m))))
 
 
 def _robust_groups(evaluated) -> dict[tuple[str, str], list[int]]:

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-import scipy.stats
 
+from theograph.distributions import chi2_cdf, chi2_quantile, f_quantile, normal_quantile, t_quantile
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import Linearized
 
@@ -76,12 +76,32 @@ def global_test(result, alpha: float = 0.05) -> GlobalTest:
     if dof <= 0:
         raise InputError(f"the global test needs redundancy; the adjustment has {dof} degrees of freedom")
     vtpv = sum(float(np.sum(r.weights[:, None] * r.whitened**2)) for r in result.residuals)
-    lo = scipy.stats.chi2.ppf(alpha / 2, dof) / dof
-    hi = scipy.stats.chi2.ppf(1 - alpha / 2, dof) / dof
+    lo, hi = global_bounds(dof, alpha)
     vf = vtpv / dof
-    cdf = scipy.stats.chi2.cdf(vtpv, dof)
+    cdf = chi2_cdf(vtpv, dof)
     return GlobalTest(vtpv, dof, vf, alpha, float(lo), float(hi), bool(lo <= vf <= hi),
                       float(2 * min(cdf, 1 - cdf)))
+
+
+def global_bounds(dof: int, alpha: float) -> tuple[float, float]:
+    """The two-sided chi-square acceptance interval (lower, upper) of the variance factor at level ``alpha``."""
+    return float(chi2_quantile(alpha / 2, dof) / dof), float(chi2_quantile(1 - alpha / 2, dof) / dof)
+
+
+def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
+    """The global test in words: the variance factor against its two-sided chi-square bounds (None without
+    redundancy)."""
+
+    dof, vf = statistics.get("dof"), statistics.get("variance_factor")
+    if not dof or vf is None:
+        return None
+    lo, hi = global_bounds(dof, alpha)
+    if lo <= vf <= hi:
+        return (f"global test: variance factor {vf:.3f} within [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): "
+                "the residuals agree with the a-priori sigmas")
+    why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests "
+           "below)" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
+    return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
 
 
 # ----- covariance blocks -----------------------------------------------------------------------------
@@ -287,13 +307,13 @@ def tau_critical(alpha: float, dof: int) -> float:
     """Critical value of Pope's tau distribution (two-sided ``alpha``, ``dof`` degrees of freedom)."""
     if dof <= 1:
         return float("inf")
-    t = scipy.stats.t.ppf(1 - alpha / 2, dof - 1)
+    t = t_quantile(1 - alpha / 2, dof - 1)
     return float(np.sqrt(dof * t * t / (dof - 1 + t * t)))
 
 
 def delta0(alpha: float, power: float) -> float:
     """Non-centrality (lower bound) of Baarda's test: z(1 - alpha/2) + z(power)."""
-    return float(scipy.stats.norm.ppf(1 - alpha / 2) + scipy.stats.norm.ppf(power))
+    return float(normal_quantile(1 - alpha / 2) + normal_quantile(power))
 
 
 def _row_info(fam):
@@ -367,7 +387,7 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
     for k in ("family_index", "obs", "row_in_obs"):
         cat[k] = cat[k].astype(int)
     return ObservationStatistics(**cols, **cat, alpha=alpha, power=power, delta0=d0,
-                                 critical_w=float(scipy.stats.norm.ppf(1 - alpha / 2)),
+                                 critical_w=float(normal_quantile(1 - alpha / 2)),
                                  critical_tau=tau_critical(alpha, dof), dof=dof, s0=s0)
 
 
@@ -443,12 +463,12 @@ def confidence_ellipse(cov, level: float = 0.95, center=None, dof: int | None = 
     if not 0 < level < 1:
         raise InputError(f"confidence level must be in (0, 1), got {level!r}")
     if dof is None:
-        q = scipy.stats.chi2.ppf(level, k)
+        q = chi2_quantile(level, k)
         c = cov
     else:
         if dof <= 0:
             raise InputError(f"dof must be positive, got {dof}")
-        q = k * scipy.stats.f.ppf(level, k, dof)
+        q = k * f_quantile(level, k, dof)
         c = cov * variance_factor
     ev, V = np.linalg.eigh(0.5 * (c + c.T))
     order = np.argsort(ev)[::-1]

@@ -81,8 +81,7 @@ def _fmt_number(v: float, digits: int) -> str:
 def _global_test(adj) -> dict | None:
     """The chi-square test of the variance factor at the file's conf-pr, with Gama's ratio s0 / sigma-apr and
     its bounds; None without redundancy."""
-    from theograph.project.run import global_test_text
-    from theograph.statistics import global_test
+    from theograph.statistics import global_test, global_test_text
 
     if adj.dof <= 0:
         return None

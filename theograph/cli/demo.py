@@ -173,7 +173,7 @@ def agreement(ix, errors: dict) -> dict:
     """Which covariance the target errors agree with: ``e^T C^-1 e`` over all targets (3T numbers) for the
     neglected covariance (measurement noise, targets independent) and the propagated one (plus the
     calibration's, which correlates the targets), against the two-sided 95 % chi-square interval."""
-    from scipy.stats import chi2 as chi2_dist
+    from theograph.distributions import chi2_quantile
 
     e = np.concatenate([errors[n] for n in ix.names])
     C_p = ix.joint_covariance()
@@ -181,7 +181,7 @@ def agreement(ix, errors: dict) -> dict:
     for i in range(len(ix.names)):
         C_n[3 * i:3 * i + 3, 3 * i:3 * i + 3] = ix.cov_measurement[i]
     dof = e.size
-    lo, hi = float(chi2_dist.ppf(0.025, dof)), float(chi2_dist.ppf(0.975, dof))
+    lo, hi = float(chi2_quantile(0.025, dof)), float(chi2_quantile(0.975, dof))
     q_n, q_p = float(e @ np.linalg.solve(C_n, e)), float(e @ np.linalg.solve(C_p, e))
     inside_n, inside_p = lo <= q_n <= hi, lo <= q_p <= hi
     growth = float(np.mean(np.sqrt(np.trace(ix.cov, axis1=1, axis2=2)

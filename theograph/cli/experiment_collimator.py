@@ -25,7 +25,7 @@ HELP = "document 001: precision angle method, PAGM and rigorous graph vs princip
 
 def register(subparsers):
     """Add the ``collimator`` parser to an argparse subparsers object; returns the parser."""
-    from theograph.documents.doc001.experiment import STUDY_NAMES
+    from theograph.documents.doc001.studies import STUDY_NAMES
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--study", choices=[*STUDY_NAMES, "all"], default="all", help="which study (default: all)")

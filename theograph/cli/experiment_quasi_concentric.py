@@ -23,7 +23,7 @@ HELP = "document 000 section 5.1 sweeps: document LM vs rigorous model (CSV + SV
 
 def register(subparsers):
     """Add the ``quasi-concentric`` parser to an argparse subparsers object; returns the parser."""
-    from theograph.documents.doc000.experiment import SWEEPS
+    from theograph.documents.doc000.sweeps import SWEEPS
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--sweep", choices=[*SWEEPS, "all"], default="all",

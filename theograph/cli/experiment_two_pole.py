@@ -26,7 +26,7 @@ HELP = "document 002 section 4.1 studies: linear, document LM and rigorous graph
 
 def register(subparsers):
     """Add the ``two-pole`` parser to an argparse subparsers object; returns the parser."""
-    from theograph.documents.doc002.experiment import STUDY_NAMES
+    from theograph.documents.doc002.studies import STUDY_NAMES
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--study", choices=[*STUDY_NAMES, "all"], default="all",

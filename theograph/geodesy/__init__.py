@@ -3,30 +3,39 @@
 Everything inside theograph happens in a local right-handed z-up frame (ENU).  This package connects
 that frame to the world: :class:`LocalFrame` moves points and covariances between any CRS pyproj reads
 and the frame; :mod:`~theograph.geodesy.grid` gives convergence, scale factors and bearing conversions of
-map grids; :func:`parse_angle` reads angles typed by people.  PROJ's network access is switched off on
-import (no grid is ever downloaded).  See docs/geodesy.md.
+map grids; :func:`parse_angle` reads angles typed by people.  PROJ's network access is switched off
+when :mod:`~theograph.geodesy.crs` is imported, which every module here that uses pyproj does first (no grid
+is ever downloaded).  See docs/geodesy.md.
 """
 
-from theograph.geodesy.angles import ANGLE_TEXT_UNITS, parse_angle
-from theograph.geodesy.crs import as_crs, checked_transformer
-from theograph.geodesy.ellipsoid import (
-    Ellipsoid,
-    J_ecef_geodetic,
-    R_ecef_enu,
-    ecef_from_geodetic,
-    geodetic_from_ecef,
-    radii_of_curvature,
-)
-from theograph.geodesy.frame import COV_UNITS, LocalFrame
-from theograph.geodesy.grid import (
-    GridFactors,
-    azimuth_from_grid_bearing,
-    geodesic_inverse,
-    grid_bearing_from_azimuth,
-    grid_factors,
-    meridian_convergence_rad,
-    point_scale_factor,
-)
+import importlib
+
+# Where each name lives: the submodules are imported when a name is first asked for, so that reading angles
+# (observation kinds, the command line) does not import pyproj.
+_SOURCES = {
+    "angles": ("ANGLE_TEXT_UNITS", "parse_angle"),
+    "crs": ("as_crs", "checked_transformer"),
+    "ellipsoid": ("Ellipsoid", "J_ecef_geodetic", "R_ecef_enu", "ecef_from_geodetic", "geodetic_from_ecef",
+                  "radii_of_curvature"),
+    "frame": ("COV_UNITS", "LocalFrame"),
+    "grid": ("GridFactors", "azimuth_from_grid_bearing", "geodesic_inverse", "grid_bearing_from_azimuth",
+             "grid_factors", "meridian_convergence_rad", "point_scale_factor"),
+}
+_MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
+
+
+def __getattr__(name):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_MODULE_OF))
+
 
 __all__ = [
     "ANGLE_TEXT_UNITS", "COV_UNITS", "Ellipsoid", "GridFactors", "J_ecef_geodetic", "LocalFrame", "R_ecef_enu",

@@ -18,6 +18,7 @@ from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
+from theograph.statistics import global_bounds, global_test_text
 from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
 
 
@@ -290,29 +291,6 @@ def format_robust(data: dict) -> str:
     return "\n".join(lines)
 
 
-def _global_bounds(dof: int, alpha: float) -> tuple[float, float]:
-    """The two-sided chi-square acceptance interval of the variance factor."""
-    import scipy.stats
-
-    return scipy.stats.chi2.ppf(alpha / 2, dof) / dof, scipy.stats.chi2.ppf(1 - alpha / 2, dof) / dof
-
-
-def global_test_text(statistics: dict, alpha: float = 0.05) -> str | None:
-    """The global test in words: the variance factor against its two-sided chi-square bounds (None without
-    redundancy)."""
-
-    dof, vf = statistics.get("dof"), statistics.get("variance_factor")
-    if not dof or vf is None:
-        return None
-    lo, hi = _global_bounds(dof, alpha)
-    if lo <= vf <= hi:
-        return (f"global test: variance factor {vf:.3f} within [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): "
-                "the residuals agree with the a-priori sigmas")
-    why = ("the residuals are larger than the sigmas say: blunders, or sigmas too small (see the w-tests "
-           "below)" if vf > hi else "the residuals are smaller than the sigmas say: sigmas too large")
-    return f"global test REJECTED: variance factor {vf:.4g} outside [{lo:.3f}, {hi:.3f}] ({100 * (1 - alpha):g} %): {why}"
-
-
 def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     """Why a converged solution is not to be trusted as it stands, in words: the global test rejected
     (sigma0 far from 1) and the starting-value warnings (a solution that looks implausible); [] when none.
@@ -321,7 +299,7 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     out = []
     text = global_test_text(st, alpha)
     if text is not None and text.startswith("global test REJECTED"):
-        lo, hi = _global_bounds(st["dof"], alpha)
+        lo, hi = global_bounds(st["dof"], alpha)
         why = misfit_diagnosis(data, alpha)
         why = why.strip() if why else ""
         out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1 (the global test rejects the variance factor "

@@ -13,8 +13,8 @@ from html import escape as _escape
 from types import SimpleNamespace
 
 import numpy as np
-import scipy.stats
 
+from theograph.distributions import chi2_cdf, chi2_quantile, normal_quantile, t_quantile
 from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
@@ -50,7 +50,7 @@ class Options:
 
     @property
     def critical(self) -> float:
-        return float(scipy.stats.norm.ppf(1.0 - self.alpha / 2.0))
+        return float(normal_quantile(1.0 - self.alpha / 2.0))
 
 
 def _sigma_factor(c: Content, o: Options) -> float:
@@ -216,9 +216,9 @@ def global_test(c: Content, o: Options):
     if _statistics is not None:
         return _statistics.global_test(ns, alpha=o.global_alpha)
     vtpv = sum(float(np.sum(r.weights[:, None] * r.whitened**2)) for r in ns.residuals)
-    lo = scipy.stats.chi2.ppf(o.global_alpha / 2, dof) / dof
-    hi = scipy.stats.chi2.ppf(1 - o.global_alpha / 2, dof) / dof
-    cdf = scipy.stats.chi2.cdf(vtpv, dof)
+    lo = chi2_quantile(o.global_alpha / 2, dof) / dof
+    hi = chi2_quantile(1 - o.global_alpha / 2, dof) / dof
+    cdf = chi2_cdf(vtpv, dof)
     return SimpleNamespace(vtpv=vtpv, dof=dof, variance_factor=vtpv / dof, alpha=o.global_alpha, lower=lo,
                            upper=hi, passed=bool(lo <= vtpv / dof <= hi), p_value=float(2 * min(cdf, 1 - cdf)))
 
@@ -571,7 +571,7 @@ def _ellipse(cov2: np.ndarray, c: Content, o: Options):
         else:
             r = _statistics.confidence_ellipse(cov2, o.confidence)
         return float(r.semi_axes[0]), float(r.semi_axes[1]), r.azimuth
-    k = math.sqrt(scipy.stats.chi2.ppf(o.confidence, 2)) * _sigma_factor(c, o)  # pragma: no cover
+    k = math.sqrt(chi2_quantile(o.confidence, 2)) * _sigma_factor(c, o)  # pragma: no cover
     w, V = np.linalg.eigh(0.5 * (cov2 + cov2.T))
     w = np.clip(w, 0, None)
     return k * math.sqrt(w[1]), k * math.sqrt(w[0]), math.atan2(V[0, 1], V[1, 1]) % math.pi
@@ -583,9 +583,9 @@ def points(c: Content, o: Options) -> str:
         html.append("<p>The result file holds no points.</p></section>")
         return "".join(html)
     sf = _sigma_factor(c, o)
-    k1 = float(scipy.stats.norm.ppf(0.5 + o.confidence / 2))
+    k1 = float(normal_quantile(0.5 + o.confidence / 2))
     if o.aposteriori and c.statistics.get("dof"):
-        k1 = float(scipy.stats.t.ppf(0.5 + o.confidence / 2, int(c.statistics["dof"]))) * sf
+        k1 = float(t_quantile(0.5 + o.confidence / 2, int(c.statistics["dof"]))) * sf
     items, rows = [], []
     for pt in sorted(c.points, key=lambda p: _natural(p.name)):
         style = "fixed" if pt.fixed else ("control" if pt.kind == "control" else "unknown")

@@ -6,5 +6,6 @@ calibration of quasi-concentric general theodolite-camera", Acta Optica Sinica 3
 - :mod:`~theograph.documents.doc000.family`: the paper's own residual as a factor family;
 - :mod:`~theograph.documents.doc000.conversions`: the paper's parameters <-> theograph's;
 - :mod:`~theograph.documents.doc000.scenario`: the simulation of section 5.1;
+- :mod:`~theograph.documents.doc000.sweeps`: the sweeps' names, settings and levels (plain data);
 - :mod:`~theograph.documents.doc000.experiment`: the five sweeps, document against rigorous.
 """

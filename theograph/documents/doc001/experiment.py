@@ -41,6 +41,7 @@ from theograph.documents.doc001.scenario import (
     realistic_scenario,
     table1_scenario,
 )
+from theograph.documents.doc001.studies import STUDY_NAMES
 from theograph.errors import InputError
 from theograph.experiments.runner import (
     Trial,
@@ -76,7 +77,6 @@ __all__ = [
     "write_trials_csv",
 ]
 
-STUDY_NAMES = ("offset", "field-angle", "table1")
 METHODS = ("pa", "pagm", "pooled", "rig1", "rig", "rigabs")
 METHOD_TITLES = {"pa": "precision angle (group 1)", "pagm": "PAGM (all groups)", "pooled": "eq 3 pooled",
                  "rig1": "rigorous (group 1)", "rig": "rigorous (all groups)",

@@ -49,6 +49,7 @@ from theograph.documents.doc002.scenario import (
     default_lm_fixed,
     simulate_section41,
 )
+from theograph.documents.doc002.studies import FIGURES, STUDY_NAMES, STUDY_TITLES, STUDY_UNITS  # noqa: F401
 from theograph.errors import InputError
 from theograph.experiments.runner import (
     Trial,
@@ -70,10 +71,6 @@ METHODS = ("lin", "lin_eq5", "lm", "rig", "rigs")
 METHOD_TITLES = {"lin": "linear (printed eqs 12-13)", "lin_eq5": "linear (rigid eq 5)", "lm": "document LM",
                  "rig": "rigorous, images", "rigs": "rigorous, images + sightings"}
 RIGOROUS = ("rig", "rigs")
-STUDY_NAMES = {"noise": "noise", "tx": "t_x", "near-distance": "near_distance"}
-FIGURES = {"noise": "Fig. 5", "tx": "Fig. 6", "near-distance": "Fig. 7"}
-STUDY_UNITS = {"noise": "px", "tx": "m", "near-distance": "m"}
-STUDY_TITLES = {"noise": "image noise sigma", "tx": "t_x", "near-distance": "near-pole distance L1"}
 
 
 def _unit(key: str) -> str:
