@@ -1,8 +1,9 @@
-"""Package layout: ``factors/`` installs as ``theograph.factors`` and ``viz/`` as ``theograph.viz``."""
+"""Package layout: ``factors/`` installs as ``theograph.factors``, ``viz/`` as ``theograph.viz`` and ``bench/`` as
+``theograph.bench``."""
 
 from setuptools import find_packages, setup
 
-MAPPED = {"theograph.factors": "factors", "theograph.viz": "viz"}
+MAPPED = {"theograph.factors": "factors", "theograph.viz": "viz", "theograph.bench": "bench"}
 
 packages = find_packages(include=["theograph", "theograph.*"])
 package_dir = {"theograph": "theograph"}

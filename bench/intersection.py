@@ -12,12 +12,14 @@ at three encoder readings.  Measured, for 1e3, 1e4, 1e5 and 1e6 epochs:
 
 Printed: target-epochs per second, the speed-up over each reference, the cost per epoch at each size
 (linearity), and the largest difference of points and standard deviations between theograph and GTSAM.
-The camera has no k3 term because Cal3DS2 has none.  Run: ``python -m bench.intersection [--sizes ...]``.
+The camera has no k3 term because Cal3DS2 has none.  Run: ``python -m theograph.bench.intersection
+[--sizes ...]``; the exit status is 1 when a target of :data:`TARGETS` is missed.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import gtsam
@@ -27,6 +29,8 @@ from theograph.intersection import CalibrationCovariance, IntersectionStation, i
 from theograph.model import camera_parameters, camera_pose, project
 from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
+
+from . import verdict
 
 
 def scene(n_epochs: int, seed: int = 0, sigma_px: float = 0.3, sigma_read_rad: float = 0.0,
@@ -183,15 +187,47 @@ def run(sizes, reference_epochs: int = 1000, propagate_up_to: int = 100_000, see
     return dict(rows=rows, gtsam_rate=g_rate, generic_rate=gen_rate, max_point_diff_m=d_pt, max_sigma_diff_m=d_sig)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000, 1_000_000])
-    ap.add_argument("--reference-epochs", type=int, default=1000)
-    ap.add_argument("--propagate-up-to", type=int, default=100_000)
+#: Speed-up over GTSAM's per-epoch TriangulationFactor solve each size must reach: (epochs, calibration
+#: neglected, calibration propagated); None: no target.
+TARGETS = ((1000, 30.0, None), (10_000, None, 10.0))
+
+
+def check_targets(out: dict) -> tuple[list[str], list[str]]:
+    """(missed, unchecked): the :data:`TARGETS` that :func:`run`'s result ``out`` misses, and those it has
+    no row (or no propagated run) for."""
+    rows = {r["epochs"]: r for r in out["rows"]}
+    missed, unchecked = [], []
+    for epochs, neglect, propagate in TARGETS:
+        r = rows.get(epochs)
+        for what, target, key in (("neglected", neglect, "rate"), ("propagated", propagate, "propagate_rate")):
+            if target is None:
+                continue
+            if r is None or r[key] is None:
+                unchecked.append(f"{epochs} epochs, calibration {what}: not run (target >= {target:g}x)")
+                continue
+            speedup = r[key] / out["gtsam_rate"]
+            if not speedup >= target:
+                missed.append(f"{epochs} epochs, calibration {what}: {speedup:.1f}x GTSAM's per-epoch "
+                              f"TriangulationFactor solve < {target:g}x")
+    return missed, unchecked
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.intersection", description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000, 1_000_000],
+                    help="numbers of target-epochs to intersect (default 1000 10000 100000 1000000)")
+    ap.add_argument("--reference-epochs", type=int, default=1000,
+                    help="epochs solved one by one with GTSAM for the reference rate (default 1000)")
+    ap.add_argument("--propagate-up-to", type=int, default=100_000,
+                    help="also propagate the calibration's covariance up to this many epochs (default 100000)")
     ap.add_argument("--repeat", type=int, default=2, help="best of this many runs (the machine may be shared)")
     args = ap.parse_args(argv)
-    return run(args.sizes, args.reference_epochs, args.propagate_up_to, repeat=args.repeat)
+    out = run(args.sizes, args.reference_epochs, args.propagate_up_to, repeat=args.repeat)
+    missed, unchecked = check_targets(out)
+    met = ", ".join(f"{n} epochs >= {t:g}x" + (" (propagated)" if t == p else "")
+                    for n, g, p in TARGETS for t in (g, p) if t is not None)
+    return verdict(missed, f"all targets met ({met})", unchecked)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,6 +1,6 @@
 """Spot-centre benchmark: bias and scatter of the centroid and the Gaussian fit vs noise, against the CRB.
 
-Run from the repository root:  ``python -m bench.targets [--trials N] [--seed S] [--quick]``.
+Run:  ``python -m theograph.bench.targets [--trials N] [--seed S] [--quick]`` (exit status 1: a target missed).
 A second, smaller table gives the same statistics for the marker, corner and pole methods at one noise
 level (``--other-trials`` images each).
 
@@ -46,6 +46,8 @@ from theograph.targets import (
     render_ring,
     spot_centre_crb,
 )
+
+from . import verdict
 
 PEAK = 1000.0
 BACKGROUND = 100.0
@@ -126,20 +128,21 @@ def format_table(rows: list[dict], trials: int) -> str:
     return "\n".join(lines)
 
 
-def check_targets(rows: list[dict]) -> list[str]:
-    """Rows that miss the targets (bias < 0.05 px for both methods, fit std within 20 % of the CRB)."""
-    misses = []
+def check_targets(rows: list[dict]) -> tuple[list[str], list[str]]:
+    """(missed, unchecked): the targets the rows miss (bias < 0.05 px for both methods, fit std within 20 %
+    of the CRB) and the rows not checked (fewer than 95 % of their spots detected)."""
+    misses, unchecked = [], []
     for r in rows:
         tag = f"sigma {r['sigma']} px, SNR {r['snr']}"
         if r["gaussian"]["fail"] > 0.05 * r["n"]:
-            misses.append(f"{tag}: not checked, {r['gaussian']['fail']} of {r['n']} spots not detected")
+            unchecked.append(f"{tag}: {r['gaussian']['fail']} of {r['n']} spots not detected")
             continue
         for name in ("centroid", "gaussian"):
             if not r[name]["bias"] < 0.05:
                 misses.append(f"{tag}: {name} bias {r[name]['bias']:.4f} px >= 0.05")
         if not abs(r["gaussian"]["crb_ratio"] - 1.0) <= 0.2:
             misses.append(f"{tag}: fit std / CRB = {r['gaussian']['crb_ratio']:.3f} outside 1 +- 0.2")
-    return misses
+    return misses, unchecked
 
 
 def run_other(trials: int, seed: int, noise: float = 10.0) -> str:
@@ -185,7 +188,7 @@ def run_other(trials: int, seed: int, noise: float = 10.0) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m bench.targets", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.targets", description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=200, help="noisy images per sub-pixel phase (default 200)")
     ap.add_argument("--seed", type=int, default=20240608)
     ap.add_argument("--other-trials", type=int, default=None,
@@ -202,16 +205,10 @@ def main(argv=None) -> int:
     if other_trials > 0:
         print()
         print(run_other(other_trials, args.seed))
-    misses = check_targets(rows)
+    misses, unchecked = check_targets(rows)
     print()
     print(f"elapsed {time.perf_counter() - t0:.1f} s")
-    if misses:
-        print("targets missed or not checked:")
-        for m in misses:
-            print("  " + m)
-    else:
-        print("all targets met (bias < 0.05 px; Gaussian-fit std within 20 % of the CRB)")
-    return 0
+    return verdict(misses, "all targets met (bias < 0.05 px; Gaussian-fit std within 20 % of the CRB)", unchecked)
 
 
 if __name__ == "__main__":
