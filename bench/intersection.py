@@ -24,13 +24,12 @@ import time
 
 import gtsam
 import numpy as np
+from theograph.bench import verdict
 
 from theograph.intersection import CalibrationCovariance, IntersectionStation, intersect
 from theograph.model import camera_parameters, camera_pose, project
 from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
-
-from . import verdict
 
 
 def scene(n_epochs: int, seed: int = 0, sigma_px: float = 0.3, sigma_read_rad: float = 0.0,

@@ -29,6 +29,7 @@ import sys
 import time
 
 import numpy as np
+from theograph.bench import verdict
 
 from theograph.errors import TheographError
 from theograph.targets import (
@@ -46,8 +47,6 @@ from theograph.targets import (
     render_ring,
     spot_centre_crb,
 )
-
-from . import verdict
 
 PEAK = 1000.0
 BACKGROUND = 100.0

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from theograph.blas import single_threaded
 from theograph.errors import InputError
 from theograph.model import camera_parameters
 from theograph.model import distortion as distortion_models
@@ -296,11 +297,20 @@ class _Kernel:
         """d residual / d [station (15), mount (6), camera (K)] (2, 21 + K, n) (only the station's 15 for a
         theodolite) at point p (3, n) for raw readings a, e (n,) and image points uv (2, n); columns in the
         order of :meth:`IntersectionStation.labels`."""
-        R, origin, axis_A, axis_E = self.poses(a, e)
-        fa, dA, dE = self._last["fa"], self._last["dA"], self._last["dE"]
-        n = a.size
-        r, Jp, _ = self.residuals(p, R, origin, axis_A, axis_E, uv, {}, False)
-        out = np.zeros((2, len(self.st.labels()), n))
+        pose = self.poses(a, e)
+        return self._calibration_jacobian(p, pose, self._last, uv, False)[0]
+
+    def _calibration_jacobian(self, p, pose, last: dict, uv, readings: bool, wanted=None):
+        """:meth:`calibration_jacobian` at the ``pose`` :meth:`poses` gave (with what it kept, ``last``),
+        and the residuals' d / d point and, with ``readings``, d / d readings (:meth:`residuals`).
+        ``wanted`` (21 + K,) bool: the columns to compute (None: all); the others are left zero."""
+        R, origin, axis_A, axis_E = pose
+        fa, dA, dE = last["fa"], last["dA"], last["dE"]
+        n = p.shape[1]
+        r, Jp, Jr = self.residuals(p, R, origin, axis_A, axis_E, uv, {}, readings)
+        n_cols = len(self.st.labels())
+        out = np.zeros((2, n_cols, n))
+        want = np.ones(n_cols, bool) if wanted is None else np.asarray(wanted, bool)
 
         def turn(axis, centre=self.centre):  # d r / d angle of the pose turning about axis (3, n) through centre
             dc = p - centre[:, None]
@@ -308,50 +318,66 @@ class _Kernel:
                           axis[0] * dc[1] - axis[1] * dc[0]])
             return -(Jp[:, 0] * u[0] + Jp[:, 1] * u[1] + Jp[:, 2] * u[2])
 
+        def any_of(names, index=_S, offset=0):
+            return any(want[offset + index[q]] for q in names)
+
         ones = np.ones(n)
-        ax_A = self.axis_A[:, None] * ones  # per radian of corrected A
-        ax_E = self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1] + self.M_col0[2][:, None]
         for k, name in enumerate(("x", "y", "z")):
-            out[:, _S[name]] = -Jp[:, k]
-        out[:, _S["orientation"]] = turn(np.array([0.0, 0.0, -1.0])[:, None] * ones)
-        out[:, _S["tilt_x"]] = turn(self.axis_tilt_x[:, None] * ones)
-        out[:, _S["tilt_y"]] = turn(self.axis_tilt_y[:, None] * ones)
-        out[:, _S["trunnion_tilt"]] = turn(self.M_col1[0][:, None] * fa[0] + self.M_col1[1][:, None] * fa[1]
-                                          + self.M_col1[2][:, None])
-        out[:, _S["collimation"]] = turn(-(R[:, 0] * self.coll_w[0] + R[:, 1] * self.coll_w[1]
-                                           + R[:, 2] * self.coll_w[2]))
-        dr_A = turn(ax_A)
-        dr_E = turn(ax_E)
-        for name in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
-            out[:, _S[name]] = dr_A * dA[name]
-        for name in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
-            out[:, _S[name]] = dr_E * dE[name]
-        if self.st.is_camera:
-            # d r / d q (camera frame) = Jp R
-            Jq = np.stack([sum(Jp[:, k] * R[k, j] for k in range(3)) for j in range(3)], axis=1)  # (2, 3, n)
+            if want[_S[name]]:
+                out[:, _S[name]] = -Jp[:, k]
+        if want[_S["orientation"]]:
+            out[:, _S["orientation"]] = turn(np.array([0.0, 0.0, -1.0])[:, None] * ones)
+        if want[_S["tilt_x"]]:
+            out[:, _S["tilt_x"]] = turn(self.axis_tilt_x[:, None] * ones)
+        if want[_S["tilt_y"]]:
+            out[:, _S["tilt_y"]] = turn(self.axis_tilt_y[:, None] * ones)
+        if want[_S["trunnion_tilt"]]:
+            out[:, _S["trunnion_tilt"]] = turn(self.M_col1[0][:, None] * fa[0] + self.M_col1[1][:, None] * fa[1]
+                                              + self.M_col1[2][:, None])
+        if want[_S["collimation"]]:
+            out[:, _S["collimation"]] = turn(-(R[:, 0] * self.coll_w[0] + R[:, 1] * self.coll_w[1]
+                                               + R[:, 2] * self.coll_w[2]))
+        if any_of(("scale_a", "ecc_a_cos", "ecc_a_sin")):
+            dr_A = turn(self.axis_A[:, None] * ones)  # per radian of corrected A
+            for name in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
+                out[:, _S[name]] = dr_A * dA[name]
+        if any_of(("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error")):
+            dr_E = turn(self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1] + self.M_col0[2][:, None])
+            for name in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
+                out[:, _S[name]] = dr_E * dE[name]
+        if self.st.is_camera and np.any(want[N_STATION:]):
+            om = N_STATION  # the mount's columns
+            o = N_STATION + N_MOUNT  # the camera's columns
             d = p - origin
             q = np.stack([R[0, i] * d[0] + R[1, i] * d[1] + R[2, i] * d[2] for i in range(3)])
-            om = N_STATION  # the mount's columns
-            for k, name in enumerate(("mount_pitch", "mount_yaw", "mount_roll")):
-                v = self.Jr_mount[:, k]
-                dq = np.stack([q[1] * v[2] - q[2] * v[1], q[2] * v[0] - q[0] * v[2], q[0] * v[1] - q[1] * v[0]])
-                out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
-            for k, name in enumerate(("ecc_x", "ecc_y", "ecc_z")):
-                dq = -self.Rtc.T[:, k]  # p_world_camera moves by R_world_telescope e_k
-                out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
+            if np.any(want[om:o]):
+                # d r / d q (camera frame) = Jp R
+                Jq = np.stack([sum(Jp[:, k] * R[k, j] for k in range(3)) for j in range(3)], axis=1)  # (2, 3, n)
+                for k, name in enumerate(("mount_pitch", "mount_yaw", "mount_roll")):
+                    if not want[om + _M[name]]:
+                        continue
+                    v = self.Jr_mount[:, k]
+                    dq = np.stack([q[1] * v[2] - q[2] * v[1], q[2] * v[0] - q[0] * v[2], q[0] * v[1] - q[1] * v[0]])
+                    out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
+                for k, name in enumerate(("ecc_x", "ecc_y", "ecc_z")):
+                    if not want[om + _M[name]]:
+                        continue
+                    dq = -self.Rtc.T[:, k]  # p_world_camera moves by R_world_telescope e_k
+                    out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
             xn = np.stack([q[0] / q[2], q[1] / q[2]], axis=-1)
-            xd, _, Jc = self.distort(xn, np.broadcast_to(self.coef, (n, self.coef.size)), True)
-            o = N_STATION + N_MOUNT  # the camera's columns
+            coefficients = bool(np.any(want[o + N_INTRINSICS:]))
+            xd, _, Jc = self.distort(xn, np.broadcast_to(self.coef, (n, self.coef.size)), coefficients)
             fy = self.f * self.asp
             out[0, o + _C["focal_px"]] = xd[:, 0]
             out[1, o + _C["focal_px"]] = self.asp * xd[:, 1]
             out[1, o + _C["aspect"]] = self.f * xd[:, 1]
             out[0, o + _C["cx_px"]] = 1.0
             out[1, o + _C["cy_px"]] = 1.0
-            for i in range(self.coef.size):
-                out[0, o + N_INTRINSICS + i] = self.f * Jc[:, 0, i]
-                out[1, o + N_INTRINSICS + i] = fy * Jc[:, 1, i]
-        return out
+            if coefficients:
+                for i in range(self.coef.size):
+                    out[0, o + N_INTRINSICS + i] = self.f * Jc[:, 0, i]
+                    out[1, o + N_INTRINSICS + i] = fy * Jc[:, 1, i]
+        return out, Jp, Jr
 
     def rays(self, R, uv):
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
@@ -558,7 +584,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             aj = np.where(m[:, j], a[sl, j], 0.0)
             ej = np.where(m[:, j], e[sl, j], 0.0)
             R, o, axA, axE = k.poses(aj, ej)
-            poses.append((R, o, axA, axE))
+            poses.append(((R, o, axA, axE), k._last))
             uvj = (np.where(m[:, j, None], uv[sl, j], [k.cx, k.cy]).T if k.st.is_camera else np.zeros((2, n)))
             uvs.append(uvj)
             d = k.rays(R, uvj)
@@ -578,7 +604,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             g = np.zeros((3, n))
             chi = np.zeros(n)
             for j, k in enumerate(kernels):
-                r, Jp, Jr = k.residuals(p, *poses[j], uvs[j], caches[j], with_read[j])
+                r, Jp, Jr = k.residuals(p, *poses[j][0], uvs[j], caches[j], with_read[j])
                 P = _precision(Jr, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera, n)
                 bad_obs = ~np.isfinite(r[0] + r[1]) & m[:, j]
                 ok &= ~bad_obs
@@ -603,37 +629,49 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         cov_m[sl] = np.where(good[:, None, None], np.moveaxis(Ninv, 2, 0), np.nan)
         chi2[sl] = np.where(good, chi, np.nan)
         if calibration == "propagate":
-            Gs = np.zeros((n, 3, Scal.shape[0]))
+            G = np.zeros((3, Scal.shape[0], n))  # d point / d calibration, component-major
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
                     continue
                 sel = np.flatnonzero(m[:, j] & good)
                 if sel.size == 0:
                     continue
-                aj, ej = a[sl, j][sel], e[sl, j][sel]
-                psel = p[:, sel]
-                Jcal = k.calibration_jacobian(psel, aj, ej, uvs[j][:, sel])
-                Rk, ok_, axA_, axE_ = k.poses(aj, ej)
-                _, Jp_, Jread = k.residuals(psel, Rk, ok_, axA_, axE_, uvs[j][:, sel], {}, with_read[j])
-                P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
-                               sel.size)
+                # the poses of the solve, at the observations that count (the readings of the others
+                # were replaced by zeros there)
+                pose, last = poses[j]
+                if sel.size < n:
+                    pose = tuple(x[..., sel] for x in pose)
+                    last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
+                            "dA": {q: v[sel] for q, v in last["dA"].items()},
+                            "dE": {q: v[sel] for q, v in last["dE"].items()}}
+                psel = p[:, sel] if sel.size < n else p
                 loc = np.array([c for c, _ in cols])
                 glob = np.array([g_ for _, g_ in cols])
+                wanted = np.zeros(len(k.st.labels()), bool)
+                wanted[loc] = True  # the parameters the covariance has; the others are exact
+                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvs[j][:, sel], with_read[j], wanted)
+                P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
+                               sel.size)
                 # J_p^T P J_cal: (3, p, n), then -N^-1 of it into the station's columns of G
                 PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
                 PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
                 Jc = Jcal[:, loc]  # (2, p, n)
                 B = PJ0[:, None, :] * Jc[0][None] + PJ1[:, None, :] * Jc[1][None]  # (3, p, n)
-                Ni = Ninv[:, :, sel]
-                Gk = -np.stack([Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
-                                for i in range(3)])  # (3, p, n)
-                Gs[sel[:, None], :, glob[None, :]] += np.moveaxis(Gk, 2, 0).swapaxes(1, 2)
-            Mg = (Gs.reshape(3 * n, -1) @ Scal).reshape(n, 3, -1)
-            cc_ = np.einsum("nik,njk->nij", Mg, Gs)
-            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 1, 2))
-            cov_c[sl] = np.where(good[:, None, None], cc_, np.nan)
+                Ni = Ninv[:, :, sel] if sel.size < n else Ninv
+                for i in range(3):  # (3, p, n)
+                    Gk = Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
+                    if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
+                        G[i, glob[0]:glob[-1] + 1] -= Gk
+                    else:
+                        G[i, glob[:, None], sel[None, :]] -= Gk
+            with single_threaded():  # thin products: BLAS's threads cost far more than they save
+                SG = Scal @ G  # (3, n_cal, n): Sigma G_i per component i
+            # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
+            cc_ = np.stack([np.stack([np.einsum("kn,kn->n", G[i], SG[j]) for j in range(3)]) for i in range(3)])
+            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
+            cov_c[sl] = np.where(good[:, None, None], np.moveaxis(cc_, 2, 0), np.nan)
             if sens is not None:
-                sens[sl] = np.where(good[:, None, None], Gs, np.nan)
+                sens[sl] = np.where(good[:, None, None], np.moveaxis(G, 2, 0), np.nan)
     cov = cov_m + cov_c if cov_c is not None else cov_m
     return Intersection(pts, cov, cov_m, cov_c, chi2, 2 * n_obs - 3, n_obs, conv, iters, calibration,
                         time.perf_counter() - t0, sens,
