@@ -10,7 +10,8 @@ at three encoder readings.  Measured, for 1e3, 1e4, 1e5 and 1e6 epochs:
   readings), ``LevenbergMarquardtOptimizer`` from the same start, ``Marginals`` for the covariance; and the
   same with ``GenericProjectionFactorCal3DS2`` + ``NonlinearEqualityPose3`` for the fixed poses.
 
-Printed: target-epochs per second, the speed-up over each reference, the cost per epoch at each size
+Printed: target-epochs per CPU second (the process's CPU time, best of ``--repeat`` runs), the speed-up
+over each reference, the cost per epoch at each size
 (linearity), and the largest difference of points and standard deviations between theograph and GTSAM.
 The camera has no k3 term because Cal3DS2 has none.  Run: ``python -m theograph.bench.intersection
 [--sizes ...]``; the exit status is 1 when a target of :data:`TARGETS` is missed.
@@ -114,7 +115,7 @@ def gtsam_reference(sc, n: int, generic: bool = False):
     params.setAbsoluteErrorTol(1e-14)
     start = sc["points"][:n] + 0.05  # a rough start, as a tracker would have from the previous epoch
     pts, covs = np.empty((n, 3)), np.empty((n, 3, 3))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for t in range(n):
         g = gtsam.NonlinearFactorGraph()
         v = gtsam.Values()
@@ -131,16 +132,18 @@ def gtsam_reference(sc, n: int, generic: bool = False):
         r = gtsam.LevenbergMarquardtOptimizer(g, v, params).optimize()
         pts[t] = r.atPoint3(L(0))
         covs[t] = gtsam.Marginals(g, r).marginalCovariance(L(0))
-    return pts, covs, time.perf_counter() - t0
+    return pts, covs, time.process_time() - t0
 
 
 def _best(fn, repeat):
-    """Smallest wall time of ``repeat`` runs of ``fn`` (the machine may be shared) and the last result."""
+    """Smallest CPU time of ``repeat`` runs of ``fn`` and the last result.  CPU time, not wall time: on a
+    shared machine a run's wall time includes the other processes' turns, by up to several times the run
+    (both sides run on one thread: BLAS is held to one where the intersection uses it)."""
     best, out = float("inf"), None
     for _ in range(max(1, repeat)):
-        t = time.perf_counter()
+        t = time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best, out
 
 
