@@ -366,7 +366,7 @@ class _Kernel:
                     out[:, om + _M[name]] = Jq[:, 0] * dq[0] + Jq[:, 1] * dq[1] + Jq[:, 2] * dq[2]
             xn = np.stack([q[0] / q[2], q[1] / q[2]], axis=-1)
             coefficients = bool(np.any(want[o + N_INTRINSICS:]))
-            xd, _, Jc = self.distort(xn, np.broadcast_to(self.coef, (n, self.coef.size)), coefficients)
+            xd, _, Jc = self.distort(xn, self.coef, coefficients)
             fy = self.f * self.asp
             out[0, o + _C["focal_px"]] = xd[:, 0]
             out[1, o + _C["focal_px"]] = self.asp * xd[:, 1]
@@ -386,7 +386,7 @@ class _Kernel:
         xd = np.stack([(uv[0] - self.cx) / self.f, (uv[1] - self.cy) / (self.f * self.asp)], axis=-1)
         xn = xd.copy()
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
-            x, _, _ = self.distort(xn, np.broadcast_to(self.coef, (xn.shape[0], self.coef.size)), False)
+            x, _, _ = self.distort(xn, self.coef, False)  # (K,) coefficients: the models broadcast them
             xn = xn - (x - xd)
         d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
         return d / np.sqrt(np.sum(d * d, axis=0))
@@ -402,12 +402,11 @@ class _Kernel:
         if self.st.is_camera:
             xn = np.stack([q[0] / z, q[1] / z], axis=-1)
             Jx = cache.get("Jx")
-            coef = np.broadcast_to(self.coef, (xn.shape[0], self.coef.size))
             if Jx is None:
-                xd, Jx, _ = self.distort(xn, coef, True)
+                xd, Jx, _ = self.distort(xn, self.coef, True)  # (K,): the models broadcast them
                 cache["Jx"] = Jx
             else:
-                xd, _, _ = self.distort(xn, coef, False)
+                xd, _, _ = self.distort(xn, self.coef, False)
             fy = self.f * self.asp
             r = np.stack([self.f * xd[:, 0] + self.cx - uv[0], fy * xd[:, 1] + self.cy - uv[1]])
             for i, fi in ((0, self.f), (1, fy)):

@@ -10,9 +10,12 @@ import numpy as np
 from theograph.model import distortion as _d
 
 
-def tangential(x, y, r2, p1, p2):
-    """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2)."""
+def tangential(x, y, r2, p1, p2, jacobian: bool = True):
+    """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2) (None without
+    ``jacobian``)."""
     t = np.stack([2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y], axis=-1)
+    if not jacobian:
+        return t, None
     J = np.empty(x.shape + (2, 2))
     J[..., 0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
     J[..., 0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
@@ -38,7 +41,7 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     x, y = xn[..., 0], xn[..., 1]
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    t, Jt = tangential(x, y, r2, p1, p2)
+    t, Jt = tangential(x, y, r2, p1, p2, jacobians)
     xd = xn * radial[..., None] + t
     if not jacobians:
         return xd, None, None

@@ -20,7 +20,7 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6))
     scale = num / den
-    t, Jt = tangential(x, y, r2, p1, p2)
+    t, Jt = tangential(x, y, r2, p1, p2, jacobians)
     xd = xn * scale[..., None] + t
     if not jacobians:
         return xd, None, None
