@@ -7,7 +7,6 @@ import subprocess
 import sys
 
 import pytest
-
 import theograph.bench.intersection as bench_intersection
 import theograph.bench.targets as bench_targets
 

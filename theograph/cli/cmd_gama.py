@@ -163,7 +163,7 @@ def run(args):
     if gtest is not None:
         summary["global_test"] = gtest
     tests = observation_tests(adj)
-    if tests is not None:
+    if tests is not None and args.json:  # every row as a dict: for the JSON summary only
         summary["observation_tests"] = tests.to_dict()
     cmp, hints = None, []
     if ref is not None:
