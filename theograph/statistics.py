@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from theograph.blas import single_threaded
 from theograph.distributions import chi2_cdf, chi2_quantile, f_quantile, normal_quantile, t_quantile
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import Linearized
@@ -131,15 +132,16 @@ class _Cofactors:
 
             keep = _solved_columns(result, st)
             A = dense_jacobian(prob, evaluated)[:, keep]
-            N = A.T @ A
-            try:
-                L = np.linalg.cholesky(N)
-            except np.linalg.LinAlgError:
-                raise ObservabilityError("the normal matrix is singular: give the network a datum") from None
-            Linv = np.linalg.inv(L)
-            # parameters the solve held (undetermined) were constants of it: zero cofactors
-            self.Q = np.zeros((st.n_estimated, st.n_estimated))
-            self.Q[np.ix_(keep, keep)] = Linv.T @ Linv
+            with single_threaded():  # small dense matrices: BLAS's threads cost more than they save
+                N = A.T @ A
+                try:
+                    L = np.linalg.cholesky(N)
+                except np.linalg.LinAlgError:
+                    raise ObservabilityError("the normal matrix is singular: give the network a datum") from None
+                Linv = np.linalg.inv(L)
+                # parameters the solve held (undetermined) were constants of it: zero cofactors
+                self.Q = np.zeros((st.n_estimated, st.n_estimated))
+                self.Q[np.ix_(keep, keep)] = Linv.T @ Linv
         else:
             self.bt = result.covariances  # answers in the problem's own (unscaled) units
             if self.bt is None:

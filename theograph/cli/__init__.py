@@ -2,8 +2,10 @@
 
 Every subcommand is a module ``theograph/cli/cmd_<name>.py`` with ``register(subparsers)``; they are found
 automatically, so adding a command means adding a file.  ``register`` adds a parser and sets its
-``func`` default to a function ``run(args) -> int | None``.  Command modules import heavy packages (numpy,
-gtsam) inside ``run`` so that ``theograph --help`` stays fast.
+``func`` default to a function ``run(args) -> int | None``.  Building the parser imports every command
+module and calls its ``register``: both import nothing heavy (numpy, gtsam, scipy, pyproj, OpenCV, rerun;
+``tests/test_cli_imports.py`` checks), so that ``theograph --help`` starts at once; ``run`` imports what
+the command needs, and choices a parser lists come from plain-data modules (as the experiments' names do).
 
 Exit codes (:data:`EXIT_OK` ...): 0 success; 2 the user's mistake (bad arguments, invalid files), printed
 as one line ``theograph: error: <message>`` without a traceback; 3 the data cannot determine the

@@ -49,11 +49,11 @@ def _coordinates(adj) -> dict:
     import numpy as np
 
     coords = adj.coordinates()
-    labels = [(pid, ax) for pid, d in coords.items() for ax in d]
-    sig = np.sqrt(np.maximum(np.diag(adj.covariance(labels)), 0.0)) if labels else np.zeros(0)
     out: dict = {}
-    for (pid, ax), s in zip(labels, sig):
-        out.setdefault(pid, {})[ax] = (coords[pid][ax], float(s))
+    for pid, d in coords.items():  # each point's own covariance block: only its diagonal is printed
+        labels = [(pid, ax) for ax in d]
+        sig = np.sqrt(np.maximum(np.diag(adj.covariance(labels)), 0.0))
+        out[pid] = {ax: (d[ax], float(s)) for (_, ax), s in zip(labels, sig)}
     return out
 
 
@@ -68,10 +68,8 @@ def _orientations(adj) -> list[tuple[str, float, float]]:
         k = count.get(frm, 0)
         count[frm] = k + 1
         labels.append((frm, "orientation", k))
-    if not labels:
-        return []
-    sig = np.sqrt(np.maximum(np.diag(adj.covariance(labels)), 0.0))
-    return [(frm, gon, float(s)) for (frm, gon), s in zip(ori, sig)]
+    sig = [float(np.sqrt(max(adj.covariance([lab])[0, 0], 0.0))) for lab in labels]
+    return [(frm, gon, s) for (frm, gon), s in zip(ori, sig)]
 
 
 def _fmt_number(v: float, digits: int) -> str:

@@ -462,7 +462,11 @@ class GamaAdjustment:
                 wi, sign = self.gp.axes.world_index(lab[1])
                 rows.append((lab[0], f"{lab[0]}.{'xyz'[wi]}", sign * 1e3))
         names = list(dict.fromkeys(r[0] for r in rows))
-        jl, C = self.result.joint_covariance(names)
+        if len(names) == 1 and names[0] in self.result.marginals:  # the solve's own marginal, made already
+            jl, C = self.result.covariance(names[0])
+            jl = list(jl)
+        else:
+            jl, C = self.result.joint_covariance(names)
         idx = [jl.index(r[1]) for r in rows]
         f = np.array([r[2] for r in rows])
         return C[np.ix_(idx, idx)] * f[:, None] * f[None, :] * self.used_scale

@@ -1,0 +1,123 @@
+"""Benchmark: how long the command line takes as a whole process, against an empty interpreter.
+
+Timed, each as a fresh process, in turn with ``python -c pass`` (the same interpreter): ``theograph
+--help``, ``theograph kinds`` and ``theograph gama`` on a 50-point network (:func:`network_text`: 48 adjusted points, a
+direction set to the 6 nearest points from each and distances to the 3 nearest; written to a temporary
+folder).  Each figure is the child's CPU time
+(user + system, from the operating system's accounting of the finished process), and each ratio the median
+over the pairs of the command's time to the empty interpreter's in the same pair: the machine is shared,
+and a pair's two runs see nearly the same speed.
+
+Targets (:data:`TARGETS`, as ratios to ``python -c pass``, which takes ~0.04 s on the 2-core reference
+machine): ``--help`` and ``kinds`` under 6.25x (0.25 s there), ``gama`` on the 50 points under 15x (0.6 s).
+Run: ``python -m theograph.bench.startup [--pairs N]``; the exit status is 1 when a target is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from theograph.bench import verdict
+
+#: (name, arguments after ``python -m theograph.cli``, largest ratio to ``python -c pass``)
+TARGETS = (("--help", ["--help"], 6.25), ("kinds", ["kinds"], 6.25), ("gama 50 points", ["gama", "{network}", "-q"], 15.0))
+
+
+def network_text(side: int = 7, n_points: int = 50, spacing_m: float = 100.0) -> str:
+    """A gama-local network of ``n_points`` on a jittered grid ``side`` wide: two fixed points, the others
+    adjusted; from every point a direction set to its six nearest neighbours and distances to the three
+    nearest, computed from the coordinates (gon, m) plus a fixed pattern of a few cc and mm."""
+    pts = []
+    for i in range(n_points):
+        jx, jy = math.sin(2.1 * i + 0.3), math.cos(1.7 * i + 0.9)  # a fixed jitter, no random numbers
+        pts.append((f"P{i:02d}", spacing_m * (i % side) + 15 * jx, spacing_m * (i // side) + 15 * jy))
+    xy = {p: (x, y) for p, x, y in pts}
+
+    def near(p, k):
+        return sorted((q for q in xy if q != p), key=lambda q: math.dist(xy[p], xy[q]))[:k]
+
+    def bearing_gon(a, b):  # gama-local's default axes-xy "ne": x north, y east, left-handed angles
+        return math.degrees(math.atan2(xy[b][1] - xy[a][1], xy[b][0] - xy[a][0])) / 0.9 % 400
+
+    lines = ['<?xml version="1.0" ?>', '<gama-local xmlns="http://www.gnu.org/software/gama/gama-local">',
+             '<network axes-xy="ne" angles="left-handed">', '<parameters sigma-apr="10" />',
+             '<points-observations distance-stdev="3.0" direction-stdev="10.0">']
+    for i, (p, x, y) in enumerate(pts):
+        lines.append(f'<point id="{p}" x="{x:.4f}" y="{y:.4f}" {"fix" if i in (0, side - 1) else "adj"}="xy" />')
+    k = iter(range(10**6))
+
+    def wiggle(amplitude):  # the observations' errors: deterministic, a few sigmas at most
+        return amplitude * math.sin(2.3 * next(k) + 0.7)
+
+    for p in xy:
+        targets = near(p, 6)
+        zero = bearing_gon(p, targets[0])
+        rows = "".join(f'<direction to="{q}" val="{(bearing_gon(p, q) - zero + wiggle(10e-4)) % 400:.6f}" />'
+                       for q in targets)
+        lines.append(f'<obs from="{p}">{rows}</obs>')
+        for q in near(p, 3):
+            if p < q:
+                d = math.dist(xy[p], xy[q]) + wiggle(3e-3)
+                lines.append(f'<obs><distance from="{p}" to="{q}" val="{d:.5f}" /></obs>')
+    lines += ["</points-observations>", "</network>", "</gama-local>", ""]
+    return "\n".join(lines)
+
+
+def cpu_seconds(argv: list[str]) -> float:
+    """User + system CPU seconds of one run of ``argv`` as a child process (its output discarded)."""
+    pid = os.posix_spawn(argv[0], argv, dict(os.environ), file_actions=[
+        (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0), (os.POSIX_SPAWN_OPEN, 2, os.devnull, os.O_WRONLY, 0)])
+    _, status, usage = os.wait4(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed (exit status {os.waitstatus_to_exitcode(status)})")
+    return usage.ru_utime + usage.ru_stime
+
+
+def run(pairs: int = 7, verbose: bool = True) -> dict:
+    """{name: (median ratio, median seconds, median seconds of the empty interpreter)} over ``pairs``
+    pairs (after one untimed pair each)."""
+    say = print if verbose else (lambda *a, **k: None)
+    empty = [sys.executable, "-c", "pass"]
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        network = Path(tmp) / "network50.gkf"
+        network.write_text(network_text())
+        say(f"{'command':<16} {'CPU s':>7} {'python -c pass':>15} {'ratio':>6}  (medians of {pairs} pairs)")
+        for name, args, _ in TARGETS:
+            cmd = [sys.executable, "-m", "theograph.cli"] + [a.format(network=network) for a in args]
+            cpu_seconds(cmd), cpu_seconds(empty)
+            ours, ref = [], []
+            for i in range(pairs):
+                first, second = (cmd, empty) if i % 2 == 0 else (empty, cmd)
+                a, b = cpu_seconds(first), cpu_seconds(second)
+                ours.append(a if first is cmd else b)
+                ref.append(b if first is cmd else a)
+            ratio = statistics.median(o / r for o, r in zip(ours, ref))
+            out[name] = (ratio, statistics.median(ours), statistics.median(ref))
+            say(f"{name:<16} {out[name][1]:>7.3f} {out[name][2]:>15.3f} {ratio:>6.2f}", flush=True)
+    return out
+
+
+def check_targets(out: dict) -> list[str]:
+    """The :data:`TARGETS` that :func:`run`'s result ``out`` misses."""
+    return [f"{name}: {out[name][0]:.2f}x python -c pass > {limit:g}x" for name, _, limit in TARGETS
+            if not out[name][0] <= limit]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.startup", description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", type=int, default=7, help="timed pairs per command (default 7)")
+    args = ap.parse_args(argv)
+    out = run(args.pairs)
+    limits = ", ".join(f"{name} <= {limit:g}x" for name, _, limit in TARGETS)
+    return verdict(check_targets(out), f"all targets met ({limits} python -c pass)")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
