@@ -4,11 +4,12 @@ Everything inside theograph happens in a local right-handed z-up frame (ENU).  T
 that frame to the world: :class:`LocalFrame` moves points and covariances between any CRS pyproj reads
 and the frame; :mod:`~theograph.geodesy.grid` gives convergence, scale factors and bearing conversions of
 map grids; :func:`parse_angle` reads angles typed by people.  PROJ's network access is switched off
-when :mod:`~theograph.geodesy.crs` is imported, which every module here that uses pyproj does first (no grid
-is ever downloaded).  See docs/geodesy.md.
+on import when pyproj is loaded already, else when :mod:`~theograph.geodesy.crs` is imported, which every
+module here that uses pyproj does first (no grid is ever downloaded).  See docs/geodesy.md.
 """
 
 import importlib
+import sys
 
 # Where each name lives: the submodules are imported when a name is first asked for, so that reading angles
 # (observation kinds, the command line) does not import pyproj.
@@ -35,6 +36,10 @@ def __getattr__(name):
 
 def __dir__():
     return sorted(set(globals()) | set(_MODULE_OF))
+
+
+if "pyproj" in sys.modules:  # loaded already (by the caller): switch its network off now, as crs does
+    importlib.import_module(f"{__name__}.crs")
 
 
 __all__ = [
