@@ -1,7 +1,7 @@
 """Benchmarks, each with the targets it checks.
 
 Installed as ``theograph.bench``: ``python -m theograph.bench.<name>`` runs one from any folder
-(``factors``, ``intersection``, ``targets``); in the repository ``python -m bench.<name>`` runs the
+(``factors``, ``intersection``, ``startup``, ``targets``); in the repository ``python -m bench.<name>`` runs the
 checkout's.  A benchmark prints its table and its verdict and exits with status 1 when it misses a target
 (0 when it meets them all), so that scripts can tell.
 """
