@@ -8,10 +8,11 @@ import sys
 
 import pytest
 import theograph.bench.intersection as bench_intersection
+import theograph.bench.startup as bench_startup
 import theograph.bench.targets as bench_targets
 
 
-@pytest.mark.parametrize("name", ["factors", "intersection", "targets"])
+@pytest.mark.parametrize("name", ["factors", "intersection", "startup", "targets"])
 def test_a_benchmark_runs_outside_the_repository(name, tmp_path):
     done = subprocess.run([sys.executable, "-m", f"theograph.bench.{name}", "--help"], cwd=tmp_path,
                           capture_output=True, text=True)
@@ -56,3 +57,19 @@ def test_an_intersection_target_without_its_run_is_not_checked():
     out["rows"] = out["rows"][:1]
     missed, unchecked = bench_intersection.check_targets(out)
     assert missed == [] and len(unchecked) == 1 and "10000 epochs" in unchecked[0]
+
+
+def test_the_startup_benchmarks_network_has_50_points(tmp_path):
+    from theograph.gama import read_gkf
+
+    path = tmp_path / "network.gkf"
+    path.write_text(bench_startup.network_text())
+    net = read_gkf(path)
+    assert len(net.points) == 50 and net.kinds() == {"direction", "distance"}
+
+
+@pytest.mark.parametrize("gama, code", [(14.0, 0), (16.0, 1)])
+def test_the_startup_benchmark_exits_1_when_a_target_is_missed(monkeypatch, gama, code):
+    out = {"--help": (2.0, 0.1, 0.05), "kinds": (4.0, 0.2, 0.05), "gama 50 points": (gama, 0.7, 0.05)}
+    monkeypatch.setattr(bench_startup, "run", lambda pairs: out)
+    assert bench_startup.main([]) == code
