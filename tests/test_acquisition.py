@@ -127,15 +127,43 @@ def test_project_file_for_a_session_loads(tmp_path):
     assert [o.name for o in pr.observations] and sum(len(o) for o in pr.observations) == 8
 
 
+class _FakeClock:
+    """A clock that only moves when the code under test sleeps (or a test says so): no wall time."""
+
+    def __init__(self, overshoot_s: float = 0.0):
+        self.t = 100.0
+        self.overshoot_s = overshoot_s  # a loaded machine wakes a sleeper late
+
+    def __call__(self) -> float:
+        return self.t
+
+    def sleep(self, dt: float) -> None:
+        assert dt > 0
+        self.t += dt + self.overshoot_s
+
+
 def test_throttled_reader_keeps_its_rate():
-    ptr = IdealPointer(clock=time.monotonic)
-    r = Throttled(ptr, 50.0)
-    t0 = time.monotonic()
+    clock = _FakeClock()
+    ptr = IdealPointer(clock=clock)
+    r = Throttled(ptr, 50.0, clock=clock, sleep=clock.sleep)
     ts = [r.read().timestamp_s for _ in range(11)]
-    assert time.monotonic() - t0 >= 0.19
-    assert np.min(np.diff(ts)) > 0.015
+    assert np.diff(ts) == pytest.approx(np.full(10, 0.02))   # reads come exactly a period apart
     with pytest.raises(InputError):
         Throttled(ptr, 0.0)
+
+
+def test_throttled_reader_after_a_late_wake_up_does_not_burst():
+    """Sleeps that end late (a loaded machine) start the next period from the late read: no two reads are
+    ever closer than a period, and the reader does not try to catch up."""
+    clock = _FakeClock(overshoot_s=0.013)
+    ptr = IdealPointer(clock=clock)
+    r = Throttled(ptr, 50.0, clock=clock, sleep=clock.sleep)
+    ts = [r.read().timestamp_s for _ in range(6)]
+    clock.t += 0.07                     # the caller was busy for 3.5 periods
+    ts += [r.read().timestamp_s for _ in range(3)]
+    assert np.diff(ts[:6]) == pytest.approx(np.full(5, 0.033))
+    assert ts[6] - ts[5] == pytest.approx(0.07)
+    assert np.diff(ts[6:]) == pytest.approx(np.full(2, 0.033))
 
 
 def test_polled_session_exposes_between_polls():

@@ -336,20 +336,27 @@ def read_readings_csv(path) -> list[AngleReading]:
 
 class Throttled:
     """A reader that returns at most ``rate_hz`` readings per second (it sleeps before a read that would
-    come too early); for polled devices that would otherwise be read as fast as the line allows."""
+    come too early); for polled devices that would otherwise be read as fast as the line allows.
 
-    def __init__(self, reader, rate_hz: float):
+    Two reads are always at least a period apart on ``clock`` (s): a read that comes late (a slow line, a
+    loaded machine) starts the next period from itself instead of being followed by a catching-up burst.
+    ``clock`` and ``sleep`` are those of :mod:`time` (tests pass a fake pair)."""
+
+    def __init__(self, reader, rate_hz: float, *, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep):
         if not rate_hz > 0:
             raise InputError(f"rate_hz must be > 0, received {rate_hz!r}")
         self.reader = reader
         self.period = 1.0 / float(rate_hz)
+        self._clock, self._sleep = clock, sleep
         self._next = None
 
     def read(self) -> AngleReading:
-        now = time.monotonic()
+        now = self._clock()
         if self._next is not None and now < self._next:
-            time.sleep(self._next - now)
-        self._next = max(now, self._next or now) + self.period
+            self._sleep(self._next - now)
+            now = max(self._clock(), self._next)
+        self._next = now + self.period
         return self.reader.read()
 
     def close(self):
