@@ -174,8 +174,8 @@ def test_an_error_in_one_model_is_recorded_and_the_sweep_goes_on(monkeypatch):
         qx.sweep_trial(Trial(0, 0.3, 0, 1, qx.TrialPayload(QuasiConcentricScenarioSettings())))
     with pytest.raises(InputError, match="unknown sweep"):
         qx.run_sweep("nonsense")
-    with pytest.raises(InputError, match="levels_per_sweep"):
-        qx.run_all("/tmp/never", levels_per_sweep=1)
+    with pytest.raises(InputError, match="unknown sweep"):
+        qx.run_all("never-written", sweeps=["nonsense"])
 
 
 def test_cli_registers_and_runs(tmp_path, capsys):

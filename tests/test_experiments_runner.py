@@ -8,14 +8,17 @@ import pytest
 
 from theograph.errors import ConvergenceError, InputError
 from theograph.experiments.runner import (
+    Levels,
     Trial,
     attempt,
     example_trial,
     failure_counts,
     group_by_level,
     not_converged,
+    parse_levels,
     plan_trials,
     run_trials,
+    spread_levels,
     trial_seed,
 )
 
@@ -25,20 +28,34 @@ def strip(results):
 
 
 def test_seeds_are_reproducible_and_distinct():
-    assert trial_seed(0, 1, 2) == trial_seed(0, 1, 2)
-    seeds = {trial_seed(s, i, t) for s in (0, 1) for i in range(5) for t in range(20)}
+    assert trial_seed(0, 0.5, 2) == trial_seed(0, 0.5, 2)
+    seeds = {trial_seed(s, lv, t) for s in (0, 1) for lv in (0.0, 0.1, 0.3, 1.0, 20.0) for t in range(20)}
     assert len(seeds) == 200
     assert all(0 <= s < 2**63 for s in seeds)
+    assert trial_seed(0, -0.0, 1) == trial_seed(0, 0.0, 1)
     with pytest.raises(InputError, match=">= 0"):
-        trial_seed(-1, 0, 0)
+        trial_seed(-1, 0.0, 0)
+    with pytest.raises(InputError, match="finite"):
+        trial_seed(0, float("nan"), 0)
+
+
+def test_a_level_draws_the_same_numbers_whatever_the_other_levels():
+    """The seed comes from the level's value, not its position: 0.3 alone, among others, or reached as a
+    converted value (0.1 + 0.2) gives the same trials."""
+    alone = run_trials(example_trial, plan_trials([0.3], 3, seed=7, payload=8), workers=1)
+    among = run_trials(example_trial, plan_trials([0.0, 0.1, 0.3, 1.0], 3, seed=7, payload=8), workers=1)
+    assert strip(alone) == strip(among[6:9])
+    assert [trial_seed(7, 0.1 + 0.2, t) for t in range(3)] == [r["seed"] for r in alone]
+    assert strip(alone) != strip(run_trials(example_trial, plan_trials([0.3], 3, seed=8, payload=8), workers=1))
 
 
 def test_plan_and_grouping():
     plan = plan_trials([0.0, 0.5, 1.0], 4, seed=7, payload=[8, 16, 32])
-    assert len(plan) == 12 and plan[5] == Trial(1, 0.5, 1, trial_seed(7, 1, 1), 16)
-    # A trial's seed does not depend on the other levels of the study.
-    assert plan_trials([0.5], 4, seed=7)[0].seed != plan[4].seed  # level index is part of the key
+    assert len(plan) == 12 and plan[5] == Trial(1, 0.5, 1, trial_seed(7, 0.5, 1), 16)
+    # A trial's seed does not depend on the other levels of the study, nor on the level's position.
+    assert plan_trials([0.5], 4, seed=7)[0].seed == plan[4].seed
     assert plan_trials([9.0, 0.5], 4, seed=7)[4].seed == plan[4].seed
+    assert plan_trials([0.6], 4, seed=7)[0].seed != plan[4].seed
     res = run_trials(example_trial, plan, workers=1)
     groups = group_by_level(plan, res)
     assert [len(g) for g in groups] == [4, 4, 4] and groups[2][3]["trial"] == 3
@@ -97,3 +114,22 @@ def test_attempt_records_failures_and_lets_mistakes_through():
             attempt(fails, mistake)
     rows = [{"m_failure": ""}, {"m_failure": not_converged("100 iterations")}, {"m_failure": "RuntimeError: a"}, {}]
     assert failure_counts(rows, "m") == {"m_failed": 2, "m_errors": 1}
+
+
+def test_levels_are_a_count_or_values_with_units():
+    assert parse_levels("3") == Levels(count=3)
+    assert parse_levels("3").resolve((0.0, 5.0, 10.0, 15.0, 20.0), "mm", "object-noise") == (0.0, 10.0, 20.0)
+    assert spread_levels((0.0, 1.0, 2.0), 5) == (0.0, 1.0, 2.0)
+    v = parse_levels("0.1,0.3, 1")
+    assert v.resolve((0.0, 2.0), "px", "noise") == (0.1, 0.3, 1.0)
+    assert parse_levels("0.3,").resolve((0.0, 2.0), "px", "noise") == (0.3,)
+    assert parse_levels("5mm,1cm,0.002m").resolve((0.0,), "mm", "object-noise") == (5.0, 10.0, 2.0)
+    assert parse_levels("20arcsec,1arcmin").resolve((0.0,), "arcsec", "encoder-noise") == (20.0, 60.0)
+    with pytest.raises(InputError, match="in mm"):
+        parse_levels("5arcsec").resolve((0.0,), "mm", "object-noise")
+    with pytest.raises(InputError, match="in px"):
+        parse_levels("5mm").resolve((0.0,), "px", "image-noise")
+    for bad, match in (("1", ">= 2"), ("0", ">= 2"), ("a,b", "cannot read"), ("5furlong", "unknown unit"),
+                       (",", "give a count")):
+        with pytest.raises(InputError, match=match):
+            parse_levels(bad)

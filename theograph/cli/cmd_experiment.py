@@ -28,19 +28,54 @@ def _missing_name(args):
 
 
 # --------------------------------------------------------------------- shared by the experiment modules
-def add_study_options(p, trials_csv: bool = True) -> None:
-    """The options every Monte-Carlo experiment has: seed, Dask scheduler, per-trial CSV, JSON summary,
-    quiet."""
-    p.add_argument("--seed", type=int, default=0, help="base seed (default 0); results are deterministic")
-    if trials_csv:
-        p.add_argument("--no-trials-csv", action="store_true", help="do not write the per-trial CSV files")
+def _levels_argument(text: str):
+    import argparse
+
+    from theograph.errors import InputError
+    from theograph.experiments.runner import parse_levels
+
+    try:
+        return parse_levels(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_experiment_options(p, *, trials: int, units: str, trials_csv: bool = True) -> None:
+    """The options every experiment has, in one place: ``--out``, ``--trials`` (default ``trials``),
+    ``--levels`` (a count or values; ``units`` says in which unit each study's levels are), ``--seed``,
+    ``--workers``, ``--scheduler``, ``--no-trials-csv`` (if the experiment writes per-trial CSV files),
+    ``--json`` and ``-q``."""
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--trials", type=int, default=trials, help=f"Monte-Carlo trials per level (default {trials})")
+    p.add_argument("--levels", type=_levels_argument, default=None, metavar="N|V1,V2,...",
+                   help="which levels to run: a count N (N levels spread over the study's range, both ends "
+                        "included) or comma-separated values in the study's unit, each optionally with a "
+                        f"unit of its own (0.1,0.3,1 or 5mm,1cm; one level: 0.3,); {units}")
+    p.add_argument("--seed", type=int, default=0,
+                   help="base seed (default 0); a level's trials draw the same numbers whatever the other "
+                        "levels are")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: all CPUs; 1 = in this process)")
     p.add_argument("--scheduler", default=None,
                    help="address of a Dask distributed scheduler to run the trials on (needs the "
                         "'distributed' extra)")
-    if not any(a.dest == "json" for a in p._actions):
-        p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    if not any(a.dest == "quiet" for a in p._actions):
-        p.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
+    if trials_csv:
+        p.add_argument("--no-trials-csv", action="store_true", help="do not write the per-trial CSV files")
+    from theograph.cli import add_output_options
+
+    add_output_options(p)
+
+
+def check_experiment_options(args, min_trials: int = 1) -> None:
+    """InputError (exit code 2) for the shared options' values that no experiment can run."""
+    from theograph.errors import InputError
+
+    if args.trials < min_trials:
+        raise InputError(f"--trials must be >= {min_trials}, got {args.trials}")
+    if args.workers is not None and args.workers < 0:
+        raise InputError(f"--workers must be >= 0, got {args.workers}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
 
 
 def dask_client(address):
@@ -56,14 +91,6 @@ def dask_client(address):
     return Client(address)
 
 
-def json_safe(x):
-    """``x`` with non-finite floats replaced by None (strict JSON)."""
-    import math
-
-    if isinstance(x, dict):
-        return {k: json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def level_text(value: float, unit: str) -> str:
+    """A level with its unit, as the summaries print it: ``20 mm``, ``4000 px``, ``0.3 px``."""
+    return f"{value:g} {unit}"

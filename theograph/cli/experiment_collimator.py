@@ -2,7 +2,9 @@
 collimator graph on the same simulated benches.
 
     theograph experiment collimator --study {offset,field-angle,table1,all} --trials N --out DIR
-        [--workers W] [--groups G] [--seed S] [--x0-mm X] [--no-trials-csv] [--scheduler ADDRESS] [--json]
+        [--levels N|V1,V2,...] [--groups G] [--x0-mm X] [--focal-mm F] [--half-field-deg A] [--positions P]
+        [--image-noise-um S] [--encoder-noise-arcsec S] [--seed S] [--workers W] [--no-trials-csv]
+        [--scheduler ADDRESS] [--json] [-q]
 
 writes, per study, ``DIR/collimator_<study>.csv`` (one row per level, method and parameter x0 / f: bias,
 Monte-Carlo scatter, RMS, median reported sigma, scatter / sigma, the linearised model's theoretical error),
@@ -12,11 +14,9 @@ field-angle); prints the RMS errors at the largest level.  Registered by ``theog
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 
-from theograph.cli.cmd_experiment import add_study_options, dask_client, json_safe
+from theograph.cli.cmd_experiment import add_experiment_options, check_experiment_options, dask_client, level_text
 from theograph.errors import InputError
 
 NAME = "collimator"
@@ -29,18 +29,53 @@ def register(subparsers):
 
     p = subparsers.add_parser(NAME, help=HELP, description=__doc__.split("\n\n")[0])
     p.add_argument("--study", choices=[*STUDY_NAMES, "all"], default="all", help="which study (default: all)")
-    p.add_argument("--trials", type=int, default=200, help="Monte-Carlo benches per level (default 200)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: all CPUs; 1 = in this process)")
+    add_experiment_options(p, trials=200, units="offset in mm (the principal point's x0), field-angle in deg "
+                                                "(the half field); table1 keeps its one level")
     p.add_argument("--groups", type=int, default=4, help="PAGM groups per bench (default 4, as Table 1)")
     p.add_argument("--x0-mm", type=float, default=None,
                    help="principal point offset from the CCD centre for the field-angle and table1 studies "
                         "(default 0.5 and 0.1 mm)")
-    add_study_options(p, trials_csv=True)
+    bench = p.add_argument_group("bench", "the simulated bench (default: 50 mm, +-20 deg, 30 positions, 0.5 um, "
+                                          "1 arcsec; Table 1's set-up for table1)")
+    bench.add_argument("--focal-mm", type=float, default=None, help="principal distance f [mm]")
+    bench.add_argument("--half-field-deg", type=float, default=None,
+                       help="half field: each group turns over +-this angle [deg] (the field-angle study "
+                            "sweeps it)")
+    bench.add_argument("--positions", type=int, default=None, help="turntable positions per group")
+    bench.add_argument("--image-noise-um", type=float, default=None, help="star centroid noise sigma [um]")
+    bench.add_argument("--encoder-noise-arcsec", type=float, default=None,
+                       help="turntable encoder noise sigma [arcsec]")
     p.set_defaults(func=run, handler=run)
     return p
 
+
+def bench_settings(args) -> dict:
+    """The bench options given, as :func:`theograph.documents.doc001.experiment.study_scenarios` takes them
+    (internal units); InputError for values no bench can have."""
+    from theograph.units import rad_from_arcsec, rad_from_deg, to_internal
+
+    out = {}
+    if args.focal_mm is not None:
+        if not args.focal_mm > 0:
+            raise InputError(f"--focal-mm must be > 0, got {args.focal_mm}")
+        out["principal_distance_m"] = float(to_internal(args.focal_mm, "mm"))
+    if args.half_field_deg is not None:
+        if not 0 < args.half_field_deg < 90:
+            raise InputError(f"--half-field-deg must be between 0 and 90, got {args.half_field_deg}")
+        out["half_field_rad"] = float(rad_from_deg(args.half_field_deg))
+    if args.positions is not None:
+        if args.positions < 3:
+            raise InputError(f"--positions must be >= 3, got {args.positions}")
+        out["n_points"] = int(args.positions)
+    if args.image_noise_um is not None:
+        if not args.image_noise_um > 0:
+            raise InputError(f"--image-noise-um must be > 0, got {args.image_noise_um}")
+        out["sigma_x_m"] = float(to_internal(args.image_noise_um, "um"))
+    if args.encoder_noise_arcsec is not None:
+        if not args.encoder_noise_arcsec >= 0:
+            raise InputError(f"--encoder-noise-arcsec must be >= 0, got {args.encoder_noise_arcsec}")
+        out["sigma_alpha_rad"] = float(rad_from_arcsec(args.encoder_noise_arcsec))
+    return out
 
 
 def headline(result) -> dict:
@@ -49,7 +84,8 @@ def headline(result) -> dict:
 
     key = STUDY_LEVEL_UNIT[result.study]
     last = result.levels[-1]
-    out = {"level": last, "level_name": key}
+    name, unit = key.rsplit("_", 1)
+    out = {"level": last, "level_name": name, "level_unit": unit}
     for m in METHODS:
         out[m] = {}
         for r in result.rows:
@@ -61,49 +97,41 @@ def headline(result) -> dict:
 
 def run(args) -> int:
     """Run the studies named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
-    from theograph.documents.doc001.experiment import (
-        METHOD_TITLES,
-        METHODS,
-        STUDY_NAMES,
-        run_all,
-    )
+    from theograph.cli import emit_json, progress_for
+    from theograph.documents.doc001.experiment import METHOD_TITLES, METHODS, STUDY_NAMES, run_all
 
-    if args.trials < 2:
-        raise InputError(f"--trials must be >= 2, got {args.trials}")
-    if args.workers is not None and args.workers < 0:
-        raise InputError(f"--workers must be >= 0, got {args.workers}")
+    check_experiment_options(args, min_trials=2)
     if args.groups < 2:
         raise InputError(f"--groups must be >= 2, got {args.groups}")
-    client = dask_client(args.scheduler)
     studies = list(STUDY_NAMES) if args.study == "all" else [args.study]
-
-    def progress(name, done, total):
-        if getattr(args, "quiet", False):
-            return
-        if done == total or done % max(1, total // 20) == 0:
-            print(f"{name}: {done}/{total} trials", file=sys.stderr, flush=True)
-
+    bench = bench_settings(args)
+    if "half_field_rad" in bench and "field-angle" in studies:
+        raise InputError("--half-field-deg is what the field-angle study sweeps (give its values with --levels); "
+                         "with a fixed field choose --study offset or --study table1")
+    client = dask_client(args.scheduler)
     try:
         results = run_all(args.out, studies=studies, trials=args.trials, n_groups=args.groups,
                           workers=args.workers, client=client, seed=args.seed, x0_mm=args.x0_mm,
-                          write_trials=not args.no_trials_csv, progress=progress)
+                          levels=args.levels, bench=bench, write_trials=not args.no_trials_csv,
+                          progress=progress_for(args))
     finally:
         if client is not None:
             client.close()
     summary = {"out": str(args.out), "trials": args.trials, "groups": args.groups, "seed": args.seed,
-               "studies": {}}
+               "bench": bench, "methods": dict(METHOD_TITLES), "studies": {}}
     for name, res in results.items():
         entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res)}
         if len(res.levels) > 1:
             entry["svg"] = f"{args.out}/collimator_{name}.svg"
         summary["studies"][name] = entry
     if getattr(args, "json", False):
-        print(json.dumps(json_safe(summary), indent=2))
+        emit_json({"ok": True, **summary})
         return 0
     for name, s in summary["studies"].items():
         h = s["last_level"]
         print(f"{name}: -> {s['csv']}" + (f", {s['svg']}" if "svg" in s else ""))
-        print(f"  at {h['level_name']} = {h['level']:g}: RMS error [um] (bias, median reported sigma)")
+        print(f"  at {h['level_name']} = {level_text(h['level'], h['level_unit'])}: RMS error [um] "
+              f"(bias, median reported sigma)")
         for m in METHODS:
             cells = []
             for par in ("x0", "f"):

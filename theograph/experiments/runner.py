@@ -2,9 +2,13 @@
 
 A *trial* is a picklable :class:`Trial` (level, trial number, seed, payload); a *trial function* is a
 module-level function ``fn(trial) -> dict`` (it must be importable by name in the worker processes).
-Every trial's seed is derived from the study's base seed and the trial's (level index, trial index) alone,
-so a study gives the same numbers whatever the number of workers, the executor, or the order in which the
-trials finish (``test_results_do_not_depend_on_the_executor``).
+Every trial's seed is derived from the study's base seed, the level's *value* and the trial's number alone,
+so a study gives the same numbers whatever the number of workers, the executor, the order in which the
+trials finish (``test_results_do_not_depend_on_the_executor``) or the other levels run beside it (a level
+of 0.3 px draws the same noise in ``--levels 0.3,`` as in ``--levels 0,0.3,1``).
+
+:class:`Levels` is what an experiment's ``--levels`` says: a count of levels spread over the study's own
+range, or explicit values, each in the study's unit or with a unit of its own (``5mm``, ``1cm``).
 
 Executors, chosen by :func:`run_trials`:
 
@@ -26,6 +30,8 @@ from __future__ import annotations
 import csv
 import multiprocessing
 import os
+import re
+import struct
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
@@ -35,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from theograph.errors import InputError, TheographError
+from theograph.units import ANGLE_UNITS, LENGTH_UNITS, from_internal, to_internal
 
 
 @dataclass(frozen=True)
@@ -50,12 +57,22 @@ class Trial:
     payload: Any = None
 
 
-def trial_seed(base_seed: int, level_index: int, trial: int) -> int:
-    """The seed of trial ``trial`` at level ``level_index`` of a study seeded ``base_seed`` (an int in
-    [0, 2**63)), from numpy's SeedSequence: independent streams, reproducible from the three integers."""
-    if base_seed < 0 or level_index < 0 or trial < 0:
-        raise InputError(f"seeds and indices must be >= 0, got {base_seed}, {level_index}, {trial}")
-    ss = np.random.SeedSequence(int(base_seed), spawn_key=(int(level_index), int(trial)))
+def _level_key(level: float) -> int:
+    """An integer naming a level's value: its IEEE-754 bits after rounding to 12 significant digits (so that
+    30 mm reached as 3 cm gives the key of 30 mm) and with -0.0 read as 0.0."""
+    value = float(f"{float(level):.12g}") + 0.0
+    return int.from_bytes(struct.pack("<d", value), "little")
+
+
+def trial_seed(base_seed: int, level: float, trial: int) -> int:
+    """The seed of trial ``trial`` at the level of value ``level`` of a study seeded ``base_seed`` (an int
+    in [0, 2**63)), from numpy's SeedSequence: independent streams, reproducible from the three numbers and
+    independent of the other levels of the study."""
+    if base_seed < 0 or trial < 0:
+        raise InputError(f"seeds and trial numbers must be >= 0, got {base_seed}, {trial}")
+    if not np.isfinite(level):
+        raise InputError(f"a level must be finite, got {level!r}")
+    ss = np.random.SeedSequence(int(base_seed), spawn_key=(_level_key(level), int(trial)))
     return int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
@@ -70,8 +87,83 @@ def plan_trials(levels: Sequence[float], trials: int, *, seed: int = 0, payload:
     per_level = (list(payload) if isinstance(payload, (list, tuple)) else [payload] * len(levels))
     if len(per_level) != len(levels):
         raise InputError(f"payload: {len(per_level)} entries for {len(levels)} levels")
-    return [Trial(i, lv, t, trial_seed(seed, i, t), per_level[i]) for i, lv in enumerate(levels)
+    return [Trial(i, lv, t, trial_seed(seed, lv, t), per_level[i]) for i, lv in enumerate(levels)
             for t in range(trials)]
+
+
+# ----- levels --------------------------------------------------------------------------------------------
+
+_LEVEL_RE = re.compile(r"^\s*(?P<value>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(?P<unit>[a-zA-Z]*)\s*$")
+_COUNT_RE = re.compile(r"^\s*\d+\s*$")
+
+
+def spread_levels(levels: Sequence[float], count: int) -> tuple[float, ...]:
+    """``count`` of ``levels``, evenly spread over them, both ends included (fewer if there are fewer)."""
+    if count < 2:
+        raise InputError(f"a count of levels must be >= 2, got {count}")
+    idx = np.unique(np.round(np.linspace(0, len(levels) - 1, count)).astype(int))
+    return tuple(float(levels[i]) for i in idx)
+
+
+@dataclass(frozen=True)
+class Levels:
+    """The levels an experiment runs: ``count`` levels spread over the study's own range (both ends
+    included), or explicit ``values``, pairs (value, unit) where the unit is None for the study's unit."""
+
+    count: int | None = None
+    values: tuple[tuple[float, str | None], ...] = ()
+
+    def resolve(self, default: Sequence[float], unit: str, study: str) -> tuple[float, ...]:
+        """The levels in ``unit`` (the study's) for study ``study`` whose own levels are ``default``."""
+        if self.count is not None:
+            return spread_levels(default, self.count)
+        if not self.values:
+            return tuple(float(x) for x in default)
+        out = []
+        for value, given in self.values:
+            if given is None or given == unit:
+                out.append(float(value))
+                continue
+            same_kind = ((given in ANGLE_UNITS and unit in ANGLE_UNITS)
+                         or (given in LENGTH_UNITS and unit in LENGTH_UNITS))
+            if not same_kind:
+                raise InputError(f"--levels {value:g}{given}: the {study} levels are in {unit}; give them in "
+                                 f"{unit} or a unit convertible to it")
+            out.append(float(f"{float(from_internal(to_internal(value, given), unit)):.12g}"))
+        return tuple(out)
+
+    def describe(self) -> str:
+        if self.count is not None:
+            return f"{self.count} levels"
+        return ",".join(f"{v:g}{u or ''}" for v, u in self.values) or "the study's levels"
+
+
+def parse_levels(text: str) -> Levels:
+    """``--levels``: a whole number N (N levels spread over the study's range, N >= 2) or comma-separated
+    values, each optionally with a unit: ``0.1,0.3,1``, ``5mm,1cm``, ``0.3,`` (one level)."""
+    text = str(text).strip()
+    if _COUNT_RE.match(text):
+        n = int(text)
+        if n < 2:
+            raise InputError(f"--levels {text}: a count of levels must be >= 2 (one level: give its value, "
+                             f"e.g. '--levels 0.3,')")
+        return Levels(count=n)
+    parts = [t for t in text.split(",") if t.strip()]
+    if not parts:
+        raise InputError(f"--levels {text!r}: give a count (e.g. 5) or values (e.g. 0.1,0.3,1)")
+    values = []
+    units = set(ANGLE_UNITS) | set(LENGTH_UNITS) | {"px"}
+    for part in parts:
+        m = _LEVEL_RE.match(part)
+        if m is None:
+            raise InputError(f"--levels: cannot read {part.strip()!r} as a number with an optional unit "
+                             f"(e.g. 0.3, 20mm, 5arcsec)")
+        unit = m.group("unit") or None
+        if unit is not None and unit not in units:
+            raise InputError(f"--levels: unknown unit {unit!r} in {part.strip()!r}; expected one of "
+                             f"{', '.join(sorted(units))}")
+        values.append((float(m.group("value")), unit))
+    return Levels(values=tuple(values))
 
 
 def _default_workers() -> int:

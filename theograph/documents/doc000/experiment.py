@@ -45,6 +45,7 @@ from theograph.documents.doc000.scenario import (
 )
 from theograph.errors import InputError
 from theograph.experiments.runner import (
+    Levels,
     Trial,
     attempt,
     failure_counts,
@@ -56,6 +57,7 @@ from theograph.experiments.runner import (
 )
 from theograph.files.output import write_text_atomic
 from theograph.model.parameters import split_theodolite_camera
+from theograph.progress import counting
 from theograph.units import arcsec_from_rad
 
 #: Error / sigma keys in PARAM_NAMES order, with units (as :func:`parameter_errors_doc000` names them).
@@ -336,29 +338,62 @@ def ratios(result: SweepResult, *, skip_zero_level: bool = True) -> dict:
 
 
 def run_all(out_dir, *, sweeps=None, trials: int = 100, workers: int | None = None, client=None, seed: int = 0,
-            levels_per_sweep: int | None = None, rigorous: RigorousSettings | None = None, progress=None
+            levels: Levels | None = None, rigorous: RigorousSettings | None = None, progress=None
             ) -> dict[str, SweepResult]:
-    """Run several sweeps (default: the document's five, :data:`DOCUMENT_SWEEPS`) and write ``out_dir/<sweep>.csv`` and ``<sweep>.svg``.
+    """Run several sweeps (default: the document's five, :data:`DOCUMENT_SWEEPS`) and write
+    ``out_dir/<sweep>.csv`` and ``<sweep>.svg``.
 
-    ``levels_per_sweep``: use only that many levels, evenly spread over the document's range and always
-    including both ends (reduced runs, e.g. CI)."""
-    out = {}
-    for name in sweeps or DOCUMENT_SWEEPS:
+    ``levels``: which levels of each sweep (a count spread over the document's range, or values in the
+    sweep's unit; default the document's).  ``progress``: a progress callable
+    (:mod:`theograph.progress`); all the sweeps' trials are counted on one bar."""
+    names = list(sweeps or DOCUMENT_SWEEPS)
+    for name in names:
         if name not in SWEEPS:
             raise InputError(f"unknown sweep {name!r}; expected one of {', '.join(SWEEPS)}")
-        levels = SWEEPS[name].levels
-        if levels_per_sweep is not None:
-            if levels_per_sweep < 2:
-                raise InputError(f"levels_per_sweep must be >= 2, got {levels_per_sweep}")
-            idx = np.unique(np.round(np.linspace(0, len(levels) - 1, levels_per_sweep)).astype(int))
-            levels = tuple(levels[i] for i in idx)
-        res = run_sweep(name, trials=trials, levels=levels, workers=workers, client=client, seed=seed,
-                        rigorous=rigorous, progress=(None if progress is None else
-                                                     (lambda d, t, n=name: progress(n, d, t))))
-        write_csv(res, Path(out_dir) / f"{name}.csv")
-        plot_sweep(res, Path(out_dir) / f"{name}.svg")
-        out[name] = res
+    plan = {name: (SWEEPS[name].levels if levels is None else
+                   levels.resolve(SWEEPS[name].levels, SWEEPS[name].unit, name)) for name in names}
+    out = {}
+    with counting(progress, trials * sum(len(lv) for lv in plan.values()), "quasi-concentric trials") as bar:
+        for name in names:
+            res = run_sweep(name, trials=trials, levels=plan[name], workers=workers, client=client, seed=seed,
+                            rigorous=rigorous, progress=lambda d, t, n=name: bar.advance(detail=n))
+            write_csv(res, Path(out_dir) / f"{name}.csv")
+            plot_sweep(res, Path(out_dir) / f"{name}.svg")
+            out[name] = res
     return out
+
+
+#: Sweeps whose level changes only the starting values of both models (the data are drawn alike).
+START_ONLY_SWEEPS = ("centre-noise", "focal-error")
+
+
+def _rows_agree(a: SweepResult, b: SweepResult, rtol: float = 1e-4) -> bool:
+    """Whether two sweeps' tables agree row for row in every column but the level's, to ``rtol`` (the
+    solvers stop within about 1e-5 of the minimum, so two starts give the same solution to that; NaN
+    agrees with NaN)."""
+    if len(a.rows) != len(b.rows):
+        return False
+    for ra, rb in zip(a.rows, b.rows):
+        keys = [k for k in ra if not k.startswith("level_")]
+        if keys != [k for k in rb if not k.startswith("level_")]:
+            return False
+        x = np.array([ra[k] for k in keys], float)
+        y = np.array([rb[k] for k in keys], float)
+        if not np.allclose(x, y, rtol=rtol, atol=0.0, equal_nan=True):
+            return False
+    return True
+
+
+def start_independence_note(results: dict[str, SweepResult]) -> str | None:
+    """A sentence for the summary when the centre-noise and focal-error tables agree row for row (which
+    a reader would take for a bug), None otherwise: both sweeps perturb only the starting values, and rows
+    whose trials draw the same noise then give the same solution, because it does not depend on the start."""
+    a, b = (results.get(name) for name in START_ONLY_SWEEPS)
+    if a is None or b is None or not _rows_agree(a, b):
+        return None
+    return ("centre-noise and focal-error give the same table row for row: both sweeps perturb only the "
+            "starting values (the rough optical centre, the initial focal length) and their rows draw the "
+            "same noise on the data, so the same numbers mean that the solution does not depend on the start.")
 
 
 def settings_dict(payload: TrialPayload) -> dict:
@@ -368,4 +403,4 @@ def settings_dict(payload: TrialPayload) -> dict:
 
 __all__ = ["ERROR_KEYS", "MODELS", "SWEEPS", "Sweep", "RigorousSettings", "TrialPayload", "SweepResult",
            "rigorous_problem", "calibrate_rigorous", "sweep_trial", "summarise", "run_sweep", "write_csv",
-           "read_csv", "load_sweep", "plot_sweep", "ratios", "run_all", "PARAM_NAMES"]
+           "read_csv", "load_sweep", "plot_sweep", "ratios", "run_all", "start_independence_note", "PARAM_NAMES"]

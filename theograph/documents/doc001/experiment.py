@@ -43,6 +43,7 @@ from theograph.documents.doc001.scenario import (
 )
 from theograph.errors import InputError
 from theograph.experiments.runner import (
+    Levels,
     Trial,
     attempt,
     failure_counts,
@@ -53,7 +54,8 @@ from theograph.experiments.runner import (
     write_rows_csv,
 )
 from theograph.model.parameters import camera_parameters, station_parameters
-from theograph.units import from_internal, rad_from_deg
+from theograph.progress import counting
+from theograph.units import deg_from_rad, from_internal, rad_from_deg, to_internal
 
 __all__ = [
     "METHODS",
@@ -68,6 +70,7 @@ __all__ = [
     "readings_from_records",
     "run_all",
     "run_study",
+    "study_default_levels",
     "study_scenarios",
     "summarise",
     "theory",
@@ -206,34 +209,58 @@ class StudyPayload:
     n_groups: int = 4
 
 
-def study_scenarios(study: str, *, x0_mm: float | None = None, levels=None) -> tuple[tuple, list]:
+#: The bench settings a study can be given (fields of :class:`CollimatorScenario`); each study's own swept
+#: one cannot.
+BENCH_FIELDS = ("principal_distance_m", "half_field_rad", "n_points", "sigma_x_m", "sigma_alpha_rad")
+STUDY_SWEPT_FIELD = {"offset": "x0_m", "field-angle": "half_field_rad", "table1": None}
+
+
+def study_scenarios(study: str, *, x0_mm: float | None = None, levels=None, bench: dict | None = None
+                    ) -> tuple[tuple, list]:
     """(levels, scenarios) of a study.
 
     offset: principal point 0 .. 2 mm from the CCD centre, in the realistic scenario (+-20 deg, 0.5 um,
     1"); field-angle: half field 5 .. 65 deg with the principal point ``x0_mm`` (default 0.5) from the
     centre, realistic noise; table1: the Table 1 scenario (+-65 deg, 66 um, 2", 0.1 mm), one level.
+    ``bench``: values of :data:`BENCH_FIELDS` that replace the scenario's (internal units: m, rad), e.g. a
+    longer focal length or more positions per group; the study's swept field cannot be among them.
     """
+    bench = dict(bench or {})
+    unknown = sorted(set(bench) - set(BENCH_FIELDS))
+    if unknown:
+        raise InputError(f"unknown bench settings {unknown}; expected some of {', '.join(BENCH_FIELDS)}")
+    if study in STUDY_SWEPT_FIELD and STUDY_SWEPT_FIELD[study] in bench:
+        raise InputError(f"{STUDY_SWEPT_FIELD[study]} is the swept variable of the {study} study; it cannot be set")
+    if "n_points" in bench and int(bench["n_points"]) < 3:
+        raise InputError(f"a group needs at least 3 positions, got {bench['n_points']}")
     if study == "offset" and x0_mm is not None:
         raise InputError("x0_mm is the swept variable of the offset study; it cannot be set")
     if study == "offset":
         lv = tuple(float(x) for x in (levels if levels is not None else OFFSET_LEVELS_MM))
-        base = realistic_scenario()
-        scs = [replace(base, name=f"offset {x:g} mm", x0_m=float(x) * 1e-3) for x in lv]
+        base = replace(realistic_scenario(), **bench)
+        scs = [replace(base, name=f"offset {x:g} mm", x0_m=float(to_internal(x, "mm"))) for x in lv]
     elif study == "field-angle":
         lv = tuple(float(x) for x in (levels if levels is not None else FIELD_LEVELS_DEG))
-        x0 = (FIELD_STUDY_X0_MM if x0_mm is None else x0_mm) * 1e-3
-        base = realistic_scenario()
+        x0 = float(to_internal(FIELD_STUDY_X0_MM if x0_mm is None else x0_mm, "mm"))
+        base = replace(realistic_scenario(), **bench)
         scs = [replace(base, name=f"field +-{x:g} deg", half_field_rad=float(rad_from_deg(x)), x0_m=x0)
                for x in lv]
     elif study == "table1":
-        sc = table1_scenario()
+        if levels is not None:
+            raise InputError("the table1 study has one level (Table 1's set-up); --levels does not apply to it")
+        sc = replace(table1_scenario(), **bench)
         if x0_mm is not None:
-            sc = replace(sc, x0_m=x0_mm * 1e-3)
-        lv = (sc.x0_m * 1e3,)
+            sc = replace(sc, x0_m=float(to_internal(x0_mm, "mm")))
+        lv = (float(from_internal(sc.x0_m, "mm")),)
         scs = [sc]
     else:
         raise InputError(f"unknown study {study!r}; expected one of {', '.join(STUDY_NAMES)}")
     return lv, scs
+
+
+def study_default_levels(study: str) -> tuple:
+    """The levels a study runs by default, in its unit (:data:`STUDY_LEVEL_UNIT`)."""
+    return study_scenarios(study)[0]
 
 
 def _rigorous(readings: CollimatorReadings, scenario: CollimatorScenario, x0_start_m: float, f_start_m: float,
@@ -367,21 +394,23 @@ def summarise(study: str, levels, scenarios, per_level, n_groups: int) -> list[d
                     "reported_sigma_apost_um": float(np.median(sa)) if sa.size else math.nan,
                     "sigma_ratio": scatter / sig if sig > 0 and math.isfinite(scatter) else math.nan,
                     "theory_um": th[f"{m}_{par}_theory_um"],
-                    "half_field_deg": float(np.degrees(sc.half_field_rad)), "x0_true_mm": sc.x0_m * 1e3,
+                    "half_field_deg": float(deg_from_rad(sc.half_field_rad)),
+                    "x0_true_mm": float(from_internal(sc.x0_m, "mm")),
                     "sigma_x_um": _um(sc.sigma_x_m), "n_points": sc.n_points, "n_groups": n_groups,
                 })
     return rows
 
 
 def run_study(study: str, *, trials: int = 200, n_groups: int = 4, levels=None, x0_mm: float | None = None,
-              workers=None, client=None, seed: int = 0, progress=None) -> StudyResult:
+              bench: dict | None = None, workers=None, client=None, seed: int = 0, progress=None) -> StudyResult:
     """Run one study (``offset``, ``field-angle``, ``table1``) with ``trials`` benches per level on
-    ``workers`` processes (or a Dask ``client``); deterministic given ``seed``."""
+    ``workers`` processes (or a Dask ``client``); ``bench``: see :func:`study_scenarios`; deterministic
+    given ``seed``.  ``progress(done, total)`` as trials finish."""
     if trials < 2:
         raise InputError(f"a Monte-Carlo study needs at least 2 trials per level, got {trials}")
     if n_groups < 2:
         raise InputError(f"PAGM needs at least 2 groups, got {n_groups}")
-    lv, scs = study_scenarios(study, x0_mm=x0_mm, levels=levels)
+    lv, scs = study_scenarios(study, x0_mm=x0_mm, levels=levels, bench=bench)
     payloads = [StudyPayload(sc, n_groups) for sc in scs]
     plan = plan_trials(lv, trials, seed=seed, payload=payloads)
     results = run_trials(collimator_trial, plan, workers=workers, client=client, progress=progress)
@@ -434,20 +463,33 @@ def plot_study(result: StudyResult, path=None) -> str:
 
 
 def run_all(out_dir, *, studies=None, trials: int = 200, n_groups: int = 4, workers=None, client=None,
-            seed: int = 0, x0_mm: float | None = None, write_trials: bool = True, progress=None) -> dict:
+            seed: int = 0, x0_mm: float | None = None, levels: Levels | None = None, bench: dict | None = None,
+            write_trials: bool = True, progress=None) -> dict:
     """Run studies (default all) and write ``out_dir/collimator_<study>.csv`` (per level, method and
     parameter), ``collimator_<study>_trials.csv`` and ``collimator_<study>.svg`` (not for table1, which
-    has one level).  ``progress(study, done, total)``.  Returns {study: StudyResult}."""
+    has one level).  ``levels``: of the swept studies (a count or values in the study's unit; table1 keeps
+    its one level); ``bench``: see :func:`study_scenarios`.  ``progress``: a progress callable
+    (:mod:`theograph.progress`); all the studies' trials are counted on one bar.  Returns {study: StudyResult}."""
     d = Path(out_dir)
+    names = list(studies or STUDY_NAMES)
+    plan = {}
+    for st in names:
+        if st not in STUDY_NAMES:
+            raise InputError(f"unknown study {st!r}; expected one of {', '.join(STUDY_NAMES)}")
+        unit = STUDY_LEVEL_UNIT[st].rsplit("_", 1)[1]
+        plan[st] = (None if levels is None or st == "table1" else
+                    levels.resolve(study_default_levels(st), unit, st))
+    total = trials * sum(len(study_default_levels(st) if lv is None else lv) for st, lv in plan.items())
     out = {}
-    for st in studies or STUDY_NAMES:
-        prog = (lambda done, total, st=st: progress(st, done, total)) if progress is not None else None
-        res = run_study(st, trials=trials, n_groups=n_groups, workers=workers, client=client, seed=seed,
-                        x0_mm=x0_mm if st != "offset" else None, progress=prog)
-        write_csv(res, d / f"collimator_{st}.csv")
-        if write_trials:
-            write_trials_csv(res, d / f"collimator_{st}_trials.csv")
-        if len(res.levels) > 1:
-            plot_study(res, d / f"collimator_{st}.svg")
-        out[st] = res
+    with counting(progress, total, "collimator trials") as bar:
+        for st in names:
+            res = run_study(st, trials=trials, n_groups=n_groups, workers=workers, client=client, seed=seed,
+                            levels=plan[st], x0_mm=x0_mm if st != "offset" else None, bench=bench,
+                            progress=lambda done, tot, st=st: bar.advance(detail=st))
+            write_csv(res, d / f"collimator_{st}.csv")
+            if write_trials:
+                write_trials_csv(res, d / f"collimator_{st}_trials.csv")
+            if len(res.levels) > 1:
+                plot_study(res, d / f"collimator_{st}.svg")
+            out[st] = res
     return out

@@ -51,6 +51,7 @@ from theograph.documents.doc002.scenario import (
 )
 from theograph.errors import InputError
 from theograph.experiments.runner import (
+    Levels,
     Trial,
     attempt,
     failure_counts,
@@ -58,10 +59,12 @@ from theograph.experiments.runner import (
     not_converged,
     plan_trials,
     run_trials,
+    spread_levels,
     write_rows_csv,
 )
 from theograph.files.output import write_text_atomic
 from theograph.model import readings_for_sighting
+from theograph.progress import counting
 from theograph.units import rad_from_arcsec
 
 #: Compared quantities: the document's eight parameters and h + c_y (the one the images determine).
@@ -69,6 +72,14 @@ KEYS = PARAM_NAMES + ("h_plus_c_y",)
 METHODS = ("lin", "lin_eq5", "lm", "rig", "rigs")
 METHOD_TITLES = {"lin": "linear (printed eqs 12-13)", "lin_eq5": "linear (rigid eq 5)", "lm": "document LM",
                  "rig": "rigorous, images", "rigs": "rigorous, images + sightings"}
+#: The method codes in words, as the summary's legend prints them.
+METHOD_LEGEND = {
+    "lin": "the document's linear method as printed (eqs 6-13)",
+    "lin_eq5": "the linear method with the first-order consequences of the rigid eq (5) (h + c_y in c_y)",
+    "lm": "the document's Levenberg-Marquardt on eq (14), started from lin (h held: images give only h + c_y)",
+    "rig": "theograph's rigorous graph from the images alone (index error held at zero; c_y not compared)",
+    "rigs": "theograph's rigorous graph from the images and one telescope sighting of each pole per face",
+}
 RIGOROUS = ("rig", "rigs")
 STUDY_NAMES = {"noise": "noise", "tx": "t_x", "near-distance": "near_distance"}
 FIGURES = {"noise": "Fig. 5", "tx": "Fig. 6", "near-distance": "Fig. 7"}
@@ -227,12 +238,7 @@ def study_levels(study: str, n_levels: int | None = None) -> tuple:
     if study not in STUDY_NAMES:
         raise InputError(f"unknown study {study!r}; expected one of {', '.join(STUDY_NAMES)}")
     lv = tuple(float(x) for x in STUDIES[STUDY_NAMES[study]].values)
-    if n_levels is not None:
-        if n_levels < 2:
-            raise InputError(f"need at least 2 levels, got {n_levels}")
-        idx = np.unique(np.round(np.linspace(0, len(lv) - 1, n_levels)).astype(int))
-        lv = tuple(lv[i] for i in idx)
-    return lv
+    return lv if n_levels is None else spread_levels(lv, n_levels)
 
 
 def run_study(study: str, *, trials: int = 200, levels=None, n_levels: int | None = None, workers=None,
@@ -339,22 +345,28 @@ def headline(result: StudyResult, level: float | None = None) -> dict:
 
 
 def run_all(out_dir, *, studies=None, trials: int = 200, workers=None, client=None, seed: int = 0,
-            n_levels: int | None = None, payload: TrialPayload | None = None, write_trials: bool = True,
+            levels: Levels | None = None, payload: TrialPayload | None = None, write_trials: bool = True,
             progress=None) -> dict:
     """Run studies (default all three) and write ``out_dir/two_pole_<study>.csv`` (per level),
     ``two_pole_<study>_trials.csv`` (every trial), ``two_pole_<study>.svg`` (figure) and
-    ``two_pole_<study>_sigma.svg`` (Monte-Carlo check).  Returns study -> StudyResult."""
+    ``two_pole_<study>_sigma.svg`` (Monte-Carlo check).  ``levels``: a count spread over each study's range
+    or values in the study's unit (default the document's).  ``progress``: a progress callable
+    (:mod:`theograph.progress`); all the studies' trials are counted on one bar.  Returns study -> StudyResult."""
+    names = list(studies or STUDY_NAMES)
+    plan = {st: (study_levels(st) if levels is None else levels.resolve(study_levels(st), STUDY_UNITS[st], st))
+            for st in names}
     out = {}
-    for st in studies or tuple(STUDY_NAMES):
-        res = run_study(st, trials=trials, n_levels=n_levels, workers=workers, client=client, seed=seed,
-                        payload=payload, progress=None if progress is None else (lambda d, t, s=st: progress(s, d, t)))
-        d = Path(out_dir)
-        write_csv(res, d / f"two_pole_{st}.csv")
-        if write_trials:
-            write_trials_csv(res, d / f"two_pole_{st}_trials.csv")
-        plot_study(res, d / f"two_pole_{st}.svg")
-        plot_sigma_check(res, d / f"two_pole_{st}_sigma.svg")
-        out[st] = res
+    with counting(progress, trials * sum(len(lv) for lv in plan.values()), "two-pole trials") as bar:
+        for st in names:
+            res = run_study(st, trials=trials, levels=plan[st], workers=workers, client=client, seed=seed,
+                            payload=payload, progress=lambda d, t, s=st: bar.advance(detail=s))
+            d = Path(out_dir)
+            write_csv(res, d / f"two_pole_{st}.csv")
+            if write_trials:
+                write_trials_csv(res, d / f"two_pole_{st}_trials.csv")
+            plot_study(res, d / f"two_pole_{st}.svg")
+            plot_sigma_check(res, d / f"two_pole_{st}_sigma.svg")
+            out[st] = res
     return out
 
 
@@ -365,6 +377,7 @@ def settings_dict(payload: TrialPayload) -> dict:
 __all__ = [
     "KEYS",
     "METHODS",
+    "METHOD_LEGEND",
     "METHOD_TITLES",
     "STUDY_NAMES",
     "StudyResult",
