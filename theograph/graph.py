@@ -809,7 +809,7 @@ class LinearSystem:
 
         Kept (the arrays returned are the ones kept: do not modify them): the observability analysis
         factors ``H`` anyway, and :meth:`solve`'s undamped step then solves them by one dense Cholesky
-        (~0.1 ms at 120 parameters) instead of eliminating the remaining graph once more (~0.5 ms)."""
+        (a few times cheaper at 120 parameters) instead of eliminating the remaining graph once more."""
         keys = [ordering.at(i) for i in range(ordering.size())]
         st = self.structure
         rest = set(np.flatnonzero(~st.is_point & (st.dims > 0)).tolist())
