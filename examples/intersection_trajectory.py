@@ -24,6 +24,7 @@ from theograph.intersection import CalibrationCovariance, IntersectionStation, i
 from theograph.model import camera_parameters, project
 from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
 from theograph.rotations import angles_from_direction
+from theograph.units import mm_from_m
 
 SIGMA_PX = 0.3
 SIGMA_READ = 3e-5  # rad, encoder noise of each reading
@@ -111,8 +112,8 @@ def main(verbose: bool = True, n_epochs: int = 400, n_draws: int = 60, n_repeat:
     kw = dict(sigma_px=SIGMA_PX, sigma_read_rad=SIGMA_READ)
     neg = intersect(sts, a, e, uv, **kw)
     pro = intersect(sts, a, e, uv, calibration="propagate", calibration_covariance=cal, **kw)
-    s_neg = np.median(np.sqrt(np.trace(neg.cov, axis1=1, axis2=2))) * 1e3
-    s_pro = np.median(np.sqrt(np.trace(pro.cov, axis1=1, axis2=2))) * 1e3
+    s_neg = mm_from_m(np.median(np.sqrt(np.trace(neg.cov, axis1=1, axis2=2))))
+    s_pro = mm_from_m(np.median(np.sqrt(np.trace(pro.cov, axis1=1, axis2=2))))
     say(f"{n_epochs} epochs intersected in {neg.seconds * 1e3:.1f} ms (neglected) / {pro.seconds * 1e3:.1f} ms "
         f"(propagated); median 3-D sigma {s_neg:.2f} mm neglected, {s_pro:.2f} mm with calibration uncertainty")
     # Monte Carlo 1: measurement noise at one epoch (true calibration)

@@ -17,6 +17,7 @@ from pathlib import Path
 from theograph.errors import TheographError
 from theograph.project import load_project
 from theograph.project.run import solve_project
+from theograph.units import arcsec_from_rad, mm_from_m
 
 PROJECT = Path(str(importlib.resources.files("theograph") / "data" / "joint" / "project.toml"))
 #: (column title, parameter label, unit shown): what the table reports.
@@ -31,7 +32,7 @@ COLUMNS = (
     ("tie points", "tie", "mm"),
     ("redundancy", "dof", ""),
 )
-_SCALE = {"arcsec": 180 / math.pi * 3600, "mm": 1000.0, "px": 1.0, "": 1.0}
+_SCALE = {"arcsec": float(arcsec_from_rad(1.0)), "mm": float(mm_from_m(1.0)), "px": 1.0, "": 1.0}
 
 
 def sigmas(project) -> dict[str, float]:

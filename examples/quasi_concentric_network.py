@@ -52,7 +52,7 @@ from theograph.model import camera_pose, project, readings_for_pixel
 from theograph.model.parameters import THEODOLITE_CAMERA_PARAMETERS, ParameterSet, camera_specs
 from theograph.rotations import direction_from_angles
 from theograph.solver import SolverSettings, solve
-from theograph.units import arcsec_from_rad, rad_from_arcsec
+from theograph.units import arcsec_from_rad, mm_from_m, rad_from_arcsec
 
 WIDTH, HEIGHT = 1280, 1024
 PRINCIPAL_POINT = np.array([WIDTH / 2.0, HEIGHT / 2.0])
@@ -263,7 +263,7 @@ def main(seed: int = 7, verbose: bool = True) -> dict:
     joint = adjust_jointly(sim, initial)
     for row, (xyz, sig) in zip(table2, joint):
         row["joint_xyz_w"] = xyz
-        row["joint_error_mm"] = 1e3 * np.linalg.norm(np.array(xyz) - np.array(row["true_xyz_w"]))
+        row["joint_error_mm"] = float(mm_from_m(np.linalg.norm(np.array(xyz) - np.array(row["true_xyz_w"]))))
         row["joint_sigma3d_mm"] = sig
     if verbose:
         print_tables(table1, table2)
@@ -297,9 +297,9 @@ def intersect_fixed(sim, calibrated):
         cov_w = doc000_covariance_from_world(cov)
         rows.append({"point": i + 1, "true_xyz_w": CHECK_TRUE_W[i].tolist(),
                      "intersected_xyz_w": doc000_points_from_world(xyz).tolist(),
-                     "error_mm": 1e3 * float(np.linalg.norm(xyz - sim["check_true"][i])),
-                     "sigma3d_mm": 1e3 * float(np.sqrt(np.trace(cov))),
-                     "sigma_xyz_w_mm": (1e3 * np.sqrt(np.diag(cov_w))).tolist()})
+                     "error_mm": float(mm_from_m(np.linalg.norm(xyz - sim["check_true"][i]))),
+                     "sigma3d_mm": float(mm_from_m(np.sqrt(np.trace(cov)))),
+                     "sigma_xyz_w_mm": mm_from_m(np.sqrt(np.diag(cov_w))).tolist()})
     return rows
 
 
@@ -332,7 +332,7 @@ def adjust_jointly(sim, inits):
     out = []
     for q in checks:
         _, cov = res.covariance(q)
-        out.append((doc000_points_from_world(problem.value(q)).tolist(), 1e3 * float(np.sqrt(np.trace(cov)))))
+        out.append((doc000_points_from_world(problem.value(q)).tolist(), float(mm_from_m(np.sqrt(np.trace(cov))))))
     return out
 
 

@@ -22,6 +22,7 @@ from theograph.errors import TheographError
 from theograph.project import load_project
 from theograph.project.run import solve_project
 from theograph.project.scenario import load_scenario, simulate
+from theograph.units import rad_from_deg
 
 NEAR_TRUTH = ("position_m = 0.02\norientation_deg = 0.2\nmount_deg = 0.1\nangle_arcsec = 10.0\n"
               "focal_fraction = 0.005\n")
@@ -44,11 +45,11 @@ def pan_tilt_scenario(rng) -> str:
 
     ori, tx, ty = rng.uniform(0, 360), rng.uniform(-45, 45), rng.uniform(-45, 45)
     st = np.zeros((1, 15))
-    for n, v in zip(("orientation", "tilt_x", "tilt_y"), np.radians([ori, tx, ty])):
+    for n, v in zip(("orientation", "tilt_x", "tilt_y"), rad_from_deg([ori, tx, ty])):
         st[0, STATION_INDEX[n]] = v
     centre = rng.uniform(-2, 2, 3)
-    pan = np.radians(np.sort(rng.uniform(-75, 75, 5)))
-    tilt = np.radians(rng.uniform(5, 55, 5))
+    pan = rad_from_deg(np.sort(rng.uniform(-75, 75, 5)))
+    tilt = rad_from_deg(rng.uniform(5, 55, 5))
     xyz = centre + (_directions(pan, tilt) * rng.uniform(1.5, 3.5, (5, 1))) @ world_from_station(st)[0].T
     az = rng.choice(["clockwise", "counterclockwise"])
     el = rng.choice(["up", "down"])
@@ -105,8 +106,8 @@ def theodolite_scenario(rng) -> str:
     n = int(rng.integers(8, 13))
     ori = rng.uniform(0, 360)
     centre = rng.uniform(-50, 50, 3) * [1, 1, 0.05]
-    az = np.radians(ori + rng.uniform(-60, 60, n))
-    el = np.radians(rng.uniform(-10, 25, n))
+    az = rad_from_deg(ori + rng.uniform(-60, 60, n))
+    el = rad_from_deg(rng.uniform(-10, 25, n))
     xyz = centre + _directions(az, el) * rng.uniform(15, 40, (n, 1))
     m = rng.uniform(-1800, 1800, 3)
     return f"""schema = "theograph.scenario/1"

@@ -22,6 +22,7 @@ import scipy.linalg
 
 from theograph.blas import single_threaded
 from theograph.model.parameters import Prior
+from theograph.units import mm_from_m
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
@@ -366,7 +367,7 @@ def _quantity(value: float, unit: str) -> str:
     if unit == "rad":
         return f"{float(arcsec_from_rad(value)):.3g}\""
     if unit == "m":
-        return f"{value * 1000:.3g} mm"
+        return f"{mm_from_m(value):.3g} mm"
     return f"{value:.3g} {unit}".strip()
 
 

@@ -55,6 +55,30 @@ def cc_from_rad(rad):
     return np.divide(rad, RAD_PER_CC)
 
 
+def m_from_mm(mm):
+    return np.multiply(mm, 1e-3)
+
+
+def mm_from_m(m):
+    return np.multiply(m, 1e3)
+
+
+def m_from_um(um):
+    return np.multiply(um, 1e-6)
+
+
+def um_from_m(m):
+    return np.multiply(m, 1e6)
+
+
+def m_from_km(km):
+    return np.multiply(km, 1e3)
+
+
+def km_from_m(m):
+    return np.multiply(m, 1e-3)
+
+
 def rad_from_mil(mil, system: str = "nato"):
     """Artillery mils to radians; ``system`` is 'nato' (6400/circle), 'warsaw' (6000), 'sweden' (6300)
     or 'mrad' (true milliradians)."""

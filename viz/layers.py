@@ -35,6 +35,7 @@ from theograph.viz.scene import BLUNDER_WEIGHT, W_TEST_CRITICAL, Scene
 
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
+from theograph.units import mm_from_m
 
 
 def part(name) -> str:
@@ -108,7 +109,7 @@ def _ui(points: float) -> float:
 
 
 def _mm(x_m: float) -> str:
-    return f"{1e3 * x_m:.3g} mm"
+    return f"{mm_from_m(x_m):.3g} mm"
 
 
 # ------------------------------------------------------------------------------------------- world
@@ -392,7 +393,7 @@ def log_trajectories(rec: rr.RecordingStream, scene: Scene, style: Style) -> lis
                 centers=t.xyz_m, half_sizes=half, quaternions=quat, colors=cols))
             sp = f"trajectories/{part(t.name)}/sigma_max_mm"
             rec.log(sp, rr.SeriesLines(names=[f"{t.name} sigma max (mm)"]), static=True)
-            rec.send_columns(sp, indexes=time, columns=rr.Scalars.columns(scalars=1e3 * smax))
+            rec.send_columns(sp, indexes=time, columns=rr.Scalars.columns(scalars=mm_from_m(smax)))
             paths += [f"{base}/ellipsoid", sp]
     return paths
 

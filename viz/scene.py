@@ -20,7 +20,6 @@ Frames and units: world frame (local ENU, metres), pixels (u right, v down), rad
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,7 @@ from theograph.model import camera_parameters, corrected_readings, mount_paramet
 from theograph.model.parameters import CAMERA_INDEX, MOUNT_NAMES, STATION_INDEX, STATION_NAMES, camera_specs, mount_name
 from theograph.result import Result
 from theograph.results import OBSERVATIONS_SCHEMA
+from theograph.units import deg_from_rad
 
 BLUNDER_WEIGHT = 0.5  # robust weight below which an observation is drawn as a blunder
 W_TEST_CRITICAL = 3.29  # |w| above this (two-sided 0.1 %) flags an observation, when w-tests are present
@@ -619,7 +619,7 @@ def _value_text(fam: dict, i: int) -> str:
     if isinstance(v, list):
         return "(" + ", ".join(f"{x:.4f}" for x in v) + ") m"
     if fam.get("unit") == "rad":
-        return f"{math.degrees(v):.5f} deg"
+        return f"{float(deg_from_rad(v)):.5f} deg"
     return f"{v:.4f} m"
 
 

@@ -28,7 +28,7 @@ from theograph.project import load_project
 from theograph.project.run import Solved, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
-from theograph.units import arcsec_from_rad
+from theograph.units import arcsec_from_rad, deg_from_rad, mm_from_m
 
 SCENARIO = "demo"
 
@@ -72,11 +72,11 @@ class DemoResult:
     @property
     def target_rms_mm(self) -> np.ndarray:
         e = np.stack(list(self.target_errors_m.values()))
-        return np.sqrt(np.mean(e**2, axis=0)) * 1000
+        return mm_from_m(np.sqrt(np.mean(e**2, axis=0)))
 
     def rms_sigma_mm(self, propagated: bool = True) -> np.ndarray:
         s = np.stack(list((self.target_sigmas_m if propagated else self.target_sigmas_neglected_m).values()))
-        return np.sqrt(np.mean(s**2, axis=0)) * 1000
+        return mm_from_m(np.sqrt(np.mean(s**2, axis=0)))
 
     def to_dict(self) -> dict:
         cal, ix = self.calibration.data, self.intersection.data
@@ -95,9 +95,9 @@ class DemoResult:
                              "rms_sigma_neglected_mm": self.rms_sigma_mm(False).tolist(),
                              "agreement": self.agreement,
                              "targets": {n: {"xyz_m": ix["points"][n]["xyz_m"],
-                                             "sigma_mm": (self.target_sigmas_m[n] * 1000).tolist(),
-                                             "sigma_neglected_mm": (self.target_sigmas_neglected_m[n] * 1000).tolist(),
-                                             "error_mm": (e * 1000).tolist(), "stations": self.target_stations[n]}
+                                             "sigma_mm": mm_from_m(self.target_sigmas_m[n]).tolist(),
+                                             "sigma_neglected_mm": mm_from_m(self.target_sigmas_neglected_m[n]).tolist(),
+                                             "error_mm": mm_from_m(e).tolist(), "stations": self.target_stations[n]}
                                          for n, e in self.target_errors_m.items()}},
             "files": [str(f) for f in self.files], "skipped": self.skipped, "seconds": self.seconds,
         }
@@ -271,7 +271,7 @@ def _fmt(unit: str, value: float) -> tuple[float, str]:
     if unit == "rad":
         return float(arcsec_from_rad(value)), "\""
     if unit == "m":
-        return value * 1000, "mm"
+        return float(mm_from_m(value)), "mm"
     return value, unit if unit != "1" else ""
 
 
@@ -291,7 +291,7 @@ def format_demo(d: DemoResult) -> str:
     for p in d.parameters:
         name = p.label.split(".", 1)[1]
         if p.unit == "rad" and name == "orientation":
-            est = f"{math.degrees(p.estimate) % 360:.5f} deg"
+            est = f"{float(deg_from_rad(p.estimate)) % 360:.5f} deg"
         elif p.unit == "rad":
             est = f"{arcsec_from_rad(p.estimate):.1f}\""
         elif p.unit == "m":
@@ -315,9 +315,9 @@ def format_demo(d: DemoResult) -> str:
               f" {'(neglected)':>14}   {'error x/y/z mm':>16}"]
     for n, e in d.target_errors_m.items():
         xyz = ix["points"][n]["xyz_m"]
-        sig = "/".join(f"{v * 1000:.1f}" for v in d.target_sigmas_m[n])
-        neg = "/".join(f"{v * 1000:.1f}" for v in d.target_sigmas_neglected_m[n])
-        err = "/".join(f"{v * 1000:+.1f}" for v in e)
+        sig = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_m[n])
+        neg = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_neglected_m[n])
+        err = "/".join(f"{mm_from_m(v):+.1f}" for v in e)
         lines.append(f"   {n:<7} {','.join(d.target_stations[n]):<10} {xyz[0]:>9.4f} {xyz[1]:>9.4f} {xyz[2]:>9.4f}"
                      f"   {sig:>14} {'(' + neg + ')':>14}   {err:>16}")
     rms, sp, sn = d.target_rms_mm, d.rms_sigma_mm(True), d.rms_sigma_mm(False)

@@ -40,7 +40,7 @@ from theograph.gama.text import datum_text
 from theograph.geodesy.approximate import WorldObservation, locate
 from theograph.graph import Problem
 from theograph.solver import SolverSettings, solve
-from theograph.units import cc_from_rad, gon_from_rad
+from theograph.units import cc_from_rad, gon_from_rad, mm_from_m
 
 ANGULAR = ("direction", "angle", "z-angle", "azimuth")
 FAMILY_NAMES = {"direction": "directions", "angle": "angles", "azimuth": "azimuths",
@@ -92,13 +92,13 @@ def _to_gama(o: GamaObservation, axes: GamaAxes, comps=None) -> np.ndarray:
     if o.kind == "z-angle":
         return np.array([[float(cc_from_rad(1.0))]])
     if o.kind == "vector":
-        return axes.T.T * 1e3
+        return mm_from_m(axes.T.T)
     if o.kind == "coordinates":
         gcomps = list(o.value)
         M = np.zeros((len(gcomps), len(comps)))
         for i, ga in enumerate(gcomps):
             wi, sign = axes.world_index(ga)
-            M[i, comps.index("xyz"[wi])] = sign * 1e3
+            M[i, comps.index("xyz"[wi])] = sign * mm_from_m(1.0)
         return M
     return np.array([[1e3]])
 
@@ -460,7 +460,7 @@ class GamaAdjustment:
                 rows.append((nm, f"{nm}.orientation", self.gp.axes.sense * float(cc_from_rad(1.0))))
             else:
                 wi, sign = self.gp.axes.world_index(lab[1])
-                rows.append((lab[0], f"{lab[0]}.{'xyz'[wi]}", sign * 1e3))
+                rows.append((lab[0], f"{lab[0]}.{'xyz'[wi]}", sign * float(mm_from_m(1.0))))
         names = list(dict.fromkeys(r[0] for r in rows))
         jl, C = self.result.joint_covariance(names)
         idx = [jl.index(r[1]) for r in rows]

@@ -19,7 +19,7 @@ import numpy as np
 
 from theograph.gama.build import GamaAdjustment
 from theograph.gama.results import GamaResult
-from theograph.units import cc_from_rad, rad_from_gon, wrap_pi
+from theograph.units import cc_from_rad, mm_from_m, rad_from_gon, wrap_pi
 
 SIGMA0_RELATIVE = 1e-3  # default tolerance of the a-posteriori sigma, relative to Gama's
 
@@ -91,7 +91,7 @@ def _coordinates(cmp: Comparison, ours: dict, ref: GamaResult) -> None:
                 who = "Gama" if ax in ref.adjusted[pid] else "theograph"
                 cmp.differences.append(f"coordinate {pid}.{ax} is adjusted only by {who}")
                 continue
-            d = max(d, abs(ours[pid][ax] - ref.adjusted[pid][ax]) * 1e3)
+            d = max(d, float(mm_from_m(abs(ours[pid][ax] - ref.adjusted[pid][ax]))))
     cmp.coordinates_mm = d
 
 
@@ -168,7 +168,7 @@ def _residuals(cmp: Comparison, adj: GamaAdjustment, ref: GamaResult) -> None:
             if o.kind in ("direction", "angle", "z-angle", "azimuth"):
                 dcc = max(dcc, abs(vi - float(cc_from_rad(wrap_pi(rad_from_gon(r.adj - r.obs))))))
             else:
-                dmm = max(dmm, abs(vi - (r.adj - r.obs) * 1e3))
+                dmm = max(dmm, abs(vi - float(mm_from_m(r.adj - r.obs))))
     for k, r in enumerate(ref.observations):
         if k not in used:
             cmp.differences.append(f"Gama's {r.kind} {r.frm}->{r.to or r.fs}{' ' + r.component if r.component else ''}"

@@ -35,7 +35,7 @@ import numpy as np
 from theograph.errors import FileFormatError
 from theograph.files.reading import read_input_bytes
 from theograph.files.toml import suggestion
-from theograph.units import rad_from_arcsec, rad_from_cc, rad_from_dms, rad_from_gon
+from theograph.units import km_from_m, m_from_mm, rad_from_arcsec, rad_from_cc, rad_from_dms, rad_from_gon
 
 _OBS_TAGS = ("angle", "direction", "distance", "s-distance", "z-angle", "azimuth", "dh", "cov-mat")
 _OBS_ATTRIBUTES = ("from", "to", "val", "stdev", "from_dh", "to_dh", "bs", "fs", "dist", "extern")
@@ -163,7 +163,7 @@ class GamaDefaults:
         if self.distance is None:
             return None
         a, b, c = self.distance
-        return a + b * (dist_m / 1000.0) ** c
+        return a + b * float(km_from_m(dist_m)) ** c
 
 
 @dataclass
@@ -584,7 +584,7 @@ def stdev_to_internal(o: GamaObservation) -> float:
     """An observation's standard deviation (Gama units) in internal units (m or rad)."""
     if o.kind in ("direction", "angle", "z-angle", "azimuth"):
         return float(rad_from_arcsec(o.stdev) if o.angle_unit == "arcsec" else rad_from_cc(o.stdev))
-    return o.stdev * 1e-3
+    return float(m_from_mm(o.stdev))
 
 
 def row_scales(o: GamaObservation) -> np.ndarray:

@@ -13,7 +13,6 @@ Every transformer is made with ``always_xy=True`` (longitude/easting first) and 
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 
@@ -26,6 +25,7 @@ from pyproj.transformer import TransformerGroup
 
 from theograph.errors import InputError
 from theograph.geodesy.ellipsoid import Ellipsoid
+from theograph.units import deg_from_rad
 
 # Global PROJ context switch: geodesy must give the same answer with or without a network.
 pyproj.network.set_network_enabled(False)
@@ -129,7 +129,7 @@ def geocentric(crs: CRS) -> CRS:
 
 def prime_meridian_deg(crs: CRS) -> float:
     pm = crs.geodetic_crs.prime_meridian
-    return float(pm.longitude) * float(pm.unit_conversion_factor) * 180.0 / math.pi
+    return float(deg_from_rad(float(pm.longitude) * float(pm.unit_conversion_factor)))
 
 
 def ellipsoid_of(crs: CRS) -> Ellipsoid:

@@ -8,6 +8,7 @@ import numpy as np
 
 from theograph.files.csvfile import CsvTable
 from theograph.files.ranges import check_column, checked_values, sigma_quantity
+from theograph.units import deg_from_rad
 
 FACES = {"left": "left", "l": "left", "i": "left", "1": "left", "fl": "left",
          "right": "right", "r": "right", "ii": "right", "2": "right", "fr": "right"}
@@ -30,7 +31,7 @@ def faces(table: CsvTable, e_rad: np.ndarray, what: str) -> list[str]:
             raise table.error(f"expected 'left' or 'right' (or L/R, I/II), got {text!r}", r, "face")
         if face != guess:
             raise table.error(
-                f"face {text!r} does not match the {what} reading {math.degrees(e):.4f} deg (face left has the "
+                f"face {text!r} does not match the {what} reading {float(deg_from_rad(e)):.4f} deg (face left has the "
                 f"elevation in (-90, 90) deg, face right its supplement); check the column units", r, "face")
         out.append(face)
     return out

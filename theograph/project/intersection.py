@@ -35,6 +35,7 @@ import numpy as np
 from theograph import kinds
 from theograph.errors import FileFormatError, InputError
 from theograph.model.parameters import mount_name
+from theograph.units import mm_from_m
 
 EPOCH_SEPARATOR = "@"
 EPOCH_MODES = ("auto", "none")
@@ -934,10 +935,10 @@ def format_intersection(ix: ProjectIntersection, max_rows: int = 60) -> str:
     sigma, sigma_m = ix.sigma, ix.sigma_measurement
     for i, t in enumerate(ix.targets[:max_rows]):
         x = ix.points[i]
-        sig = "/".join(f"{v * 1000:.1f}" for v in sigma[i])
+        sig = "/".join(f"{mm_from_m(v):.1f}" for v in sigma[i])
         line = f"  {t.name:<16} {','.join(t.stations):<12} {x[0]:>11.4f} {x[1]:>11.4f} {x[2]:>11.4f}   {sig:>16}"
         if meas:
-            line += "   " + f"{'/'.join(f'{v * 1000:.1f}' for v in sigma_m[i]):>16}"
+            line += "   " + f"{'/'.join(f'{mm_from_m(v):.1f}' for v in sigma_m[i]):>16}"
         line += f"   {ix.chi2[i]:.2f}/{int(ix.dof[i])}" + ("" if ix.converged[i] else "  NOT converged")
         lines.append(line)
     if len(ix.targets) > max_rows:

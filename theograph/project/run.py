@@ -18,7 +18,7 @@ from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
-from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
+from theograph.units import arcsec_from_rad, deg_from_rad, mm_from_m, rad_from_deg
 
 
 @dataclass
@@ -216,7 +216,7 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
         sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
     elif unit == "m":
         val = f"{v:.4f} m"
-        sig = "undetermined" if s is None else f"{s * 1000:.2f} mm"
+        sig = "undetermined" if s is None else f"{mm_from_m(s):.2f} mm"
     elif unit == "px":
         val = f"{v:.3f} px"
         sig = "undetermined" if s is None else f"{s:.3f} px"
@@ -400,10 +400,10 @@ def format_points(data: dict, names=None, truth: dict | None = None) -> str:
         p = data["points"][n]
         xyz = p["xyz_m"]
         sig = p.get("sigma_m") or [None] * 3
-        sigs = "/".join("-" if s is None else f"{s * 1000:.1f}" for s in sig)
+        sigs = "/".join("-" if s is None else f"{mm_from_m(s):.1f}" for s in sig)
         line = f"  {n:<8} {xyz[0]:>11.4f} {xyz[1]:>11.4f} {xyz[2]:>11.4f}   {sigs:>23}"
         if truth and n in truth:
-            err = "/".join(f"{(a - b) * 1000:+.1f}" for a, b in zip(xyz, truth[n]))
+            err = "/".join(f"{mm_from_m(a - b):+.1f}" for a, b in zip(xyz, truth[n]))
             line += f"   {err}"
         lines.append(line)
     return "\n".join(lines)

@@ -24,13 +24,13 @@ from theograph.model.parameters import Free
 from theograph.project.loader import with_reading_senses
 from theograph.project.model import Project
 from theograph.starting.station import SENSES, CameraStart, Lines, StationHypothesis, station_hypotheses
-from theograph.units import deg_from_rad
+from theograph.units import deg_from_rad, rad_from_deg
 
 POSE = ("x", "y", "z", "orientation")
 _KEYS = {"x": "x_m", "y": "y_m", "z": "z_m", "orientation": "orientation_deg"}
 _SENSE_WORDS = (("azimuth_counts", "clockwise", "counterclockwise"), ("elevation_counts", "up", "down"))
 LEVELLING = ("tilt_x", "tilt_y")
-_LEVEL_RAD = np.radians(0.5)  # a fitted tilt beyond this is no levelled instrument
+_LEVEL_RAD = float(rad_from_deg(0.5))  # a fitted tilt beyond this is no levelled instrument
 _ALTERNATIVES = 3
 
 
@@ -188,7 +188,7 @@ def _check_stated_senses(station: str, spec, hyps: list[StationHypothesis]) -> l
     best = hyps[0]
     if best.senses != (1.0, 1.0) and (not stated or (
             stated[0].resection.score > 3.0 * best.resection.score
-            and stated[0].resection.score > np.radians(2.0))):
+            and stated[0].resection.score > rad_from_deg(2.0))):
         actual = tuple(a * b for a, b in zip(spec.senses, best.senses))
         fit = f" (fit {deg_from_rad(stated[0].rms_rad):.2g} deg RMS)" if stated else ""
         raise InputError(f"station {station!r}: the readings do not fit with {_sense_keys(spec.senses)} as the "

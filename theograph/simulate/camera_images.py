@@ -45,7 +45,7 @@ from theograph.targets.render import (
     render_pole,
     render_ring,
 )
-from theograph.units import rad_from_arcsec
+from theograph.units import rad_from_arcsec, rad_from_deg
 
 __all__ = [
     "Star", "DiscMarker", "CheckerCorner", "PoleTop", "SensorModel", "Exposure", "SimulatedCamera",
@@ -643,7 +643,7 @@ def marker_wall_scene(seed: int = 7, *, distance_m: float = 15.0, width_px: int 
     for el_deg in np.arange(-6.0, 14.1, 5.0):
         for az_deg in np.arange(-30.0, 30.1, 7.5):
             k += 1
-            p = st_xyz + distance_m * direction_from_angles(math.radians(az_deg), math.radians(el_deg))
+            p = st_xyz + distance_m * direction_from_angles(float(rad_from_deg(az_deg)), float(rad_from_deg(el_deg)))
             name = f"CP{k:02d}"
             control[name] = p
             markers.append(DiscMarker(name, tuple(p), 0.06, ink=30.0))

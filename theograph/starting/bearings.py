@@ -16,10 +16,11 @@ import cv2
 import numpy as np
 
 from theograph.errors import GeometryError
+from theograph.units import rad_from_deg
 
 _MIN_COS = 0.2  # bearings further than ~78 deg from the virtual camera's axis are not used in the PnP
-_OUTLIER_MIN_RAD = np.radians(0.5)  # a bearing this close to the fit is never left out
-_SCORE_CAP_RAD = np.radians(5.0)
+_OUTLIER_MIN_RAD = float(rad_from_deg(0.5))  # a bearing this close to the fit is never left out
+_SCORE_CAP_RAD = float(rad_from_deg(5.0))
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from theograph.errors import ConvergenceError, InputError
 from theograph.targets._image import check_saturation, prepare_patch, robust_level
 from theograph.targets._lsq import fit_pixels
 from theograph.targets.results import CornerMeasurement, QualityFlags
+from theograph.units import deg_from_rad
 
 _METHODS = ("edge_fit", "cornersubpix")
 
@@ -123,7 +124,7 @@ def measure_checker_corner(image, roi=None, *, initial_px=None, method: str = "e
     sep = abs(math.sin(x[2] - x[3]))
     if not (fit.converged and moved < radius and 0.02 < s < radius and sep > 0.2):
         raise ConvergenceError(f"corner edge fit failed (centre {(x[:2] + patch.offset_px).tolist()}, "
-                               f"blur {s:.3g} px, edge angle separation {math.degrees(math.asin(min(sep, 1))):.1f}"
+                               f"blur {s:.3g} px, edge angle separation {float(deg_from_rad(math.asin(min(sep, 1)))):.1f}"
                                f" deg); {patch.describe}")
     noise_used = fit.residual_rms if noise_sigma is None else float(noise_sigma)
     quality = QualityFlags(converged=fit.converged, n_saturated=n_sat, touches_border=touches,

@@ -13,6 +13,7 @@ import numpy as np
 
 from theograph.errors import GeometryError
 from theograph.targets.results import Ellipse
+from theograph.units import rad_from_deg
 
 
 def conic_from_axes(semi_axes_px, angle_rad: float) -> np.ndarray:
@@ -61,7 +62,7 @@ def from_cv_rotated_rect(box) -> tuple[np.ndarray, np.ndarray, float]:
     ``cv2.fitEllipse``: ((cu, cv), (width, height), angle_deg), width along angle_deg from +u to +v."""
     (cu, cv_), (wd, ht), ang = box
     a, b = 0.5 * float(wd), 0.5 * float(ht)
-    angle = math.radians(float(ang))
+    angle = float(rad_from_deg(float(ang)))
     if b > a:
         a, b = b, a
         angle += 0.5 * math.pi

@@ -30,7 +30,7 @@ import numpy as np
 from theograph.documents._marquardt import a_posteriori_covariance, marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.rotations import generator, nearest_rotation, rot_x, rot_y, rot_z, skew
-from theograph.units import arcsec_from_rad, wrap_pi
+from theograph.units import arcsec_from_rad, mm_from_m, wrap_pi
 
 PARAM_NAMES = ("f", "k", "alpha", "beta", "gamma", "rho", "o_cx", "o_cy", "o_cz")
 PARAM_UNITS = ("px", "1", "rad", "rad", "rad", "rad", "m", "m", "m")
@@ -601,7 +601,7 @@ def parameter_errors_doc000(estimate: Doc000Params, truth: Doc000Params, prefix:
     for name in ("alpha", "beta", "gamma", "rho"):
         out[prefix + name + "_arcsec"] = float(arcsec_from_rad(wrap_pi(getattr(estimate, name) - getattr(truth, name))))
     for i, axis in enumerate("xyz"):
-        out[prefix + f"o_c{axis}_mm"] = float(1e3 * (estimate.o_c[i] - truth.o_c[i]))
+        out[prefix + f"o_c{axis}_mm"] = float(mm_from_m(estimate.o_c[i] - truth.o_c[i]))
     return out
 
 

@@ -58,13 +58,13 @@ from theograph.experiments.runner import (
 from theograph.files.output import write_text_atomic
 from theograph.model.parameters import split_theodolite_camera
 from theograph.progress import counting
-from theograph.units import arcsec_from_rad
+from theograph.units import arcsec_from_rad, m_from_mm, mm_from_m
 
 #: Error / sigma keys in PARAM_NAMES order, with units (as :func:`parameter_errors_doc000` names them).
 ERROR_KEYS = ("f_px", "k", "alpha_arcsec", "beta_arcsec", "gamma_arcsec", "rho_arcsec", "o_cx_mm", "o_cy_mm",
               "o_cz_mm")
 # Internal units (px, 1, rad, m) -> the units of ERROR_KEYS.
-_SCALE = np.array([1.0, 1.0] + [float(arcsec_from_rad(1.0))] * 4 + [1e3] * 3)
+_SCALE = np.array([1.0, 1.0] + [float(arcsec_from_rad(1.0))] * 4 + [float(mm_from_m(1.0))] * 3)
 MODELS = ("doc", "rig")
 MODEL_TITLES = {"doc": "document LM", "rig": "rigorous"}
 
@@ -173,7 +173,7 @@ def sweep_trial(trial: Trial) -> dict:
     payload: TrialPayload = trial.payload
     sc = make_quasi_concentric_scenario(payload.scenario, rng=trial.seed)
     if payload.eccentricity_mm:
-        sc = with_eccentricity(sc, 1e-3 * payload.eccentricity_mm * ECCENTRICITY_DIRECTION)
+        sc = with_eccentricity(sc, m_from_mm(payload.eccentricity_mm) * ECCENTRICITY_DIRECTION)
     obs = sc.observations()
     out = {"level": trial.level, "trial": float(trial.trial), "seed": float(trial.seed)}
     fixed = () if payload.estimate_k else ("k",)

@@ -29,7 +29,7 @@ from theograph.factors.projection import ProjectionFactors
 from theograph.graph import Problem
 from theograph.model.parameters import split_theodolite_camera
 from theograph.solver import SolverSettings, solve
-from theograph.units import rad_from_arcsec
+from theograph.units import m_from_mm, rad_from_arcsec
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ def rigorous_problem(scenario: QuasiConcentricScenario, initial, settings: Rigor
     problem.add_camera("C", camera, "image_radial")
     names = [f"P{i}" for i in range(scenario.points_w_given.shape[0])]
     given = doc000_points_to_world(scenario.points_w_given)
-    sigma_obj = 1e-3 * s.object_noise_mm
+    sigma_obj = float(m_from_mm(s.object_noise_mm))
     problem.add_points(names, given, fixed=sigma_obj == 0.0)
     if sigma_obj > 0.0:
         problem.add_family(PointPriors(names, given, sigma_m=sigma_obj))

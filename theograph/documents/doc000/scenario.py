@@ -22,7 +22,7 @@ from theograph.documents.doc000.baseline import (
     project_doc000,
 )
 from theograph.errors import InputError
-from theograph.units import rad_from_arcsec, rad_from_deg
+from theograph.units import m_from_mm, rad_from_arcsec, rad_from_deg
 
 DEFAULT_PLACEMENTS_PX = ((0.0, 0.0), (-384.0, -384.0), (384.0, 384.0), (-192.0, 192.0), (192.0, -192.0))
 
@@ -134,9 +134,9 @@ def make_quasi_concentric_scenario(settings: QuasiConcentricScenarioSettings | N
 
     n = uv_true.shape[0]
     uv_obs = uv_true + s.image_noise_px * gen.standard_normal((n, 2))
-    points_given = pts + 1e-3 * s.object_noise_mm * gen.standard_normal(pts.shape)
+    points_given = pts + m_from_mm(s.object_noise_mm) * gen.standard_normal(pts.shape)
     enc_given = enc_true + rad_from_arcsec(s.encoder_noise_arcsec) * gen.standard_normal((n, 2))
-    o_c_given = truth.o_c + 1e-3 * s.centre_noise_mm * gen.standard_normal(3)
+    o_c_given = truth.o_c + m_from_mm(s.centre_noise_mm) * gen.standard_normal(3)
     f_init = float(s.f_px + s.focal_init_sigma_px * gen.standard_normal())
     return QuasiConcentricScenario(truth, pp, (int(w), int(h)), pts, points_given, point_index, enc_true,
                                    enc_given, uv_true, uv_obs, o_c_given, f_init, s,

@@ -27,6 +27,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from theograph.errors import ConvergenceError, InputError, ObservabilityError
+from theograph.units import um_from_m
 
 __all__ = [
     "PrecisionAngleFit", "PrecisionAnglePartials", "PrecisionAngleSigmas",
@@ -544,7 +545,7 @@ def run_pagm(bench: CollimatorBench, settings: PagmSettings) -> PagmResult:
             break
         previous = zero = g.x0_m
     if settings.fixed_groups is None and not terminated and settings.require_termination:
-        changes = ", ".join(f"{g.change_m * 1e6:.2f}" for g in groups[-5:])
+        changes = ", ".join(f"{um_from_m(g.change_m):.2f}" for g in groups[-5:])
         raise ConvergenceError(f"PAGM did not meet xi = {settings.xi_m!r} m within {limit} groups "
                                f"(last changes of x0 in um: {changes})")
     adj = consistency_adjustment(groups, method=settings.consistency_method, eps_m=settings.consistency_eps_m,

@@ -41,7 +41,7 @@ import numpy as np
 from theograph.documents._marquardt import a_posteriori_covariance, marquardt
 from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.rotations import generator, rot_x, rot_y, rot_z
-from theograph.units import wrap_pi, wrap_two_pi
+from theograph.units import deg_from_rad, wrap_pi, wrap_two_pi
 
 PARAM_NAMES = ("g", "h", "c_x", "c_y", "roll", "t_x", "t_y", "t_z")
 PARAM_UNITS = ("rad", "rad", "rad", "rad", "rad", "m", "m", "m")
@@ -195,7 +195,7 @@ class PoleImage:
         if not np.all(np.isfinite([self.a, self.e, self.u, self.v])):
             raise InputError(f"non-finite value in pole image {self}")
         if (self.face == "right") != (np.cos(self.e) < 0.0):
-            raise InputError(f"face {self.face!r} contradicts the vertical reading e = {np.degrees(self.e):.4f} deg "
+            raise InputError(f"face {self.face!r} contradicts the vertical reading e = {float(deg_from_rad(self.e)):.4f} deg "
                              "(face right has e in (90, 270) deg)")
 
 
@@ -462,7 +462,7 @@ def _nominal_image(meas: TwoPoleMeasurements, pole: str, face: str, direction: P
     if np.hypot(da * np.cos(direction.elevation), de) > max_offset:
         raise InputError(f"no face-{face} image of the {pole} pole near the nominal pointing of eq "
                          f"({'6' if face == 'left' else '10'}); nearest is off by (da, de) = "
-                         f"({np.degrees(da):.4f}, {np.degrees(de):.4f}) deg > {np.degrees(max_offset):.4f} deg")
+                         f"({float(deg_from_rad(da)):.4f}, {float(deg_from_rad(de)):.4f}) deg > {float(deg_from_rad(max_offset)):.4f} deg")
     u, v = im.u, im.v
     if reduce_pointing:
         u -= s * meas.camera.f_x * da * np.cos(direction.elevation)

@@ -80,7 +80,7 @@ def build_scenario(rng: np.random.Generator, truth: Doc002Params, station, near_
     if model not in MODELS:
         raise InputError(f"unknown model {model!r}; expected one of {MODELS}")
     sig = _sigma_pair(sigma_px)
-    offs = np.radians(np.asarray(offsets_deg, float).reshape(-1, 2))
+    offs = rad_from_deg(np.asarray(offsets_deg, float).reshape(-1, 2))
     station = np.asarray(station, float).reshape(3)
     rows = []
     for pole, point in (("near", np.asarray(near_pole, float)), ("far", np.asarray(far_pole, float))):

@@ -7,6 +7,7 @@ import re
 
 from theograph.instruments.simulated.base import SimulatedSerialDevice
 from theograph.instruments.simulated.motion import SlewAxes
+from theograph.units import rad_from_deg
 
 _REQUEST = re.compile(r"^%R1Q,(\d+)(?:,(\d+))?(?:,(\d+))?:(.*)$")
 
@@ -37,7 +38,7 @@ class SimulatedGeoComStation(SimulatedSerialDevice):
     """
 
     def __init__(self, *, hz_rad: float = 0.0, v_rad: float = 0.5 * math.pi, incline_rad=(1.0e-5, -2.0e-5),
-                 compensator: bool = True, rate_rad_s: float = math.radians(500.0), trajectory=None,
+                 compensator: bool = True, rate_rad_s: float = float(rad_from_deg(500.0)), trajectory=None,
                  motorised: bool = True, **kwargs):
         self.axes = SlewAxes(hz_rad, v_rad, rate_rad_s=rate_rad_s, trajectory=trajectory)
         self.incline_rad = tuple(incline_rad)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from theograph.units import wrap_pi
+from theograph.units import rad_from_deg, wrap_pi
 
 
 class SlewAxes:
@@ -16,7 +16,7 @@ class SlewAxes:
     move along the number line (axes with end stops).
     """
 
-    def __init__(self, a_rad: float = 0.0, e_rad: float = 0.0, *, rate_rad_s: float = math.radians(500.0),
+    def __init__(self, a_rad: float = 0.0, e_rad: float = 0.0, *, rate_rad_s: float = float(rad_from_deg(500.0)),
                  trajectory: Callable[[float], tuple[float, float]] | None = None, shortest_a: bool = True):
         self.rate = rate_rad_s
         self.trajectory = trajectory

@@ -34,7 +34,7 @@ class SimulatedPelcoD(SimulatedSerialDevice):
     """
 
     def __init__(self, *, address: int = 1, a_rad: float = 0.0, e_rad: float = 0.0, tilt_sign: int = 1,
-                 rate_rad_s: float = math.radians(500.0), trajectory=None, **kwargs):
+                 rate_rad_s: float = float(rad_from_deg(500.0)), trajectory=None, **kwargs):
         self.address = address
         self.tilt_sign = tilt_sign
         self.axes = SlewAxes(a_rad, e_rad, rate_rad_s=rate_rad_s, trajectory=trajectory)
