@@ -19,3 +19,16 @@ def test_starting_values_reach_the_global_minimum_of_random_instruments():
     out = load("starting_values_success").main(trials=2, seed=5, verbose=False)
     for kind in ("pan-tilt", "theodolite"):
         assert out[kind]["success"] == 2, out[kind]["rows"]
+
+
+def test_a_head_upside_down_or_on_its_side_is_calibrated():
+    """tilt_y = 180 deg (hanging) and tilt_x = 90 deg (on a wall) from a project without starting values:
+    the station's rotation within a few hundred arcseconds (1 px is 340" here) and its position within a
+    few mm, as upright; a solve left at level would be off by 90-180 deg."""
+    out = load("mounted_head").main(verbose=False)
+    assert set(out) == {"upright", "upside down", "on its side"}
+    for name, r in out.items():
+        assert r["converged"], name
+        assert 0.7 < r["sigma0"] < 1.3, (name, r["sigma0"])
+        assert r["rotation_error_arcsec"] < 600.0, (name, r["rotation_error_arcsec"])
+        assert r["position_error_mm"] < 10.0, (name, r["position_error_mm"])
