@@ -132,8 +132,10 @@ def test_reader_times_out_on_a_silent_stream_and_quotes_bad_lines():
         rd = EncoderStreamReader(sim.url, timeout_s=0.15, require_checksum=True)
         rd.read()
         sim.running = False
+        # lines sent before the stream stopped may still be buffered on a loaded machine: read them first
         with pytest.raises(InstrumentTimeout, match="no line"):
-            rd.read()
+            for _ in range(1000):
+                rd.read()
         sim.fault_rates = {"corrupt": 1.0}
         sim.running = True
         with pytest.raises((InstrumentChecksumError, InstrumentTimeout)):

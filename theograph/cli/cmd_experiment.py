@@ -45,7 +45,7 @@ def add_experiment_options(p, *, trials: int, units: str, trials_csv: bool = Tru
     ``--levels`` (a count or values; ``units`` says in which unit each study's levels are), ``--seed``,
     ``--workers``, ``--scheduler``, ``--no-trials-csv`` (if the experiment writes per-trial CSV files),
     ``--json`` and ``-q``."""
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (made if needed)")
     p.add_argument("--trials", type=int, default=trials, help=f"Monte-Carlo trials per level (default {trials})")
     p.add_argument("--levels", type=_levels_argument, default=None, metavar="N|V1,V2,...",
                    help="which levels to run: a count N (N levels spread over the study's range, both ends "
