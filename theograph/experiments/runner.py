@@ -132,11 +132,6 @@ class Levels:
             out.append(float(f"{float(from_internal(to_internal(value, given), unit)):.12g}"))
         return tuple(out)
 
-    def describe(self) -> str:
-        if self.count is not None:
-            return f"{self.count} levels"
-        return ",".join(f"{v:g}{u or ''}" for v, u in self.values) or "the study's levels"
-
 
 def parse_levels(text: str) -> Levels:
     """``--levels``: a whole number N (N levels spread over the study's range, N >= 2) or comma-separated
