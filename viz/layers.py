@@ -20,6 +20,10 @@ the layer is a time series, and returns the entity paths it wrote.  Entity paths
   timeline (solve: 'calibration', 'intersection' or 'adjustment');
 - ``world/trajectories/{T}/path``, ``.../position`` and ``.../ellipsoid`` on the ``time`` timeline
   (seconds), ``trajectories/{T}/sigma_max_mm``;
+- ``world/direction_uncertainty/{S}/{C}/{face}`` the direction-uncertainty map over the pointings (the
+  result's ``direction_uncertainty`` section) at the principal point: a dot per pointing on a sphere
+  about the station, coloured and sized by the major axis of its error ellipse (labels in arc seconds);
+  ``sensor/{C}/direction_uncertainty/{face}`` the map over the image at its pointing, the same way;
 - ``summary``: a markdown text of statistics, legend and scales.
 """
 
@@ -35,7 +39,8 @@ from theograph.viz.scene import BLUNDER_WEIGHT, W_TEST_CRITICAL, Scene
 
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
-from theograph.units import mm_from_m
+from theograph.progress import counting
+from theograph.units import deg_from_rad, mm_from_m, rad_from_deg
 
 
 def part(name) -> str:
@@ -285,7 +290,7 @@ def chosen_images(im, max_images: int) -> np.ndarray:
     return np.sort(np.concatenate([bad, pick]))
 
 
-def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, progress=None) -> list[str]:
     """One frustum per image (at most ``style.max_images``, see :func:`chosen_images`) at its encoder pose,
     with observed and
     reprojected points and magnified residual arrows in its image plane; frusta blue (face left), orange
@@ -304,22 +309,30 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]
     M = np.array([scene.mounts[k] for k in im.mount[first]]).reshape(len(first), -1)
     R_wc, p_wc = camera_pose(S, M, im.a_rad[first], im.e_rad[first])
     flagged_all = im.flagged
-    for j, k in enumerate(chosen):
-        rows = order[starts[k]:starts[k + 1]]
-        i0 = rows[0]
-        cam = scene.cameras[im.camera[i0]]
-        flagged = flagged_all[rows]
-        color = C.FLAGGED if np.any(flagged) else (C.FACE_RIGHT if im.face[i0] == "right" else C.FACE_LEFT)
-        base = f"world/images/{part(im.station[i0])}/img{k:04d}"
-        rec.log(base, rr.Transform3D(translation=p_wc[j], mat3x3=R_wc[j]),
-                rr.Pinhole(image_from_camera=cam.image_from_camera, resolution=[cam.width_px, cam.height_px],
-                           camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=style.frustum_depth_m,
-                           color=color),
-                static=True)
-        paths.append(base)
-        paths += _log_2d(rec, base, im.uv_observed_px[rows], im.uv_reprojected_px[rows], flagged, im.face[rows],
-                         [f"{im.point[i]} ({im.face[i]})" for i in rows], style.residual_scale)
+    with counting(progress, len(chosen), "images (frusta, points, residuals)") as bar:
+        for j, k in enumerate(chosen):
+            _log_image(rec, scene, style, im, order[starts[k]:starts[k + 1]], k, R_wc[j], p_wc[j], flagged_all,
+                       paths)
+            bar.advance()
     return paths
+
+
+def _log_image(rec, scene, style, im, rows, k, R_wc, p_wc, flagged_all, paths) -> None:
+    """Image ``k`` (observation ``rows``) with its frustum at camera pose (``R_wc`` (3, 3), ``p_wc`` (3,) m,
+    world frame); appends its entity paths to ``paths``."""
+    i0 = rows[0]
+    cam = scene.cameras[im.camera[i0]]
+    flagged = flagged_all[rows]
+    color = C.FLAGGED if np.any(flagged) else (C.FACE_RIGHT if im.face[i0] == "right" else C.FACE_LEFT)
+    base = f"world/images/{part(im.station[i0])}/img{k:04d}"
+    rec.log(base, rr.Transform3D(translation=p_wc, mat3x3=R_wc),
+            rr.Pinhole(image_from_camera=cam.image_from_camera, resolution=[cam.width_px, cam.height_px],
+                       camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=style.frustum_depth_m,
+                       color=color),
+            static=True)
+    paths.append(base)
+    paths += _log_2d(rec, base, im.uv_observed_px[rows], im.uv_reprojected_px[rows], flagged, im.face[rows],
+                     [f"{im.point[i]} ({im.face[i]})" for i in rows], style.residual_scale)
 
 
 def log_sensors(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
@@ -341,6 +354,61 @@ def log_sensors(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str
         paths.append(f"{base}/frame")
         paths += _log_2d(rec, base, im.uv_observed_px[sel], im.uv_reprojected_px[sel], im.flagged[sel],
                          im.face[sel], [f"{im.labels[i]}" for i in np.flatnonzero(sel)], style.residual_scale)
+    return paths
+
+
+def log_direction_uncertainty(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+    """The direction-uncertainty maps (see the module docstring): over the pointings as dots on a sphere
+    of a fifth of the scene's extent about each station (placed along the telescope's line of sight at
+    the readings), over the image as dots at the grid's pixels; colour (log scale over all maps) and size
+    by the major axis, the label gives major x minor in arc seconds."""
+    du = scene.direction_uncertainty.get("cameras") if scene.direction_uncertainty else None
+    if not du:
+        return []
+    faces = ("left", "right")
+    majors = [np.asarray(m[k][f]["major_arcsec"], float).ravel() for m in du.values() for k in ("image", "pointings")
+              for f in faces if f in m[k]]
+    lo, hi = C.sigma_range(np.concatenate(majors))
+    radius = 0.2 * scene.extent_m()
+    paths = []
+    for name, m in du.items():
+        st, cam = m.get("station"), m.get("camera")
+        if st not in scene.stations:
+            continue
+        pts = m["pointings"]
+        A, E = np.meshgrid(rad_from_deg(pts["azimuth_deg"]), rad_from_deg(pts["elevation_deg"]))
+        pixel = pts["pixels"][0]["name"]
+        for face in faces:
+            if face not in pts:
+                continue
+            a, e = (A.ravel(), E.ravel()) if face == "left" else (A.ravel() + np.pi, np.pi - E.ravel())
+            s = np.broadcast_to(scene.stations[st].params, (a.size, scene.stations[st].params.size))
+            los = world_from_telescope(s, a, e)[:, :, 2]
+            major = np.asarray(pts[face]["major_arcsec"], float)[0].ravel()
+            minor = np.asarray(pts[face]["minor_arcsec"], float)[0].ravel()
+            path = f"world/direction_uncertainty/{part(st)}/{part(cam)}/{face}"
+            rec.log(path, rr.Points3D(scene.stations[st].p_world_m + radius * los,
+                                      colors=C.sigma_colors(major, lo, hi),
+                                      radii=0.02 * radius * (0.3 + major / hi),
+                                      labels=[f"{pixel}, face {face}, A {deg_from_rad(x):.0f}° "
+                                              f"E {deg_from_rad(y):.0f}°: {p:.2f}\" x {q:.2f}\""
+                                              for x, y, p, q in zip(A.ravel(), E.ravel(), major, minor)]),
+                    static=True)
+            paths.append(path)
+        img = m["image"]
+        uu, vv = np.meshgrid(img["u_px"], img["v_px"])
+        width = float(m.get("image_size_px", [uu.max() + 1])[0])
+        for face in faces:
+            if face not in img:
+                continue
+            major = np.asarray(img[face]["major_arcsec"], float).ravel()
+            minor = np.asarray(img[face]["minor_arcsec"], float).ravel()
+            path = f"sensor/{part(cam)}/direction_uncertainty/{face}"
+            rec.log(path, rr.Points2D(np.column_stack([uu.ravel(), vv.ravel()]), colors=C.sigma_colors(major, lo, hi),
+                                      radii=0.015 * width * (0.3 + major / hi),
+                                      labels=[f"{p:.2f}\" x {q:.2f}\" (face {face})" for p, q in zip(major, minor)]),
+                    static=True)
+            paths.append(path)
     return paths
 
 

@@ -31,8 +31,10 @@ def register(subparsers) -> None:
                "  theograph acquire --device stream --simulate --out sess --duration 3\n"
                "  theograph calibrate sess/project.toml\n"
                "  theograph acquire --device ptu --port /dev/ttyUSB0 --out run1 --duration 60 --rate 20\n"
-               "  theograph acquire --device geocom --port /dev/ttyUSB0 --out tps --count 1 --sight P1 P2 "
-               "--faces left right")
+               "  theograph acquire --device geocom --port /dev/ttyUSB0 --out tps --count 1 --sight CP01 CP02 "
+               "--faces left right\n"
+               "(each example runs on the simulated devices with --simulate in place of --port ...; the\n"
+               "simulated marker wall's control points are CP01 ... CP45)")
     p.add_argument("--device", required=True, choices=DEVICES, help="instrument protocol")
     p.add_argument("--port", help="serial port or pyserial URL (/dev/ttyUSB0, COM3, socket://host:port, ...)")
     p.add_argument("--baudrate", type=int, default=None, help="baud rate (default: the driver's)")
@@ -44,6 +46,9 @@ def register(subparsers) -> None:
     p.add_argument("--count", type=int, default=None, help="number of readings to record")
     p.add_argument("--rate", type=float, default=None,
                    help="polled devices: readings per second (default: as fast as the device answers)")
+    p.add_argument("--max-gap", type=float, default=30.0, metavar="SECONDS",
+                   help="how long a device that went away (unplugged, switched off) is waited for before the "
+                        "recording ends (default 30)")
     p.add_argument("--station", default="S1", help="station name written into the files (default S1)")
     p.add_argument("--sight", nargs="+", metavar="POINT", default=(),
                    help="after recording, take telescope sightings of these points (the operator aims and "
@@ -78,6 +83,8 @@ def _check_args(args):
         raise InputError(f"--duration must be > 0, got {args.duration}")
     if args.count is not None and args.count < 1:
         raise InputError(f"--count must be >= 1, got {args.count}")
+    if not args.max_gap > 0:
+        raise InputError(f"--max-gap must be > 0 seconds, got {args.max_gap}")
     if args.rate is not None and not args.rate > 0:
         raise InputError(f"--rate must be > 0, got {args.rate}")
     if args.exposure_period < 0:
@@ -186,6 +193,38 @@ def _prompt_aim(progress):
     return aim
 
 
+def hold_undetermined(path, station_params, camera_params, write, progress) -> list[str]:
+    """Solve the project just written at ``path`` and, when its data cannot determine some of the station's
+    or camera's free parameters (few images, a short session), write it again with those held at their
+    starting values (``write(station_params, camera_params, note)`` writes it), so that ``theograph
+    calibrate`` solves it as printed.  Returns the held parameters' names (``S1.mount_pitch``)."""
+    from dataclasses import replace
+
+    from theograph.errors import TheographError
+    from theograph.model.parameters import Fixed, Free
+    from theograph.project import load_project
+    from theograph.project.run import solve_project
+
+    progress("checking that the data determine the project's free parameters")
+    try:
+        solved = solve_project(load_project(path), "calibration", on_deficiency="report", covariance="none")
+    except TheographError:
+        return []  # calibrate will say what is wrong, in its own words
+    report = solved.result.observability
+    labels = sorted(report.undetermined_parameters()) if report is not None else []
+    names = {label.rpartition(".")[2] for label in labels}
+    held = []
+    sets = []
+    for ps in (station_params, camera_params):
+        fix = [n for n in ps.names if n in names and isinstance(ps.states[n], Free)]
+        held += fix
+        sets.append(replace(ps, states={**ps.states, **{n: Fixed() for n in fix}}) if fix else ps)
+    if held:
+        write(*sets, note="\nHeld at their starting values (the session's data cannot determine them): "
+                          + ", ".join(held) + ".")
+    return [lab for lab in labels if lab.rpartition(".")[2] in held]
+
+
 def run(args):
     import json
 
@@ -230,7 +269,7 @@ def run(args):
             reader, station=args.station, n=args.count, duration_s=args.duration if not args.count else None,
             camera=camera, exposure_period_s=args.exposure_period if camera else None,
             exposure_mode="thread" if args.device == "stream" else "between", measure=measure,
-            method=args.interpolation, encoder_sigma_rad=enc_sigma, progress=progress)
+            method=args.interpolation, encoder_sigma_rad=enc_sigma, progress=progress, max_gap_s=args.max_gap)
         session.meta.update({"device": args.device, "port": None if args.simulate else args.port,
                              "simulated": bool(args.simulate), "source": getattr(driver, "source", ""),
                              "faults": dict(getattr(driver, "faults", {}) or {}),
@@ -274,13 +313,21 @@ def run(args):
 
         obs = [(k, f.name) for k, f in ((IMAGE, files.images), (SIGHTING, files.sightings)) if f is not None]
         if obs:
-            written.append(write_project_file(
-                args.out / "project.toml", name=f"acquire-{args.device}", station=args.station,
-                station_params=scene.start_station, camera_name="C1", camera_params=scene.start_camera,
-                width_px=scene.sensor.width_px, height_px=scene.sensor.height_px, control_file="control.csv",
-                observations=obs,
-                comment=f"Written by 'theograph acquire --simulate' ({args.device}); starting values are the "
-                        "truth perturbed,\ntruth.json has the truth."))
+            def project(station_params, camera_params, note=""):
+                return write_project_file(
+                    args.out / "project.toml", name=f"acquire-{args.device}", station=args.station,
+                    station_params=station_params, camera_name="C1", camera_params=camera_params,
+                    width_px=scene.sensor.width_px, height_px=scene.sensor.height_px, control_file="control.csv",
+                    observations=obs,
+                    comment=f"Written by 'theograph acquire --simulate' ({args.device}); starting values are the "
+                            "truth perturbed,\ntruth.json has the truth." + note)
+
+            path = project(scene.start_station, scene.start_camera)
+            held = hold_undetermined(path, scene.start_station, scene.start_camera, project, progress)
+            if held:
+                progress(f"note: the session's data cannot determine {', '.join(held)}: held at their starting "
+                         f"values in {path}")
+            written.append(path)
         from theograph.model.parameters import split_theodolite_camera
 
         st_true, mt_true = split_theodolite_camera(scene.station)
@@ -299,14 +346,24 @@ def run(args):
     if failure is not None:
         raise type(failure)(f"{failure} (the session recorded so far was written to {args.out})")
     counts = {"readings": len(session.readings), "gaps": len(session.gaps), "exposures": len(session.exposures),
-              "image_points": sum(len(e.points) for e in session.exposures), "sightings": len(session.sightings)}
+              "image_points": sum(len(e.points) for e in session.exposures), "sightings": len(session.sightings),
+              "flagged_readings": sum(1 for r in session.readings if r.flags)}
+    gone = session.device_gone()
     if args.json:
         emit_json({"ok": True, "out": str(args.out), "device": args.device, "simulated": bool(args.simulate),
-                   "counts": counts, "stopped_early": session.stopped_early,
+                   "counts": counts, "device_gone": gone, "flags": session.flag_counts(),
+                   "stopped_early": session.stopped_early, "stop_reason": session.stop_reason or None,
                    "files": [str(p) for p in written]})
     else:
         say(args, f"{args.out}: {counts['readings']} readings ({counts['gaps']} gaps), {counts['exposures']} "
                   f"exposures with {counts['image_points']} image points, {counts['sightings']} sightings")
+        if gone["times"]:
+            say(args, f"device gone {gone['times']} time(s), {gone['total_s']:.3g} s in all (longest "
+                      f"{gone['longest_s']:.3g} s)")
+        if session.flag_counts():
+            say(args, "flagged readings: " + ", ".join(f"{k} {v}" for k, v in session.flag_counts().items()))
+        if session.stopped_early:
+            say(args, f"recording ended early: {session.stop_reason}")
         if (args.out / "project.toml").exists() and scene is not None:
             say(args, f"next: theograph calibrate {args.out / 'project.toml'}")
     return 0

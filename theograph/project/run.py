@@ -18,7 +18,7 @@ from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
-from theograph.units import arcsec_from_rad, deg_from_rad, mm_from_m, rad_from_deg
+from theograph.units import angle_text, arcsec_from_rad, mm_from_m
 
 
 @dataclass
@@ -67,6 +67,8 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
         solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
                                           "hypothesis": built.starts.hypothesis, "restarts": restarts,
                                           "warnings": _start_warnings(built, restarts)}
+    if role == "calibration":
+        _add_direction_maps(solved, progress)
     if built.warnings:
         solved.data["warnings"] = list(built.warnings)
     if built.notes:
@@ -75,6 +77,30 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
             for n in built.notes:
                 progress("note: " + n)
     return solved
+
+
+def _add_direction_maps(solved: Solved, progress) -> None:
+    """The result's ``direction_uncertainty`` section (:mod:`theograph.direction_uncertainty`) for a
+    converged calibration whose cameras' parameters all have covariances; otherwise a note says why not."""
+    from theograph.direction_uncertainty import maps_section
+    from theograph.errors import TheographError
+
+    result = solved.result
+    if not result.converged or result.covariances is None or not solved.built.station_cameras:
+        return
+    if result.undetermined:
+        solved.data.setdefault("notes", []).append(
+            "no direction-uncertainty maps: some parameters are undetermined (held at their starting values)")
+        return
+    cams = solved.project.cameras
+    sizes = {n: (c.width_px, c.height_px) for n, c in cams.items() if c.width_px and c.height_px}
+    try:
+        solved.data["direction_uncertainty"] = maps_section(solved, sizes)
+    except TheographError as exc:
+        solved.data.setdefault("notes", []).append(f"no direction-uncertainty maps: {exc}")
+        return
+    if progress:
+        progress(f"direction-uncertainty maps of {len(solved.data['direction_uncertainty']['cameras'])} camera(s)")
 
 
 def _raise_with_starts(exc: Exception, built: Built):
@@ -199,7 +225,6 @@ def save(solved: Solved, path) -> Path:
 
 
 # ----------------------------------------------------------------------------------- for people
-LARGE_ANGLE_RAD = rad_from_deg(1.0)  # angle estimates from here on are printed in degrees, not arc seconds
 
 
 def _fmt_param(name: str, p: dict) -> tuple[str, str]:
@@ -207,12 +232,8 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     if p.get("undetermined"):
         s = None
     if unit == "rad":
-        if name == "orientation":
-            val = f"{deg_from_rad(v) % 360.0:.6f} deg"  # an azimuth: shown in [0, 360)
-        elif abs(v) >= LARGE_ANGLE_RAD:  # a head mounted tilted, a camera turned on its mount: degrees
-            val = f"{deg_from_rad(v):.6f} deg"
-        else:
-            val = f"{arcsec_from_rad(v):.2f}\""
+        # an orientation is an azimuth; a head mounted tilted or a camera turned on its mount reads in degrees
+        val = angle_text(v, azimuth=name == "orientation")
         sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
     elif unit == "m":
         val = f"{v:.4f} m"
