@@ -40,6 +40,7 @@ from theograph.viz.scene import BLUNDER_WEIGHT, W_TEST_CRITICAL, Scene
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
 from theograph.progress import counting
+from theograph.units import deg_from_rad, mm_from_m, rad_from_deg
 
 
 def part(name) -> str:
@@ -113,7 +114,7 @@ def _ui(points: float) -> float:
 
 
 def _mm(x_m: float) -> str:
-    return f"{1e3 * x_m:.3g} mm"
+    return f"{mm_from_m(x_m):.3g} mm"
 
 
 # ------------------------------------------------------------------------------------------- world
@@ -375,7 +376,7 @@ def log_direction_uncertainty(rec: rr.RecordingStream, scene: Scene, style: Styl
         if st not in scene.stations:
             continue
         pts = m["pointings"]
-        A, E = np.meshgrid(np.radians(pts["azimuth_deg"]), np.radians(pts["elevation_deg"]))
+        A, E = np.meshgrid(rad_from_deg(pts["azimuth_deg"]), rad_from_deg(pts["elevation_deg"]))
         pixel = pts["pixels"][0]["name"]
         for face in faces:
             if face not in pts:
@@ -389,8 +390,8 @@ def log_direction_uncertainty(rec: rr.RecordingStream, scene: Scene, style: Styl
             rec.log(path, rr.Points3D(scene.stations[st].p_world_m + radius * los,
                                       colors=C.sigma_colors(major, lo, hi),
                                       radii=0.02 * radius * (0.3 + major / hi),
-                                      labels=[f"{pixel}, face {face}, A {np.degrees(x):.0f}° "
-                                              f"E {np.degrees(y):.0f}°: {p:.2f}\" x {q:.2f}\""
+                                      labels=[f"{pixel}, face {face}, A {deg_from_rad(x):.0f}° "
+                                              f"E {deg_from_rad(y):.0f}°: {p:.2f}\" x {q:.2f}\""
                                               for x, y, p, q in zip(A.ravel(), E.ravel(), major, minor)]),
                     static=True)
             paths.append(path)
@@ -460,7 +461,7 @@ def log_trajectories(rec: rr.RecordingStream, scene: Scene, style: Style) -> lis
                 centers=t.xyz_m, half_sizes=half, quaternions=quat, colors=cols))
             sp = f"trajectories/{part(t.name)}/sigma_max_mm"
             rec.log(sp, rr.SeriesLines(names=[f"{t.name} sigma max (mm)"]), static=True)
-            rec.send_columns(sp, indexes=time, columns=rr.Scalars.columns(scalars=1e3 * smax))
+            rec.send_columns(sp, indexes=time, columns=rr.Scalars.columns(scalars=mm_from_m(smax)))
             paths += [f"{base}/ellipsoid", sp]
     return paths
 

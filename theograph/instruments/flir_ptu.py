@@ -241,7 +241,7 @@ class FlirPtu(PolledDriver):
         if limits is not None:
             return limits
         res = self.pan_resolution_arcsec if axis == "pan" else self.tilt_resolution_arcsec
-        half_turn = math.ceil(648000.0 / res)
+        half_turn = math.ceil(float(arcsec_from_rad(math.pi)) / res)
         return -half_turn, half_turn
 
     # -- AngleReader / Pointer -----------------------------------------------------------------------
