@@ -261,7 +261,27 @@ def doc002_reprojection():
     return p, p.add_family(Doc002ReprojectionFactors("d", sc.measurements.to_observations(), sigma_px=0.5))
 
 
+def free_camera_images():
+    """Three free images of one camera (Brown lens, intrinsics estimated) and eight points, two of them fixed."""
+    from theograph.factors.free_camera import FreeCameraImages
+
+    from theograph.model.free_camera import pose_parameters
+    from theograph.simulate.close_range import close_range_scene
+
+    sc = close_range_scene(seed=3, n_points=12, n_images=3, stations=0, bars=0)
+    p = Problem()
+    cam = sc.cameras["K1"][0].copy().free("aspect", "cx_px", "cy_px", "k1", "k2", "p1", "p2", "k3")
+    p.add_camera("K1", cam)
+    for name, pose in sc.poses.items():
+        p.add_pose(name, pose_parameters(dict(zip(("x", "y", "z", "rx", "ry", "rz"), pose))))
+    for j, (name, x) in enumerate(zip(sc.point_names, sc.points)):
+        p.add_point(name, x, fixed=j < 2)
+    f = sc.free
+    return p, p.add_family(FreeCameraImages(f.image, f.camera, f.point, f.uv, 0.2))
+
+
 SAMPLES = {
+    "free-camera images": free_camera_images,
     "projection": projection_plain, "projection, correlated pixels": projection_correlated_pixels,
     "projection, encoder noise propagated": projection_reading_noise,
     "projection, encoder readings as variables": projection_reading_variables,

@@ -100,7 +100,24 @@ def all_kinds(tmp_path_factory) -> Path:
            [["T1", "T5", float(np.linalg.norm(pos["T5"] - pos["T1"])), 0.0005]])
     _write(d / "point_prior.csv", ["point", "x_m", "y_m", "z_m", "sigma_x_m", "sigma_y_m", "sigma_z_m"],
            [["T6", *map(float, pos["T6"]), 0.05, 0.05, 0.05]])
+    # three drone images of the network by a free camera K1 (nadir, slightly tilted), poses not given
+    from theograph.model import camera_parameters
+    from theograph.model.free_camera import pose_vector, project_free
+    from theograph.simulate.close_range import look_at
+
+    k1 = camera_parameters({"focal_px": 2000.0, "cx_px": 1999.5, "cy_px": 1499.5})
+    free_rows = []
+    names = [n for n in truth["points"]]
+    for i, c in enumerate([(20.0, 0.0, 150.0), (45.0, 10.0, 150.0), (30.0, 25.0, 140.0)]):
+        pose = pose_vector(look_at(np.array(c), np.array([30.0 + i, 5.0, 0.0]), 0.3 * i), np.array(c))
+        xyz = np.array([pos[n] for n in names])
+        uv = project_free(np.repeat(pose[None], len(names), 0), np.repeat(k1.values[None], len(names), 0), xyz,
+                          jacobians=False).uv
+        free_rows += [[f"D{i + 1}", "K1", n, float(u), float(v), 0.2] for n, (u, v) in zip(names, uv)]
+    _write(d / "free_images.csv", ["image", "camera", "point", "u_px", "v_px", "sigma_px"], free_rows)
     text = (d / "project.toml").read_text()
+    text = text.replace('[stations.S1]', '[cameras.K1]\ndistortion = "pinhole"\nwidth_px = 4000\nheight_px = 3000\n'
+                        'focal_px = 2000.0\ncx_px = 1999.5\ncy_px = 1499.5\nfree = []\n\n[stations.S1]')
     text = text.replace('[stations.S2]', '[stations.LAB]\ncamera = "C1"\nfree = ["orientation", "index_error", '
                         '"tilt_x", "mount_yaw", "mount_roll"]\nfixed = ["x", "y", "z", "mount_pitch"]\n\n'
                         '[stations.S2]')
@@ -110,7 +127,7 @@ def all_kinds(tmp_path_factory) -> Path:
                               ("azimuth", "azimuths.csv", ""), ("angle", "angles.csv", ""),
                               ("horizontal-distance", "hdist.csv", ""), ("height-difference", "levelling.csv", ""),
                               ("coordinates", "coordinates.csv", ""), ("point-prior", "point_prior.csv", ""),
-                              ("scale-bar", "scale_bar.csv", "")):
+                              ("scale-bar", "scale_bar.csv", ""), ("free-image", "free_images.csv", "")):
         text += f'\n[[observations]]\ntype = "{kind}"\nfile = "{file}"\n{extra}'
     (d / "project.toml").write_text(text)
     (d / "truth.json").write_text(json.dumps(truth))

@@ -35,7 +35,7 @@ from theograph.model.parameters import (
 )
 
 # the order in which GTSAM eliminates the variables of each kind: points first, shared parameters last
-KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "station": 3, "mount": 4, "camera": 5}
+KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "pose": 3, "station": 3, "mount": 4, "camera": 5}
 
 
 @dataclass
@@ -219,6 +219,16 @@ class Problem:
         vm = self.add_mount(station, camera, mt)
         vc = None if camera_params is None else self.add_camera(camera, camera_params, distortion)
         return vs, vm, vc
+
+    def add_pose(self, name: str, params: ParameterSet) -> Variable:
+        """A free image's pose (:data:`~theograph.model.free_camera.POSE_PARAMETERS`: projection centre and
+        rotation vector of ``R_world_camera``)."""
+        from theograph.model.free_camera import POSE_PARAMETERS
+
+        if params.specs != POSE_PARAMETERS:
+            raise InputError(f"pose {name!r} needs pose parameters, got {[s.name for s in params.specs]}")
+        return self._add(name, "pose", params.values, [f"{name}.{n}" for n in params.names],
+                         [s.unit for s in params.specs], params.estimated_mask, params=params)
 
     def add_point(self, name: str, p_world, fixed: bool = False, mask=None) -> Variable:
         """A 3-D point in the world frame (m); ``fixed`` makes it a surveyed constant; ``mask`` (3,) bool

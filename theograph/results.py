@@ -96,12 +96,26 @@ def _joint_instrument_covariance(result) -> dict | None:
     return {"labels": list(labels), "matrix": [[_finite_or_none(x) for x in row] for row in c]}
 
 
+def _pose_entry(result, v) -> dict:
+    """A free image's pose: its parameters (projection centre, rotation vector of R_world_camera) and the same
+    rotation as photogrammetry's omega, phi, kappa and as OpenCV's rvec, tvec."""
+    from theograph.model.free_camera import opencv_from_pose, opk_from_pose
+    from theograph.units import deg_from_rad
+
+    pose = result.problem.value(v)
+    omega, phi, kappa, _ = opk_from_pose(pose)
+    rvec, tvec = opencv_from_pose(pose)
+    return {"parameters": _param_entries(result, v),
+            "omega_phi_kappa_deg": [float(deg_from_rad(a)) for a in (omega, phi, kappa)],
+            "opencv": {"rvec_rad": rvec.tolist(), "tvec_m": tvec.tolist()}}
+
+
 def result_to_dict(result, project: dict | None = None, extra: dict | None = None,
                    observations: bool = True) -> dict:
     """The JSON-ready dictionary of a :class:`~theograph.solver.SolveResult` (with the observations
     section unless ``observations`` is False or ``extra`` brings its own)."""
     prob = result.problem
-    stations, mounts, cameras, points, vectors, covariance = {}, {}, {}, {}, {}, {}
+    stations, mounts, cameras, points, vectors, covariance, poses = {}, {}, {}, {}, {}, {}, {}
     for v in prob.variables:
         if v.kind == "station":
             stations[v.name] = {"parameters": _param_entries(result, v)}
@@ -110,6 +124,8 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
             mounts[v.name] = {"station": st, "camera": cam, "parameters": _param_entries(result, v)}
         elif v.kind == "camera":
             cameras[v.name] = {"distortion": v.distortion, "parameters": _param_entries(result, v)}
+        elif v.kind == "pose":
+            poses[v.name] = _pose_entry(result, v)
         elif v.kind == "point":
             entry = {"xyz_m": prob.value(v).tolist(), "fixed": bool(v.dim == 0)}
             if v.dim < 3:
@@ -156,6 +172,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
         "mounts": mounts,
         "cameras": cameras,
         "points": points,
+        **({"poses": poses} if poses else {}),
         "vectors": vectors,
         "covariance": covariance,
         "residuals": residuals,

@@ -26,7 +26,7 @@ from theograph.kinds.base import (
 )
 
 #: The kind modules, in the order ``theograph kinds`` lists them.
-MODULES = ("image", "sighting", "pole", "collimator", "direction", "angle", "azimuth", "horizontal_distance",
+MODULES = ("image", "free_image", "sighting", "pole", "collimator", "direction", "angle", "azimuth", "horizontal_distance",
            "slope_distance", "zenith_angle", "height_difference", "coordinates", "gnss_vector", "parameter_prior",
            "point_prior", "scale_bar")
 

@@ -9,6 +9,8 @@ families they make in a :class:`~theograph.graph.Problem`, and what the solver r
 
 - :meth:`ObservationKind.pointings`: rows that are lines of sight from a station (images, sightings); they
   give starting values of unknown points and are what ``theograph intersect`` intersects;
+- :meth:`ObservationKind.free_images`: rows that are images of cameras with their own poses (their poses
+  and points start from the images alone);
 - :meth:`ObservationKind.ranges`: distances from a station or point to a point (polar starting values);
 - :meth:`ObservationKind.positions`, :meth:`ObservationKind.offsets`, :meth:`ObservationKind.approximations`:
   approximate coordinates of points, coordinate differences between places and geodetic measurements
@@ -186,6 +188,7 @@ class BuildContext:
     problem: object
     project: object
     role: str
+    starts: dict = field(default_factory=dict)  # starting values computed for the kinds' own variables ("poses")
 
     def robust(self, obs: Observations):
         from theograph.robust import kernel
@@ -260,6 +263,11 @@ class ObservationKind:
         return {}
 
     def pointings(self, obs) -> Pointings | None:
+        return None
+
+    def free_images(self, obs):
+        """The rows as images of free cameras (``image``, ``camera``, ``point`` (M,), ``uv_px`` (M, 2)), whose
+        poses and points start from the images alone (:mod:`theograph.starting.bundle`); None otherwise."""
         return None
 
     def ranges(self, obs) -> list[tuple[str, str, float]]:

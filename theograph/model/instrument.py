@@ -351,6 +351,63 @@ class Projection:
     d_read: np.ndarray | None = None
 
 
+def check_in_front(z: np.ndarray, check_depth: bool = True) -> None:
+    """Raise :class:`GeometryError` naming the observations whose depth ``z`` (N,) m along the camera axis
+    is not positive (when ``check_depth``)."""
+    if check_depth and np.any(z <= 0.0):
+        bad = np.flatnonzero(z <= 0.0)
+        raise GeometryError(f"{bad.size} point(s) behind the camera (depth <= 0), first at observation "
+                            f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m", rows=bad,
+                            what=f"{bad.size} point(s) behind the camera (depth <= 0)")
+
+
+@dataclass
+class LensPixels:
+    """Pixels ``uv`` (N, 2) of camera-frame points and their Jacobians: ``d_pc`` (N, 2, 3) w.r.t. the point in
+    the camera frame (px/m), ``d_camera`` (N, 2, K) w.r.t. the camera vector (None without Jacobians)."""
+
+    uv: np.ndarray
+    d_pc: np.ndarray | None = None
+    d_camera: np.ndarray | None = None
+
+
+def camera_pixels(p_c: np.ndarray, camera: np.ndarray, model, ccols: np.ndarray, jacobians: bool = True) -> LensPixels:
+    """OpenCV's pinhole and the lens model ``model`` (a :class:`~theograph.model.distortion.DistortionModel`):
+    points ``p_c`` (N, 3) m in the camera frame (x right, y down, z forward), camera vectors ``camera``
+    (N, K); ``ccols`` (K,) bool the camera columns whose derivatives are wanted (the others are zero).
+    The one place pixels are made from camera-frame points (theodolite-cameras and free cameras)."""
+    n = p_c.shape[0]
+    k = camera.shape[1]
+    z = p_c[:, 2]
+    inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
+    xn = p_c[:, :2] * inv_z[:, None]
+    coef = camera[:, N_INTRINSICS:]
+    xd, J_xn, J_coef = model.distort(xn, coef, jacobians, coef_jacobian=bool(ccols[N_INTRINSICS:].any()))
+    f = camera[:, _C["focal_px"]]
+    asp = camera[:, _C["aspect"]]
+    fy = f * asp
+    uv = np.stack([f * xd[:, 0] + camera[:, _C["cx_px"]], fy * xd[:, 1] + camera[:, _C["cy_px"]]], axis=-1)
+    if not jacobians:
+        return LensPixels(uv)
+    # d_pc = F J_xn d_xn: pixels per camera-frame metre, F = diag(f, fy), d_xn = d(x/z, y/z)/d(x, y, z)
+    FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
+    d_pc = np.empty((n, 2, 3))
+    d_pc[:, :, :2] = FJ * inv_z[:, None, None]
+    d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
+    d_camera = np.zeros((n, 2, k))
+    if ccols.any():
+        d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
+        d_camera[:, 1, _C["focal_px"]] = asp * xd[:, 1]
+        d_camera[:, 1, _C["aspect"]] = f * xd[:, 1]
+        d_camera[:, 0, _C["cx_px"]] = 1.0
+        d_camera[:, 1, _C["cy_px"]] = 1.0
+        if J_coef is not None and model.size:
+            d_camera[:, 0, N_INTRINSICS:] = f[:, None] * J_coef[:, 0]
+            d_camera[:, 1, N_INTRINSICS:] = fy[:, None] * J_coef[:, 1]
+        d_camera[:, :, ~ccols] = 0.0
+    return LensPixels(uv, d_pc, d_camera)
+
+
 _MOUNT = [_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]
 
 
@@ -384,26 +441,11 @@ def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "
     q = geo.q - _rows(mount[:, _ECC], mount_index)  # from the projection centre
     p_c = apply_transpose(R_tc, q)
     z = p_c[:, 2]
-    if check_depth and np.any(z <= 0.0):
-        bad = np.flatnonzero(z <= 0.0)
-        raise GeometryError(f"{bad.size} point(s) behind the camera (depth <= 0), first at observation "
-                            f"index {int(bad[0])} with depth {float(z[bad[0]]):.6g} m", rows=bad,
-                            what=f"{bad.size} point(s) behind the camera (depth <= 0)")
-    inv_z = 1.0 / np.where(z == 0.0, 1e-300, z)
-    xn = p_c[:, :2] * inv_z[:, None]
-    coef = camera[:, N_INTRINSICS:]
-    xd, J_xn, J_coef = model.distort(xn, coef, jacobians, coef_jacobian=bool(ccols[N_INTRINSICS:].any()))
-    f = camera[:, _C["focal_px"]]
-    asp = camera[:, _C["aspect"]]
-    fy = f * asp
-    uv = np.stack([f * xd[:, 0] + camera[:, _C["cx_px"]], fy * xd[:, 1] + camera[:, _C["cy_px"]]], axis=-1)
+    check_in_front(z, check_depth)
+    lens = camera_pixels(p_c, camera, model, ccols, jacobians)
     if not jacobians:
-        return Projection(uv, z)
-    # d_pc = F J_xn d_xn: pixels per camera-frame metre, F = diag(f, fy), d_xn = d(x/z, y/z)/d(x, y, z)
-    FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
-    d_pc = np.empty((n, 2, 3))
-    d_pc[:, :, :2] = FJ * inv_z[:, None, None]
-    d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
+        return Projection(lens.uv, z)
+    d_pc = lens.d_pc
     d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T (q - ecc)
     d_station, d_point, d_read = geo.pullback(d_q)
     d_mount = np.zeros((n, 2, N_MOUNT))
@@ -414,17 +456,7 @@ def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "
         d_mount[:, :, [_MOUNT[j] for j in rot]] = dm[:, :, rot]
     for j in np.flatnonzero(mcols[_ECC]):
         d_mount[:, :, _ECC[j]] = -d_q[:, :, j]
-    d_camera = np.zeros((n, 2, k))
-    if ccols.any():
-        d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
-        d_camera[:, 1, _C["focal_px"]] = asp * xd[:, 1]
-        d_camera[:, 1, _C["aspect"]] = f * xd[:, 1]
-        d_camera[:, 0, _C["cx_px"]] = 1.0
-        d_camera[:, 1, _C["cy_px"]] = 1.0
-        if J_coef is not None and model.size:
-            d_camera[:, 0, N_INTRINSICS:] = f[:, None] * J_coef[:, 0]
-            d_camera[:, 1, N_INTRINSICS:] = fy[:, None] * J_coef[:, 1]
-        d_camera[:, :, ~ccols] = 0.0
+    uv, d_camera = lens.uv, lens.d_camera
     return Projection(uv, z, d_station, d_mount, d_camera, d_point, d_read)
 
 

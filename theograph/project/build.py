@@ -49,6 +49,8 @@ class Built:
     starts: object = None  # theograph.project.starting.Starts of a calibration: how its starting values were found
     warnings: list[str] = field(default_factory=list)  # what the build found suspicious (a misnamed point)
     notes: list[str] = field(default_factory=list)  # what the user should know (control observed by nothing)
+    poses: list[str] = field(default_factory=list)  # the free images' pose variables
+    start_notes: list[str] = field(default_factory=list)  # how the free images' starting values were found
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -86,7 +88,7 @@ def _used(project: Project, observations):
     """(stations, mounts {name: (station, camera)}, cameras, points, pointed) the observations name, in
     project order (stations, cameras) and order of first appearance (mounts, points); ``pointed``: the
     stations whose readings something observes (images, sightings), not only their position."""
-    stations, points, pointed = set(), {}, set()
+    stations, points, pointed, named_cameras = set(), {}, set(), set()
     pairs: dict[tuple[str, str], None] = {}
     for o in observations:
         kind = kinds.kind_of(o)
@@ -98,12 +100,14 @@ def _used(project: Project, observations):
                         pointed.add(n)
                 elif ref.what in ("point", "place"):
                     points.setdefault(n, None)
+                elif ref.what == "camera":
+                    named_cameras.add(n)
         for pair in kind.mounts(o):
             pairs.setdefault(pair, None)
             stations.add(pair[0])
     order = list(project.stations)
     used_stations = sorted(stations, key=order.index)
-    used_cameras = sorted({c for _, c in pairs}, key=list(project.cameras).index)
+    used_cameras = sorted({c for _, c in pairs} | named_cameras, key=list(project.cameras).index)
     pointed |= {s for s, _ in pairs}
     return used_stations, {mount_name(s, c): (s, c) for s, c in pairs}, used_cameras, list(points), pointed
 
@@ -157,7 +161,8 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
     for p in control_names:
         i = cidx[p]
         prob.add_point(p, control.xyz_m[i], fixed=bool(control.fixed[i]))
-    start = initial_points(project, prob, observations, tie)
+    bundle = _free_images_start(project, prob, observations, tie, control_names)
+    start = initial_points(project, prob, observations, tie, located=bundle.points if bundle else None)
     for p in tie:
         prob.add_point(p, start[p])
     built = Built(prob, role, used_stations, used_cameras, control_names, tie, mounts=mounts,
@@ -170,7 +175,10 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
                                     labels=[f"{basename(control.path)}:{control.lines[i]} {p}" for p, i in
                                             zip(prior, idx)]))
         built.families.append("control points")
-    ctx = kinds.BuildContext(prob, project, role)
+    ctx = kinds.BuildContext(prob, project, role, {"poses": bundle.poses} if bundle else {})
+    if bundle is not None:
+        built.poses = list(bundle.poses)
+        built.start_notes = list(bundle.notes)
     for o in observations:
         kinds.kind_of(o).prepare(o, ctx)
     for o in observations:
@@ -206,11 +214,52 @@ def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
     return origin, d
 
 
-def initial_points(project: Project, problem: Problem, observations, names) -> dict[str, np.ndarray]:
+def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str]):
+    """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
+    images alone, moved onto the control points and the points the stations locate (or scaled by scale
+    bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
+    from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, intersect_rays, to_world
+
+    free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
+    if not free:
+        return None
+    image = [i for f in free for i in f.image]
+    cams = [c for f in free for c in f.camera]
+    vec = {c: problem.value(c) for c in dict.fromkeys(cams)}
+    k = min(v.size for v in vec.values())
+    start = bundle_start(image, [p for f in free for p in f.point], np.vstack([f.uv_px for f in free]),
+                         np.stack([vec[c][:k] for c in cams]))
+    if start.unplaced:
+        raise ObservabilityError(f"{len(start.unplaced)} free image(s) see fewer than 6 points that other images "
+                                 f"place ({', '.join(start.unplaced[:6])}): they cannot be oriented")
+    known = {p: np.asarray(problem.value(p), float) for p in control}
+    # points the stations' lines of sight intersect at a clear angle (many rays from one station meet near
+    # the station, not at the point)
+    origin, direction, point = [], [], []
+    for o in observations:
+        pt = kinds.kind_of(o).pointings(o)
+        if pt is not None and len(pt):
+            org, d = rays(problem, pt)
+            origin.append(org)
+            direction.append(d)
+            point += list(pt.point)
+    if point:
+        names = list(dict.fromkeys(point))
+        xyz, angle = intersect_rays(np.vstack(origin), np.vstack(direction),
+                                    np.array([names.index(p) for p in point]), len(names))
+        known.update({n: xyz[j] for j, n in enumerate(names) if n not in known and angle[j] > MIN_RAY_ANGLE_RAD
+                      and np.isfinite(xyz[j, 0])})
+    bars = [r for o in observations for r in kinds.kind_of(o).ranges(o)]
+    return to_world(start, known, bars)
+
+
+def initial_points(project: Project, problem: Problem, observations, names, located=None,
+                   required: bool = True) -> dict[str, np.ndarray]:
     """Starting coordinates (3,) m of the unknown points ``names``: from ``[points]``, else from what the
-    kinds give (coordinates, priors), else intersected from the lines of sight of ``observations`` (with a
-    measured distance: the polar point), else carried along GNSS baselines from known places.  Raises
-    ObservabilityError for a point that its observations cannot locate."""
+    kinds give (coordinates, priors), else from ``located`` (name -> (3,) m, e.g. the free images' start), else
+    intersected from the lines of sight of ``observations`` (with a measured distance: the polar point), else
+    carried along GNSS baselines from known places.  Raises ObservabilityError for a point that its
+    observations cannot locate (``required``; else leaves it out)."""
     out = {}
     approx = project.approximate
     if approx is not None:
@@ -221,6 +270,9 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
         for n, xyz in kinds.kind_of(o).positions(o).items():
             if n in names and n not in out:
                 out[n] = np.asarray(xyz, float)
+    for n, xyz in (located or {}).items():
+        if n in names and n not in out:
+            out[n] = np.asarray(xyz, float)
     todo = [n for n in names if n not in out]
     if not todo:
         return out
@@ -266,7 +318,7 @@ def initial_points(project: Project, problem: Problem, observations, names) -> d
     if unresolved:
         _approximate(problem, observations, out, unresolved)
     for p, why in unresolved.items():
-        if p in out:
+        if p in out or not required:
             continue
         _cannot_locate(project, observations, p, why, where.get(p))
     return out

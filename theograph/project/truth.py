@@ -45,7 +45,7 @@ def read_truth(path) -> dict:
 def truth_errors(result: dict, truth: dict) -> list[TruthError]:
     """Every value the result estimated (with a finite sigma) that the truth knows, worst ratio first."""
     out = []
-    for section in ("stations", "mounts", "cameras"):
+    for section in ("stations", "mounts", "cameras", "poses"):
         for name, entry in (result.get(section) or {}).items():
             known = ((truth.get(section) or {}).get(name) or {}).get("parameters") or {}
             for pname, p in entry["parameters"].items():

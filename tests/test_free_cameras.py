@@ -1,0 +1,101 @@
+"""Free cameras: pose conventions, starting values from the images alone, and a graph mixing free images with
+theodolite-camera images of the same points."""
+
+import cv2
+import numpy as np
+import pytest
+
+from theograph.errors import FileFormatError
+from theograph.model import camera_parameters
+from theograph.model.free_camera import (
+    opencv_from_pose,
+    opk_from_pose,
+    pose_from_opencv,
+    pose_from_opk,
+    pose_matrices,
+    project_free,
+)
+from theograph.project import load_project
+from theograph.project.run import solve_project
+from theograph.project.truth import read_truth, truth_errors
+from theograph.simulate.close_range import close_range_scene, write_close_range
+from theograph.starting.bundle import bundle_start, similarity_3d
+
+RNG = np.random.default_rng(5)
+
+
+def test_free_projection_equals_opencv_and_the_conventions_convert_both_ways():
+    rvec, tvec = RNG.normal(size=3), np.array([0.2, -0.1, 4.0])
+    pose = pose_from_opencv(rvec, tvec)
+    back = opencv_from_pose(pose)
+    np.testing.assert_allclose(back[0], rvec, atol=1e-12)
+    np.testing.assert_allclose(back[1], tvec, atol=1e-12)
+    cam = camera_parameters({"focal_px": 2400.0, "cx_px": 1000.0, "cy_px": 750.0, "k1": -0.1, "k2": 0.04,
+                             "p1": 1e-3, "p2": -5e-4, "k3": 0.01})
+    X = RNG.normal(size=(20, 3))
+    uv = project_free(np.repeat(pose[None], 20, 0), np.repeat(cam.values[None], 20, 0), X).uv
+    K = np.array([[2400.0, 0, 1000.0], [0, 2400.0, 750.0], [0, 0, 1]])
+    ref = cv2.projectPoints(X, rvec, tvec, K, np.array([-0.1, 0.04, 1e-3, -5e-4, 0.01]))[0][:, 0]
+    np.testing.assert_allclose(uv, ref, atol=1e-8)
+    o, p, k, c = opk_from_pose(pose)
+    np.testing.assert_allclose(pose_from_opk(o, p, k, c), pose, atol=1e-12)
+
+
+def test_omega_phi_kappa_zero_is_a_nadir_image_with_image_x_along_world_x():
+    R, c = pose_matrices(pose_from_opk(0.0, 0.0, 0.0, [1.0, 2.0, 100.0]))
+    np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-15)  # the OpenCV optical axis looks down
+    np.testing.assert_allclose(R[:, 0], [1, 0, 0], atol=1e-15)   # image x (right) along world x
+    # a small positive omega turns the camera about world x: the view tilts towards -y... (right-handed)
+    R2, _ = pose_matrices(pose_from_opk(0.1, 0.0, 0.0, [0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(R2[:, 2], [0, np.sin(0.1), -np.cos(0.1)], atol=1e-15)
+
+
+def test_images_alone_orient_every_image_up_to_a_similarity():
+    sc = close_range_scene(seed=2, n_points=120, n_images=12, stations=0, bars=0)
+    f = sc.free
+    start = bundle_start(f.image, f.point, f.uv, sc.cameras["K1"][0].values)
+    assert not start.unplaced and len(start.poses) == 12 and len(start.points) == 120
+    names = list(start.points)
+    s, R, t = similarity_3d(np.array([start.points[n] for n in names]), np.array([sc.point(n) for n in names]))
+    err = [np.linalg.norm(s * R @ start.points[n] + t - sc.point(n)) for n in names]
+    # lens distortion (up to ~40 px at the corners) is ignored in the start: centimetres on a 3 m object
+    assert np.median(err) < 0.02 and max(err) < 0.1
+    for name, pose in start.poses.items():
+        R_wc, _ = pose_matrices(pose)
+        R_true, _ = pose_matrices(sc.poses[name])
+        angle = np.degrees(np.arccos(np.clip((np.trace((R @ R_wc).T @ R_true) - 1) / 2, -1, 1)))
+        assert angle < 1.5, (name, angle)
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory):
+    sc = close_range_scene(seed=4, n_points=100, n_images=12, pointings=6)
+    d = tmp_path_factory.mktemp("mixed")
+    project = write_close_range(sc, d, control={n: 0.001 for n in sc.point_names[:4]})
+    return sc, d, solve_project(load_project(project))
+
+
+def test_free_and_theodolite_images_in_one_graph_reach_the_truth(mixed):
+    sc, d, solved = mixed
+    res = solved.result
+    assert res.converged and 0.8 < res.sigma0 < 1.2
+    kinds = {f.kind for f in solved.built.problem.families}
+    assert {"free-image", "image", "scale-bar"} <= kinds
+    errors = truth_errors(solved.data, read_truth(d / "truth.json"))
+    labels = {e.label.split(".")[0] for e in errors}
+    assert set(sc.poses) <= labels and {"S1", "S2", "K1", "C1"} <= labels
+    assert max(e.ratio for e in errors) < 4.5, errors[:3]
+    pose = solved.data["poses"]["I01"]
+    assert len(pose["omega_phi_kappa_deg"]) == 3 and len(pose["opencv"]["rvec_rad"]) == 3
+
+
+def test_a_free_image_of_an_unknown_camera_is_named_by_file_line_and_field(mixed, tmp_path):
+    _, d, _ = mixed
+    for f in d.iterdir():
+        (tmp_path / f.name).write_bytes(f.read_bytes())
+    lines = (tmp_path / "free_images.csv").read_text().splitlines()
+    lines[3] = lines[3].replace(",K1,", ",K9,")
+    (tmp_path / "free_images.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(FileFormatError, match="K9") as err:
+        load_project(tmp_path / "project.toml")
+    assert err.value.line == 4 and err.value.field == "camera"
