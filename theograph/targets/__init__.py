@@ -9,6 +9,7 @@ interest is ``roi = (u_min, v_min, width, height)`` (like ``cv2.Rect``); results
 - Circular markers: :func:`measure_disc_marker`, :func:`measure_ring_marker`.
 - Checkerboard / black-white block corners: :func:`measure_checker_corner`.
 - Pole tops: :func:`measure_pole_top`.
+- Coded targets (ArUco markers, ChArUco corners) named by their IDs: :mod:`theograph.targets.coded`.
 - Synthetic images with known truth: :mod:`theograph.targets.render`.
 
 Every measurement returns a dataclass with ``centre_px`` (2,), ``covariance_px2`` (2, 2) or None,

@@ -1,0 +1,136 @@
+"""Coded targets: OpenCV ArUco markers and ChArUco boards measured in an image, each point with its ID.
+
+A coded target names itself, so its measurements need no manual point identification: an ArUco marker
+``id`` gives its four corners as points ``{prefix}{id}.0`` .. ``{prefix}{id}.3`` (OpenCV's order: the
+marker's top-left, top-right, bottom-right, bottom-left corner in its own frame), a ChArUco board its
+chessboard corners as ``{prefix}{id}`` (OpenCV's corner IDs).  Corners are refined to sub-pixel
+(``cv2.CORNER_REFINE_SUBPIX`` for markers; ChArUco's own refinement).  Pixels follow the package's
+convention, which is OpenCV's (the centre of the top-left pixel is (0, 0)).
+
+:func:`free_image_observations` turns the measurements of several images into the rows of a
+``free-image`` observation table (:mod:`theograph.kinds.free_image`), which the kind writes as its CSV file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from theograph.errors import InputError
+
+DICTIONARIES = ("DICT_4X4_50", "DICT_4X4_250", "DICT_5X5_250", "DICT_6X6_250", "DICT_7X7_1000",
+                "DICT_ARUCO_ORIGINAL", "DICT_APRILTAG_36h11")
+
+
+@dataclass(frozen=True)
+class CodedTargets:
+    """The coded points of one image: ``names`` (N,) point names, ``uv_px`` (N, 2) px."""
+
+    names: list[str]
+    uv_px: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+def dictionary(name: str):
+    """OpenCV's predefined ArUco dictionary ``name`` (one of :data:`DICTIONARIES`, or any ``cv2.aruco.DICT_*``)."""
+    import cv2
+
+    code = getattr(cv2.aruco, name, None) if name.startswith("DICT_") else None
+    if code is None:
+        raise InputError(f"unknown ArUco dictionary {name!r}; e.g. {', '.join(DICTIONARIES)}")
+    return cv2.aruco.getPredefinedDictionary(code)
+
+
+def _grey(image) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    if img.ndim != 2 or img.size == 0:
+        raise InputError(f"expected a grey (H, W) or colour (H, W, C) image, got shape {np.shape(image)}")
+    if img.dtype != np.uint8:
+        top = float(img.max()) if img.size else 1.0
+        img = np.clip(np.round(img * (255.0 / top if top > 0 else 1.0)), 0, 255).astype(np.uint8)
+    return img
+
+
+def detect_markers(image, dictionary_name: str = "DICT_4X4_50", prefix: str = "M") -> CodedTargets:
+    """The corners of every ArUco marker of ``dictionary_name`` in ``image`` (H, W) or (H, W, C), each as a
+    point ``{prefix}{id}.{k}`` (module docstring); a marker ID seen twice is left out (it names no one point)."""
+    import cv2
+
+    det = cv2.aruco.ArucoDetector(dictionary(dictionary_name), _subpixel_parameters())
+    corners, ids, _ = det.detectMarkers(_grey(image))
+    if ids is None:
+        return CodedTargets([], np.zeros((0, 2)))
+    ids = ids.reshape(-1)
+    unique, counts = np.unique(ids, return_counts=True)
+    once = set(unique[counts == 1].tolist())
+    names, uv = [], []
+    for c, i in sorted(zip(corners, ids), key=lambda x: int(x[1])):
+        if int(i) in once:
+            names += [f"{prefix}{int(i)}.{k}" for k in range(4)]
+            uv.append(np.asarray(c, float).reshape(4, 2))
+    return CodedTargets(names, np.vstack(uv) if uv else np.zeros((0, 2)))
+
+
+def _subpixel_parameters():
+    import cv2
+
+    p = cv2.aruco.DetectorParameters()
+    p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    p.cornerRefinementWinSize = 5
+    p.cornerRefinementMinAccuracy = 0.005
+    return p
+
+
+def charuco_board(squares: tuple[int, int], square_m: float, marker_m: float,
+                  dictionary_name: str = "DICT_4X4_50"):
+    """OpenCV's ChArUco board of ``squares`` (columns, rows) squares of ``square_m`` with markers of ``marker_m``."""
+    import cv2
+
+    if not (0 < marker_m < square_m):
+        raise InputError(f"a ChArUco marker must be smaller than its square; got marker {marker_m!r} m, "
+                         f"square {square_m!r} m")
+    return cv2.aruco.CharucoBoard(tuple(int(s) for s in squares), float(square_m), float(marker_m),
+                                  dictionary(dictionary_name))
+
+
+def detect_charuco(image, board, prefix: str = "C") -> CodedTargets:
+    """The chessboard corners of ChArUco ``board`` (:func:`charuco_board`) found in ``image``, each as a point
+    ``{prefix}{id}``."""
+    import cv2
+
+    det = cv2.aruco.CharucoDetector(board)
+    det.setDetectorParameters(_subpixel_parameters())
+    corners, ids, _, _ = det.detectBoard(_grey(image))
+    if ids is None or corners is None:
+        return CodedTargets([], np.zeros((0, 2)))
+    return CodedTargets([f"{prefix}{int(i)}" for i in ids.reshape(-1)], np.asarray(corners, float).reshape(-1, 2))
+
+
+def charuco_points(board, prefix: str = "C") -> dict[str, np.ndarray]:
+    """The board's corners in its own frame: name -> (3,) m (x along the columns, y along the rows, z 0)."""
+    return {f"{prefix}{i}": np.asarray(p, float) for i, p in enumerate(board.getChessboardCorners())}
+
+
+def free_image_observations(measured: dict[str, CodedTargets], camera: str, sigma_px: float, name: str = "coded",
+                            path: str = "coded targets"):
+    """A ``free-image`` observation table of the coded points ``measured`` (image name -> :class:`CodedTargets`)
+    of ``camera``, every pixel with sigma ``sigma_px``; images with no coded point are left out."""
+    from theograph.kinds.free_image import FreeImageObservations
+
+    if not (np.isfinite(sigma_px) and sigma_px > 0):
+        raise InputError(f"sigma_px must be positive, got {sigma_px!r}")
+    image, point, uv = [], [], []
+    for img, m in measured.items():
+        image += [img] * len(m)
+        point += list(m.names)
+        uv.append(m.uv_px)
+    if not image:
+        raise InputError("no coded target was found in any image")
+    uv = np.vstack(uv)
+    return FreeImageObservations(path, name, "calibration", [0] * len(image), None, image, [camera] * len(image),
+                                 point, uv, np.full(uv.shape, float(sigma_px)))
