@@ -43,6 +43,11 @@ class Covariances:
         from theograph.graph import gtsam_errors
 
         st = problem.structure
+        if st.n_estimated <= cls.DENSE_LIMIT and any(getattr(f, "couples_all", False) for f in problem.families):
+            # a factor over (nearly) every variable, such as a free network's inner constraints, makes the
+            # Bayes tree one dense clique, whose per-variable marginals GTSAM recomputes at every query
+            return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
+                       dense=_dense_covariance(problem, system))
         try:
             with gtsam_errors(problem, "computing the covariances"):
                 tree = system.emitted(0.0).eliminateMultifrontal(st.ordering)

@@ -32,7 +32,7 @@ import numpy as np
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import FactorFamily, Linearized
 from theograph.model.parameters import MOUNT_INDEX, STATION_INDEX
-from theograph.rotations import rot_x, rot_z
+from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_z
 
 TRANSFORMATIONS = ("tx", "ty", "tz", "rx", "ry", "rz", "scale")
 _S = STATION_INDEX
@@ -91,6 +91,18 @@ def similarity_basis(problem, center=None, datum=None) -> tuple[np.ndarray, list
                 for k in range(3):
                     d = _station_rotation_response(vals, axes[k])
                     full[[_S["orientation"], _S["tilt_x"], _S["tilt_y"]], 3 + k] = d / radius
+        elif v.kind == "pose":
+            # a free image's centre moves like a point; its rotation vector w turns with the world:
+            # exp(Jr(w) dw) = R^T exp([omega]x) R, so dw = Jr(w)^-1 R^T omega
+            vals = problem.value(v)
+            p = vals[:3] - center
+            full[:3, :3] = np.eye(3)
+            full[:3, 6] = p / radius
+            R = exp_so3(vals[3:6])
+            turn = np.linalg.solve(right_jacobian_so3(vals[3:6]), R.T)
+            for k in range(3):
+                full[:3, 3 + k] = np.cross(axes[k], p) / radius
+                full[3:6, 3 + k] = turn[:, k] / radius
         elif v.kind == "mount":
             # The eccentricities are lengths in the telescope frame: they scale, they do not turn.
             full[_ECC, 6] = problem.value(v)[_ECC] / radius
@@ -134,6 +146,28 @@ def jacobian_times(problem, evaluated, X: np.ndarray, families=None) -> np.ndarr
     return np.concatenate(out, axis=0) if out else np.zeros((0, k))
 
 
+def column_norms2(problem, evaluated) -> np.ndarray:
+    """Squared norms (n_est,) of the columns of the whitened (robustly weighted) Jacobian of the evaluated
+    families: ``sum(jacobian_times(problem, evaluated, I)**2, axis=0)`` without the dense product."""
+    st = problem.structure
+    full = np.zeros(problem.full.size)
+    offsets = np.fromiter((v.offset for v in problem.variables), int, len(problem.variables))
+    for fam, lin, w in evaluated:
+        slots = [(np.asarray(idx), J) for idx, J in lin.slots if J is not None]
+        rows = [idx for idx, _ in slots]
+        if any(np.any((a == b) & (a >= 0)) for i, a in enumerate(rows) for b in rows[i + 1:]):
+            # one variable in two slots of a row: its column is the slots' sum, not two columns
+            X = np.eye(st.n_estimated)
+            full[st.est_positions] += np.sum(jacobian_times(problem, [(fam, lin, w)], X) ** 2, axis=0)
+            continue
+        sw = np.sqrt(w)[:, None]
+        for idx, J in slots:
+            ok = idx >= 0
+            sq = np.sum(J[ok] ** 2, axis=1) * sw[ok] ** 2  # (M', P)
+            np.add.at(full, offsets[idx[ok]][:, None] + np.arange(J.shape[2]), sq)
+    return full[st.est_positions]
+
+
 def dense_jacobian(problem, evaluated, families=None) -> np.ndarray:
     """The whitened Jacobian (rows, n_est) as a dense array (small problems only)."""
     return jacobian_times(problem, evaluated, np.eye(problem.structure.n_estimated), families)
@@ -173,10 +207,13 @@ def datum_defect(problem, evaluated=None, tol: float = 1e-7, center=None, datum=
     AQ = jacobian_times(problem, evaluated, Q)
     # Compare with the typical response of the data to a unit change of one parameter.
     n_est = G.shape[0]
-    probe = jacobian_times(problem, evaluated, np.eye(n_est)) if n_est <= 2000 else \
-        jacobian_times(problem, evaluated, np.random.default_rng(0).standard_normal((n_est, 8)) / np.sqrt(n_est))
-    scale = max(float(np.sqrt(np.sum(probe**2) / probe.shape[1])), 1e-300)
-    _, s, Vt = np.linalg.svd(AQ, full_matrices=True)
+    if n_est <= 2000:
+        scale = max(float(np.sqrt(np.sum(column_norms2(problem, evaluated)) / n_est)), 1e-300)
+    else:
+        probe = jacobian_times(problem, evaluated, np.random.default_rng(0).standard_normal((n_est, 8)) / np.sqrt(n_est))
+        scale = max(float(np.sqrt(np.sum(probe**2) / probe.shape[1])), 1e-300)
+    # only Vt is used: the full U (rows x rows) is not needed where there are more rows than columns
+    _, s, Vt = np.linalg.svd(AQ, full_matrices=AQ.shape[0] < AQ.shape[1])
     s_full = np.zeros(Q.shape[1])
     s_full[:s.size] = s
     null = np.flatnonzero(s_full < tol * scale)
@@ -223,6 +260,7 @@ class InnerConstraints(FactorFamily):
     group = "datum"
     unit = "m"
     is_prior = True
+    couples_all = True  # one factor over every datum variable: covariances are computed densely
 
     def __init__(self, problem, defect: DatumDefect, datum, evaluated=None, information_ratio: float = 1.0):
         st = problem.structure
@@ -245,8 +283,7 @@ class InnerConstraints(FactorFamily):
         evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True, robust=False)
         data = [e for e in evaluated if e[0].group != "datum"]
         cols = np.flatnonzero(mask)
-        AX = jacobian_times(problem, data, np.eye(st.n_estimated)[:, cols]) if cols.size <= 3000 else None
-        info = float(np.mean(np.sum(AX**2, axis=0))) if AX is not None and AX.size else 1.0
+        info = float(np.mean(column_norms2(problem, data)[cols])) if 0 < cols.size <= 3000 else 1.0
         self.sigma = 1.0 / np.sqrt(information_ratio * max(info, 1e-300))
         self._vars = []
         for v in problem.variables:
@@ -297,8 +334,9 @@ class InnerConstraints(FactorFamily):
         return self.sigma**2 * (GK @ GK.T)
 
     def describe(self) -> str:
+        shown = self.datum if len(self.datum) <= 12 else self.datum[:12] + ["..."]
         return (f"free network: inner constraints (minimum norm of the corrections) on {len(self.datum)} "
-                f"datum item(s) {self.datum}, removing the defect {', '.join(self.defect_names)} "
+                f"datum item(s) {shown}, removing the defect {', '.join(self.defect_names)} "
                 f"({self.k} condition(s))")
 
 

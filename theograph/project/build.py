@@ -187,7 +187,38 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
             fam.kind = kind.name
             prob.add_family(fam)
             built.families.append(fam.name)
+    if role != "intersection" and project.datum.kind == "free":
+        _free_network(project, built)
     return built
+
+
+def _free_network(project: Project, built: Built) -> None:
+    """Inner constraints (:class:`theograph.datum.InnerConstraints`) on the datum points of ``[datum]``: they
+    remove exactly the similarity transformations the data leave free (with ``scale``: checked as stated)."""
+    from theograph.datum import InnerConstraints, datum_defect
+
+    spec, prob = project.datum, built.problem
+    points = list(spec.points) if spec.points is not None else [v.name for v in prob.variables
+                                                               if v.kind == "point" and v.dim > 0]
+    doc, path = spec.where
+    fixed = [p for p in points if prob[p].dim == 0]
+    if fixed:
+        raise doc.error(f"datum point(s) {', '.join(fixed)} are fixed control points: a free network's datum "
+                        "points are estimated", path + ("points",))
+    ev = prob.evaluate(jacobians=True, robust=False)
+    defect = datum_defect(prob, ev)
+    if spec.scale == "free" and "scale" not in defect.names:
+        raise doc.error("scale = \"free\", but the data (scale bars, distances) determine the scale; use "
+                        "\"auto\" or \"observed\"", path + ("scale",))
+    if spec.scale == "observed" and "scale" in defect.names:
+        raise doc.error("scale = \"observed\", but nothing observes the scale: add a scale bar or a distance, or "
+                        "use \"auto\"", path + ("scale",))
+    if defect.size == 0:
+        built.notes.append("[datum] type = \"free\": the network has no datum defect (control fixes it); no inner "
+                           "constraints were needed")
+        return
+    ic = prob.add_family(InnerConstraints(prob, defect, points, ev))
+    built.families.append(ic.name)
 
 
 # ----------------------------------------------------------------------------------- starting values

@@ -40,11 +40,11 @@ from theograph.model.parameters import (
     theodolite_camera_parameters,
 )
 from theograph.project.control import read_approximate_file, read_control_file
-from theograph.project.model import SCHEMA, CameraSpec, FrameSpec, Project, SolverSpec, StationSpec
+from theograph.project.model import SCHEMA, CameraSpec, DatumSpec, FrameSpec, Project, SolverSpec, StationSpec
 from theograph.units import to_internal
 
 TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "control", "points",
-            "observations", "solver")
+            "observations", "solver", "datum")
 FRAME_KEYS = ("crs", "origin", "allow_ballpark", "description")
 CAMERA_KEYS = ("distortion", "width_px", "height_px", "description")
 STATION_KEYS = ("camera", "cameras", "description", "crs", "position", "azimuth_counts", "elevation_counts")
@@ -53,6 +53,7 @@ MOUNT_KEYS = ("description",)
 CONTROL_KEYS = ("file", "crs", "cov_units") + tuple(f"sigma_{u}" for u in LENGTH_KEY_UNITS)
 POINTS_KEYS = ("file",)
 SOLVER_KEYS = ("method", "max_iterations", "relative_tolerance", "on_deficiency")
+DATUM_KEYS = ("type", "points", "scale")
 
 
 # ----------------------------------------------------------------------------------- sections
@@ -142,7 +143,9 @@ def _cameras(doc, data) -> dict[str, CameraSpec]:
 
 
 def _stations(doc, data, cameras, frame) -> dict:
-    t = table(doc, data, "stations", (), required=True)
+    t = table(doc, data, "stations", ())
+    if t is None and "cameras" in data:
+        return {}  # a close-range project: only free cameras (free-image observations)
     if not t:
         raise doc.error("no stations: add a table [stations.NAME]", ("stations",))
     out = {}
@@ -330,6 +333,40 @@ def _solver(doc, data) -> SolverSpec:
     return spec
 
 
+def _datum(doc, data) -> DatumSpec:
+    t = table(doc, data, "datum", ())
+    if t is None:
+        return DatumSpec()
+    path = ("datum",)
+    check_keys(doc, t, DATUM_KEYS, path)
+    kind = string(doc, t, "type", path, "given", ("given", "free"))
+    points = t.get("points")
+    if points is not None:
+        if not isinstance(points, list) or not points or not all(isinstance(p, str) for p in points):
+            raise doc.error(f"expected a list of point names, got {points!r}", path + ("points",))
+        if kind != "free":
+            raise doc.error("datum points are the points of a free network's inner constraints: add type = \"free\"",
+                            path + ("points",))
+    scale = string(doc, t, "scale", path, "auto", ("auto", "free", "observed"))
+    return DatumSpec(kind, tuple(points) if points is not None else None, scale, (doc, path))
+
+
+def _check_datum(project: Project) -> None:
+    """Datum points must be points the observations name (not stations or cameras)."""
+    spec = project.datum
+    if spec.points is None:
+        return
+    from theograph import kinds
+
+    named = {n for o in project.observations for ref in kinds.kind_of(o).references(o)
+             if ref.what in ("point", "place") for n in ref.names} - set(project.stations)
+    doc, path = spec.where
+    for i, p in enumerate(spec.points):
+        if p not in named:
+            raise doc.error(f"datum point {p!r} is no point of the observations{suggestion(p, sorted(named))}",
+                            path + ("points", i))
+
+
 # ----------------------------------------------------------------------------------- cross-checks
 def _cross_check(project: Project) -> None:
     reserved = {**{n: "station" for n in project.stations}, **{n: "camera" for n in project.cameras}}
@@ -414,8 +451,9 @@ def load_project(path) -> Project:
     if not observations:
         raise doc.error("no observations: add [[observations]] entries (type and file)", ("observations",))
     project = Project(path, name, string(doc, data, "description", (), "") or "", frame, cameras, stations,
-                      control, approx, observations, _solver(doc, data))
+                      control, approx, observations, _solver(doc, data), _datum(doc, data))
     _cross_check(project)
+    _check_datum(project)
     return with_reading_senses(project)
 
 

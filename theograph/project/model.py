@@ -75,6 +75,20 @@ class SolverSpec:
 
 
 @dataclass
+class DatumSpec:
+    """How a calibration's network is fixed (``[datum]``): ``kind`` 'given' (by control points, fixed points
+    or fixed stations, as the project states them) or 'free' (inner constraints, minimum norm of the
+    corrections, on ``points``, default every estimated point); ``scale`` 'auto' (part of the datum where the
+    data leave it free), 'free' (it must be: an error where scale bars or distances fix it) or 'observed' (it
+    must not be: an error where nothing observes it).  ``where``: locates the table for errors."""
+
+    kind: str = "given"
+    points: tuple[str, ...] | None = None
+    scale: str = "auto"
+    where: object = None  # (TomlDocument, key path) of the [datum] table
+
+
+@dataclass
 class Project:
     """A validated project.  ``observations`` in file order; ``control`` may be None."""
 
@@ -88,6 +102,7 @@ class Project:
     approximate: ApproximatePoints | None = None
     observations: list[Observations] = field(default_factory=list)
     solver: SolverSpec = field(default_factory=SolverSpec)
+    datum: DatumSpec = field(default_factory=DatumSpec)
 
     @property
     def directory(self) -> Path:

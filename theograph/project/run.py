@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from theograph.datum import describe_datum, with_inner_constraints
 from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
@@ -62,6 +63,7 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
     restarts = []
     if role != "intersection":
         built, result, restarts = _restart_if_implausible(project, role, built, result, settings, progress)
+    result = with_inner_constraints(result)
     solved = Solved(project, built, result, result_dict(project, built, result))
     if built.starts is not None:
         solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
@@ -181,6 +183,10 @@ def result_dict(project: Project, built: Built, result) -> dict:
         entry["cameras"] = built.station_cameras.get(name, [])
     for name, entry in data["points"].items():
         entry["kind"] = "control" if name in built.control_points else "unknown"
+    if built.role != "intersection":
+        # which datum the covariances are in (a free network's: the exact inner-constraint covariances)
+        data["datum"] = {"type": project.datum.kind,
+                         "text": getattr(result, "datum", None) or describe_datum(result.problem)}
     return data
 
 

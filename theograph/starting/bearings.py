@@ -94,8 +94,10 @@ def central_resection(bearings: np.ndarray, points: np.ndarray) -> Resection:
     frame, m); the same point may appear in several rows.  Bearings whose angle to the first fit exceeds
     five times the median (and 0.5 deg) are left out and the rest fitted again.  Raises GeometryError when
     fewer than 4 distinct points lie within the usable cone of directions."""
-    b = np.asarray(bearings, float)
-    P = np.asarray(points, float)
+    b = np.asarray(bearings, float).reshape(-1, 3)
+    P = np.asarray(points, float).reshape(-1, 3)
+    if _distinct(P) < 4:
+        raise GeometryError(f"{_distinct(P)} distinct control point(s) observed; a resection needs at least 4")
     R_vs = _virtual_frame(_axis(b))
     use = (b @ R_vs.T)[:, 2] > _MIN_COS
     distinct = _distinct(P[use])
