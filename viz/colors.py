@@ -1,6 +1,6 @@
 """Colours of the recording: one palette for the whole story, and a colour map for sigma magnitudes.
 
-- face left: blue, face right: orange (images, frusta, residual arrows);
+- face left: blue, face right: orange (images, frusta, residual arrows); free-camera frusta: green;
 - flagged blunders (robust weight < 0.5 or |w-test| > 3.29): red, drawn larger;
 - control (fixed) points: white; estimated points and stations: coloured by their largest 1-sigma
   semi-axis on a viridis-like map (dark purple = most precise, yellow = least), logarithmic between the
@@ -18,6 +18,7 @@ REPROJECTED = (230, 230, 230)
 CONTROL = (255, 255, 255)
 STATION = (200, 200, 200)
 SIGHTING = (44, 160, 44)
+FREE_CAMERA = (60, 200, 120)
 DISTANCE = (188, 189, 34)
 #: Lines between two places, by observation kind (others: DISTANCE).
 LINKS = {"direction": (23, 190, 207), "angle": (23, 190, 207), "azimuth": (23, 190, 207), "zenith-angle": (227, 119, 194),

@@ -321,6 +321,40 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]
     return paths
 
 
+def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+    """Free-camera images: a frustum at each image's own pose (green; red holding a flagged observation) with its
+    observed and reprojected points and magnified residuals, and the rays from its projection centre to the
+    points it saw (``world/free_images/{image}``, ``world/rays/free/{image}``)."""
+    from theograph.model.free_camera import pose_matrices
+
+    fi = scene.free_images
+    paths = []
+    if fi is None or not len(fi):
+        return paths
+    pidx = scene.points.index()
+    flagged_all = fi.flagged
+    for name in dict.fromkeys(fi.image):
+        rows = np.flatnonzero(fi.image == name)
+        R_wc, p_wc = pose_matrices(scene.poses[name])
+        cam = scene.cameras[fi.camera[rows[0]]]
+        flagged = flagged_all[rows]
+        base = f"world/free_images/{part(name)}"
+        rec.log(base, rr.Transform3D(translation=p_wc, mat3x3=R_wc),
+                rr.Pinhole(image_from_camera=cam.image_from_camera, resolution=[cam.width_px, cam.height_px],
+                           camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=style.frustum_depth_m,
+                           color=C.FLAGGED if np.any(flagged) else C.FREE_CAMERA),
+                static=True)
+        paths.append(base)
+        paths += _log_2d(rec, base, fi.uv_observed_px[rows], fi.uv_reprojected_px[rows], flagged,
+                         np.full(rows.size, "left"), [str(fi.point[i]) for i in rows], style.residual_scale)
+        ray = f"world/rays/free/{part(name)}"
+        cols = np.where(flagged[:, None], np.array(C.FLAGGED), np.array(C.RAY)).astype(np.uint8)
+        rec.log(ray, rr.LineStrips3D([[p_wc, scene.points.xyz_m[pidx[p]]] for p in fi.point[rows]], colors=cols,
+                                     labels=[str(p) for p in fi.point[rows]]), static=True)
+        paths.append(ray)
+    return paths
+
+
 def log_sensors(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
     """All observations of each camera in one pixel frame (``sensor/{C}``): the residual pattern over
     the sensor (distortion left in the residuals shows as a radial or tangential field)."""

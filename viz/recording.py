@@ -44,6 +44,7 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, style: layers.Style) -> lis
     paths += layers.log_points(rec, scene, style)
     paths += layers.log_rays(rec, scene, style)
     paths += layers.log_images(rec, scene, style)
+    paths += layers.log_free_images(rec, scene, style)
     paths += layers.log_sensors(rec, scene, style)
     paths += layers.log_convergence(rec, scene)
     paths += layers.log_trajectories(rec, scene, style)

@@ -201,6 +201,23 @@ class LinkTable(_ObservationRows):
 
 
 @dataclass
+class FreeImageTable(_ObservationRows):
+    """Every free-camera image observation (M rows): ``image`` (its pose's name), ``camera``, ``point``,
+    ``family``, ``labels`` (M,); ``uv_observed_px``, ``uv_reprojected_px`` (M, 2) px; ``weight``, ``w_test`` (M,)
+    as in :class:`ImageTable`."""
+
+    family: np.ndarray
+    labels: list[str]
+    image: np.ndarray
+    camera: np.ndarray
+    point: np.ndarray
+    uv_observed_px: np.ndarray
+    uv_reprojected_px: np.ndarray
+    weight: np.ndarray
+    w_test: np.ndarray
+
+
+@dataclass
 class FamilySummary:
     """One factor family of the solve: ``name``, observation ``kind`` ('' for priors made in code),
     ``group``, ``rows`` residual rows and the RMS of its whitened residuals."""
@@ -291,6 +308,8 @@ class Scene:
     points: PointTable
     mounts: dict[str, np.ndarray] = field(default_factory=dict)  # mount name -> (6,) parameters
     images: ImageTable | None = None
+    poses: dict[str, np.ndarray] = field(default_factory=dict)  # free image -> pose (6,) (theograph.model.free_camera)
+    free_images: FreeImageTable | None = None
     sightings: SightingTable | None = None
     links: LinkTable | None = None
     families: list[FamilySummary] = field(default_factory=list)
@@ -521,8 +540,12 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
 
     label = role if role in ("calibration", "intersection") else "adjustment"
     solve = Solve(label, stats, _convergence(data), source)
+    from theograph.model.free_camera import POSE_NAMES
+
+    poses = {n: np.array([p["parameters"][k]["value"] for k in POSE_NAMES], float)
+             for n, p in (data.get("poses") or {}).items()}
     scene = Scene(stations, cameras, points, mounts, solves=[solve], project=project_sec,
-                  covariance_scaled=scale != 1.0, notes=notes, source=source, families=_families(data))
+                  covariance_scaled=scale != 1.0, notes=notes, source=source, families=_families(data), poses=poses)
     if obs is not None:
         _add_observations(scene, data, obs, w_tests)
     for s in scene.stations.values():
@@ -628,9 +651,12 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
     of a station on a point (sightings), two places (links), surveyed points (control)."""
     vectors = data.get("vectors") or {}
     pidx = scene.points.index()
-    img_rows, sig_rows, link_rows = [], [], []
+    img_rows, sig_rows, link_rows, free_rows = [], [], [], []
     for fam in obs.get("families", []):
         kind, name = fam.get("kind"), fam.get("name", "?")
+        if fam.get("pose") is not None:
+            _add_free_images(scene, data, w_tests, fam, free_rows)
+            continue
         if kind == "control":
             for p, x in zip(fam["point"], np.asarray(fam["xyz_m"], float).reshape(-1, 3)):
                 if p in pidx:
@@ -679,6 +705,10 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         (img_rows if image else sig_rows).append(sel)
     if img_rows:
         scene.images = _image_table(scene, img_rows)
+    if free_rows:
+        r = _concat(free_rows)
+        scene.free_images = FreeImageTable(r["family"], list(r["labels"]), r["image"], r["camera"], r["point"],
+                                           r["uv_obs"], r["uv_rep"], r["weight"], r["w_test"])
     if sig_rows:
         r = _concat(sig_rows)
         scene.sightings = SightingTable(r["family"], list(r["labels"]), r["station"], r["point"], r["a_rad"],
@@ -688,6 +718,39 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         r = _concat(link_rows)
         scene.links = LinkTable(r["family"], list(r["labels"]), r["kind"], r["frm"], r["to"], r["text"], r["weight"],
                                 r["w_test"])
+
+
+def _add_free_images(scene: Scene, data: dict, w_tests: dict, fam: dict, out: list) -> None:
+    """Rows of a free-camera image family, reprojected from the result's poses, cameras and points."""
+    from theograph.model.free_camera import project_free
+
+    name = fam.get("name", "?")
+    m = len(fam["point"])
+    pidx = scene.points.index()
+    known = np.array([i in scene.poses and c in scene.cameras and p in pidx
+                      for i, c, p in zip(fam["pose"], fam["camera"], fam["point"])], bool)
+    if not np.all(known):
+        scene.notes.append(f"family {name}: {int((~known).sum())} observations refer to images, cameras or points "
+                           "not in the result; not shown")
+    if m == 0 or not known.any():
+        return
+    w, wt, _ = _residual_info(data, w_tests, name, m)
+    sel = np.flatnonzero(known)
+    image = np.asarray(fam["pose"], object)[sel]
+    camera = np.asarray(fam["camera"], object)[sel]
+    point = np.asarray(fam["point"], object)[sel]
+    cam = np.array([scene.cameras[c].params for c in camera]).reshape(sel.size, -1)
+    uv_rep = np.full((sel.size, 2), np.nan)
+    try:
+        uv_rep = project_free(np.array([scene.poses[i] for i in image]), cam,
+                              scene.points.xyz_m[[pidx[p] for p in point]], scene.cameras[camera[0]].distortion,
+                              jacobians=False).uv
+    except GeometryError as exc:
+        scene.notes.append(f"reprojection failed for {name}: {exc}")
+    labels = np.asarray(fam.get("labels") or [f"{name}[{i}]" for i in range(m)], object)[sel]
+    out.append({"family": np.full(sel.size, name, object), "labels": labels, "image": image, "camera": camera,
+                "point": point, "uv_obs": np.asarray(fam["uv_px"], float).reshape(m, 2)[sel], "uv_rep": uv_rep,
+                "weight": w[sel], "w_test": wt[sel]})
 
 
 def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: list) -> None:

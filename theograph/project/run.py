@@ -249,6 +249,19 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
             for name, p in shown:
                 val, sig = _fmt_param(name, p)
                 lines.append(f"  {name:<15} {val:>20} {sig:>14}  {p.get('state', '')}")
+    poses = data.get("poses") or {}
+    if poses:
+        lines.append(f"Free images ({len(poses)}): projection centre and omega, phi, kappa")
+        lines.append(f"  {'image':<10} {'x_m':>10} {'y_m':>10} {'z_m':>10}  {'sigma x/y/z mm':>16}  "
+                     f"{'omega_deg':>10} {'phi_deg':>10} {'kappa_deg':>10}  {'sigma rx/ry/rz':>18}")
+        for name, entry in poses.items():
+            par = entry["parameters"]
+            sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
+            pos = "/".join("-" if v is None else f"{v * 1000:.2f}" for v in sig[:3])
+            rot = "/".join("-" if v is None else f"{arcsec_from_rad(v):.1f}" for v in sig[3:]) + '"'
+            opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
+            lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
+                         f"  {pos:>16}  {opk}  {rot:>18}")
     from theograph.project.tables import vector_estimates
 
     vectors = vector_estimates(data)
@@ -269,6 +282,8 @@ def format_statistics(data: dict) -> str:
             f"{st['n_rows']} residual rows, {st['n_parameters']} unknowns, {st['dof']} degrees of freedom, "
             f"sigma0 = {'n/a' if s0 is None else f'{s0:.3f}'}")
     test = global_test_text(st)
+    if (data.get("datum") or {}).get("type") == "free":
+        text += "\ndatum: " + data["datum"]["text"]
     return text if test is None else text + "\n" + test
 
 

@@ -42,8 +42,46 @@ def read_truth(path) -> dict:
     return data
 
 
+def in_free_datum(result: dict, truth: dict) -> dict:
+    """The truth moved into a free network's frame (``result["datum"]["type"] == "free"``): the rigid motion
+    (with scale where the datum removed it) that fits the truth's points onto the estimated ones, applied to
+    the points, the stations' positions and orientations and the free images' poses; the truth itself for
+    any other datum.  (A free network's estimates are in the frame its inner constraints chose.)"""
+    datum = result.get("datum") or {}
+    if datum.get("type") != "free":
+        return truth
+    from theograph.model.free_camera import POSE_NAMES, pose_matrices, pose_vector
+    from theograph.starting.bundle import similarity_3d
+
+    names = [n for n, p in (result.get("points") or {}).items() if not p.get("fixed") and n in (truth.get("points") or {})]
+    if len(names) < 3:
+        return truth
+    s, R, t = similarity_3d(np.array([truth["points"][n]["xyz_m"] for n in names]),
+                            np.array([result["points"][n]["xyz_m"] for n in names]),
+                            scale="scale" in datum.get("text", ""))
+    out = {**truth, "points": {n: {**p, "xyz_m": (s * R @ np.array(p["xyz_m"]) + t).tolist()}
+                               for n, p in truth["points"].items()}}
+    stations = {}
+    for n, st in (truth.get("stations") or {}).items():
+        par = dict(st["parameters"])
+        xyz = s * R @ np.array([par["x"], par["y"], par["z"]]) + t
+        par.update(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+        # a levelled station turns about z only: its orientation (clockwise) by minus the turn about z
+        par["orientation"] = float(par["orientation"] - np.arctan2(R[1, 0], R[0, 0]))
+        stations[n] = {**st, "parameters": par}
+    out["stations"] = stations
+    poses = {}
+    for n, ps in (truth.get("poses") or {}).items():
+        R_wc, c = pose_matrices(np.array([ps["parameters"][k] for k in POSE_NAMES]))
+        poses[n] = {"parameters": dict(zip(POSE_NAMES, pose_vector(R @ R_wc, s * R @ c + t).tolist()))}
+    out["poses"] = poses
+    return out
+
+
 def truth_errors(result: dict, truth: dict) -> list[TruthError]:
-    """Every value the result estimated (with a finite sigma) that the truth knows, worst ratio first."""
+    """Every value the result estimated (with a finite sigma) that the truth knows, worst ratio first (a free
+    network's against the truth in its frame, :func:`in_free_datum`)."""
+    truth = in_free_datum(result, truth)
     out = []
     for section in ("stations", "mounts", "cameras", "poses"):
         for name, entry in (result.get(section) or {}).items():

@@ -299,3 +299,34 @@ def write_close_range(scene: CloseRangeScene, out_dir, *, seed: int = 0, control
              "points": {n: {"xyz_m": x.tolist(), "kind": "target"} for n, x in zip(scene.point_names, scene.points)}}
     write_text_atomic(out / "truth.json", json.dumps(truth, indent=1) + "\n")
     return project
+
+
+#: The shipped example's scene (theograph/data/close_range): 2 theodolite-cameras, 20 free images, 200
+#: targets on a 3 m x 2 m x 1.5 m object, 2 scale bars of 1 m.
+EXAMPLE = dict(seed=2027, n_points=200, n_images=20, stations=2, pointings=12, bars=2)
+
+
+def make_close_range(out_dir) -> Path:
+    """Write the shipped close-range example into ``out_dir`` (a free network: ``[datum] type = "free"``);
+    returns the project file."""
+    sc = close_range_scene(**EXAMPLE)
+    return write_close_range(sc, out_dir, seed=EXAMPLE["seed"], datum={"type": "free"}, name="close_range",
+                             description="Two theodolite-cameras and twenty free-camera images of 200 targets "
+                                         "on an object of 3 m, two scale bars, adjusted as a free network")
+
+
+def main(argv=None) -> int:
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        sys.stderr.write("usage: python -m theograph.simulate.close_range OUT_DIR\n")
+        return 2
+    project = make_close_range(argv[0])
+    sys.stdout.write(f"wrote {project.parent}\nnext: theograph calibrate {project} --truth "
+                     f"{project.parent / 'truth.json'}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -183,16 +183,17 @@ def bundle_start(image: list[str], point: list[str], uv_px: np.ndarray, camera_o
                        {n: xyz[j] for j, n in enumerate(names) if np.isfinite(xyz[j, 0])}, unplaced, notes)
 
 
-def similarity_3d(local: np.ndarray, world: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def similarity_3d(local: np.ndarray, world: np.ndarray, scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
     """(scale, R_world_local (3, 3), t (3,)) with ``world ~ scale R local + t`` in least squares (Umeyama's
-    closed form, no reflection) for ``local``, ``world`` (n, 3), n >= 3 not on a line."""
+    closed form, no reflection) for ``local``, ``world`` (n, 3), n >= 3 not on a line; without ``scale`` the
+    scale is 1 (a rigid motion)."""
     L, W = np.asarray(local, float), np.asarray(world, float)
     lc, wc = L.mean(0), W.mean(0)
     A, B = L - lc, W - wc
     U, S, Vt = np.linalg.svd(B.T @ A / len(L))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     R = U @ D @ Vt
-    s = float(np.trace(np.diag(S) @ D) / np.mean(np.sum(A * A, 1)))
+    s = float(np.trace(np.diag(S) @ D) / np.mean(np.sum(A * A, 1))) if scale else 1.0
     return s, R, wc - s * R @ lc
 
 

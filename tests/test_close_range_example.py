@@ -1,0 +1,67 @@
+"""The close-range example (theograph/data/close_range): its files are what the generator writes; ``theograph
+calibrate`` solves it as a free network within its sigmas of the truth; the report shows every camera's and
+point's precision and the free images; the recording shows the cameras, the rays and the point ellipsoids."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from scripts import ROOT
+from test_joint_example import _numbers_close
+
+from theograph.cli import main
+from theograph.simulate.close_range import make_close_range
+
+EXAMPLE = ROOT / "theograph" / "data" / "close_range"
+
+
+def test_the_shipped_files_are_the_generator_output(tmp_path):
+    make_close_range(tmp_path)
+    shipped = sorted(p.relative_to(EXAMPLE) for p in EXAMPLE.rglob("*") if p.is_file())
+    assert shipped == sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    for rel in shipped:
+        if rel.suffix == ".json":
+            _numbers_close(json.loads((EXAMPLE / rel).read_text()), json.loads((tmp_path / rel).read_text()), str(rel))
+        else:
+            assert (EXAMPLE / rel).read_text() == (tmp_path / rel).read_text(), rel
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    out = tmp_path_factory.mktemp("close_range")
+    assert main(["calibrate", str(EXAMPLE / "project.toml"), "--out", str(out), "-q"]) == 0
+    return out
+
+
+def test_calibrate_solves_the_free_network_within_its_sigmas(calibrated, capsys):
+    assert main(["calibrate", str(EXAMPLE / "project.toml"), "--out", str(calibrated), "--truth",
+                 str(EXAMPLE / "truth.json"), "--json", "-q"]) == 0
+    data = json.loads((calibrated / "calibration.json").read_text())
+    assert data["datum"]["type"] == "free" and "tx, ty, tz, rz" in data["datum"]["text"]
+    assert 0.9 < data["statistics"]["sigma0"] < 1.1
+    assert len(data["poses"]) == 20 and len(data["points"]) == 204
+    assert {r["kind"] for r in data["residuals"] if r.get("kind")} == {"free-image", "image", "scale-bar"}
+    summary = json.loads(capsys.readouterr().out)
+    truth = summary["truth"]
+    assert len(truth["errors"]) > 700 and truth["max_ratio"] < 4.5, truth["errors"][:3]
+
+
+def test_the_report_shows_cameras_points_and_free_images(calibrated):
+    assert main(["report", str(calibrated / "calibration.json"), "--out", str(calibrated), "-q"]) == 0
+    html = (calibrated / "calibration.html").read_text()
+    assert "Free images (20)" in html and "Camera K1" in html and "Camera C2" in html
+    assert "T200" in html and "I20" in html
+
+
+def test_the_recording_shows_cameras_rays_and_ellipsoids(calibrated):
+    from viz.readback import read_recording
+
+    rrd = calibrated / "calibration.rrd"
+    assert main(["view", str(calibrated / "calibration.json"), "--rrd", str(rrd), "-q"]) == 0
+    rec = read_recording(rrd)
+    frusta = [e for e in rec.entities("/world/free_images") if e.count("/") == 3]
+    assert len(frusta) == 20 and "Pinhole:image_from_camera" in rec.components(frusta[0])
+    assert len(rec.entities("/world/rays/free")) == 20
+    assert rec.values("/world/points/tie/ellipsoids", "Ellipsoids3D:half_sizes").shape == (204, 3)
+    assert rec.entities("/world/images")  # the theodolite-cameras' frusta
