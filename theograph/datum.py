@@ -169,8 +169,40 @@ def column_norms2(problem, evaluated) -> np.ndarray:
 
 
 def dense_jacobian(problem, evaluated, families=None) -> np.ndarray:
-    """The whitened Jacobian (rows, n_est) as a dense array (small problems only)."""
-    return jacobian_times(problem, evaluated, np.eye(problem.structure.n_estimated), families)
+    """The whitened Jacobian (rows, n_est) as a dense array (small problems only): each slot's blocks
+    scattered into their rows and estimated columns (what ``jacobian_times(problem, evaluated, I)`` gives,
+    without the product with the identity)."""
+    st = problem.structure
+    n = st.n_estimated
+    # position in the estimate vector of every component of Problem.full (-1: not estimated)
+    col_of = np.full(problem.full.size, -1)
+    col_of[st.est_positions] = np.arange(n)
+    offsets = np.fromiter((v.offset for v in problem.variables), int, len(problem.variables))
+    blocks = []
+    for fam, lin, w in evaluated:
+        if families is not None and fam not in families:
+            continue
+        M, m = lin.residual.shape
+        A = np.zeros((M * m, n))
+        sw = np.sqrt(w)
+        for idx, J in lin.slots:
+            if J is None:
+                continue
+            idx = np.asarray(idx)
+            ok = np.flatnonzero(idx >= 0)
+            if ok.size == 0:
+                continue
+            P = J.shape[2]
+            cols = col_of[offsets[idx[ok]][:, None] + np.arange(P)]  # (M', P)
+            vals = J[ok] * sw[ok, None, None]  # (M', m, P)
+            rows = ok[:, None] * m + np.arange(m)  # (M', m)
+            est = cols >= 0
+            r = np.broadcast_to(rows[:, :, None], vals.shape)
+            c = np.broadcast_to(cols[:, None, :], vals.shape)
+            e = np.broadcast_to(est[:, None, :], vals.shape)
+            np.add.at(A, (r[e], c[e]), vals[e])
+        blocks.append(A)
+    return np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
 
 
 @dataclass
