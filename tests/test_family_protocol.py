@@ -43,7 +43,8 @@ def _station_problem(distortion="brown", free_points=2):
     intrinsics = {n: sc.camera[n] for n in ("focal_px", "aspect", "cx_px", "cy_px")}
     coefficients = {"brown": dict(k1=0.15, k2=-0.2, p1=1e-4, p2=-2e-4), "image_radial": dict(k1=0.02),
                     "rational": dict(k1=0.15, k2=-0.2, p1=1e-4, p2=-2e-4, k4=0.05, k5=-0.01),
-                    "fisheye": dict(k1=0.05, k2=-0.01, k3=2e-3)}[distortion]
+                    "fisheye": dict(k1=0.05, k2=-0.01, k3=2e-3),
+                    "photogrammetric": dict(a1=0.15, a2=-0.2, a3=0.05, b1=1e-4, b2=-2e-4, c1=3e-4, c2=-2e-4)}[distortion]
     cam = camera_parameters({**intrinsics, **coefficients}, distortion)
     cam.free("cx_px", "cy_px", "aspect", *cam.names[4:])
     p.add_camera("C1", cam)
@@ -285,7 +286,7 @@ SAMPLES = {
     "projection": projection_plain, "projection, correlated pixels": projection_correlated_pixels,
     "projection, encoder noise propagated": projection_reading_noise,
     "projection, encoder readings as variables": projection_reading_variables,
-    **{f"projection, {d} lens": _projection(d) for d in ("image_radial", "rational", "fisheye")},
+    **{f"projection, {d} lens": _projection(d) for d in ("image_radial", "rational", "fisheye", "photogrammetric")},
     "projection, two cameras on one station": two_cameras_on_one_station, "reading priors": reading_priors,
     "sighting": sighting, "distance": distance, "parameter priors": parameter_priors, "point priors": point_priors,
     "collimator": collimator, "inner constraints": inner_constraints, "joint parameter prior": joint_parameter_prior,

@@ -152,7 +152,7 @@ def test_every_opencv_model_equals_opencv(distortion):
 
 
 def test_every_distortion_model_is_registered_with_its_coefficients():
-    assert set(distortion_models.MODELS) == {"pinhole", "brown", "rational", "fisheye", "image_radial"}
+    assert set(distortion_models.MODELS) == {"pinhole", "brown", "rational", "fisheye", "image_radial", "photogrammetric"}
     for name, model in distortion_models.MODELS.items():
         cam = camera_parameters({"focal_px": 1000.0}, name)
         assert cam.names[:4] == ("focal_px", "aspect", "cx_px", "cy_px")

@@ -12,6 +12,7 @@ model                     coefficients                                        eq
 ``rational``              k1, k2, p1, p2, k3, k4, k5, k6                      ``cv2.projectPoints``
 ``fisheye``               k1, k2, k3, k4                                      ``cv2.fisheye.projectPoints``
 ``image_radial``          k1 (document 000's k)                               document 000 eq (24)
+``photogrammetric``       a1, a2, a3, b1, b2, c1, c2 (A1-A3, B1-B2, C1-C2)    ``brown`` where c1 = c2 = 0
 ========================  ==================================================  ===============================
 
 Every model's ``distort(xn, coef, jacobians, coef_jacobian)`` takes ``xn`` (N, 2) normalised undistorted
@@ -82,7 +83,7 @@ def radial_scale_jacobian(xn: np.ndarray, scale: np.ndarray, dscale_dr2: np.ndar
     return J
 
 
-from theograph.model.distortion import brown, fisheye, image_radial, pinhole, rational  # noqa: E402
+from theograph.model.distortion import brown, fisheye, image_radial, photogrammetric, pinhole, rational  # noqa: E402
 
-for _module in (pinhole, brown, rational, fisheye, image_radial):
+for _module in (pinhole, brown, rational, fisheye, image_radial, photogrammetric):
     register(_module.MODEL)
