@@ -20,7 +20,7 @@ the exact inner-constraint covariances of every unknown, and the statistics of e
 numbers, Baarda's w-tests, MDBs), with its time in seconds.
 
 Run: ``python -m bench.close_range [--images 100] [--points 200] [--repeat 3]`` (100 x 200: 20 000 image
-observations, 1 200 unknowns in the comparison, 1 206 with the camera).
+observations, 1 200 unknowns in the comparison, 1 207 with the camera).
 """
 
 from __future__ import annotations
