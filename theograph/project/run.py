@@ -279,7 +279,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
         for name, entry in poses.items():
             par = entry["parameters"]
             sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
-            pos = "/".join("-" if v is None else f"{v * 1000:.2f}" for v in sig[:3])
+            pos = "/".join("-" if v is None else f"{mm_from_m(v):.2f}" for v in sig[:3])
             rot = "/".join("-" if v is None else f"{arcsec_from_rad(v):.1f}" for v in sig[3:]) + '"'
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"

@@ -23,11 +23,12 @@ from theograph.errors import GeometryError
 from theograph.model.free_camera import pose_from_opencv, pose_matrices, pose_vector
 from theograph.model.parameters import INTRINSIC_INDEX
 from theograph.rotations import apply, apply_transpose
+from theograph.units import rad_from_deg
 
-_GOOD_PARALLAX_RAD = float(np.radians(10.0))
+_GOOD_PARALLAX_RAD = rad_from_deg(10.0)
 _MIN_SHARED = 8  # points two images must share for a relative orientation
 _MIN_RESECTION = 6  # placed points an image must see to be resected
-MIN_RAY_ANGLE_RAD = float(np.radians(2.0))  # rays meeting at a smaller angle do not place a point
+MIN_RAY_ANGLE_RAD = rad_from_deg(2.0)  # rays meeting at a smaller angle do not place a point
 
 
 @dataclass
