@@ -24,8 +24,10 @@ class Covariances:
 
     def __init__(self, tree, scale: np.ndarray, est_offset: np.ndarray, dims: np.ndarray,
                  held: dict[int, tuple[np.ndarray, np.ndarray]] | None = None, correction: np.ndarray | None = None,
-                 problem=None, dense: np.ndarray | None = None):
+                 problem=None, dense: np.ndarray | None = None, blocks=None):
         self.tree = tree
+        self.blocks = blocks  # a theograph.schur.BlockCovariance (scaled columns), where the points were
+        # eliminated in numpy
         self.dense = dense  # (n_est, n_est) covariance in scaled columns, where GTSAM's tree is not used
         self.scale = np.array(scale, float)
         self.est_offset = np.array(est_offset, int)
@@ -42,7 +44,16 @@ class Covariances:
         from theograph.errors import IndeterminateError
         from theograph.graph import gtsam_errors
 
+        from theograph.schur import NotEliminable
+
         st = problem.structure
+        if system.blocks is not None:
+            try:
+                blocks = system.block_covariance()
+            except NotEliminable:
+                pass  # GTSAM's elimination decides
+            else:
+                return cls(None, system.scale, st.est_offset, st.dims, problem=problem, blocks=blocks)
         try:
             with gtsam_errors(problem, "computing the covariances"):
                 tree = system.emitted(0.0).eliminateMultifrontal(st.ordering)
@@ -59,7 +70,7 @@ class Covariances:
     def with_held(self, held: dict[int, tuple[np.ndarray, np.ndarray]], problem=None) -> Covariances:
         """A copy for a solve that held parameters: ``held`` key -> (mask while held, mask after release)."""
         return Covariances(self.tree, self.scale, self.est_offset, self.dims, held, self.correction,
-                           problem if problem is not None else self._problem, self.dense)
+                           problem if problem is not None else self._problem, self.dense, self.blocks)
 
     def corrected(self, correction: np.ndarray) -> Covariances:
         """A copy whose answers have ``correction`` (n_est, n_est) subtracted (on top of any earlier one)."""
@@ -67,7 +78,7 @@ class Covariances:
             raise InputError("a datum correction of a solve that held undetermined parameters is not supported")
         c = np.asarray(correction, float) if self.correction is None else self.correction + correction
         return Covariances(self.tree, self.scale, self.est_offset, self.dims, self.held, c, self._problem,
-                           self.dense)
+                           self.dense, self.blocks)
 
     def _scale(self, key: int) -> np.ndarray:
         o = self.est_offset[key]
@@ -100,9 +111,32 @@ class Covariances:
         if self.dense is not None:
             cols = self._cols(key)
             c = self.dense[np.ix_(cols, cols)]
+        elif self.blocks is not None:
+            c = self.blocks.marginal(key)
         else:
             with self._gtsam("computing a marginal covariance"):
                 c = self.tree.marginalCovariance(key)
+        return self._finish(key, c)
+
+    def marginals(self, keys) -> list[np.ndarray]:
+        """:meth:`marginal` of every variable of ``keys`` (the points' all at once where they were
+        eliminated in numpy)."""
+        keys = [int(k) for k in keys]
+        if self.blocks is None:
+            return [self.marginal(k) for k in keys]
+        p = self.blocks.pnum[keys] if keys else np.zeros(0, int)
+        at = np.flatnonzero(p >= 0)
+        points = self.blocks.points(p[at])
+        out = [None] * len(keys)
+        for i, c in zip(at.tolist(), points):
+            out[i] = self._finish(keys[i], c)
+        for i in np.flatnonzero(p < 0).tolist():
+            out[i] = self._finish(keys[i], self.blocks.marginal(keys[i]))
+        return out
+
+    def _finish(self, key: int, c: np.ndarray) -> np.ndarray:
+        """A variable's marginal in scaled columns, in the problem's units, corrected and with held
+        components."""
         s = self._scale(key)
         c = c * s[:, None] * s[None, :]
         if self.correction is not None:
@@ -123,6 +157,8 @@ class Covariances:
             kv.append(int(k))
         if self.dense is not None:
             return _JointMarginal(self, _DenseJoint(self))
+        if self.blocks is not None:
+            return _JointMarginal(self, _BlockJoint(self, keys))
         with self._gtsam("computing a joint covariance"):
             return _JointMarginal(self, self.tree.jointMarginalCovariance(kv))
 
@@ -157,6 +193,19 @@ class _DenseJoint:
 
     def at(self, a: int, b: int) -> np.ndarray:
         return self._cov.dense[np.ix_(self._cov._cols(a), self._cov._cols(b))]
+
+
+class _BlockJoint:
+    def __init__(self, cov: Covariances, keys):
+        self._keys = [int(k) for k in keys]
+        d = cov.dims[self._keys]
+        self._at = dict(zip(self._keys, np.cumsum(d) - d))
+        self._dims = cov.dims
+        self._joint = cov.blocks.joint(self._keys)
+
+    def at(self, a: int, b: int) -> np.ndarray:
+        oa, ob = self._at[a], self._at[b]
+        return self._joint[oa:oa + self._dims[a], ob:ob + self._dims[b]]
 
 
 class _no_translation:

@@ -24,6 +24,8 @@ import scipy.linalg
 from theograph.blas import single_threaded
 from theograph.errors import GeometryError, IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
+from theograph.schur import BlockCovariance, NotEliminable, point_blocks
+from theograph.schur import cholesky as schur_cholesky
 from theograph.model.parameters import (
     MOUNT_PARAMETERS,
     STATION_PARAMETERS,
@@ -459,6 +461,7 @@ class _Structure:
         self.rest_ordering = _ordering(k for k, p in zip(self.ordering_keys, is_point) if not p)
         self.ordering = _ordering(self.ordering_keys)
         self._layouts: dict = {}
+        self._point_blocks: dict = {}
         self._unit = {}
         self._labels: dict = {}
 
@@ -486,9 +489,21 @@ class _Structure:
             m = self._unit[rows] = gtsam.noiseModel.Unit.Create(rows)
         return m
 
+    def point_blocks(self, evaluated):
+        """The :class:`~theograph.schur.PointBlocks` of ``evaluated`` (None where the points cannot be
+        eliminated in numpy), made once per evaluation shape."""
+        sig = self._signature(evaluated)
+        if sig not in self._point_blocks:
+            self._point_blocks[sig] = point_blocks(self, evaluated)
+        return self._point_blocks[sig]
+
+    @staticmethod
+    def _signature(evaluated) -> tuple:
+        return tuple((id(f), lin.residual.shape, tuple(None if J is None else J.shape[2] for _, J in lin.slots))
+                     for f, lin, _ in evaluated)
+
     def layout(self, evaluated) -> _Layout:
-        sig = tuple((id(f), lin.residual.shape, tuple(None if J is None else J.shape[2] for _, J in lin.slots))
-                    for f, lin, _ in evaluated)
+        sig = self._signature(evaluated)
         lay = self._layouts.get(sig)
         if lay is None:
             lay = self._layouts[sig] = _Layout(self, evaluated)
@@ -734,8 +749,56 @@ class LinearSystem:
 
     def __init__(self, problem: Problem, evaluated, scaled: bool = True):
         self.problem = problem
-        st = self.structure = problem.structure
-        lay = self.layout = st.layout(evaluated)
+        self.structure = problem.structure
+        self._evaluated = evaluated
+        self._layout = None
+        self._Ab = None
+        self._gtsam_lin = None
+        self._points_eliminated = None
+        self._reduced = None
+        self._elimination = None  # the undamped elimination of the points in numpy, once made
+        # Where every observation touches at most one point, the points are eliminated in numpy
+        # (theograph.schur) and GTSAM's factors are made only if a fallback needs them.
+        self.blocks = self.structure.point_blocks(evaluated) if scaled else None
+        if self.blocks is not None:
+            self._assemble_blocks(evaluated)
+        else:
+            self._fill(evaluated, scaled)
+
+    def _assemble_blocks(self, evaluated) -> None:
+        pb, st = self.blocks, self.structure
+        Hpp, gp, Hpr, Hrr, gr = pb.assemble(evaluated)
+        diag = np.zeros(st.n_estimated)
+        grad = np.zeros(st.n_estimated)
+        diag[pb.point_est] = np.einsum("pii->pi", Hpp)
+        diag[pb.rest_est] = np.diag(Hrr)
+        grad[pb.point_est] = gp
+        grad[pb.rest_est] = gr
+        self.diag, self.gradient = diag, grad
+        self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+        self.scaled_diag = diag * self.scale**2
+        sp, sr = self.scale[pb.point_est], self.scale[pb.rest_est]
+        self._H = (Hpp * sp[:, :, None] * sp[:, None, :], Hpr * sp[:, :, None] * np.append(sr, 0.0)[pb.cols][:, None, :],
+                   Hrr * sr[:, None] * sr[None, :])
+        self._b = (-gp * sp, -gr * sr)  # GTSAM's right-hand side: minus the scaled gradient
+
+    @property
+    def layout(self) -> _Layout:
+        if self._layout is None:
+            self._fill(self._evaluated, True, self.scale)
+        return self._layout
+
+    @property
+    def Ab(self) -> np.ndarray:
+        if self._Ab is None:
+            self._fill(self._evaluated, True, self.scale)
+        return self._Ab
+
+    def _fill(self, evaluated, scaled: bool, scale: np.ndarray | None = None) -> None:
+        """Fill the GTSAM factor layout; without ``scale`` also the diagonal, the gradient and the scale."""
+        problem = self.problem
+        st = self.structure
+        lay = self._layout = st.layout(evaluated)
         Ab = np.zeros(lay.total)
         diag = np.zeros(st.n_estimated)
         grad = np.zeros(st.n_estimated)  # J^T r of the whitened (weighted) rows
@@ -766,25 +829,22 @@ class LinearSystem:
                 else:
                     diag += np.bincount(est[valid], weights=sq[valid], minlength=st.n_estimated)
                     grad += np.bincount(est[valid], weights=jr[valid], minlength=st.n_estimated)
-        self._gtsam_lin = None
-        if problem.has_gtsam_factors:
+        if scale is None and problem.has_gtsam_factors:
             self._gtsam_lin = problem.linearized_gtsam_factors()
             _accumulate_gtsam(self._gtsam_lin, st, diag, grad)
             scaled = False  # GTSAM's own factors are linearised unscaled
-        self.diag = diag
-        self.gradient = grad
-        if scaled:
-            self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
-        else:
-            self.scale = np.ones(st.n_estimated)
+        if scale is None:
+            self.diag = diag
+            self.gradient = grad
+            if scaled:
+                self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
+            else:
+                self.scale = np.ones(st.n_estimated)
+            self.scaled_diag = diag * self.scale**2
         for Js, est, pos, vmask in filled:
             v = Js * self.scale[est][:, None, :] if scaled else Js
             Ab[pos] = v.ravel() if vmask is None else v[vmask]
-        self.Ab = Ab
-        # Marquardt damping lambda * diag(J^T J) in scaled columns
-        self.scaled_diag = diag * self.scale**2
-        self._points_eliminated = None
-        self._reduced = None
+        self._Ab = Ab
 
     def eliminate_points(self) -> gtsam.GaussianFactorGraph:
         """Eliminate every point variable from the undamped graph (GTSAM): the remaining graph on the other
@@ -816,9 +876,51 @@ class LinearSystem:
         if set(keys) != rest or len(keys) != len(rest):
             raise ValueError(f"the ordering must hold every estimated variable that is not a point once; "
                              f"got keys {sorted(keys)}, expected {sorted(rest)}")
+        if self.blocks is not None:
+            try:
+                _, _, _, S, rhs = self._block_elimination(0.0)
+            except NotEliminable:
+                pass
+            else:
+                pos = np.concatenate([self.blocks.rest_off[k] + np.arange(st.dims[k]) for k in keys])
+                return S[np.ix_(pos, pos)], rhs[pos]
         H, eta = self.eliminate_points().hessian(ordering)
         self._reduced = (keys, H, eta)
         return H, eta
+
+    def _block_elimination(self, lam: float):
+        """The points eliminated in numpy (:meth:`theograph.schur.PointBlocks.eliminate`) from the system
+        damped by ``lam * diag(J^T J)``; the undamped one is kept."""
+        if lam == 0.0 and self._elimination is not None:
+            return self._elimination
+        pb = self.blocks
+        Hpp, Hpr, Hrr = self._H
+        if lam > 0:
+            d = self.scaled_diag
+            damp = lam * np.maximum(d, 1e-12 * max(float(np.max(d, initial=0.0)), 1e-300))
+            Hpp = Hpp + damp[pb.point_est][:, :, None] * np.eye(3)
+            Hrr = Hrr + np.diag(damp[pb.rest_est])
+        out = pb.eliminate(Hpp, Hpr, Hrr, *self._b)
+        if lam == 0.0:
+            self._elimination = out
+        return out
+
+    def _solve_blocks(self, lam: float) -> np.ndarray:
+        pb = self.blocks
+        Linv, T, y, S, rhs = self._block_elimination(lam)
+        x_r = scipy.linalg.cho_solve((schur_cholesky(S), False), rhs) if pb.n_r else np.zeros(0)
+        x = np.empty(self.structure.n_estimated)
+        x[pb.point_est] = pb.back_substitute(Linv, T, y, x_r)
+        x[pb.rest_est] = x_r
+        return self.unscale(x)
+
+    def block_covariance(self) -> BlockCovariance:
+        """The covariances (scaled columns) from the undamped elimination of the points in numpy; raises
+        :class:`~theograph.schur.NotEliminable` where it cannot be made (the caller asks GTSAM)."""
+        Linv, T, _, S, _ = self._block_elimination(0.0)
+        n_r = self.blocks.n_r
+        C_rr = scipy.linalg.cho_solve((schur_cholesky(S), False), np.eye(n_r)) if n_r else np.zeros((0, 0))
+        return BlockCovariance(self.blocks, Linv, T, C_rr, self.structure.dims)
 
     def _reduced_solution(self) -> gtsam.VectorValues | None:
         """The solution of the kept reduced normal equations, or None where GTSAM's elimination should
@@ -848,6 +950,11 @@ class LinearSystem:
 
     def _solve(self, lam: float) -> np.ndarray:
         st = self.structure
+        if self.blocks is not None:
+            try:
+                return self._solve_blocks(lam)
+            except NotEliminable:
+                pass  # GTSAM's elimination decides (QR of the factors; it names what is indeterminate)
         if not st.point_ordering.size():
             return self.unscale(self.emitted(lam).optimize(st.ordering).vector())
         rest = None

@@ -201,7 +201,9 @@ def prepare(problem: Problem) -> None:
     later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
     optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
-    problem.linear_system(problem.evaluate(jacobians=True, robust=False)).emitted(0.0)
+    system = problem.linear_system(problem.evaluate(jacobians=True, robust=False))
+    if system.blocks is None:
+        system.emitted(0.0)  # where the points are eliminated in numpy, GTSAM gets no factors
     for f in problem.families:
         f.labels()  # made once per family
 
@@ -321,10 +323,8 @@ def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", u
     evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True)
     cov = Covariances.from_system(problem, system if system is not None else problem.linear_system(evaluated))
     out = {}
-    for v in problem.variables:
-        if v.dim == 0 or (which == "parameters" and v.kind == "point"):
-            continue
-        c = cov.marginal(v.key)
+    wanted = [v for v in problem.variables if v.dim and not (which == "parameters" and v.kind == "point")]
+    for v, c in zip(wanted, cov.marginals([v.key for v in wanted])):
         if undetermined:
             bad = [i for i, lab in enumerate(v.estimated_labels()) if lab in undetermined]
             if bad:

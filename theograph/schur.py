@@ -1,0 +1,325 @@
+"""The points eliminated in numpy: each point's 3x3 information block, Schur complement onto the instrument.
+
+In a photogrammetric network every observation touches at most one point (images, sightings, distances
+from a station, control priors), and each point only through its own observations.  The normal equations
+``H x = b`` (whitened, column-scaled) are then arrow-shaped: 3x3 blocks ``H_pp`` on the points' diagonal,
+the instrument parameters ``r`` (stations, mounts, cameras, readings, vectors; ``n_r`` columns) dense, and
+``H_pr`` coupling each point to the few instrument columns its observations touch.  With
+``H_pp = L_p L_p^T`` and ``T_p = L_p^-1 H_pr(p)`` (3, U),
+
+    S = H_rr - sum_p T_p^T T_p,          S x_r = b_r - sum_p T_p^T L_p^-1 b_p,
+    x_p = L_p^-T (L_p^-1 b_p - T_p x_r),
+
+and the covariances follow from ``C_rr = S^-1``: ``C_pp = L_p^-T (I + T_p C_rr T_p^T) L_p^-1``,
+``C_pr = -L_p^-T T_p C_rr`` and ``C_pq = L_p^-T T_p C_rr T_q^T L_q^-1`` for two points.  Everything is
+evaluated for all points at once (numpy, per chunk), the instrument part densely (LAPACK), so the cost per
+observation does not grow with the problem.
+
+:func:`point_blocks` returns None where the shape does not hold (an observation touching two points, a
+point partly estimated, GTSAM factors, more instrument columns than :data:`MAX_REST`); the
+:class:`~theograph.graph.LinearSystem` then uses GTSAM's elimination, as it also does where a block is not
+positive definite or ``S`` is conditioned worse than :data:`RCOND_MIN` (:class:`NotEliminable`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from theograph.blas import single_threaded
+
+MAX_REST = 3000  # instrument columns beyond this: S would be too large to factorise densely
+RCOND_MIN = 1e-8  # below, a Cholesky factor of S keeps fewer digits than GTSAM's QR of the Jacobian factors
+_ROWS = 65536  # observations assembled at once (bounds the (rows, W, W) temporaries)
+_ELEMENTS = 4_000_000  # elements of a dense (3 * points, columns) block built at once
+
+
+class NotEliminable(Exception):
+    """The points cannot be eliminated in numpy here (a block not positive definite, S ill conditioned):
+    the caller eliminates with GTSAM instead, which also names what is indeterminate."""
+
+
+class PointBlocks:
+    """Where every whitened Jacobian entry goes in the point blocks (fixed for a structure and the shapes
+    of an evaluation).
+
+    ``point_est`` (n_p, 3) and ``rest_est`` (n_r,): positions in the estimate vector of the points' and
+    the instrument's columns; ``cols`` (n_p, U): the instrument columns each point is coupled to, padded
+    with the dummy column ``n_r``.  Per family: the point of every row (M,) (-1: none), the slots that hold
+    points, and per instrument slot the Jacobian columns to take and the instrument column they fill."""
+
+    def __init__(self, st, evaluated, pnum, rest_off, n_r):
+        vs = st.problem.variables
+        dims = st.dims
+        self.n_p = int(np.count_nonzero(pnum >= 0))
+        self.n_r = n_r
+        self.pnum, self.rest_off = pnum, rest_off  # per variable: point number, first instrument column
+        self.point_est = st.components(np.flatnonzero(pnum >= 0)).reshape(self.n_p, 3)
+        self.rest_est = st.components(np.flatnonzero(rest_off >= 0))
+        mask_id = {}
+        var_mask = np.full(len(vs), -1)
+        for k in np.flatnonzero(rest_off >= 0):
+            var_mask[k] = mask_id.setdefault(vs[k].mask.tobytes(), len(mask_id))
+        masks = {i: np.flatnonzero(np.frombuffer(b, bool)) for b, i in mask_id.items()}
+        self.families = []
+        for _, lin, _ in evaluated:
+            M = lin.residual.shape[0]
+            pt = np.full(M, -1)
+            pslots, rslots = [], []
+            for s, (idx, J) in enumerate(lin.slots):
+                idx = np.asarray(idx, int)
+                k = np.where(idx >= 0, idx, 0)
+                active = (idx >= 0) & (dims[k] > 0)
+                if J is None:
+                    continue  # the family knows no column of this slot is estimated
+                prow = active & (pnum[k] >= 0)
+                if prow.any():
+                    if J.shape[2] != 3 or np.any(pt[prow] >= 0):
+                        raise NotEliminable("an observation touches two points")
+                    pt[prow] = pnum[k[prow]]
+                    pslots.append((s, None if prow.all() else np.flatnonzero(prow)))
+                rrow = active & (rest_off[k] >= 0)
+                if not rrow.any():
+                    continue
+                dmax = int(dims[k[rrow]].max())
+                ids = np.unique(var_mask[k[rrow]])
+                if ids.size == 1 and rrow.all() and masks[int(ids[0])].size == dmax:
+                    rslots.append((s, masks[int(ids[0])], None, rest_off[k][:, None] + np.arange(dmax)))
+                    continue
+                gather = np.zeros((M, dmax), int)
+                valid = np.zeros((M, dmax), bool)
+                rcol = np.full((M, dmax), n_r)
+                for i in ids:
+                    cols = masks[int(i)]
+                    sel = rrow & (var_mask[k] == i)
+                    gather[sel, :cols.size] = cols
+                    valid[sel, :cols.size] = True
+                    rcol[sel, :cols.size] = rest_off[k[sel]][:, None] + np.arange(cols.size)
+                rslots.append((s, gather, valid, rcol))
+            rcol = np.hstack([r[-1] for r in rslots]) if rslots else np.zeros((M, 0), int)
+            self.families.append([pt, pslots, rslots, rcol])
+        # the instrument columns each point is coupled to, and where each row's columns go among them
+        codes = [(f[0][:, None] * (n_r + 1) + f[3])[(f[0] >= 0)[:, None] & (f[3] < n_r)] for f in self.families]
+        pairs = np.unique(np.concatenate(codes)) if codes else np.zeros(0, int)
+        p_of, c_of = pairs // (n_r + 1), pairs % (n_r + 1)
+        first = np.searchsorted(p_of, np.arange(self.n_p))
+        rank = np.arange(pairs.size) - first[p_of]
+        self.U = int(rank.max()) + 1 if pairs.size else 0
+        self.cols = np.full((self.n_p, self.U), n_r)
+        self.cols[p_of, rank] = c_of
+        for f in self.families:
+            pt, rcol = f[0], f[3]
+            pos = np.full(rcol.shape, self.U)  # the padding position, dropped after the scatter
+            at = (pt >= 0)[:, None] & (rcol < n_r)
+            if at.any():
+                pos[at] = rank[np.searchsorted(pairs, (pt[:, None] * (n_r + 1) + rcol)[at])]
+            f.append(pos)
+
+    # ----- one linearisation ---------------------------------------------------------------------
+    def assemble(self, evaluated):
+        """The unscaled normal equations of ``evaluated`` in blocks: ``H_pp`` (n_p, 3, 3), ``g_p`` (n_p, 3),
+        ``H_pr`` (n_p, 3, U), ``H_rr`` (n_r, n_r), ``g_r`` (n_r,), with ``g = J^T r`` of the whitened,
+        weighted rows."""
+        n_p, n_r, U = self.n_p, self.n_r, self.U
+        R = n_r + 1
+        Hpp = np.zeros(n_p * 9)
+        gp = np.zeros(n_p * 3)
+        Hpr = np.zeros(n_p * 3 * (U + 1))
+        Hrr = np.zeros(R * R)
+        gr = np.zeros(R)
+        a3 = np.arange(3)
+        for (pt, pslots, rslots, rcol, pos), (_, lin, w) in zip(self.families, evaluated):
+            M, m = lin.residual.shape
+            weighted = not np.all(w == 1.0)
+            for a in range(0, M, _ROWS):
+                b = min(a + _ROWS, M)
+                rows = slice(a, b)
+                r = lin.residual[rows]
+                sw = np.sqrt(w[rows])[:, None] if weighted else None
+                if weighted:
+                    r = r * sw
+                W = rcol.shape[1]
+                if W:
+                    Jr = np.empty((b - a, m, W))
+                    o = 0
+                    for s, gather, valid, rc in rslots:
+                        J = lin.slots[s][1][rows]
+                        d = rc.shape[1]
+                        if valid is None:
+                            Jr[:, :, o:o + d] = J[:, :, gather]
+                        else:
+                            Jr[:, :, o:o + d] = np.take_along_axis(J, gather[rows, None, :], axis=2) * valid[rows, None, :]
+                        o += d
+                    if weighted:
+                        Jr *= sw[:, :, None]
+                    rc = rcol[rows]
+                    Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
+                                       np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), R * R)
+                    gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
+                if not pslots:
+                    continue
+                p = pt[rows]
+                Jp = np.zeros((b - a, m, 3))
+                for s, prow in pslots:
+                    J = lin.slots[s][1]
+                    if prow is None:
+                        Jp = J[rows]
+                    else:
+                        sel = prow[(prow >= a) & (prow < b)]
+                        Jp[sel - a] = J[sel]
+                if weighted:
+                    Jp = Jp * sw[:, :, None]
+                on = p >= 0
+                if not on.all():
+                    p, Jp, r = p[on], Jp[on], r[on]
+                    if W:
+                        Jr, pr = Jr[on], pos[rows][on]
+                elif W:
+                    pr = pos[rows]
+                Hpp += np.bincount((p[:, None, None] * 9 + a3[:, None] * 3 + a3).ravel(),
+                                   np.einsum("kma,kmb->kab", Jp, Jp).ravel(), n_p * 9)
+                gp += np.bincount((p[:, None] * 3 + a3).ravel(), np.einsum("kma,km->ka", Jp, r).ravel(), n_p * 3)
+                if W:
+                    Hpr += np.bincount(((p[:, None, None] * 3 + a3[:, None]) * (U + 1) + pr[:, None, :]).ravel(),
+                                       np.einsum("kma,kmw->kaw", Jp, Jr).ravel(), n_p * 3 * (U + 1))
+        return (Hpp.reshape(n_p, 3, 3), gp.reshape(n_p, 3), Hpr.reshape(n_p, 3, U + 1)[:, :, :U],
+                Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
+
+    def _chunks(self, width: int):
+        step = max(1, _ELEMENTS // max(1, 3 * width))
+        for a in range(0, self.n_p, step):
+            yield slice(a, min(a + step, self.n_p))
+
+    def eliminate(self, Hpp, Hpr, Hrr, bp, br):
+        """Eliminate the points from ``[H_pp H_pr; H_rp H_rr] x = b`` (scaled, damped as wanted):
+        ``(L_p^-1 (n_p, 3, 3), T_p (n_p, 3, U), L_p^-1 b_p (n_p, 3), S (n_r, n_r), S's right-hand side
+        (n_r,))``.  Raises :class:`NotEliminable` where a point's block is not positive definite."""
+        try:
+            Linv = np.linalg.inv(np.linalg.cholesky(Hpp))
+        except np.linalg.LinAlgError:
+            raise NotEliminable("a point's information block is not positive definite") from None
+        T = Linv @ Hpr
+        y = np.einsum("pab,pb->pa", Linv, bp)
+        S = Hrr.copy()
+        rhs = br.copy()
+        n_r = self.n_r
+        if self.U:
+            rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
+            for sl in self._chunks(n_r):
+                # points coupled to few columns (a chunk of neighbours) make a small dense product
+                u, inv = np.unique(self.cols[sl], return_inverse=True)
+                D = np.zeros((sl.stop - sl.start, 3, u.size))
+                np.put_along_axis(D, np.broadcast_to(inv.reshape(-1, 1, self.U), T[sl].shape), T[sl], axis=2)
+                D = D.reshape(-1, u.size)
+                keep = u < n_r
+                uk = u[keep]
+                D = D[:, keep]
+                S[np.ix_(uk, uk)] -= D.T @ D
+        return Linv, T, y, S, rhs
+
+    def back_substitute(self, Linv, T, y, x_r):
+        """The points' part of the solution (n_p, 3) from the instrument's ``x_r`` (n_r,)."""
+        xg = np.append(x_r, 0.0)[self.cols]
+        return np.einsum("pba,pb->pa", Linv, y - np.einsum("pau,pu->pa", T, xg))
+
+
+def cholesky(S: np.ndarray):
+    """The upper Cholesky factor of ``S`` (n, n) for :func:`scipy.linalg.cho_solve`; raises
+    :class:`NotEliminable` where ``S`` is not positive definite or conditioned worse than
+    :data:`RCOND_MIN`."""
+    with single_threaded():
+        c, info = scipy.linalg.lapack.dpotrf(S, lower=0, clean=1)
+        if info != 0:
+            raise NotEliminable("the reduced system is not positive definite")
+        rcond, info = scipy.linalg.lapack.dpocon(c, float(np.max(np.sum(np.abs(S), axis=0), initial=0.0)))
+        if info != 0 or rcond < RCOND_MIN:
+            raise NotEliminable(f"the reduced system is ill conditioned (rcond {rcond:.3g})")
+    return c
+
+
+def point_blocks(st, evaluated) -> PointBlocks | None:
+    """The point-block layout of ``st`` (a problem's structure) for ``evaluated``, or None where the points
+    cannot be eliminated in numpy (see the module docstring)."""
+    problem = st.problem
+    if problem.has_gtsam_factors:
+        return None
+    dims = st.dims
+    pts = st.is_point & (dims > 0)
+    if not pts.any() or np.any(dims[pts] != 3):
+        return None
+    rest = ~st.is_point & (dims > 0)
+    n_r = int(dims[rest].sum())
+    if n_r > MAX_REST:
+        return None
+    pnum = np.full(dims.size, -1)
+    pnum[pts] = np.arange(int(pts.sum()))
+    rest_off = np.full(dims.size, -1)
+    rest_off[rest] = np.cumsum(dims[rest]) - dims[rest]
+    try:
+        return PointBlocks(st, evaluated, pnum, rest_off, n_r)
+    except NotEliminable:
+        return None
+
+
+class BlockCovariance:
+    """Covariances (scaled columns) of a system whose points were eliminated in numpy: ``C_rr`` (n_r, n_r)
+    dense and, per point, ``L_p^-1`` and ``T_p`` (see the module docstring)."""
+
+    def __init__(self, blocks: PointBlocks, Linv, T, C_rr, dims):
+        self.blocks = blocks
+        self.Linv, self.T = Linv, T
+        self.C = np.zeros((blocks.n_r + 1, blocks.n_r + 1))  # the dummy column's covariance is 0
+        self.C[:-1, :-1] = C_rr
+        self.pnum = blocks.pnum
+        self.dims = dims
+
+    def _rest_cols(self, key: int) -> np.ndarray:
+        return self.blocks.rest_off[key] + np.arange(self.dims[key])
+
+    def points(self, p: np.ndarray) -> np.ndarray:
+        """Marginal covariances (len(p), 3, 3) of the points numbered ``p``."""
+        out = np.empty((p.size, 3, 3))
+        U = self.blocks.U
+        step = max(1, _ELEMENTS // max(1, U * U))
+        for a in range(0, p.size, step):
+            q = p[a:a + step]
+            cols = self.blocks.cols[q]
+            Cg = self.C[cols[:, :, None], cols[:, None, :]]
+            T = self.T[q]
+            inner = np.einsum("pau,puv,pbv->pab", T, Cg, T, optimize=True) + np.eye(3)
+            out[a:a + step] = np.einsum("pca,pcd,pdb->pab", self.Linv[q], inner, self.Linv[q], optimize=True)
+        return out
+
+    def marginal(self, key: int) -> np.ndarray:
+        p = self.pnum[key]
+        if p >= 0:
+            return self.points(np.array([p]))[0]
+        c = self._rest_cols(key)
+        return self.C[np.ix_(c, c)]
+
+    def joint(self, keys) -> np.ndarray:
+        """The joint covariance over the estimated components of ``keys``, in that order."""
+        n_r = self.blocks.n_r
+        rows, own = [], []
+        for k in keys:
+            p = self.pnum[int(k)]
+            if p >= 0:
+                A = np.zeros((3, n_r + 1))
+                # x_p = L^-T (y - T x_r): its dependence on x_r is -L^-T T
+                np.add.at(A.T, self.blocks.cols[p], -(self.Linv[p].T @ self.T[p]).T)
+                rows.append(A)
+                own.append((p, 3))
+            else:
+                c = self._rest_cols(int(k))
+                A = np.zeros((c.size, n_r + 1))
+                A[np.arange(c.size), c] = 1.0
+                rows.append(A)
+                own.append((-1, c.size))
+        A = np.vstack(rows) if rows else np.zeros((0, n_r + 1))
+        out = A @ self.C @ A.T
+        o = 0
+        for p, d in own:
+            if p >= 0:
+                out[o:o + 3, o:o + 3] += self.Linv[p].T @ self.Linv[p]
+            o += d
+        return out
