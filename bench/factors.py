@@ -26,12 +26,18 @@ alternating) of their ratio: the machine's speed drifts by up to 2x over seconds
 virtual machine), and a pair's two runs see nearly the same speed, where the best runs of the two sides may
 come from different moments.
 
-Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5]``.
+The peak memory of each side (build, solve and covariances) is measured in a process of its own
+(``--no-memory`` skips it); ``--plot FILE.svg`` draws the microseconds per observation against the size
+for both sides.  The 1e6 size takes minutes: ``--sizes 1000 10000 100000 1000000 --repeat 1``.
+
+Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5] [--plot scaling.svg]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import resource
 import time
 
 import gtsam
@@ -172,7 +178,7 @@ def _gtsam(net, st0, pts0, prior):
 def run(size: int, repeat: int = 1):
     """``repeat`` pairs of runs, interleaved, the side that runs first alternating (so that neither always
     runs on what the other left in the caches).  Returns the best times of each side and, per quantity
-    (solve, covariance, build + solve), the median of the pairs' ratios."""
+    (build, solve, covariance, build + solve, all three), the median of the pairs' ratios."""
     net = ring_network(size, seed=size)
     st0, pts0, prior = perturbed(net)
     # One untimed pair first: the first run in a process pays one-time costs (imports done on first use,
@@ -193,33 +199,85 @@ def run(size: int, repeat: int = 1):
         return (min(x[0] for x in r), min(x[1] for x in r), min(x[2] for x in r), r[-1][3], r[-1][4])
 
     ratios = {q: float(np.median([f(o) / f(g) for o, g in runs]))
-              for q, f in (("solve", lambda x: x[1]), ("cov", lambda x: x[2]), ("build+solve", lambda x: x[0] + x[1]))}
+              for q, f in (("build", lambda x: x[0]), ("solve", lambda x: x[1]), ("cov", lambda x: x[2]),
+                           ("build+solve", lambda x: x[0] + x[1]), ("total", lambda x: x[0] + x[1] + x[2]))}
     return best(0), best(1), ratios
+
+
+def _peak_of(side: str, size: int) -> float:
+    """In a fresh process: build, solve and compute the covariances of one side; its peak resident memory
+    (MB).  A side that runs out of memory is reported as NaN."""
+    net = ring_network(size, seed=size)
+    (_ours if side == "ours" else _gtsam)(net, *perturbed(net))
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
+
+
+def peak_memory(size: int) -> dict[str, float]:
+    """Peak memory (MB) of each side at ``size`` observations, each in a process of its own (spawned: it
+    inherits none of this process's memory)."""
+    out = {}
+    ctx = multiprocessing.get_context("spawn")
+    for side in ("ours", "gtsam"):
+        with ctx.Pool(1) as pool:
+            try:
+                out[side] = pool.apply(_peak_of, (side, size))
+            except (MemoryError, multiprocessing.pool.MaybeEncodingError):
+                out[side] = float("nan")
+    return out
+
+
+def scaling_svg(rows) -> str:
+    """SVG text: microseconds per observation (build, solve, covariance) against the number of
+    observations, both sides (``rows`` as :func:`main` returns them)."""
+    from theograph.report.plotting import Axes, Series, figure_svg
+
+    n = np.array([r[0] for r in rows], float)
+    panels = []
+    for q, title in ((0, "build"), (1, "solve"), (2, "covariance")):
+        ours = np.array([1e6 * r[1][q] / r[0] for r in rows])
+        theirs = np.array([1e6 * r[2][q] / r[0] for r in rows])
+        panels.append(Axes([Series(n, ours, "theograph"), Series(n, theirs, "GTSAM C++ (GenericProjectionFactorCal3DS2, LM)",
+                                                                 dash="5,3")],
+                           title=title, xlabel="observations", ylabel="CPU us per observation", log_x=True))
+    return figure_svg(panels, ncols=3, panel_width=300, title="bench.factors: cost per observation")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000],
+                    help="numbers of observations, one problem each (default 1000 10000 100000; 1000000 takes "
+                         "minutes)")
     ap.add_argument("--repeat", type=int, default=5, help="interleaved pairs of runs (default 5)")
+    ap.add_argument("--no-memory", action="store_true", help="skip the peak memory of each side")
+    ap.add_argument("--plot", metavar="FILE.svg", help="write the scaling plot (us per observation) there")
     args = ap.parse_args(argv)
-    print(f"{'obs':>8} | {'build: ours':>11} {'GTSAM':>6} | {'solve: ours':>11} {'GTSAM':>6} {'ratio':>5} | "
-          f"{'cov: ours':>9} {'GTSAM':>6} {'ratio':>5} | {'build+solve':>11} | iterations, final cost (ours / GTSAM)")
-    print(f"{'':>8} | {'us/obs':>11} {'':>6} | {'us/obs':>11}")
+    print("CPU us per observation (best of the pairs) and ratios theograph / GTSAM (median of the pairs' ratios)")
+    print(f"{'obs':>8} | {'build':>13} {'solve':>13} {'cov':>13} | {'ratio: build':>12} {'solve':>5} {'cov':>5} "
+          f"{'b+s':>5} {'total':>5} | {'peak MB':>11} | iterations")
+    print(f"{'':>8} | {'ours / GTSAM':>13} {'ours / GTSAM':>13} {'ours / GTSAM':>13} | {'':>12} {'':>5} {'':>5} "
+          f"{'':>5} {'':>5} | {'ours / GTSAM':>11} |")
     rows = []
     for n in args.sizes:
         ours, theirs, ratio = run(n, args.repeat)
-        rows.append((n, ours, theirs, ratio))
-        us = [1e6 * v / n for v in ours[:3]] + [1e6 * v / n for v in theirs[:3]]
-        print(f"{n:>8} | {us[0]:>11.1f} {us[3]:>6.1f} | {us[1]:>11.1f} {us[4]:>6.1f} {ratio['solve']:>5.2f} | "
-              f"{us[2]:>9.1f} {us[5]:>6.1f} {ratio['cov']:>5.2f} | "
-              f"{ratio['build+solve']:>11.2f} | {ours[3]} / {theirs[3]}, "
-              f"{ours[4]:.6g} / {theirs[4]:.6g}", flush=True)
+        peak = {"ours": float("nan"), "gtsam": float("nan")} if args.no_memory else peak_memory(n)
+        rows.append((n, ours, theirs, ratio, peak))
+        us = [f"{1e6 * a / n:.1f} / {1e6 * b / n:.1f}" for a, b in zip(ours[:3], theirs[:3])]
+        print(f"{n:>8} | {us[0]:>13} {us[1]:>13} {us[2]:>13} | {ratio['build']:>12.2f} {ratio['solve']:>5.2f} "
+              f"{ratio['cov']:>5.2f} {ratio['build+solve']:>5.2f} {ratio['total']:>5.2f} | "
+              f"{peak['ours']:>5.0f} / {peak['gtsam']:<5.0f}| {ours[3]} / {theirs[3]} "
+              f"(final cost {ours[4]:.9g} / {theirs[4]:.9g})", flush=True)
     if len(rows) > 1:
-        first, last = rows[0], rows[-1]
+        # the growth from 1e4 (or the smallest size above) to the largest: 1e3 carries the fixed costs
+        first = next((r for r in rows if r[0] >= 10000 and r is not rows[-1]), rows[0])
+        last = rows[-1]
         best = (last[1][1] / last[0]) / (first[1][1] / first[0])
         paired = growth(first[0], last[0], args.repeat)
         print(f"theograph solve cost per observation at {last[0]} vs {first[0]}: x{paired:.2f} "
               f"(median of {args.repeat} pairs of solves; the rows' best times give x{best:.2f})")
+    if args.plot:
+        from theograph.report.plotting import save_svg
+
+        print(f"wrote {save_svg(scaling_svg(rows), args.plot)}")
     return rows
 
 

@@ -2,6 +2,8 @@
 cost, and the table's ratios are the medians of the pairs' (no timing targets here: those are the
 benchmark's)."""
 
+import xml.etree.ElementTree as ET
+
 import numpy as np
 import pytest
 from scripts import BENCH, load_script
@@ -11,13 +13,17 @@ def _bench():
     return load_script(BENCH / "factors.py", "bench_factors")
 
 
-def test_both_pipelines_reach_the_same_cost(capsys):
-    rows = _bench().main(["--sizes", "400", "--repeat", "2"])
-    (n, ours, theirs, ratio), = rows
+def test_both_pipelines_reach_the_same_cost(capsys, tmp_path):
+    rows = _bench().main(["--sizes", "300", "400", "--repeat", "2", "--no-memory", "--plot", str(tmp_path / "s.svg")])
+    (n, ours, theirs, ratio, peak) = rows[1]
     assert n == 400
     assert ours[4] == pytest.approx(theirs[4], rel=1e-9)  # final costs
     assert 1 <= ours[3] <= 10 and 1 <= theirs[3] <= 10  # iterations
+    assert set(ratio) == {"build", "solve", "cov", "build+solve", "total"}
     assert "400 |" in capsys.readouterr().out
+    svg = ET.parse(tmp_path / "s.svg").getroot()
+    assert [t.text for t in svg.iter("{http://www.w3.org/2000/svg}text") if t.text in ("build", "solve", "covariance")] \
+        == ["build", "solve", "covariance"]
 
 
 def test_ratios_are_the_median_of_the_pairs(monkeypatch):
@@ -36,6 +42,8 @@ def test_ratios_are_the_median_of_the_pairs(monkeypatch):
     assert ratio["solve"] == 1.5
     assert ratio["cov"] == 1.5  # 3/1, 3/2, 3/3
     assert ratio["build+solve"] == pytest.approx(np.median([3 / 2, 4 / 3, 5 / 5]))
+    assert ratio["build"] == 1.0
+    assert ratio["total"] == pytest.approx(np.median([6 / 3, 7 / 5, 8 / 8]))
 
 
 def test_growth_is_the_median_of_adjacent_solves(monkeypatch):

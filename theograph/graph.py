@@ -238,7 +238,29 @@ class Problem:
         p = np.asarray(p_world, float)
         if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] != len(names):
             raise InputError(f"expected ({len(names)}, 3) point coordinates, got {p.shape}")
-        return [self.add_point(n, x, fixed) for n, x in zip(names, p)]
+        names = list(names)
+        self._check_mutable(f"add the points {names[:3]!r}...")
+        bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
+        if bad.size:
+            raise InputError(f"point {names[bad[0]]!r} has non-finite values: {p[bad[0]].tolist()}")
+        if len(set(names)) != len(names) or not self.by_name.keys().isdisjoint(names):
+            seen = set(self.by_name)
+            for n in names:
+                if n in seen:
+                    raise InputError(f"a variable named {n!r} exists already")
+                seen.add(n)
+        # the variables made at once (the points are most of a large problem's variables)
+        mask = np.full(3, not fixed)
+        base, offset, units = len(self.variables), self._size, ("m", "m", "m")
+        new = [Variable(base + i, n, "point", (f"{n}.x", f"{n}.y", f"{n}.z"), units, mask.copy(), None, None,
+                        offset + 3 * i) for i, n in enumerate(names)]
+        self.variables.extend(new)
+        self.by_name.update(zip(names, new))
+        self._chunks.append(p.reshape(-1).copy())
+        self._size += p.size
+        self._full = None
+        self._structure = None
+        return new
 
     def add_readings(self, name: str, a_rad: float, e_rad: float) -> Variable:
         """Encoder readings of one image as a variable (errors in variables); pair with a prior family."""

@@ -23,6 +23,8 @@ positive definite or ``S`` is conditioned worse than :data:`RCOND_MIN` (:class:`
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg
 
@@ -32,6 +34,26 @@ MAX_REST = 3000  # instrument columns beyond this: S would be too large to facto
 RCOND_MIN = 1e-8  # below, a Cholesky factor of S keeps fewer digits than GTSAM's QR of the Jacobian factors
 _ROWS = 65536  # observations assembled at once (bounds the (rows, W, W) temporaries)
 _ELEMENTS = 4_000_000  # elements of a dense (3 * points, columns) block built at once
+
+
+def _unique(a: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of the integers ``a`` (n,), by a sort (numpy's hashing unique is several
+    times slower on a million integers)."""
+    a = np.sort(a)
+    return a[np.concatenate([[True], a[1:] != a[:-1]])] if a.size else a
+
+
+def _one_blas_thread(method):
+    """Run ``method`` with BLAS on one thread: its products are many small or thin ones, on which
+    OpenBLAS's threads cost far more than they save (a (3 n_p, n_r) Gram product took 30x the CPU time
+    threaded, on a shared 2-core machine)."""
+
+    @functools.wraps(method)
+    def run(*args, **kwargs):
+        with single_threaded():
+            return method(*args, **kwargs)
+
+    return run
 
 
 class NotEliminable(Exception):
@@ -82,7 +104,7 @@ class PointBlocks:
                 if not rrow.any():
                     continue
                 dmax = int(dims[k[rrow]].max())
-                ids = np.unique(var_mask[k[rrow]])
+                ids = np.flatnonzero(np.bincount(var_mask[k[rrow]], minlength=len(masks)))
                 if ids.size == 1 and rrow.all() and masks[int(ids[0])].size == dmax:
                     rslots.append((s, masks[int(ids[0])], None, rest_off[k][:, None] + np.arange(dmax)))
                     continue
@@ -100,7 +122,7 @@ class PointBlocks:
             self.families.append([pt, pslots, rslots, rcol])
         # the instrument columns each point is coupled to, and where each row's columns go among them
         codes = [(f[0][:, None] * (n_r + 1) + f[3])[(f[0] >= 0)[:, None] & (f[3] < n_r)] for f in self.families]
-        pairs = np.unique(np.concatenate(codes)) if codes else np.zeros(0, int)
+        pairs = _unique(np.concatenate(codes)) if codes else np.zeros(0, int)
         p_of, c_of = pairs // (n_r + 1), pairs % (n_r + 1)
         first = np.searchsorted(p_of, np.arange(self.n_p))
         rank = np.arange(pairs.size) - first[p_of]
@@ -116,6 +138,7 @@ class PointBlocks:
             f.append(pos)
 
     # ----- one linearisation ---------------------------------------------------------------------
+    @_one_blas_thread
     def assemble(self, evaluated):
         """The unscaled normal equations of ``evaluated`` in blocks: ``H_pp`` (n_p, 3, 3), ``g_p`` (n_p, 3),
         ``H_pr`` (n_p, 3, U), ``H_rr`` (n_r, n_r), ``g_r`` (n_r,), with ``g = J^T r`` of the whitened,
@@ -190,6 +213,7 @@ class PointBlocks:
         for a in range(0, self.n_p, step):
             yield slice(a, min(a + step, self.n_p))
 
+    @_one_blas_thread
     def eliminate(self, Hpp, Hpr, Hrr, bp, br):
         """Eliminate the points from ``[H_pp H_pr; H_rp H_rr] x = b`` (scaled, damped as wanted):
         ``(L_p^-1 (n_p, 3, 3), T_p (n_p, 3, U), L_p^-1 b_p (n_p, 3), S (n_r, n_r), S's right-hand side
@@ -207,9 +231,10 @@ class PointBlocks:
             rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
             for sl in self._chunks(n_r):
                 # points coupled to few columns (a chunk of neighbours) make a small dense product
-                u, inv = np.unique(self.cols[sl], return_inverse=True)
+                u = _unique(self.cols[sl].ravel())
+                inv = np.searchsorted(u, self.cols[sl])
                 D = np.zeros((sl.stop - sl.start, 3, u.size))
-                np.put_along_axis(D, np.broadcast_to(inv.reshape(-1, 1, self.U), T[sl].shape), T[sl], axis=2)
+                np.put_along_axis(D, np.broadcast_to(inv[:, None, :], T[sl].shape), T[sl], axis=2)
                 D = D.reshape(-1, u.size)
                 keep = u < n_r
                 uk = u[keep]
@@ -276,6 +301,7 @@ class BlockCovariance:
     def _rest_cols(self, key: int) -> np.ndarray:
         return self.blocks.rest_off[key] + np.arange(self.dims[key])
 
+    @_one_blas_thread
     def points(self, p: np.ndarray) -> np.ndarray:
         """Marginal covariances (len(p), 3, 3) of the points numbered ``p``."""
         out = np.empty((p.size, 3, 3))
@@ -297,6 +323,7 @@ class BlockCovariance:
         c = self._rest_cols(key)
         return self.C[np.ix_(c, c)]
 
+    @_one_blas_thread
     def joint(self, keys) -> np.ndarray:
         """The joint covariance over the estimated components of ``keys``, in that order."""
         n_r = self.blocks.n_r

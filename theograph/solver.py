@@ -197,13 +197,14 @@ def _with_parameter_priors(problem: Problem) -> None:
 
 def prepare(problem: Problem) -> None:
     """Build now what the first solve would otherwise build: the families' variable indices and
-    observation labels, the problem's structure, and the GTSAM factors of its linear system, which every
-    later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
+    observation labels, the problem's structure, and where the points are eliminated in numpy their block
+    layout (:mod:`theograph.schur`), else the GTSAM factors of its linear system, which every later
+    linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
     optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
-    system = problem.linear_system(problem.evaluate(jacobians=True, robust=False))
-    if system.blocks is None:
-        system.emitted(0.0)  # where the points are eliminated in numpy, GTSAM gets no factors
+    evaluated = problem.evaluate(jacobians=True, robust=False)
+    if problem.structure.point_blocks(evaluated) is None:  # else the points are eliminated in numpy
+        problem.linear_system(evaluated).emitted(0.0)
     for f in problem.families:
         f.labels()  # made once per family
 
