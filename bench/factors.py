@@ -36,6 +36,7 @@ Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5] [--plot 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing
 import resource
 import time
@@ -209,7 +210,13 @@ def _peak_of(side: str, size: int) -> float:
     (MB).  A side that runs out of memory is reported as NaN."""
     net = ring_network(size, seed=size)
     (_ours if side == "ours" else _gtsam)(net, *perturbed(net))
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
+    # The process's own high-water mark (Linux): getrusage's ru_maxrss keeps the parent's across the
+    # spawn's fork and exec, so a child of a large parent would report the parent's peak.
+    with contextlib.suppress(OSError), open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0  # kB
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
 
 
 def peak_memory(size: int) -> dict[str, float]:

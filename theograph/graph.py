@@ -803,6 +803,12 @@ class LinearSystem:
         self._H = (Hpp * sp[:, :, None] * sp[:, None, :], Hpr * sp[:, :, None] * np.append(sr, 0.0)[pb.cols][:, None, :],
                    Hrr * sr[:, None] * sr[None, :])
         self._b = (-gp * sp, -gr * sr)  # GTSAM's right-hand side: minus the scaled gradient
+        self._Hpp = Hpp
+
+    def point_information(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the points are eliminated in numpy: the points' keys (P,) and their unscaled 3x3
+        information blocks (P, 3, 3), as :func:`theograph.observability.point_information` gives them."""
+        return np.flatnonzero(self.blocks.pnum >= 0), self._Hpp
 
     @property
     def layout(self) -> _Layout:

@@ -303,9 +303,11 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     st = problem.structure
     fams = [(f, l, w) for f, l, w in evaluated if not (exclude_parameter_priors and f.name == "parameter priors")]
     findings = []
-    # 1. points
+    if system is None or exclude_parameter_priors:
+        system = problem.linear_system(fams)
+    # 1. points (their blocks are the system's where it eliminates them in numpy)
     bad_points = []
-    keys, blocks = point_information(problem, fams)
+    keys, blocks = system.point_information() if system.blocks is not None else point_information(problem, fams)
     for i in np.flatnonzero(unfixed_points(blocks)):
         v = problem.variables[keys[i]]
         bad_points.append(int(keys[i]))
@@ -316,8 +318,6 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
     active = st.dims > 0
     point_keys = np.flatnonzero(st.is_point & active).tolist()
     rest_keys = np.flatnonzero(~st.is_point & active).tolist()
-    if system is None or exclude_parameter_priors:
-        system = problem.linear_system(fams)
 
     # the system is column-scaled (the elimination is better conditioned): physical = scale * scaled
     def unscale(H, keys):
