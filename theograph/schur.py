@@ -76,6 +76,7 @@ class PointBlocks:
         self.n_p = int(np.count_nonzero(pnum >= 0))
         self.n_r = n_r
         self.pnum, self.rest_off = pnum, rest_off  # per variable: point number, first instrument column
+        self._chunk_cols = None
         self.point_est = st.components(np.flatnonzero(pnum >= 0)).reshape(self.n_p, 3)
         self.rest_est = st.components(np.flatnonzero(rest_off >= 0))
         mask_id = {}
@@ -208,10 +209,19 @@ class PointBlocks:
         return (Hpp.reshape(n_p, 3, 3), gp.reshape(n_p, 3), Hpr.reshape(n_p, 3, U + 1)[:, :, :U],
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
 
-    def _chunks(self, width: int):
-        step = max(1, _ELEMENTS // max(1, 3 * width))
-        for a in range(0, self.n_p, step):
-            yield slice(a, min(a + step, self.n_p))
+    def _chunk_columns(self) -> list:
+        """Chunks of points for the Schur complement's product, made once: (points (slice), each point's
+        columns' positions among the chunk's (c, U), the chunk's instrument columns (u,)).  Points
+        coupled to few columns (a chunk of neighbours) make a small dense product."""
+        if self._chunk_cols is None:
+            self._chunk_cols = []
+            step = max(1, _ELEMENTS // max(1, 3 * self.n_r))
+            for a in range(0, self.n_p, step):
+                sl = slice(a, min(a + step, self.n_p))
+                u = _unique(self.cols[sl].ravel())
+                uk = u[u < self.n_r]
+                self._chunk_cols.append((sl, np.searchsorted(uk, self.cols[sl]), uk))  # padding -> uk.size
+        return self._chunk_cols
 
     @_one_blas_thread
     def eliminate(self, Hpp, Hpr, Hrr, bp, br):
@@ -229,16 +239,10 @@ class PointBlocks:
         n_r = self.n_r
         if self.U:
             rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
-            for sl in self._chunks(n_r):
-                # points coupled to few columns (a chunk of neighbours) make a small dense product
-                u = _unique(self.cols[sl].ravel())
-                inv = np.searchsorted(u, self.cols[sl])
-                D = np.zeros((sl.stop - sl.start, 3, u.size))
+            for sl, inv, uk in self._chunk_columns():
+                D = np.zeros((sl.stop - sl.start, 3, uk.size + 1))  # the last column: the padding's
                 np.put_along_axis(D, np.broadcast_to(inv[:, None, :], T[sl].shape), T[sl], axis=2)
-                D = D.reshape(-1, u.size)
-                keep = u < n_r
-                uk = u[keep]
-                D = D[:, keep]
+                D = D.reshape(-1, uk.size + 1)[:, :-1]
                 S[np.ix_(uk, uk)] -= D.T @ D
         return Linv, T, y, S, rhs
 
