@@ -43,7 +43,6 @@ class Covariances:
         ordering)."""
         from theograph.errors import IndeterminateError
         from theograph.graph import gtsam_errors
-
         from theograph.schur import NotEliminable
 
         st = problem.structure

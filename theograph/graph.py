@@ -24,8 +24,6 @@ import scipy.linalg
 from theograph.blas import single_threaded
 from theograph.errors import GeometryError, IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
-from theograph.schur import BlockCovariance, NotEliminable, point_blocks
-from theograph.schur import cholesky as schur_cholesky
 from theograph.model.parameters import (
     MOUNT_PARAMETERS,
     STATION_PARAMETERS,
@@ -35,6 +33,8 @@ from theograph.model.parameters import (
     mount_name,
     split_theodolite_camera,
 )
+from theograph.schur import BlockCovariance, NotEliminable, point_blocks
+from theograph.schur import cholesky as schur_cholesky
 
 # the order in which GTSAM eliminates the variables of each kind: points first, shared parameters last
 KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "station": 3, "mount": 4, "camera": 5}
