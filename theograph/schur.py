@@ -33,6 +33,7 @@ from theograph.blas import single_threaded
 MAX_REST = 3000  # instrument columns beyond this: S would be too large to factorise densely
 RCOND_MIN = 1e-8  # below, a Cholesky factor of S keeps fewer digits than GTSAM's QR of the Jacobian factors
 _ROWS = 65536  # observations assembled at once (bounds the (rows, W, W) temporaries)
+MAX_GROUPS = 64  # sets of instrument columns per chunk of rows up to which H_rr is made by matrix products
 _ELEMENTS = 4_000_000  # elements of a dense (3 * points, columns) block built at once
 
 
@@ -41,6 +42,34 @@ def _unique(a: np.ndarray) -> np.ndarray:
     times slower on a million integers)."""
     a = np.sort(a)
     return a[np.concatenate([[True], a[1:] != a[:-1]])] if a.size else a
+
+
+def _column_groups(rcol: np.ndarray, n_r: int):
+    """Per chunk of :data:`_ROWS` rows: the rows sorted by the instrument columns they touch (K,), and per
+    set of columns (start, end, columns (W,)), where there are at most :data:`MAX_GROUPS` sets in every
+    chunk, each without a repeated column; else None.  Rows touching the same columns (one station's
+    images) then add to ``H_rr`` by one matrix product per set instead of a scatter per row."""
+    M, W = rcol.shape
+    if not W:
+        return None
+    out = []
+    for a in range(0, M, _ROWS):
+        rc = rcol[a:a + _ROWS]
+        order = np.lexsort(rc.T[::-1])
+        srt = rc[order]
+        starts = np.flatnonzero(np.concatenate([[True], np.any(srt[1:] != srt[:-1], axis=1)]))
+        if starts.size > MAX_GROUPS:
+            return None
+        ends = np.append(starts[1:], srt.shape[0])
+        sets = []
+        for b, e in zip(starts.tolist(), ends.tolist()):
+            cols = srt[b]
+            real = cols[cols < n_r]
+            if np.unique(real).size != real.size:
+                return None
+            sets.append((b, e, cols))
+        out.append((order, sets))
+    return out
 
 
 def _one_blas_thread(method):
@@ -137,6 +166,7 @@ class PointBlocks:
             if at.any():
                 pos[at] = rank[np.searchsorted(pairs, (pt[:, None] * (n_r + 1) + rcol)[at])]
             f.append(pos)
+            f.append(_column_groups(rcol, n_r))
 
     # ----- one linearisation ---------------------------------------------------------------------
     @_one_blas_thread
@@ -152,10 +182,11 @@ class PointBlocks:
         Hrr = np.zeros(R * R)
         gr = np.zeros(R)
         a3 = np.arange(3)
-        for (pt, pslots, rslots, rcol, pos), (_, lin, w) in zip(self.families, evaluated):
+        Hrr2 = Hrr.reshape(R, R)
+        for (pt, pslots, rslots, rcol, pos, groups), (_, lin, w) in zip(self.families, evaluated):
             M, m = lin.residual.shape
             weighted = not np.all(w == 1.0)
-            for a in range(0, M, _ROWS):
+            for c, a in enumerate(range(0, M, _ROWS)):
                 b = min(a + _ROWS, M)
                 rows = slice(a, b)
                 r = lin.residual[rows]
@@ -176,10 +207,18 @@ class PointBlocks:
                         o += d
                     if weighted:
                         Jr *= sw[:, :, None]
-                    rc = rcol[rows]
-                    Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
-                                       np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), R * R)
-                    gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
+                    if groups is not None:
+                        order, sets = groups[c]
+                        Js, rs = Jr[order], r[order]
+                        for g0, g1, cols in sets:
+                            Jg = Js[g0:g1].reshape(-1, W)
+                            Hrr2[np.ix_(cols, cols)] += Jg.T @ Jg
+                            gr[cols] += Jg.T @ rs[g0:g1].ravel()
+                    else:
+                        rc = rcol[rows]
+                        Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
+                                           np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), R * R)
+                        gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
                 if not pslots:
                     continue
                 p = pt[rows]
@@ -210,8 +249,9 @@ class PointBlocks:
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
 
     def _chunk_columns(self) -> list:
-        """Chunks of points for the Schur complement's product, made once: (points (slice), each point's
-        columns' positions among the chunk's (c, U), the chunk's instrument columns (u,)).  Points
+        """Chunks of points for the Schur complement's product, made once: (points (slice), where each
+        entry of their ``T`` goes in the chunk's dense (c, 3, u + 1) block (flat), the chunk's instrument
+        columns (u,)).  Points
         coupled to few columns (a chunk of neighbours) make a small dense product."""
         if self._chunk_cols is None:
             self._chunk_cols = []
@@ -220,7 +260,10 @@ class PointBlocks:
                 sl = slice(a, min(a + step, self.n_p))
                 u = _unique(self.cols[sl].ravel())
                 uk = u[u < self.n_r]
-                self._chunk_cols.append((sl, np.searchsorted(uk, self.cols[sl]), uk))  # padding -> uk.size
+                inv = np.searchsorted(uk, self.cols[sl])  # padding -> uk.size
+                c = sl.stop - sl.start
+                at = ((np.arange(c)[:, None, None] * 3 + np.arange(3)[:, None]) * (uk.size + 1) + inv[:, None, :]).ravel()
+                self._chunk_cols.append((sl, at.astype(np.int32 if at.size and at.max() < 2**31 else np.int64), uk))
         return self._chunk_cols
 
     @_one_blas_thread
@@ -239,9 +282,9 @@ class PointBlocks:
         n_r = self.n_r
         if self.U:
             rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
-            for sl, inv, uk in self._chunk_columns():
-                D = np.zeros((sl.stop - sl.start, 3, uk.size + 1))  # the last column: the padding's
-                np.put_along_axis(D, np.broadcast_to(inv[:, None, :], T[sl].shape), T[sl], axis=2)
+            for sl, at, uk in self._chunk_columns():
+                D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
+                D[at] = T[sl].ravel()
                 D = D.reshape(-1, uk.size + 1)[:, :-1]
                 S[np.ix_(uk, uk)] -= D.T @ D
         return Linv, T, y, S, rhs
