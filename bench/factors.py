@@ -68,12 +68,13 @@ def perturbed(net, seed=1):
 
 def build_theograph(net, st0, pts0, prior):
     prob = Problem()
+    station_names, mount_names = station_parameters().names, mount_parameters().names
     for s in range(len(st0)):
-        ps = station_parameters(dict(zip(station_parameters().names, st0[s])))
-        ps.fix(*ps.names).free(*POSE_PARAMS)
+        ps = station_parameters(dict(zip(station_names, st0[s])))
+        ps.fix(*station_names).free(*POSE_PARAMS)
         prob.add_station(f"S{s}", ps)
-        mt = mount_parameters(dict(zip(mount_parameters().names, net.mounts[s])))
-        prob.add_mount(f"S{s}", "cam", mt.fix(*mt.names))
+        mt = mount_parameters(dict(zip(mount_names, net.mounts[s])))
+        prob.add_mount(f"S{s}", "cam", mt.fix(*mount_names))
     cam = camera_parameters(dict(zip(camera_parameters().names, net.camera)))
     cam.fix(*cam.names)
     prob.add_camera("cam", cam)
