@@ -36,6 +36,12 @@ def ring_problem(n_obs=600, seed=3, station_prior=False):
     return prob
 
 
+@pytest.fixture
+def gtsam_path(monkeypatch):
+    """GTSAM eliminates the points (theograph.schur's numpy elimination is tested in test_schur.py)."""
+    monkeypatch.setattr(graph_module._Structure, "point_blocks", lambda self, evaluated: None)
+
+
 def fresh_step(system, lam):
     return system.unscale(system.graph(lam).optimize(system.structure.ordering).vector())
 
@@ -58,7 +64,7 @@ def test_refilled_factors_give_the_steps_of_fresh_graphs(chunk, monkeypatch):
 
 
 @pytest.mark.parametrize("dense", [False, True])
-def test_first_step_from_the_point_elimination_equals_a_full_solve(dense):
+def test_first_step_from_the_point_elimination_equals_a_full_solve(dense, gtsam_path):
     """From the kept point elimination: GTSAM eliminates the rest, or (dense) the kept reduced normal
     equations, in an order of the caller's (the observability analysis's), are solved by Cholesky."""
     import gtsam
@@ -83,7 +89,7 @@ def test_first_step_from_the_point_elimination_equals_a_full_solve(dense):
     np.testing.assert_allclose(d, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
-def test_badly_conditioned_reduced_equations_are_left_to_gtsam():
+def test_badly_conditioned_reduced_equations_are_left_to_gtsam(gtsam_path):
     """Where the kept normal equations are singular or conditioned worse than 1e8, the dense Cholesky is
     not used: GTSAM eliminates the remaining graph, and the step is still the full solve's."""
     import gtsam
