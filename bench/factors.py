@@ -9,17 +9,19 @@ The same projection problem is built twice from one synthetic ring network (theo
   image (a constant), Cal3DS2 fixed, PriorFactorPoint3; solved by GTSAM's C++ LevenbergMarquardtOptimizer
   with the same elimination ordering as theograph's (points, then stations).
 
-Both start from the same perturbed values and stop on a relative cost decrease of 1e-10.  Printed: CPU
-microseconds per observation (process time, so that other load on the machine does not distort the ratio;
-everything here is single-threaded), best of ``--repeat`` interleaved runs after one untimed pair, of
+Both start from the same perturbed values and stop on a relative cost decrease of 1e-10.  Printed, one row
+per size: CPU microseconds per observation (process time, so that other load on the machine does not
+distort the ratio; everything here runs on one thread), best of ``--repeat`` interleaved runs after one
+untimed pair, of
 
 - the build: GTSAM's NonlinearFactorGraph and Values; theograph's Problem and ``prepare`` (families'
-  indices, structure, GTSAM factor objects), both made before the solve is timed;
-- the converged solve, and its ratio theograph / GTSAM;
-- the covariance of every variable, and its ratio;
-- build + solve, as a ratio;
-- our solve cost per observation at the largest size over that at the smallest, from pairs of solves run
-  one right after the other.
+  indices, structure, the point-block layout), both made before the solve is timed;
+- the converged solve; the covariance of every variable (GTSAM: ``marginalCovariance`` of every point and
+  station from its Bayes tree);
+- the ratios theograph / GTSAM of the build, the solve, the covariance, build + solve and all three;
+- our solve cost per observation at the largest size over that at 1e4 (or the smallest size, if none is
+  as large), from pairs of solves run one right after the other;
+- the peak memory of each side, each in a process of its own.
 
 Each ratio is the median over the interleaved pairs (one side right after the other, which side first
 alternating) of their ratio: the machine's speed drifts by up to 2x over seconds to minutes (a shared
