@@ -4,10 +4,12 @@ Variables are stations, cameras, points, per-image encoder readings and free vec
 parameter vector of which some components are estimated (free or under a prior) and the rest fixed.
 Variable ``i`` has GTSAM key ``i``; only estimated components enter GTSAM.
 
-Per Levenberg-Marquardt iteration, every factor family is evaluated once for all its observations (numpy);
+Per Levenberg-Marquardt iteration, every factor family is evaluated once for all its observations (numpy).
+Where every observation touches at most one point, :class:`LinearSystem` accumulates the points' 3x3 blocks
+and eliminates them in numpy (:mod:`theograph.schur`).  Otherwise, or where that elimination cannot be made,
 the whitened rows are grouped by the variable eliminated first (a point, cut into factors over a few
 neighbours) into ``gtsam.JacobianFactor`` objects of a ``gtsam.GaussianFactorGraph``, which GTSAM orders and
-eliminates.  The factor objects are made once and refilled in place at every linearisation.  No Python code
+eliminates; the factor objects are made once and refilled in place at every linearisation.  No Python code
 runs inside GTSAM's loops, so the cost per observation stays flat as problems grow (docs/solver.md).
 """
 

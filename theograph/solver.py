@@ -1,9 +1,11 @@
 """Levenberg-Marquardt / Gauss-Newton over a :class:`~theograph.graph.Problem`, with covariance.
 
-The loop runs in Python; each iteration evaluates every factor family once (batched numpy), emits one GTSAM
-linear factor graph, adds Marquardt damping ``lambda * diag(J^T J)`` as prior factors per variable, and lets
-GTSAM order and solve it.  Covariances come from GTSAM's multifrontal elimination of the undamped system at
-the solution, with the explicit ordering points -> readings -> stations -> cameras.
+The loop runs in Python; each iteration evaluates every factor family once (batched numpy) into one
+:class:`~theograph.graph.LinearSystem` with Marquardt damping ``lambda * diag(J^T J)``.  Where every
+observation touches at most one point, the points are eliminated in numpy and the instrument parameters
+solved densely (:mod:`theograph.schur`), and the covariances come from that elimination at the solution;
+otherwise GTSAM orders and solves the emitted linear factor graph, and its multifrontal elimination of the
+undamped system (ordering points -> readings -> stations -> cameras) gives the covariances.
 """
 
 from __future__ import annotations
