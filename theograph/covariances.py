@@ -1,6 +1,7 @@
-"""Covariances of a solve: GTSAM's Bayes tree of the linear system at the solution (or, for a small system
-GTSAM refuses, a dense inverse), answering marginal and joint covariance queries in the problem's own units,
-with parameters the solve held reported as undetermined."""
+"""Covariances of a solve: the numpy elimination of the points at the solution (:mod:`theograph.schur`),
+or GTSAM's Bayes tree of the linear system (or, for a small system GTSAM refuses, a dense inverse),
+answering marginal and joint covariance queries in the problem's own units, with parameters the solve held
+reported as undetermined."""
 
 from __future__ import annotations
 
