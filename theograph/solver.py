@@ -1,9 +1,11 @@
 """Levenberg-Marquardt / Gauss-Newton over a :class:`~theograph.graph.Problem`, with covariance.
 
-The loop runs in Python; each iteration evaluates every factor family once (batched numpy), emits one GTSAM
-linear factor graph, adds Marquardt damping ``lambda * diag(J^T J)`` as prior factors per variable, and lets
-GTSAM order and solve it.  Covariances come from GTSAM's multifrontal elimination of the undamped system at
-the solution, with the explicit ordering points -> readings -> stations -> cameras.
+The loop runs in Python; each iteration evaluates every factor family once (batched numpy) into one
+:class:`~theograph.graph.LinearSystem` with Marquardt damping ``lambda * diag(J^T J)``.  Where every
+observation touches at most one point, the points are eliminated in numpy and the instrument parameters
+solved densely (:mod:`theograph.schur`), and the covariances come from that elimination at the solution;
+otherwise GTSAM orders and solves the emitted linear factor graph, and its multifrontal elimination of the
+undamped system (ordering points -> readings -> stations -> cameras) gives the covariances.
 """
 
 from __future__ import annotations
@@ -197,11 +199,14 @@ def _with_parameter_priors(problem: Problem) -> None:
 
 def prepare(problem: Problem) -> None:
     """Build now what the first solve would otherwise build: the families' variable indices and
-    observation labels, the problem's structure, and the GTSAM factors of its linear system, which every
-    later linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
+    observation labels, the problem's structure, and where the points are eliminated in numpy their block
+    layout (:mod:`theograph.schur`), else the GTSAM factors of its linear system, which every later
+    linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
     optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
-    problem.linear_system(problem.evaluate(jacobians=True, robust=False)).emitted(0.0)
+    evaluated = problem.evaluate(jacobians=True, robust=False)
+    if problem.structure.point_blocks(evaluated) is None:  # else the points are eliminated in numpy
+        problem.linear_system(evaluated).emitted(0.0)
     for f in problem.families:
         f.labels()  # made once per family
 
@@ -321,10 +326,8 @@ def marginal_covariances(problem: Problem, evaluated=None, which: str = "all", u
     evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True)
     cov = Covariances.from_system(problem, system if system is not None else problem.linear_system(evaluated))
     out = {}
-    for v in problem.variables:
-        if v.dim == 0 or (which == "parameters" and v.kind == "point"):
-            continue
-        c = cov.marginal(v.key)
+    wanted = [v for v in problem.variables if v.dim and not (which == "parameters" and v.kind == "point")]
+    for v, c in zip(wanted, cov.marginals([v.key for v in wanted])):
         if undetermined:
             bad = [i for i, lab in enumerate(v.estimated_labels()) if lab in undetermined]
             if bad:
