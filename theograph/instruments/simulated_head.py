@@ -1,0 +1,93 @@
+"""A simulated encoder head on a simulated clock: readings of a moving two-axis head, with faults.
+
+Reading k is sampled at ``t0_s + k / rate_hz`` from ``head(t_s (n,)) -> (a_rad (n,), e_rad (n,))`` (the true
+raw readings) plus Gaussian ``sigma_rad`` noise, and delivered (``next_arrival_s``) ``delivery_s`` later.
+Faults, as intervals of sample time: ``gaps`` (readings lost on the line: the sequence number jumps),
+``stalls`` (the driver stalls: readings sampled then are delivered together when the stall ends, none
+lost) and ``offline`` (the device is gone: nothing is sampled).  :attr:`SimulatedHead.log` holds every
+reading with what happened to it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from theograph.errors import InputError
+from theograph.instruments.base import AngleReading, wrap_azimuth, wrap_elevation
+from theograph.instruments.camera import EndOfSource
+
+
+def _in(intervals, t: float):
+    for a, b in intervals:
+        if a <= t < b:
+            return (a, b)
+    return None
+
+
+class SimulatedHead:
+    """Readings of a head following ``head`` at ``rate_hz`` (module docstring); an
+    :class:`~theograph.instruments.base.AngleReader` with ``streaming = True`` and sequence numbers."""
+
+    streaming = True
+
+    def __init__(self, head: Callable, *, rate_hz: float = 200.0, sigma_rad: float = 5e-6, t0_s: float = 0.0,
+                 duration_s: float = 10.0, delivery_s: float = 1e-3, gaps=(), stalls=(), offline=(),
+                 seed: int = 0, name: str = "sim"):
+        if not rate_hz > 0:
+            raise InputError(f"rate_hz must be > 0, got {rate_hz!r}")
+        self.head = head
+        self.rate_hz, self.sigma_rad, self.t0_s, self.duration_s = float(rate_hz), float(sigma_rad), t0_s, duration_s
+        self.delivery_s = float(delivery_s)
+        self.gaps, self.stalls, self.offline = list(gaps), list(stalls), list(offline)
+        self.rng = np.random.default_rng(seed)
+        self.name = name
+        self.log: list[tuple[int, float, str]] = []  # (seq, sample time, 'delivered' | 'lost' | 'offline')
+        self.lost_frames = 0
+        self._k = 0
+        self._next: tuple[float, AngleReading] | None = None
+
+    @property
+    def source(self) -> str:
+        return f"simulated-head:{self.name}"
+
+    def _advance(self):
+        while True:
+            k = self._k
+            t_rel = k / self.rate_hz
+            if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
+                return None
+            self._k += 1
+            t = self.t0_s + t_rel
+            if _in(self.offline, t):
+                self.log.append((k, t, "offline"))
+                continue
+            a, e = self.head(np.array([t]))
+            noise = self.rng.normal(0.0, self.sigma_rad, 2) if self.sigma_rad > 0 else np.zeros(2)
+            if _in(self.gaps, t):
+                self.log.append((k, t, "lost"))
+                continue
+            stall = _in(self.stalls, t)
+            arrival = (stall[1] if stall else t) + self.delivery_s
+            self.log.append((k, t, "delivered"))
+            r = AngleReading(timestamp_s=float(t), a_rad=wrap_azimuth(float(a[0] + noise[0])),
+                             e_rad=wrap_elevation(float(e[0] + noise[1])), source=self.source, seq=k)
+            return arrival, r
+
+    def next_arrival_s(self) -> float:
+        if self._next is None:
+            self._next = self._advance()
+        return math.inf if self._next is None else self._next[0]
+
+    def read(self) -> AngleReading:
+        if self._next is None:
+            self._next = self._advance()
+        if self._next is None:
+            raise EndOfSource(f"{self.source}: the simulated run ended")
+        r, self._next = self._next[1], None
+        return r
+
+    def close(self) -> None:
+        self._next = None
