@@ -420,6 +420,28 @@ def _kernel(st: IntersectionStation) -> _Kernel:
     return cached[1]
 
 
+def line_of_sight(station: IntersectionStation, a_rad, e_rad, uv_px, p_world):
+    """One station's lines of sight and their sensitivities, for single-ray use (a tracker's epochs seen by
+    one station).  ``a_rad``, ``e_rad`` (n,) raw readings, ``uv_px`` (n, 2) image points (ignored for a
+    theodolite), ``p_world`` (n, 3) m a point near the target (where the Jacobians are evaluated).
+
+    Returns ``(origin (n, 3) m, direction (n, 3) unit, world; residual (n, 2) px (rad for a theodolite) of
+    ``p_world``: projected - observed; J_point (n, 2, 3) px/m: d residual / d point; J_read (n, 2, 2)
+    px/rad: d residual / d raw readings (a, e))``.
+    The direction is the starting ray of :func:`intersect` (distortion inverted by fixed-point steps)."""
+    k = _kernel(station)
+    a = np.asarray(a_rad, float).reshape(-1)
+    e = np.asarray(e_rad, float).reshape(-1)
+    n = a.size
+    uv = (np.asarray(uv_px, float).reshape(n, 2).T if station.is_camera else np.zeros((2, n)))
+    p = np.asarray(p_world, float).reshape(n, 3).T
+    R, origin, axis_A, axis_E = k.poses(a, e)
+    d = k.rays(R, uv)
+    r, Jp, Jr = k.residuals(p, R, origin, axis_A, axis_E, uv, {}, True)
+    return (origin.T.copy(), d.T.copy(), r.T.copy(), np.moveaxis(Jp, 2, 0).copy(),
+            np.moveaxis(Jr, 2, 0).copy())
+
+
 def _inv3_sym(N):
     """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular)."""
     a, b, c = N[0, 0], N[0, 1], N[0, 2]

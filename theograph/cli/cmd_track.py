@@ -1,0 +1,160 @@
+"""``theograph track CONFIG --out DIR`` / ``theograph track --simulate --out DIR``: a moving target followed by
+several theodolite-cameras, frames and encoder readings to a filtered and a smoothed 3-D trajectory with
+covariances, optionally streamed to rerun (see theograph/tracking and docs/tracking.md)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from theograph.cli import (
+    EXIT_UNSOLVED,
+    HelpFormatter,
+    add_output_options,
+    emit_json,
+    output_directory,
+    progress_for,
+    say,
+)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "track", help="track a moving target from several stations: frames + encoders -> trajectory",
+        formatter_class=HelpFormatter,
+        description="Follow a moving target seen by several calibrated theodolite-cameras.  Every frame is\n"
+                    "searched for the target, the encoder angles are interpolated to its exposure time, the\n"
+                    "stations' rays are intersected (two or more stations, calibration uncertainty propagated)\n"
+                    "or used one by one, and a motion model (constant velocity or constant acceleration) in a\n"
+                    "GTSAM graph gives the filtered position live (ISAM2) and the smoothed trajectory at the end.\n"
+                    "CONFIG names each station's calibration result, encoder log and video or image folder\n"
+                    "(docs/tracking.md); --simulate runs the whole chain on three simulated stations following\n"
+                    "an aircraft and prints the figures against the truth.  Writes DIR/trajectory.csv,\n"
+                    "DIR/frames.csv and DIR/readings.csv (every reading received).",
+        epilog="exit codes: 0 tracked, 2 invalid input (the message names file, line and field), 3 no epoch\n"
+               "            could be tracked\n"
+               "examples:\n"
+               "  theograph track --simulate --out sim-track --rrd sim-track/track.rrd\n"
+               "  theograph track --simulate --faults --duration 20 --out sim-track\n"
+               "  theograph track range.toml --out run7 --spawn")
+    p.add_argument("config", type=Path, nargs="?", help="track configuration (.toml); not with --simulate")
+    p.add_argument("--simulate", action="store_true", help="three simulated stations and a simulated aircraft")
+    p.add_argument("--out", type=Path, required=True, help="output directory (created)")
+    p.add_argument("--rrd", type=Path, help="write a rerun recording (.rrd) of the track")
+    p.add_argument("--spawn", action="store_true", help="stream the track live to a rerun viewer")
+    p.add_argument("--frames-every", type=int, default=5, help="log every N-th frame of each camera to rerun")
+    g = p.add_argument_group("simulation (--simulate)")
+    g.add_argument("--duration", type=float, default=10.0, help="seconds of flight (default 10)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the scenario and its noise")
+    g.add_argument("--faults", action="store_true",
+                   help="dropped frames, an encoder gap, a target lost in one station, a station offline and "
+                        "back, a stalled encoder driver")
+    g.add_argument("--motion", choices=("cv", "ca"), default="ca", help="motion model (default ca)")
+    g.add_argument("--q", type=float, default=50.0,
+                   help="its white-noise spectral density (m^2/s^3 for cv, m^2/s^5 for ca; default 50)")
+    add_output_options(p)
+    p.set_defaults(func=run)
+
+
+def simulated_faults(duration_s: float) -> dict:
+    """The --faults preset: one of each kind, spread over the flight (intervals in s)."""
+    d = duration_s
+    return {"S1": {"drop_rate": 0.05, "gaps": [(0.2 * d, 0.2 * d + 0.08)]},
+            "S2": {"hidden": [(0.35 * d, 0.35 * d + 0.6)], "stalls": [(0.7 * d, 0.7 * d + 0.3)]},
+            "S3": {"offline": [(0.5 * d, 0.5 * d + 1.0)]}}
+
+
+def _format(fig: dict) -> list[str]:
+    lines = [f"epochs: {fig['epochs']} ({fig['kinds']['point']} intersected, {fig['kinds']['ray']} one station, "
+             f"{fig['kinds']['prediction']} predicted, {fig['kinds']['skipped']} before the track started); "
+             f"degraded: {fig['degraded_epochs']}"]
+    if "latency_median_ms" in fig:
+        lines.append(f"latency frame arrival -> updated position: median {fig['latency_median_ms']:.2f} ms, "
+                     f"p99 {fig['latency_p99_ms']:.2f} ms; {fig['epochs_per_s']:.0f} epochs/s sustained")
+    for which in ("filtered", "smoothed"):
+        if f"{which}_sigma_m" not in fig:
+            continue
+        text = f"{which}: median sigma {1e3 * fig[f'{which}_sigma_m']:.1f} mm"
+        if f"{which}_rms_error_m" in fig:
+            text += (f", RMS error vs truth {1e3 * fig[f'{which}_rms_error_m']:.1f} mm, inside the 95 % "
+                     f"ellipsoid {100 * fig[f'{which}_coverage_95']:.1f} %")
+        lines.append(text)
+    return lines
+
+
+def run(args):
+    import numpy as np
+
+    from theograph.errors import InputError
+    from theograph.tracking.output import figures, write_track
+    from theograph.tracking.tracker import Tracker, TrackSettings, TrackStation
+
+    if args.simulate == (args.config is not None):
+        raise InputError("give either a track configuration file or --simulate")
+    if args.frames_every < 1:
+        raise InputError(f"--frames-every must be >= 1, got {args.frames_every}")
+    output_directory(args.out, create=False)
+    progress = progress_for(args)
+    recorder = None
+    truth = None
+    try:
+        if args.simulate:
+            from theograph.tracking.motion import MotionModel
+            from theograph.tracking.simulation import range_scenario
+            from theograph.tracking.simulation import run as run_devices
+
+            if not 0 < args.duration <= 3600:
+                raise InputError(f"--duration must be in (0, 3600] s, got {args.duration}")
+            progress(f"simulating three stations, {args.duration:g} s of flight")
+            sc = range_scenario(args.seed, args.duration)
+            stations = [TrackStation(s.name, s, sc.encoder_sigma_rad) for s in sc.stations]
+            settings = TrackSettings(MotionModel(args.motion, args.q), frame_rate_hz=sc.fps)
+            from theograph.tracking.detection import make_detector
+
+            detector, cal, truth = make_detector("spot"), sc.calibration, sc.target
+        else:
+            from theograph.tracking.config import load_track_config, replay
+
+            cfg = load_track_config(args.config)
+            stations, settings, detector, cal = cfg.stations, cfg.settings, cfg.detector, cfg.calibration
+        if args.rrd is not None or args.spawn:
+            from theograph.viz.tracking import TrackRecorder
+
+            recorder = TrackRecorder({s.name: s.instrument for s in stations}, rrd_path=args.rrd, spawn=args.spawn,
+                                     frame_every=args.frames_every)
+        tracker = Tracker(stations, detector, settings, cal, on_epoch=None if recorder is None else recorder.epoch)
+        on_frame = None if recorder is None else recorder.frame
+        if args.simulate:
+            faults = simulated_faults(args.duration) if args.faults else {}
+            stats = run_devices(tracker, sc.devices(faults), on_frame=on_frame, progress=progress)
+        else:
+            replay(cfg, tracker, on_frame=on_frame, progress=progress)
+        progress("smoothing the whole track")
+        result = tracker.finish()
+        fig = figures(result, truth)
+        if args.simulate and len(stats.latency_s):
+            fig.update(latency_median_ms=float(1e3 * np.median(stats.latency_s)),
+                       latency_p99_ms=float(1e3 * np.percentile(stats.latency_s, 99)),
+                       epochs_per_s=stats.epochs_per_s)
+        files = write_track(result, args.out)
+        if recorder is not None:
+            recorder.smoothed(result)
+            rrd = recorder.close(ok=True)
+            recorder = None
+            if rrd is not None:
+                files.append(rrd)
+    finally:
+        if recorder is not None:
+            recorder.close(ok=False)
+    tracked = any(e.state is not None for e in result.filtered)
+    if not tracked:
+        sys.stderr.write("theograph: error: no epoch could be tracked: none had the target in two stations with "
+                         f"encoder readings around the exposure (what each frame gave is in {files[1]})\n")
+    if args.json:
+        emit_json({"ok": tracked, **fig, "files": [str(f) for f in files]})
+    else:
+        for line in _format(fig):
+            say(args, line)
+        for f in files:
+            say(args, f"wrote: {f}")
+    return 0 if tracked else EXIT_UNSOLVED
