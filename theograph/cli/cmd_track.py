@@ -109,9 +109,8 @@ def run(args):
             sc = range_scenario(args.seed, args.duration)
             stations = [TrackStation(s.name, s, sc.encoder_sigma_rad) for s in sc.stations]
             settings = TrackSettings(MotionModel(args.motion, args.q), frame_rate_hz=sc.fps)
-            from theograph.tracking.detection import make_detector
 
-            detector, cal, truth = make_detector("spot"), sc.calibration, sc.target
+            detector, cal, truth = sc.detector(), sc.calibration, sc.target
         else:
             from theograph.tracking.config import load_track_config, replay
 

@@ -14,6 +14,9 @@
     detector = "spot"              # 'spot', 'disc', 'ring' or 'aruco'
     id = "7"                       # the ArUco marker to follow ('spot' otherwise)
     dictionary = "DICT_4X4_50"     # ArUco only
+    method = "fit"                 # a spot: 'fit' or 'centroid'
+    gain_e_per_dn = 1.0            # a spot: the sensor's gain and read noise weight the fit's pixels
+    read_noise_dn = 2.0
 
     [stations.S1]
     calibration = "cal/calibration.json"   # a result file of `theograph calibrate` holding S1
@@ -46,7 +49,7 @@ from theograph.tracking.tracker import CALIBRATION_MODES, TrackSettings, TrackSt
 
 _TRACK_KEYS = ("motion", "q", "frame_rate_hz", "calibration_uncertainty", "interpolation", "max_encoder_gap_s",
                "max_wait_s")
-_TARGET_KEYS = ("detector", "id", "dictionary", "method")
+_TARGET_KEYS = ("detector", "id", "dictionary", "method", "gain_e_per_dn", "read_noise_dn")
 _STATION_KEYS = ("calibration", "camera", "encoder_log", "encoder_sigma_arcsec", "video", "timestamps",
                  "exposure_s")
 
@@ -136,8 +139,12 @@ def load_track_config(path) -> TrackConfig:
         target = str(tg["id"])
     else:
         target = "spot"
-        if kind == "spot" and "method" in tg:
-            options["method"] = entries.string(doc, tg, "method", ("target",), choices=("centroid", "fit"))
+        if kind == "spot":
+            options["method"] = entries.string(doc, tg, "method", ("target",), "fit", ("centroid", "fit"))
+            if "gain_e_per_dn" in tg:
+                options["gain_e_per_dn"] = _positive(doc, tg, "gain_e_per_dn", ("target",), None)
+                options["read_noise_dn"] = entries.number(doc, tg.get("read_noise_dn", 0.0),
+                                                          ("target", "read_noise_dn"), "")
     try:
         detector = make_detector(kind, **options)
     except InputError as exc:

@@ -78,15 +78,27 @@ def _extreme(image: np.ndarray, bright: bool):
     return (hi_at if bright else lo_at), g
 
 
-def detect_spot(image, *, method: str = "centroid", half_px: int = 7, min_snr: float = 8.0,
-                noise_sigma=None) -> list[Detection]:
+def detect_spot(image, *, method: str = "fit", half_px: int = 7, min_snr: float = 8.0, noise_sigma=None,
+                gain_e_per_dn: float | None = None, read_noise_dn: float = 0.0) -> list[Detection]:
     """The brightest spot of ``image`` (module docstring); [] when none rises ``min_snr`` above the noise.
-    ``method``: 'centroid' (:func:`theograph.targets.centroid_spot`, a fraction of a millisecond) or 'fit'
-    (:func:`theograph.targets.fit_gaussian_spot`, at the Cramer-Rao bound, about ten times slower)."""
+    ``method``: 'fit' (:func:`theograph.targets.fit_gaussian_spot`) or 'centroid'
+    (:func:`theograph.targets.centroid_spot`, several times faster).  Their covariances assume one noise
+    level for every pixel; a bright spot's own photon noise makes that optimistic (2-3x in variance for a
+    spot of 8 times the sky).  Give the sensor's ``gain_e_per_dn`` (and ``read_noise_dn``) and the fit weights
+    every pixel by its own variance ``read_noise^2 + DN / gain`` (+ 1/12 for integer frames) and its
+    covariance is honest."""
     from theograph.targets import centroid_spot, fit_gaussian_spot
 
     if method not in ("centroid", "fit"):
         raise InputError(f"the spot method must be 'centroid' or 'fit', got {method!r}")
+    if gain_e_per_dn is not None:
+        if method != "fit" or noise_sigma is not None or not gain_e_per_dn > 0:
+            raise InputError(f"gain_e_per_dn (> 0, got {gain_e_per_dn!r}) is for method 'fit' without "
+                             "noise_sigma")
+        # integer frames add the rounding's 1/12 DN^2
+        quant = 1.0 / 12.0 if np.issubdtype(np.asarray(image).dtype, np.integer) else 0.0
+        noise_sigma = np.sqrt(read_noise_dn ** 2 + quant
+                              + np.clip(np.asarray(image, float), 0.0, None) / gain_e_per_dn)
 
     img = np.asarray(image)
     if img.ndim != 2:

@@ -91,6 +91,12 @@ class Scenario:
     seed: int = 0
     faults: dict = field(default_factory=dict)
 
+    def detector(self):
+        """The spot detector that knows these cameras' noise (photon noise at 1 e-/DN, 2 DN read noise)."""
+        from theograph.tracking.detection import make_detector
+
+        return make_detector("spot", method="fit", gain_e_per_dn=1.0, read_noise_dn=2.0)
+
     def devices(self, faults: dict | None = None):
         """[(name, head, camera)] per station.  ``faults``: station name -> {'drop_rate', 'gaps', 'stalls',
         'offline', 'hidden'} (intervals in seconds of simulated time)."""

@@ -1,0 +1,123 @@
+"""``theograph track``: --simulate end to end (figures, files, rerun recording), and a configuration of
+recorded stations (encoder logs, image folders with timestamp files) calibrated by ``theograph calibrate``,
+with its errors (a calibration for another station, timestamps that do not match the frames)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from theograph.cli import main
+from theograph.instruments import format_encoder_line
+from theograph.instruments.simulated_camera import SimulatedCamera
+from theograph.instruments.simulated_head import SimulatedHead
+from theograph.intersection import stations_from_calibration
+from theograph.model.instrument import readings_for_pixel
+from theograph.results import load_calibration
+
+
+def _json(capsys, *argv):
+    capsys.readouterr()
+    code = main(list(argv) + ["--json", "-q"])
+    out = capsys.readouterr()
+    return code, (json.loads(out.out) if out.out.strip() else None), out.err
+
+
+def test_simulate_prints_the_figures_and_writes_the_files(tmp_path, capsys):
+    out = tmp_path / "t"
+    code, doc, err = _json(capsys, "track", "--simulate", "--duration", "0.6", "--out", str(out),
+                           "--rrd", str(out / "track.rrd"), "--frames-every", "3")
+    assert code == 0, err
+    assert doc["epochs"] == 31 and doc["filtered_rms_error_m"] < 0.05
+    for k in ("latency_median_ms", "latency_p99_ms", "epochs_per_s", "smoothed_coverage_95"):
+        assert k in doc
+    assert (out / "track.rrd").stat().st_size > 10_000
+    assert not list(out.glob(".*partial"))
+    rows = list(csv.DictReader(line for line in open(out / "trajectory.csv") if not line.startswith("#")))
+    assert len(rows) >= 30 and float(rows[5]["smoothed_cov_xx_m2"]) > 0
+    code, _, err = _json(capsys, "track", "--simulate", "--faults", "--duration", "1.0", "--out", str(out))
+    assert code == 0, err
+
+
+def test_bad_command_lines(tmp_path, capsys):
+    code, _, err = _json(capsys, "track", "--out", str(tmp_path / "x"))
+    assert code == 2 and "either a track configuration file or --simulate" in err
+    code, _, err = _json(capsys, "track", "--simulate", "--duration", "-1", "--out", str(tmp_path / "x"))
+    assert code == 2 and "--duration" in err
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A calibration from the demo, and three stations' recordings of a target crossing its volume."""
+    d = tmp_path_factory.mktemp("trackcfg")
+    assert main(["simulate", "demo", "--out", str(d / "sim"), "-q"]) == 0
+    assert main(["calibrate", str(d / "sim" / "project.toml"), "--out", str(d / "cal"), "-q"]) == 0
+    cal_path = d / "cal" / "calibration.json"
+    cal = load_calibration(cal_path)
+    sts, _ = stations_from_calibration(cal)
+    target = lambda t: np.stack([-4.0 + 3.0 * t, 1.0 + 0 * t, 4.0 + 1.0 * t], axis=-1)  # noqa: E731
+    grid = np.linspace(-0.5, 1.5, 401)
+    lines = ['[track]\nmotion = "cv"\nq = 5.0\nframe_rate_hz = 25.0\n',
+             '[target]\ndetector = "spot"\ngain_e_per_dn = 1.0\nread_noise_dn = 2.0\n']
+    for st in sts:
+        n = grid.size
+        a, e = readings_for_pixel(np.broadcast_to(st.station, (n, 15)), np.broadcast_to(st.mount, (n, 6)),
+                                  np.broadcast_to(st.camera, (n, st.camera.size)), target(grid),
+                                  np.broadcast_to(st.camera[2:4], (n, 2)), st.distortion)
+        head = lambda t, a=a, e=e: (np.interp(t, grid, a), np.interp(t, grid, e))  # noqa: E731
+        h = SimulatedHead(head, rate_hz=100, duration_s=0.6, seed=1, sigma_rad=2e-6)
+        with open(d / f"{st.name}.log", "w") as fh:
+            while np.isfinite(h.next_arrival_s()):
+                r = h.read()
+                fh.write(format_encoder_line(r.timestamp_s, r.a_rad, r.e_rad, None, r.seq) + "\n")
+        cam = SimulatedCamera(st.station, st.mount, st.camera, head, target, distortion=st.distortion,
+                              size_px=(1280, 1024), fps=25, duration_s=0.5, seed=2)
+        (d / st.name).mkdir()
+        rows = ["frame,t_start_s,exposure_s"]
+        while np.isfinite(cam.next_arrival_s()):
+            f = cam.read()
+            cv2.imwrite(str(d / st.name / f"{f.index:04d}.png"), f.image)
+            rows.append(f"{f.index:04d}.png,{f.t_s - f.exposure_s / 2!r},{f.exposure_s!r}")
+        (d / f"{st.name}_times.csv").write_text("\n".join(rows) + "\n")
+        lines.append(f'[stations.{st.name}]\ncalibration = "cal/calibration.json"\nencoder_log = "{st.name}.log"\n'
+                     f'video = "{st.name}"\ntimestamps = "{st.name}_times.csv"\nencoder_sigma_arcsec = 0.5\n')
+    (d / "track.toml").write_text("\n".join(lines))
+    return d, target
+
+
+def test_recorded_stations_are_tracked(recorded, capsys):
+    d, target = recorded
+    code, doc, err = _json(capsys, "track", str(d / "track.toml"), "--out", str(d / "out"))
+    assert code == 0, err
+    assert doc["epochs"] == 13 and doc["kinds"]["point"] >= 12
+    rows = list(csv.DictReader(line for line in open(d / "out" / "trajectory.csv") if not line.startswith("#")))
+    t = np.array([float(r["t_s"]) for r in rows])
+    p = np.array([[float(r[f"smoothed_{c}_m"]) for c in "xyz"] for r in rows])
+    assert np.max(np.abs(p - target(t))) < 0.01
+    readings = list(csv.DictReader(open(d / "out" / "readings.csv")))
+    assert len(readings) == 3 * 61
+
+
+def test_a_calibration_for_another_station_is_refused(recorded, capsys, tmp_path):
+    d, _ = recorded
+    text = (d / "track.toml").read_text().replace("[stations.S3]", "[stations.S9]")
+    bad = d / "bad.toml"
+    bad.write_text(text)
+    code, _, err = _json(capsys, "track", str(bad), "--out", str(tmp_path / "o"))
+    assert code == 2 and "bad.toml, line" in err and "no station 'S9'" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_timestamps_that_do_not_match_the_frames_are_refused(recorded, capsys, tmp_path):
+    d, _ = recorded
+    times = (d / "S1_times.csv").read_text().splitlines()
+    (d / "short_times.csv").write_text("\n".join(times[:-2]) + "\n")
+    bad = d / "bad_times.toml"
+    bad.write_text((d / "track.toml").read_text().replace('timestamps = "S1_times.csv"',
+                                                           'timestamps = "short_times.csv"'))
+    code, _, err = _json(capsys, "track", str(bad), "--out", str(tmp_path / "o"))
+    assert code == 2 and "short_times.csv" in err and "have no row" in err
