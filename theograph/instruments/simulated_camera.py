@@ -23,12 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from theograph.errors import InputError
-from theograph.instruments.camera import EndOfSource, Frame
+from theograph.instruments.camera import Frame
+from theograph.instruments.simulated_head import SimulatedSource, within
 from theograph.model import project
-
-
-def _in(intervals, t: float) -> bool:
-    return any(a <= t < b for a, b in intervals)
 
 
 @dataclass(frozen=True)
@@ -43,7 +40,7 @@ class FrameTruth:
     uv_px: np.ndarray | None
 
 
-class SimulatedCamera:
+class SimulatedCamera(SimulatedSource):
     """A camera on a station whose head follows ``head(t_s (n,)) -> (a_rad (n,), e_rad (n,))`` (true raw
     readings), looking at a target at ``target(t_s (n,)) -> (n, 3)`` world m.
 
@@ -78,8 +75,7 @@ class SimulatedCamera:
         self.rng = np.random.default_rng(seed)
         self.name = name
         self.log: list[FrameTruth] = []
-        self._k = 0
-        self._next: tuple[Frame, FrameTruth] | None = None
+        self._rate = self.fps
 
     @property
     def source(self) -> str:
@@ -127,40 +123,21 @@ class SimulatedCamera:
         return np.clip(np.rint(img), 0, 255).astype(np.uint8), uv_mid
 
     def _advance(self):
-        """The next delivered frame (with its truth), logging the lost ones."""
+        """(arrival, the next delivered frame), logging the lost ones."""
         while True:
-            k = self._k
-            t_rel = k / self.fps
-            if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
+            sample = self._sample()
+            if sample is None:
                 return None
-            self._k += 1
-            t = self.t0_s + t_rel
-            if _in(self.offline, t):
+            k, t = sample
+            if within(self.offline, t):
                 self.log.append(FrameTruth(k, t, "offline", None))
                 continue
             if self.drop_rate and self.rng.random() < self.drop_rate:
                 self.log.append(FrameTruth(k, t, "dropped", None))
                 continue
-            img, uv = self._render(t, not _in(self.hidden, t))
+            img, uv = self._render(t, not within(self.hidden, t))
             stamp = t + (self.rng.normal(0.0, self.jitter_s) if self.jitter_s > 0 else 0.0)
-            truth = FrameTruth(k, t, "delivered", uv)
-            self.log.append(truth)
+            self.log.append(FrameTruth(k, t, "delivered", uv))
             arrival = t + 0.5 * self.exposure_s + self.delivery_s
-            return Frame(img, k, float(stamp), self.exposure_s, float(arrival), float(self.jitter_s), self.source), truth
-
-    def next_arrival_s(self) -> float:
-        """Arrival time of the next frame (inf when there is none)."""
-        if self._next is None:
-            self._next = self._advance()
-        return math.inf if self._next is None else self._next[0].arrival_s
-
-    def read(self) -> Frame:
-        if self._next is None:
-            self._next = self._advance()
-        if self._next is None:
-            raise EndOfSource(f"{self.source}: the simulated run ended after {self._k} frames")
-        frame, self._next = self._next[0], None
-        return frame
-
-    def close(self) -> None:
-        self._next = None
+            return arrival, Frame(img, k, float(stamp), self.exposure_s, float(arrival), float(self.jitter_s),
+                                  self.source)

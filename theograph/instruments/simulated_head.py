@@ -20,14 +20,49 @@ from theograph.instruments.base import AngleReading, wrap_azimuth, wrap_elevatio
 from theograph.instruments.camera import EndOfSource
 
 
-def _in(intervals, t: float):
+def within(intervals, t: float):
+    """The interval (a, b) of ``intervals`` with a <= t < b, or None."""
     for a, b in intervals:
         if a <= t < b:
             return (a, b)
     return None
 
 
-class SimulatedHead:
+class SimulatedSource:
+    """Samples k = 0, 1, ... at ``t0_s + k / rate`` until ``duration_s``, handed out in arrival order:
+    subclasses set ``_rate`` and implement ``_advance() -> (arrival_s, item) or None``."""
+
+    _k = 0
+    _next = None
+
+    def _sample(self):
+        """(k, t_s) of the next sample, or None after the duration."""
+        k = self._k
+        t_rel = k / self._rate
+        if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
+            return None
+        self._k += 1
+        return k, self.t0_s + t_rel
+
+    def next_arrival_s(self) -> float:
+        """Arrival time of the next item (inf when there is none)."""
+        if self._next is None:
+            self._next = self._advance()
+        return math.inf if self._next is None else self._next[0]
+
+    def read(self):
+        if self._next is None:
+            self._next = self._advance()
+        if self._next is None:
+            raise EndOfSource(f"{self.source}: the simulated run ended after {self._k} samples")
+        item, self._next = self._next[1], None
+        return item
+
+    def close(self) -> None:
+        self._next = None
+
+
+class SimulatedHead(SimulatedSource):
     """Readings of a head following ``head`` at ``rate_hz`` (module docstring); an
     :class:`~theograph.instruments.base.AngleReader` with ``streaming = True`` and sequence numbers."""
 
@@ -46,8 +81,7 @@ class SimulatedHead:
         self.name = name
         self.log: list[tuple[int, float, str]] = []  # (seq, sample time, 'delivered' | 'lost' | 'offline')
         self.lost_frames = 0
-        self._k = 0
-        self._next: tuple[float, AngleReading] | None = None
+        self._rate = self.rate_hz
 
     @property
     def source(self) -> str:
@@ -55,39 +89,21 @@ class SimulatedHead:
 
     def _advance(self):
         while True:
-            k = self._k
-            t_rel = k / self.rate_hz
-            if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
+            sample = self._sample()
+            if sample is None:
                 return None
-            self._k += 1
-            t = self.t0_s + t_rel
-            if _in(self.offline, t):
+            k, t = sample
+            if within(self.offline, t):
                 self.log.append((k, t, "offline"))
                 continue
             a, e = self.head(np.array([t]))
             noise = self.rng.normal(0.0, self.sigma_rad, 2) if self.sigma_rad > 0 else np.zeros(2)
-            if _in(self.gaps, t):
+            if within(self.gaps, t):
                 self.log.append((k, t, "lost"))
                 continue
-            stall = _in(self.stalls, t)
+            stall = within(self.stalls, t)
             arrival = (stall[1] if stall else t) + self.delivery_s
             self.log.append((k, t, "delivered"))
             r = AngleReading(timestamp_s=float(t), a_rad=wrap_azimuth(float(a[0] + noise[0])),
                              e_rad=wrap_elevation(float(e[0] + noise[1])), source=self.source, seq=k)
             return arrival, r
-
-    def next_arrival_s(self) -> float:
-        if self._next is None:
-            self._next = self._advance()
-        return math.inf if self._next is None else self._next[0]
-
-    def read(self) -> AngleReading:
-        if self._next is None:
-            self._next = self._advance()
-        if self._next is None:
-            raise EndOfSource(f"{self.source}: the simulated run ended")
-        r, self._next = self._next[1], None
-        return r
-
-    def close(self) -> None:
-        self._next = None
