@@ -37,6 +37,12 @@ def test_simulate_prints_the_figures_and_writes_the_files(tmp_path, capsys):
         assert k in doc
     assert (out / "track.rrd").stat().st_size > 10_000
     assert not list(out.glob(".*partial"))
+    from theograph.viz import read_recording
+
+    entities = read_recording(out / "track.rrd").entities()
+    for e in ("/world/stations", "/world/rays", "/world/track/position", "/world/track/ellipsoid",
+              "/world/smoothed/path", "/camera/S2/image", "/camera/S2/detection", "/track/sigma_max_mm"):
+        assert e in entities
     rows = list(csv.DictReader(line for line in open(out / "trajectory.csv") if not line.startswith("#")))
     assert len(rows) >= 30 and float(rows[5]["smoothed_cov_xx_m2"]) > 0
     code, _, err = _json(capsys, "track", "--simulate", "--faults", "--duration", "1.0", "--out", str(out))
