@@ -5,7 +5,8 @@ following an aircraft at 80 m/s through a 2 g turn; 256 x 192 px frames rendered
 encoders at 200 Hz, 20 us timestamp jitter; every run's true instruments differ from the calibration by one
 draw from its covariance).  Motion model: constant acceleration, white-noise jerk ``q = 50 m^2/s^5``.
 
-1. Latency and throughput (one run of ``--duration`` s): per epoch, the time from the arrival of the last
+1. Latency and throughput (one run of ``--duration`` s with each spot method, the noise-weighted Gaussian
+   fit and the faster centroid): per epoch, the time from the arrival of the last
    frame it uses to its updated filtered position and covariance, on one simulated processor that spends
    the CPU time each step really took here (:mod:`theograph.tracking.simulation`): median and 99th
    percentile, also as fractions of the frame period (20 ms); sustained epochs per second of CPU time; and,
@@ -35,10 +36,14 @@ MODEL = MotionModel("ca", 50.0)
 K95 = float(scipy.stats.chi2.ppf(0.95, 3))
 
 
-def track(seed: int, duration_s: float, faults=None):
-    """One simulated run: (scenario, finished TrackResult, RunStats)."""
+def track(seed: int, duration_s: float, faults=None, spot: str = "fit"):
+    """One simulated run: (scenario, finished TrackResult, RunStats); ``spot`` the spot method ('fit':
+    weighted by the cameras' noise, or 'centroid')."""
+    from theograph.tracking.detection import make_detector
+
     sc = range_scenario(seed=seed, duration_s=duration_s)
-    tr = Tracker([TrackStation(s.name, s, sc.encoder_sigma_rad) for s in sc.stations], sc.detector(),
+    detector = sc.detector() if spot == "fit" else make_detector("spot", method="centroid")
+    tr = Tracker([TrackStation(s.name, s, sc.encoder_sigma_rad) for s in sc.stations], detector,
                  TrackSettings(MODEL, frame_rate_hz=sc.fps), sc.calibration)
     stats = run(tr, sc.devices(faults or {}))
     return sc, tr.finish(), stats
@@ -58,8 +63,8 @@ def intersect_reference_s(sc, result, repeat: int = 50) -> float:
     return (time.thread_time() - t0) / repeat
 
 
-def latency(duration_s: float = 10.0, seed: int = 0) -> dict:
-    sc, res, stats = track(seed, duration_s)
+def latency(duration_s: float = 10.0, seed: int = 0, spot: str = "fit") -> dict:
+    sc, res, stats = track(seed, duration_s, spot=spot)
     lat = stats.latency_s
     ref = intersect_reference_s(sc, res)
     period = 1.0 / sc.fps
@@ -102,20 +107,26 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of the latency run")
     ap.add_argument("--runs", type=int, default=100, help="runs of the coverage check")
     ap.add_argument("--run-duration", type=float, default=2.0, help="seconds of each coverage run")
+    ap.add_argument("--latency-only", action="store_true", help="skip the coverage runs")
     args = ap.parse_args(argv)
-    lat = latency(args.duration)
-    print(f"latency, 3 stations at 50 Hz, {lat['epochs']} epochs: median {lat['latency_median_ms']:.2f} ms "
-          f"({lat['median_over_period']:.2f} frame periods), p99 {lat['latency_p99_ms']:.2f} ms "
-          f"({lat['p99_over_period']:.2f} frame periods)")
-    print(f"sustained: {lat['epochs_per_s']:.0f} epochs per CPU second ({lat['cpu_per_epoch_ms']:.2f} ms per epoch "
-          f"= {lat['cpu_per_epoch_over_intersect']:.1f} x one intersect() call of {lat['intersect_ms']:.2f} ms)")
+    lats = {}
+    for spot in ("fit", "centroid"):
+        lat = lats[spot] = latency(args.duration, spot=spot)
+        print(f"spot {spot}: latency, 3 stations at 50 Hz, {lat['epochs']} epochs: median "
+              f"{lat['latency_median_ms']:.2f} ms ({lat['median_over_period']:.2f} frame periods), p99 "
+              f"{lat['latency_p99_ms']:.2f} ms ({lat['p99_over_period']:.2f} frame periods)")
+        print(f"spot {spot}: sustained {lat['epochs_per_s']:.0f} epochs per CPU second ({lat['cpu_per_epoch_ms']:.2f} "
+              f"ms per epoch = {lat['cpu_per_epoch_over_intersect']:.1f} x one intersect() call of "
+              f"{lat['intersect_ms']:.2f} ms)")
+    if args.latency_only:
+        return {"latency": lats}
     cov = coverage(args.runs, args.run_duration, progress=Progress())
     for which in ("filtered", "smoothed"):
         lo, hi = cov[f"{which}_coverage_run_p10_p90"]
         print(f"{which}: RMS 3-D error {cov[f'{which}_rms_error_mm']:.1f} mm, inside the 95 % ellipsoid "
               f"{100 * cov[f'{which}_coverage']:.1f} % of {cov[f'{which}_epochs']} epochs in {cov['runs']} runs "
               f"(per run, 10-90 %: {100 * lo:.0f}-{100 * hi:.0f} %)")
-    return {"latency": lat, "coverage": cov}
+    return {"latency": lats, "coverage": cov}
 
 
 if __name__ == "__main__":

@@ -190,6 +190,7 @@ class Tracker:
         self.graph = TrajectoryGraph(self.settings.model)
         self._open: list[_OpenEpoch] = []
         self._last_G: np.ndarray | None = None
+        self._last_arrival: dict[str, float] = {}
         self._intersections = [0]  # intersected epochs so far (every calibration_every-th gets G)
 
     # ------------------------------------------------------------------ input
@@ -225,6 +226,7 @@ class Tracker:
         rec = FrameRecord(station, int(frame.index), float(frame.t_s), float(frame.time_sigma_s),
                           float(frame.arrival_s), det, status)
         self.frames.append(rec)
+        self._last_arrival[station] = max(rec.arrival_s, self._last_arrival.get(station, -math.inf))
         tol = self.settings.tolerance_s
         for ep in self._open:
             if abs(rec.t_s - ep.t_anchor) <= tol and station not in ep.frames:
@@ -241,9 +243,11 @@ class Tracker:
         return bool(times) and times[-1] > t_s
 
     def _ready(self, ep: _OpenEpoch, now_s: float) -> bool:
-        if now_s >= ep.first_arrival + self.settings.max_wait_s:
+        wait = self.settings.max_wait_s
+        if now_s >= ep.first_arrival + wait:
             return True
-        if len(ep.frames) < len(self.stations):
+        # a station silent for longer than max_wait_s (offline) is not waited for
+        if any(s not in ep.frames and now_s - self._last_arrival.get(s, -math.inf) < wait for s in self.stations):
             return False
         return all(r.detection is None or self._covered(s, r.t_s) for s, r in ep.frames.items())
 
