@@ -122,22 +122,17 @@ class SimulatedCamera(SimulatedSource):
                 uv_mid = None
         return np.clip(np.rint(img), 0, 255).astype(np.uint8), uv_mid
 
-    def _advance(self):
-        """(arrival, the next delivered frame), logging the lost ones."""
-        while True:
-            sample = self._sample()
-            if sample is None:
-                return None
-            k, t = sample
-            if within(self.offline, t):
-                self.log.append(FrameTruth(k, t, "offline", None))
-                continue
-            if self.drop_rate and self.rng.random() < self.drop_rate:
-                self.log.append(FrameTruth(k, t, "dropped", None))
-                continue
-            img, uv = self._render(t, not within(self.hidden, t))
-            stamp = t + (self.rng.normal(0.0, self.jitter_s) if self.jitter_s > 0 else 0.0)
-            self.log.append(FrameTruth(k, t, "delivered", uv))
-            arrival = t + 0.5 * self.exposure_s + self.delivery_s
-            return arrival, Frame(img, k, float(stamp), self.exposure_s, float(arrival), float(self.jitter_s),
-                                  self.source)
+    def _lost(self, k: int, t_s: float, status: str) -> None:
+        self.log.append(FrameTruth(k, t_s, status, None))
+
+    def _make(self, k: int, t: float):
+        """(arrival, frame k) or None when it is dropped."""
+        if self.drop_rate and self.rng.random() < self.drop_rate:
+            self._lost(k, t, "dropped")
+            return None
+        img, uv = self._render(t, not within(self.hidden, t))
+        stamp = t + (self.rng.normal(0.0, self.jitter_s) if self.jitter_s > 0 else 0.0)
+        self.log.append(FrameTruth(k, t, "delivered", uv))
+        arrival = t + 0.5 * self.exposure_s + self.delivery_s
+        return arrival, Frame(img, k, float(stamp), self.exposure_s, float(arrival), float(self.jitter_s),
+                              self.source)

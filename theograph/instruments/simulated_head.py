@@ -30,19 +30,33 @@ def within(intervals, t: float):
 
 class SimulatedSource:
     """Samples k = 0, 1, ... at ``t0_s + k / rate`` until ``duration_s``, handed out in arrival order:
-    subclasses set ``_rate`` and implement ``_advance() -> (arrival_s, item) or None``."""
+    subclasses set ``_rate`` and ``offline`` and implement ``_make(k, t_s) -> (arrival_s, item)`` (None when
+    the sample is lost) and ``_lost(k, t_s, status)``."""
 
     _k = 0
     _next = None
 
     def _sample(self):
-        """(k, t_s) of the next sample, or None after the duration."""
-        k = self._k
-        t_rel = k / self._rate
-        if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
-            return None
-        self._k += 1
-        return k, self.t0_s + t_rel
+        """(k, t_s) of the next sample while the device is online (``_lost(k, t_s, 'offline')`` is told of the
+        others), or None after the duration."""
+        while True:
+            k = self._k
+            t_rel = k / self._rate
+            if self.duration_s is not None and t_rel > self.duration_s + 1e-12:
+                return None
+            self._k += 1
+            t = self.t0_s + t_rel
+            if not within(self.offline, t):
+                return k, t
+            self._lost(k, t, "offline")
+
+    def _advance(self):
+        """(arrival_s, item) of the next sample that is delivered, or None at the end."""
+        while (sample := self._sample()) is not None:
+            out = self._make(*sample)
+            if out is not None:
+                return out
+        return None
 
     def next_arrival_s(self) -> float:
         """Arrival time of the next item (inf when there is none)."""
@@ -87,23 +101,18 @@ class SimulatedHead(SimulatedSource):
     def source(self) -> str:
         return f"simulated-head:{self.name}"
 
-    def _advance(self):
-        while True:
-            sample = self._sample()
-            if sample is None:
-                return None
-            k, t = sample
-            if within(self.offline, t):
-                self.log.append((k, t, "offline"))
-                continue
-            a, e = self.head(np.array([t]))
-            noise = self.rng.normal(0.0, self.sigma_rad, 2) if self.sigma_rad > 0 else np.zeros(2)
-            if within(self.gaps, t):
-                self.log.append((k, t, "lost"))
-                continue
-            stall = within(self.stalls, t)
-            arrival = (stall[1] if stall else t) + self.delivery_s
-            self.log.append((k, t, "delivered"))
-            r = AngleReading(timestamp_s=float(t), a_rad=wrap_azimuth(float(a[0] + noise[0])),
-                             e_rad=wrap_elevation(float(e[0] + noise[1])), source=self.source, seq=k)
-            return arrival, r
+    def _lost(self, k: int, t_s: float, status: str) -> None:
+        self.log.append((k, t_s, status))
+
+    def _make(self, k: int, t: float):
+        a, e = self.head(np.array([t]))
+        noise = self.rng.normal(0.0, self.sigma_rad, 2) if self.sigma_rad > 0 else np.zeros(2)
+        if within(self.gaps, t):
+            self._lost(k, t, "lost")
+            return None
+        stall = within(self.stalls, t)
+        arrival = (stall[1] if stall else t) + self.delivery_s
+        self.log.append((k, t, "delivered"))
+        r = AngleReading(timestamp_s=float(t), a_rad=wrap_azimuth(float(a[0] + noise[0])),
+                         e_rad=wrap_elevation(float(e[0] + noise[1])), source=self.source, seq=k)
+        return arrival, r
