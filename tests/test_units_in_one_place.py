@@ -22,6 +22,7 @@ ALLOWED = {
     ("theograph/progress.py", "divmod(seconds, 3600)"),           # hours of a clock
     ("theograph/instruments/simulated/geocom.py", "int(t * 1000)"),  # GeoCOM's time stamps are in ms
     ("examples/intersection_trajectory.py", "seconds * 1e3"),     # a duration in ms
+    ("theograph/cli/cmd_track.py", "MAX_DURATION_S = 3600.0"),    # a limit of one hour, not a conversion
 }
 
 

@@ -79,6 +79,14 @@ def km_from_m(m):
     return np.multiply(m, 1e-3)
 
 
+def s_from_ms(ms):
+    return np.multiply(ms, 1e-3)
+
+
+def ms_from_s(s):
+    return np.multiply(s, 1e3)
+
+
 def rad_from_mil(mil, system: str = "nato"):
     """Artillery mils to radians; ``system`` is 'nato' (6400/circle), 'warsaw' (6000), 'sweden' (6300)
     or 'mrad' (true milliradians)."""

@@ -22,6 +22,7 @@ from theograph.viz.recording import APPLICATION_ID
 from theograph.errors import TheographError
 from theograph.files.output import check_target
 from theograph.intersection import line_of_sight
+from theograph.units import mm_from_m
 
 
 class TrackRecorder:
@@ -97,7 +98,7 @@ class TrackRecorder:
         half, quat, smax = confidence_ellipsoids(cov[None], self.confidence)
         self.rec.log("world/track/ellipsoid", rr.Ellipsoids3D(centers=[p], half_sizes=half, quaternions=quat,
                                                               colors=[color]))
-        self.rec.log("track/sigma_max_mm", rr.Scalars(1e3 * float(smax[0])))
+        self.rec.log("track/sigma_max_mm", rr.Scalars(float(mm_from_m(smax[0]))))
         self.rec.log("track/stations_used", rr.Scalars(float(len(est.stations))))
         self._path.append(p.copy())
         if len(self._path) % self.path_every == 1:

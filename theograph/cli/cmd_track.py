@@ -17,6 +17,8 @@ from theograph.cli import (
     say,
 )
 
+MAX_DURATION_S = 3600.0  # a simulated flight of at most an hour
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -65,6 +67,8 @@ def simulated_faults(duration_s: float) -> dict:
 
 
 def _format(fig: dict) -> list[str]:
+    from theograph.units import mm_from_m
+
     lines = [f"epochs: {fig['epochs']} ({fig['kinds']['point']} intersected, {fig['kinds']['ray']} one station, "
              f"{fig['kinds']['prediction']} predicted, {fig['kinds']['skipped']} before the track started); "
              f"degraded: {fig['degraded_epochs']}"]
@@ -74,9 +78,9 @@ def _format(fig: dict) -> list[str]:
     for which in ("filtered", "smoothed"):
         if f"{which}_sigma_m" not in fig:
             continue
-        text = f"{which}: median sigma {1e3 * fig[f'{which}_sigma_m']:.1f} mm"
+        text = f"{which}: median sigma {mm_from_m(fig[f'{which}_sigma_m']):.1f} mm"
         if f"{which}_rms_error_m" in fig:
-            text += (f", RMS error vs truth {1e3 * fig[f'{which}_rms_error_m']:.1f} mm, inside the 95 % "
+            text += (f", RMS error vs truth {mm_from_m(fig[f'{which}_rms_error_m']):.1f} mm, inside the 95 % "
                      f"ellipsoid {100 * fig[f'{which}_coverage_95']:.1f} %")
         lines.append(text)
     return lines
@@ -88,6 +92,7 @@ def run(args):
     from theograph.errors import InputError
     from theograph.tracking.output import figures, write_track
     from theograph.tracking.tracker import Tracker, TrackSettings, TrackStation
+    from theograph.units import ms_from_s
 
     if args.simulate == (args.config is not None):
         raise InputError("give either a track configuration file or --simulate")
@@ -103,8 +108,8 @@ def run(args):
             from theograph.tracking.simulation import range_scenario
             from theograph.tracking.simulation import run as run_devices
 
-            if not 0 < args.duration <= 3600:
-                raise InputError(f"--duration must be in (0, 3600] s, got {args.duration}")
+            if not 0 < args.duration <= MAX_DURATION_S:
+                raise InputError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration}")
             progress(f"simulating three stations, {args.duration:g} s of flight")
             sc = range_scenario(args.seed, args.duration)
             stations = [TrackStation(s.name, s, sc.encoder_sigma_rad) for s in sc.stations]
@@ -132,8 +137,8 @@ def run(args):
         result = tracker.finish()
         fig = figures(result, truth)
         if args.simulate and len(stats.latency_s):
-            fig.update(latency_median_ms=float(1e3 * np.median(stats.latency_s)),
-                       latency_p99_ms=float(1e3 * np.percentile(stats.latency_s, 99)),
+            fig.update(latency_median_ms=float(ms_from_s(np.median(stats.latency_s))),
+                       latency_p99_ms=float(ms_from_s(np.percentile(stats.latency_s, 99))),
                        epochs_per_s=stats.epochs_per_s)
         files = write_track(result, args.out)
         if recorder is not None:

@@ -42,6 +42,7 @@ import numpy as np
 
 from theograph.errors import FileFormatError, InputError, InstrumentError
 from theograph.files.reading import read_input_text
+from theograph.units import s_from_ms
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm")
 STAMP_POINTS = ("start", "mid", "end")
@@ -320,7 +321,7 @@ class VideoCamera:
             t = t_start + 0.5 * exp
         else:
             exp = self.exposure_s
-            stamp = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+            stamp = float(s_from_ms(self._cap.get(cv2.CAP_PROP_POS_MSEC)))
             if self.kind == "file":
                 t = self.t0_s + stamp + 0.5 * exp
             elif stamp > 0:

@@ -33,7 +33,6 @@ calibration covariances are joined block-diagonally).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +45,7 @@ from theograph.intersection import CalibrationCovariance, stations_from_calibrat
 from theograph.tracking.detection import DETECTORS, make_detector
 from theograph.tracking.motion import MODELS, MotionModel
 from theograph.tracking.tracker import CALIBRATION_MODES, TrackSettings, TrackStation
+from theograph.units import rad_from_arcsec
 
 _TRACK_KEYS = ("motion", "q", "frame_rate_hz", "calibration_uncertainty", "interpolation", "max_encoder_gap_s",
                "max_wait_s")
@@ -167,7 +167,7 @@ def load_track_config(path) -> TrackConfig:
         cam = entries.string(doc, t, "camera", sp)
         try:
             (inst,), _ = stations_from_calibration(cal, [name], {name: cam} if cam else None)
-            sigma = math.radians(_positive(doc, t, "encoder_sigma_arcsec", sp, 1.0) / 3600.0)
+            sigma = float(rad_from_arcsec(_positive(doc, t, "encoder_sigma_arcsec", sp, 1.0)))
             stations.append(TrackStation(name, inst, sigma))
         except InputError as exc:
             raise doc.error(str(exc), sp + ("calibration",)) from None

@@ -34,6 +34,7 @@ from theograph.intersection import CalibrationCovariance, IntersectionStation
 from theograph.model import camera_parameters
 from theograph.model.instrument import readings_for_pixel
 from theograph.model.parameters import split_theodolite_camera, theodolite_camera_parameters
+from theograph.units import rad_from_deg
 
 #: assumed calibration precision (1-sigma) of every station, internal units
 CALIBRATION_SIGMAS = {"x": 2e-3, "y": 2e-3, "z": 2e-3, "orientation": 1e-5, "tilt_x": 5e-6, "tilt_y": 5e-6,
@@ -53,7 +54,7 @@ def flight_path(duration_s: float, dt_s: float = 1e-3, speed_m_s: float = 80.0):
 
     t_turn = 0.3 * duration_s
     rate = omega * (smooth((t - t_turn) / 1.0) - smooth((t - t_turn - 6.0) / 1.0))
-    heading = np.cumsum(rate) * dt_s + math.radians(20.0)
+    heading = np.cumsum(rate) * dt_s + rad_from_deg(20.0)
     climb = 6.0 * (smooth((t - t_turn) / 1.0) - smooth((t - t_turn - 6.0) / 1.0))
     vel = np.stack([speed_m_s * np.sin(heading), speed_m_s * np.cos(heading), climb], axis=1)
     pos = np.cumsum(vel, axis=0) * dt_s + np.array([-700.0, 300.0, 450.0])
