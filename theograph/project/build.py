@@ -247,8 +247,8 @@ def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
 
 def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str]):
     """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
-    images alone, moved onto the control points and the points the stations locate (or scaled by scale
-    bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
+    images alone, moved onto the control points, the points the stations locate and the approximate
+    coordinates (or scaled by scale bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
     from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, intersect_rays, to_world
 
     free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
@@ -280,6 +280,12 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
                                     np.array([names.index(p) for p in point]), len(names))
         known.update({n: xyz[j] for j, n in enumerate(names) if n not in known and angle[j] > MIN_RAY_ANGLE_RAD
                       and np.isfinite(xyz[j, 0])})
+    if project.approximate is not None:
+        # approximate coordinates ([points]) place the reconstruction too: without them the points would start
+        # where they say and the images where the reconstruction's own frame puts them
+        tied = set(tie)
+        known.update({n: np.asarray(x, float) for n, x in zip(project.approximate.names, project.approximate.xyz_m)
+                      if n not in known and n in tied})
     bars = [r for o in observations for r in kinds.kind_of(o).ranges(o)]
     return to_world(start, known, bars)
 
