@@ -143,25 +143,21 @@ class _Line:
         return self.tokens[i]
 
     def number(self, i: int, positive: bool = False) -> float:
+        return self._value(i, float, "a number", positive)
+
+    def integer(self, i: int, positive: bool = False) -> int:
+        return self._value(i, int, "an integer", positive)
+
+    def _value(self, i: int, kind, words: str, positive: bool):
         t = self.tokens[i]
         try:
-            v = float(t)
+            v = kind(t)
         except ValueError:
-            raise self.error(f"expected a number, got {t!r}", i) from None
+            raise self.error(f"expected {words}, got {t!r}", i) from None
         if not np.isfinite(v):
             raise self.error(f"expected a finite number, got {t!r}", i)
         if positive and not v > 0:
-            raise self.error(f"expected a positive number, got {t!r}", i)
-        return v
-
-    def integer(self, i: int, positive: bool = False) -> int:
-        t = self.tokens[i]
-        try:
-            v = int(t)
-        except ValueError:
-            raise self.error(f"expected an integer, got {t!r}", i) from None
-        if positive and v <= 0:
-            raise self.error(f"expected a positive integer, got {t!r}", i)
+            raise self.error(f"expected a positive {words.split()[-1]}, got {t!r}", i)
         return v
 
 
