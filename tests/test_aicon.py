@@ -224,3 +224,16 @@ def test_missing_file_and_missing_pixel_size_are_exit_2(tmp_path, capsys, solved
     assert main(["export-aicon", str(solved[1]), "--out", str(tmp_path / "flat"), "-q"]) == 2
     assert "pixel size" in capsys.readouterr().err
     assert not (tmp_path / "flat").exists() or not any((tmp_path / "flat").iterdir())
+
+
+def test_imported_numbers_come_back_on_export(tmp_path):
+    """An imported project exported again keeps the files' camera and image numbers (compared line by line)."""
+    eor = EOR.splitlines()
+    eor = "\n".join(["1 4" + eor[0][15:], "12 4" + eor[1][15:]]) + "\n"
+    folder = _write(tmp_path / "ok", ior=IOR.replace("       1   -999", "       4   -999"), eor=eor,
+                    phc=PHC.replace("       2      1", "      12      1").replace("       3      101", "#"))
+    assert main(["import-aicon", str(folder), "--out", str(tmp_path / "p"), "-q"]) == 0
+    assert main(["export-aicon", str(tmp_path / "p" / "project.toml"), "--out", str(tmp_path / "back"),
+                 "--pixel-um", "3.9166666666666665", "-q"]) == 0
+    eor = [line.split()[:2] for line in (tmp_path / "back" / "ok.eor").read_text().splitlines()]
+    assert eor == [["1", "4"], ["12", "4"]]

@@ -479,9 +479,9 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
         raise InputError(f"{project.path}: no free-image observations to export")
     res_cams = (result or {}).get("cameras", {})
     cameras = list(dict.fromkeys(c for o in free for c in o.camera))
-    cam_number = {c: str(k) for k, c in enumerate(cameras, start=1)}
+    cam_number = _numbers(cameras, "K")
     images = list(dict.fromkeys(i for o in free for i in o.image))
-    img_number = {i: str(k) for k, i in enumerate(images, start=1)}
+    img_number = _numbers(images, "I")
     stated, sizes = {}, {}
     ior = []
     for c in cameras:
@@ -560,6 +560,15 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
                 write_text_atomic(stage / f"{name}.{ext}", "\n".join(lines) + "\n")
                 written.append(Path(out_dir) / f"{name}.{ext}")
     return written, notes
+
+
+def _numbers(names: list[str], prefix: str) -> dict[str, str]:
+    """Flat-file numbers of cameras or images: their own when every name is an imported one (``K3``,
+    ``I101``), else 1, 2, ... in their order."""
+    found = [re.fullmatch(prefix + r"([1-9][0-9]*)", n) for n in names]
+    if all(found):
+        return {n: m.group(1) for n, m in zip(names, found)}
+    return {n: str(k) for k, n in enumerate(names, start=1)}
 
 
 def _residuals(result: dict, free) -> dict[tuple[str, str], np.ndarray]:
