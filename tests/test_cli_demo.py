@@ -51,6 +51,7 @@ def test_demo_end_to_end(tmp_path, capsys):
     data = read_result(tmp_path / "intersection.json")
     assert data["project"]["role"] == "intersection" and set(data["points"]) == set(ix["targets"])
     assert data["intersection"]["calibration"]["uncertainty"] == "propagate"
+    assert data["intersection"]["calibration"]["file"] == str(tmp_path / "calibration.json")  # not a placeholder
     for t in data["intersection"]["targets"]:
         assert [1000 * x for x in t["sigma_m"]] == pytest.approx(ix["targets"][t["name"]]["sigma_mm"], rel=1e-12)
     with open(tmp_path / "targets_points.csv", newline="") as f:

@@ -92,3 +92,43 @@ def test_the_help_and_the_readme_name_the_same_demo_folder():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert f"theograph demo --out {start}" in readme
     assert set(re.findall(r"theograph demo --out ([\w./-]+)", readme)) == {start}
+
+
+def test_the_estimates_table_names_its_sigmas_and_counts_cameras():
+    data = {"stations": {"S1": {"cameras": ["C1"], "parameters": {
+        "x": {"value": 1.0, "sigma": 0.002, "unit": "m", "state": "free"}}},
+        "S2": {"cameras": ["C2", "C3"], "parameters": {
+            "x": {"value": 1.0, "sigma": 0.002, "unit": "m", "state": "free"}}}}}
+    text = format_estimates(data)
+    assert "a-priori sigma" not in text and "multiply by sigma0 for a-posteriori" in text
+    assert "Station S1 (camera C1)\n" in text and "Station S2 (cameras C2, C3)\n" in text
+
+
+def test_a_result_file_given_as_a_project_says_what_it_is(tmp_path, capsys):
+    result = tmp_path / "calibration.json"
+    result.write_text('{"schema": "theograph.result/2"}\n')
+    assert main(["calibrate", str(result), "--out", str(tmp_path / "c"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "not valid TOML" in err and "this looks like a result file" in err
+    assert not (tmp_path / "c").exists()
+
+
+def test_diff_refuses_an_intersection_result_and_a_pointing_off_the_sphere(tmp_path, capsys):
+    lab = ROOT / "theograph" / "data" / "joint" / "lab" / "result.json"
+    ix = tmp_path / "intersection.json"
+    import json
+
+    data = json.loads(lab.read_text())
+    data["intersection"] = {"targets": {}}
+    ix.write_text(json.dumps(data))
+    assert main(["diff", str(lab), str(ix), "-q"]) == 2
+    assert "is an intersection result" in capsys.readouterr().err
+    assert main(["diff", str(lab), str(lab), "--pointing", "0", "400", "-q"]) == 2
+    assert "the elevation within +-90 deg, got 0 400" in capsys.readouterr().err
+
+
+def test_a_port_that_cannot_be_opened_is_named_once(capsys):
+    assert main(["acquire", "--device", "ptu", "--port", "/dev/theograph-no-such-port", "--out", "x", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot open port '/dev/theograph-no-such-port': No such file or directory" in err
+    assert err.count("Errno") == 0 and err.count("no-such-port") == 1

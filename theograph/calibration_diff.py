@@ -187,6 +187,10 @@ def diff_calibrations(path_a, path_b, settings: MapSettings = MapSettings()) -> 
     from theograph.project.intersection import calibration_source
 
     cal_a, cal_b = calibration_source(path_a), calibration_source(path_b)
+    for path, cal in ((path_a, cal_a), (path_b, cal_b)):
+        if isinstance(cal.data.get("intersection"), dict):
+            raise InputError(f"{path} is an intersection result (written by theograph intersect or demo), not a "
+                             "calibration: diff compares two calibration results (calibration.json)")
     ea, eb = _entries(cal_a.data, str(path_a)), _entries(cal_b.data, str(path_b))
     common = [lab for lab in ea if lab in eb and ea[lab][3] != "fixed" and eb[lab][3] != "fixed"]
     if not common:

@@ -36,7 +36,8 @@ def register(subparsers) -> None:
                "example:\n  theograph calibrate sim/project.toml --out sim/results")
     p.add_argument("project", type=Path, help="project file (.toml, schema theograph.project/1)")
     p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default: 'results' next to the project file)")
+                   help="output directory (default: 'results' next to the project file; for a project shipped "
+                        "with theograph, '<project name>-results' in the working directory)")
     p.add_argument("--check", action="store_true",
                    help="only load and validate the project and compute its starting values; solve nothing")
     p.add_argument("--hold-undetermined", action="store_true",

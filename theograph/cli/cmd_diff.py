@@ -32,6 +32,7 @@ def register(subparsers) -> None:
 def run(args):
     from theograph.calibration_diff import diff_calibrations, format_diff
     from theograph.direction_uncertainty import MapSettings
+    from theograph.errors import InputError
 
     progress = progress_for(args)
     if args.html is not None:  # checked before the work: a folder that cannot take the page is said at once
@@ -40,6 +41,10 @@ def run(args):
 
             raise OutputError(f"--html {args.html} is a directory; give a file name", path=args.html)
         output_directory(args.html.parent, "--html", create=False)
+    a_deg, e_deg = args.pointing
+    if not (-360.0 <= a_deg <= 360.0 and -90.0 <= e_deg <= 90.0):
+        raise InputError(f"--pointing: the azimuth must be within +-360 deg and the elevation within +-90 deg, "
+                         f"got {a_deg:g} {e_deg:g}")
     progress(f"comparing {args.a} and {args.b}")
     d = diff_calibrations(args.a, args.b, MapSettings(pointing_deg=tuple(args.pointing)))
     doc = d.to_dict()

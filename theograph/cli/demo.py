@@ -160,14 +160,19 @@ def _optional_outputs(out: Path, calibration_json: Path, intersection_json: Path
         skipped.append("3-D recording: theograph.viz or rerun is not installed")
 
 
-def intersect(project, calibration: Solved, progress=None):
+def intersect(project, calibration: Solved, progress=None, written_to: Path | None = None):
     """Targets of the project's intersection files from the calibrated stations and cameras, the
     calibration's joint covariance (from its solve) propagated; a
     :class:`theograph.project.intersection.ProjectIntersection` (with the sensitivities, for the joint
-    covariance of all targets)."""
-    from theograph.project.intersection import intersect_project
+    covariance of all targets).  ``written_to``: the calibration's result file, named in the intersection's."""
+    from dataclasses import replace
 
-    return intersect_project(project, calibration, uncertainty="propagate", sensitivity=True, progress=progress)
+    from theograph.project.intersection import calibration_source, intersect_project
+
+    source = calibration_source(calibration)
+    if written_to is not None:
+        source = replace(source, source=str(written_to))
+    return intersect_project(project, source, uncertainty="propagate", sensitivity=True, progress=progress)
 
 
 def agreement(ix, errors: dict) -> dict:
@@ -234,7 +239,7 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
 
     t = time.perf_counter()
     progress("intersecting the targets (calibration uncertainty propagated)")
-    ix = intersect(project, cal, progress)
+    ix = intersect(project, cal, progress, written_to=cal_json)
     seconds["intersect"] = time.perf_counter() - t
     from theograph.project.intersection import write_outputs
 

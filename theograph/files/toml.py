@@ -91,7 +91,10 @@ class TomlDocument:
             line = int(m.group(1)) if m else None
             msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", msg)
             hint = (" (this looks like a CSV file: the project is the .toml file that names it)"
-                    if self.path.lower().endswith((".csv", ".txt")) else "")
+                    if self.path.lower().endswith((".csv", ".txt")) else
+                    " (this looks like a result file: 'theograph report' or 'theograph view' shows it, and "
+                    "the project it was solved from is the .toml file)"
+                    if self.path.lower().endswith(".json") or text.lstrip().startswith("{") else "")
             raise FileFormatError(f"not valid TOML: {msg}{hint}", path=self.path, line=line) from None
         self.lines = key_lines(text)
 

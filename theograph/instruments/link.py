@@ -70,7 +70,10 @@ class SerialLink:
                                                write_timeout=1.0, **self._serial_kwargs)
         except _PORT_ERRORS + (ValueError,) as err:
             self._port = None
-            raise InstrumentDisconnected(f"cannot open port {self._url!r}: {err}") from err
+            # pyserial's message repeats the errno and the port: keep the operating system's reason only
+            inner = err.__cause__ or err.__context__
+            reason = (inner.strerror if isinstance(inner, OSError) and inner.strerror else None) or str(err)
+            raise InstrumentDisconnected(f"cannot open port {self._url!r}: {reason}") from err
 
     def _ensure_open(self):
         if self._port is not None and self._broken is None:

@@ -15,6 +15,8 @@ from theograph.units import from_internal, wrap_two_pi
 
 FROM = Column("from", "text", ("from", "station"), True, "the instrument's place: a station or a point")
 TO = Column("to", "text", ("to", "point"), True, "the target: a station or a point")
+BAR_FROM = Column("from", "text", ("from", "station"), True, "one end of the bar: a point")
+BAR_TO = Column("to", "text", ("to", "point"), True, "the other end of the bar: a point")
 HEIGHTS = (Column("from_height", "length", ("from_height", "instrument_height"),
                   doc="instrument height above the from place"),
            Column("to_height", "length", ("to_height", "target_height"), doc="target height above the to place"))
@@ -50,12 +52,13 @@ class TwoPointKind(ObservationKind):
     positive = False
     circular = False  # values are angles around the full circle (azimuths), written in [0, 360) deg
     plausible = None  # the value's range in theograph.files.ranges.RANGES (default: 'angle' or 'length')
+    ends = (FROM, TO)  # the two columns naming the places the value lies between
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         if cls.family is None:
             return
-        cols = [FROM, TO, Column("value", cls.quantity, (cls.value,), True, cls.value_doc),
+        cols = [*cls.ends, Column("value", cls.quantity, (cls.value,), True, cls.value_doc),
                 Column("sigma", cls.quantity, ("sigma",), doc="standard deviation")]
         opts = [Option("sigma", cls.quantity, "standard deviation where the file has none", positive=True)]
         if cls.ppm:

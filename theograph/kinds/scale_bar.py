@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from theograph.factors.geodetic import SlopeDistances
-from theograph.kinds._twopoint import TwoPointKind, TwoPointObservations
+from theograph.kinds._twopoint import BAR_FROM, BAR_TO, TwoPointKind, TwoPointObservations
 from theograph.kinds.base import ResidualSpec
 
 
@@ -32,6 +32,7 @@ class ScaleBarKind(TwoPointKind):
     plausible = "distance"
     residuals = ResidualSpec("scale", "m", ("",), "computed minus certified length")
     table_class = ScaleBarObservations
+    ends = (BAR_FROM, BAR_TO)
 
 
 KIND = ScaleBarKind()

@@ -256,18 +256,19 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
 
 def format_estimates(data: dict, show_fixed: bool = False) -> str:
     """Estimated station and camera parameters with sigmas and units, as text."""
-    lines = []
+    lines = ["Sigmas of the estimates from the observations' stated sigmas (multiply by sigma0 for a-posteriori)"]
     for section, title in (("stations", "Station"), ("mounts", "Mount"), ("cameras", "Camera")):
         for var, entry in data.get(section, {}).items():
             cam = (f" (camera {entry['camera']} on station {entry['station']})" if section == "mounts"
-                   else f" (cameras {', '.join(entry['cameras'])})" if entry.get("cameras") else "")
+                   else f" (camera{'s' if len(entry['cameras']) > 1 else ''} {', '.join(entry['cameras'])})"
+                   if entry.get("cameras") else "")
             shown = [(name, p) for name, p in entry["parameters"].items()
                      if show_fixed or p.get("state") != "fixed"]
             if not shown:
                 lines.append(f"{title} {var}{cam}: every parameter fixed")
                 continue
             lines.append(f"{title} {var}{cam}")
-            lines.append(f"  {'parameter':<15} {'estimate':>20} {'a-priori sigma':>14}  state")
+            lines.append(f"  {'parameter':<15} {'estimate':>20} {'sigma':>14}  state")
             for name, p in shown:
                 val, sig = _fmt_param(name, p)
                 lines.append(f"  {name:<15} {val:>20} {sig:>14}  {p.get('state', '')}")
@@ -289,7 +290,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
     vectors = vector_estimates(data)
     if vectors:
         lines.append("Orientations of the direction sets (and other vector unknowns)")
-        lines.append(f"  {'unknown':<30} {'estimate':>20} {'a-priori sigma':>14}")
+        lines.append(f"  {'unknown':<30} {'estimate':>20} {'sigma':>14}")
         for var, name, unit, value, sigma in vectors:
             val, sig = _fmt_param(name, {"value": value, "sigma": sigma, "unit": unit})
             lines.append(f"  {var + '.' + name:<30} {val:>20} {sig:>14}")
@@ -414,7 +415,7 @@ def format_correlations(data: dict, show: int = 10) -> str:
 
 def format_points(data: dict, names=None, truth: dict | None = None) -> str:
     """Point coordinates with sigmas (mm) and, with ``truth`` {name: xyz}, the errors (mm)."""
-    lines = [f"  {'point':<8} {'x_m':>11} {'y_m':>11} {'z_m':>11}   {'a-priori sigma x/y/z mm':>23}"
+    lines = [f"  {'point':<8} {'x_m':>11} {'y_m':>11} {'z_m':>11}   {'sigma x/y/z mm':>23}"
              + ("   error x/y/z mm" if truth else "")]
     for n in names if names is not None else data["points"]:
         p = data["points"][n]

@@ -549,7 +549,7 @@ def parameters(c: Content, o: Options) -> str:
             "sigmas in arcseconds; lengths in metres with sigmas in millimetres. Hover a name for its meaning; "
             "signs follow docs/conventions.md.</p>"]
     for v in c.stations:
-        cam = f" (cameras {e(', '.join(v.cameras))})" if v.cameras else ""
+        cam = f" (camera{'s' if len(v.cameras) > 1 else ''} {e(', '.join(v.cameras))})" if v.cameras else ""
         html.append(f'<h3 id="station-{e(v.name)}">Station {e(v.name)}{cam}</h3>')
         html.append(_param_table(v, sf))
         for m in (m for m in c.mounts if m.station == v.name):
@@ -766,7 +766,7 @@ def residuals(c: Content, o: Options) -> str:
             what = f"{s} \u00b7 {f.name}" if s is not None else f.name
             anchor = f"res-{k}"
             title = (f"Station {s}: {f.name}" if s is not None else
-                     f"{f.name} ({f.group})" if f.group else f.name)
+                     f"{f.name} ({f.group})" if f.group and f.group not in f.name else f.name)
             html.append(f'<h3 id="{anchor}">{e(title)}</h3>')
             html.append(_stats_line(f, mask, o))
             html.append(_family_figures(c, o, f, mask, what, f"f{k}"))
