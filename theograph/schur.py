@@ -46,9 +46,10 @@ def _unique(a: np.ndarray) -> np.ndarray:
 
 def _column_groups(rcol: np.ndarray, n_r: int):
     """Per chunk of :data:`_ROWS` rows: the rows sorted by the instrument columns they touch (K,), and per
-    set of columns (start, end, columns (W,)), where there are at most :data:`MAX_GROUPS` sets in every
-    chunk, each without a repeated column; else None.  Rows touching the same columns (one station's
-    images) then add to ``H_rr`` by one matrix product per set instead of a scatter per row."""
+    set of columns (start, end, columns (W,), their (W, W) block's flat positions in ``H_rr`` (W * W,)),
+    where there are at most :data:`MAX_GROUPS` sets in every chunk, each without a repeated column; else
+    None.  Rows touching the same columns (one station's images) then add to ``H_rr`` by one matrix product
+    per set instead of a scatter per row."""
     M, W = rcol.shape
     if not W:
         return None
@@ -67,7 +68,7 @@ def _column_groups(rcol: np.ndarray, n_r: int):
             real = cols[cols < n_r]
             if np.unique(real).size != real.size:
                 return None
-            sets.append((b, e, cols))
+            sets.append((b, e, cols, (cols[:, None] * (n_r + 1) + cols).ravel()))
         out.append((order, sets))
     return out
 
@@ -182,7 +183,6 @@ class PointBlocks:
         Hrr = np.zeros(R * R)
         gr = np.zeros(R)
         a3 = np.arange(3)
-        Hrr2 = Hrr.reshape(R, R)
         for (pt, pslots, rslots, rcol, pos, groups), (_, lin, w) in zip(self.families, evaluated):
             M, m = lin.residual.shape
             weighted = not np.all(w == 1.0)
@@ -210,9 +210,9 @@ class PointBlocks:
                     if groups is not None:
                         order, sets = groups[c]
                         Js, rs = Jr[order], r[order]
-                        for g0, g1, cols in sets:
+                        for g0, g1, cols, flat in sets:
                             Jg = Js[g0:g1].reshape(-1, W)
-                            Hrr2[np.ix_(cols, cols)] += Jg.T @ Jg
+                            Hrr[flat] += (Jg.T @ Jg).ravel()  # flat positions: np.ix_ costs 50 us a call
                             gr[cols] += Jg.T @ rs[g0:g1].ravel()
                     else:
                         rc = rcol[rows]

@@ -49,6 +49,7 @@ from theograph.rotations import (
     rot_z,
     rotate_right,
 )
+from theograph.threads import map_chunks
 
 # Columns: telescope x (right), y (down), z (line of sight) expressed in the alidade frame (x right,
 # y forward, z up).
@@ -430,10 +431,50 @@ def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "
     k = N_INTRINSICS + model.size
     mount, mount_index = _rows_index(mount, mount_index, n, N_MOUNT, "mount")
     camera, camera_index = _rows_index(camera, camera_index, n, k, "camera")
-    camera = _rows(camera, camera_index)
     scols = np.ones(N_STATION, bool) if station_columns is None else np.asarray(station_columns, bool)
     mcols = np.ones(N_MOUNT, bool) if mount_columns is None else np.asarray(mount_columns, bool)
     ccols = np.ones(k, bool) if camera_columns is None else np.asarray(camera_columns, bool)
+    args = (station, mount, camera, a_read, e_read, p_world, model, jacobians, station_index, mount_index,
+            camera_index, scols, mcols, ccols, reading_jacobian)
+    if n <= PROJECT_ROWS:
+        return _project(*args, check_depth)
+    # Rows in chunks that fit in the cache: every row is independent, and the ~30 temporaries of a chunk
+    # then stay in cache instead of streaming (N, 2, 15) arrays through memory (the cost per observation
+    # would grow with N).  Each chunk is a run of the unchunked evaluation on its rows, so the result is
+    # identical to it.
+    try:
+        parts = map_chunks(lambda rows: _project(*_chunk_rows(args, rows), check_depth),
+                           [slice(a, min(a + PROJECT_ROWS, n)) for a in range(0, n, PROJECT_ROWS)])
+    except GeometryError:
+        return _project(*args, check_depth)  # the message and rows of the whole batch
+    return Projection(*(None if parts[0].__dict__[f] is None else np.concatenate([q.__dict__[f] for q in parts])
+                        for f in Projection.__dataclass_fields__))
+
+
+PROJECT_ROWS = 4096  # observations projected at once (their temporaries, ~2 MB, stay in the L2/L3 cache)
+
+
+def _chunk_rows(args, rows: slice):
+    """The arguments of :func:`_project` for the observations ``rows``: per-observation arrays sliced,
+    per-item rows (those with an index) kept whole."""
+    (station, mount, camera, a_read, e_read, p_world, model, jacobians, station_index, mount_index,
+     camera_index, scols, mcols, ccols, reading_jacobian) = args
+
+    def cut(array, index):
+        return (array, index[rows]) if index is not None else (array[rows], None)
+
+    station, station_index = cut(station, station_index)
+    mount, mount_index = cut(mount, mount_index)
+    camera, camera_index = cut(camera, camera_index)
+    return (station, mount, camera, a_read[rows], e_read[rows], p_world[rows], model, jacobians, station_index,
+            mount_index, camera_index, scols, mcols, ccols, reading_jacobian)
+
+
+def _project(station, mount, camera, a_read, e_read, p_world, model, jacobians, station_index, mount_index,
+             camera_index, scols, mcols, ccols, reading_jacobian, check_depth) -> Projection:
+    """:func:`project` on checked arguments."""
+    n = a_read.shape[0]
+    camera = _rows(camera, camera_index)
     geo = telescope_geometry(station, a_read, e_read, p_world, jacobians=jacobians, station_index=station_index,
                              station_columns=scols, reading_jacobian=reading_jacobian)
     m_u = mount[:, _MOUNT]
