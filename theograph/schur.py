@@ -170,6 +170,48 @@ class PointBlocks:
             f.append(_column_groups(rcol, n_r))
 
     # ----- one linearisation ---------------------------------------------------------------------
+    def rows(self, fam, lin, w, rows: slice):
+        """The whitened, weighted rows ``rows`` of one evaluated family (``fam`` its entry of
+        :attr:`families`): residuals (K, m), instrument Jacobian (K, m, W) in the columns ``rcol[rows]``
+        (None without instrument columns) and point Jacobian (K, m, 3) (None without points; zero on rows
+        without a point)."""
+        pt, pslots, rslots, rcol, _, _ = fam
+        a, b = rows.start, rows.stop
+        m = lin.residual.shape[1]
+        weighted = not np.all(w == 1.0)
+        r = lin.residual[rows]
+        sw = np.sqrt(w[rows])[:, None] if weighted else None
+        if weighted:
+            r = r * sw
+        W = rcol.shape[1]
+        Jr = None
+        if W:
+            Jr = np.empty((b - a, m, W))
+            o = 0
+            for s, gather, valid, rc in rslots:
+                J = lin.slots[s][1][rows]
+                d = rc.shape[1]
+                if valid is None:
+                    Jr[:, :, o:o + d] = J[:, :, gather]
+                else:
+                    Jr[:, :, o:o + d] = np.take_along_axis(J, gather[rows, None, :], axis=2) * valid[rows, None, :]
+                o += d
+            if weighted:
+                Jr *= sw[:, :, None]
+        if not pslots:
+            return r, Jr, None
+        Jp = np.zeros((b - a, m, 3))
+        for s, prow in pslots:
+            J = lin.slots[s][1]
+            if prow is None:
+                Jp = J[rows]
+            else:
+                sel = prow[(prow >= a) & (prow < b)]
+                Jp[sel - a] = J[sel]
+        if weighted:
+            Jp = Jp * sw[:, :, None]
+        return r, Jr, Jp
+
     @_one_blas_thread
     def assemble(self, evaluated):
         """The unscaled normal equations of ``evaluated`` in blocks: ``H_pp`` (n_p, 3, 3), ``g_p`` (n_p, 3),
@@ -183,30 +225,15 @@ class PointBlocks:
         Hrr = np.zeros(R * R)
         gr = np.zeros(R)
         a3 = np.arange(3)
-        for (pt, pslots, rslots, rcol, pos, groups), (_, lin, w) in zip(self.families, evaluated):
+        for fam, (_, lin, w) in zip(self.families, evaluated):
+            pt, pslots, rslots, rcol, pos, groups = fam
             M, m = lin.residual.shape
-            weighted = not np.all(w == 1.0)
+            W = rcol.shape[1]
             for c, a in enumerate(range(0, M, _ROWS)):
                 b = min(a + _ROWS, M)
                 rows = slice(a, b)
-                r = lin.residual[rows]
-                sw = np.sqrt(w[rows])[:, None] if weighted else None
-                if weighted:
-                    r = r * sw
-                W = rcol.shape[1]
+                r, Jr, Jp = self.rows(fam, lin, w, rows)
                 if W:
-                    Jr = np.empty((b - a, m, W))
-                    o = 0
-                    for s, gather, valid, rc in rslots:
-                        J = lin.slots[s][1][rows]
-                        d = rc.shape[1]
-                        if valid is None:
-                            Jr[:, :, o:o + d] = J[:, :, gather]
-                        else:
-                            Jr[:, :, o:o + d] = np.take_along_axis(J, gather[rows, None, :], axis=2) * valid[rows, None, :]
-                        o += d
-                    if weighted:
-                        Jr *= sw[:, :, None]
                     if groups is not None:
                         order, sets = groups[c]
                         Js, rs = Jr[order], r[order]
@@ -219,19 +246,9 @@ class PointBlocks:
                         Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
                                            np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), R * R)
                         gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
-                if not pslots:
+                if Jp is None:
                     continue
                 p = pt[rows]
-                Jp = np.zeros((b - a, m, 3))
-                for s, prow in pslots:
-                    J = lin.slots[s][1]
-                    if prow is None:
-                        Jp = J[rows]
-                    else:
-                        sel = prow[(prow >= a) & (prow < b)]
-                        Jp[sel - a] = J[sel]
-                if weighted:
-                    Jp = Jp * sw[:, :, None]
                 on = p >= 0
                 if not on.all():
                     p, Jp, r = p[on], Jp[on], r[on]
@@ -288,6 +305,49 @@ class PointBlocks:
                 D = D.reshape(-1, uk.size + 1)[:, :-1]
                 S[np.ix_(uk, uk)] -= D.T @ D
         return Linv, T, y, S, rhs
+
+    @_one_blas_thread
+    def hat_blocks(self, evaluated, Linv, T, C_rr) -> list[np.ndarray]:
+        """Per family of ``evaluated``, the diagonal blocks (M, m, m) of the hat matrix ``J (J^T J)^-1 J^T``
+        of its whitened, weighted rows, from :meth:`eliminate`'s ``L_p^-1`` and ``T_p`` of the undamped
+        system and ``C_rr = S^-1`` (n_r, n_r).  With ``K_i = J_p,i L_p^-T`` and ``G_i = J_r,i - K_i T_p``
+        (over the point's columns; a row without a point: ``G_i = J_r,i``),
+        ``h_i = K_i K_i^T + G_i C_rr G_i^T``."""
+        U = self.U
+        C = np.zeros((self.n_r + 1, self.n_r + 1))  # the padding column's covariance is 0
+        C[:-1, :-1] = C_rr
+        out = []
+        for fam, (_, lin, w) in zip(self.families, evaluated):
+            pt, rcol, pos = fam[0], fam[3], fam[4]
+            M, m = lin.residual.shape
+            W = rcol.shape[1]
+            h = np.zeros((M, m, m))
+            step = max(1, _ELEMENTS // max(1, m * (U + 1) * (U + 1)))
+            for a in range(0, M, step):
+                rows = slice(a, min(a + step, M))
+                _, Jr, Jp = self.rows(fam, lin, w, rows)
+                p = pt[rows]
+                on = np.flatnonzero(p >= 0) if Jp is not None else np.zeros(0, int)
+                off = np.flatnonzero(p < 0) if Jp is not None else np.arange(rows.stop - a)
+                if on.size:
+                    q = p[on]
+                    K = Jp[on] @ np.swapaxes(Linv[q], 1, 2)
+                    hb = K @ np.swapaxes(K, 1, 2)
+                    G = np.zeros((on.size, m, U + 1))
+                    if W:
+                        k = np.arange(on.size)
+                        for j in range(W):
+                            G[k, :, pos[rows][on, j]] += Jr[on, :, j]
+                    G = G[:, :, :U] - K @ T[q]
+                    cols = self.cols[q]
+                    hb += np.einsum("kmu,kuv,knv->kmn", G, C[cols[:, :, None], cols[:, None, :]], G, optimize=True)
+                    h[a + on] = hb
+                if off.size and W:
+                    G, cols = Jr[off], rcol[rows][off]
+                    h[a + off] = np.einsum("kmu,kuv,knv->kmn", G, C[cols[:, :, None], cols[:, None, :]], G,
+                                           optimize=True)
+            out.append(h)
+        return out
 
     def back_substitute(self, Linv, T, y, x_r):
         """The points' part of the solution (n_p, 3) from the instrument's ``x_r`` (n_r,)."""
