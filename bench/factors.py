@@ -32,7 +32,11 @@ The peak memory of each side (build, solve and covariances) is measured in a pro
 (``--no-memory`` skips it); ``--plot FILE.svg`` draws the microseconds per observation against the size
 for both sides.  The 1e6 size takes minutes: ``--sizes 1000 10000 100000 1000000 --repeat 1``.
 
-Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5] [--plot scaling.svg]``.
+Then, per size, our solve on ``--threads`` threads (default 2; :func:`theograph.threads.threads`, over the
+chunks of the factor evaluation) against one thread, pair by pair: the one-thread CPU and wall time, the
+threaded wall time and the speed-up of the wall time.
+
+Run: ``python -m bench.factors [--sizes 1000 10000 100000] [--repeat 5] [--plot scaling.svg] [--threads 2]``.
 """
 
 from __future__ import annotations
@@ -149,6 +153,30 @@ def growth(first: int, last: int, repeat: int) -> float:
     return float(np.median(np.array(per_obs[last]) / np.array(per_obs[first])))
 
 
+def threaded(size: int, repeat: int, n_threads: int = 2) -> dict[str, float]:
+    """Our solve at ``size`` observations on one thread and on ``n_threads`` (:func:`theograph.threads.threads`),
+    ``repeat`` pairs, which runs first alternating: the medians of the one-thread CPU and wall times, of the
+    threaded wall and CPU times (s), and of the pairs' speed-up (one-thread wall over threaded wall)."""
+    from theograph.threads import threads
+
+    net = ring_network(size, seed=size)
+    data = (net, *perturbed(net))
+    times = {1: [], n_threads: []}
+    for i in range(repeat + 1):  # the first pair untimed
+        for k in ((1, n_threads) if i % 2 == 0 else (n_threads, 1)):
+            prob = build_theograph(*data)
+            prepare(prob)
+            with threads(k):
+                t, w = time.process_time(), time.perf_counter()
+                solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
+                if i:
+                    times[k].append((time.process_time() - t, time.perf_counter() - w))
+    one, many = np.array(times[1]), np.array(times[n_threads])
+    return {"cpu_1": float(np.median(one[:, 0])), "wall_1": float(np.median(one[:, 1])),
+            "wall_n": float(np.median(many[:, 1])), "cpu_n": float(np.median(many[:, 0])),
+            "speedup": float(np.median(one[:, 1] / many[:, 1]))}
+
+
 def _gtsam(net, st0, pts0, prior):
     t = time.process_time()
     graph, values = build_gtsam(net, st0, pts0, prior)
@@ -260,6 +288,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5, help="interleaved pairs of runs (default 5)")
     ap.add_argument("--no-memory", action="store_true", help="skip the peak memory of each side")
     ap.add_argument("--plot", metavar="FILE.svg", help="write the scaling plot (us per observation) there")
+    ap.add_argument("--threads", type=int, default=2,
+                    help="also time our solve on this many threads against one (default 2; 1: skip)")
     args = ap.parse_args(argv)
     print("CPU us per observation (best of the pairs) and ratios theograph / GTSAM (median of the pairs' ratios)")
     print(f"{'obs':>8} | {'build':>13} {'solve':>13} {'cov':>13} | {'ratio: build':>12} {'solve':>5} {'cov':>5} "
@@ -284,6 +314,14 @@ def main(argv=None):
         paired = growth(first[0], last[0], args.repeat)
         print(f"theograph solve cost per observation at {last[0]} vs {first[0]}: x{paired:.2f} "
               f"(median of {args.repeat} pairs of solves; the rows' best times give x{best:.2f})")
+    if args.threads > 1:
+        print(f"theograph solve on {args.threads} threads (median of {args.repeat} pairs with one thread): "
+              "one-thread CPU and wall, threaded wall and CPU (us per observation), speed-up of the wall time")
+        for n in args.sizes:
+            t = threaded(n, args.repeat, args.threads)
+            print(f"{n:>8} | 1 thread {1e6 * t['cpu_1'] / n:6.2f} CPU {1e6 * t['wall_1'] / n:6.2f} wall | "
+                  f"{args.threads} threads {1e6 * t['wall_n'] / n:6.2f} wall {1e6 * t['cpu_n'] / n:6.2f} CPU | "
+                  f"speed-up x{t['speedup']:.2f}", flush=True)
     if args.plot:
         from theograph.report.plotting import save_svg
 
