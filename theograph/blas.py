@@ -7,15 +7,35 @@ single-threaded one on a 120 x 120 Cholesky here, from thread contention.
 
 from __future__ import annotations
 
+import contextlib
+
 from threadpoolctl import ThreadpoolController
 
-_CONTROLLER = None
+_BLAS = None  # the process's BLAS libraries (threadpoolctl's controllers), found once
+_DEPTH = 0  # single_threaded contexts open: an inner one has nothing to do
 
 
+@contextlib.contextmanager
 def single_threaded():
-    """Context manager: BLAS on one thread inside it (the process's setting is restored on exit)."""
-    global _CONTROLLER
-    if _CONTROLLER is None:
-        # one controller for the process: creating it scans the loaded libraries, which is slow
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+    """Context manager: BLAS on one thread inside it (the process's setting is restored on exit).  Nested
+    inside another, it costs nothing (threadpoolctl's own limit costs ~0.1 ms a call, several per
+    iteration of a small adjustment)."""
+    global _BLAS, _DEPTH
+    if _DEPTH:
+        yield
+        return
+    if _BLAS is None:
+        # one scan of the loaded libraries for the process: it is slow
+        _BLAS = [lib for lib in ThreadpoolController().lib_controllers if lib.user_api == "blas"]
+    before = [lib.get_num_threads() for lib in _BLAS]
+    for lib, n in zip(_BLAS, before):
+        if n != 1:
+            lib.set_num_threads(1)
+    _DEPTH += 1
+    try:
+        yield
+    finally:
+        _DEPTH -= 1
+        for lib, n in zip(_BLAS, before):
+            if n != 1:
+                lib.set_num_threads(n)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from theograph.blas import single_threaded
 from theograph.errors import ConvergenceError, GeometryError, IndeterminateError, InputError, ObservabilityError
 from theograph.factors.priors import ParameterPriors
 from theograph.graph import Problem
@@ -215,7 +216,9 @@ def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
     """Adjust ``problem`` in place and return the result with statistics and covariances.  A numerical
     breakdown of the linear algebra (numpy's LinAlgError in the observability analysis, the covariances or
     the statistics, on numerically extreme sigmas or coordinates) is a :class:`ConvergenceError` in words."""
-    with numerically():
+    # BLAS on one thread for the whole solve: its dense products are small or thin (theograph.blas), and one
+    # setting for the solve replaces several per iteration
+    with numerically(), single_threaded():
         return _solve(problem, settings)
 
 
