@@ -103,7 +103,7 @@ def coverage(runs: int = 100, duration_s: float = 2.0, seed0: int = 1000, progre
 def main(argv=None):
     from theograph.progress import Progress
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.tracking", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of the latency run")
     ap.add_argument("--runs", type=int, default=100, help="runs of the coverage check")
     ap.add_argument("--run-duration", type=float, default=2.0, help="seconds of each coverage run")

@@ -130,3 +130,9 @@ def test_collimator_bench_options(tmp_path, capsys):
     assert "what the field-angle study sweeps" in capsys.readouterr().err
     assert main(["experiment", "collimator", "--positions", "2", "--trials", "2", "--out", str(tmp_path / "x")]) == 2
     assert "--positions must be >= 3" in capsys.readouterr().err
+
+
+def test_a_level_that_cannot_be_read_names_the_option_once(tmp_path, capsys):
+    assert main(["experiment", "collimator", "--levels", "abc", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "argument --levels: cannot read 'abc'" in err and err.count("--levels") == 1

@@ -21,3 +21,9 @@ def test_coverage_of_the_95_percent_ellipsoids_over_100_runs():
     fig = _bench().coverage(runs=100, duration_s=2.0)
     for which in ("filtered", "smoothed"):
         assert 0.93 <= fig[f"{which}_coverage"] <= 0.97, (which, fig)
+
+
+def test_its_usage_names_the_module_invocation(capsys):
+    with pytest.raises(SystemExit):
+        _bench().main(["--help"])
+    assert capsys.readouterr().out.startswith("usage: python -m theograph.bench.tracking ")

@@ -37,7 +37,8 @@ def _levels_argument(text: str):
     try:
         return parse_levels(text)
     except InputError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        # argparse puts "argument --levels: " before the message, which names the option itself
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--levels: ")) from None
 
 
 def add_experiment_options(p, *, trials: int, units: str, trials_csv: bool = True) -> None:
