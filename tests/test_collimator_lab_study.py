@@ -120,3 +120,57 @@ def test_a_failing_rigorous_fit_is_recorded_with_its_reason(monkeypatch):
     rows = {(r["method"], r["parameter"]): r for r in res.rows}
     assert rows["rigabs", "f"]["n_failed"] == 2 == rows["rigabs", "f"]["n_errors"] and rows["rigabs", "f"]["n_ok"] == 0
     assert rows["rig", "f"]["n_failed"] == 0 and rows["rig", "f"]["n_ok"] == 2
+
+
+def test_trials_whose_procedure_fails_are_written_counted_and_said(tmp_path, capsys, monkeypatch):
+    """A trial whose PAGM procedure fails (as at a half field too small for the bench) has failure fields the
+    others lack: the trials CSV still has every trial and column, and the summary prints '-' where no trial
+    gave a number and how many trials failed, and why."""
+    import csv
+
+    from theograph.documents.doc001 import experiment
+    from theograph.errors import GeometryError
+
+    calls = []
+
+    def first_fails(axis, settings):
+        calls.append(1)
+        if len(calls) == 1:
+            raise GeometryError("could not place the star at image position -10.8 m on axis 0")
+        return real(axis, settings)
+
+    def indeterminate(readings, settings, camera):
+        if settings.zeros == "shared":
+            raise RuntimeError("Indeterminant linear system detected while working near variable 0")
+        return real_lab(readings, settings, camera=camera)
+
+    real, real_lab = experiment.run_pagm, experiment.solve_lab
+    monkeypatch.setattr(experiment, "run_pagm", first_fails)
+    monkeypatch.setattr(experiment, "solve_lab", indeterminate)
+    out = tmp_path / "o"
+    assert cli_main(["experiment", "collimator", "--study", "offset", "--levels", "0.5,", "--trials", "2",
+                     "--workers", "1", "-q", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "nan" not in text
+    assert "1 of 2 trials failed: PAGM: GeometryError: could not place the star" in text
+    assert "2 of 2 trials failed: PAGM: GeometryError: could not place the star at image position -10.8 m on " \
+           "axis 0; also 1 other reason" in text  # the absolute-encoder fit's second trial: GTSAM's error
+    absolute = next(line for line in text.splitlines() if line.strip().startswith("rigorous (all groups, absolute"))
+    assert absolute.split()[-10:] == ["x0", "-", "(", "-,", "-)", "f", "-", "(", "-,", "-)"]
+    with open(out / "collimator_offset_trials.csv", newline="") as fh:
+        trials = list(csv.DictReader(fh))
+    assert [t["pa_ok"] for t in trials] == ["0", "1"] and trials[0]["pa_failure"].startswith("PAGM: GeometryError")
+
+
+def test_nothing_is_written_when_a_study_fails_to_write(tmp_path, monkeypatch):
+    from theograph.documents.doc001 import experiment
+    from theograph.experiments.runner import parse_levels
+
+    def broken(result, path=None):
+        raise RuntimeError("the figure could not be drawn")
+
+    monkeypatch.setattr(experiment, "plot_study", broken)
+    out = tmp_path / "o"
+    with pytest.raises(RuntimeError, match="figure"):
+        experiment.run_all(out, studies=["offset"], trials=2, levels=parse_levels("0,0.5"), workers=1)
+    assert list(out.iterdir()) == []

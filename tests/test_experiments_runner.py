@@ -133,3 +133,22 @@ def test_levels_are_a_count_or_values_with_units():
                        (",", "give a count")):
         with pytest.raises(InputError, match=match):
             parse_levels(bad)
+
+
+def test_rows_with_failure_fields_are_written_with_every_column(tmp_path):
+    import csv
+
+    from theograph.experiments.runner import failure_note, write_rows_csv
+
+    rows = [{"level": 0.1, "a_err": 1.5, "a_failure": ""},
+            {"level": 0.1, "a_err": float("nan"), "a_ok": 0.0, "a_failure": "GeometryError: no star"},
+            {"level": 0.3, "b": 2}]
+    path = write_rows_csv(rows, tmp_path / "t.csv")
+    with open(path, newline="") as fh:
+        back = list(csv.DictReader(fh))
+    assert list(back[0]) == ["level", "a_err", "a_failure", "a_ok", "b"]
+    assert back[1]["a_ok"] == "0" and back[0]["a_ok"] == "" and back[2]["b"] == "2"
+    assert failure_note(rows[:2], "a") == "1 of 2 trials failed: GeometryError: no star"
+    assert failure_note(rows[:1], "a") == ""
+    two = [{"a_failure": "x"}, {"a_failure": "y"}, {"a_failure": "x"}]
+    assert failure_note(two, "a") == "3 of 3 trials failed: x; also 1 other reason"

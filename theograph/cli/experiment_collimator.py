@@ -79,15 +79,18 @@ def bench_settings(args) -> dict:
 
 
 def headline(result) -> dict:
-    """{method: {parameter: {rms_um, bias_um, reported_sigma_um}}} at the study's last level."""
+    """{method: {parameter: {rms_um, bias_um, reported_sigma_um}, "failed": count, "failures": note}} at the
+    study's last level (the note as :func:`theograph.experiments.runner.failure_note` says it, '' for none)."""
     from theograph.documents.doc001.experiment import METHODS, STUDY_LEVEL_UNIT
+    from theograph.experiments.runner import failure_counts, failure_note
 
     key = STUDY_LEVEL_UNIT[result.study]
     last = result.levels[-1]
     name, unit = key.rsplit("_", 1)
     out = {"level": last, "level_name": name, "level_unit": unit}
+    trials = [t for t in result.trials if t["level"] == last]
     for m in METHODS:
-        out[m] = {}
+        out[m] = {"failed": failure_counts(trials, m)[f"{m}_failed"], "failures": failure_note(trials, m)}
         for r in result.rows:
             if r["method"] == m and r[key] == last:
                 out[m][r["parameter"]] = {k: r[k] for k in ("rms_um", "bias_um", "scatter_um", "reported_sigma_um",
@@ -136,7 +139,18 @@ def run(args) -> int:
             cells = []
             for par in ("x0", "f"):
                 c = h[m].get(par, {})
-                cells.append(f"{par} {c.get('rms_um', math.nan):9.3f} ({c.get('bias_um', math.nan):+8.3f}, "
-                             f"{c.get('reported_sigma_um', math.nan):7.3f})")
+                cells.append(f"{par} {_cell(c.get('rms_um'), '9.3f')} ({_cell(c.get('bias_um'), '+8.3f')}, "
+                             f"{_cell(c.get('reported_sigma_um'), '7.3f')})")
             print(f"  {METHOD_TITLES[m]:<42} " + "   ".join(cells))
+            if h[m]["failures"]:
+                print(f"  {'':<42} {h[m]['failures']}")
+    print("-: no value (every trial failed, or the method reports no sigma, as eq 3 pooled)")
     return 0
+
+
+def _cell(value, spec: str) -> str:
+    """A number of the summary table, or '-' in its width where there is none (NaN or missing)."""
+    width = int("".join(ch for ch in spec.split(".")[0] if ch.isdigit()))
+    if value is None or not math.isfinite(value):
+        return f"{'-':>{width}}"
+    return format(value, spec)

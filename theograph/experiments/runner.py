@@ -22,7 +22,7 @@ Executors, chosen by :func:`run_trials`:
 
 A method that fails inside a trial does not end the study: :func:`attempt` runs it and returns the
 failure's reason instead, which the trial records in its row (a ``<method>_failure`` field, '' when it
-succeeded); :func:`failure_counts` counts them per level for the summary.
+succeeded); :func:`failure_counts` counts them per level for the summary, :func:`failure_note` says them.
 """
 
 from __future__ import annotations
@@ -281,6 +281,19 @@ def failure_counts(trials: Sequence[dict], method: str) -> dict:
             f"{method}_errors": sum(1 for r in failed if not r.startswith(not_converged("")))}
 
 
+def failure_note(trials: Sequence[dict], method: str) -> str:
+    """What a summary says of ``method``'s failures in ``trials`` (one level's trial rows): ``'3 of 3 trials
+    failed: <the commonest reason>'`` (``'; also <k> other reasons'`` when they differ), '' when none failed."""
+    from collections import Counter
+
+    reasons = Counter(r for r in (t.get(f"{method}_failure", "") for t in trials) if r)
+    if not reasons:
+        return ""
+    (top, _), others = reasons.most_common(1)[0], len(reasons) - 1
+    return (f"{sum(reasons.values())} of {len(trials)} trials failed: {top}"
+            + (f"; also {others} other reason{'s' if others > 1 else ''}" if others else ""))
+
+
 def example_trial(trial: Trial) -> dict:
     """A tiny trial function (the mean of ``level``-scaled normal draws), for tests and as a template."""
     rng = np.random.default_rng(trial.seed)
@@ -290,14 +303,17 @@ def example_trial(trial: Trial) -> dict:
 
 
 def write_rows_csv(rows: list[dict], path) -> Path:
-    """Write result rows (dicts with the same keys) as CSV, floats to 6 significant digits, atomically
-    (a temporary file renamed into place, so nothing half-written is ever left)."""
+    """Write result rows as CSV, floats to 6 significant digits, atomically (a temporary file renamed into
+    place, so nothing half-written is ever left).  The columns are every key of any row, in the order they
+    first appear (a failed trial's row may have keys the others lack, or lack some); a row without a
+    column leaves it empty."""
     import io
 
     from theograph.files.output import write_text_atomic
 
+    fieldnames = list(dict.fromkeys(k for r in rows for k in r))
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w = csv.DictWriter(buf, fieldnames=fieldnames)
     w.writeheader()
     for r in rows:
         w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})

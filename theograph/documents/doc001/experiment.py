@@ -54,6 +54,7 @@ from theograph.experiments.runner import (
     run_trials,
     write_rows_csv,
 )
+from theograph.files.output import staged
 from theograph.model.parameters import camera_parameters, station_parameters
 from theograph.progress import counting
 from theograph.units import deg_from_rad, from_internal, rad_from_deg, to_internal
@@ -78,6 +79,7 @@ __all__ = [
     "truth_parameters",
     "write_csv",
     "write_trials_csv",
+    "written_files",
 ]
 
 METHODS = ("pa", "pagm", "pooled", "rig1", "rig", "rigabs")
@@ -283,17 +285,21 @@ def _rigorous(readings: CollimatorReadings, scenario: CollimatorScenario, x0_sta
 
 
 def _failed(out: dict, methods, why: str) -> dict:
-    """Every method in ``methods`` failed for ``why``: NaN errors and sigmas."""
+    """Every method in ``methods`` failed for ``why``: NaN errors and sigmas, the keys in the order a
+    successful trial has them (so that a CSV's columns do not depend on which trial failed)."""
     for m in methods:
-        out.update({f"{m}_{p}_{q}_um": math.nan for p in ("x0", "f") for q in ("err", "sigma")})
+        out.update({f"{m}_{p}_{q}_um": math.nan for q in ("err", "sigma") for p in ("x0", "f")})
+        if m == "pagm":
+            out.update(pagm_x0_sigma_apost_um=math.nan, pagm_f_sigma_apost_um=math.nan)
         out.update({f"{m}_ok": 0.0, f"{m}_failure": why})
     return out
 
 
 def collimator_trial(trial: Trial) -> dict:
     """One Monte-Carlo trial (module level, for worker processes): errors (um) and reported sigmas (um) of
-    every method in :data:`METHODS`, keys ``<method>_<x0|f>_err_um`` and ``<method>_<x0|f>_sigma_um``, and
-    ``<method>_failure`` (why it failed, '' when it did not)."""
+    every method in :data:`METHODS`, keys ``<method>_<x0|f>_err_um`` and ``<method>_<x0|f>_sigma_um``,
+    ``<method>_ok`` (1.0 or 0.0) and ``<method>_failure`` (why it failed, '' when it did not); every trial
+    has the same keys in the same order, failed or not."""
     pl: StudyPayload = trial.payload
     sc = pl.scenario
     bench = sc.make_bench(trial.seed)
@@ -305,19 +311,21 @@ def collimator_trial(trial: Trial) -> dict:
         return _failed(out, METHODS, f"PAGM: {why}")
     g1 = res.groups[0]
     out.update(pa_x0_err_um=_um(g1.x0_m - sc.x0_m), pa_f_err_um=_um(g1.f_m - sc.principal_distance_m),
-               pa_x0_sigma_um=_um(g1.sigmas.sigma_x0_m), pa_f_sigma_um=_um(g1.sigmas.sigma_f_m), pa_failure="")
+               pa_x0_sigma_um=_um(g1.sigmas.sigma_x0_m), pa_f_sigma_um=_um(g1.sigmas.sigma_f_m), pa_ok=1.0,
+               pa_failure="")
     adj = res.adjustment
     out.update(pagm_x0_err_um=_um(adj.x0_m - sc.x0_m), pagm_f_err_um=_um(adj.f_m - sc.principal_distance_m),
                pagm_x0_sigma_um=_um(adj.u_x0_m), pagm_f_sigma_um=_um(adj.u_f_m),
                pagm_x0_sigma_apost_um=_um(adj.u_x0_apost_m), pagm_f_sigma_apost_um=_um(adj.u_f_apost_m),
-               pagm_failure="")
+               pagm_ok=1.0, pagm_failure="")
     pooled, why = attempt(pooled_fit, res.groups)
     if pooled is None:
         _failed(out, ("pooled",), why)
     else:
         x0p, fp = pooled
         out.update(pooled_x0_err_um=_um(x0p - sc.x0_m), pooled_f_err_um=_um(fp - sc.principal_distance_m),
-                   pooled_x0_sigma_um=math.nan, pooled_f_sigma_um=math.nan, pooled_failure="")
+                   pooled_x0_sigma_um=math.nan, pooled_f_sigma_um=math.nan, pooled_ok=1.0,
+                   pooled_failure="")
     for key, groups, zeros, per_group in (("rig1", {1}, True, True), ("rig", None, True, True),
                                           ("rigabs", None, False, False)):
         rd = readings_from_records(axis.records, sc, groups=groups, zero_settings=zeros)
@@ -483,13 +491,25 @@ def run_all(out_dir, *, studies=None, trials: int = 200, n_groups: int = 4, work
     out = {}
     with counting(progress, total, "collimator trials") as bar:
         for st in names:
-            res = run_study(st, trials=trials, n_groups=n_groups, workers=workers, client=client, seed=seed,
-                            levels=plan[st], x0_mm=x0_mm if st != "offset" else None, bench=bench,
-                            progress=lambda done, tot, st=st: bar.advance(detail=st))
-            write_csv(res, d / f"collimator_{st}.csv")
-            if write_trials:
-                write_trials_csv(res, d / f"collimator_{st}_trials.csv")
-            if len(res.levels) > 1:
-                plot_study(res, d / f"collimator_{st}.svg")
-            out[st] = res
+            out[st] = run_study(st, trials=trials, n_groups=n_groups, workers=workers, client=client, seed=seed,
+                                levels=plan[st], x0_mm=x0_mm if st != "offset" else None, bench=bench,
+                                progress=lambda done, tot, st=st: bar.advance(detail=st))
+    # every study's files together, once all have run: an error leaves the folder as it was
+    with staged(d) as stage:
+        for st, res in out.items():
+            for path in written_files(st, res, stage, write_trials=write_trials):
+                if path.name.endswith("_trials.csv"):
+                    write_trials_csv(res, path)
+                elif path.suffix == ".csv":
+                    write_csv(res, path)
+                else:
+                    plot_study(res, path)
     return out
+
+
+def written_files(study: str, result: StudyResult, out_dir, *, write_trials: bool = True) -> list[Path]:
+    """The files :func:`run_all` writes for one study into ``out_dir``: the per-level CSV, the trials CSV
+    (if ``write_trials``) and the SVG (studies with more than one level)."""
+    d = Path(out_dir)
+    return ([d / f"collimator_{study}.csv"] + ([d / f"collimator_{study}_trials.csv"] if write_trials else [])
+            + ([d / f"collimator_{study}.svg"] if len(result.levels) > 1 else []))
