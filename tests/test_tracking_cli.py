@@ -45,8 +45,39 @@ def test_simulate_prints_the_figures_and_writes_the_files(tmp_path, capsys):
         assert e in entities
     rows = list(csv.DictReader(line for line in open(out / "trajectory.csv") if not line.startswith("#")))
     assert len(rows) >= 30 and float(rows[5]["smoothed_cov_xx_m2"]) > 0
-    code, _, err = _json(capsys, "track", "--simulate", "--faults", "--duration", "1.0", "--out", str(out))
+    code, doc, err = _json(capsys, "track", "--simulate", "--faults", "--duration", "1.0", "--out", str(out))
     assert code == 0, err
+    assert doc["frame_period_ms"] == pytest.approx(20.0)
+    reasons = doc["degraded_reasons"]
+    assert reasons and sum(reasons.values()) >= doc["degraded_epochs"] > 0
+    assert all(why.split(":")[0] in ("S1", "S2", "S3") for why in reasons)
+
+
+def test_the_summary_says_what_latency_measures_and_why_epochs_were_degraded():
+    from theograph.cli.cmd_track import _format
+
+    fig = {"epochs": 50, "kinds": {"point": 40, "ray": 5, "prediction": 4, "skipped": 1}, "degraded_epochs": 12,
+           "degraded_reasons": {"S3: no frame": 10, "S2: no target": 3}, "latency_median_ms": 5.0,
+           "latency_p99_ms": 30.0, "epochs_per_s": 400.0, "frame_period_ms": 20.0}
+    text = "\n".join(_format(fig))
+    assert "degraded: 12" in text and "10 S3: no frame; 3 S2: no target" in text
+    assert "median 5.00 ms (0.2 frame periods of 20.00 ms), p99 30.00 ms (1.5)" in text
+    assert "CPU time it took on this machine" in text and "could not keep up" not in text
+    fig.update(latency_median_ms=242.6, degraded_reasons={}, degraded_epochs=0)
+    text = "\n".join(_format(fig))
+    assert "12.1 frame periods" in text and "could not keep up with 50 frames/s" in text
+    assert "degraded by" not in text
+
+
+def test_degraded_reasons_are_counted_once_per_epoch_without_their_details():
+    from types import SimpleNamespace
+
+    from theograph.tracking.output import degraded_reasons
+
+    epochs = [SimpleNamespace(degraded=("S1: no frame", "S2: interpolation refused: needs 3 readings (one beyond)")),
+              SimpleNamespace(degraded=("S1: no frame", "S1: no frame")), SimpleNamespace(degraded=())]
+    assert degraded_reasons(SimpleNamespace(filtered=epochs)) == {
+        "S1: no frame": 2, "S2: interpolation refused: needs 3 readings": 1}
 
 
 def test_bad_command_lines(tmp_path, capsys):

@@ -72,9 +72,22 @@ def _format(fig: dict) -> list[str]:
     lines = [f"epochs: {fig['epochs']} ({fig['kinds']['point']} intersected, {fig['kinds']['ray']} one station, "
              f"{fig['kinds']['prediction']} predicted, {fig['kinds']['skipped']} before the track started); "
              f"degraded: {fig['degraded_epochs']}"]
+    reasons = fig.get("degraded_reasons") or {}
+    if reasons:
+        lines.append("  epochs degraded by (one may have several reasons): "
+                     + "; ".join(f"{n} {why}" for why, n in reasons.items()))
     if "latency_median_ms" in fig:
-        lines.append(f"latency frame arrival -> updated position: median {fig['latency_median_ms']:.2f} ms, "
-                     f"p99 {fig['latency_p99_ms']:.2f} ms; {fig['epochs_per_s']:.0f} epochs/s sustained")
+        period = fig["frame_period_ms"]
+        lines.append(f"latency frame arrival -> updated position: median {fig['latency_median_ms']:.2f} ms "
+                     f"({fig['latency_median_ms'] / period:.1f} frame periods of {period:.2f} ms), "
+                     f"p99 {fig['latency_p99_ms']:.2f} ms ({fig['latency_p99_ms'] / period:.1f}); "
+                     f"{fig['epochs_per_s']:.0f} epochs/s sustained")
+        lines.append("  measured on one simulated processor that takes, per frame and reading, the CPU time it "
+                     "took on this machine (loaded or not), waits for the encoder readings and queues behind "
+                     "earlier work")
+        if fig["latency_median_ms"] > period:
+            lines.append(f"  the median latency is over a frame period: on this machine, as loaded while it ran, "
+                         f"the live track could not keep up with {1000 / period:g} frames/s")
     for which in ("filtered", "smoothed"):
         if f"{which}_sigma_m" not in fig:
             continue
@@ -139,7 +152,7 @@ def run(args):
         if args.simulate and len(stats.latency_s):
             fig.update(latency_median_ms=float(ms_from_s(np.median(stats.latency_s))),
                        latency_p99_ms=float(ms_from_s(np.percentile(stats.latency_s, 99))),
-                       epochs_per_s=stats.epochs_per_s)
+                       epochs_per_s=stats.epochs_per_s, frame_period_ms=float(ms_from_s(1 / sc.fps)))
         files = write_track(result, args.out)
         if recorder is not None:
             recorder.smoothed(result)

@@ -12,6 +12,8 @@
 from __future__ import annotations
 
 import math
+import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -77,14 +79,25 @@ def write_track(result, folder, extra_files=None) -> list[Path]:
     return [Path(folder) / n for n in names]
 
 
+def degraded_reasons(result) -> dict:
+    """{reason: number of filtered epochs it degraded}, commonest first; a reason is what the tracker says
+    (``'S1: no frame'``, ``'S2: no target'``) up to its first detail in parentheses or after a semicolon.
+    An epoch may have several reasons, so the counts may add up to more than the degraded epochs."""
+    counts = Counter(re.split(r" \(|; ", reason)[0] for e in result.filtered
+                     for reason in dict.fromkeys(e.degraded))
+    return dict(counts.most_common())
+
+
 def figures(result, truth=None) -> dict:
-    """Summary numbers of a track: epochs, degraded epochs, median 1-sigma (sqrt of the position
-    covariance's trace / 3) filtered and smoothed, and with ``truth(t (n,)) -> (n, 3)`` the RMS 3-D errors and
-    the fractions inside the 95 % ellipsoids."""
+    """Summary numbers of a track: epochs, degraded epochs and the reasons they were degraded
+    (:func:`degraded_reasons`), median 1-sigma (sqrt of the position covariance's trace / 3) filtered and
+    smoothed, and with ``truth(t (n,)) -> (n, 3)`` the RMS 3-D errors and the fractions inside the 95 %
+    ellipsoids."""
     import scipy.stats
 
     k95 = scipy.stats.chi2.ppf(0.95, 3)
     out = {"epochs": len(result.filtered), "degraded_epochs": result.degraded,
+           "degraded_reasons": degraded_reasons(result),
            "kinds": {k: sum(1 for e in result.filtered if e.kind == k) for k in ("point", "ray", "prediction",
                                                                                   "skipped")}}
     for which in ("filtered", "smoothed"):
