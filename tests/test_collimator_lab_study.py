@@ -151,7 +151,7 @@ def test_trials_whose_procedure_fails_are_written_counted_and_said(tmp_path, cap
     assert cli_main(["experiment", "collimator", "--study", "offset", "--levels", "0.5,", "--trials", "2",
                      "--workers", "1", "-q", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "nan" not in text
+    assert " nan" not in text and "(nan" not in text
     assert "1 of 2 trials failed: PAGM: GeometryError: could not place the star" in text
     assert "2 of 2 trials failed: PAGM: GeometryError: could not place the star at image position -10.8 m on " \
            "axis 0; also 1 other reason" in text  # the absolute-encoder fit's second trial: GTSAM's error

@@ -100,6 +100,35 @@ def test_the_start_sentence_appears_exactly_when_the_tables_agree(tmp_path, caps
     for line in ("object-noise: 5 mm", "image-noise: 5 px", "centre-noise: 5 mm", "encoder-noise: 5 arcsec",
                  "focal-error: 5 px"):
         assert line in text
+    assert "image-noise gives the same table too" not in text
+
+
+def test_the_image_noise_sentence_appears_when_its_table_agrees_too(tmp_path):
+    """At 0.3 (the image noise the other sweeps keep) image-noise draws the data centre-noise and focal-error
+    draw: the note says its table is the same too."""
+    from theograph.documents.doc000.experiment import run_all, start_independence_note
+    from theograph.experiments.runner import parse_levels
+
+    res = run_all(tmp_path, sweeps=["centre-noise", "focal-error", "image-noise"], trials=1, workers=1,
+                  levels=parse_levels("0.3,"))
+    assert "image-noise gives the same table too" in start_independence_note(res)
+    res["image-noise"] = run_all(tmp_path / "b", sweeps=["image-noise"], trials=1, workers=1,
+                                 levels=parse_levels("0.5,"))["image-noise"]
+    note = start_independence_note(res)
+    assert note is None or "image-noise" not in note
+
+
+def test_quasi_concentric_writes_and_lists_its_trials_csv_unless_told_not_to(tmp_path, capsys):
+    common = ["experiment", "quasi-concentric", "--sweep", "image-noise", "--levels", "0.3,", "--trials", "1",
+              "--workers", "1", "-q"]
+    assert main(common + ["--out", str(tmp_path / "a")]) == 0
+    text = capsys.readouterr().out
+    names = ["image-noise.csv", "image-noise_trials.csv", "image-noise.svg"]
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(names)
+    assert ", ".join(str(tmp_path / "a" / n) for n in names) in text
+    assert main(common + ["--no-trials-csv", "--out", str(tmp_path / "b")]) == 0
+    assert "_trials.csv" not in capsys.readouterr().out
+    assert not (tmp_path / "b" / "image-noise_trials.csv").exists()
 
 
 def test_two_pole_summary_explains_its_method_codes(tmp_path, capsys):

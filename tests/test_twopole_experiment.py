@@ -129,3 +129,25 @@ def test_a_failing_method_is_recorded_with_its_reason_and_the_study_goes_on(monk
     assert row["rigs_ok"] == 0 and row["rigs_failed"] == 2 and row["rigs_errors"] == 2 and math.isnan(
         row["rigs_t_z_mm_rms"])
     assert row["rig_ok"] == 2 and row["rig_failed"] == 0 and row["lm_failed"] == 0
+
+
+def test_the_summary_lists_every_file_and_says_failed_trials(tmp_path, capsys, monkeypatch):
+    """No raw nan in the table: '-' where every trial failed, and under it how many and why; every file
+    written is listed (the sigma figure and the trials CSV too)."""
+    from theograph.cli import main
+    from theograph.documents.doc002 import experiment
+
+    def indeterminate(data, settings):
+        raise RuntimeError("Indeterminant linear system detected while working near variable 0")
+
+    monkeypatch.setattr(experiment, "calibrate_two_pole", indeterminate)
+    assert main(["experiment", "two-pole", "--study", "noise", "--trials", "2", "--workers", "1", "-q",
+                 "--levels", "0.5,", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert " nan" not in text and "(nan" not in text
+    rig = next(line.split() for line in text.splitlines() if line.split()[:1] == ["rig"])
+    assert set(rig[1:]) == {"-"}
+    assert "rig: 2 of 2 trials failed: RuntimeError: Indeterminant linear system" in text
+    names = ("two_pole_noise.csv", "two_pole_noise_trials.csv", "two_pole_noise.svg", "two_pole_noise_sigma.svg")
+    assert text.splitlines()[0] == "noise: -> " + ", ".join(str(tmp_path / n) for n in names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)

@@ -101,7 +101,7 @@ def headline(result) -> dict:
 def run(args) -> int:
     """Run the studies named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
     from theograph.cli import emit_json, progress_for
-    from theograph.documents.doc001.experiment import METHOD_TITLES, METHODS, STUDY_NAMES, run_all
+    from theograph.documents.doc001.experiment import METHOD_TITLES, METHODS, STUDY_NAMES, run_all, written_files
 
     check_experiment_options(args, min_trials=2)
     if args.groups < 2:
@@ -123,7 +123,8 @@ def run(args) -> int:
     summary = {"out": str(args.out), "trials": args.trials, "groups": args.groups, "seed": args.seed,
                "bench": bench, "methods": dict(METHOD_TITLES), "studies": {}}
     for name, res in results.items():
-        entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res)}
+        entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res),
+                 "files": [str(f) for f in written_files(name, res, args.out, write_trials=not args.no_trials_csv)]}
         if len(res.levels) > 1:
             entry["svg"] = f"{args.out}/collimator_{name}.svg"
         summary["studies"][name] = entry
@@ -132,7 +133,7 @@ def run(args) -> int:
         return 0
     for name, s in summary["studies"].items():
         h = s["last_level"]
-        print(f"{name}: -> {s['csv']}" + (f", {s['svg']}" if "svg" in s else ""))
+        print(f"{name}: -> {', '.join(s['files'])}")
         print(f"  at {h['level_name']} = {level_text(h['level'], h['level_unit'])}: RMS error [um] "
               f"(bias, median reported sigma)")
         for m in METHODS:

@@ -2,9 +2,10 @@
 
     theograph experiment quasi-concentric --sweep {object-noise,image-noise,centre-noise,encoder-noise,
         focal-error,eccentricity,all} --trials N --out DIR [--levels N|V1,V2,...] [--seed S] [--workers W]
-        [--scheduler ADDRESS] [--json] [-q]
+        [--no-trials-csv] [--scheduler ADDRESS] [--json] [-q]
 
-writes ``DIR/<sweep>.csv`` (one row per level) and ``DIR/<sweep>.svg`` for each sweep run, and prints the
+writes ``DIR/<sweep>.csv`` (one row per level), ``DIR/<sweep>_trials.csv`` (every trial) and
+``DIR/<sweep>.svg`` for each sweep run, and prints the
 ratios of the document's to the rigorous model's RMS errors and of RMS error to reported sigma at the
 largest level.  ``all`` is the document's five sweeps; ``eccentricity`` (not in the document) is run only
 when named.  Registered by ``theograph.cli.cmd_experiment`` (discovers ``experiment_*.py`` modules).
@@ -26,7 +27,7 @@ def register(subparsers):
     p.add_argument("--sweep", choices=[*SWEEPS, "all"], default="all",
                    help="which sweep to run; 'all' = the document's five (default)")
     units = ", ".join(f"{s.name} in {s.unit}" for s in SWEEPS.values())
-    add_experiment_options(p, trials=100, units=units, trials_csv=False)
+    add_experiment_options(p, trials=100, units=units)
     p.set_defaults(func=run, handler=run)
     return p
 
@@ -41,6 +42,7 @@ def run(args) -> int:
         ratios,
         run_all,
         start_independence_note,
+        written_files,
     )
 
     check_experiment_options(args)
@@ -48,15 +50,17 @@ def run(args) -> int:
     client = dask_client(args.scheduler)
     try:
         results = run_all(args.out, sweeps=sweeps, trials=args.trials, workers=args.workers, client=client,
-                          seed=args.seed, levels=args.levels, progress=progress_for(args))
+                          seed=args.seed, levels=args.levels, write_trials=not args.no_trials_csv,
+                          progress=progress_for(args))
     finally:
         if client is not None:
             client.close()
     note = start_independence_note(results)
     summary = {"out": str(args.out), "trials": args.trials, "seed": args.seed, "sweeps": {}, "notes": []}
     for name, res in results.items():
+        files = [str(f) for f in written_files(name, args.out, write_trials=not args.no_trials_csv)]
         summary["sweeps"][name] = {"csv": f"{args.out}/{name}.csv", "svg": f"{args.out}/{name}.svg",
-                                   "unit": SWEEPS[name].unit, "levels": list(res.sweep.levels),
+                                   "files": files, "unit": SWEEPS[name].unit, "levels": list(res.sweep.levels),
                                    "ratios": ratios(res)}
     if note:
         summary["notes"].append(note)
@@ -64,7 +68,7 @@ def run(args) -> int:
         emit_json({"ok": True, **summary})
         return 0
     for name, s in summary["sweeps"].items():
-        print(f"{name}: {level_text(s['levels'][-1], s['unit'])} (largest level) -> {s['csv']}, {s['svg']}")
+        print(f"{name}: {level_text(s['levels'][-1], s['unit'])} (largest level) -> {', '.join(s['files'])}")
         print(f"  {'parameter':<14} {'doc/rig RMS':>11} {'doc RMS/sigma':>13} {'rig RMS/sigma':>13}")
         for k in ERROR_KEYS:
             r = s["ratios"][k]

@@ -14,6 +14,8 @@ the reported sigmas); prints the mean |error| at the last level and what the met
 
 from __future__ import annotations
 
+import math
+
 from theograph.cli.cmd_experiment import add_experiment_options, check_experiment_options, dask_client, level_text
 from theograph.errors import InputError
 
@@ -57,9 +59,11 @@ def run(args) -> int:
         STUDY_NAMES,
         STUDY_UNITS,
         TrialPayload,
+        failures,
         headline,
         run_all,
         sigma_check,
+        written_files,
     )
 
     check_experiment_options(args)
@@ -78,19 +82,26 @@ def run(args) -> int:
     summary = {"out": str(args.out), "trials": args.trials, "seed": args.seed, "model": args.model,
                "methods": dict(METHOD_LEGEND), "studies": {}}
     for name, res in results.items():
+        files = [str(f) for f in written_files(name, args.out, write_trials=not args.no_trials_csv)]
         summary["studies"][name] = {"csv": f"{args.out}/two_pole_{name}.csv", "svg": f"{args.out}/two_pole_{name}.svg",
-                                    "unit": STUDY_UNITS[name], "levels": list(res.levels),
-                                    "mean_abs_error_last_level": headline(res), "sigma_over_rms": sigma_check(res)}
+                                    "files": files, "unit": STUDY_UNITS[name], "levels": list(res.levels),
+                                    "mean_abs_error_last_level": headline(res), "failures_last_level": failures(res),
+                                    "sigma_over_rms": sigma_check(res)}
     if getattr(args, "json", False):
         emit_json({"ok": True, **summary})
         return 0
     for name, s in summary["studies"].items():
         h = s["mean_abs_error_last_level"]
-        print(f"{name}: -> {s['csv']}, {s['svg']}")
-        print(f"  mean |error| at {level_text(h['level'], s['unit'])} (t in mm, angles in pixel angles):")
+        print(f"{name}: -> {', '.join(s['files'])}")
+        print(f"  mean |error| at {level_text(h['level'], s['unit'])} (t in mm, angles in pixel angles; "
+              f"-: every trial failed):")
         print("  " + f"{'method':<9}" + "".join(f"{k:>11}" for k in KEYS))
         for m in METHODS:
-            print("  " + f"{m:<9}" + "".join(f"{h[m][k]:>11.3g}" for k in KEYS))
+            print("  " + f"{m:<9}" + "".join(f"{h[m][k]:>11.3g}" if math.isfinite(h[m][k]) else f"{'-':>11}"
+                                             for k in KEYS))
+        for m, note in s["failures_last_level"].items():
+            if note:
+                print(f"  {m}: {note}")
     print("methods:")
     for line in method_legend():
         print(line)

@@ -56,7 +56,7 @@ from theograph.experiments.runner import (
     run_trials,
     write_rows_csv,
 )
-from theograph.files.output import write_text_atomic
+from theograph.files.output import staged, write_text_atomic
 from theograph.model.parameters import split_theodolite_camera
 from theograph.progress import counting
 from theograph.units import arcsec_from_rad, m_from_mm, mm_from_m
@@ -307,10 +307,12 @@ def ratios(result: SweepResult, *, skip_zero_level: bool = True) -> dict:
 
 
 def run_all(out_dir, *, sweeps=None, trials: int = 100, workers: int | None = None, client=None, seed: int = 0,
-            levels: Levels | None = None, rigorous: RigorousSettings | None = None, progress=None
-            ) -> dict[str, SweepResult]:
+            levels: Levels | None = None, rigorous: RigorousSettings | None = None, write_trials: bool = True,
+            progress=None) -> dict[str, SweepResult]:
     """Run several sweeps (default: the document's five, :data:`DOCUMENT_SWEEPS`) and write
-    ``out_dir/<sweep>.csv`` and ``<sweep>.svg``.
+    ``out_dir/<sweep>.csv``, ``<sweep>_trials.csv`` (every trial; not if ``write_trials`` is false) and
+    ``<sweep>.svg`` (:func:`written_files`), all together once every sweep has run (an error leaves
+    ``out_dir`` as it was).
 
     ``levels``: which levels of each sweep (a count spread over the document's range, or values in the
     sweep's unit; default the document's).  ``progress``: a progress callable
@@ -324,12 +326,24 @@ def run_all(out_dir, *, sweeps=None, trials: int = 100, workers: int | None = No
     out = {}
     with counting(progress, trials * sum(len(lv) for lv in plan.values()), "quasi-concentric trials") as bar:
         for name in names:
-            res = run_sweep(name, trials=trials, levels=plan[name], workers=workers, client=client, seed=seed,
-                            rigorous=rigorous, progress=lambda d, t, n=name: bar.advance(detail=n))
-            write_csv(res, Path(out_dir) / f"{name}.csv")
-            plot_sweep(res, Path(out_dir) / f"{name}.svg")
-            out[name] = res
+            out[name] = run_sweep(name, trials=trials, levels=plan[name], workers=workers, client=client,
+                                  seed=seed, rigorous=rigorous, progress=lambda d, t, n=name: bar.advance(detail=n))
+    with staged(out_dir) as stage:
+        for name, res in out.items():
+            for path in written_files(name, stage, write_trials=write_trials):
+                if path.suffix == ".svg":
+                    plot_sweep(res, path)
+                elif path.name.endswith("_trials.csv"):
+                    write_rows_csv(res.trials, path)
+                else:
+                    write_csv(res, path)
     return out
+
+
+def written_files(name: str, out_dir, *, write_trials: bool = True) -> list[Path]:
+    """The files :func:`run_all` writes for sweep ``name`` into ``out_dir``."""
+    d = Path(out_dir)
+    return [d / f"{name}.csv"] + ([d / f"{name}_trials.csv"] if write_trials else []) + [d / f"{name}.svg"]
 
 
 #: Sweeps whose level changes only the starting values of both models (the data are drawn alike).
@@ -360,9 +374,15 @@ def start_independence_note(results: dict[str, SweepResult]) -> str | None:
     a, b = (results.get(name) for name in START_ONLY_SWEEPS)
     if a is None or b is None or not _rows_agree(a, b):
         return None
-    return ("centre-noise and focal-error give the same table row for row: both sweeps perturb only the "
+    note = ("centre-noise and focal-error give the same table row for row: both sweeps perturb only the "
             "starting values (the rough optical centre, the initial focal length) and their rows draw the "
             "same noise on the data, so the same numbers mean that the solution does not depend on the start.")
+    image = results.get("image-noise")
+    if image is not None and _rows_agree(a, image):
+        base = QuasiConcentricScenarioSettings().image_noise_px
+        note += (f" image-noise gives the same table too: its levels' image noise is the {base:g} px the other "
+                 f"two sweeps keep, so at these levels its rows draw the same data as theirs.")
+    return note
 
 
 def settings_dict(payload: TrialPayload) -> dict:
@@ -372,4 +392,5 @@ def settings_dict(payload: TrialPayload) -> dict:
 
 __all__ = ["ERROR_KEYS", "MODELS", "SWEEPS", "Sweep", "RigorousSettings", "TrialPayload", "SweepResult",
            "rigorous_problem", "calibrate_rigorous", "sweep_trial", "summarise", "run_sweep", "write_csv",
-           "read_csv", "load_sweep", "plot_sweep", "ratios", "run_all", "start_independence_note", "PARAM_NAMES"]
+           "read_csv", "load_sweep", "plot_sweep", "ratios", "run_all", "start_independence_note", "PARAM_NAMES",
+           "written_files"]

@@ -56,6 +56,7 @@ from theograph.experiments.runner import (
     Trial,
     attempt,
     failure_counts,
+    failure_note,
     group_by_level,
     not_converged,
     plan_trials,
@@ -63,7 +64,7 @@ from theograph.experiments.runner import (
     spread_levels,
     write_rows_csv,
 )
-from theograph.files.output import write_text_atomic
+from theograph.files.output import staged, write_text_atomic
 from theograph.model import readings_for_sighting
 from theograph.progress import counting
 from theograph.units import rad_from_arcsec
@@ -341,12 +342,29 @@ def headline(result: StudyResult, level: float | None = None) -> dict:
     return {"level": float(x[i]), **{m: {k: row[f"{m}_{k}_{_unit(k)}_mae"] for k in KEYS} for m in METHODS}}
 
 
+def failures(result: StudyResult, level: float | None = None) -> dict:
+    """{method: what failed at ``level`` (default the last level), as
+    :func:`theograph.experiments.runner.failure_note` says it ('' for nothing)}."""
+    x = result.column(f"level_{STUDY_UNITS[result.study]}")
+    i = len(x) - 1 if level is None else int(np.argmin(np.abs(x - level)))
+    trials = [t for t in result.trials if t["level"] == x[i]]
+    return {m: failure_note(trials, m) for m in METHODS}
+
+
+def written_files(study: str, out_dir, *, write_trials: bool = True) -> list[Path]:
+    """The files :func:`run_all` writes for one study into ``out_dir``."""
+    d = Path(out_dir)
+    return ([d / f"two_pole_{study}.csv"] + ([d / f"two_pole_{study}_trials.csv"] if write_trials else [])
+            + [d / f"two_pole_{study}.svg", d / f"two_pole_{study}_sigma.svg"])
+
+
 def run_all(out_dir, *, studies=None, trials: int = 200, workers=None, client=None, seed: int = 0,
             levels: Levels | None = None, payload: TrialPayload | None = None, write_trials: bool = True,
             progress=None) -> dict:
     """Run studies (default all three) and write ``out_dir/two_pole_<study>.csv`` (per level),
     ``two_pole_<study>_trials.csv`` (every trial), ``two_pole_<study>.svg`` (figure) and
-    ``two_pole_<study>_sigma.svg`` (Monte-Carlo check).  ``levels``: a count spread over each study's range
+    ``two_pole_<study>_sigma.svg`` (Monte-Carlo check), all together once every study has run (an error
+    leaves ``out_dir`` as it was; :func:`written_files`).  ``levels``: a count spread over each study's range
     or values in the study's unit (default the document's).  ``progress``: a progress callable
     (:mod:`theograph.progress`); all the studies' trials are counted on one bar.  Returns study -> StudyResult."""
     names = list(studies or STUDY_NAMES)
@@ -355,15 +373,16 @@ def run_all(out_dir, *, studies=None, trials: int = 200, workers=None, client=No
     out = {}
     with counting(progress, trials * sum(len(lv) for lv in plan.values()), "two-pole trials") as bar:
         for st in names:
-            res = run_study(st, trials=trials, levels=plan[st], workers=workers, client=client, seed=seed,
-                            payload=payload, progress=lambda d, t, s=st: bar.advance(detail=s))
-            d = Path(out_dir)
-            write_csv(res, d / f"two_pole_{st}.csv")
+            out[st] = run_study(st, trials=trials, levels=plan[st], workers=workers, client=client, seed=seed,
+                                payload=payload, progress=lambda d, t, s=st: bar.advance(detail=s))
+    with staged(out_dir) as stage:
+        for st, res in out.items():
+            table, *rest = written_files(st, stage, write_trials=write_trials)
+            write_csv(res, table)
             if write_trials:
-                write_trials_csv(res, d / f"two_pole_{st}_trials.csv")
-            plot_study(res, d / f"two_pole_{st}.svg")
-            plot_sigma_check(res, d / f"two_pole_{st}_sigma.svg")
-            out[st] = res
+                write_trials_csv(res, rest.pop(0))
+            plot_study(res, rest[0])
+            plot_sigma_check(res, rest[1])
     return out
 
 
@@ -379,6 +398,7 @@ __all__ = [
     "STUDY_NAMES",
     "StudyResult",
     "TrialPayload",
+    "failures",
     "headline",
     "plot_sigma_check",
     "plot_study",
@@ -392,4 +412,5 @@ __all__ = [
     "summarise",
     "write_csv",
     "write_trials_csv",
+    "written_files",
 ]
