@@ -174,3 +174,15 @@ def test_nothing_is_written_when_a_study_fails_to_write(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="figure"):
         experiment.run_all(out, studies=["offset"], trials=2, levels=parse_levels("0,0.5"), workers=1)
     assert list(out.iterdir()) == []
+
+
+def test_failures_at_the_levels_before_the_last_are_counted():
+    from types import SimpleNamespace
+
+    from theograph.cli.experiment_collimator import failed_before_last_level
+
+    rows = [{"x0_mm": lv, "parameter": par, "method": m, "n_failed": n}
+            for lv, fails in ((0.1, {"pa": 2, "rig": 3}), (0.3, {}), (0.5, {"rig": 1}))
+            for m in METHODS for par in ("x0", "f") for n in [fails.get(m, 0)]]
+    res = SimpleNamespace(study="offset", levels=(0.1, 0.3, 0.5), rows=rows)
+    assert failed_before_last_level(res) == {0.1: {"pa": 2, "rig": 3}}

@@ -98,6 +98,21 @@ def headline(result) -> dict:
     return out
 
 
+def failed_before_last_level(result) -> dict:
+    """{level: {method: trials failed}} of the levels before the last (which :func:`headline` covers) where
+    any method failed."""
+    from theograph.documents.doc001.experiment import METHODS, STUDY_LEVEL_UNIT
+
+    key = STUDY_LEVEL_UNIT[result.study]
+    out = {}
+    for level in result.levels[:-1]:
+        rows = {r["method"]: r["n_failed"] for r in result.rows if r[key] == level and r["parameter"] == "x0"}
+        failed = {m: rows[m] for m in METHODS if rows.get(m)}
+        if failed:
+            out[level] = failed
+    return out
+
+
 def run(args) -> int:
     """Run the studies named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
     from theograph.cli import emit_json, progress_for
@@ -124,6 +139,7 @@ def run(args) -> int:
                "bench": bench, "methods": dict(METHOD_TITLES), "studies": {}}
     for name, res in results.items():
         entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res),
+                 "failed_before_last_level": failed_before_last_level(res),
                  "files": [str(f) for f in written_files(name, res, args.out, write_trials=not args.no_trials_csv)]}
         if len(res.levels) > 1:
             entry["svg"] = f"{args.out}/collimator_{name}.svg"
@@ -145,6 +161,11 @@ def run(args) -> int:
             print(f"  {METHOD_TITLES[m]:<42} " + "   ".join(cells))
             if h[m]["failures"]:
                 print(f"  {'':<42} {h[m]['failures']}")
+        for level, failed in s["failed_before_last_level"].items():
+            print(f"  at {level_text(level, h['level_unit'])}, trials failed: "
+                  + ", ".join(f"{METHOD_TITLES[m]} {n}" for m, n in failed.items())
+                  + f" of {args.trials}" + ("" if args.no_trials_csv else
+                                            " (why: the <method>_failure columns of the trials CSV)"))
     print("-: no value (every trial failed, or the method reports no sigma, as eq 3 pooled)")
     return 0
 
