@@ -79,15 +79,18 @@ def bench_settings(args) -> dict:
 
 
 def headline(result) -> dict:
-    """{method: {parameter: {rms_um, bias_um, reported_sigma_um}}} at the study's last level."""
+    """{method: {parameter: {rms_um, bias_um, reported_sigma_um}, "failed": count, "failures": note}} at the
+    study's last level (the note as :func:`theograph.experiments.runner.failure_note` says it, '' for none)."""
     from theograph.documents.doc001.experiment import METHODS, STUDY_LEVEL_UNIT
+    from theograph.experiments.runner import failure_counts, failure_note
 
     key = STUDY_LEVEL_UNIT[result.study]
     last = result.levels[-1]
     name, unit = key.rsplit("_", 1)
     out = {"level": last, "level_name": name, "level_unit": unit}
+    trials = [t for t in result.trials if t["level"] == last]
     for m in METHODS:
-        out[m] = {}
+        out[m] = {"failed": failure_counts(trials, m)[f"{m}_failed"], "failures": failure_note(trials, m)}
         for r in result.rows:
             if r["method"] == m and r[key] == last:
                 out[m][r["parameter"]] = {k: r[k] for k in ("rms_um", "bias_um", "scatter_um", "reported_sigma_um",
@@ -95,10 +98,25 @@ def headline(result) -> dict:
     return out
 
 
+def failed_before_last_level(result) -> dict:
+    """{level: {method: trials failed}} of the levels before the last (which :func:`headline` covers) where
+    any method failed."""
+    from theograph.documents.doc001.experiment import METHODS, STUDY_LEVEL_UNIT
+
+    key = STUDY_LEVEL_UNIT[result.study]
+    out = {}
+    for level in result.levels[:-1]:
+        rows = {r["method"]: r["n_failed"] for r in result.rows if r[key] == level and r["parameter"] == "x0"}
+        failed = {m: rows[m] for m in METHODS if rows.get(m)}
+        if failed:
+            out[level] = failed
+    return out
+
+
 def run(args) -> int:
     """Run the studies named by ``args`` (an argparse Namespace from :func:`register`'s parser)."""
     from theograph.cli import emit_json, progress_for
-    from theograph.documents.doc001.experiment import METHOD_TITLES, METHODS, STUDY_NAMES, run_all
+    from theograph.documents.doc001.experiment import METHOD_TITLES, METHODS, STUDY_NAMES, run_all, written_files
 
     check_experiment_options(args, min_trials=2)
     if args.groups < 2:
@@ -120,7 +138,9 @@ def run(args) -> int:
     summary = {"out": str(args.out), "trials": args.trials, "groups": args.groups, "seed": args.seed,
                "bench": bench, "methods": dict(METHOD_TITLES), "studies": {}}
     for name, res in results.items():
-        entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res)}
+        entry = {"csv": f"{args.out}/collimator_{name}.csv", "levels": list(res.levels), "last_level": headline(res),
+                 "failed_before_last_level": failed_before_last_level(res),
+                 "files": [str(f) for f in written_files(name, res, args.out, write_trials=not args.no_trials_csv)]}
         if len(res.levels) > 1:
             entry["svg"] = f"{args.out}/collimator_{name}.svg"
         summary["studies"][name] = entry
@@ -129,14 +149,30 @@ def run(args) -> int:
         return 0
     for name, s in summary["studies"].items():
         h = s["last_level"]
-        print(f"{name}: -> {s['csv']}" + (f", {s['svg']}" if "svg" in s else ""))
+        print(f"{name}: -> {', '.join(s['files'])}")
         print(f"  at {h['level_name']} = {level_text(h['level'], h['level_unit'])}: RMS error [um] "
               f"(bias, median reported sigma)")
         for m in METHODS:
             cells = []
             for par in ("x0", "f"):
                 c = h[m].get(par, {})
-                cells.append(f"{par} {c.get('rms_um', math.nan):9.3f} ({c.get('bias_um', math.nan):+8.3f}, "
-                             f"{c.get('reported_sigma_um', math.nan):7.3f})")
+                cells.append(f"{par} {_cell(c.get('rms_um'), '9.3f')} ({_cell(c.get('bias_um'), '+8.3f')}, "
+                             f"{_cell(c.get('reported_sigma_um'), '7.3f')})")
             print(f"  {METHOD_TITLES[m]:<42} " + "   ".join(cells))
+            if h[m]["failures"]:
+                print(f"  {'':<42} {h[m]['failures']}")
+        for level, failed in s["failed_before_last_level"].items():
+            print(f"  at {level_text(level, h['level_unit'])}, trials failed: "
+                  + ", ".join(f"{METHOD_TITLES[m]} {n}" for m, n in failed.items())
+                  + f" of {args.trials}" + ("" if args.no_trials_csv else
+                                            " (why: the <method>_failure columns of the trials CSV)"))
+    print("-: no value (every trial failed, or the method reports no sigma, as eq 3 pooled)")
     return 0
+
+
+def _cell(value, spec: str) -> str:
+    """A number of the summary table, or '-' in its width where there is none (NaN or missing)."""
+    width = int("".join(ch for ch in spec.split(".")[0] if ch.isdigit()))
+    if value is None or not math.isfinite(value):
+        return f"{'-':>{width}}"
+    return format(value, spec)
