@@ -47,18 +47,19 @@ class Covariances:
         from theograph.schur import NotEliminable
 
         st = problem.structure
-        if st.n_estimated <= cls.DENSE_LIMIT and any(getattr(f, "couples_all", False) for f in problem.families):
-            # a factor over (nearly) every variable, such as a free network's inner constraints, makes the
-            # Bayes tree one dense clique, whose per-variable marginals GTSAM recomputes at every query
-            return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
-                       dense=_dense_covariance(problem, system))
         if system.blocks is not None:
+            # (with a free network's inner constraints as a border beside the points: theograph.bordered)
             try:
                 blocks = system.block_covariance()
             except NotEliminable:
                 pass  # GTSAM's elimination decides
             else:
                 return cls(None, system.scale, st.est_offset, st.dims, problem=problem, blocks=blocks)
+        if st.n_estimated <= cls.DENSE_LIMIT and any(getattr(f, "couples_all", False) for f in problem.families):
+            # a factor over (nearly) every variable, such as a free network's inner constraints, makes the
+            # Bayes tree one dense clique, whose per-variable marginals GTSAM recomputes at every query
+            return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
+                       dense=_dense_covariance(problem, system))
         try:
             with gtsam_errors(problem, "computing the covariances"):
                 tree = system.emitted(0.0).eliminateMultifrontal(st.ordering)

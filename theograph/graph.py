@@ -35,6 +35,7 @@ from theograph.model.parameters import (
     mount_name,
     split_theodolite_camera,
 )
+from theograph import bordered
 from theograph.schur import BlockCovariance, NotEliminable, point_blocks
 from theograph.schur import cholesky as schur_cholesky
 
@@ -793,10 +794,14 @@ class LinearSystem:
         self._elimination = None  # the undamped elimination of the points in numpy, once made
         # Where every observation touches at most one point, the points are eliminated in numpy
         # (theograph.schur) and GTSAM's factors are made only if a fallback needs them.
-        self.blocks = self.structure.point_blocks(evaluated) if scaled else None
+        # A family of a few rows over every variable (a free network's inner constraints) is a border
+        # beside the point blocks (theograph.bordered).
+        data, self.border = bordered.split(problem, evaluated) if scaled else (evaluated, None)
+        self.blocks = self.structure.point_blocks(data) if scaled else None
         if self.blocks is not None:
-            self._assemble_blocks(evaluated)
+            self._assemble_blocks(data)
         else:
+            self.border = None
             self._fill(evaluated, scaled)
 
     def _assemble_blocks(self, evaluated) -> None:
@@ -808,6 +813,10 @@ class LinearSystem:
         diag[pb.rest_est] = np.diag(Hrr)
         grad[pb.point_est] = gp
         grad[pb.rest_est] = gr
+        if self.border is not None:
+            diag += np.sum(self.border.V**2, axis=1)
+            grad += self.border.V @ self.border.r
+            gp, gr = grad[pb.point_est], grad[pb.rest_est]
         self.diag, self.gradient = diag, grad
         self.scale = np.where(diag > 0, 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0)), 1.0)
         self.scaled_diag = diag * self.scale**2
@@ -815,6 +824,9 @@ class LinearSystem:
         self._H = (Hpp * sp[:, :, None] * sp[:, None, :], Hpr * sp[:, :, None] * np.append(sr, 0.0)[pb.cols][:, None, :],
                    Hrr * sr[:, None] * sr[None, :])
         self._b = (-gp * sp, -gr * sr)  # GTSAM's right-hand side: minus the scaled gradient
+        if self.border is not None:
+            Vs = self.border.V * self.scale[:, None]
+            self._V = (Vs[pb.point_est], Vs[pb.rest_est])
         self._Hpp = Hpp
 
     def point_information(self) -> tuple[np.ndarray, np.ndarray]:
@@ -918,7 +930,7 @@ class LinearSystem:
                              f"got keys {sorted(keys)}, expected {sorted(rest)}")
         if self.blocks is not None:
             try:
-                _, _, _, S, rhs = self._block_elimination(0.0)
+                _, _, _, S, rhs, _ = self._block_elimination(0.0)
             except NotEliminable:
                 pass
             else:
@@ -930,7 +942,8 @@ class LinearSystem:
 
     def _block_elimination(self, lam: float):
         """The points eliminated in numpy (:meth:`theograph.schur.PointBlocks.eliminate`) from the system
-        damped by ``lam * diag(J^T J)``; the undamped one is kept."""
+        damped by ``lam * diag(J^T J)``, with the border's unknowns (:mod:`theograph.bordered`) eliminated
+        too: ``(L^-1, T, y, S, rhs, Bordered or None)``; the undamped one is kept."""
         if lam == 0.0 and self._elimination is not None:
             return self._elimination
         pb = self.blocks
@@ -941,23 +954,27 @@ class LinearSystem:
             Hpp = Hpp + damp[pb.point_est][:, :, None] * np.eye(3)
             Hrr = Hrr + np.diag(damp[pb.rest_est])
         out = pb.eliminate(Hpp, Hpr, Hrr, *self._b)
+        out = bordered.eliminate(pb, out, *self._V) if self.border is not None else (*out, None)
         if lam == 0.0:
             self._elimination = out
         return out
 
     def _solve_blocks(self, lam: float) -> np.ndarray:
         pb = self.blocks
-        Linv, T, y, S, rhs = self._block_elimination(lam)
+        Linv, T, y, S, rhs, bd = self._block_elimination(lam)
         x_r = scipy.linalg.cho_solve((schur_cholesky(S), False), rhs) if pb.n_r else np.zeros(0)
         x = np.empty(self.structure.n_estimated)
-        x[pb.point_est] = pb.back_substitute(Linv, T, y, x_r)
+        x[pb.point_est] = pb.back_substitute(Linv, T, y if bd is None else bd.y(y, x_r), x_r)
         x[pb.rest_est] = x_r
         return self.unscale(x)
 
     def block_covariance(self) -> BlockCovariance:
         """The covariances (scaled columns) from the undamped elimination of the points in numpy; raises
         :class:`~theograph.schur.NotEliminable` where it cannot be made (the caller asks GTSAM)."""
-        Linv, T, _, S, _ = self._block_elimination(0.0)
+        elimination = self._block_elimination(0.0)
+        if elimination[5] is not None:
+            return bordered.covariance(self.blocks, elimination, self.structure.dims)
+        Linv, T, _, S, _, _ = elimination
         n_r = self.blocks.n_r
         C_rr = scipy.linalg.cho_solve((schur_cholesky(S), False), np.eye(n_r)) if n_r else np.zeros((0, 0))
         return BlockCovariance(self.blocks, Linv, T, C_rr, self.structure.dims)

@@ -331,11 +331,15 @@ def observation_statistics(result, alpha: float = 0.001, power: float = 0.80, de
     prob = result.problem
     robust = any(f.robust is not None for f in prob.families)
     evaluated = prob.evaluate(jacobians=True, robust=robust)
+    from theograph.bordered import hat_blocks as bordered_hat_blocks
     from theograph.leverage import hat_blocks_by_points
 
-    # by eliminating the points in numpy where the network allows it (one dense Schur complement); else
-    # from the cofactor blocks of every observation's variables
-    by_points = hat_blocks_by_points(result, evaluated)
+    # by eliminating the points in numpy where the network allows it (one dense Schur complement, with a
+    # free network's inner constraints as its border); else from the cofactor blocks of every observation's
+    # variables
+    by_points = bordered_hat_blocks(result, evaluated)
+    if by_points is None:
+        by_points = hat_blocks_by_points(result, evaluated)
     cof = _Cofactors(result, evaluated, dense_limit) if by_points is None else None
     d0 = delta0(alpha, power)
     dof = result.dof
