@@ -45,18 +45,43 @@ class Border:
     r: np.ndarray
 
 
+def _touches_two_points(st, lin) -> bool:
+    """Whether an observation of the evaluated family ``lin`` touches two estimated points."""
+    count = np.zeros(lin.residual.shape[0], int)
+    for idx, J in lin.slots:
+        if J is None:
+            continue
+        idx = np.asarray(idx, int)
+        k = np.where(idx >= 0, idx, 0)
+        count += (idx >= 0) & (st.dims[k] > 0) & st.is_point[k]
+    return bool(np.any(count > 1))
+
+
+def border_families(problem, evaluated) -> list:
+    """The families of ``evaluated`` that are a border: those that couple every variable, and beside them
+    the small ones with observations between two points (scale bars); empty where there is no coupling family
+    or the border would have more than :data:`MAX_ROWS` rows."""
+    if not any(getattr(f, "couples_all", False) for f, _, _ in evaluated):
+        return []
+    st = problem.structure
+    out = [f for f, lin, _ in evaluated if getattr(f, "couples_all", False)
+           or (lin.residual.size <= MAX_ROWS and _touches_two_points(st, lin))]
+    rows = sum(lin.residual.size for f, lin, _ in evaluated if f in out)
+    return out if rows <= MAX_ROWS else []
+
+
 def split(problem, evaluated):
-    """``(evaluated without the coupling families, Border)``; ``(evaluated, None)`` where no family couples
-    every variable, or where those that do have more than :data:`MAX_ROWS` rows."""
-    coupling = [e for e in evaluated if getattr(e[0], "couples_all", False)]
-    if not coupling or sum(lin.residual.size for _, lin, _ in coupling) > MAX_ROWS:
+    """``(evaluated without the border families, Border)`` (:func:`border_families`), or ``(evaluated,
+    None)`` where there is no border."""
+    families = border_families(problem, evaluated)
+    if not families:
         return evaluated, None
     from theograph.datum import dense_jacobian
 
-    rest = [e for e in evaluated if not getattr(e[0], "couples_all", False)]
-    V = dense_jacobian(problem, coupling).T
-    r = np.concatenate([(lin.residual * np.sqrt(w)[:, None]).ravel() for _, lin, w in coupling])
-    return rest, Border(V, r)
+    border = [e for e in evaluated if e[0] in families]
+    V = dense_jacobian(problem, border).T
+    r = np.concatenate([(lin.residual * np.sqrt(w)[:, None]).ravel() for _, lin, w in border])
+    return [e for e in evaluated if e[0] not in families], Border(V, r)
 
 
 @dataclass
@@ -247,8 +272,12 @@ def hat_blocks(result, evaluated) -> dict[int, np.ndarray] | None:
             X[a:a + q.size], Cpp[a:a + q.size] = bc.point_rows(q)
         X = X.reshape(n_p * 3, n_a)
         out = {}
+        border = border_families(problem, evaluated)
         for fi, (fam, lin, w) in enumerate(evaluated):
             if getattr(fam, "couples_all", False):
+                continue
+            if fam in border:
+                out[fi] = _joint_hat_blocks(bc, st, scale, lin, w)
                 continue
             M, m = lin.residual.shape
             h = np.zeros((M, m, m))
@@ -271,3 +300,31 @@ def hat_blocks(result, evaluated) -> dict[int, np.ndarray] | None:
                 h[rows] = hk
             out[fi] = h
     return out
+
+
+def _joint_hat_blocks(bc: BorderedCovariance, st, scale: np.ndarray, lin, w) -> np.ndarray:
+    """The hat blocks (M, m, m) of a small family, observation by observation from the joint covariance of
+    the variables each touches (``bc`` in the columns scaled by ``scale`` (n_est,))."""
+    M, m = lin.residual.shape
+    sw = np.sqrt(w)
+    vs = st.problem.variables
+    h = np.zeros((M, m, m))
+    for i in range(M):
+        keys, parts = [], []
+        for idx, J in lin.slots:
+            k = int(np.asarray(idx)[i])
+            if J is None or k < 0 or st.dims[k] == 0:
+                continue
+            if k not in keys:
+                keys.append(k)
+            parts.append((k, J[i][:, vs[k].mask] * sw[i]))
+        if not keys:
+            continue
+        d = st.dims[keys]
+        at = dict(zip(keys, np.cumsum(d) - d))
+        Jg = np.zeros((m, int(d.sum())))
+        for k, Jk in parts:
+            o = st.est_offset[k]
+            Jg[:, at[k]:at[k] + Jk.shape[1]] += Jk * scale[o:o + Jk.shape[1]]
+        h[i] = Jg @ bc.joint(keys) @ Jg.T
+    return h

@@ -23,6 +23,7 @@ import gtsam
 import numpy as np
 import scipy.linalg
 
+from theograph import bordered
 from theograph.blas import single_threaded
 from theograph.errors import GeometryError, IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
@@ -35,7 +36,6 @@ from theograph.model.parameters import (
     mount_name,
     split_theodolite_camera,
 )
-from theograph import bordered
 from theograph.schur import BlockCovariance, NotEliminable, point_blocks
 from theograph.schur import cholesky as schur_cholesky
 
