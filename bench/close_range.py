@@ -17,15 +17,19 @@ see nearly the same speed).
 Then the full adjustment theograph offers on the same field with the camera calibrated in it (focal length,
 principal point, k1 k2 p1 p2 free) as a free network (inner constraints on every point, no priors): the solve,
 the exact inner-constraint covariances of every unknown, and the statistics of every observation (redundancy
-numbers, Baarda's w-tests, MDBs), with its time in seconds.
+numbers, Baarda's w-tests, MDBs), with its time in seconds; the inner constraints are a border beside the
+points' elimination (:mod:`theograph.bordered`).  On a field of ``--dense-images`` images the same adjustment
+runs also through the dense path (the inner constraints as one factor of the information matrix) in the same
+run: both times, their ratio and how closely the two agree.
 
-Run: ``python -m bench.close_range [--images 100] [--points 200] [--repeat 3]`` (100 x 200: 20 000 image
+Run: ``python -m bench.close_range [--images 100] [--points 200] [--repeat 3] [--dense-images 30]`` (100 x 200: 20 000 image
 observations, 1 200 unknowns in the comparison, 1 207 with the camera).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import gtsam
@@ -33,6 +37,7 @@ import numpy as np
 from theograph.factors.free_camera import FreeCameraImages
 from theograph.factors.priors import PointPriors
 
+from theograph import bordered
 from theograph.datum import InnerConstraints, datum_defect, with_inner_constraints
 from theograph.graph import Problem
 from theograph.model import camera_parameters
@@ -158,8 +163,15 @@ def compare(field, repeat: int = 3):
     return best[0], best[1], float(np.median([o[1] / g[1] for o, g in pairs]))
 
 
-def full_adjustment(field) -> dict:
-    """Self-calibrating free-network bundle with every statistic; wall-clock seconds of each step."""
+def full_adjustment(field, dense: bool = False) -> dict:
+    """Self-calibrating free-network bundle with every statistic; wall-clock seconds of each step.  ``dense``:
+    through the dense path (the inner constraints as one factor of the information matrix) instead of the
+    border beside the point elimination (:mod:`theograph.bordered`)."""
+    with bordered.dense_path() if dense else contextlib.nullcontext():
+        return _full_adjustment(field)
+
+
+def _full_adjustment(field) -> dict:
     from theograph.statistics import global_test, observation_statistics
 
     poses0, pts0, _ = perturbed(field[1], field[2])
@@ -176,7 +188,7 @@ def full_adjustment(field) -> dict:
     return {"observations": len(field[5]), "unknowns": prob.structure.n_estimated, "datum_s": t1 - t0,
             "solve_and_covariance_s": t2 - t1, "statistics_s": t3 - t2, "total_s": t3 - t0, "sigma0": res.sigma0,
             "global_test": gt.text(), "w_flagged": int(stats.flagged("w").size),
-            "min_redundancy": float(np.min(stats.redundancy))}
+            "min_redundancy": float(np.min(stats.redundancy)), "redundancy": stats.redundancy, "w": stats.w}
 
 
 def main(argv=None):
@@ -184,6 +196,9 @@ def main(argv=None):
     ap.add_argument("--images", type=int, default=100)
     ap.add_argument("--points", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3, help="interleaved pairs of runs (default 3)")
+    ap.add_argument("--dense-images", type=int, default=30,
+                    help="images of the field on which the full adjustment is also run through the dense path "
+                         "(default 30; 0: not)")
     args = ap.parse_args(argv)
     field = test_field(args.images, args.points)
     m = len(field[5])
@@ -198,6 +213,16 @@ def main(argv=None):
           f"free network): datum {full['datum_s']:.2f} s, solve and covariances {full['solve_and_covariance_s']:.2f} s, "
           f"statistics {full['statistics_s']:.2f} s, total {full['total_s']:.2f} s; sigma0 {full['sigma0']:.3f}, "
           f"{full['w_flagged']} w-test(s) flagged, smallest redundancy number {full['min_redundancy']:.3f}")
+    if args.dense_images:
+        small = test_field(args.dense_images, args.points)
+        border, dense = full_adjustment(small), full_adjustment(small, dense=True)
+        same = max(float(np.max(np.abs(border["redundancy"] - dense["redundancy"]))),
+                   float(np.max(np.abs(border["w"] - dense["w"]) / np.maximum(1.0, np.abs(dense["w"])))))
+        print(f"full adjustment of {border['observations']} observations, {border['unknowns']} unknowns: border "
+              f"{border['total_s']:.2f} s (solve and covariances {border['solve_and_covariance_s']:.2f} s, statistics "
+              f"{border['statistics_s']:.2f} s), dense {dense['total_s']:.2f} s (solve and covariances "
+              f"{dense['solve_and_covariance_s']:.2f} s, statistics {dense['statistics_s']:.2f} s); ratio dense / border "
+              f"{dense['total_s'] / border['total_s']:.1f}; redundancy numbers and w-tests agree to {same:.1e}")
     return ours, theirs, ratio, full
 
 

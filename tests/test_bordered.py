@@ -1,6 +1,8 @@
 """A free network's inner constraints (and scale bars) as a border beside the numpy point elimination
 (:mod:`theograph.bordered`) give the dense path's solution, covariances and statistics."""
 
+import contextlib
+
 import numpy as np
 import pytest
 from scripts import BENCH, load_script
@@ -16,12 +18,10 @@ from theograph.statistics import observation_statistics
 RTOL = 1e-8
 
 
-def _paths(monkeypatch, dense: bool, run):
+def _paths(dense: bool, run):
     """``run()`` through the border (``dense=False``) or, with no family allowed to be a border, through the
     dense path; returns its result (with inner-constraint covariances) and statistics."""
-    with monkeypatch.context() as m:
-        if dense:
-            m.setattr(bordered, "MAX_ROWS", 0)
+    with bordered.dense_path() if dense else contextlib.nullcontext():
         res = run()
         system = res.problem.linear_system(res.problem.evaluate(jacobians=True, robust=False))
         assert (system.border is None) == dense
@@ -51,7 +51,7 @@ def _compare(a, b):
     np.testing.assert_allclose(sa.mdb, sb.mdb, rtol=RTOL)
 
 
-def test_a_random_self_calibrating_free_bundle(monkeypatch):
+def test_a_random_self_calibrating_free_bundle():
     bench = load_script(BENCH / "close_range.py", "bench_close_range")
     field = bench.test_field(8, 30, seed=3)
 
@@ -62,13 +62,13 @@ def test_a_random_self_calibrating_free_bundle(monkeypatch):
         prob.add_family(InnerConstraints(prob, datum_defect(prob, ev), [f"P{j}" for j in range(0, 30, 2)], ev))
         return with_inner_constraints(solve(prob, SolverSettings(relative_tolerance=1e-10)))
 
-    _compare(_paths(monkeypatch, False, run), _paths(monkeypatch, True, run))
+    _compare(_paths(False, run), _paths(True, run))
 
 
 @pytest.mark.parametrize("datum", [{"type": "free"}, {"type": "free", "scale": "observed", "points": "subset"},
                                    {"type": "free", "scale": "free", "bars": 0}],
                          ids=["all-points", "subset-scale-observed", "no-bars-scale-free"])
-def test_close_range_networks(monkeypatch, tmp_path, datum):
+def test_close_range_networks(tmp_path, datum):
     datum = dict(datum)
     bars = datum.pop("bars", 2)
     sc = close_range_scene(seed=6, n_points=100, n_images=12, stations=0, bars=bars)
@@ -81,10 +81,10 @@ def test_close_range_networks(monkeypatch, tmp_path, datum):
         assert res.converged and 0.7 < res.sigma0 < 1.3
         return res
 
-    _compare(_paths(monkeypatch, False, run), _paths(monkeypatch, True, run))
+    _compare(_paths(False, run), _paths(True, run))
 
 
-def test_the_shipped_example(monkeypatch):
+def test_the_shipped_example():
     from importlib.resources import files
 
     path = files("theograph") / "data" / "close_range" / "project.toml"
@@ -92,4 +92,4 @@ def test_the_shipped_example(monkeypatch):
     def run():
         return solve_project(load_project(path)).result
 
-    _compare(_paths(monkeypatch, False, run), _paths(monkeypatch, True, run))
+    _compare(_paths(False, run), _paths(True, run))

@@ -22,6 +22,7 @@ those of the dense path (same matrix, another elimination order).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,17 @@ MAX_ROWS = 64  # rows of the families that couple every variable up to which the
 MAX_ELEMENTS = 30_000_000  # of the points' (n_p, 3, n_r + k) cross covariances in hat_blocks
 _ELEMENTS = 4_000_000  # of a dense (points, 3, n_r + k) block made at once
 _ROWS = 65536  # observations at once in hat_blocks
+
+
+@contextlib.contextmanager
+def dense_path():
+    """Within: no family is a border, so a free network takes the dense path (for comparisons)."""
+    global MAX_ROWS
+    kept, MAX_ROWS = MAX_ROWS, 0
+    try:
+        yield
+    finally:
+        MAX_ROWS = kept
 
 
 @dataclass

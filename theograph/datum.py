@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from theograph.blas import single_threaded
 from theograph.errors import InputError, ObservabilityError
 from theograph.factors.base import FactorFamily, Linearized
 from theograph.model.parameters import MOUNT_INDEX, STATION_INDEX
@@ -76,8 +77,18 @@ def similarity_basis(problem, center=None, datum=None) -> tuple[np.ndarray, list
     radius = np.sqrt(np.mean([np.sum((_position(problem, v) - center) ** 2) for v in pos_vars])) if pos_vars else 1.0
     radius = radius if radius > 0 else 1.0
     axes = np.eye(3)
+    # the fully estimated points, all at once (most of the variables of a bundle)
+    whole = [v for v in problem.variables if v.kind == "point" and v.size == 3 and v.dim == 3]
+    if whole:
+        p = problem.full[np.array([v.offset for v in whole])[:, None] + np.arange(3)] - center  # (n, 3)
+        rows = st.est_offset[np.array([v.index for v in whole])][:, None] + np.arange(3)  # (n, 3)
+        G[rows, np.arange(3)[None, :]] = 1.0
+        for k in range(3):
+            G[rows, 3 + k] = np.cross(axes[k], p) / radius
+        G[rows, 6] = p / radius
+    done = {v.index for v in whole}
     for v in problem.variables:
-        if v.dim == 0:
+        if v.dim == 0 or v.index in done:
             continue
         full = np.zeros((v.size, 7))
         if v.kind in ("point", "station"):
@@ -224,6 +235,11 @@ class DatumDefect:
 def datum_defect(problem, evaluated=None, tol: float = 1e-7, center=None, datum=None,
                  exclude=("datum",)) -> DatumDefect:
     """Which similarity transformations the data (families not in groups ``exclude``) cannot see."""
+    with single_threaded():  # thin matrices (n_est, 7) and (rows, 7): BLAS's threads cost more than they save
+        return _datum_defect(problem, evaluated, tol, center, datum, exclude)
+
+
+def _datum_defect(problem, evaluated, tol, center, datum, exclude) -> DatumDefect:
     evaluated = evaluated if evaluated is not None else problem.evaluate(jacobians=True, robust=False)
     evaluated = [e for e in evaluated if e[0].group not in exclude]
     G, names = similarity_basis(problem, center, datum)

@@ -827,6 +827,8 @@ class LinearSystem:
         if self.border is not None:
             Vs = self.border.V * self.scale[:, None]
             self._V = (Vs[pb.point_est], Vs[pb.rest_est])
+            Vp = self.border.V[pb.point_est]
+            Hpp = Hpp + np.einsum("pak,pbk->pab", Vp, Vp)  # the points' information includes the border's
         self._Hpp = Hpp
 
     def point_information(self) -> tuple[np.ndarray, np.ndarray]:
