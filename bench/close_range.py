@@ -172,8 +172,9 @@ def full_adjustment(field, dense: bool = False) -> dict:
 
 
 def _full_adjustment(field) -> dict:
-    from theograph.statistics import global_test, observation_statistics
+    from theograph.statistics import delta0, global_test, observation_statistics
 
+    delta0(0.001, 0.8)  # imports scipy.special: once per process, not part of an adjustment
     poses0, pts0, _ = perturbed(field[1], field[2])
     prob = build_theograph(field, poses0, pts0, calibrate=True)
     t0 = time.perf_counter()

@@ -256,8 +256,10 @@ def hat_blocks(result, evaluated) -> dict[int, np.ndarray] | None:
             result.covariances is not None and result.covariances.held):
         return None
     cov = result.covariances
-    if cov is not None and isinstance(cov.blocks, BorderedCovariance):
-        # the solve's covariances are of the same linearisation, at the solution
+    if cov is not None and isinstance(cov.blocks, BorderedCovariance) and not any(
+            f.robust is not None or f.reweighted for f in problem.families):
+        # the solve's covariances are of the same linearisation, at the solution (with weights that do not
+        # depend on the residuals)
         bc, scale, st = cov.blocks, cov.scale, problem.structure
     else:
         system = problem.linear_system(evaluated)
