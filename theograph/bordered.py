@@ -1,7 +1,8 @@
 """The points eliminated in numpy beside a few dense rows over every variable (a free network's inner constraints).
 
 A factor family that couples every variable in a handful of rows (:class:`theograph.datum.InnerConstraints`:
-``k <= 7`` rows ``V^T`` over every datum point and image) breaks the arrow shape :mod:`theograph.schur`
+``k <= 7`` rows ``V^T`` over every datum point and image; beside it the few rows of the scale bars, each
+between two points) breaks the arrow shape :mod:`theograph.schur`
 eliminates, but only by a rank-``k`` term: ``H = A + V V^T`` with ``A`` the arrow-shaped normal equations of
 the other families (singular by the datum defect, but with positive definite 3x3 point blocks).  With
 auxiliary unknowns ``z = V^T x`` the system is the bordered one
@@ -31,7 +32,7 @@ import scipy.linalg
 from theograph.blas import single_threaded
 from theograph.schur import BlockCovariance, NotEliminable, cholesky
 
-MAX_ROWS = 64  # rows of the families that couple every variable up to which they are a border
+MAX_ROWS = 64  # rows of the border families (see border_families) up to which they are a border
 MAX_ELEMENTS = 30_000_000  # of the points' (n_p, 3, n_r + k) cross covariances in hat_blocks
 _ELEMENTS = 4_000_000  # of a dense (points, 3, n_r + k) block made at once
 _ROWS = 65536  # observations at once in hat_blocks
@@ -50,7 +51,7 @@ def dense_path():
 
 @dataclass
 class Border:
-    """The dense rows of the families that couple every variable: ``V`` (n_est, k) whitened, weighted
+    """The dense rows of the border families (:func:`border_families`): ``V`` (n_est, k) whitened, weighted
     Jacobian columns (unscaled, the problem's units) and ``r`` (k,) their whitened residuals."""
 
     V: np.ndarray
