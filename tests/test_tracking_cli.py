@@ -158,3 +158,13 @@ def test_timestamps_that_do_not_match_the_frames_are_refused(recorded, capsys, t
                                                            'timestamps = "short_times.csv"'))
     code, _, err = _json(capsys, "track", str(bad), "--out", str(tmp_path / "o"))
     assert code == 2 and "short_times.csv" in err and "have no row" in err
+
+
+def test_a_frame_stamped_just_after_the_last_epoch_adds_no_state(tmp_path, capsys):
+    """With --faults over 2 s a station comes back online at the flight's end and stamps its frame 17 us after
+    the last epoch: that epoch is skipped with its reason instead of making the motion model singular."""
+    assert main(["track", "--simulate", "--faults", "--duration", "2", "--out", str(tmp_path / "t"), "-q",
+                 "--json"]) == 0
+    out = capsys.readouterr().out
+    data = json.loads(out[out.index("{"):])
+    assert data["ok"] is not False and "degraded_reasons" in data

@@ -48,8 +48,10 @@ from theograph.instruments import interpolate_readings
 from theograph.intersection import CalibrationCovariance, IntersectionStation, intersect, line_of_sight
 from theograph.tracking.detection import Detection, as_detections, isotropic_sigma_px, pick
 from theograph.tracking.motion import MotionModel, TrajectoryGraph, pixel_measurement, point_measurement
+from theograph.units import ms_from_s
 
 CALIBRATION_MODES = ("propagate", "neglect")
+MIN_EPOCH_GAP_S = 1e-3  # epochs closer than this to the previous one add no state (see _close)
 
 
 @dataclass
@@ -331,6 +333,13 @@ class Tracker:
                     meas.append(pixel_measurement(model, Jp[0], r[0], pred[0][:3], C))
         if not obs and not graph.keys:
             est.kind = "skipped"
+        gap = t - graph.times[-1] if graph.times else math.inf
+        if est.kind != "skipped" and gap < MIN_EPOCH_GAP_S:
+            # frames of one exposure split into two epochs (a station back online stamps its frame a few
+            # microseconds off): a state that close to the last one makes the motion model singular
+            est.kind = "skipped"
+            est.degraded += (f"{float(ms_from_s(gap)):.3f} ms after the previous epoch (less than "
+                             f"{float(ms_from_s(MIN_EPOCH_GAP_S)):g} ms): not a new state",)
         if est.kind != "skipped":
             if not graph.keys and est.kind != "point":
                 est.kind = "skipped"
