@@ -193,7 +193,7 @@ def _full_adjustment(field) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.close_range", description=__doc__.splitlines()[0])
     ap.add_argument("--images", type=int, default=100)
     ap.add_argument("--points", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3, help="interleaved pairs of runs (default 3)")

@@ -45,10 +45,12 @@ import argparse
 import contextlib
 import multiprocessing
 import resource
+import sys
 import time
 
 import gtsam
 import numpy as np
+from theograph.bench import verdict
 from theograph.factors.priors import PointPriors
 from theograph.factors.projection import ProjectionFactors
 
@@ -58,6 +60,7 @@ from theograph.model.parameters import STATION_INDEX
 from theograph.simulate.ring import ring_network
 from theograph.solver import SolverSettings, marginal_covariances, prepare, solve
 
+MIN_SIZE = 100  # observations: smaller problems have no points to eliminate in a meaningful batch
 POSE_PARAMS = ("x", "y", "z", "orientation", "tilt_x", "tilt_y")
 POINT_SIGMA_M = 0.05
 
@@ -281,7 +284,7 @@ def scaling_svg(rows) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m theograph.bench.factors", description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000],
                     help="numbers of observations, one problem each (default 1000 10000 100000; 1000000 takes "
                          "minutes)")
@@ -291,6 +294,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2,
                     help="also time our solve on this many threads against one (default 2; 1: skip)")
     args = ap.parse_args(argv)
+    if min(args.sizes) < MIN_SIZE or args.repeat < 1:
+        ap.error(f"--sizes must be at least {MIN_SIZE} observations and --repeat at least 1, got --sizes "
+                 f"{' '.join(map(str, args.sizes))} --repeat {args.repeat}")
     print("CPU us per observation (best of the pairs) and ratios theograph / GTSAM (median of the pairs' ratios)")
     print(f"{'obs':>8} | {'build':>13} {'solve':>13} {'cov':>13} | {'ratio: build':>12} {'solve':>5} {'cov':>5} "
           f"{'b+s':>5} {'total':>5} | {'peak MB':>11} | iterations")
@@ -329,5 +335,16 @@ def main(argv=None):
     return rows
 
 
+def missed_targets(rows) -> list[str]:
+    """The issue's targets that the rows (n, ours, theirs, ratio, peak) miss: solve <= 0.8x GTSAM's below 1e4
+    observations and <= 0.5x from 1e4 up, build <= 1x, build + solve <= 0.7x, covariance <= 0.7x."""
+    missed = []
+    for n, _, _, ratio, _ in rows:
+        limits = {"solve": 0.8 if n < 10000 else 0.5, "build": 1.0, "build+solve": 0.7, "cov": 0.7}
+        missed += [f"{n} observations: {what} {ratio[what]:.2f}x > {limit:g}x"
+                   for what, limit in limits.items() if ratio[what] > limit]
+    return missed
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(verdict(missed_targets(main()), "targets met"))

@@ -57,3 +57,23 @@ def test_growth_is_the_median_of_adjacent_solves(monkeypatch):
     monkeypatch.setattr(bench, "_ours", lambda n, *a, covariance: order.append(n) or (0.0, times[n].pop(0), 0.0, 2, 1.0))
     assert bench.growth(100, 1000, repeat=3) == pytest.approx(1.5)
     assert order == [100, 1000, 1000, 100, 100, 1000]
+
+
+def test_the_factor_benchmark_names_each_missed_target():
+    missed_targets = _bench().missed_targets
+
+    good = {"solve": 0.45, "build": 0.9, "build+solve": 0.6, "cov": 0.2}
+    assert missed_targets([(10000, None, None, good, None)]) == []
+    assert missed_targets([(1000, None, None, dict(good, solve=0.79), None)]) == []
+    missed = missed_targets([(1000, None, None, dict(good, solve=1.09), None),
+                             (100000, None, None, dict(good, solve=0.54, cov=0.8), None)])
+    assert missed == ["1000 observations: solve 1.09x > 0.8x", "100000 observations: solve 0.54x > 0.5x",
+                      "100000 observations: cov 0.80x > 0.7x"]
+
+
+def test_the_factor_benchmark_refuses_a_size_without_points(capsys):
+    main = _bench().main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--sizes", "0"])
+    assert exc.value.code == 2 and "--sizes must be at least 100" in capsys.readouterr().err
