@@ -72,7 +72,7 @@ def test_the_rendered_page_shows_parameters_values_and_the_observability_sentenc
     text = page_text(dump_dom(page, tmp_path / "profile"))
     assert "Calibration of demo" in text
     for s, entry in data["stations"].items():
-        assert f"Station {s} (cameras {', '.join(entry['cameras'])})" in text
+        assert f"Station {s} (camera{'s' if len(entry['cameras']) > 1 else ''} {', '.join(entry['cameras'])})" in text
     for c, entry in data["cameras"].items():
         f = entry["parameters"]["focal_px"]
         assert f"{f['value']:.2f} px" in text and f"{f['sigma']:.3f} px" in text

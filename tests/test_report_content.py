@@ -489,7 +489,7 @@ def test_multi_station_report_has_a_section_per_station_with_its_residuals(tmp_p
     text = page_text(page)
     images = next(r for r in data["residuals"] if r["group"] == "image")
     for s in data["stations"]:
-        assert f"Station {s} (cameras {', '.join(data['stations'][s]['cameras'])})" in text
+        assert f"Station {s} (camera{'s' if len(data['stations'][s]['cameras']) > 1 else ''} {', '.join(data['stations'][s]['cameras'])})" in text
         rows = [i for i, lab in enumerate(images["labels"]) if lab.split()[1] == s]
         rms = math.sqrt(np.mean(np.square(np.asarray(images["raw"])[rows])))
         assert f"Station {s}: images" in text
