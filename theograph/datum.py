@@ -87,6 +87,23 @@ def similarity_basis(problem, center=None, datum=None) -> tuple[np.ndarray, list
             G[rows, 3 + k] = np.cross(axes[k], p) / radius
         G[rows, 6] = p / radius
     done = {v.index for v in whole}
+    # the free images' poses, all at once: a centre moves like a point; the rotation vector w turns with
+    # the world: exp(Jr(w) dw) = R^T exp([omega]x) R, so dw = Jr(w)^-1 R^T omega
+    poses = [v for v in problem.variables if v.kind == "pose" and v.dim]
+    if poses:
+        vals = problem.full[np.array([v.offset for v in poses])[:, None] + np.arange(6)]  # (n, 6)
+        p = vals[:, :3] - center
+        full = np.zeros((len(poses), 6, 7))
+        full[:, :3, :3] = np.eye(3)
+        full[:, :3, 6] = p / radius
+        turn = np.linalg.solve(right_jacobian_so3(vals[:, 3:6]), np.swapaxes(exp_so3(vals[:, 3:6]), 1, 2))
+        for k in range(3):
+            full[:, :3, 3 + k] = np.cross(axes[k], p) / radius
+            full[:, 3:6, 3 + k] = turn[:, :, k] / radius
+        for v, f in zip(poses, full):
+            o = st.est_offset[v.index]
+            G[o:o + v.dim] = f[v.mask]
+        done |= {v.index for v in poses}
     for v in problem.variables:
         if v.dim == 0 or v.index in done:
             continue
@@ -102,18 +119,6 @@ def similarity_basis(problem, center=None, datum=None) -> tuple[np.ndarray, list
                 for k in range(3):
                     d = _station_rotation_response(vals, axes[k])
                     full[[_S["orientation"], _S["tilt_x"], _S["tilt_y"]], 3 + k] = d / radius
-        elif v.kind == "pose":
-            # a free image's centre moves like a point; its rotation vector w turns with the world:
-            # exp(Jr(w) dw) = R^T exp([omega]x) R, so dw = Jr(w)^-1 R^T omega
-            vals = problem.value(v)
-            p = vals[:3] - center
-            full[:3, :3] = np.eye(3)
-            full[:3, 6] = p / radius
-            R = exp_so3(vals[3:6])
-            turn = np.linalg.solve(right_jacobian_so3(vals[3:6]), R.T)
-            for k in range(3):
-                full[:3, 3 + k] = np.cross(axes[k], p) / radius
-                full[3:6, 3 + k] = turn[:, k] / radius
         elif v.kind == "mount":
             # The eccentricities are lengths in the telescope frame: they scale, they do not turn.
             full[_ECC, 6] = problem.value(v)[_ECC] / radius

@@ -134,6 +134,7 @@ class Problem:
         snap.families = [f.detached() for f in self.families]
         snap._structure = None
         snap._offsets = None
+        snap._evaluations = {}
         snap.frozen = True
         return snap
 
@@ -142,6 +143,7 @@ class Problem:
         shallow copies of this problem's)."""
         c = self.snapshot()
         c.frozen = False
+        c._evaluations = None
         full = c._full.copy()
         c._full = full
         c._chunks = [full]
@@ -364,8 +366,23 @@ class Problem:
 
     # ----- linearisation ---------------------------------------------------------------------------
     def evaluate(self, jacobians: bool = True, robust: bool = True):
-        """Evaluate every family: list of (family, Linearized, weights (M,))."""
-        return [self._evaluate_family(fam, jacobians, robust) for fam in self.families]
+        """Evaluate every family: list of (family, Linearized, weights (M,)).  A frozen snapshot cannot change,
+        so its evaluations are kept (the result's covariance correction and statistics ask for the same one);
+        do not modify the arrays returned."""
+        cache = getattr(self, "_evaluations", None) if self.frozen else None
+        if cache is not None and (jacobians, robust) in cache:
+            return list(cache[(jacobians, robust)])
+        out = [self._evaluate_family(fam, jacobians, robust) for fam in self.families]
+        if cache is not None:
+            cache[(jacobians, robust)] = out
+        return list(out)
+
+    def keep_evaluation(self, evaluated, jacobians: bool, robust: bool) -> None:
+        """Where this problem is the snapshot of the problem that made ``evaluated`` at the values the
+        snapshot holds (and with the same masks and families): keep it as this snapshot's own evaluation
+        (its families replaced by the snapshot's), so that it is not evaluated once more."""
+        if self.frozen and len(evaluated) == len(self.families):
+            self._evaluations[(jacobians, robust)] = [(f, lin, w) for f, (_, lin, w) in zip(self.families, evaluated)]
 
     def _evaluate_family(self, fam, jacobians: bool, robust: bool):
         try:
