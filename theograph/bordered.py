@@ -125,10 +125,12 @@ def eliminate(pb, elimination, Vp: np.ndarray, Vr: np.ndarray):
     k = Vr.shape[1]
     with single_threaded():
         Y = Linv @ Vp
-        E = np.zeros((pb.n_r + 1, k))
+        E = np.zeros((pb.n_r + 1) * k)
         if pb.U:
-            np.add.at(E, pb.cols.ravel(), np.einsum("pau,pak->puk", T, Y).reshape(-1, k))
-        E = Vr - E[:-1]
+            # a bincount sums each column's entries in the order np.add.at does, several times faster
+            at = (pb.cols.ravel()[:, None] * k + np.arange(k)).ravel()
+            E = np.bincount(at, np.einsum("pau,pak->puk", T, Y).ravel(), E.size)
+        E = Vr - E.reshape(-1, k)[:-1]
         K = np.eye(k) + np.einsum("pak,pal->kl", Y, Y)
         try:
             Kc = scipy.linalg.cho_factor(K)
