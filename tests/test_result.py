@@ -66,6 +66,33 @@ def test_the_snapshot_refuses_to_change(solved):
         res.converged = False
 
 
+def test_the_snapshot_keeps_the_solves_last_linearisation():
+    """The snapshot's evaluation (the solve's last, kept) is what evaluating the snapshot's values gives, its
+    families the snapshot's; a mutable copy evaluates afresh every time."""
+    res = solve(calibration_problem(single_station(seed=6)))
+    snap = res.problem
+    copy = snap.copy()
+
+    def not_again(*args, **kwargs):
+        raise AssertionError("the snapshot evaluated a family again")
+
+    for f in snap.families:
+        f.evaluate = not_again
+    kept = snap.evaluate(jacobians=True, robust=False)
+    assert [f for f, _, _ in kept] == snap.families
+    assert all(a is b for (_, a, _), (_, b, _) in zip(kept, snap.evaluate(jacobians=True, robust=False)))
+    fresh = copy.evaluate(jacobians=True, robust=False)
+    assert all(a is not b for (_, a, _), (_, b, _) in zip(fresh, copy.evaluate(jacobians=True, robust=False)))
+    for (_, a, wa), (_, b, wb) in zip(kept, fresh):
+        np.testing.assert_array_equal(a.residual, b.residual)
+        np.testing.assert_array_equal(wa, wb)
+        for (ia, Ja), (ib, Jb) in zip(a.slots, b.slots, strict=True):
+            np.testing.assert_array_equal(ia, ib)
+            assert (Ja is None) == (Jb is None)
+            if Ja is not None:
+                np.testing.assert_array_equal(Ja, Jb)
+
+
 def test_unit_sigma_and_correlation(solved):
     _, res = solved
     assert res.unit("S1.orientation") == "rad" and res.unit("S1.x") == "m" and res.unit("C1.focal_px") == "px"

@@ -310,9 +310,11 @@ def _solve(problem: Problem, settings: SolverSettings | None) -> Result:
         if covariances is not None:
             covariances = covariances.with_held(final)
     snapshot = problem.snapshot()
-    if (linearised or settings.covariance != "none") and not held and not any(f.reweighted for f in problem.families):
-        # the final linearisation is the snapshot's: its statistics and covariance correction evaluate it
-        snapshot.keep_evaluation(evaluated, True, phases[-1])
+    if (linearised or settings.covariance != "none") and not (held or robust or
+                                                               any(f.reweighted for f in problem.families)):
+        # the final linearisation is the snapshot's (weights that depend on neither the state nor the
+        # residuals): its statistics and covariance correction need not evaluate it again
+        snapshot.keep_evaluation(evaluated, True, False)
     if covariances is not None:
         covariances = covariances.with_held(covariances.held, snapshot)
     return Result(snapshot, converged, reason, tuple(records), cost_initial, cost, n_rows, st.n_estimated,
