@@ -3,6 +3,7 @@
 import time
 
 import pytest
+from waiting import until
 
 from theograph.errors import InputError
 from theograph.instruments import (
@@ -102,11 +103,13 @@ def test_persistent_silence_times_out(sim, ptu):
 
 
 def test_unplug_and_back(sim, ptu):
-    sim.unplug(0.2)
-    time.sleep(0.02)
+    # the outage ends by event (replug), not after a wall-clock time a loaded machine could overrun
+    sim.unplug(60.0)
+    until(lambda: not sim.plugged)
     with pytest.raises(InstrumentDisconnected):
         ptu.read()
-    time.sleep(0.25)
+    sim.replug()
+    until(lambda: sim.plugged)
     assert ptu.query_steps("PP") == 1000
 
 

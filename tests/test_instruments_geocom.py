@@ -4,6 +4,7 @@ import math
 import time
 
 import pytest
+from waiting import until
 
 from theograph.instruments import (
     InstrumentDisconnected,
@@ -107,11 +108,12 @@ def test_persistent_silence_raises_timeout(station, tps):
 
 
 def test_unplug_and_back(station, tps):
-    station.unplug(0.2)
-    time.sleep(0.02)
+    station.unplug(60.0)  # ended by replug(), not by a wall-clock wait
+    until(lambda: not station.plugged)
     with pytest.raises(InstrumentDisconnected):
         tps.read()
-    time.sleep(0.25)
+    station.replug()
+    until(lambda: station.plugged)
     assert tps.read().a_rad == pytest.approx(HZ0, abs=1e-12)
 
 

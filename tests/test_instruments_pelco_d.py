@@ -4,6 +4,7 @@ import time
 
 import pytest
 import serial
+from waiting import until
 
 from theograph.errors import InputError
 from theograph.instruments import InstrumentChecksumError, InstrumentDisconnected, InstrumentTimeout, PelcoD
@@ -117,11 +118,12 @@ def test_silence_raises_timeout_after_retries(sim, head):
 
 def test_unplugged_head_is_reconnected(sim, head):
     head.read()
-    sim.unplug(0.25)
-    time.sleep(0.02)
+    sim.unplug(60.0)  # ended by replug(), not by a wall-clock wait
+    until(lambda: not sim.plugged)
     with pytest.raises(InstrumentDisconnected):
-        head.read()  # retries (3 x 10 ms) end before the head is back
-    time.sleep(0.3)
+        head.read()
+    sim.replug()
+    until(lambda: sim.plugged)
     r = head.read()
     assert deg(r.a_rad) == pytest.approx(123.45, abs=1e-9)
     assert head.link.reopened >= 1 and sim.plug_count == 2

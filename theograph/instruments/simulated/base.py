@@ -115,6 +115,11 @@ class SimulatedSerialDevice:
         with self._lock:
             self._unplug_request = down_s
 
+    def replug(self):
+        """Bring an unplugged device back now (tests end an outage by event, not by a wall-clock wait)."""
+        with self._lock:
+            self._replug_at = time.monotonic()
+
     @property
     def plugged(self) -> bool:
         return self._master is not None
