@@ -168,3 +168,87 @@ def test_a_frame_stamped_just_after_the_last_epoch_adds_no_state(tmp_path, capsy
     out = capsys.readouterr().out
     data = json.loads(out[out.index("{"):])
     assert data["ok"] is not False and "degraded_reasons" in data
+
+
+def _live_config(d, sts, target_m, fps, n_frames, ports, videos=None):
+    """Two live stations: each a simulated GeoCOM on a pseudo-terminal aimed at the static target, and a
+    video file (lossless FFV1) of the target as its camera sees it."""
+    import math
+
+    lines = [f'[track]\nmotion = "cv"\nq = 0.01\nframe_rate_hz = {fps}\n'
+             # generous: a loaded machine answers slowly; the target and the heads stand still
+             'max_wait_s = 2.0\nmax_encoder_gap_s = 5.0\n',
+             '[target]\ndetector = "spot"\ngain_e_per_dn = 1.0\nread_noise_dn = 2.0\n']
+    heads = {}
+    for st, port in zip(sts, ports):
+        a, e = readings_for_pixel(st.station[None], st.mount[None], st.camera[None], target_m[None],
+                                  st.camera[None, 2:4], st.distortion)
+        heads[st.name] = (float(a[0]) % (2 * math.pi), float(e[0]))
+        video = (videos or {}).get(st.name)
+        if video is None:
+            video = d / f"{st.name}.avi"
+            cam = SimulatedCamera(st.station, st.mount, st.camera,
+                                  lambda t, a=a[0], e=e[0]: (np.full(np.shape(t), a), np.full(np.shape(t), e)),
+                                  lambda t: np.broadcast_to(target_m, np.shape(t) + (3,)), distortion=st.distortion,
+                                  size_px=(1280, 1024), fps=fps, duration_s=n_frames / fps - 1e-6, seed=3)
+            w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), fps, (1280, 1024), False)
+            while np.isfinite(cam.next_arrival_s()):
+                w.write(cam.read().image)
+            w.release()
+        lines.append(f'[stations.{st.name}]\ncalibration = "{d / "cal" / "calibration.json"}"\ndevice = "geocom"\n'
+                     f'port = "{port}"\nvideo = "{video}"\nencoder_sigma_arcsec = 1.0\n')
+    return "\n".join(lines), heads
+
+
+def test_live_stations_are_tracked_from_drivers_and_cameras(recorded, capsys, tmp_path):
+    """Simulated GeoCOM stations on pseudo-terminals and video files played as triggered cameras: the CLI
+    intersects the static target in the epochs, keeps every reading the drivers gave."""
+    from theograph.instruments.simulated import SimulatedGeoComStation
+
+    d, target = recorded
+    sts, _ = stations_from_calibration(load_calibration(d / "cal" / "calibration.json"))
+    sts = sts[:2]
+    p = target(0.25)
+    fps, n_frames = 10.0, 8
+    text, heads = _live_config(d, sts, p, fps, n_frames, ["PORT0", "PORT1"])
+    sims = [SimulatedGeoComStation(hz_rad=heads[st.name][0], v_rad=0.5 * np.pi - heads[st.name][1],
+                                   incline_rad=(0.0, 0.0), seed=5 + j) for j, st in enumerate(sts)]
+    try:
+        cfg = tmp_path / "live.toml"
+        cfg.write_text(text.replace("PORT0", sims[0].url).replace("PORT1", sims[1].url))
+        code, doc, err = _json(capsys, "track", str(cfg), "--out", str(tmp_path / "out"), "--duration", "60")
+    finally:
+        for s in sims:
+            s.close()
+    assert code == 0, err
+    assert doc["epochs"] >= n_frames - 1 and doc["kinds"]["point"] >= n_frames // 2, doc
+    rows = list(csv.DictReader(line for line in open(tmp_path / "out" / "trajectory.csv") if not line.startswith("#")))
+    pts = [r for r in rows if r["kind"] == "point"]
+    assert pts and all(r["stations"] == "S1 S2" for r in pts)
+    smoothed = np.array([[float(r[f"smoothed_{c}_m"]) for c in "xyz"] for r in pts])
+    assert np.max(np.linalg.norm(smoothed - p, axis=1)) < 0.01
+    readings = list(csv.DictReader(open(tmp_path / "out" / "readings.csv")))
+    assert len(readings) >= 2 * n_frames  # polled as fast as the devices answer, every one kept
+
+
+def test_a_live_port_or_camera_that_cannot_be_opened_exits_2(recorded, capsys, tmp_path):
+    from theograph.instruments.simulated import SimulatedGeoComStation
+
+    d, target = recorded
+    sts, _ = stations_from_calibration(load_calibration(d / "cal" / "calibration.json"))
+    sts = sts[:2]
+    videos = {st.name: tmp_path / "none.avi" for st in sts}
+    (tmp_path / "none.avi").write_bytes(b"")
+    text, _ = _live_config(d, sts, target(0.25), 10.0, 2, [str(tmp_path / "no-such-tty")] * 2, videos)
+    cfg = tmp_path / "bad_port.toml"
+    cfg.write_text(text)
+    code, _, err = _json(capsys, "track", str(cfg), "--out", str(tmp_path / "o"))
+    assert code == 2 and err.startswith("theograph: error:") and "no-such-tty" in err and err.count("\n") == 1
+    sim = SimulatedGeoComStation(seed=1)
+    try:
+        cfg.write_text(text.replace(str(tmp_path / "no-such-tty"), sim.url))
+        code, _, err = _json(capsys, "track", str(cfg), "--out", str(tmp_path / "o"))
+    finally:
+        sim.close()
+    assert code == 2 and "none.avi" in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "o").exists()

@@ -136,10 +136,13 @@ def _simulated_device(kind: str, scene, seed: int):
     return sim, DevicePose(sim)
 
 
-def _driver(kind: str, url: str, args, clock=None):
+def open_driver(kind: str, url: str, *, baudrate: int | None = None, angle_unit: str = "deg", clock=None):
+    """The driver of ``kind`` (one of :data:`DEVICES`) on ``url`` (a serial port or a pyserial URL), opened;
+    ``clock`` the time stamped on its readings (the drivers' default: the host's ``time.time``).  A port that
+    cannot be opened raises :class:`~theograph.instruments.errors.InstrumentDisconnected`."""
     from theograph.instruments import EncoderStreamReader, FlirPtu, LeicaGeoCom, PelcoD
 
-    kw = {} if args.baudrate is None else {"baudrate": args.baudrate}
+    kw = {} if baudrate is None else {"baudrate": baudrate}
     if clock is not None and kind != "stream":
         kw["clock"] = clock
     if kind == "geocom":
@@ -148,7 +151,11 @@ def _driver(kind: str, url: str, args, clock=None):
         return FlirPtu(url, timeout_s=0.3, **kw)
     if kind == "pelco-d":
         return PelcoD(url, timeout_s=0.3, **kw)
-    return EncoderStreamReader(url, timeout_s=1.0, angle_unit=args.angle_unit, **kw)
+    return EncoderStreamReader(url, timeout_s=1.0, angle_unit=angle_unit, **kw)
+
+
+def _driver(kind: str, url: str, args, clock=None):
+    return open_driver(kind, url, baudrate=args.baudrate, angle_unit=args.angle_unit, clock=clock)
 
 
 def _encoder_sigma_arcsec(args, driver) -> float:

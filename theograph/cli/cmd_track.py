@@ -29,24 +29,30 @@ def register(subparsers) -> None:
                     "stations' rays are intersected (two or more stations, calibration uncertainty propagated)\n"
                     "or used one by one, and a motion model (constant velocity or constant acceleration) in a\n"
                     "GTSAM graph gives the filtered position live (ISAM2) and the smoothed trajectory at the end.\n"
-                    "CONFIG names each station's calibration result, encoder log and video or image folder\n"
-                    "(docs/tracking.md); --simulate runs the whole chain on three simulated stations following\n"
-                    "an aircraft and prints the figures against the truth.  Writes DIR/trajectory.csv,\n"
-                    "DIR/frames.csv and DIR/readings.csv (every reading received).",
+                    "CONFIG names each station's calibration result, encoder log and video or image folder,\n"
+                    "or, live, its driver (device, port) and camera (docs/tracking.md); --simulate runs the\n"
+                    "whole chain on three simulated stations following an aircraft and prints the figures\n"
+                    "against the truth.  Writes DIR/trajectory.csv, DIR/frames.csv and DIR/readings.csv (every\n"
+                    "reading received).",
         epilog="exit codes: 0 tracked, 2 invalid input (the message names file, line and field), 3 no epoch\n"
                "            could be tracked\n"
                "examples:\n"
                "  theograph track --simulate --out sim-track --rrd sim-track/track.rrd\n"
                "  theograph track --simulate --faults --duration 20 --out sim-track\n"
-               "  theograph track range.toml --out run7 --spawn")
+               "  theograph track range.toml --out run7 --spawn\n"
+               "  theograph track live.toml --out run8 --duration 120      # live stations; Ctrl-C ends early")
     p.add_argument("config", type=Path, nargs="?", help="track configuration (.toml); not with --simulate")
     p.add_argument("--simulate", action="store_true", help="three simulated stations and a simulated aircraft")
     p.add_argument("--out", type=Path, required=True, help="output directory (created)")
     p.add_argument("--rrd", type=Path, help="write a rerun recording (.rrd) of the track")
     p.add_argument("--spawn", action="store_true", help="stream the track live to a rerun viewer")
     p.add_argument("--frames-every", type=int, default=5, help="log every N-th frame of each camera to rerun")
+    p.add_argument("--duration", type=float, default=None,
+                   help="--simulate: seconds of flight (default 10); live stations: seconds to track (default: "
+                        "until Ctrl-C or every camera ended)")
+    p.add_argument("--max-gap", type=float, default=30.0, metavar="SECONDS",
+                   help="live stations: how long a driver that went away is waited for (default 30)")
     g = p.add_argument_group("simulation (--simulate)")
-    g.add_argument("--duration", type=float, default=10.0, help="seconds of flight (default 10)")
     g.add_argument("--seed", type=int, default=0, help="seed of the scenario and its noise")
     g.add_argument("--faults", action="store_true",
                    help="dropped frames, an encoder gap, a target lost in one station, a station offline and "
@@ -115,12 +121,14 @@ def run(args):
     progress = progress_for(args)
     recorder = None
     truth = None
+    live = False
     try:
         if args.simulate:
             from theograph.tracking.motion import MotionModel
             from theograph.tracking.simulation import range_scenario
             from theograph.tracking.simulation import run as run_devices
 
+            args.duration = 10.0 if args.duration is None else args.duration
             if not 0 < args.duration <= MAX_DURATION_S:
                 raise InputError(f"--duration must be in (0, {MAX_DURATION_S:g}] s, got {args.duration}")
             progress(f"simulating three stations, {args.duration:g} s of flight")
@@ -133,6 +141,12 @@ def run(args):
             from theograph.tracking.config import load_track_config, replay
 
             cfg = load_track_config(args.config)
+            live = cfg.sources[0].live
+            if args.duration is not None and not (live and args.duration > 0):
+                raise InputError(f"--duration is for --simulate or live stations and must be > 0, got "
+                                 f"{args.duration}" + ("" if live else f" with the recorded stations of {args.config}"))
+            if not args.max_gap > 0:
+                raise InputError(f"--max-gap must be > 0, got {args.max_gap}")
             stations, settings, detector, cal = cfg.stations, cfg.settings, cfg.detector, cfg.calibration
         if args.rrd is not None or args.spawn:
             from theograph.viz.tracking import TrackRecorder
@@ -144,6 +158,18 @@ def run(args):
         if args.simulate:
             faults = simulated_faults(args.duration) if args.faults else {}
             stats = run_devices(tracker, sc.devices(faults), on_frame=on_frame, progress=progress)
+        elif live:
+            from theograph.cli.cmd_acquire import open_driver
+            from theograph.tracking.live import run_live
+
+            progress("tracking live stations" + (f" for {args.duration:g} s" if args.duration else
+                                                 " until Ctrl-C or every camera ended"))
+            live_stats = run_live(cfg, tracker, open_driver, duration_s=args.duration, max_gap_s=args.max_gap,
+                                  on_frame=on_frame, progress=progress)
+            for name, why in live_stats.ended:
+                progress(f"{name}: {why}")
+            if live_stats.interrupted:
+                progress("interrupted: tracking what was received")
         else:
             replay(cfg, tracker, on_frame=on_frame, progress=progress)
         progress("smoothing the whole track")

@@ -26,7 +26,17 @@
     video = "S1.avi"               # a video file or a folder of images
     timestamps = "S1_times.csv"    # exposure start times (theograph.instruments.camera)
 
-Paths are relative to the configuration file.  A calibration that does not hold the station, or holds it
+A live station names its driver and its camera instead of recordings (:mod:`theograph.tracking.live`)::
+
+    [stations.S2]
+    calibration = "cal/calibration.json"
+    device = "geocom"              # as `theograph acquire --device`: 'geocom', 'pelco-d', 'ptu' or 'stream'
+    port = "/dev/ttyUSB0"          # a serial port or a pyserial URL
+    baudrate = 115200              # optional: the driver's default otherwise
+    video = 0                      # what OpenCV's VideoCapture opens: a device number, a stream URL, a file
+    exposure_s = 0.002
+
+A track's stations are all recorded or all live.  Paths are relative to the configuration file.  A calibration that does not hold the station, or holds it
 without a calibrated camera, is refused.  Stations calibrated in different files are independent (their
 calibration covariances are joined block-diagonally).
 """
@@ -51,19 +61,28 @@ _TRACK_KEYS = ("motion", "q", "frame_rate_hz", "calibration_uncertainty", "inter
                "max_wait_s")
 _TARGET_KEYS = ("detector", "id", "dictionary", "method", "gain_e_per_dn", "read_noise_dn")
 _STATION_KEYS = ("calibration", "camera", "encoder_log", "encoder_sigma_arcsec", "video", "timestamps",
-                 "exposure_s")
+                 "exposure_s", "device", "port", "baudrate")
+_LIVE_DEVICES = ("geocom", "pelco-d", "ptu", "stream")  # theograph.cli.cmd_acquire.DEVICES
 
 
 @dataclass
 class StationSource:
-    """Where a station's recorded data are: ``encoder_log`` and ``video`` (file or folder) with
-    ``timestamps``."""
+    """Where a station's data come from: recorded, ``encoder_log`` and ``video`` (file or folder) with
+    ``timestamps``; live, the driver ``device`` on ``port`` (``encoder_log`` None) and ``video`` whatever
+    OpenCV's VideoCapture opens (device number, stream URL, video file)."""
 
     name: str
-    encoder_log: Path
-    video: Path
+    encoder_log: Path | None
+    video: Path | int | str
     timestamps: Path | None
     exposure_s: float
+    device: str | None = None
+    port: str | None = None
+    baudrate: int | None = None
+
+    @property
+    def live(self) -> bool:
+        return self.device is not None
 
 
 @dataclass
@@ -171,10 +190,40 @@ def load_track_config(path) -> TrackConfig:
             stations.append(TrackStation(name, inst, sigma))
         except InputError as exc:
             raise doc.error(str(exc), sp + ("calibration",)) from None
-        sources.append(StationSource(name, _path(doc, t, "encoder_log", sp, base), _path(doc, t, "video", sp, base),
-                                     _path(doc, t, "timestamps", sp, base, required=False),
-                                     entries.number(doc, t.get("exposure_s", 0.0), sp + ("exposure_s",), "")))
+        exposure_s = entries.number(doc, t.get("exposure_s", 0.0), sp + ("exposure_s",), "")
+        if "device" in t:
+            sources.append(_live_source(doc, t, name, sp, base, exposure_s))
+        else:
+            for key in ("port", "baudrate"):
+                if key in t:
+                    raise doc.error(f"{key!r} is for a live station (with 'device')", sp + (key,))
+            sources.append(StationSource(name, _path(doc, t, "encoder_log", sp, base),
+                                         _path(doc, t, "video", sp, base),
+                                         _path(doc, t, "timestamps", sp, base, required=False), exposure_s))
+        if sources[-1].live != sources[0].live:
+            raise doc.error("a track's stations are all recorded (encoder_log) or all live (device)", sp)
     return TrackConfig(settings, stations, _join(covs), detector, sources, path)
+
+
+def _live_source(doc, t, name, sp, base, exposure_s) -> StationSource:
+    device = entries.string(doc, t, "device", sp, None, _LIVE_DEVICES)
+    for key in ("encoder_log", "timestamps"):
+        if key in t:
+            raise doc.error(f"{key!r} is for a recorded station, not a live one (with 'device')", sp + (key,))
+    port = entries.string(doc, t, "port", sp)
+    if port is None:
+        raise doc.error("a live station needs the 'port' of its driver", sp)
+    baudrate = t.get("baudrate")
+    if baudrate is not None and not (isinstance(baudrate, int) and not isinstance(baudrate, bool) and baudrate > 0):
+        raise doc.error(f"expected a positive integer, got {baudrate!r}", sp + ("baudrate",))
+    video = t.get("video")
+    if isinstance(video, bool) or not isinstance(video, (int, str)):
+        raise doc.error(f"a live station needs its 'video': a device number, a stream URL or a video file, got "
+                        f"{video!r}", sp + ("video",))
+    if isinstance(video, str) and "://" not in video and not video.isdigit():
+        p = Path(video)
+        video = p if p.is_absolute() else base / p  # a file; VideoCamera refuses what it cannot open
+    return StationSource(name, None, video, None, exposure_s, device, port, baudrate)
 
 
 def replay(config: TrackConfig, tracker, on_frame=None, progress=None) -> int:
