@@ -170,14 +170,14 @@ def test_a_frame_stamped_just_after_the_last_epoch_adds_no_state(tmp_path, capsy
     assert data["ok"] is not False and "degraded_reasons" in data
 
 
-def _live_config(d, sts, target_m, fps, n_frames, ports, videos=None):
+def _live_config(d, sts, target_m, fps, n_frames, ports, videos=None, max_encoder_gap_s=5.0):
     """Two live stations: each a simulated GeoCOM on a pseudo-terminal aimed at the static target, and a
     video file (lossless FFV1) of the target as its camera sees it."""
     import math
 
     lines = [f'[track]\nmotion = "cv"\nq = 0.01\nframe_rate_hz = {fps}\n'
              # generous: a loaded machine answers slowly; the target and the heads stand still
-             'max_wait_s = 2.0\nmax_encoder_gap_s = 5.0\n',
+             f'max_wait_s = 2.0\nmax_encoder_gap_s = {max_encoder_gap_s}\n',
              '[target]\ndetector = "spot"\ngain_e_per_dn = 1.0\nread_noise_dn = 2.0\n']
     heads = {}
     for st, port in zip(sts, ports):
@@ -200,26 +200,34 @@ def _live_config(d, sts, target_m, fps, n_frames, ports, videos=None):
     return "\n".join(lines), heads
 
 
-def test_live_stations_are_tracked_from_drivers_and_cameras(recorded, capsys, tmp_path):
-    """Simulated GeoCOM stations on pseudo-terminals and video files played as triggered cameras: the CLI
-    intersects the static target in the epochs, keeps every reading the drivers gave."""
+def _run_live(recorded, tmp_path, capsys, n_frames, fps=10.0, before=None, **kw):
+    """Two simulated GeoCOM stations aimed at a static target, their videos, and ``theograph track`` on
+    them (``before(sims)`` runs first); returns (exit code, JSON summary, stderr, the target (3,) m)."""
     from theograph.instruments.simulated import SimulatedGeoComStation
 
     d, target = recorded
     sts, _ = stations_from_calibration(load_calibration(d / "cal" / "calibration.json"))
-    sts = sts[:2]
     p = target(0.25)
-    fps, n_frames = 10.0, 8
-    text, heads = _live_config(d, sts, p, fps, n_frames, ["PORT0", "PORT1"])
+    text, heads = _live_config(d, sts[:2], p, fps, n_frames, ["PORT0", "PORT1"], **kw)
     sims = [SimulatedGeoComStation(hz_rad=heads[st.name][0], v_rad=0.5 * np.pi - heads[st.name][1],
-                                   incline_rad=(0.0, 0.0), seed=5 + j) for j, st in enumerate(sts)]
+                                   incline_rad=(0.0, 0.0), seed=5 + j) for j, st in enumerate(sts[:2])]
     try:
+        if before is not None:
+            before(sims)
         cfg = tmp_path / "live.toml"
         cfg.write_text(text.replace("PORT0", sims[0].url).replace("PORT1", sims[1].url))
         code, doc, err = _json(capsys, "track", str(cfg), "--out", str(tmp_path / "out"), "--duration", "60")
     finally:
         for s in sims:
             s.close()
+    return code, doc, err, p
+
+
+def test_live_stations_are_tracked_from_drivers_and_cameras(recorded, capsys, tmp_path):
+    """Simulated GeoCOM stations on pseudo-terminals and video files played as triggered cameras: the CLI
+    intersects the static target in the epochs, keeps every reading the drivers gave."""
+    n_frames = 8
+    code, doc, err, p = _run_live(recorded, tmp_path, capsys, n_frames)
     assert code == 0, err
     assert doc["epochs"] >= n_frames - 1 and doc["kinds"]["point"] >= n_frames // 2, doc
     rows = list(csv.DictReader(line for line in open(tmp_path / "out" / "trajectory.csv") if not line.startswith("#")))
@@ -229,6 +237,43 @@ def test_live_stations_are_tracked_from_drivers_and_cameras(recorded, capsys, tm
     assert np.max(np.linalg.norm(smoothed - p, axis=1)) < 0.01
     readings = list(csv.DictReader(open(tmp_path / "out" / "readings.csv")))
     assert len(readings) >= 2 * n_frames  # polled as fast as the devices answer, every one kept
+
+
+def test_a_live_driver_unplugged_for_a_while_degrades_its_epochs(recorded, capsys, tmp_path, monkeypatch):
+    """S2's simulated device is unplugged for 0.6 s half a second after its first reading: the epochs
+    exposed meanwhile are degraded by S2's encoder, the others intersected, and the run goes on."""
+    from theograph.cli import cmd_acquire
+
+    opened = cmd_acquire.open_driver
+    unplugged = []
+
+    class UnplugsAfterHalfASecond:
+        def __init__(self, inner, sim):
+            self.inner, self.sim, self.t_first = inner, sim, None
+
+        def read(self):
+            r = self.inner.read()
+            self.t_first = r.timestamp_s if self.t_first is None else self.t_first
+            if r.timestamp_s > self.t_first + 0.5 and not unplugged:
+                self.sim.unplug(0.6)
+                unplugged.append(r.timestamp_s)
+            return r
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    def before(sims):
+        monkeypatch.setattr(cmd_acquire, "open_driver", lambda kind, url, **kw: (
+            UnplugsAfterHalfASecond(opened(kind, url, **kw), sims[1]) if url == sims[1].url
+            else opened(kind, url, **kw)))
+
+    code, doc, err, _ = _run_live(recorded, tmp_path, capsys, 20, before=before, max_encoder_gap_s=0.3)
+    assert code == 0, err
+    assert unplugged
+    by_s2 = [why for why in doc["degraded_reasons"] if why.startswith("S2: ") and "encoder" in why]
+    assert by_s2 and doc["kinds"]["point"] >= 2, doc
+    rows = list(csv.DictReader(line for line in open(tmp_path / "out" / "trajectory.csv") if not line.startswith("#")))
+    assert any("S2" in r["degraded"] and r["stations"] == "S1" for r in rows)
 
 
 def test_a_live_port_or_camera_that_cannot_be_opened_exits_2(recorded, capsys, tmp_path):
