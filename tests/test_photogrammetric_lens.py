@@ -9,13 +9,13 @@ import pytest
 from theograph.errors import InputError
 from theograph.model import camera_parameters
 from theograph.model.distortion import get
-from theograph.model.distortion.photogrammetric import (
+from theograph.model.free_camera import pose_from_opencv, project_free
+from theograph.model.photogrammetric_camera import (
     brown_from_photogrammetric,
     camera_from_sensor,
     photogrammetric_from_brown,
     sensor_from_camera,
 )
-from theograph.model.free_camera import pose_from_opencv, project_free
 
 # a 24 x 36 mm camera of 6 um pixels with a 24 mm lens, as close-range software states it
 SENSOR = dict(c_mm=24.1, x0_mm=0.12, y0_mm=-0.08, pixel_mm=0.006, width_px=6000, height_px=4000,

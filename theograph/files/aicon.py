@@ -345,7 +345,7 @@ def camera_of(cam: Camera):
     AICON's radial term ``x (A1 (r^2 - r0^2) + A2 (r^4 - r0^4) + A3 (r^6 - r0^6))`` is the unbalanced one minus
     ``K0 x`` with ``K0 = A1 r0^2 + A2 r0^4 + A3 r0^6``: a scale of the whole image about the principal point, so
     exactly a principal distance ``c (1 - K0)`` with every correction divided by ``1 - K0``."""
-    from theograph.model.distortion.photogrammetric import camera_from_sensor
+    from theograph.model.photogrammetric_camera import camera_from_sensor
 
     r2 = cam.r0_mm**2
     s = 1.0 - (cam.A[0] * r2 + cam.A[1] * r2**2 + cam.A[2] * r2**3)
@@ -464,9 +464,9 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
     files cannot hold and were left out)."""
     from theograph.files.output import staged
     from theograph.files.writer import write_text_atomic
-    from theograph.model.distortion.photogrammetric import photogrammetric_from_brown, sensor_from_camera
     from theograph.model.free_camera import POSE_NAMES, opk_from_pose
     from theograph.model.parameters import camera_parameters
+    from theograph.model.photogrammetric_camera import photogrammetric_from_brown, sensor_from_camera
 
     name = name or project.name
     notes = []

@@ -196,10 +196,12 @@ def calibration_source(calibration) -> CalibrationSource:
                                  {n: (p.values.copy(), cal.distortion.get(n, "brown")) for n, p in cal.cameras.items()},
                                  {n: ps.values.copy() for n, (_, _, ps) in cal.mounts.items()},
                                  dict(cal.covariance), None, Path(calibration))
-    from theograph.project.run import Solved
     from theograph.result import Result
 
-    result, data = (calibration.result, calibration.data) if isinstance(calibration, Solved) else (calibration, None)
+    # a theograph.project.run.Solved (its result and result dictionary), recognised by what it holds: this
+    # module stays below run.py, which imports the direction maps that use it
+    solved = not isinstance(calibration, Result) and hasattr(calibration, "result") and hasattr(calibration, "data")
+    result, data = (calibration.result, calibration.data) if solved else (calibration, None)
     if not isinstance(result, Result):
         raise InputError(f"a calibration must be a result file, a solved project or a Result, got "
                          f"{type(calibration).__name__}")
