@@ -25,8 +25,9 @@ def _files():
 
 
 def test_the_pattern_catches_what_it_must():
-    for bad in ("see /work/shared/seeds/000.txt", "written to /tmp/out", "C:\\Users\\me", "../shared/peer-data",
-                "000_d0d4d6b2283a1f31.txt", "/home/user/theograph"):
+    # made-up examples of each form (none names a file that exists anywhere)
+    for bad in ("see /srv/example/notes.txt", "written to /opt/example/out", "C:\\Users\\me",
+                "../shared/example", "000_0123456789abcdef.txt", "/Users/example/theograph"):
         assert FORBIDDEN.search(bad), bad
     for good in ("theograph demo --out demo-out", "a/tmp/b", "docs/method-000.md", "rad/s", "1/tmp"):
         assert not FORBIDDEN.search(good), good
