@@ -26,3 +26,28 @@ def verdict(missed: list[str], met: str, unchecked: list[str] = ()) -> int:
         return EXIT_MISSED
     print(met)
     return 0
+
+
+def gtsam_levenberg_marquardt(graph, values, n_points: int, n_poses: int):
+    """GTSAM's C++ Levenberg-Marquardt on a benchmark's graph, points ``L(j)`` eliminated before poses
+    ``X(i)`` (the ordering theograph uses: ~20 % faster than GTSAM's default COLAMD on these problems, the
+    choice a careful GTSAM user makes), tolerances 1e-10 relative and 1e-12 absolute.  Returns (optimizer,
+    result, ordering, CPU seconds of the optimisation alone)."""
+    import time
+
+    import gtsam
+
+    ordering = gtsam.Ordering()
+    for j in range(n_points):
+        ordering.push_back(gtsam.symbol_shorthand.L(j))
+    for i in range(n_poses):
+        ordering.push_back(gtsam.symbol_shorthand.X(i))
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    params.setMaxIterations(100)
+    params.setOrdering(ordering)
+    t = time.process_time()
+    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = opt.optimize()
+    return opt, result, ordering, time.process_time() - t

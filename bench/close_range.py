@@ -34,6 +34,7 @@ import time
 
 import gtsam
 import numpy as np
+from theograph.bench import gtsam_levenberg_marquardt
 from theograph.factors.free_camera import FreeCameraImages
 from theograph.factors.priors import PointPriors
 
@@ -131,20 +132,8 @@ def _gtsam(field, poses0, pts0, prior):
     t = time.process_time()
     graph, values = build_gtsam(field, poses0, pts0, prior)
     t_build = time.process_time() - t
-    ordering = gtsam.Ordering()
-    for j in range(len(pts0)):
-        ordering.push_back(gtsam.symbol_shorthand.L(j))
-    for i in range(len(poses0)):
-        ordering.push_back(gtsam.symbol_shorthand.X(i))
-    params = gtsam.LevenbergMarquardtParams()
-    params.setRelativeErrorTol(1e-10)
-    params.setAbsoluteErrorTol(1e-12)
-    params.setMaxIterations(100)
-    params.setOrdering(ordering)
-    t = time.process_time()
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-    result = opt.optimize()
-    return t_build, time.process_time() - t, graph.error(result), opt.iterations()
+    opt, result, _, t_solve = gtsam_levenberg_marquardt(graph, values, len(pts0), len(poses0))
+    return t_build, t_solve, graph.error(result), opt.iterations()
 
 
 def compare(field, repeat: int = 3):

@@ -50,7 +50,7 @@ import time
 
 import gtsam
 import numpy as np
-from theograph.bench import verdict
+from theograph.bench import gtsam_levenberg_marquardt, verdict
 from theograph.factors.priors import PointPriors
 from theograph.factors.projection import ProjectionFactors
 
@@ -184,22 +184,7 @@ def _gtsam(net, st0, pts0, prior):
     t = time.process_time()
     graph, values = build_gtsam(net, st0, pts0, prior)
     t_build = time.process_time() - t
-    # The elimination ordering theograph uses (points, then stations): ~20 % faster than GTSAM's default
-    # COLAMD here at 1e4 observations, the choice a careful GTSAM user makes for such a problem.
-    ordering = gtsam.Ordering()
-    for j in range(len(pts0)):
-        ordering.push_back(gtsam.symbol_shorthand.L(j))
-    for s in range(len(st0)):
-        ordering.push_back(gtsam.symbol_shorthand.X(s))
-    params = gtsam.LevenbergMarquardtParams()
-    params.setRelativeErrorTol(1e-10)
-    params.setAbsoluteErrorTol(1e-12)
-    params.setMaxIterations(100)
-    params.setOrdering(ordering)
-    t = time.process_time()
-    opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-    result = opt.optimize()
-    t_solve = time.process_time() - t
+    opt, result, ordering, t_solve = gtsam_levenberg_marquardt(graph, values, len(pts0), len(st0))
     t = time.process_time()
     lin = graph.linearize(result)
     bt = lin.eliminateMultifrontal(ordering)

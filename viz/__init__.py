@@ -14,7 +14,7 @@ reader).  Names are loaded on first use, so ``theograph.viz.scene`` works withou
 
 from __future__ import annotations
 
-import importlib
+from theograph.lazy import lazy_exports
 
 _EXPORTS = {
     "record": "recording", "record_result": "recording", "write_scene": "recording",
@@ -30,14 +30,4 @@ _EXPORTS = {
 __all__ = list(_EXPORTS)
 
 
-def __getattr__(name):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'theograph.viz' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"theograph.viz.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

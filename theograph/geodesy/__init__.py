@@ -11,6 +11,8 @@ module here that uses pyproj does first (no grid is ever downloaded).  See docs/
 import importlib
 import sys
 
+from theograph.lazy import lazy_exports
+
 # Where each name lives: the submodules are imported when a name is first asked for, so that reading angles
 # (observation kinds, the command line) does not import pyproj.
 _SOURCES = {
@@ -25,17 +27,7 @@ _SOURCES = {
 _MODULE_OF = {name: module for module, names in _SOURCES.items() for name in names}
 
 
-def __getattr__(name):
-    module = _MODULE_OF.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_MODULE_OF))
+__getattr__, __dir__ = lazy_exports(__name__, _MODULE_OF)
 
 
 if "pyproj" in sys.modules:  # loaded already (by the caller): switch its network off now, as crs does
