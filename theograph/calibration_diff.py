@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -31,16 +32,14 @@ from theograph.direction_uncertainty import (
     FACES,
     MapSettings,
     camera_stations,
-    default_pixels,
     direction_covariance,
     direction_jacobian,
-    face_readings,
-    image_grid,
+    grid_maps,
     image_size_of,
 )
 from theograph.errors import FileFormatError, InputError
 from theograph.model.parameters import mount_name
-from theograph.units import arcsec_from_rad, from_internal, rad_from_deg, wrap_pi
+from theograph.units import arcsec_from_rad, from_internal, wrap_pi
 
 SCHEMA = "theograph.diff/1"
 SECTIONS = (("stations", "station"), ("mounts", "mount"), ("cameras", "camera"))
@@ -281,27 +280,7 @@ def _direction_maps(cal_a, cal_b, cov_a, cov_b, settings: MapSettings, notes: li
         size, assumed = image_size_of(st_a, sizes)
         if assumed:
             notes.append(f"camera {st_a.camera_name}: image size not given, assumed {size[0]:.0f} x {size[1]:.0f} px")
-        u, v = image_grid(size, settings.image_grid)
-        uu, vv = np.meshgrid(u, v)
-        uv_img = np.column_stack([uu.ravel(), vv.ravel()])
-        a0, e0 = (rad_from_deg(x) for x in settings.pointing_deg)
-        pixels = list(settings.pixels) if settings.pixels is not None else default_pixels(st_a, size)
-        az = rad_from_deg(np.asarray(settings.azimuth_deg, float))
-        el = rad_from_deg(np.asarray(settings.elevation_deg, float))
-        ee, aa = np.meshgrid(el, az, indexing="ij")
-        P = len(pixels)
-        uv_pt = np.repeat(np.array([p[1] for p in pixels], float), el.size * az.size, axis=0)
-        a_pt, e_pt = np.tile(aa.ravel(), P), np.tile(ee.ravel(), P)
-        image = {"pointing_deg": [float(x) for x in settings.pointing_deg], "u_px": np.round(u, 3).tolist(),
-                 "v_px": np.round(v, 3).tolist()}
-        pointings = {"azimuth_deg": [float(x) for x in settings.azimuth_deg],
-                     "elevation_deg": [float(x) for x in settings.elevation_deg],
-                     "pixels": [{"name": n, "uv_px": [float(p[0]), float(p[1])]} for n, p in pixels]}
-        for face in FACES:
-            a, e = face_readings(np.full(len(uv_img), a0), np.full(len(uv_img), e0), face)
-            image[face] = _difference_entry(st_a, st_b, cov_a, cov_b, a, e, uv_img, (v.size, u.size))
-            a, e = face_readings(a_pt, e_pt, face)
-            pointings[face] = _difference_entry(st_a, st_b, cov_a, cov_b, a, e, uv_pt, (P, el.size, az.size))
+        image, pointings = grid_maps(st_a, size, settings, partial(_difference_entry, st_a, st_b, cov_a, cov_b))
         out[m] = {"station": st_a.name, "camera": st_a.camera_name, "image_size_px": list(size), "image": image,
                   "pointings": pointings}
     return out

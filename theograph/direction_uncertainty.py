@@ -198,12 +198,11 @@ def _ellipse_entry(cov2: np.ndarray, shape) -> dict:
             "orientation_deg": np.round(deg_from_rad(theta), DIGITS - 2).reshape(shape).tolist()}
 
 
-def camera_maps(st: IntersectionStation, image_size_px, covariance: CalibrationCovariance,
-                settings: MapSettings = MapSettings()) -> dict:
-    """The maps of one camera station as a JSON-ready dictionary (see the module docstring):
-    ``image`` (the grid's ``u_px``, ``v_px``, the ``pointing_deg`` and per face ellipses (nv, nu)) and
-    ``pointings`` (``azimuth_deg``, ``elevation_deg``, ``pixels`` and per face ellipses
-    (pixel, elevation, azimuth))."""
+def grid_maps(st: IntersectionStation, image_size_px, settings: MapSettings, entry) -> tuple[dict, dict]:
+    """The two grids of a map of station ``st``'s camera, each a JSON-ready dictionary of its axes and, per face,
+    ``entry(a_rad, e_rad, uv_px, shape)`` (readings (N,), pixels (N, 2), the grid's shape) evaluated on it:
+    ``image`` (``u_px``, ``v_px``, ``pointing_deg``; shape (nv, nu)) and ``pointings`` (``azimuth_deg``,
+    ``elevation_deg``, ``pixels``; shape (pixel, elevation, azimuth))."""
     u, v = image_grid(image_size_px, settings.image_grid)
     uu, vv = np.meshgrid(u, v)
     uv_img = np.column_stack([uu.ravel(), vv.ravel()])
@@ -221,11 +220,22 @@ def camera_maps(st: IntersectionStation, image_size_px, covariance: CalibrationC
                  "pixels": [{"name": name, "uv_px": [float(p[0]), float(p[1])]} for name, p in pixels]}
     for face in FACES:
         a, e = face_readings(np.full(uv_img.shape[0], a0), np.full(uv_img.shape[0], e0), face)
-        image[face] = _ellipse_entry(direction_covariance(direction_jacobian(st, a, e, uv_img), covariance),
-                                     (v.size, u.size))
+        image[face] = entry(a, e, uv_img, (v.size, u.size))
         a, e = face_readings(a_pt, e_pt, face)
-        pointings[face] = _ellipse_entry(direction_covariance(direction_jacobian(st, a, e, uv_pt), covariance),
-                                         (P, nE, nA))
+        pointings[face] = entry(a, e, uv_pt, (P, nE, nA))
+    return image, pointings
+
+
+def camera_maps(st: IntersectionStation, image_size_px, covariance: CalibrationCovariance,
+                settings: MapSettings = MapSettings()) -> dict:
+    """The maps of one camera station as a JSON-ready dictionary (see the module docstring):
+    ``image`` (the grid's ``u_px``, ``v_px``, the ``pointing_deg`` and per face ellipses (nv, nu)) and
+    ``pointings`` (``azimuth_deg``, ``elevation_deg``, ``pixels`` and per face ellipses
+    (pixel, elevation, azimuth))."""
+    def entry(a, e, uv, shape):
+        return _ellipse_entry(direction_covariance(direction_jacobian(st, a, e, uv), covariance), shape)
+
+    image, pointings = grid_maps(st, image_size_px, settings, entry)
     return {"station": st.name, "camera": st.camera_name, "distortion": st.distortion,
             "image_size_px": [float(image_size_px[0]), float(image_size_px[1])], "image": image,
             "pointings": pointings}
