@@ -91,15 +91,17 @@ class FreeImageKind(ObservationKind):
 
     def families(self, obs, ctx):
         # one family per lens model: a family evaluates one model at a time
-        model = [ctx.problem[c].distortion for c in obs.camera]
+        camera = np.asarray(obs.camera)
+        of_camera = {c: ctx.problem[c].distortion for c in dict.fromkeys(obs.camera)}
+        model = np.array([of_camera[c] for c in obs.camera])
+        image, point, labels = np.asarray(obs.image), np.asarray(obs.point), np.asarray(obs.labels())
         out = []
-        for m in dict.fromkeys(model):
-            rows = [r for r, x in enumerate(model) if x == m]
-            labels = obs.labels()
-            out.append(FreeCameraImages([obs.image[r] for r in rows], [obs.camera[r] for r in rows],
-                                        [obs.point[r] for r in rows], obs.uv_px[rows], obs.sigma_px[rows],
+        for m in dict.fromkeys(of_camera.values()):
+            rows = np.flatnonzero(model == m)
+            out.append(FreeCameraImages(image[rows].tolist(), camera[rows].tolist(), point[rows].tolist(),
+                                        obs.uv_px[rows], obs.sigma_px[rows],
                                         name=obs.name if len(out) == 0 else f"{obs.name} ({m})",
-                                        robust=ctx.robust(obs), labels=[labels[r] for r in rows]))
+                                        robust=ctx.robust(obs), labels=labels[rows].tolist()))
         return out
 
     def rows_for_writing(self, obs):
