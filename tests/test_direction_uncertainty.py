@@ -11,6 +11,7 @@ from theograph import direction_uncertainty as du
 from theograph.errors import InputError
 from theograph.intersection import CalibrationCovariance, IntersectionStation
 from theograph.model.directions import project_direction
+from theograph.project.direction_maps import direction_maps
 from theograph.project.intersection import calibration_covariance, calibration_source
 from theograph.simulate.single_station import single_station
 from theograph.solver import SolverSettings, solve
@@ -140,7 +141,7 @@ def test_maps_section_layout():
     sc = _scenario()
     res = solve(calibration_problem(sc), SolverSettings(check_observability=False))
     settings = du.MapSettings(image_grid=(4, 3), azimuth_deg=(0.0, 90.0), elevation_deg=(0.0, 30.0, 60.0))
-    sec = du.maps_section(res, {"C1": (1280, 1024)}, settings)
+    sec = direction_maps(res, {"C1": (1280, 1024)}, settings)
     assert sec["schema"] == du.SCHEMA and sec["covariance"].startswith("joint")
     cam = sec["cameras"]["S1/C1"]
     for face in du.FACES:
@@ -149,7 +150,7 @@ def test_maps_section_layout():
         assert np.all(np.array(cam["image"][face]["major_arcsec"]) >= np.array(cam["image"][face]["minor_arcsec"]))
     assert [p["name"] for p in cam["pointings"]["pixels"]][0] == "principal point"
     assert not sec["notes"]
-    assert du.maps_section(res, None, settings)["notes"]  # the image size assumed, and said so
+    assert direction_maps(res, None, settings)["notes"]  # the image size assumed, and said so
 
 
 def test_map_settings_are_checked():

@@ -22,7 +22,8 @@ its major axis from the horizontal towards up.  A horizontal angle at elevation 
 component over ``cos(el)``.
 
 :func:`maps_section` makes the result file's ``direction_uncertainty`` section (schema :data:`SCHEMA`,
-described in docs/direction-uncertainty.md): for every camera on its station, the ellipses over an image
+described in docs/direction-uncertainty.md) from a calibration and its covariance, which
+:mod:`theograph.project.direction_maps` obtains from a result file or a solve): for every camera on its station, the ellipses over an image
 grid at one pointing and over a grid of pointings (azimuth x elevation readings) at chosen pixels, in both
 faces (face right reads A + 180 deg, 180 deg - E).
 """
@@ -263,23 +264,29 @@ def image_size_of(st: IntersectionStation, image_size_px: dict | None) -> tuple[
     return (2.0 * float(c[INTRINSIC_INDEX["cx_px"]]) + 1.0, 2.0 * float(c[INTRINSIC_INDEX["cy_px"]]) + 1.0), True
 
 
-def maps_section(calibration, image_size_px: dict | None = None, settings: MapSettings = MapSettings(),
-                 covariance: str = "joint") -> dict:
-    """The ``direction_uncertainty`` section of a result file for ``calibration`` (a result file path, a
-    :class:`theograph.project.run.Solved`, a Result or a CalibrationSource; the covariance as
-    :func:`theograph.project.intersection.calibration_covariance` gets it).  ``image_size_px``: camera
-    name -> (width, height) (else twice the principal point, noted).  Raises InputError when the
-    calibration holds no covariance of its cameras' parameters."""
-    from theograph.project.intersection import calibration_covariance, calibration_source
-
-    cal = calibration_source(calibration)
+def _mapped_stations(cal) -> list[IntersectionStation]:
     stations = camera_stations(cal)
     if not stations:
         raise InputError(f"the calibration {cal.source} has no camera on a station: no direction maps")
-    names = [n for st in stations for n in (st.name, st.mount_name, st.camera_name)]
-    cov, how = calibration_covariance(cal, names, covariance)
+    return stations
+
+
+def map_variables(cal) -> list[str]:
+    """The variables whose covariance the maps of ``cal`` (a
+    :class:`theograph.project.intersection.CalibrationSource`) need: each camera's station, mount and camera.
+    Raises InputError when the calibration has no camera on a station."""
+    return list(dict.fromkeys(n for st in _mapped_stations(cal) for n in (st.name, st.mount_name, st.camera_name)))
+
+
+def maps_section(cal, cov: CalibrationCovariance, how: str, image_size_px: dict | None = None,
+                 settings: MapSettings = MapSettings()) -> dict:
+    """The ``direction_uncertainty`` section of a result file for ``cal`` (a
+    :class:`theograph.project.intersection.CalibrationSource`) with ``cov`` the covariance of its
+    :func:`map_variables` and ``how`` the words saying where it came from
+    (:func:`theograph.project.direction_maps.direction_maps` gets both from any form of calibration).
+    ``image_size_px``: camera name -> (width, height) (else twice the principal point, noted)."""
     notes, cameras = [], {}
-    for st in stations:
+    for st in _mapped_stations(cal):
         size, assumed = image_size_of(st, image_size_px)
         if assumed:
             notes.append(f"camera {st.camera_name}: image size not given, assumed {size[0]:.0f} x {size[1]:.0f} px "

@@ -85,8 +85,8 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
 def _add_direction_maps(solved: Solved, progress) -> None:
     """The result's ``direction_uncertainty`` section (:mod:`theograph.direction_uncertainty`) for a
     converged calibration whose cameras' parameters all have covariances; otherwise a note says why not."""
-    from theograph.direction_uncertainty import maps_section
     from theograph.errors import TheographError
+    from theograph.project.direction_maps import direction_maps
 
     result = solved.result
     if not result.converged or result.covariances is None or not solved.built.station_cameras:
@@ -98,7 +98,7 @@ def _add_direction_maps(solved: Solved, progress) -> None:
     cams = solved.project.cameras
     sizes = {n: (c.width_px, c.height_px) for n, c in cams.items() if c.width_px and c.height_px}
     try:
-        solved.data["direction_uncertainty"] = maps_section(solved, sizes)
+        solved.data["direction_uncertainty"] = direction_maps(solved, sizes)
     except TheographError as exc:
         solved.data.setdefault("notes", []).append(f"no direction-uncertainty maps: {exc}")
         return
