@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import time
 from pathlib import Path
 
@@ -66,3 +67,6 @@ def test_demo_text_output_and_rerun(tmp_path, capsys):
     assert "2. Calibration of every station" in out and "3. Intersection of 8 targets" in out
     assert "S1.orientation" in out and "RMS error" in out and "Done in" in out
     assert "(neglected)" in out and "RMS sigma propagated" in out and "the errors agree with" in out
+    # arcseconds in one form (theograph.units.angle_text): the mark right after the number, never '101 "'
+    assert not re.search(r'\d\s+"', out)
+    assert re.search(r'S1/C1.mount_pitch\s+-?\d+\.\d"\s+\d+(\.\d+)?"\s+[+-]\d+(\.\d+)?"', out)

@@ -32,6 +32,16 @@ def test_angles_are_wrapped_and_in_degrees_when_large(rad, azimuth, text):
     assert angle_text(rad, azimuth=azimuth) == text
 
 
+@pytest.mark.parametrize("rad, unit, signed, text", [
+    (math.radians(101.4 / 3600), "rad", False, '101"'), (math.radians(8.284 / 3600), "rad", True, '+8.28"'),
+    (math.radians(-0.9841 / 3600), "rad", True, '-0.984"'), (0.00554, "m", False, "5.54 mm"),
+    (0.418, "px", True, "+0.418 px"), (0.00341, "1", False, "0.00341")])
+def test_sigmas_and_errors_have_one_format(rad, unit, signed, text):
+    from theograph.units import quantity_text
+
+    assert quantity_text(rad, unit, signed=signed) == text
+
+
 def test_the_calibrate_table_uses_the_one_angle_format():
     data = {"mounts": {"S1/C1": {"station": "S1", "camera": "C1", "parameters": {
         "mount_yaw": {"value": -3.03, "sigma": 1e-5, "unit": "rad", "state": "free"},

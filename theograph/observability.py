@@ -23,7 +23,7 @@ import scipy.linalg
 from theograph.blas import single_threaded
 from theograph.model.parameters import Prior
 from theograph.results import determined_sentence
-from theograph.units import mm_from_m
+from theograph.units import quantity_text
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
 WEAK_TOL = 1e-7  # nearly undetermined (variance inflation > 1e7) below this
@@ -379,13 +379,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
 
 def _quantity(value: float, unit: str) -> str:
     """A sigma in the unit people read: arc seconds for angles, millimetres for lengths."""
-    from theograph.units import arcsec_from_rad
-
-    if unit == "rad":
-        return f"{float(arcsec_from_rad(value)):.3g}\""
-    if unit == "m":
-        return f"{mm_from_m(value):.3g} mm"
-    return f"{value:.3g} {unit}".strip()
+    return quantity_text(value, unit)
 
 
 def analyse_with_priors(problem, evaluated, system=None) -> ObservabilityReport:

@@ -168,14 +168,42 @@ def is_large_angle(rad: float, azimuth: bool = False) -> bool:
     return azimuth or abs(display_angle(rad)) >= float(rad_from_deg(LARGE_ANGLE_DEG))
 
 
-def angle_text(rad: float, *, azimuth: bool = False, decimals_deg: int = 6, decimals_arcsec: int = 2) -> str:
+def angle_text(rad: float, *, azimuth: bool = False, decimals_deg: int = 6, decimals_arcsec: int = 2,
+               significant: int | None = None, signed: bool = False) -> str:
     """An angle (rad) as text for people: :func:`display_angle`, in degrees from 1 deg on (and every
-    azimuth: ``72.190590 deg``), else in arcseconds (``12.34"``).  The one formatting of angle values on
-    the command line."""
+    azimuth: ``72.190590 deg``), else in arcseconds, the mark right after the number (``12.34"``, never
+    ``12.34 "``).  ``significant``: arcseconds to that many significant digits instead of
+    ``decimals_arcsec`` (a sigma or an error: ``101"``, ``8.28"``, ``0.984"``); ``signed``: a ``+`` before
+    positive values.  The one formatting of angle values on the command line."""
     shown = display_angle(rad, azimuth)
+    sign = "+" if signed else ""
     if is_large_angle(rad, azimuth):
-        return f"{float(deg_from_rad(shown)):.{decimals_deg}f} deg"
-    return f"{float(arcsec_from_rad(shown)):.{decimals_arcsec}f}\""
+        return f"{float(deg_from_rad(shown)):{sign}.{decimals_deg}f} deg"
+    arcsec = float(arcsec_from_rad(shown))
+    decimals = decimals_arcsec
+    if significant is not None:
+        decimals = 0 if arcsec == 0 or not math.isfinite(arcsec) else \
+            max(0, significant - 1 - math.floor(math.log10(abs(arcsec))))
+    return f"{arcsec:{sign}.{decimals}f}\""
+
+
+def _significant(x: float, digits: int, sign: str) -> str:
+    if x == 0 or not math.isfinite(x):
+        return f"{x:{sign}g}"
+    return f"{x:{sign}.{max(0, digits - 1 - math.floor(math.log10(abs(x))))}f}"
+
+
+def quantity_text(value: float, unit: str, *, significant: int = 3, signed: bool = False) -> str:
+    """A sigma- or error-sized quantity (internal ``unit``: 'rad', 'm', 'px', '1') as text for people, to
+    ``significant`` digits: angles by :func:`angle_text` (``8.28"``), lengths in millimetres (``5.54 mm``),
+    pixels in pixels (``0.418 px``)."""
+    sign = "+" if signed else ""
+    if unit == "rad":
+        return angle_text(value, significant=significant, signed=signed, decimals_deg=4)
+    if unit == "m":
+        return f"{_significant(float(mm_from_m(value)), significant, sign)} mm"
+    text = _significant(float(value), significant, sign)
+    return f"{text} {unit}" if unit not in ("", "1", "internal") else text
 
 
 ANGLE_UNITS = {

@@ -29,7 +29,7 @@ from theograph.project import load_project
 from theograph.project.run import Solved, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
-from theograph.units import angle_text, arcsec_from_rad, mm_from_m
+from theograph.units import angle_text, mm_from_m, quantity_text
 
 SCENARIO = "demo"
 
@@ -273,14 +273,6 @@ def natural_key(name: str):
 
 
 # ----------------------------------------------------------------------------------- text
-def _fmt(unit: str, value: float) -> tuple[float, str]:
-    if unit == "rad":
-        return float(arcsec_from_rad(value)), "\""
-    if unit == "m":
-        return float(mm_from_m(value)), "mm"
-    return value, unit if unit != "1" else ""
-
-
 def format_demo(d: DemoResult) -> str:
     c = d.counts
     cal = d.calibration.data
@@ -302,9 +294,9 @@ def format_demo(d: DemoResult) -> str:
             est = f"{p.estimate:.4f} m"
         else:
             est = f"{p.estimate:.4g}{' px' if p.unit == 'px' else ''}"
-        s, su = _fmt(p.unit, p.sigma)
-        e, _ = _fmt(p.unit, p.estimate - p.truth)
-        lines.append(f"   {p.label:<18} {est:>14} {s:>8.3g} {su:<3}{e:>+8.3g} {su:<3}{p.normalised_error:>+9.2f}")
+        sig = quantity_text(p.sigma, p.unit)
+        err = quantity_text(p.estimate - p.truth, p.unit, signed=True)
+        lines.append(f"   {p.label:<18} {est:>14} {sig:>12} {err:>11} {p.normalised_error:>+11.2f}")
     obs = d.calibration.result.observability
     lines += [f"   largest |error|/sigma: {d.max_normalised_error:.2f} over {len(d.parameters)} parameters",
               "   observability: " + (obs.text() if obs else "n/a"), ""]

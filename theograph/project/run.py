@@ -20,7 +20,7 @@ from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
-from theograph.units import angle_text, arcsec_from_rad, mm_from_m
+from theograph.units import angle_text, mm_from_m
 
 
 @dataclass
@@ -241,7 +241,7 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     if unit == "rad":
         # an orientation is an azimuth; a head mounted tilted or a camera turned on its mount reads in degrees
         val = angle_text(v, azimuth=name == "orientation")
-        sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
+        sig = "undetermined" if s is None else angle_text(s, decimals_arcsec=2)
     elif unit == "m":
         val = f"{v:.4f} m"
         sig = "undetermined" if s is None else f"{mm_from_m(s):.2f} mm"
@@ -281,7 +281,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
             par = entry["parameters"]
             sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
             pos = "/".join("-" if v is None else f"{mm_from_m(v):.2f}" for v in sig[:3])
-            rot = "/".join("-" if v is None else f"{arcsec_from_rad(v):.1f}" for v in sig[3:]) + '"'
+            rot = "/".join("-" if v is None else angle_text(v, decimals_arcsec=1) for v in sig[3:])
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>18}")

@@ -11,7 +11,7 @@ import numpy as np
 
 from theograph.errors import FileFormatError
 from theograph.files.reading import read_input_json
-from theograph.units import arcsec_from_rad, mm_from_m, wrap_pi
+from theograph.units import quantity_text, wrap_pi
 
 SCHEMA = "theograph.truth/1"
 
@@ -124,7 +124,6 @@ def format_truth(errors: list[TruthError], source: str, worst: int = 5) -> str:
              f"{ratios.max():.2f} ({errors[0].label}), RMS {math.sqrt(float(np.mean(ratios ** 2))):.2f}; "
              f"{int(np.sum(ratios > 3))} above 3"]
     for e in errors[:worst]:
-        scale, unit = {"rad": (float(arcsec_from_rad(1.0)), "\""), "m": (float(mm_from_m(1.0)), " mm")}.get(e.unit, (1.0, ""))
-        lines.append(f"  {e.label:24s} error {e.error * scale:+10.3f}{unit}  sigma {e.sigma * scale:9.3f}{unit}  "
-                     f"ratio {e.ratio:5.2f}")
+        err, sig = quantity_text(e.error, e.unit, signed=True), quantity_text(e.sigma, e.unit)
+        lines.append(f"  {e.label:24s} error {err:>11}  sigma {sig:>10}  ratio {e.ratio:5.2f}")
     return "\n".join(lines)
