@@ -15,6 +15,7 @@ import importlib
 import json
 import math
 import pkgutil
+import re
 import shutil
 from pathlib import Path
 
@@ -247,6 +248,25 @@ def test_kinds_command_lists_every_kind_and_column(capsys):
     data = json.loads(capsys.readouterr().out)
     assert [k["name"] for k in data["kinds"]] == ["gnss-vector"]
     assert main(["kinds", "gnss-vectors"]) == 2
+
+
+def test_kinds_explains_its_notation_first_and_gives_angular_residuals_in_arcsec(capsys):
+    from theograph.cli import main
+
+    assert main(["kinds"]) == 0
+    out = capsys.readouterr().out
+    first_use = min(out.index("<angle>"), out.index("<length>"))
+    assert out.index("<angle> is one of") == first_use  # read before the first column that uses it
+    assert "<length> one of" in out[:out.index("\n\n")]
+    sighting = next(b for b in out.split("\n\n") if b.startswith("sighting"))
+    assert "hz, v in arcsec" in sighting
+    angular = [k for k in kinds.KINDS.values() if k.residuals is not None and "rad" in k.residuals.unit.split(" | ")]
+    assert {k.name for k in angular} >= {"sighting", "direction", "angle", "azimuth", "zenith-angle", "pole"}
+    lines = [line for line in out.splitlines() if line.startswith("  residuals:")]
+    assert lines and not any(re.search(r"\brad\b", line) for line in lines)
+    assert main(["kinds", "--json", "sighting"]) == 0
+    entry = json.loads(capsys.readouterr().out)["kinds"][0]["residuals"]
+    assert entry["unit"] == "rad" and entry["shown_unit"] == "arcsec"
 
 
 @pytest.mark.parametrize("kind, header, row, field, words", [

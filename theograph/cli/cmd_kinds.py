@@ -31,16 +31,20 @@ def run(args) -> int:
             if k.reads_csv else None,
             "options": [{"key": o.spelled(), "doc": o.doc, "default": o.default} for o in k.options],
             "residuals": None if k.residuals is None else {"group": k.residuals.group, "unit": k.residuals.unit,
+                                                           "shown_unit": k.residuals.shown_unit,
                                                            "components": list(k.residuals.components),
                                                            "what": k.residuals.what}} for k in chosen]})
         return 0
+    # the notation first: every kind's columns below are written in it
+    say(args, units_line() + "\n")
     say(args, "\n\n".join(k.describe() for k in chosen))
-    say(args, "\n" + units_line())
     return 0
 
 
 def units_line() -> str:
     from theograph.units import ANGLE_UNITS, LENGTH_UNITS
 
-    return (f"units in column and key names: <angle> is one of {', '.join(ANGLE_UNITS)}, or dms (text such as "
-            f"12°30'15.2\"); <length> one of {', '.join(LENGTH_UNITS)}; covariances <length>2 (m2, mm2)")
+    return (f"Units in column and key names: <angle> is one of {', '.join(ANGLE_UNITS)}, or dms (text such as "
+            f"12°30'15.2\"); <length> one of {', '.join(LENGTH_UNITS)}; covariances <length>2 (m2, mm2).\n"
+            "Residuals are given in the units residuals.csv, calibrate and the report print them: angles in arcsec\n"
+            "(the result file keeps radians).")

@@ -81,6 +81,12 @@ class ResidualSpec:
     components: tuple[str, ...]
     what: str
 
+    @property
+    def shown_unit(self) -> str:
+        """The unit people read these residuals in (``theograph kinds``, residuals.csv, calibrate's output
+        and the report): arc seconds for angles (``unit`` 'rad'), else ``unit``."""
+        return " | ".join("arcsec" if u == "rad" else u for u in self.unit.split(" | "))
+
 
 @dataclass(frozen=True)
 class Ref:
@@ -327,7 +333,7 @@ class ObservationKind:
         if self.residuals is not None:
             r = self.residuals
             comps = ", ".join(c for c in r.components if c) or "one value"
-            unit = "the parameters' own units" if r.unit == "internal" else r.unit
+            unit = "the parameters' own units" if r.unit == "internal" else r.shown_unit
             lines.append(f"  residuals: {r.what}; {comps} in {unit}; group {r.group!r}")
         return "\n".join(lines)
 

@@ -77,7 +77,7 @@ class PoleKind(ObservationKind):
                "principal point", default="opencv", choices=("opencv", "mirrored")),
     )
     residuals = ResidualSpec("pole", "px | rad", ("u", "v"),
-                             "image rows: reprojected minus measured pixel; telescope rows: offset (hz, v) rad")
+                             "image rows: reprojected minus measured pixel; telescope rows: angular offset (hz, v)")
     table_class = PoleObservations
 
     def read(self, source):
