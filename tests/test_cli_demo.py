@@ -32,12 +32,17 @@ def test_demo_end_to_end(tmp_path, capsys):
     # the targets' sigmas with the calibration's uncertainty propagated, and the measurement-only ones
     assert ix["calibration_uncertainty"] == "propagate"
     for t in ix["targets"].values():
-        assert all(p >= n > 0 for p, n in zip(t["sigma_mm"], t["sigma_neglected_mm"]))
+        assert all(p >= n > 0 for p, n in zip(t["sigma_mm"], t["sigma_measurement_mm"]))
     a = ix["agreement"]
     lo, hi = a["interval_95"]
-    assert a["dof"] == 24 and a["agrees_with"] in ("both", "propagated", "neglected", "neither")
+    assert a["dof"] == 24 and a["agrees_with"] in ("both", "propagated", "measurement", "neither")
     assert (lo <= a["chi2_propagated"] <= hi) == (a["agrees_with"] in ("both", "propagated"))
-    assert a["chi2_propagated"] <= a["chi2_neglected"]
+    assert a["chi2_propagated"] <= a["chi2_measurement"]
+    # the sigma without the calibration's uncertainty has one name: in this summary, intersection.json and
+    # the report ("measurement", as in the result's sigma_measurement_m and the CSV's sigma_*_measurement_m)
+    assert "neglected" not in json.dumps(s) and "rms_sigma_measurement_mm" in ix
+    page = (tmp_path / "report" / "intersection.html").read_text(encoding="utf-8")
+    assert "measurement only [mm]" in page and "neglected [mm]" not in page
     for f in s["files"]:
         assert Path(f).is_file(), f
     names = {Path(f).name for f in s["files"]}
@@ -66,7 +71,7 @@ def test_demo_text_output_and_rerun(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "2. Calibration of every station" in out and "3. Intersection of 8 targets" in out
     assert "S1.orientation" in out and "RMS error" in out and "Done in" in out
-    assert "(neglected)" in out and "RMS sigma propagated" in out and "the errors agree with" in out
+    assert "(measurement only)" in out and "neglected" not in out and "RMS sigma propagated" in out and "the errors agree with" in out
     # arcseconds in one form (theograph.units.angle_text): the mark right after the number, never '101 "'
     assert not re.search(r'\d\s+"', out)
     assert re.search(r'S1/C1.mount_pitch\s+-?\d+\.\d"\s+\d+(\.\d+)?"\s+[+-]\d+(\.\d+)?"', out)

@@ -10,8 +10,9 @@
 4. write the results (``calibration.json``, ``intersection.json``, CSV tables) and, when the report and
    visualisation modules are installed, the HTML reports of both (``report/calibration.html``,
    ``report/intersection.html``) and a rerun recording;
-5. compare everything with the simulation's truth, and test the target errors against the neglected and
-   the propagated covariances (chi-square over all targets, their common calibration errors included).
+5. compare everything with the simulation's truth, and test the target errors against the measurement-only
+   covariances (the calibration's uncertainty neglected) and the propagated ones (chi-square over all
+   targets, their common calibration errors included).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ class DemoResult:
     target_errors_m: dict[str, np.ndarray]
     target_sigmas_m: dict[str, np.ndarray]  # calibration uncertainty propagated
     target_stations: dict[str, list[str]]
-    target_sigmas_neglected_m: dict[str, np.ndarray] = field(default_factory=dict)
+    target_sigmas_measurement_m: dict[str, np.ndarray] = field(default_factory=dict)
     agreement: dict = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
@@ -76,7 +77,7 @@ class DemoResult:
         return mm_from_m(np.sqrt(np.mean(e**2, axis=0)))
 
     def rms_sigma_mm(self, propagated: bool = True) -> np.ndarray:
-        s = np.stack(list((self.target_sigmas_m if propagated else self.target_sigmas_neglected_m).values()))
+        s = np.stack(list((self.target_sigmas_m if propagated else self.target_sigmas_measurement_m).values()))
         return mm_from_m(np.sqrt(np.mean(s**2, axis=0)))
 
     def to_dict(self) -> dict:
@@ -93,11 +94,11 @@ class DemoResult:
                              "calibration_uncertainty": "propagate",
                              "rms_error_mm": self.target_rms_mm.tolist(),
                              "rms_sigma_propagated_mm": self.rms_sigma_mm(True).tolist(),
-                             "rms_sigma_neglected_mm": self.rms_sigma_mm(False).tolist(),
+                             "rms_sigma_measurement_mm": self.rms_sigma_mm(False).tolist(),
                              "agreement": self.agreement,
                              "targets": {n: {"xyz_m": ix["points"][n]["xyz_m"],
                                              "sigma_mm": mm_from_m(self.target_sigmas_m[n]).tolist(),
-                                             "sigma_neglected_mm": mm_from_m(self.target_sigmas_neglected_m[n]).tolist(),
+                                             "sigma_measurement_mm": mm_from_m(self.target_sigmas_measurement_m[n]).tolist(),
                                              "error_mm": mm_from_m(e).tolist(), "stations": self.target_stations[n]}
                                          for n, e in self.target_errors_m.items()}},
             "files": [str(f) for f in self.files], "skipped": self.skipped, "seconds": self.seconds,
@@ -177,8 +178,8 @@ def intersect(project, calibration: Solved, progress=None, written_to: Path | No
 
 def agreement(ix, errors: dict) -> dict:
     """Which covariance the target errors agree with: ``e^T C^-1 e`` over all targets (3T numbers) for the
-    neglected covariance (measurement noise, targets independent) and the propagated one (plus the
-    calibration's, which correlates the targets), against the two-sided 95 % chi-square interval."""
+    measurement-only covariance (the calibration's uncertainty neglected, targets independent) and the
+    propagated one (plus the calibration's, which correlates the targets), against the two-sided 95 % chi-square interval."""
     from theograph.distributions import chi2_quantile
 
     e = np.concatenate([errors[n] for n in ix.names])
@@ -197,22 +198,23 @@ def agreement(ix, errors: dict) -> dict:
     elif inside_p:
         verdict = "propagated"
     elif inside_n:
-        verdict = "neglected"
+        verdict = "measurement"
     else:
         verdict = "neither"
-    return {"chi2_neglected": q_n, "chi2_propagated": q_p, "dof": dof, "interval_95": [lo, hi],
+    return {"chi2_measurement": q_n, "chi2_propagated": q_p, "dof": dof, "interval_95": [lo, hi],
             "agrees_with": verdict, "sigma_increase": growth}
 
 
 def agreement_text(a: dict) -> str:
     lo, hi = a["interval_95"]
-    nums = (f"e^T C^-1 e = {a['chi2_neglected']:.1f} neglected, {a['chi2_propagated']:.1f} propagated; 95 % "
+    nums = (f"e^T C^-1 e = {a['chi2_measurement']:.1f} measurement only, {a['chi2_propagated']:.1f} propagated; 95 % "
             f"interval for {a['dof']} dof [{lo:.1f}, {hi:.1f}]")
     inc = f"{100 * a['sigma_increase']:.0f} %"
     return {"both": f"the errors agree with both sigmas ({nums}): the calibration adds only {inc} to the sigmas "
                     "here",
-            "propagated": f"the errors agree with the propagated sigmas, not with the neglected ones ({nums})",
-            "neglected": f"the errors agree with the neglected sigmas; the propagated ones are too large ({nums})",
+            "propagated": f"the errors agree with the propagated sigmas, not with the measurement-only ones ({nums})",
+            "measurement": f"the errors agree with the measurement-only sigmas; the propagated ones are too large "
+                           f"({nums})",
             "neither": f"the errors agree with neither sigma ({nums})"}[a["agrees_with"]]
 
 
@@ -249,12 +251,12 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
 
     truth = sim.truth
     checks = _checks(cal, truth)
-    errors, sigmas, neglected, seen = {}, {}, {}, {}
+    errors, sigmas, measurement, seen = {}, {}, {}, {}
     for i, te in enumerate(ix.targets):
         n = te.name
         errors[n] = ix.points[i] - np.asarray(truth["points"][n]["xyz_m"])
         sigmas[n] = ix.sigma[i]
-        neglected[n] = ix.sigma_measurement[i]
+        measurement[n] = ix.sigma_measurement[i]
         seen[n] = list(te.stations)
     agree = agreement(ix, errors)
     skipped: list[str] = [f"target {u.text()}" for u in ix.unresolved]
@@ -262,7 +264,7 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
         _optional_outputs(out, cal_json, ix_json, progress, files, skipped)
     seconds["total"] = time.perf_counter() - t0
     return DemoResult(out, sim.project, sc.name, truth["seed"], sim.counts, cal, ix, checks, errors, sigmas, seen,
-                      neglected, agree, files, skipped, seconds)
+                      measurement, agree, files, skipped, seconds)
 
 
 def natural_key(name: str):
@@ -308,17 +310,17 @@ def format_demo(d: DemoResult) -> str:
               + ("n/a" if st["variance_factor"] is None else f"{math.sqrt(st['variance_factor']):.3f}")
               + f", {st['seconds']:.2f} s",
               f"   {'target':<7} {'stations':<10} {'x_m':>9} {'y_m':>9} {'z_m':>9}   {'sigma x/y/z mm':>14}"
-              f" {'(neglected)':>14}   {'error x/y/z mm':>16}"]
+              f" {'(measurement only)':>18}   {'error x/y/z mm':>16}"]
     for n, e in d.target_errors_m.items():
         xyz = ix["points"][n]["xyz_m"]
         sig = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_m[n])
-        neg = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_neglected_m[n])
+        meas = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_measurement_m[n])
         err = "/".join(f"{mm_from_m(v):+.1f}" for v in e)
         lines.append(f"   {n:<7} {','.join(d.target_stations[n]):<10} {xyz[0]:>9.4f} {xyz[1]:>9.4f} {xyz[2]:>9.4f}"
-                     f"   {sig:>14} {'(' + neg + ')':>14}   {err:>16}")
+                     f"   {sig:>14} {'(' + meas + ')':>18}   {err:>16}")
     rms, sp, sn = d.target_rms_mm, d.rms_sigma_mm(True), d.rms_sigma_mm(False)
     lines += [f"   RMS error x/y/z: {rms[0]:.1f} / {rms[1]:.1f} / {rms[2]:.1f} mm; RMS sigma propagated "
-              f"{sp[0]:.1f} / {sp[1]:.1f} / {sp[2]:.1f} mm, neglected {sn[0]:.1f} / {sn[1]:.1f} / {sn[2]:.1f} mm",
+              f"{sp[0]:.1f} / {sp[1]:.1f} / {sp[2]:.1f} mm, measurement only {sn[0]:.1f} / {sn[1]:.1f} / {sn[2]:.1f} mm",
               f"   {agreement_text(d.agreement)}" if d.agreement else "", "", "4. Files:"]
     lines += [f"   {f}" for f in d.files]
     for s in d.skipped:

@@ -26,7 +26,7 @@ SECTIONS = (("summary", "Summary"), ("targets", "Targets"), ("ellipses", "Error 
 MAX_ELLIPSOIDS = 40  # target-epochs whose ellipsoids are drawn one by one (the table holds all)
 MAX_RESIDUAL_ROWS = 400
 PROPAGATED_COLOR = "#1f77b4"
-NEGLECTED_COLOR = "#d62728"
+MEASUREMENT_COLOR = "#d62728"
 
 
 @dataclass
@@ -127,7 +127,7 @@ def summary(c: Content, o: S.Options, ix: Intersection, test) -> str:
     rows += [("Calibration", S.e(ix.calibration)),
              ("Calibration uncertainty",
               S.e("propagated into every target's covariance (" + ix.covariance + ")" if _propagated(ix) else
-                  "neglected: the sigmas are the measurement noise's alone")),
+                  "neglected: the sigmas are the measurement-only ones (the measurement noise's alone)")),
              ("Datum / frame", S.e(S._datum_text(p))), ("Epochs", S.e(ix.epochs or "not recorded")),
              ("Result file", S.e(str(c.path)))]
     counts = [("Target-epochs", S.e(len(ix.targets))), ("Not intersected", S.e(len(ix.unresolved))),
@@ -186,15 +186,15 @@ def targets(c: Content, o: S.Options, ix: Intersection) -> str:
         classes.append("" if t.converged else "undetermined")
     html = ['<section id="targets"><h2>Targets</h2>',
             "<p>Coordinates in the world frame (x east, y north, z up). \u03c3 propagated: with the calibration's "
-            "own uncertainty (its joint covariance carried through the stations and cameras); \u03c3 neglected: "
+            "own uncertainty (its joint covariance carried through the stations and cameras); \u03c3 measurement only: "
             "the measurement noise alone, as if the calibration were exact. The share of the calibration is the "
             f"largest relative increase of a sigma. Semi-axes: of the {level} error ellipsoid (3-D), largest "
             "first" + ("" if prop else "; the intersection neglected the calibration's uncertainty, so only the "
-                       "neglected sigmas exist (theograph intersect --calibration-uncertainty propagate gives both)")
+                       "measurement-only sigmas exist (theograph intersect --calibration-uncertainty propagate gives both)")
             + ".</p>"]
     html.append('<div class="wide">')
     html.append(S._table(["target-epoch", "stations", "x [m]", "y [m]", "z [m]",
-                          "\u03c3 x / y / z propagated [mm]", "\u03c3 x / y / z neglected [mm]",
+                          "\u03c3 x / y / z propagated [mm]", "\u03c3 x / y / z measurement only [mm]",
                           "calibration share", f"ellipsoid a / b / c [mm] ({level})", "\u03c7\u00b2 / dof",
                           "converged"], rows, cls="targets", row_classes=classes, num_cols=tuple(range(2, 10))))
     html.append("</div>")
@@ -221,7 +221,8 @@ def ellipses(c: Content, o: S.Options, ix: Intersection) -> str:
                               clip_id="ixplan", label_points=len(items) <= 80),
             f"<p>Each target's {level} error ellipsoid seen along the three axes (its shadows on the planes "
             "x-y, x-z and y-z, in mm around the estimate): "
-            + ("solid with the calibration's uncertainty propagated, dashed with it neglected."
+            + ("solid with the calibration's uncertainty propagated, dashed measurement only (the calibration's "
+               "uncertainty neglected)."
                if _propagated(ix) else "the measurement noise alone (the calibration's uncertainty neglected).")
             + "</p>"]
     k3 = _k3(o, sf)
@@ -230,7 +231,7 @@ def ellipses(c: Content, o: S.Options, ix: Intersection) -> str:
         covs = []
         if _propagated(ix):
             covs.append(("propagated", t.cov_m2 * fmt.mm(1.0) ** 2, PROPAGATED_COLOR, ""))
-        covs.append(("neglected", t.cov_measurement_m2 * fmt.mm(1.0) ** 2, NEGLECTED_COLOR,
+        covs.append(("measurement only", t.cov_measurement_m2 * fmt.mm(1.0) ** 2, MEASUREMENT_COLOR,
                      "5,3" if _propagated(ix) else ""))
         figs.append(svgplot.ellipsoid_projections(covs, k=k3, title=f"{t.name} ({', '.join(t.stations)})",
                                                   clip_id=f"ixe{j}"))
