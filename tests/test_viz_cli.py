@@ -148,3 +148,39 @@ def test_no_core_module_imports_viz_or_rerun_at_import_time():
                 if n == "rerun" or n.startswith(("rerun.", "theograph.viz")):
                     offenders.append(f"{path.relative_to(ROOT)}: {n}")
     assert offenders == []
+
+
+def test_view_counts_the_flagged_rows_as_calibrate_does(demo, tmp_path, capsys):
+    """One rule (theograph.results.w_test_flags): view's count is calibrate's, for the demo's own result and
+    for calibrate's result of the demo's project."""
+    assert main(["calibrate", str(demo / "project" / "project.toml"), "--out", str(tmp_path / "cal"), "-q"]) == 0
+    capsys.readouterr()
+    counted = json.loads((tmp_path / "cal" / "calibration.json").read_text())["tests"]["flagged"]
+    assert counted > 0
+    for result in (demo / "calibration.json", tmp_path / "cal" / "calibration.json"):
+        assert main(["view", str(result), "--rrd", str(tmp_path / "v.rrd"), "--json", "-q"]) == 0
+        assert json.loads(capsys.readouterr().out)["flagged"] == counted, result
+
+
+def test_view_counts_a_blunder_in_a_direction_as_calibrate_does(tmp_path, capsys):
+    import shutil
+
+    from theograph.units import deg_from_rad, rad_from_arcsec
+
+    project = tmp_path / "joint"
+    shutil.copytree(ROOT / "theograph" / "data" / "joint", project)
+    lines = (project / "directions.csv").read_text().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("S1,CP3,"))
+    f = lines[at].split(",")
+    f[3] = repr(float(f[3]) + float(deg_from_rad(rad_from_arcsec(30.0))))  # 30" where the sigma is 1"
+    lines[at] = ",".join(f)
+    (project / "directions.csv").write_text("\n".join(lines) + "\n")
+    assert main(["calibrate", str(project / "project.toml"), "--out", str(tmp_path / "cal"), "-q"]) == 0
+    capsys.readouterr()
+    data = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert data["tests"]["largest_w"][0]["family"] == "directions"
+    assert main(["view", str(tmp_path / "cal" / "calibration.json"), "--rrd", str(tmp_path / "v.rrd"), "--json",
+                 "-q"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["flagged"] == data["tests"]["flagged"] >= 1
+    assert info["flagged_observations"] >= 1

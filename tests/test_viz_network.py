@@ -122,11 +122,17 @@ def test_w_test_flags_when_present(case, tmp_path):
     entry = next(e for e in data["residuals"] if e["family"] == "ring images")
     w_test = np.zeros((len(entry["weights"]), 2))
     w_test[3, 1] = -3.5  # above 3.29 in magnitude
-    entry["w_test"] = w_test.tolist()
+    w_test[5, 0] = 9.0  # as large, on a row the others hardly check: not tested, as calibrate does not count it
+    redundancy = np.full_like(w_test, 0.5)
+    redundancy[5, 0] = 0.01
+    entry["w_test"], entry["redundancy"] = w_test.tolist(), redundancy.tolist()
+    data["tests"] = {"critical_w": 3.29, "flagged": 1}
     rec = read_recording(record(data, tmp_path / "w.rrd", max_images=0))
     red = np.all(rec.rgb("/sensor/C1/observed", "Points2D:colors") == C.FLAGGED, axis=1)
     weights = np.asarray(entry["weights"])
-    assert red[3] and np.array_equal(red, (weights < 0.5) | (np.abs(w_test).max(axis=1) > 3.29))
+    tested = (np.abs(w_test) > 3.29) & (redundancy >= 0.03)
+    assert red[3] and not (weights[5] >= 0.5 and red[5])
+    assert np.array_equal(red, (weights < 0.5) | tested.any(axis=1))
 
 
 def test_rays_join_each_station_to_the_points_it_saw(case):

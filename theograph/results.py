@@ -369,6 +369,31 @@ def _clean(a: np.ndarray) -> list:
 MIN_REDUNDANCY = 0.03
 
 
+def w_test_flags(w, redundancy, critical_w: float) -> np.ndarray:
+    """Which residual rows Baarda's w-test flags: ``|w|`` above ``critical_w`` on a row the others check
+    (redundancy at least :data:`MIN_REDUNDANCY`); ``w`` and ``redundancy`` of one shape (None or NaN where a
+    row has none: never flagged), a bool array of that shape.  The one rule: calibrate's count
+    (``tests.flagged`` of :func:`add_test_values`) and ``theograph view``'s red observations use it."""
+    w = np.array(w, dtype=float)  # None -> NaN
+    r = np.array(redundancy, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return (np.nan_to_num(r) >= MIN_REDUNDANCY) & (np.abs(w) > critical_w)
+
+
+def flagged_count(data: dict) -> int | None:
+    """The residual rows of the result dictionary ``data`` that :func:`w_test_flags` flags, counted over its
+    residual entries' ``w_test`` and ``redundancy`` with its ``tests.critical_w``; None when it has no test
+    values (a result written without them)."""
+    tests = data.get("tests")
+    if not tests:
+        return None
+    n = 0
+    for entry in data.get("residuals") or []:
+        if entry.get("w_test") is not None and entry.get("redundancy") is not None:
+            n += int(w_test_flags(entry["w_test"], entry["redundancy"], tests["critical_w"]).sum())
+    return n
+
+
 def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.80) -> dict:
     """Add ``redundancy``, ``w_test`` (Baarda, a-priori sigma), ``tau_test`` (Pope, sigma0), ``mdb`` (the minimal
     detectable bias, the row's unit) and ``bnr`` (external reliability: the bias-to-noise ratio of the MDB's
@@ -408,7 +433,7 @@ def add_test_values(data: dict, result, alpha: float = 0.001, power: float = 0.8
     # what observes it) is not tested: its w is dominated by what the rest of the network does to it
     controlled = np.nan_to_num(st.redundancy) >= MIN_REDUNDANCY
     w = np.where(controlled, np.nan_to_num(np.abs(st.w), nan=-1.0), -1.0)
-    flagged = np.flatnonzero(w > st.critical_w)
+    flagged = np.flatnonzero(w_test_flags(st.w, st.redundancy, st.critical_w))
     worst = [i for i in np.argsort(-w)[:10] if w[i] >= 0]
     share = float(np.sum(w[flagged] ** 2) / np.sum(w[w > 0] ** 2)) if flagged.size else 0.0
     data["tests"] = {"alpha": alpha, "power": power, "critical_w": float(st.critical_w), "flagged": int(flagged.size),

@@ -1,7 +1,8 @@
 """Colours of the recording: one palette for the whole story, and a colour map for sigma magnitudes.
 
 - face left: blue, face right: orange (images, frusta, residual arrows); free-camera frusta: green;
-- flagged blunders (robust weight < 0.5 or |w-test| > 3.29): red, drawn larger;
+- flagged blunders (robust weight < 0.5, or a residual the w-test flags: theograph.results.w_test_flags): red,
+  drawn larger;
 - control (fixed) points: white; estimated points and stations: coloured by their largest 1-sigma
   semi-axis on a viridis-like map (dark purple = most precise, yellow = least), logarithmic between the
   smallest and the largest sigma of the recording (the summary states the range in mm).

@@ -35,7 +35,7 @@ import numpy as np
 import rerun as rr
 from theograph.viz import colors as C
 from theograph.viz.geometry import confidence_ellipsoids, confidence_scale, residual_scale
-from theograph.viz.scene import BLUNDER_WEIGHT, W_TEST_CRITICAL, Scene
+from theograph.viz.scene import BLUNDER_WEIGHT, Scene
 
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
@@ -536,7 +536,8 @@ def summary_text(scene: Scene, style: Style) -> str:
               f"- Colours of stations, tie points, targets and their ellipsoids: largest 1-sigma semi-axis, {sig}; "
               "control points white.",
               "- Images: face left blue, face right orange; flagged blunders red (robust weight < "
-              f"{BLUNDER_WEIGHT} or |w| > {W_TEST_CRITICAL}); reprojected points light grey.",
+              f"{BLUNDER_WEIGHT}, or a residual the w-test flags, as calibrate counts them); reprojected points "
+              "light grey.",
               f"- Residual arrows (observed -> reprojected) magnified x {style.residual_scale:g}.",
               f"- Frusta drawn {style.frustum_depth_m:.3g} m deep; axes {style.axis_length_m:.3g} m long.", ""]
     im = scene.images

@@ -34,7 +34,6 @@ from theograph.results import OBSERVATIONS_SCHEMA
 from theograph.units import deg_from_rad
 
 BLUNDER_WEIGHT = 0.5  # robust weight below which an observation is drawn as a blunder
-W_TEST_CRITICAL = 3.29  # |w| above this (two-sided 0.1 %) flags an observation, when w-tests are present
 _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
 
 
@@ -118,7 +117,8 @@ class PointTable:
 
 class _ObservationRows:
     """What every observation table has: one row per label, and the rows flagged as blunders (robust
-    weight below BLUNDER_WEIGHT or |w| above W_TEST_CRITICAL)."""
+    weight below BLUNDER_WEIGHT, or a residual row flagged by the w-test: ``w_flagged``, by
+    :func:`theograph.results.w_test_flags`, the rule of calibrate's count)."""
 
     def __len__(self):
         return len(self.labels)
@@ -126,7 +126,7 @@ class _ObservationRows:
     @property
     def flagged(self) -> np.ndarray:
         with np.errstate(invalid="ignore"):
-            return (self.weight < BLUNDER_WEIGHT) | (np.abs(self.w_test) > W_TEST_CRITICAL)
+            return (self.weight < BLUNDER_WEIGHT) | self.w_flagged
 
 
 @dataclass
@@ -136,7 +136,8 @@ class ImageTable(_ObservationRows):
     ``station``, ``camera``, ``mount``, ``point``, ``family``, ``labels`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw
     encoder readings of the image (the adjusted ones for reading variables); ``uv_observed_px`` and
     ``uv_reprojected_px`` (M, 2) px; ``weight`` (M,) robust weight (1 without a kernel); ``w_test`` (M,)
-    largest |w| of the row, NaN when the result has none; ``face`` (M,) 'left'/'right'; ``image`` (M,)
+    largest |w| of the row, NaN when the result has none; ``w_flagged`` (M,) bool: one of the row's residuals
+    is flagged by the w-test (:func:`theograph.results.w_test_flags`); ``face`` (M,) 'left'/'right'; ``image`` (M,)
     index of the image the row belongs to (rows with the same station, camera and readings).
     """
 
@@ -152,6 +153,7 @@ class ImageTable(_ObservationRows):
     uv_reprojected_px: np.ndarray
     weight: np.ndarray
     w_test: np.ndarray
+    w_flagged: np.ndarray
     face: np.ndarray
     image: np.ndarray
 
@@ -178,6 +180,7 @@ class SightingTable(_ObservationRows):
     e_rad: np.ndarray
     weight: np.ndarray
     w_test: np.ndarray
+    w_flagged: np.ndarray
     face: np.ndarray
 
 
@@ -197,6 +200,7 @@ class LinkTable(_ObservationRows):
     text: np.ndarray
     weight: np.ndarray
     w_test: np.ndarray
+    w_flagged: np.ndarray
 
 
 
@@ -215,6 +219,7 @@ class FreeImageTable(_ObservationRows):
     uv_reprojected_px: np.ndarray
     weight: np.ndarray
     w_test: np.ndarray
+    w_flagged: np.ndarray
 
 
 @dataclass
@@ -291,12 +296,14 @@ class Trajectory:
 @dataclass
 class Solve:
     """One adjustment shown in the scene: ``label`` ('calibration', 'intersection' or 'adjustment'),
-    its statistics section and iteration log."""
+    its statistics section and iteration log; ``w_test_flagged`` its residual rows flagged by the w-test
+    (:func:`theograph.results.flagged_count`: the number calibrate prints), None without test values."""
 
     label: str
     statistics: dict
     convergence: Convergence | None
     source: str = ""
+    w_test_flagged: int | None = None
 
 
 @dataclass
@@ -413,22 +420,30 @@ def _image_size(name, cam_params, data, obs_section, image_size_px):
 
 
 def _residual_info(data: dict, w_tests: dict, name: str, m: int):
-    """(weights (m,), w-test (m,), stored raw (m, k) or None) of family ``name``."""
+    """(weights (m,), largest |w| (m,), w-test flag (m,) bool, stored raw (m, k) or None) of family ``name``;
+    an observation is flagged when one of its residual rows is (:func:`theograph.results.w_test_flags`, with
+    the result's critical value: as calibrate counts them)."""
+    from theograph.results import w_test_flags
+
+    redundancy = None
     for r in data.get("residuals") or []:
         if r.get("family") == name and len(r.get("weights", [])) == m:
             w = np.asarray(r["weights"], float)
             wt = w_tests.get(name, r.get("w_test"))
+            redundancy = r.get("redundancy")
             raw = np.asarray(r["raw"], float) if r.get("raw") is not None else None
             break
     else:
         w, wt, raw = np.ones(m), w_tests.get(name), None
+    critical = (data.get("tests") or {}).get("critical_w")
     if wt is None:
-        wt = np.full(m, np.nan)
-    else:
-        wt = np.asarray([np.nan if x is None else x for x in np.asarray(wt, object).reshape(m, -1).ravel()],
-                        float).reshape(m, -1)
-        wt = np.max(np.abs(wt), axis=1)
-    return w, wt, raw
+        return w, np.full(m, np.nan), np.zeros(m, bool), raw
+    wt = np.array(wt, dtype=float).reshape(m, -1)  # None -> NaN
+    flags = np.zeros(m, bool)
+    if critical is not None and redundancy is not None:
+        flags = w_test_flags(wt, np.array(redundancy, dtype=float).reshape(m, -1), critical).any(axis=1)
+    with np.errstate(invalid="ignore"):
+        return w, np.max(np.abs(wt), axis=1), flags, raw
 
 
 def _faces(stations: dict, st_names, a, e) -> np.ndarray:
@@ -478,6 +493,8 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
     (width, height); ``scaled_covariance``: multiply the result's (a-priori) covariances by its
     a-posteriori variance factor.
     """
+    from theograph.results import flagged_count
+
     data, own_problem, w_tests, source = _result_dict(result_or_path)
     problem = problem if problem is not None else own_problem
     notes: list[str] = []
@@ -540,7 +557,7 @@ def scene_from(result_or_path, problem=None, *, trajectories=None, image_size_px
     points = PointTable(names, xyz, fixed, cov, control=control, target=np.asarray(target, bool).reshape(-1))
 
     label = role if role in ("calibration", "intersection") else "adjustment"
-    solve = Solve(label, stats, _convergence(data), source)
+    solve = Solve(label, stats, _convergence(data), source, flagged_count(data))
     from theograph.model.free_camera import POSE_NAMES
 
     poses = {n: np.array([p["parameters"][k]["value"] for k in POSE_NAMES], float)
@@ -677,7 +694,7 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         m = len(fam["point"])
         if m == 0:
             continue
-        w, wt, raw = _residual_info(data, w_tests, name, m)
+        w, wt, wf, raw = _residual_info(data, w_tests, name, m)
         known = np.array([p in pidx for p in fam["point"]]) & np.array([s in scene.stations for s in fam["station"]])
         if image:
             if fam.get("mount") is None:
@@ -696,7 +713,7 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
         if image:
             rows["uv_px"] = np.asarray(fam["uv_px"], float).reshape(m, 2)
         rows["labels"] = np.asarray(fam.get("labels") or [f"{name}[{i}]" for i in range(m)], object)
-        rows["weight"], rows["w_test"] = w, wt
+        rows["weight"], rows["w_test"], rows["w_flagged"] = w, wt, wf
         rows["family"] = np.full(m, name, object)
         rows["raw"] = raw if raw is not None and raw.shape[0] == m else np.full((m, 2), np.nan)
         if image and fam.get("readings"):
@@ -711,16 +728,16 @@ def _add_observations(scene: Scene, data: dict, obs: dict, w_tests: dict) -> Non
     if free_rows:
         r = _concat(free_rows)
         scene.free_images = FreeImageTable(r["family"], list(r["labels"]), r["image"], r["camera"], r["point"],
-                                           r["uv_obs"], r["uv_rep"], r["weight"], r["w_test"])
+                                           r["uv_obs"], r["uv_rep"], r["weight"], r["w_test"], r["w_flagged"])
     if sig_rows:
         r = _concat(sig_rows)
         scene.sightings = SightingTable(r["family"], list(r["labels"]), r["station"], r["point"], r["a_rad"],
-                                        r["e_rad"], r["weight"], r["w_test"],
+                                        r["e_rad"], r["weight"], r["w_test"], r["w_flagged"],
                                         _faces(scene.stations, r["station"], r["a_rad"], r["e_rad"]))
     if link_rows:
         r = _concat(link_rows)
         scene.links = LinkTable(r["family"], list(r["labels"]), r["kind"], r["frm"], r["to"], r["text"], r["weight"],
-                                r["w_test"])
+                                r["w_test"], r["w_flagged"])
 
 
 def _add_free_images(scene: Scene, data: dict, w_tests: dict, fam: dict, out: list) -> None:
@@ -737,7 +754,7 @@ def _add_free_images(scene: Scene, data: dict, w_tests: dict, fam: dict, out: li
                            "not in the result; not shown")
     if m == 0 or not known.any():
         return
-    w, wt, _ = _residual_info(data, w_tests, name, m)
+    w, wt, wf, _ = _residual_info(data, w_tests, name, m)
     sel = np.flatnonzero(known)
     image = np.asarray(fam["pose"], object)[sel]
     camera = np.asarray(fam["camera"], object)[sel]
@@ -753,7 +770,7 @@ def _add_free_images(scene: Scene, data: dict, w_tests: dict, fam: dict, out: li
     labels = np.asarray(fam.get("labels") or [f"{name}[{i}]" for i in range(m)], object)[sel]
     out.append({"family": np.full(sel.size, name, object), "labels": labels, "image": image, "camera": camera,
                 "point": point, "uv_obs": np.asarray(fam["uv_px"], float).reshape(m, 2)[sel], "uv_rep": uv_rep,
-                "weight": w[sel], "w_test": wt[sel]})
+                "weight": w[sel], "w_test": wt[sel], "w_flagged": wf[sel]})
 
 
 def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: list) -> None:
@@ -761,7 +778,7 @@ def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: l
     m = len(fam[roles[0][0]])
     if m == 0:
         return
-    w, wt, _ = _residual_info(data, w_tests, name, m)
+    w, wt, wf, _ = _residual_info(data, w_tests, name, m)
     if len(w) != m:  # a family with one joint observation (a cluster): no per-row weights
         w = np.ones(m)
     pidx = scene.points.index()
@@ -778,7 +795,7 @@ def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: l
                     "kind": np.full(idx.size, str(fam.get("kind")), object),
                     "frm": np.asarray(frm, object)[idx], "to": np.asarray(to, object)[idx],
                     "text": np.array([_value_text(fam, i) for i in idx], object), "weight": w[idx],
-                    "w_test": wt[idx]})
+                    "w_test": wt[idx], "w_flagged": wf[idx]})
 
 
 def _concat(parts: list[dict]) -> dict:
@@ -817,4 +834,5 @@ def _image_table(scene: Scene, parts: list[dict]) -> ImageTable:
     image = rank[inverse.reshape(-1)]
     face = _faces(scene.stations, r["station"], r["a_rad"], r["e_rad"])
     return ImageTable(r["family"], list(r["labels"]), r["station"], r["camera"], r["mount"], r["point"], r["a_rad"],
-                      r["e_rad"], uv_obs, uv_rep, r["weight"], r["w_test"], face, image)
+                      r["e_rad"], uv_obs, uv_rep, r["weight"], r["w_test"], r["w_flagged"], face,
+                      image)

@@ -57,25 +57,10 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _add_statistics(solved, mode: str, progress) -> None:
-    """Test values and strong correlations into the result dictionary (see --statistics)."""
-    from theograph.results import STATISTICS_ROW_LIMIT, add_test_values, strong_correlations
-
-    result, data = solved.result, solved.data
-    data["correlations"] = strong_correlations(data)
-    if mode == "never":
-        return
-    if mode == "auto" and result.n_rows > STATISTICS_ROW_LIMIT:
-        progress(f"observation tests skipped: {result.n_rows} residual rows (more than {STATISTICS_ROW_LIMIT}; "
-                 "--statistics always computes them)")
-        return
-    progress("observation tests: redundancy numbers, w-tests, MDB")
-    add_test_values(data, result)
-
-
 def run(args):
     from theograph.project import load_project
     from theograph.project.run import (
+        add_statistics,
         doubts,
         format_correlations,
         format_estimates,
@@ -120,7 +105,7 @@ def run(args):
                            create=False, estimate=BYTES_PER_OBSERVATION * sum(n_obs.values()))
     solved = solve_project(project, "calibration", progress=progress,
                            on_deficiency="report" if args.hold_undetermined else None)
-    _add_statistics(solved, args.statistics, progress)
+    add_statistics(solved, args.statistics, progress)
     data = solved.data
     converged = data["solver"]["converged"]
     if converged:

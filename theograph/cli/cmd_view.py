@@ -93,7 +93,10 @@ def run(args):
     im = scene.images
     info = {"ok": True, "rrd": str(rrd), "stations": len(scene.stations), "points": len(scene.points),
             "images": im.n_images if im is not None else 0, "observations": len(im) if im is not None else 0,
-            "flagged": int(im.flagged.sum()) if im is not None else 0,
+            # the w-test's count as calibrate prints it (one rule: theograph.results.w_test_flags)
+            "flagged": _w_test_flagged(scene),
+            "flagged_observations": sum(int(t.flagged.sum()) for t in (im, scene.free_images, scene.sightings,
+                                                                         scene.links) if t is not None),
             "frusta": int(min(im.n_images, style.max_images)) if im is not None else 0,
             "confidence": args.confidence, "ellipsoid_k": style.k, "ellipsoid_scale": style.ellipsoid_scale,
             "residual_scale": style.residual_scale,
@@ -103,7 +106,9 @@ def run(args):
     else:
         say(args, f"recording: {rrd}")
         say(args, f"  {info['stations']} station(s), {info['points']} point(s), {info['images']} image(s) "
-                  f"({info['frusta']} frusta), {info['flagged']} flagged observation(s)")
+                  f"({info['frusta']} frusta), " + ("no w-tests in the result" if info["flagged"] is None else
+                                                    f"{info['flagged']} residual row(s) flagged by the w-test")
+                  + f", {info['flagged_observations']} observation(s) drawn red")
         say(args, f"  ellipsoids at {100 * args.confidence:g} % (k = {style.k:.3f}), residual arrows "
                   f"x {style.residual_scale:g}")
         for n in scene.notes:
@@ -114,3 +119,9 @@ def run(args):
         progress("starting the rerun viewer")
         spawn_viewer(rrd)
     return 0
+
+
+def _w_test_flagged(scene) -> int | None:
+    """The residual rows the w-test flags over the scene's solves (calibrate's count); None without tests."""
+    counts = [s.w_test_flagged for s in scene.solves if s.w_test_flagged is not None]
+    return sum(counts) if counts else None

@@ -27,7 +27,7 @@ import numpy as np
 
 from theograph.errors import OutputError
 from theograph.project import load_project
-from theograph.project.run import Solved, format_statistics, save, solve_project
+from theograph.project.run import Solved, add_statistics, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
 from theograph.units import angle_text, mm_from_m, quantity_text
@@ -233,6 +233,7 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
     project = load_project(sim.project)
     progress("calibrating every station")
     cal = solve_project(project, "calibration", progress=progress)
+    add_statistics(cal, progress=progress)  # the w-tests as calibrate writes them (theograph view shows them)
     seconds["calibrate"] = time.perf_counter() - t
     cal_json = save(cal, out / "calibration.json")
     frame = project.frame.frame if project.frame else None

@@ -227,6 +227,25 @@ def _finite_only(obj):
     return obj
 
 
+def add_statistics(solved: Solved, mode: str = "auto", progress=None) -> None:
+    """Test values (redundancy numbers, w-tests, MDB) and strong correlations into the result dictionary:
+    ``mode`` 'never', 'always' or 'auto' (up to STATISTICS_ROW_LIMIT residual rows), as calibrate's
+    --statistics."""
+    from theograph.results import STATISTICS_ROW_LIMIT, add_test_values, strong_correlations
+
+    progress = progress or (lambda msg: None)
+    result, data = solved.result, solved.data
+    data["correlations"] = strong_correlations(data)
+    if mode == "never":
+        return
+    if mode == "auto" and result.n_rows > STATISTICS_ROW_LIMIT:
+        progress(f"observation tests skipped: {result.n_rows} residual rows (more than {STATISTICS_ROW_LIMIT}; "
+                 "--statistics always computes them)")
+        return
+    progress("observation tests: redundancy numbers, w-tests, MDB")
+    add_test_values(data, result)
+
+
 def save(solved: Solved, path) -> Path:
     return write_json_atomic(path, solved.data)
 
