@@ -48,7 +48,8 @@ class Command:
 
 
 COMMANDS = (
-    Command("demo", lambda v, o: ["demo", "--out", o, "-q", "--no-extras"]),
+    # the earlier result is calibrate's, not a demo's: the demo writes over it only with --overwrite
+    Command("demo", lambda v, o: ["demo", "--out", o, "-q", "--no-extras", "--overwrite"]),
     Command("simulate", lambda v, o: ["simulate", "demo", "--out", o, "-q"]),
     Command("calibrate", lambda v, o: ["calibrate", v / "project" / "project.toml", "--out", o, "-q",
                                        "--statistics", "never"]),

@@ -75,3 +75,58 @@ def test_demo_text_output_and_rerun(tmp_path, capsys):
     # arcseconds in one form (theograph.units.angle_text): the mark right after the number, never '101 "'
     assert not re.search(r'\d\s+"', out)
     assert re.search(r'S1/C1.mount_pitch\s+-?\d+\.\d"\s+\d+(\.\d+)?"\s+[+-]\d+(\.\d+)?"', out)
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones too) by relative path, with its content."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_demo_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine\n")
+    (tmp_path / "calibration.json").write_text("{}\n")  # a name the demo writes: not a demo's output
+    before = _tree(tmp_path)
+    assert main(["demo", "--out", str(tmp_path), "-q", "--no-extras"]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {tmp_path} is not empty and holds no earlier demo output (it has calibration.json, notes.txt)" \
+        in err and "--overwrite replaces its calibration.json and keeps the rest" in err
+    assert "Traceback" not in err and _tree(tmp_path) == before  # nothing written
+    # --overwrite (the option of 'theograph acquire'): the demo's names replaced, the rest kept
+    assert main(["demo", "--out", str(tmp_path), "--overwrite", "--no-extras", "--json", "-q"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert (tmp_path / "notes.txt").read_text() == "mine\n" and s["replaced"] == [str(tmp_path / "calibration.json")]
+    assert json.loads((tmp_path / "calibration.json").read_text())["schema"] == "theograph.result/2"
+
+
+def test_demo_replaces_its_own_earlier_output_and_says_so(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "-q", "--no-extras"]) == 0
+    (tmp_path / "calibration.rrd").write_bytes(b"from theograph view\n")  # beside the demo's files: kept
+    capsys.readouterr()
+    assert main(["demo", "--out", str(tmp_path), "--no-extras", "--seed", "7"]) == 0
+    cap = capsys.readouterr()
+    assert f"replacing the earlier demo output in {tmp_path}: project, calibration.json" in cap.err
+    assert "(replaced 13 file(s) of the earlier run: calibration.json" in cap.out
+    assert (tmp_path / "calibration.rrd").read_bytes() == b"from theograph view\n"
+    assert json.loads((tmp_path / "project" / "truth.json").read_text())["seed"] == 7
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging or backup left
+
+
+def test_demo_writes_only_its_outputs_and_all_or_nothing(tmp_path, capsys, monkeypatch):
+    import theograph.cli.demo as demo
+
+    assert main(["demo", "--out", str(tmp_path / "a"), "--json", "-q"]) == 0
+    files = json.loads(capsys.readouterr().out)["files"]
+    assert {Path(f).relative_to(tmp_path / "a").parts[0] for f in files} <= set(demo.OUTPUTS)
+    assert {p.name for p in (tmp_path / "a").iterdir()} <= set(demo.OUTPUTS)
+    before = _tree(tmp_path / "a")
+
+    def broken(*args, **kwargs):  # the intersection fails after the project and calibration are written
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(demo, "intersect", broken)
+    with pytest.raises(OSError):
+        demo.run_demo(tmp_path / "a", seed=5, extras=False)
+    assert _tree(tmp_path / "a") == before  # the earlier run as it was, nothing of the new one, no backup
+    with pytest.raises(OSError):
+        demo.run_demo(tmp_path / "new", extras=False)
+    assert not (tmp_path / "new").exists()

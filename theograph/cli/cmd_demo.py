@@ -17,7 +17,11 @@ def register(subparsers) -> None:
                     "intersection and a rerun recording when installed)\n"
                     "and compare everything with the simulation's truth.  Takes a few seconds.",
         epilog="example:\n  theograph demo --out demo-out")
-    p.add_argument("--out", type=Path, required=True, help="output directory (created)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output directory: new, empty, or an earlier demo's (whose demo files are replaced)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="write into a non-empty folder that holds no earlier demo output (its entries of the "
+                        "demo's names are replaced, the rest kept)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     p.add_argument("--no-extras", action="store_true", help="skip the HTML reports and the 3-D recording")
     add_output_options(p)
@@ -25,15 +29,16 @@ def register(subparsers) -> None:
 
 
 def run(args):
-    from theograph.cli.cmd_simulate import check_writable
-    from theograph.cli.demo import format_demo, run_demo
+    from theograph.cli.demo import check_demo_folder, format_demo, run_demo
     from theograph.errors import InputError
 
     if args.seed is not None and args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
-    output_directory(args.out)
-    check_writable(args.out / "project")
-    result = run_demo(args.out, seed=args.seed, progress=progress_for(args), extras=not args.no_extras)
+    # checked before anything is made: a folder the demo may not write into is left as it is
+    output_directory(args.out, create=False)
+    check_demo_folder(args.out, args.overwrite)
+    result = run_demo(args.out, seed=args.seed, progress=progress_for(args), extras=not args.no_extras,
+                      overwrite=args.overwrite)
     if args.json:
         emit_json(result.to_dict())
     else:

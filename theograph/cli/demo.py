@@ -13,6 +13,12 @@
 5. compare everything with the simulation's truth, and test the target errors against the measurement-only
    covariances (the calibration's uncertainty neglected) and the propagated ones (chi-square over all
    targets, their common calibration errors included).
+
+The folder is checked before anything is computed (:func:`check_demo_folder`): a new or empty one, or an
+earlier demo's output, whose entries of the names in :data:`OUTPUTS` are replaced (the rest of the folder
+is kept, and the run says what it replaced); any other non-empty folder only with ``overwrite``.  The
+results name each other by their final paths, so they are written in place, as one
+(:func:`theograph.files.output.replacing`): a failure leaves the folder as it was.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import OutputError
+from theograph.files.output import replacing
 from theograph.project import load_project
 from theograph.project.run import Solved, add_statistics, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
@@ -33,6 +40,10 @@ from theograph.project.tables import write_tables
 from theograph.units import angle_text, mm_from_m, quantity_text
 
 SCENARIO = "demo"
+# every top-level entry the demo writes into its folder (tests/test_cli_demo.py checks): these, and only
+# these, are replaced in the folder of an earlier run
+OUTPUTS = ("project", "calibration.json", "estimates.csv", "points.csv", "residuals.csv", "intersection.json",
+           "intersection.csv", "intersection_residuals.csv", "targets_points.csv", "report", "demo.rrd")
 
 
 @dataclass
@@ -66,6 +77,7 @@ class DemoResult:
     files: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     seconds: dict = field(default_factory=dict)
+    replaced: list[Path] = field(default_factory=list)  # files of an earlier run written over
 
     @property
     def max_normalised_error(self) -> float:
@@ -101,7 +113,8 @@ class DemoResult:
                                              "sigma_measurement_mm": mm_from_m(self.target_sigmas_measurement_m[n]).tolist(),
                                              "error_mm": mm_from_m(e).tolist(), "stations": self.target_stations[n]}
                                          for n, e in self.target_errors_m.items()}},
-            "files": [str(f) for f in self.files], "skipped": self.skipped, "seconds": self.seconds,
+            "files": [str(f) for f in self.files], "replaced": [str(f) for f in self.replaced],
+            "skipped": self.skipped, "seconds": self.seconds,
         }
 
 
@@ -218,10 +231,57 @@ def agreement_text(a: dict) -> str:
             "neither": f"the errors agree with neither sigma ({nums})"}[a["agrees_with"]]
 
 
-def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -> DemoResult:
-    """Run the demo into directory ``out`` (see the module docstring)."""
+def earlier_demo(out: Path) -> bool:
+    """True when folder ``out`` holds an earlier demo's output: its simulated project and calibration."""
+    from theograph.cli.cmd_simulate import MARK
+    from theograph.errors import TheographError
+    from theograph.files.reading import read_input_bytes
+
+    project = out / "project" / "project.toml"
+    if not (out / "calibration.json").is_file() or not project.is_file():
+        return False
+    try:
+        # through the input checks: a FIFO or device named project.toml is refused, never read
+        return read_input_bytes(project)[:200].decode("utf-8", "replace").startswith(MARK)
+    except (TheographError, OSError):
+        return False
+
+
+def check_demo_folder(out, overwrite: bool = False) -> list[str]:
+    """The entries of folder ``out`` the demo will replace (names of :data:`OUTPUTS` that exist), after
+    checking that it may: ``out`` is new or empty, holds an earlier demo's output (:func:`earlier_demo`), or
+    ``overwrite`` is given; else :class:`OutputError` (exit code 2) saying what is there."""
+    out = Path(out)
+    if not out.is_dir():
+        return []  # new (or not a folder: prepare_folder says so)
+    present = sorted(p.name for p in out.iterdir())
+    if not present:
+        return []
+    replaced = [n for n in OUTPUTS if n in present]
+    if overwrite or earlier_demo(out):
+        return replaced
+    shown = ", ".join(present[:6]) + (f", ... ({len(present)} entries)" if len(present) > 6 else "")
+    would = (f"; --overwrite replaces its {', '.join(replaced)} and keeps the rest" if replaced else
+             "; --overwrite writes the demo's files beside them")
+    raise OutputError(f"--out {out} is not empty and holds no earlier demo output (it has {shown}): choose a new "
+                      f"or empty folder{would}", path=out)
+
+
+def run_demo(out, seed: int | None = None, progress=None, extras: bool = True, overwrite: bool = False) -> DemoResult:
+    """Run the demo into directory ``out`` (see the module docstring; ``overwrite``: write into a non-empty
+    folder that holds no earlier demo output)."""
     progress = progress or (lambda msg: None)
     out = Path(out)
+    replacing_names = check_demo_folder(out, overwrite)
+    if replacing_names:
+        progress(f"replacing the earlier demo output in {out}: {', '.join(replacing_names)} (the rest is kept)")
+    with replacing(out, OUTPUTS) as replaced:
+        d = _run(out, seed, progress, extras)
+    d.replaced = sorted(replaced)
+    return d
+
+
+def _run(out: Path, seed: int | None, progress, extras: bool) -> DemoResult:
     t0 = time.perf_counter()
     seconds = {}
     sc = load_scenario(SCENARIO)
@@ -324,6 +384,10 @@ def format_demo(d: DemoResult) -> str:
               f"{sp[0]:.1f} / {sp[1]:.1f} / {sp[2]:.1f} mm, measurement only {sn[0]:.1f} / {sn[1]:.1f} / {sn[2]:.1f} mm",
               f"   {agreement_text(d.agreement)}" if d.agreement else "", "", "4. Files:"]
     lines += [f"   {f}" for f in d.files]
+    if d.replaced:
+        names = [str(f.relative_to(d.out)) if f.is_relative_to(d.out) else str(f) for f in d.replaced]
+        lines.append(f"   (replaced {len(names)} file(s) of the earlier run: {', '.join(names[:8])}"
+                     + (", ..." if len(names) > 8 else "") + ")")
     for s in d.skipped:
         lines.append(f"   (skipped {s})")
     lines += ["", f"Done in {d.seconds['total']:.1f} s."]

@@ -8,7 +8,10 @@ file nor a damaged earlier one.  Every ``OSError`` becomes an :class:`~theograph
 the path (exit code 2 at the command line).  Commands check their folder before they compute, so a folder
 that cannot take the output is reported before any work is done.  Several files that belong together (a
 result and its tables) are written into a staging folder first and moved into place only when all of them
-are written (:func:`staged`): a failure on the way leaves the target folder as it was.
+are written (:func:`staged`): a failure on the way leaves the target folder as it was.  Files that name
+each other by their final paths (a result naming its project file) are written in place instead, with the
+entries they replace moved aside first (:func:`replacing`), so that a failure again leaves the folder as it
+was.
 """
 
 from __future__ import annotations
@@ -142,3 +145,82 @@ def staged(folder) -> Iterator[Path]:
             raise OutputError(f"cannot move the written files into {folder}: {_reason(exc)}", path=folder) from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink()
+
+
+def _merge_back(backup: Path, folder: Path, replaced: list[Path]) -> None:
+    """Move every entry of ``backup`` back into ``folder`` where nothing took its place (recursing into
+    folders that exist in both); the paths something did take go into ``replaced``."""
+    for entry in sorted(backup.iterdir()):
+        target = folder / entry.name
+        if not os.path.lexists(target):
+            os.replace(entry, target)
+        elif entry.is_dir() and not entry.is_symlink() and target.is_dir() and not target.is_symlink():
+            _merge_back(entry, target, replaced)
+        else:
+            replaced.append(target)
+
+
+@contextmanager
+def replacing(folder, names) -> Iterator[list[Path]]:
+    """Write several files in place as one, for files that name each other by their final paths (so that
+    :func:`staged` cannot write them elsewhere first).  The entries ``names`` (top-level names in ``folder``,
+    files or folders) that exist are moved aside into a hidden folder inside ``folder`` (renames: no space
+    needed) before the block runs.  When it ends without an error, what it did not write over is moved
+    back (so a folder such as ``report/`` keeps the files the block did not write) and the list yielded
+    receives the paths it wrote over; else everything the block wrote under ``names`` is removed and the
+    earlier entries are moved back: ``folder`` is as it was.  The block must write only under ``names``."""
+    folder = Path(folder)
+    existed = folder.exists()
+    folder = prepare_folder(folder)
+    try:
+        backup = Path(tempfile.mkdtemp(dir=folder, prefix=".theograph-replaced-"))
+    except OSError as exc:
+        raise OutputError(f"cannot write into {folder}: {_reason(exc)}", path=folder) from None
+    names = sorted({str(n) for n in names})
+    replaced: list[Path] = []
+    keep = False  # the backup holds earlier files that could not be put back: left for the user
+
+    def restore(written: bool) -> None:
+        """Remove what the block wrote (``written``) and move the earlier entries back."""
+        for n in names if written else ():
+            if os.path.lexists(folder / n):
+                _remove(folder / n)
+        for entry in backup.iterdir():
+            os.replace(entry, folder / entry.name)
+
+    try:
+        try:
+            for n in names:
+                if os.path.lexists(folder / n):
+                    os.replace(folder / n, backup / n)
+        except OSError as exc:
+            restore(written=False)
+            raise OutputError(f"cannot move the earlier {n} in {folder} aside: {_reason(exc)}", path=folder) from None
+        try:
+            yield replaced
+        except BaseException:
+            try:
+                restore(written=True)
+            except OSError as exc:
+                keep = True
+                raise OutputError(f"the writing into {folder} failed, and so did putting the earlier files back "
+                                  f"({_reason(exc)}): they are in {backup}", path=backup) from None
+            raise
+        try:
+            _merge_back(backup, folder, replaced)
+        except OSError as exc:
+            keep = True
+            raise OutputError(f"cannot move the earlier files back into {folder} ({_reason(exc)}): they are in "
+                              f"{backup}", path=backup) from None
+    finally:
+        if not keep:
+            shutil.rmtree(backup, ignore_errors=True)
+            if not existed and folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()  # made for the block, which left nothing
