@@ -407,3 +407,53 @@ def test_ignore_approximate_says_what_it_ignored(capsys):
     assert s["ignored_coordinates"] == [f"{p}.xy" for p in adjusted] and s["kept_constrained"] == []
     assert s["text"] == f"ignored the approximate coordinates x, y of points {' and '.join(adjusted)}: computed " \
                         "from the observations"
+
+
+# ------------------------------------------------------------------ the shipped, simulated network
+def test_the_shipped_network_is_what_the_simulation_writes():
+    """theograph/data/gama holds theograph.simulate.gama.demo_network()'s output; after a change there,
+    write_demo_network('theograph/data/gama') writes it again."""
+    from theograph.gama.gkf import network_directory
+    from theograph.simulate.gama import demo_network
+
+    text, truth = demo_network()
+    assert (network_directory() / "demo.gkf").read_text(encoding="utf-8") == text
+    assert json.loads((network_directory() / "demo.truth.json").read_text(encoding="utf-8")) == truth
+    assert len(text.splitlines()) < 40  # tiny
+
+
+def test_gama_demo_solves_from_any_folder_and_reaches_the_truth(tmp_path, monkeypatch, capsys):
+    from theograph.gama.gkf import network_directory
+
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = _run(capsys, "gama", "demo", "--json", "-q")
+    s = json.loads(out)
+    assert code == 0 and s["ok"] and s["converged"] and s["dof"] == 11
+    assert Path(s["network"]) == network_directory() / "demo.gkf" and s["global_test"]["passed"]
+    truth = json.loads((network_directory() / "demo.truth.json").read_text())["points"]
+    assert set(s["points"]) == {"P1", "P2", "P3"}
+    for pid, axes in s["points"].items():
+        for ax in "xy":
+            error_mm = 1000 * (axes[ax]["value_m"] - truth[pid][ax])
+            assert abs(error_mm) < 4 * axes[ax]["sigma_mm"], (pid, ax, error_mm)
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_the_printed_gama_command_lines_work(tmp_path, monkeypatch, capsys):
+    """The README's quick start and 'theograph gama --help' name the shipped network; each line runs."""
+    import shlex
+
+    from theograph.cli import build_parser
+
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    quick = readme[readme.index("## Two commands"):readme.index("## Data flow")]
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["gama"]
+    lines = re.findall(r"`(theograph gama demo[^`]*)`", quick) + \
+        [ln.split("(")[0].strip() for ln in sub.epilog.splitlines() if ln.strip().startswith("theograph gama demo")]
+    assert len(lines) >= 2
+    monkeypatch.chdir(tmp_path)
+    for line in lines:
+        code, out, err = _run(capsys, *shlex.split(line)[1:], "-q")
+        assert code == 0 and "P3" in out, (line, err)
+    code, _, err = _run(capsys, "gama", "dmeo")
+    assert code == 2 and "no file 'dmeo' and no shipped network of that name; did you mean 'demo'?" in err

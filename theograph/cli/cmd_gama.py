@@ -29,9 +29,12 @@ def register(subparsers) -> None:
                "            3 datum defect without constrained points, no convergence, or (--compare) the\n"
                "            adjustment differs from Gama's result\n"
                "examples:\n"
+               "  theograph gama demo                  (a small network shipped with theograph, simulated)\n"
+               "  theograph gama demo --json\n"
                "  theograph gama krumm/2D/Benning85.gkf\n"
                "  theograph gama local_3d.gkf --compare local_3d.xml --json")
-    p.add_argument("network", type=Path, help="gama-local input file (.gkf)")
+    p.add_argument("network", type=Path,
+                   help="gama-local input file (.gkf), or the name of a shipped network: demo")
     p.add_argument("--compare", type=Path, default=None, metavar="FILE.xml",
                    help="Gama's adjustment result (gama-local-adjustment XML) to compare with")
     p.add_argument("--gama-covariance", action="store_true",
@@ -124,12 +127,14 @@ def run(args):
     from theograph.gama import adjust, compare, read_gama_result, read_gkf
     from theograph.gama.build import covariance_convention_matters
     from theograph.gama.compare import SIGMA0_RELATIVE
+    from theograph.gama.gkf import network_path
     from theograph.gama.statistics import observation_tests
     from theograph.gama.text import approximate_text
 
     progress = progress_for(args)
-    progress(f"reading {args.network}")
-    net = read_gkf(args.network)
+    path = network_path(args.network)
+    progress(f"reading {path}")
+    net = read_gkf(path)
     ref = None
     if args.compare is not None:
         progress(f"reading {args.compare}")
@@ -142,7 +147,7 @@ def run(args):
     oris = _orientations(adj)
     scale = "a posteriori" if net.sigma_act != "apriori" else "a priori"
     summary = {
-        "ok": bool(res.converged), "network": str(args.network), "description": " ".join(net.description.split()),
+        "ok": bool(res.converged), "network": str(path), "description": " ".join(net.description.split()),
         "axes_xy": net.axes_xy, "angles": net.angles, "converged": bool(res.converged), "reason": res.reason,
         "dof": adj.dof, "sigma_apriori": net.sigma_apr, "sigma0": adj.sigma0,
         "variance_factor": adj.variance_factor if adj.variance_factor == adj.variance_factor else None,
@@ -165,7 +170,7 @@ def run(args):
         summary["observation_tests"] = tests.to_dict()
     cmp, hints = None, []
     if ref is not None:
-        cmp = compare(adj, ref, str(args.network))
+        cmp = compare(adj, ref, str(path))
         if not cmp.ok() and not adj.gp.covariance_as_gama and covariance_convention_matters(net):
             hints.append(f"gama-local reads the vector and coordinate covariances of a right-handed axes-xy "
                          f"('{net.axes_xy}') with y reflected (their xy and yz correlations change sign); "
@@ -185,7 +190,7 @@ def run(args):
         emit_json(summary)
     else:
         desc = textwrap.shorten(summary["description"], 100, placeholder=" ...")
-        say(args, f"GNU Gama network {args.network}" + (f": {desc}" if desc else ""))
+        say(args, f"GNU Gama network {path}" + (f": {desc}" if desc else ""))
         say(args, f"  axes-xy {net.axes_xy}, angles {net.angles}; {len(coords)} adjusted point(s), {n_obs} "
                   f"observation rows")
         say(args, f"  {'converged' if res.converged else 'NOT converged'} ({res.reason}); dof = {adj.dof}, "

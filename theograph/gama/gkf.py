@@ -526,8 +526,37 @@ class _Reader:
 
 
 def read_gkf(path) -> GamaNetwork:
-    """Read a gama-local XML input file.  Raises :class:`FileFormatError` with file, line and field."""
-    return _Reader(Path(path)).read()
+    """Read a gama-local XML input file (a path, or the name of a shipped network: :func:`network_path`).
+    Raises :class:`FileFormatError` with file, line and field."""
+    return _Reader(network_path(path)).read()
+
+
+def network_directory() -> Path:
+    """The networks shipped with theograph (``theograph/data/gama``; made by :mod:`theograph.simulate.gama`)."""
+    import importlib.resources
+
+    return Path(str(importlib.resources.files("theograph") / "data" / "gama"))
+
+
+def shipped_networks() -> list[str]:
+    """Names of the shipped networks (``theograph gama NAME``)."""
+    return sorted(p.stem for p in network_directory().glob("*.gkf"))
+
+
+def network_path(name_or_path) -> Path:
+    """A network file: a path, else the shipped network of that name (``demo``) when no file of that name
+    exists; a name that is neither gets the shipped names in its message (InputError)."""
+    from theograph.errors import InputError
+
+    p = Path(name_or_path)
+    if p.exists() or p.is_symlink() or p.suffix or len(p.parts) > 1:
+        return p
+    shipped = network_directory() / f"{p.name}.gkf"
+    if shipped.is_file():
+        return shipped
+    names = shipped_networks()
+    raise InputError(f"no file {str(name_or_path)!r} and no shipped network of that name"
+                     f"{suggestion(str(name_or_path), names)} (shipped: {', '.join(names)})")
 
 
 def _dropped_axes(p: GamaPoint) -> set:
