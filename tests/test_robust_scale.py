@@ -177,3 +177,24 @@ def test_robust_adjustment_reports_the_groups():
     assert set(bad) <= set(rob.downweighted.tolist())
     fixed = robust_adjustment(calibration_problem(sc), "cauchy", scaling=A_PRIORI)
     assert fixed.groups[0].scaling == A_PRIORI and fixed.groups[0].scale == 1.0
+
+
+def test_the_report_gives_each_robust_groups_scale_where_it_describes_the_robust_settings(tmp_path):
+    from test_report_content import page_text, table_rows
+
+    from theograph.report import render_report
+
+    sc, _ = _blundered_station(seed=1)
+    res = solve(calibration_problem(sc, robust=kernel("huber")))
+    (g,) = res.robust
+    _, page = render_report(result_to_dict(res, observations=False))
+    start = page.index('id="statistics"')
+    stats = page[start:page.index("</section>", start)]
+    assert "Robust estimation" in page_text(stats)
+    (row,) = table_rows(stats, "robust")
+    assert row[0] == "image" and row[1] == g.kernel and row[3] == "estimated from the residuals"
+    assert float(row[2]) == pytest.approx(g.scale, rel=1e-3) and 0.4 < float(row[2]) < 0.6  # noise 0.3 / sigma 0.6
+    assert row[4:6] == [str(g.n_observations), str(g.n_downweighted)]
+    # without robust kernels the report has no such table
+    _, plain = render_report(result_to_dict(solve(calibration_problem(sc)), observations=False))
+    assert "Robust estimation" not in page_text(plain)

@@ -283,6 +283,7 @@ def statistics(c: Content, o: Options, test) -> str:
     if down:
         html.append(f"<p>Robust kernels down-weighted {down} observation(s); the test uses the weighted "
                     "residuals.</p>")
+    html.append(_robust_groups(c))
     sf = _sigma_factor(c, o)
     scaling = (f"a posteriori (scaled by \u03c3\u2080 = {sf:.3f})" if sf != 1.0 else
                "a priori (not scaled by the variance factor)")
@@ -311,6 +312,34 @@ def statistics(c: Content, o: Options, test) -> str:
                         f"{_min_redundancy(c):g}, which the other observations hardly check; they have no test "
                         "value (see the blunder list).</p>")
     html.append("</section>")
+    return "".join(html)
+
+
+def _robust_groups(c: Content) -> str:
+    """The robust settings per observation group (the result's ``robust`` section, as calibrate prints it):
+    kernel, the scale it used (estimated from the residuals, in a-priori sigma units, or the a-priori one),
+    observations and those down-weighted, with the warning where too many were ('' without robust kernels)."""
+    groups = [g for g in (c.data.get("robust") or []) if isinstance(g, dict)]
+    if not groups:
+        return ""
+    rows = []
+    for g in groups:
+        scale = g.get("scale")
+        scale = scale if isinstance(scale, (int, float)) and math.isfinite(scale) else None
+        estimated = g.get("scaling") == "estimated"
+        rows.append([str(g.get("group", "?")), str(g.get("kernel", "?")),
+                     fmt.significant(scale, 4) if scale is not None else "n/a",
+                     "estimated from the residuals" if estimated else "a priori (the a-priori sigmas)",
+                     str(g.get("n_observations", "?")), str(g.get("n_downweighted", "?")), str(g.get("note") or "")])
+    below = next((g["downweighted_below"] for g in groups if isinstance(g.get("downweighted_below"), (int, float))),
+                 0.5)
+    html = ["<h3>Robust estimation</h3>",
+            "<p>Per observation group: the kernel (thresholds in units of the scale), the scale it used in "
+            "units of the a-priori sigmas (the estimated noise over the a-priori sigma) and how many "
+            f"observations it down-weighted (weight below {below:g}).</p>",
+            _table(["group", "kernel", "scale (× a-priori σ)", "scale from", "observations",
+                    "down-weighted", "note"], rows, cls="robust", num_cols=(2, 4, 5))]
+    html += [f'<p class="warnbox">{e(g["warning"])}</p>' for g in groups if g.get("warning")]
     return "".join(html)
 
 
