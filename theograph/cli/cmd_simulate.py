@@ -25,21 +25,26 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def check_writable(directory: Path) -> None:
-    """Refuse to overwrite a project.toml that theograph did not simulate."""
-    from theograph.errors import InputError, TheographError
+def simulated(project: Path) -> bool:
+    """True when the file ``project`` is a project.toml that 'theograph simulate' wrote."""
+    from theograph.errors import TheographError
     from theograph.files.reading import read_input_bytes
 
+    try:
+        # through the input checks: a FIFO or device named project.toml is refused, never read
+        return read_input_bytes(project)[:200].decode("utf-8", "replace").startswith(MARK)
+    except (TheographError, OSError):
+        return False
+
+
+def check_writable(directory: Path) -> None:
+    """Refuse to overwrite a project.toml that theograph did not simulate."""
+    from theograph.errors import InputError
+
     existing = directory / "project.toml"
-    if existing.exists() or existing.is_symlink():
-        try:
-            # through the input checks: a FIFO or device named project.toml is refused, never read
-            head = read_input_bytes(existing)[:200].decode("utf-8", "replace")
-        except (TheographError, OSError):
-            head = ""
-        if not head.startswith(MARK):
-            raise InputError(f"{existing} exists and was not written by 'theograph simulate'; "
-                             "choose another --out directory")
+    if (existing.exists() or existing.is_symlink()) and not simulated(existing):
+        raise InputError(f"{existing} exists and was not written by 'theograph simulate'; "
+                         "choose another --out directory")
 
 
 def run(args):

@@ -233,18 +233,10 @@ def agreement_text(a: dict) -> str:
 
 def earlier_demo(out: Path) -> bool:
     """True when folder ``out`` holds an earlier demo's output: its simulated project and calibration."""
-    from theograph.cli.cmd_simulate import MARK
-    from theograph.errors import TheographError
-    from theograph.files.reading import read_input_bytes
+    from theograph.cli.cmd_simulate import simulated
 
     project = out / "project" / "project.toml"
-    if not (out / "calibration.json").is_file() or not project.is_file():
-        return False
-    try:
-        # through the input checks: a FIFO or device named project.toml is refused, never read
-        return read_input_bytes(project)[:200].decode("utf-8", "replace").startswith(MARK)
-    except (TheographError, OSError):
-        return False
+    return (out / "calibration.json").is_file() and project.is_file() and simulated(project)
 
 
 def check_demo_folder(out, overwrite: bool = False) -> list[str]:

@@ -24,7 +24,7 @@ from theograph.model.parameters import Free
 from theograph.project.loader import with_reading_senses
 from theograph.project.model import Project
 from theograph.starting.station import SENSES, CameraStart, Lines, StationHypothesis, station_hypotheses
-from theograph.units import deg_from_rad, rad_from_deg
+from theograph.units import angle_text, deg_from_rad, rad_from_deg
 
 POSE = ("x", "y", "z", "orientation")
 _KEYS = {"x": "x_m", "y": "y_m", "z": "z_m", "orientation": "orientation_deg"}
@@ -112,13 +112,18 @@ def _camera_starts(project: Project, cameras, focal: dict) -> dict:
     return out
 
 
+def _rms_text(rms_rad: float) -> str:
+    """A resection's RMS misfit (rad) in the one angle format (``7.6"``, ``2.3 deg``)."""
+    return angle_text(rms_rad, significant=2, decimals_deg=2)
+
+
 def _describe(h: StationHypothesis, lines: Lines, others: list[StationHypothesis]) -> str:
     n_points = len(np.unique(np.round(lines.point_xyz_m, 6), axis=0))
-    nxt = f"; the next hypothesis fits {deg_from_rad(others[0].rms_rad):.2g} deg" if others else ""
+    nxt = f"; the next hypothesis fits {_rms_text(others[0].rms_rad)}" if others else ""
     out = h.resection.outliers
     left = f"; {out} line(s) of sight left out as far off the fit (a misidentified point?)" if out else ""
     return (f"resection of {len(lines)} line(s) of sight to {n_points} known point(s), fit "
-            f"{deg_from_rad(h.rms_rad):.2g} deg RMS (eccentricity and lens distortion neglected){left}{nxt}")
+            f"{_rms_text(h.rms_rad)} RMS (eccentricity and lens distortion neglected){left}{nxt}")
 
 
 def _apply(project: Project, station: str, h: StationHypothesis, pose: list[str], focal_cams: list[str],
@@ -190,10 +195,10 @@ def _check_stated_senses(station: str, spec, hyps: list[StationHypothesis]) -> l
             stated[0].resection.score > 3.0 * best.resection.score
             and stated[0].resection.score > rad_from_deg(2.0))):
         actual = tuple(a * b for a, b in zip(spec.senses, best.senses))
-        fit = f" (fit {deg_from_rad(stated[0].rms_rad):.2g} deg RMS)" if stated else ""
+        fit = f" (fit {_rms_text(stated[0].rms_rad)} RMS)" if stated else ""
         raise InputError(f"station {station!r}: the readings do not fit with {_sense_keys(spec.senses)} as the "
                          f"project states{fit}; they fit with {_sense_keys(actual)} "
-                         f"({deg_from_rad(best.rms_rad):.2g} deg): correct [stations.{station}], or leave the keys "
+                         f"({_rms_text(best.rms_rad)}): correct [stations.{station}], or leave the keys "
                          "out for calibrate to detect them")
     return stated or hyps
 
