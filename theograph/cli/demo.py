@@ -10,8 +10,15 @@
 4. write the results (``calibration.json``, ``intersection.json``, CSV tables) and, when the report and
    visualisation modules are installed, the HTML reports of both (``report/calibration.html``,
    ``report/intersection.html``) and a rerun recording;
-5. compare everything with the simulation's truth, and test the target errors against the neglected and
-   the propagated covariances (chi-square over all targets, their common calibration errors included).
+5. compare everything with the simulation's truth, and test the target errors against the measurement-only
+   covariances (the calibration's uncertainty neglected) and the propagated ones (chi-square over all
+   targets, their common calibration errors included).
+
+The folder is checked before anything is computed (:func:`check_demo_folder`): a new or empty one, or an
+earlier demo's output, whose entries of the names in :data:`OUTPUTS` are replaced (the rest of the folder
+is kept, and the run says what it replaced); any other non-empty folder only with ``overwrite``.  The
+results name each other by their final paths, so they are written in place, as one
+(:func:`theograph.files.output.replacing`): a failure leaves the folder as it was.
 """
 
 from __future__ import annotations
@@ -25,13 +32,18 @@ from pathlib import Path
 import numpy as np
 
 from theograph.errors import OutputError
+from theograph.files.output import replacing
 from theograph.project import load_project
-from theograph.project.run import Solved, format_statistics, save, solve_project
+from theograph.project.run import Solved, add_statistics, format_statistics, save, solve_project
 from theograph.project.scenario import load_scenario, simulate
 from theograph.project.tables import write_tables
-from theograph.units import angle_text, arcsec_from_rad, mm_from_m
+from theograph.units import angle_text, mm_from_m, quantity_text
 
 SCENARIO = "demo"
+# every top-level entry the demo writes into its folder (tests/test_cli_demo.py checks): these, and only
+# these, are replaced in the folder of an earlier run
+OUTPUTS = ("project", "calibration.json", "estimates.csv", "points.csv", "residuals.csv", "intersection.json",
+           "intersection.csv", "intersection_residuals.csv", "targets_points.csv", "report", "demo.rrd")
 
 
 @dataclass
@@ -60,11 +72,12 @@ class DemoResult:
     target_errors_m: dict[str, np.ndarray]
     target_sigmas_m: dict[str, np.ndarray]  # calibration uncertainty propagated
     target_stations: dict[str, list[str]]
-    target_sigmas_neglected_m: dict[str, np.ndarray] = field(default_factory=dict)
+    target_sigmas_measurement_m: dict[str, np.ndarray] = field(default_factory=dict)
     agreement: dict = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     seconds: dict = field(default_factory=dict)
+    replaced: list[Path] = field(default_factory=list)  # files of an earlier run written over
 
     @property
     def max_normalised_error(self) -> float:
@@ -76,7 +89,7 @@ class DemoResult:
         return mm_from_m(np.sqrt(np.mean(e**2, axis=0)))
 
     def rms_sigma_mm(self, propagated: bool = True) -> np.ndarray:
-        s = np.stack(list((self.target_sigmas_m if propagated else self.target_sigmas_neglected_m).values()))
+        s = np.stack(list((self.target_sigmas_m if propagated else self.target_sigmas_measurement_m).values()))
         return mm_from_m(np.sqrt(np.mean(s**2, axis=0)))
 
     def to_dict(self) -> dict:
@@ -93,14 +106,15 @@ class DemoResult:
                              "calibration_uncertainty": "propagate",
                              "rms_error_mm": self.target_rms_mm.tolist(),
                              "rms_sigma_propagated_mm": self.rms_sigma_mm(True).tolist(),
-                             "rms_sigma_neglected_mm": self.rms_sigma_mm(False).tolist(),
+                             "rms_sigma_measurement_mm": self.rms_sigma_mm(False).tolist(),
                              "agreement": self.agreement,
                              "targets": {n: {"xyz_m": ix["points"][n]["xyz_m"],
                                              "sigma_mm": mm_from_m(self.target_sigmas_m[n]).tolist(),
-                                             "sigma_neglected_mm": mm_from_m(self.target_sigmas_neglected_m[n]).tolist(),
+                                             "sigma_measurement_mm": mm_from_m(self.target_sigmas_measurement_m[n]).tolist(),
                                              "error_mm": mm_from_m(e).tolist(), "stations": self.target_stations[n]}
                                          for n, e in self.target_errors_m.items()}},
-            "files": [str(f) for f in self.files], "skipped": self.skipped, "seconds": self.seconds,
+            "files": [str(f) for f in self.files], "replaced": [str(f) for f in self.replaced],
+            "skipped": self.skipped, "seconds": self.seconds,
         }
 
 
@@ -177,8 +191,8 @@ def intersect(project, calibration: Solved, progress=None, written_to: Path | No
 
 def agreement(ix, errors: dict) -> dict:
     """Which covariance the target errors agree with: ``e^T C^-1 e`` over all targets (3T numbers) for the
-    neglected covariance (measurement noise, targets independent) and the propagated one (plus the
-    calibration's, which correlates the targets), against the two-sided 95 % chi-square interval."""
+    measurement-only covariance (the calibration's uncertainty neglected, targets independent) and the
+    propagated one (plus the calibration's, which correlates the targets), against the two-sided 95 % chi-square interval."""
     from theograph.distributions import chi2_quantile
 
     e = np.concatenate([errors[n] for n in ix.names])
@@ -197,29 +211,69 @@ def agreement(ix, errors: dict) -> dict:
     elif inside_p:
         verdict = "propagated"
     elif inside_n:
-        verdict = "neglected"
+        verdict = "measurement"
     else:
         verdict = "neither"
-    return {"chi2_neglected": q_n, "chi2_propagated": q_p, "dof": dof, "interval_95": [lo, hi],
+    return {"chi2_measurement": q_n, "chi2_propagated": q_p, "dof": dof, "interval_95": [lo, hi],
             "agrees_with": verdict, "sigma_increase": growth}
 
 
 def agreement_text(a: dict) -> str:
     lo, hi = a["interval_95"]
-    nums = (f"e^T C^-1 e = {a['chi2_neglected']:.1f} neglected, {a['chi2_propagated']:.1f} propagated; 95 % "
+    nums = (f"e^T C^-1 e = {a['chi2_measurement']:.1f} measurement only, {a['chi2_propagated']:.1f} propagated; 95 % "
             f"interval for {a['dof']} dof [{lo:.1f}, {hi:.1f}]")
     inc = f"{100 * a['sigma_increase']:.0f} %"
     return {"both": f"the errors agree with both sigmas ({nums}): the calibration adds only {inc} to the sigmas "
                     "here",
-            "propagated": f"the errors agree with the propagated sigmas, not with the neglected ones ({nums})",
-            "neglected": f"the errors agree with the neglected sigmas; the propagated ones are too large ({nums})",
+            "propagated": f"the errors agree with the propagated sigmas, not with the measurement-only ones ({nums})",
+            "measurement": f"the errors agree with the measurement-only sigmas; the propagated ones are too large "
+                           f"({nums})",
             "neither": f"the errors agree with neither sigma ({nums})"}[a["agrees_with"]]
 
 
-def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -> DemoResult:
-    """Run the demo into directory ``out`` (see the module docstring)."""
+def earlier_demo(out: Path) -> bool:
+    """True when folder ``out`` holds an earlier demo's output: its simulated project and calibration."""
+    from theograph.cli.cmd_simulate import simulated
+
+    project = out / "project" / "project.toml"
+    return (out / "calibration.json").is_file() and project.is_file() and simulated(project)
+
+
+def check_demo_folder(out, overwrite: bool = False) -> list[str]:
+    """The entries of folder ``out`` the demo will replace (names of :data:`OUTPUTS` that exist), after
+    checking that it may: ``out`` is new or empty, holds an earlier demo's output (:func:`earlier_demo`), or
+    ``overwrite`` is given; else :class:`OutputError` (exit code 2) saying what is there."""
+    out = Path(out)
+    if not out.is_dir():
+        return []  # new (or not a folder: prepare_folder says so)
+    present = sorted(p.name for p in out.iterdir())
+    if not present:
+        return []
+    replaced = [n for n in OUTPUTS if n in present]
+    if overwrite or earlier_demo(out):
+        return replaced
+    shown = ", ".join(present[:6]) + (f", ... ({len(present)} entries)" if len(present) > 6 else "")
+    would = (f"; --overwrite replaces its {', '.join(replaced)} and keeps the rest" if replaced else
+             "; --overwrite writes the demo's files beside them")
+    raise OutputError(f"--out {out} is not empty and holds no earlier demo output (it has {shown}): choose a new "
+                      f"or empty folder{would}", path=out)
+
+
+def run_demo(out, seed: int | None = None, progress=None, extras: bool = True, overwrite: bool = False) -> DemoResult:
+    """Run the demo into directory ``out`` (see the module docstring; ``overwrite``: write into a non-empty
+    folder that holds no earlier demo output)."""
     progress = progress or (lambda msg: None)
     out = Path(out)
+    replacing_names = check_demo_folder(out, overwrite)
+    if replacing_names:
+        progress(f"replacing the earlier demo output in {out}: {', '.join(replacing_names)} (the rest is kept)")
+    with replacing(out, OUTPUTS) as replaced:
+        d = _run(out, seed, progress, extras)
+    d.replaced = sorted(replaced)
+    return d
+
+
+def _run(out: Path, seed: int | None, progress, extras: bool) -> DemoResult:
     t0 = time.perf_counter()
     seconds = {}
     sc = load_scenario(SCENARIO)
@@ -231,6 +285,7 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
     project = load_project(sim.project)
     progress("calibrating every station")
     cal = solve_project(project, "calibration", progress=progress)
+    add_statistics(cal, progress=progress)  # the w-tests as calibrate writes them (theograph view shows them)
     seconds["calibrate"] = time.perf_counter() - t
     cal_json = save(cal, out / "calibration.json")
     frame = project.frame.frame if project.frame else None
@@ -249,12 +304,12 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
 
     truth = sim.truth
     checks = _checks(cal, truth)
-    errors, sigmas, neglected, seen = {}, {}, {}, {}
+    errors, sigmas, measurement, seen = {}, {}, {}, {}
     for i, te in enumerate(ix.targets):
         n = te.name
         errors[n] = ix.points[i] - np.asarray(truth["points"][n]["xyz_m"])
         sigmas[n] = ix.sigma[i]
-        neglected[n] = ix.sigma_measurement[i]
+        measurement[n] = ix.sigma_measurement[i]
         seen[n] = list(te.stations)
     agree = agreement(ix, errors)
     skipped: list[str] = [f"target {u.text()}" for u in ix.unresolved]
@@ -262,7 +317,7 @@ def run_demo(out, seed: int | None = None, progress=None, extras: bool = True) -
         _optional_outputs(out, cal_json, ix_json, progress, files, skipped)
     seconds["total"] = time.perf_counter() - t0
     return DemoResult(out, sim.project, sc.name, truth["seed"], sim.counts, cal, ix, checks, errors, sigmas, seen,
-                      neglected, agree, files, skipped, seconds)
+                      measurement, agree, files, skipped, seconds)
 
 
 def natural_key(name: str):
@@ -273,14 +328,6 @@ def natural_key(name: str):
 
 
 # ----------------------------------------------------------------------------------- text
-def _fmt(unit: str, value: float) -> tuple[float, str]:
-    if unit == "rad":
-        return float(arcsec_from_rad(value)), "\""
-    if unit == "m":
-        return float(mm_from_m(value)), "mm"
-    return value, unit if unit != "1" else ""
-
-
 def format_demo(d: DemoResult) -> str:
     c = d.counts
     cal = d.calibration.data
@@ -302,9 +349,9 @@ def format_demo(d: DemoResult) -> str:
             est = f"{p.estimate:.4f} m"
         else:
             est = f"{p.estimate:.4g}{' px' if p.unit == 'px' else ''}"
-        s, su = _fmt(p.unit, p.sigma)
-        e, _ = _fmt(p.unit, p.estimate - p.truth)
-        lines.append(f"   {p.label:<18} {est:>14} {s:>8.3g} {su:<3}{e:>+8.3g} {su:<3}{p.normalised_error:>+9.2f}")
+        sig = quantity_text(p.sigma, p.unit)
+        err = quantity_text(p.estimate - p.truth, p.unit, signed=True)
+        lines.append(f"   {p.label:<18} {est:>14} {sig:>12} {err:>11} {p.normalised_error:>+11.2f}")
     obs = d.calibration.result.observability
     lines += [f"   largest |error|/sigma: {d.max_normalised_error:.2f} over {len(d.parameters)} parameters",
               "   observability: " + (obs.text() if obs else "n/a"), ""]
@@ -316,19 +363,23 @@ def format_demo(d: DemoResult) -> str:
               + ("n/a" if st["variance_factor"] is None else f"{math.sqrt(st['variance_factor']):.3f}")
               + f", {st['seconds']:.2f} s",
               f"   {'target':<7} {'stations':<10} {'x_m':>9} {'y_m':>9} {'z_m':>9}   {'sigma x/y/z mm':>14}"
-              f" {'(neglected)':>14}   {'error x/y/z mm':>16}"]
+              f" {'(measurement only)':>18}   {'error x/y/z mm':>16}"]
     for n, e in d.target_errors_m.items():
         xyz = ix["points"][n]["xyz_m"]
         sig = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_m[n])
-        neg = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_neglected_m[n])
+        meas = "/".join(f"{mm_from_m(v):.1f}" for v in d.target_sigmas_measurement_m[n])
         err = "/".join(f"{mm_from_m(v):+.1f}" for v in e)
         lines.append(f"   {n:<7} {','.join(d.target_stations[n]):<10} {xyz[0]:>9.4f} {xyz[1]:>9.4f} {xyz[2]:>9.4f}"
-                     f"   {sig:>14} {'(' + neg + ')':>14}   {err:>16}")
+                     f"   {sig:>14} {'(' + meas + ')':>18}   {err:>16}")
     rms, sp, sn = d.target_rms_mm, d.rms_sigma_mm(True), d.rms_sigma_mm(False)
     lines += [f"   RMS error x/y/z: {rms[0]:.1f} / {rms[1]:.1f} / {rms[2]:.1f} mm; RMS sigma propagated "
-              f"{sp[0]:.1f} / {sp[1]:.1f} / {sp[2]:.1f} mm, neglected {sn[0]:.1f} / {sn[1]:.1f} / {sn[2]:.1f} mm",
+              f"{sp[0]:.1f} / {sp[1]:.1f} / {sp[2]:.1f} mm, measurement only {sn[0]:.1f} / {sn[1]:.1f} / {sn[2]:.1f} mm",
               f"   {agreement_text(d.agreement)}" if d.agreement else "", "", "4. Files:"]
     lines += [f"   {f}" for f in d.files]
+    if d.replaced:
+        names = [str(f.relative_to(d.out)) if f.is_relative_to(d.out) else str(f) for f in d.replaced]
+        lines.append(f"   (replaced {len(names)} file(s) of the earlier run: {', '.join(names[:8])}"
+                     + (", ..." if len(names) > 8 else "") + ")")
     for s in d.skipped:
         lines.append(f"   (skipped {s})")
     lines += ["", f"Done in {d.seconds['total']:.1f} s."]

@@ -20,7 +20,7 @@ from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
-from theograph.units import angle_text, arcsec_from_rad, mm_from_m
+from theograph.units import angle_text, mm_from_m
 
 
 @dataclass
@@ -227,6 +227,25 @@ def _finite_only(obj):
     return obj
 
 
+def add_statistics(solved: Solved, mode: str = "auto", progress=None) -> None:
+    """Test values (redundancy numbers, w-tests, MDB) and strong correlations into the result dictionary:
+    ``mode`` 'never', 'always' or 'auto' (up to STATISTICS_ROW_LIMIT residual rows), as calibrate's
+    --statistics."""
+    from theograph.results import STATISTICS_ROW_LIMIT, add_test_values, strong_correlations
+
+    progress = progress or (lambda msg: None)
+    result, data = solved.result, solved.data
+    data["correlations"] = strong_correlations(data)
+    if mode == "never":
+        return
+    if mode == "auto" and result.n_rows > STATISTICS_ROW_LIMIT:
+        progress(f"observation tests skipped: {result.n_rows} residual rows (more than {STATISTICS_ROW_LIMIT}; "
+                 "--statistics always computes them)")
+        return
+    progress("observation tests: redundancy numbers, w-tests, MDB")
+    add_test_values(data, result)
+
+
 def save(solved: Solved, path) -> Path:
     return write_json_atomic(path, solved.data)
 
@@ -241,7 +260,7 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     if unit == "rad":
         # an orientation is an azimuth; a head mounted tilted or a camera turned on its mount reads in degrees
         val = angle_text(v, azimuth=name == "orientation")
-        sig = "undetermined" if s is None else f"{arcsec_from_rad(s):.2f}\""
+        sig = "undetermined" if s is None else angle_text(s, decimals_arcsec=2)
     elif unit == "m":
         val = f"{v:.4f} m"
         sig = "undetermined" if s is None else f"{mm_from_m(s):.2f} mm"
@@ -281,7 +300,7 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
             par = entry["parameters"]
             sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
             pos = "/".join("-" if v is None else f"{mm_from_m(v):.2f}" for v in sig[:3])
-            rot = "/".join("-" if v is None else f"{arcsec_from_rad(v):.1f}" for v in sig[3:]) + '"'
+            rot = "/".join("-" if v is None else angle_text(v, decimals_arcsec=1) for v in sig[3:])
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>18}")
