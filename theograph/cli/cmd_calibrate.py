@@ -92,7 +92,7 @@ def run(args):
 
     progress = progress_for(args)
     progress(f"loading {args.project}")
-    project = load_project(args.project)
+    project = load_project(args.project, progress)
     truth = None
     if args.truth is not None:
         from theograph.project.truth import read_truth

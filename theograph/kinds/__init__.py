@@ -28,7 +28,7 @@ from theograph.kinds.base import (
 #: The kind modules, in the order ``theograph kinds`` lists them.
 MODULES = ("image", "free_image", "sighting", "pole", "collimator", "direction", "angle", "azimuth", "horizontal_distance",
            "slope_distance", "zenith_angle", "height_difference", "coordinates", "gnss_vector", "parameter_prior",
-           "point_prior", "scale_bar")
+           "point_prior", "scale_bar", "coded_image")
 
 KINDS: dict[str, ObservationKind] = {}
 _ALIASES: dict[str, str] = {}

@@ -202,7 +202,8 @@ class Source:
     read no CSV), its ``options`` (option name -> value in internal units, None when not given; ``given``
     option name -> the key it was given by), the entry's ``name``, ``role``, ``robust`` kernel and ``file``;
     ``doc`` and ``key_path`` locate the entry in the project file, ``frame`` is the project's
-    :class:`~theograph.project.model.FrameSpec` (or None)."""
+    :class:`~theograph.project.model.FrameSpec` (or None), ``progress`` what the loader reports progress
+    through (:mod:`theograph.progress`; None for none)."""
 
     table: CsvTable | None
     options: dict
@@ -214,6 +215,7 @@ class Source:
     doc: object = None
     key_path: tuple = ()
     frame: object = None
+    progress: object = None  # a progress callable for long reading (theograph.progress), None for none
 
     def entry_error(self, message: str, option: str) -> FileFormatError:
         """An error about the entry's option ``option`` (naming the key it was given by)."""

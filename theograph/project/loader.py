@@ -234,7 +234,7 @@ def _control(doc, data, base, frame):
                                  cov_units=cov_units)
 
 
-def _observations(doc, data, base, frame):
+def _observations(doc, data, base, frame, progress=None):
     entries = data.get("observations", [])
     if not isinstance(entries, list):
         raise doc.error("expected [[observations]] entries (an array of tables)", ("observations",))
@@ -262,7 +262,7 @@ def _observations(doc, data, base, frame):
         role = string(doc, e, "role", path, "calibration", kind.roles)
         options, given = _options(doc, e, path, kind)
         source = kinds.Source(read_csv(file) if kind.reads_csv else None, options, name, role,
-                              robust(doc, e, path), file, given, doc, path, frame)
+                              robust(doc, e, path), file, given, doc, path, frame, progress)
         obs = kind.read(source)
         if source.table is not None:
             obs.attach_header(source.table)
@@ -416,9 +416,10 @@ def _check_approximate(project: Project, observed: set[str], reserved: dict) -> 
 
 
 # ----------------------------------------------------------------------------------- entry point
-def load_project(path) -> Project:
+def load_project(path, progress=None) -> Project:
     """Read and validate a project file and every file it names.  Raises FileFormatError on the first
-    problem; returns a :class:`~theograph.project.model.Project` in internal units."""
+    problem; returns a :class:`~theograph.project.model.Project` in internal units.  ``progress``
+    (:mod:`theograph.progress`) shows long reading (images searched for coded targets)."""
     path = Path(path)
     if path.is_dir():
         candidates = sorted(path.glob("*.toml"))
@@ -447,7 +448,7 @@ def load_project(path) -> Project:
     if pts is not None:
         check_keys(doc, pts, POINTS_KEYS, ("points",))
         approx = read_approximate_file(file_path(doc, pts, ("points",), base))
-    observations = _observations(doc, data, base, frame)
+    observations = _observations(doc, data, base, frame, progress)
     if not observations:
         raise doc.error("no observations: add [[observations]] entries (type and file)", ("observations",))
     project = Project(path, name, string(doc, data, "description", (), "") or "", frame, cameras, stations,

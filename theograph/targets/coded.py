@@ -8,11 +8,14 @@ chessboard corners as ``{prefix}{id}`` (OpenCV's corner IDs).  Corners are refin
 convention, which is OpenCV's (the centre of the top-left pixel is (0, 0)).
 
 :func:`free_image_observations` turns the measurements of several images into the rows of a
-``free-image`` observation table (:mod:`theograph.kinds.free_image`), which the kind writes as its CSV file.
+``free-image`` observation table (:mod:`theograph.kinds.free_image`), which the kind writes as its CSV file;
+the ``coded-image`` kind (:mod:`theograph.kinds.coded_image`) and ``theograph detect-targets`` measure image
+files with :func:`read_image` and :func:`detector`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +35,21 @@ class CodedTargets:
 
     def __len__(self) -> int:
         return len(self.names)
+
+
+@dataclass(frozen=True)
+class Board:
+    """A ChArUco board: ``squares`` (columns, rows) of chessboard squares of side ``square_m`` m, each white
+    square holding a marker of side ``marker_m`` m."""
+
+    squares: tuple[int, int]
+    square_m: float
+    marker_m: float
+
+
+#: The default point-name prefix of ArUco marker corners and of ChArUco board corners.
+MARKER_PREFIX = "M"
+BOARD_PREFIX = "C"
 
 
 def dictionary(name: str):
@@ -114,6 +132,42 @@ def detect_charuco(image, board, prefix: str = "C") -> CodedTargets:
 def charuco_points(board, prefix: str = "C") -> dict[str, np.ndarray]:
     """The board's corners in its own frame: name -> (3,) m (x along the columns, y along the rows, z 0)."""
     return {f"{prefix}{i}": np.asarray(p, float) for i, p in enumerate(board.getChessboardCorners())}
+
+
+def detector(dictionary_name: str = "DICT_4X4_50", prefix: str | None = None,
+             board: Board | None = None) -> Callable[[np.ndarray], CodedTargets]:
+    """A function ``image -> CodedTargets``: the ChArUco corners of ``board`` when one is given (prefix
+    :data:`BOARD_PREFIX` by default), else the ArUco markers' corners (prefix :data:`MARKER_PREFIX`).  The
+    dictionary and board are checked here, once."""
+    dictionary(dictionary_name)
+    if board is None:
+        p = MARKER_PREFIX if prefix is None else prefix
+        return lambda image: detect_markers(image, dictionary_name, p)
+    b = charuco_board(board.squares, board.square_m, board.marker_m, dictionary_name)
+    p = BOARD_PREFIX if prefix is None else prefix
+    return lambda image: detect_charuco(image, b, p)
+
+
+def board_points(board: Board, dictionary_name: str = "DICT_4X4_50", prefix: str | None = None) -> dict[str, np.ndarray]:
+    """The corners of ``board`` in its own frame (:func:`charuco_points`) by their point names."""
+    b = charuco_board(board.squares, board.square_m, board.marker_m, dictionary_name)
+    return charuco_points(b, BOARD_PREFIX if prefix is None else prefix)
+
+
+def read_image(path) -> np.ndarray:
+    """The grey image (H, W) uint8 of the file ``path`` (any format OpenCV reads; colour is averaged, a 16-bit
+    image scaled to its maximum); InputError naming the file when it is missing or not an image."""
+    import cv2
+
+    from theograph.files.reading import input_problem
+
+    problem = input_problem(path)
+    if problem is not None:
+        raise InputError(f"image file {str(path)!r}: {problem}")
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    if img is None or img.size == 0:
+        raise InputError(f"image file {str(path)!r}: OpenCV cannot read it as an image")
+    return _grey(img)
 
 
 def free_image_observations(measured: dict[str, CodedTargets], camera: str, sigma_px: float, name: str = "coded",

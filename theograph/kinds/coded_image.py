@@ -1,0 +1,163 @@
+"""Kind ``coded-image``: image files of a free camera, measured by detecting their coded targets.
+
+Each row names one image file; reading the entry finds the OpenCV ArUco markers (or the corners of a ChArUco
+board) in every image (:mod:`theograph.targets.coded`) and makes one free-image row per coded point found:
+the rows, their families, starting values and checks are those of the ``free-image`` kind
+(:mod:`theograph.kinds.free_image`), of which this kind is a front end.  A coded target names itself, so the
+points need no identification by hand: marker ``id``'s corners are points ``{prefix}{id}.0`` .. ``.3``, a
+ChArUco board's corners ``{prefix}{id}``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from theograph.errors import FileFormatError, InputError
+from theograph.files.csvfile import Column
+from theograph.files.entries import LENGTH_KEY_UNITS
+from theograph.files.writer import write_csv
+from theograph.kinds import _rows
+from theograph.kinds.base import Option
+from theograph.kinds.free_image import FreeImageKind, FreeImageObservations
+from theograph.progress import counting
+from theograph.units import to_internal
+
+#: More images than this are searched with a progress bar.
+BAR_FROM_IMAGES = 3
+
+
+@dataclass
+class CodedImageObservations(FreeImageObservations):
+    """The free-image rows (:class:`FreeImageObservations`) of the coded points found in the files, each row on
+    its image's line; ``files`` image name -> the image file (absolute path); ``dictionary``, ``prefix`` and
+    ``board`` (a :class:`~theograph.targets.coded.Board` or None) as the detection used them."""
+
+    kind: ClassVar[str] = "coded-image"
+    files: dict[str, str]
+    dictionary: str
+    prefix: str
+    board: object
+
+
+def board_from_table(value, fail) -> object:
+    """A :class:`~theograph.targets.coded.Board` of the entry's ``board`` table (``squares = [columns, rows]``,
+    ``square_<length>``, ``marker_<length>``) or a Board itself; ``fail(message, key)`` makes the error."""
+    from theograph.targets.coded import Board
+
+    if value is None or isinstance(value, Board):
+        return value
+    allowed = {"squares"} | {f"{b}_{u}" for b in ("square", "marker") for u in LENGTH_KEY_UNITS}
+    for key in value:
+        if key not in allowed:
+            raise fail(f"unknown key {key!r}; a board has squares, square_<length>, marker_<length> "
+                       "(e.g. square_mm)", key)
+    sq = value.get("squares")
+    if (not isinstance(sq, list) or len(sq) != 2
+            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in sq)):
+        raise fail(f"expected squares = [columns, rows], two whole numbers >= 2, got {sq!r}", "squares")
+    lengths = {}
+    for b in ("square", "marker"):
+        keys = [f"{b}_{u}" for u in LENGTH_KEY_UNITS if f"{b}_{u}" in value]
+        if len(keys) != 1:
+            raise fail(f"expected one {b}_<length> key (e.g. {b}_mm), got {keys or 'none'}", f"{b}_mm")
+        v = value[keys[0]]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise fail(f"expected a positive length, got {v!r}", keys[0])
+        lengths[b] = float(to_internal(float(v), keys[0].rsplit("_", 1)[1]))
+    if not lengths["marker"] < lengths["square"]:
+        given = {b: next(f"{k} = {value[k]!r}" for k in value if k.startswith(b + "_")) for b in lengths}
+        raise fail(f"a ChArUco marker must be smaller than its square; got {given['marker']}, {given['square']}",
+                   given["marker"].split(" ")[0])
+    return Board((sq[0], sq[1]), lengths["square"], lengths["marker"])
+
+
+class CodedImageKind(FreeImageKind):
+    name = "coded-image"
+    title = ("image files of a camera with its own pose (no station), measured by detecting their ArUco markers or "
+             "ChArUco board corners")
+    constrains = "each image's pose, the camera's intrinsics and lens, and the coded points (as free-image)"
+    columns = (
+        Column("image", "text", ("image", "photo"), True, "image name: its pose is a variable of this name"),
+        Column("camera", "text", ("camera",), True, "the camera ([cameras.NAME]) whose intrinsics the image shares"),
+        Column("file", "text", ("file", "path"), True, "the image file, relative to this CSV file"),
+        Column("sigma", "px", ("sigma",), doc="pixel sigma of the image's coded points (both axes)"),
+    )
+    options = (
+        Option("sigma_px", "px", "pixel sigma where the file has none", positive=True),
+        Option("dictionary", "text", "OpenCV's predefined ArUco dictionary (any cv2.aruco DICT_*)", "DICT_4X4_50"),
+        Option("prefix", "text", "point names are {prefix}{id}.{corner} for markers, {prefix}{id} for board "
+               "corners (default 'M', or 'C' with a board)"),
+        Option("board", "table", "a ChArUco board {squares = [columns, rows], square_mm = ..., marker_mm = ...}: "
+               "its chessboard corners are the points instead of the markers' corners"),
+    )
+    table_class = CodedImageObservations
+
+    def read(self, source):
+        from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detector, read_image
+
+        t = source.table
+        t.match(list(self.columns))
+        names = t.unique_texts("image", "image")
+        camera = t.texts("camera")
+        files = t.texts("file")
+        sigma = _rows.sigmas(t, "sigma", source.options["sigma_px"], "pixel sigma", "sigma_px")
+        o = source.options
+        board = board_from_table(o["board"], lambda msg, key: _board_error(source, msg, key))
+        try:
+            find = detector(o["dictionary"], o["prefix"], board)
+        except InputError as exc:
+            raise source.entry_error(str(exc), "dictionary" if "dictionary" in str(exc) else "board") from None
+        base = Path(t.path).parent
+        image, cam, point, uv, sig, lines, where = [], [], [], [], [], [], {}
+        progress = source.progress if len(t) > BAR_FROM_IMAGES else None
+        with counting(progress, len(t), f"images of {source.name} searched for coded targets") as bar:
+            for r, (name, file) in enumerate(zip(names, files)):
+                path = Path(file) if Path(file).is_absolute() else base / file
+                try:
+                    found = find(read_image(path))
+                except InputError as exc:
+                    raise t.error(str(exc), r, t.column_name("file")) from None
+                if not len(found):
+                    raise t.error(f"no {'ChArUco corner' if board else 'ArUco marker'} of {o['dictionary']} found in "
+                                  f"{file!r}", r, t.column_name("file"))
+                where[name] = str(path.resolve())
+                image += [name] * len(found)
+                cam += [camera[r]] * len(found)
+                point += list(found.names)
+                uv.append(found.uv_px)
+                sig += [sigma[r]] * len(found)
+                lines += [t.lines[r]] * len(found)
+                bar.advance(detail=f"{name}: {len(found)} points")
+        s = np.asarray(sig, float)
+        prefix = o["prefix"] if o["prefix"] is not None else (BOARD_PREFIX if board else MARKER_PREFIX)
+        return CodedImageObservations(t.path, source.name, source.role, lines, source.robust, image, cam, point,
+                                      np.vstack(uv), np.column_stack([s, s]), where, o["dictionary"], prefix, board)
+
+    def write(self, obs, path, comment=None):
+        header, rows = self.rows_for_writing(obs, Path(path).parent)
+        return write_csv(path, header, rows, comment)
+
+    def rows_for_writing(self, obs, folder="."):
+        """One row per image; its file relative to ``folder`` (the new CSV file's, as the kind reads it)."""
+        folder = os.path.abspath(folder)
+        first = {}
+        for r, i in enumerate(obs.image):
+            first.setdefault(i, r)
+        rows = [[i, obs.camera[r], os.path.relpath(obs.files[i], folder), float(obs.sigma_px[r, 0])]
+                for i, r in first.items()]
+        return ["image", "camera", "file", "sigma_px"], rows
+
+
+def _board_error(source, message: str, key: str) -> FileFormatError:
+    if source.doc is not None:
+        return source.doc.error(message, source.key_path + (source.given.get("board", "board"), key))
+    return FileFormatError(message, path=str(source.file), field=f"board.{key}")
+
+
+KIND = CodedImageKind()
