@@ -1,0 +1,172 @@
+"""``theograph detect-targets IMAGE... --camera NAME [--board 7x5 --square-mm 40 --marker-mm 30] [--out
+free_images.csv]``: the ArUco markers (or ChArUco board corners) found in image files, as a free-image CSV file
+(theograph.targets.coded, docs/targets.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+
+
+def _squares(text: str) -> tuple[int, int]:
+    cols, _, rows = text.lower().partition("x")
+    try:
+        out = (int(cols), int(rows))
+    except ValueError:
+        out = (0, 0)
+    if min(out) < 2:
+        raise argparse.ArgumentTypeError(f"expected COLUMNSxROWS such as 7x5 (each >= 2), got {text!r}")
+    return out
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "detect-targets", help="find ArUco markers or ChArUco corners in image files: a free-image CSV file",
+        formatter_class=HelpFormatter,
+        description="Detect OpenCV ArUco markers (or the chessboard corners of a ChArUco board, with --board) in\n"
+                    "each image file, refined to sub-pixel, and write them as the rows of a free-image CSV file\n"
+                    "(image, camera, point, u_px, v_px, sigma_px).  Each image is named by its file name without\n"
+                    "the extension; a marker's corners are the points {prefix}{id}.0 .. {prefix}{id}.3, a\n"
+                    "board's corners {prefix}{id}.  With --board and --control the board's corners are also\n"
+                    "written, in the board's own frame (x along its columns, y along its rows, z 0), as a\n"
+                    "control-point file: they give a network its datum and scale.  A project can instead name\n"
+                    "the image files themselves in a coded-image entry (docs/project-format.md).",
+        epilog="exit codes: 0 written, 2 an image that cannot be read, no coded target in any image, or a bad option\n"
+               "examples:\n  theograph detect-targets photos/*.png --camera K1\n"
+               "  theograph detect-targets photos/*.png --camera K1 --board 7x5 --square-mm 40 --marker-mm 30 "
+               "--control board.csv")
+    p.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="image files (any format OpenCV reads)")
+    p.add_argument("--camera", required=True, help="the camera ([cameras.NAME]) that took the images")
+    p.add_argument("--dictionary", default="DICT_4X4_50", help="OpenCV's ArUco dictionary (default DICT_4X4_50)")
+    p.add_argument("--board", type=_squares, default=None, metavar="COLSxROWS",
+                   help="a ChArUco board of this many squares (with --square-mm and --marker-mm)")
+    p.add_argument("--square-mm", type=float, default=None, help="the board's square side in mm")
+    p.add_argument("--marker-mm", type=float, default=None, help="the board's marker side in mm")
+    p.add_argument("--prefix", default=None, help="point-name prefix (default M for markers, C for board corners)")
+    p.add_argument("--sigma-px", type=float, default=0.3, help="pixel sigma written for every point (default 0.3)")
+    p.add_argument("--out", type=Path, default=Path("free_images.csv"),
+                   help="the free-image CSV file to write (default free_images.csv)")
+    p.add_argument("--control", type=Path, default=None, metavar="CSV",
+                   help="with --board: also write the board's corners as a control-point file")
+    p.add_argument("--project", type=Path, default=None, metavar="TOML",
+                   help="also write a project file that calibrates the images (needs --focal-px)")
+    p.add_argument("--focal-px", type=float, default=None,
+                   help="with --project: the camera's focal length in px (the principal point starts at the centre)")
+    add_output_options(p)
+    p.set_defaults(func=run)
+
+
+def _board(args):
+    from theograph.errors import InputError
+    from theograph.targets.coded import Board
+    from theograph.units import m_from_mm
+
+    lengths = (args.square_mm, args.marker_mm)
+    if args.board is None:
+        if any(v is not None for v in lengths) or args.control is not None:
+            raise InputError("--square-mm, --marker-mm and --control belong to a ChArUco board: give --board too")
+        return None
+    if not all(v is not None and v > 0 for v in lengths):
+        raise InputError(f"a board needs positive --square-mm and --marker-mm, got {args.square_mm!r} and "
+                         f"{args.marker_mm!r}")
+    return Board(args.board, float(m_from_mm(args.square_mm)), float(m_from_mm(args.marker_mm)))
+
+
+def run(args) -> int:
+    from theograph import kinds
+    from theograph.errors import InputError
+    from theograph.files.output import check_target
+    from theograph.files.writer import write_csv
+    from theograph.progress import counting
+    from theograph.targets.coded import board_points, detector, free_image_observations, read_image
+
+    progress = progress_for(args)
+    board = _board(args)
+    find = detector(args.dictionary, args.prefix, board)
+    if not args.sigma_px > 0:
+        raise InputError(f"--sigma-px must be positive, got {args.sigma_px!r}")
+    if (args.project is None) != (args.focal_px is None) or (args.focal_px is not None and not args.focal_px > 0):
+        raise InputError(f"--project and a positive --focal-px come together, got --focal-px {args.focal_px!r}")
+    names = [p.stem for p in args.images]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputError(f"two image files have the name {twice[0]!r} (images are named by their file names)")
+    for target, option in ((args.out, "--out"), (args.control, "--control"), (args.project, "--project")):
+        if target is not None:
+            check_target(target, option)
+    measured, size = {}, None
+    with counting(progress, len(args.images), "images searched for coded targets") as bar:
+        for name, path in zip(names, args.images):
+            image = read_image(path)
+            size = size or image.shape[::-1]
+            measured[name] = find(image)
+            bar.advance(detail=f"{name}: {len(measured[name])} points")
+    obs = free_image_observations(measured, args.camera, args.sigma_px, name=args.out.stem, path=str(args.out))
+    what = "ChArUco corners" if board is not None else "marker corners"
+    kinds.get("free-image").write(obs, args.out, f"{what} ({args.dictionary}) found by theograph detect-targets")
+    if args.control is not None:
+        pts = board_points(board, args.dictionary, args.prefix)
+        write_csv(args.control, ["point", "x_m", "y_m", "z_m"], [[n, *map(float, x)] for n, x in pts.items()],
+                  "ChArUco board corners in the board's frame (x along its columns, y along its rows)")
+    counts = {n: len(m) for n, m in measured.items()}
+    folder = (args.project if args.project is not None else args.out).resolve().parent
+    lines = _entries(args, folder)
+    if args.project is not None:
+        _write_project(args, size, lines)
+    if args.json:
+        emit_json({"ok": True, "file": str(args.out), "control": None if args.control is None else str(args.control),
+                   "project": None if args.project is None else str(args.project), "points_per_image": counts,
+                   "rows": len(obs)})
+        return 0
+    width = max(len(n) for n in counts)
+    for n, k in counts.items():
+        say(args, f"  {n:{width}s}  {k:4d} {what}" + ("  (no coded target: left out)" if k == 0 else ""))
+    say(args, f"wrote {args.out}: {len(obs)} rows of {sum(k > 0 for k in counts.values())} image(s)"
+              + (f"; the board's corners to {args.control}" if args.control is not None else "")
+              + (f"; the project {args.project}" if args.project is not None else ""))
+    if args.project is not None:
+        say(args, f"next: theograph calibrate {args.project}")
+        return 0
+    say(args, f"next: a project file in {folder} with these lines and camera {args.camera!r} ([cameras.{args.camera}] "
+              "with its intrinsics), then theograph calibrate on it; or run again with --project project.toml "
+              "--focal-px F to have it written")
+    say(args, "\n".join(f"  {ln}" for ln in lines))
+    return 0
+
+
+def _entries(args, folder: Path) -> list[str]:
+    """The project-file lines that use the written files, from ``folder`` (the project file's)."""
+    import os
+
+    def rel(p: Path) -> str:
+        return Path(os.path.relpath(p.resolve(), folder)).as_posix()
+
+    if args.control is not None:
+        head = ["[control]", f'file = "{rel(args.control)}"', "sigma_mm = 0.1"]
+    else:
+        head = ["[datum]", 'type = "free"']
+    return [*head, "", "[[observations]]", 'type = "free-image"', f'file = "{rel(args.out)}"']
+
+
+def _write_project(args, size, lines: list[str]) -> None:
+    from theograph.files.writer import TomlWriter, write_text_atomic
+
+    w = TomlWriter()
+    w.comment("Written by theograph detect-targets: the camera starts at --focal-px with the principal point at the\n"
+              "image centre; to estimate its intrinsics list them in free, e.g. free = [\"focal_px\", \"cx_px\", "
+              "\"cy_px\", \"k1\"].")
+    w.set("schema", "theograph.project/1")
+    w.set("name", args.project.stem)
+    w.table("cameras", args.camera)
+    w.set("distortion", "brown")
+    w.set("width_px", int(size[0]))
+    w.set("height_px", int(size[1]))
+    w.set("focal_px", float(args.focal_px))
+    w.set("cx_px", (size[0] - 1) / 2.0)
+    w.set("cy_px", (size[1] - 1) / 2.0)
+    w.set("free", [])
+    w.blank()
+    w.lines += lines
+    write_text_atomic(args.project, w.text())
