@@ -32,3 +32,13 @@ def test_a_head_upside_down_or_on_its_side_is_calibrated():
         assert 0.7 < r["sigma0"] < 1.3, (name, r["sigma0"])
         assert r["rotation_error_arcsec"] < 600.0, (name, r["rotation_error_arcsec"])
         assert r["position_error_mm"] < 10.0, (name, r["position_error_mm"])
+
+
+def test_coded_target_images_in_a_project_file_calibrate_to_the_truth():
+    """Five rendered ChArUco images named in a coded-image entry: detected, oriented and solved, every pose,
+    corner and the focal length within 4 sigma of the truth."""
+    out = load("coded_targets").main(verbose=False)
+    assert out["converged"] and out["rows"] == 120
+    assert 0.2 < out["sigma0"] < 1.2
+    assert out["max_normalised_error"] < 4.0
+    assert out["point_error_mm"] < 0.2

@@ -115,6 +115,24 @@ def all_kinds(tmp_path_factory) -> Path:
                           jacobians=False).uv
         free_rows += [[f"D{i + 1}", "K1", n, float(u), float(v), 0.2] for n, (u, v) in zip(names, uv)]
     _write(d / "free_images.csv", ["image", "camera", "point", "u_px", "v_px", "sigma_px"], free_rows)
+    # the same drone images show a ChArUco board of 8 m squares lying face up on the ground: coded-image rows
+    # of the poses D1-D3, whose corners B0 .. B23 the network's points place
+    import cv2
+
+    from theograph.rotations import rot_x
+    from theograph.simulate.coded_images import board_sheet, render_sheet
+    from theograph.targets.coded import Board
+
+    sheet, m_per_px = board_sheet(Board((7, 5), 8.0, 6.0), px_per_square=100)
+    K1 = {"focal_px": 2000.0, "cx_px": 1999.5, "cy_px": 1499.5}
+    (d / "drone").mkdir()
+    for i, c in enumerate([(20.0, 0.0, 150.0), (45.0, 10.0, 150.0), (30.0, 25.0, 140.0)]):
+        pose = pose_vector(look_at(np.array(c), np.array([30.0 + i, 5.0, 0.0]), 0.3 * i), np.array(c))
+        img = render_sheet(sheet, m_per_px, pose, K1, (4000, 3000), R_world_sheet=rot_x(np.pi),
+                           p_world_sheet=np.array([2.0, 25.0, 0.0]), supersample=1, blur_sigma_px=0.7)
+        cv2.imwrite(str(d / "drone" / f"D{i + 1}.png"), np.clip(np.round(img), 0, 255).astype(np.uint8))
+    _write(d / "coded_images.csv", ["image", "camera", "file", "sigma_px"],
+           [[f"D{i}", "K1", f"drone/D{i}.png", 0.2] for i in (1, 2, 3)])
     text = (d / "project.toml").read_text()
     text = text.replace('[stations.S1]', '[cameras.K1]\ndistortion = "pinhole"\nwidth_px = 4000\nheight_px = 3000\n'
                         'focal_px = 2000.0\ncx_px = 1999.5\ncy_px = 1499.5\nfree = []\n\n[stations.S1]')
@@ -127,7 +145,9 @@ def all_kinds(tmp_path_factory) -> Path:
                               ("azimuth", "azimuths.csv", ""), ("angle", "angles.csv", ""),
                               ("horizontal-distance", "hdist.csv", ""), ("height-difference", "levelling.csv", ""),
                               ("coordinates", "coordinates.csv", ""), ("point-prior", "point_prior.csv", ""),
-                              ("scale-bar", "scale_bar.csv", ""), ("free-image", "free_images.csv", "")):
+                              ("scale-bar", "scale_bar.csv", ""), ("free-image", "free_images.csv", ""),
+                              ("coded-image", "coded_images.csv", 'prefix = "B"\nboard = {squares = [7, 5], '
+                               'square_m = 8.0, marker_m = 6.0}\n')):
         text += f'\n[[observations]]\ntype = "{kind}"\nfile = "{file}"\n{extra}'
     (d / "project.toml").write_text(text)
     (d / "truth.json").write_text(json.dumps(truth))
@@ -230,6 +250,8 @@ def _options(o) -> dict:
         return {"centring_sigma": o.centring_sigma_m}
     if o.kind == "collimator":
         return {}
+    if o.kind == "coded-image":
+        return {"dictionary": o.dictionary, "prefix": o.prefix, "board": o.board}
     return {}
 
 

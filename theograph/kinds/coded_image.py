@@ -122,7 +122,7 @@ class CodedImageKind(FreeImageKind):
                 try:
                     found = find(read_image(path))
                 except InputError as exc:
-                    raise t.error(str(exc), r, t.column_name("file")) from None
+                    raise t.error(f"{file!r}: {exc}", r, t.column_name("file")) from None
                 if not len(found):
                     raise t.error(f"no {'ChArUco corner' if board else 'ArUco marker'} of {o['dictionary']} found in "
                                   f"{file!r}", r, t.column_name("file"))

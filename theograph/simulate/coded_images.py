@@ -42,34 +42,51 @@ class CodedScene:
     notes: list[str] = field(default_factory=list)
 
 
-def homography_sheet_to_image(m_per_px: float, pose, camera: dict[str, float], supersample: int = 1) -> np.ndarray:
-    """The (3, 3) homography from sheet pixels (centre of the top-left sheet pixel (0, 0); one sheet pixel is
-    ``m_per_px`` m of the world plane z = 0, sheet x along world x) to the image pixels of a pinhole camera at
-    ``pose`` (6,), in a grid ``supersample`` times finer than the image's."""
+def homography_sheet_to_image(m_per_px: float, pose, camera: dict[str, float], supersample: int = 1,
+                              R_world_sheet=None, p_world_sheet=None) -> np.ndarray:
+    """The (3, 3) homography from sheet pixels to the image pixels of a pinhole camera at ``pose`` (6,), in a
+    grid ``supersample`` times finer than the image's.  Sheet pixel (0, 0) is centred on the sheet point
+    (m_per_px / 2, m_per_px / 2); the sheet's frame (x along its columns, y along its rows, z 0 on it) is
+    placed in the world by ``R_world_sheet`` (3, 3) and ``p_world_sheet`` (3,) m (default: the world frame)."""
     R_world_camera, p_world_camera = pose_matrices(np.asarray(pose, float))
     R_camera_world = R_world_camera.T
+    R_ws = np.eye(3) if R_world_sheet is None else np.asarray(R_world_sheet, float)
+    p_ws = np.zeros(3) if p_world_sheet is None else np.asarray(p_world_sheet, float)
     s = float(supersample)
     K = np.array([[s * camera["focal_px"], 0.0, s * (camera["cx_px"] + 0.5) - 0.5],
                   [0.0, s * camera["focal_px"], s * (camera["cy_px"] + 0.5) - 0.5], [0.0, 0.0, 1.0]])
-    # p_camera = R_camera_world (p_world - p_world_camera) with p_world = (x, y, 0)
-    E = np.column_stack([R_camera_world[:, 0], R_camera_world[:, 1], -R_camera_world @ p_world_camera])
+    # p_camera = R_camera_world (R_world_sheet (x, y, 0) + p_world_sheet - p_world_camera)
+    R_cs = R_camera_world @ R_ws
+    E = np.column_stack([R_cs[:, 0], R_cs[:, 1], R_camera_world @ (p_ws - p_world_camera)])
     sheet_to_plane = np.array([[m_per_px, 0.0, 0.5 * m_per_px], [0.0, m_per_px, 0.5 * m_per_px], [0.0, 0.0, 1.0]])
     return K @ E @ sheet_to_plane
 
 
 def render_sheet(sheet: np.ndarray, m_per_px: float, pose, camera: dict[str, float], size_px: tuple[int, int], *,
-                 supersample: int = 3, blur_sigma_px: float = 0.5, paper: float = 255.0) -> np.ndarray:
-    """The image (H, W) float64 of the printed ``sheet`` (Hs, Ws) grey, lying in the world plane z = 0 (module
-    docstring), seen by a pinhole camera at ``pose``; ``size_px`` (width, height); the surround is ``paper``."""
+                 R_world_sheet=None, p_world_sheet=None, supersample: int = 3, blur_sigma_px: float = 0.5,
+                 paper: float = 255.0) -> np.ndarray:
+    """The image (H, W) float64 of the printed ``sheet`` (Hs, Ws) grey, placed in the world by
+    ``R_world_sheet``, ``p_world_sheet`` (:func:`homography_sheet_to_image`; its printed side faces its -z),
+    seen by a pinhole camera at ``pose``; ``size_px`` (width, height); the surround is ``paper``."""
     import cv2
 
     w, h = (int(v) for v in size_px)
-    H = homography_sheet_to_image(m_per_px, pose, camera, supersample)
+    H = homography_sheet_to_image(m_per_px, pose, camera, supersample, R_world_sheet, p_world_sheet)
     fine = cv2.warpPerspective(np.asarray(sheet, np.float32), H, (w * supersample, h * supersample),
                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=float(paper))
     if blur_sigma_px > 0:
         fine = cv2.GaussianBlur(fine, (0, 0), blur_sigma_px * supersample)
     return cv2.resize(fine, (w, h), interpolation=cv2.INTER_AREA).astype(float)
+
+
+def board_sheet(board: Board, dictionary: str = "DICT_4X4_50", px_per_square: int = 60) -> tuple[np.ndarray, float]:
+    """The printed ChArUco ``board`` (Hs, Ws) uint8 without margin, and its m per sheet pixel."""
+    from theograph.targets.coded import charuco_board
+
+    cols, rows = board.squares
+    sheet = charuco_board(board.squares, board.square_m, board.marker_m, dictionary).generateImage(
+        (cols * px_per_square, rows * px_per_square), marginSize=0)
+    return sheet, board.square_m / px_per_square
 
 
 def charuco_scene(seed: int = 0, n_images: int = 5, *, board: Board = BOARD, dictionary: str = "DICT_4X4_50",
@@ -80,7 +97,7 @@ def charuco_scene(seed: int = 0, n_images: int = 5, *, board: Board = BOARD, dic
     from its normal at azimuths spread around it and rolled at random; every board corner is in view."""
     from theograph.model.free_camera import project_free
     from theograph.model.parameters import camera_parameters
-    from theograph.targets.coded import board_points, charuco_board
+    from theograph.targets.coded import board_points
     from theograph.targets.render import add_noise
     from theograph.units import rad_from_deg
 
@@ -88,9 +105,7 @@ def charuco_scene(seed: int = 0, n_images: int = 5, *, board: Board = BOARD, dic
         raise InputError(f"a bundle needs at least 2 images, got n_images = {n_images!r}")
     rng = np.random.default_rng(seed)
     cols, rows = board.squares
-    sheet = charuco_board(board.squares, board.square_m, board.marker_m, dictionary).generateImage(
-        (cols * px_per_square, rows * px_per_square), marginSize=0)
-    m_per_px = board.square_m / px_per_square
+    sheet, m_per_px = board_sheet(board, dictionary, px_per_square)
     w, h = size_px
     camera = {"focal_px": float(focal_px), "cx_px": (w - 1) / 2.0, "cy_px": (h - 1) / 2.0}
     cam = camera_parameters(dict(camera), "pinhole")
@@ -118,11 +133,13 @@ def charuco_scene(seed: int = 0, n_images: int = 5, *, board: Board = BOARD, dic
 
 
 def write_coded_project(scene: CodedScene, out_dir, *, control: tuple[str, ...] = (), control_sigma_m: float = 1e-4,
-                        sigma_px: float = 0.2, free: tuple[str, ...] = (), name: str = "coded_targets") -> Path:
+                        sigma_px: float = 0.2, free: tuple[str, ...] = (), focal_start_px: float | None = None,
+                        name: str = "coded_targets") -> Path:
     """Write ``scene`` as a project into ``out_dir``: the images (``images/IMGk.png``), ``coded_images.csv``
     (a ``coded-image`` entry with the board), ``control.csv`` (the board corners ``control`` at their board
     coordinates with ``control_sigma_m``: they give the network its datum and scale), ``project.toml`` (camera
-    K1, pinhole, ``free`` its estimated intrinsics) and ``truth.json``.  Returns the project file."""
+    K1, pinhole, ``free`` its estimated intrinsics, starting at the truth or at ``focal_start_px``) and
+    ``truth.json``.  Returns the project file."""
     import json
 
     import cv2
@@ -153,7 +170,7 @@ def write_coded_project(scene: CodedScene, out_dir, *, control: tuple[str, ...] 
     w.set("distortion", "pinhole")
     w.set("width_px", scene.size_px[0])
     w.set("height_px", scene.size_px[1])
-    for k, v in scene.camera.items():
+    for k, v in {**scene.camera, **({} if focal_start_px is None else {"focal_px": float(focal_start_px)})}.items():
         w.set(k, v)
     w.set("free", list(free))
     w.table("control")

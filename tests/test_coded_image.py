@@ -1,0 +1,194 @@
+"""The coded-image kind and ``theograph detect-targets``: image files of coded targets reach a project file.
+
+Rendered ChArUco images (theograph.simulate.coded_images) are detected by reading the entry, give the rows
+the library's detection gives, fail with file, line and field on a bad image or option, and solve to the
+truth; the command writes the same measurements as a free-image file and a project that calibrates.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from theograph import kinds
+from theograph.cli import main
+from theograph.errors import FileFormatError, InputError
+from theograph.project import load_project
+from theograph.project.run import solve_project
+from theograph.project.truth import truth_errors
+from theograph.simulate.coded_images import charuco_scene, write_coded_project
+from theograph.targets.coded import Board, detector, free_image_observations, read_image
+
+CONTROL = ("C0", "C5", "C18", "C23")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return charuco_scene(3, n_images=4)
+
+
+@pytest.fixture
+def project(scene, tmp_path):
+    return write_coded_project(scene, tmp_path / "coded", control=CONTROL, sigma_px=0.1)
+
+
+def test_reading_the_entry_detects_the_rows_the_library_detects(scene, project):
+    obs = load_project(project).observations[0]
+    assert obs.kind == "coded-image" and kinds.kind_of(obs).free_images(obs) is obs
+    find = detector(scene.dictionary, None, scene.board)
+    folder = project.parent / "images"
+    expected = free_image_observations({n: find(read_image(folder / f"{n}.png")) for n in scene.images}, "K1", 0.1)
+    assert obs.image == expected.image and obs.point == expected.point and obs.camera == expected.camera
+    np.testing.assert_array_equal(obs.uv_px, expected.uv_px)
+    np.testing.assert_array_equal(obs.sigma_px, expected.sigma_px)
+    assert len(obs) == 4 * 24 and obs.prefix == "C" and obs.board == scene.board
+    # each row is on its image's line of the CSV file (the header is line 2, after the comment)
+    assert obs.lines[0] == 3 and obs.lines[-1] == 6
+
+
+def test_markers_without_a_board_are_named_by_marker_id(scene, project):
+    text = project.read_text()
+    project.write_text(text[:text.index("board = ")] + 'prefix = "A"\n')
+    obs = load_project(project).observations[0]
+    assert obs.board is None and len(obs) == 4 * 17 * 4  # 17 markers on the board, four corners each
+    assert all(p.startswith("A") and p.rsplit(".", 1)[1] in "0123" for p in obs.point)
+
+
+def test_a_long_list_of_images_shows_a_bar(project):
+    lines = []
+    load_project(project, progress=lines.append)
+    assert any("images of coded_images searched for coded targets" in ln and "4/4" in ln for ln in lines), lines
+
+
+def test_write_and_read_again_names_the_same_files(project, tmp_path):
+    obs = load_project(project).observations[0]
+    path = kinds.get("coded-image").write(obs, tmp_path / "elsewhere" / "again.csv")
+    again = kinds.read_file("coded-image", path, dictionary=obs.dictionary, board=obs.board)
+    assert again.files == obs.files and again.point == obs.point
+    np.testing.assert_array_equal(again.uv_px, obs.uv_px)
+
+
+def _csv_row(project, r: int, row: str) -> None:
+    csv = project.parent / "coded_images.csv"
+    lines = csv.read_text().splitlines()
+    lines[2 + r] = row
+    csv.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("row, words", [
+    ("IMG2,K1,images/missing.png", r"'images/missing.png'.*file not found"),
+    ("IMG2,K1,coded_images.csv", "OpenCV cannot read it as an image"),
+    ("IMG2,K1,images/blank.png", r"no ChArUco corner of DICT_4X4_50 found in 'images/blank.png'"),
+])
+def test_a_bad_image_names_the_csv_file_line_and_field(project, row, words):
+    import cv2
+
+    cv2.imwrite(str(project.parent / "images" / "blank.png"), np.full((480, 640), 255, np.uint8))
+    _csv_row(project, 1, row)
+    with pytest.raises(FileFormatError, match=words) as err:
+        load_project(project)
+    assert err.value.path.endswith("coded_images.csv") and err.value.line == 4 and err.value.field == "file"
+
+
+@pytest.mark.parametrize("entry, key, words", [
+    ('dictionary = "DICT_9X9"', "dictionary", "unknown ArUco dictionary 'DICT_9X9'"),
+    ("board = {squares = [7, 5], square_mm = 40.0, marker_mm = 45.0}", "board.marker_mm", "smaller than its square"),
+    ("board = {squares = [7], square_mm = 40.0, marker_mm = 30.0}", "board.squares", r"got \[7\]"),
+    ("board = {squares = [7, 5], square = 40.0, marker_mm = 30.0}", "board.square", "unknown key 'square'"),
+])
+def test_a_bad_option_names_the_project_file_line_and_key(project, entry, key, words):
+    text = project.read_text()
+    start = text.index("dictionary = ") if key == "dictionary" else text.index("board = ")
+    end = text.index("\n", start)
+    project.write_text(text[:start] + entry + text[end:])
+    with pytest.raises(FileFormatError, match=words) as err:
+        load_project(project)
+    assert err.value.path.endswith("project.toml") and err.value.field == f"observations[0].{key}"
+    assert err.value.line is not None
+
+
+def test_the_command_line_reports_a_bad_image_without_a_traceback(project, capsys):
+    _csv_row(project, 0, "IMG1,K1,images/missing.png")
+    assert main(["calibrate", str(project), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "coded_images.csv" in err and "line 3" in err and "missing.png" in err and "Traceback" not in err
+    assert not (project.parent / "results").exists()
+
+
+def test_a_project_with_coded_images_solves_to_the_truth(project):
+    solved = solve_project(load_project(project))
+    assert solved.result.converged
+    truth = json.loads((project.parent / "truth.json").read_text())
+    errors = truth_errors(solved.data, truth)
+    labels = {e.label.split(".")[0] for e in errors}
+    assert set(truth["poses"]) <= labels and len(errors) >= 4 * 6 + 20 * 3
+    assert max(e.ratio for e in errors) < 4.0, max(errors, key=lambda e: e.ratio)
+
+
+def test_detect_targets_writes_a_free_image_file_and_a_project_that_calibrates(scene, project, tmp_path, capsys):
+    images = sorted((project.parent / "images").glob("IMG*.png"))
+    out, control, toml = tmp_path / "free.csv", tmp_path / "board.csv", tmp_path / "p.toml"
+    argv = ["detect-targets", *map(str, images), "--camera", "K1", "--board", "7x5", "--square-mm", "40",
+            "--marker-mm", "30", "--out", str(out), "--control", str(control), "-q"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert all(f"IMG{k}    24 ChArUco corners" in printed for k in range(1, 5)), printed
+    obs = kinds.read_file("free-image", out)
+    coded = load_project(project).observations[0]
+    assert obs.point == coded.point and obs.image == coded.image
+    np.testing.assert_allclose(obs.uv_px, coded.uv_px, rtol=1e-12)
+    # the printed lines are the entries of a project file beside the CSV file
+    shown = printed[printed.index("[control]"):].splitlines()
+    toml.write_text('schema = "theograph.project/1"\n[cameras.K1]\ndistortion = "pinhole"\nfocal_px = 700.0\n'
+                    'cx_px = 319.5\ncy_px = 239.5\nfree = []\n\n' + "\n".join(ln.strip() for ln in shown) + "\n")
+    assert main(["calibrate", str(toml), "-q"]) == 0
+    # or the command writes the project itself
+    assert main([*argv, "--project", str(tmp_path / "sub" / "q.toml"), "--focal-px", "700"]) == 0
+    assert f"next: theograph calibrate {tmp_path / 'sub' / 'q.toml'}" in capsys.readouterr().out
+    assert main(["calibrate", str(tmp_path / "sub" / "q.toml"), "-q"]) == 0
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--board", "7x5"], "positive --square-mm and --marker-mm"),
+    (["--dictionary", "DICT_9X9"], "unknown ArUco dictionary 'DICT_9X9'"),
+    (["--focal-px", "700"], "--project and a positive --focal-px come together"),
+    (["--control", "c.csv"], "give --board too"),
+])
+def test_detect_targets_mistakes_exit_2_and_write_nothing(project, tmp_path, capsys, extra, words):
+    out = tmp_path / "free.csv"
+    image = project.parent / "images" / "IMG1.png"
+    assert main(["detect-targets", str(image), "--camera", "K1", "--out", str(out), "-q", *extra]) == 2
+    assert words in capsys.readouterr().err and not out.exists()
+
+
+def test_detect_targets_on_a_missing_or_empty_image(project, tmp_path, capsys):
+    out = tmp_path / "free.csv"
+    assert main(["detect-targets", str(tmp_path / "none.png"), "--camera", "K1", "--out", str(out), "-q"]) == 2
+    assert "none.png" in capsys.readouterr().err and not out.exists()
+    blank = tmp_path / "blank.png"
+    shutil.copy(project.parent / "images" / "IMG1.png", tmp_path / "IMG1.png")
+    import cv2
+
+    cv2.imwrite(str(blank), np.full((40, 40), 255, np.uint8))
+    assert main(["detect-targets", str(blank), "--camera", "K1", "--out", str(out), "--json"]) == 2
+    assert "no coded target" in capsys.readouterr().err and not out.exists()
+    assert main(["detect-targets", str(blank), str(tmp_path / "IMG1.png"), "--camera", "K1", "--out", str(out),
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["points_per_image"] == {"blank": 0, "IMG1": 68} and summary["rows"] == 68 and out.exists()
+
+
+def test_a_board_from_code_or_from_its_table():
+    from theograph.kinds.coded_image import board_from_table
+
+    def fail(message, key):
+        return InputError(f"{key}: {message}")
+
+    b = Board((7, 5), 0.04, 0.03)
+    assert board_from_table(b, fail) is b
+    assert board_from_table({"squares": [7, 5], "square_m": 0.04, "marker_cm": 3.0}, fail) == b
+    with pytest.raises(InputError, match="marker_mm: expected one marker_<length>"):
+        board_from_table({"squares": [7, 5], "square_m": 0.04}, fail)
