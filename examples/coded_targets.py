@@ -25,6 +25,7 @@ from theograph.project import load_project
 from theograph.project.run import solve_project
 from theograph.project.truth import truth_errors
 from theograph.simulate.coded_images import charuco_scene, write_coded_project
+from theograph.units import mm_from_m
 
 CONTROL = ("C0", "C5", "C18", "C23")  # the four outer corners of the 6 x 4 inner-corner grid
 
@@ -42,7 +43,7 @@ def calibrate(out: Path, seed: int = 0, n_images: int = 5) -> dict:
     return {"converged": solved.result.converged, "sigma0": float(solved.result.sigma0),
             "rows": int(sum(len(o) for o in solved.project.observations)),
             "max_normalised_error": max(e.ratio for e in errors),
-            "point_error_mm": 1e3 * float(np.sqrt(np.mean([e.error**2 for e in points]))),
+            "point_error_mm": float(mm_from_m(np.sqrt(np.mean([e.error**2 for e in points])))),
             "focal_error_px": next(e.error for e in errors if e.label == "K1.focal_px"),
             "focal_sigma_px": next(e.sigma for e in errors if e.label == "K1.focal_px"),
             "errors": errors}
