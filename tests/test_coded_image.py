@@ -192,3 +192,74 @@ def test_a_board_from_code_or_from_its_table():
     assert board_from_table({"squares": [7, 5], "square_m": 0.04, "marker_cm": 3.0}, fail) == b
     with pytest.raises(InputError, match="marker_mm: expected one marker_<length>"):
         board_from_table({"squares": [7, 5], "square_m": 0.04}, fail)
+
+
+def test_theodolite_camera_images_of_a_board_are_image_rows_that_resect_the_station(tmp_path):
+    """Images named with station and readings a, e: image-kind rows, whose solve puts the station (position
+    and orientation) within 4 sigma of the truth."""
+    import cv2
+
+    from theograph.model import camera_parameters, mount_parameters, station_parameters
+    from theograph.model.free_camera import pose_vector
+    from theograph.model.instrument import camera_pose, readings_for_pixel
+    from theograph.simulate.coded_images import board_sheet, render_sheet
+    from theograph.targets.coded import board_points
+    from theograph.units import deg_from_rad
+
+    board = Board((7, 5), 0.1, 0.075)
+    sheet, m_per_px = board_sheet(board, px_per_square=40)
+    # the board stands 2.5 m north of the station, its printed side (its -z) facing south
+    R_world_board = np.column_stack([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    centre = np.array([0.0, 2.5, 1.5])
+    p_world_board = centre - R_world_board @ np.array([0.35, 0.25, 0.0])
+    truth = {"x": 0.02, "y": -0.01, "z": 1.48, "orientation": 0.05}
+    st = station_parameters(truth).values[None]
+    mt = mount_parameters().values[None]
+    cam = {"focal_px": 700.0, "cx_px": 319.5, "cy_px": 239.5}
+    a0, e0 = readings_for_pixel(st, mt, camera_parameters(dict(cam), "pinhole").values[None], centre[None],
+                                np.array([[319.5, 239.5]]), "pinhole")
+    rows = []
+    for k, (da, de) in enumerate([(0.0, 0.0), (0.12, 0.05), (-0.12, -0.05), (0.1, -0.08), (-0.1, 0.08)]):
+        a, e = a0 + da, e0 + de
+        R_world_camera, p_world_camera = camera_pose(st, mt, a, e)
+        img = render_sheet(sheet, m_per_px, pose_vector(R_world_camera[0], p_world_camera[0]), cam, (640, 480),
+                           R_world_sheet=R_world_board, p_world_sheet=p_world_board)
+        cv2.imwrite(str(tmp_path / f"T{k + 1}.png"), np.clip(np.round(img), 0, 255).astype(np.uint8))
+        rows.append(f"T{k + 1},K1,T{k + 1}.png,S1,{float(deg_from_rad(a[0]))!r},{float(deg_from_rad(e[0]))!r}")
+    (tmp_path / "coded.csv").write_text("image,camera,file,station,a_deg,e_deg\n" + "\n".join(rows) + "\n")
+    corners = board_points(board)
+    (tmp_path / "control.csv").write_text("point,x_m,y_m,z_m\n" + "".join(
+        f"{n},{','.join(repr(float(v)) for v in R_world_board @ x + p_world_board)}\n" for n, x in corners.items()))
+    (tmp_path / "project.toml").write_text(
+        'schema = "theograph.project/1"\n[cameras.K1]\ndistortion = "pinhole"\nwidth_px = 640\nheight_px = 480\n'
+        'focal_px = 700.0\ncx_px = 319.5\ncy_px = 239.5\nfree = []\n\n[stations.S1]\ncamera = "K1"\nx_m = 0.0\n'
+        'y_m = 0.0\nz_m = 1.5\norientation_deg = 2.0\nfree = ["x", "y", "z", "orientation"]\n'
+        'fixed = ["mount_pitch", "mount_yaw", "mount_roll"]\n\n[control]\nfile = "control.csv"\n\n'
+        '[[observations]]\ntype = "coded-image"\nfile = "coded.csv"\nsigma_px = 0.1\n'
+        'board = {squares = [7, 5], square_m = 0.1, marker_m = 0.075}\n')
+    project = load_project(tmp_path / "project.toml")
+    obs = project.observations[0]
+    assert obs.kind == "coded-image" and obs.station == ["S1"] * len(obs) and len(obs) == 5 * 24
+    assert obs.camera == ["K1"] * len(obs) and obs.face == ["left"] * len(obs)
+    solved = solve_project(project)
+    assert solved.result.converged and {f.kind for f in solved.built.problem.families if f.kind} == {"coded-image"}
+    errors = truth_errors(solved.data, {"stations": {"S1": {"camera": "K1", "parameters": truth}}})
+    assert {e.label for e in errors} >= {"S1.x", "S1.y", "S1.z", "S1.orientation"}
+    assert max(e.ratio for e in errors) < 4.0, errors
+    again = kinds.read_file("coded-image", kinds.get("coded-image").write(obs, tmp_path / "w" / "again.csv"),
+                            board=obs.board)
+    assert again.station == obs.station and again.point == obs.point
+    np.testing.assert_allclose(again.a_rad, obs.a_rad, rtol=1e-12)
+
+
+@pytest.mark.parametrize("header, cells, column, words", [
+    ("image,camera,file,station,a_deg", ",S1,10.0", "e_deg", "needs station and readings a, e: add a column 'e_deg'"),
+    ("image,camera,file,face", ",left", "face", "a face belongs to a station's image"),
+])
+def test_a_station_image_without_its_readings_names_the_column(project, header, cells, column, words):
+    csv = project.parent / "coded_images.csv"
+    body = [ln for ln in csv.read_text().splitlines()[2:] if ln]
+    csv.write_text("\n".join([header] + [ln + cells for ln in body]) + "\n")
+    with pytest.raises(FileFormatError, match=words) as err:
+        load_project(project)
+    assert err.value.field == column and err.value.line == 1

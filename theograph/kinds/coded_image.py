@@ -1,9 +1,11 @@
-"""Kind ``coded-image``: image files of a free camera, measured by detecting their coded targets.
+"""Kind ``coded-image``: image files, measured by detecting their coded targets.
 
 Each row names one image file; reading the entry finds the OpenCV ArUco markers (or the corners of a ChArUco
-board) in every image (:mod:`theograph.targets.coded`) and makes one free-image row per coded point found:
-the rows, their families, starting values and checks are those of the ``free-image`` kind
-(:mod:`theograph.kinds.free_image`), of which this kind is a front end.  A coded target names itself, so the
+board) in every image (:mod:`theograph.targets.coded`) and makes one row per coded point found.  Images of a
+free camera become free-image rows: their families, starting values and checks are those of the
+``free-image`` kind (:mod:`theograph.kinds.free_image`), of which this kind is a front end.  A file with
+``station`` and readings ``a``, ``e`` columns holds images of theodolite-cameras: its rows become those of the
+``image`` kind (:mod:`theograph.kinds.image`), with its families and checks.  A coded target names itself, so the
 points need no identification by hand: marker ``id``'s corners are points ``{prefix}{id}.0`` .. ``.3``, a
 ChArUco board's corners ``{prefix}{id}``.
 """
@@ -12,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -23,8 +25,10 @@ from theograph.files.csvfile import Column
 from theograph.files.entries import LENGTH_KEY_UNITS
 from theograph.files.writer import write_csv
 from theograph.kinds import _rows
-from theograph.kinds.base import Option
+from theograph.kinds.base import Option, degrees
 from theograph.kinds.free_image import FreeImageKind, FreeImageObservations
+from theograph.kinds.image import KIND as IMAGE
+from theograph.kinds.image import ImageObservations
 from theograph.progress import counting
 from theograph.units import to_internal
 
@@ -32,17 +36,31 @@ from theograph.units import to_internal
 BAR_FROM_IMAGES = 3
 
 
+@dataclass(kw_only=True)
+class CodedFiles:
+    """How the rows were measured: ``files`` image name -> the image file (absolute path); ``dictionary``,
+    ``prefix`` and ``board`` (a :class:`~theograph.targets.coded.Board` or None) as the detection used them."""
+
+    files: dict[str, str] = field(default_factory=dict)
+    dictionary: str = "DICT_4X4_50"
+    prefix: str = ""
+    board: object = None
+
+
 @dataclass
-class CodedImageObservations(FreeImageObservations):
+class CodedImageObservations(FreeImageObservations, CodedFiles):
     """The free-image rows (:class:`FreeImageObservations`) of the coded points found in the files, each row on
-    its image's line; ``files`` image name -> the image file (absolute path); ``dictionary``, ``prefix`` and
-    ``board`` (a :class:`~theograph.targets.coded.Board` or None) as the detection used them."""
+    its image's line, and how they were found (:class:`CodedFiles`)."""
 
     kind: ClassVar[str] = "coded-image"
-    files: dict[str, str]
-    dictionary: str
-    prefix: str
-    board: object
+
+
+@dataclass
+class CodedStationImageObservations(ImageObservations, CodedFiles):
+    """The image-kind rows (:class:`~theograph.kinds.image.ImageObservations`) of the coded points found in
+    the images of theodolite-cameras, and how they were found (:class:`CodedFiles`)."""
+
+    kind: ClassVar[str] = "coded-image"
 
 
 def board_from_table(value, fail) -> object:
@@ -87,6 +105,10 @@ class CodedImageKind(FreeImageKind):
         Column("camera", "text", ("camera",), True, "the camera ([cameras.NAME]) whose intrinsics the image shares"),
         Column("file", "text", ("file", "path"), True, "the image file, relative to this CSV file"),
         Column("sigma", "px", ("sigma",), doc="pixel sigma of the image's coded points (both axes)"),
+        Column("station", "text", ("station",), doc="a theodolite-camera's image: its station (with a, e)"),
+        Column("a", "angle", ("a",), doc="the station's encoder azimuth reading A of the image"),
+        Column("e", "angle", ("e",), doc="the encoder elevation reading E (face right: its supplement)"),
+        Column("face", "text", ("face",), doc="left | right (checked against E)"),
     )
     options = (
         Option("sigma_px", "px", "pixel sigma where the file has none", positive=True),
@@ -98,6 +120,10 @@ class CodedImageKind(FreeImageKind):
     )
     table_class = CodedImageObservations
 
+    @staticmethod
+    def _on_station(obs) -> bool:
+        return isinstance(obs, ImageObservations)
+
     def read(self, source):
         from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detector, read_image
 
@@ -105,6 +131,18 @@ class CodedImageKind(FreeImageKind):
         t.match(list(self.columns))
         names = t.unique_texts("image", "image")
         camera = t.texts("camera")
+        station = None
+        if t.has("station") or t.has("a") or t.has("e"):
+            for slot, example in (("station", "station"), ("a", "a_deg"), ("e", "e_deg")):
+                if not t.has(slot):
+                    raise t.error(f"the image of a theodolite-camera needs station and readings a, e: add a column "
+                                  f"{example!r}", column=example)
+            station = t.texts("station")
+            a, e = _rows.readings(t)
+            face = _rows.faces(t, e, "elevation")
+        elif t.has("face"):
+            raise t.error("a face belongs to a station's image: add columns 'station', 'a_deg', 'e_deg'",
+                          column=t.column_name("face"))
         files = t.texts("file")
         sigma = _rows.sigmas(t, "sigma", source.options["sigma_px"], "pixel sigma", "sigma_px")
         o = source.options
@@ -114,7 +152,7 @@ class CodedImageKind(FreeImageKind):
         except InputError as exc:
             raise source.entry_error(str(exc), "dictionary" if "dictionary" in str(exc) else "board") from None
         base = Path(t.path).parent
-        image, cam, point, uv, sig, lines, where = [], [], [], [], [], [], {}
+        image, cam, point, uv, sig, lines, where, row = [], [], [], [], [], [], {}, []
         progress = source.progress if len(t) > BAR_FROM_IMAGES else None
         with counting(progress, len(t), f"images of {source.name} searched for coded targets") as bar:
             for r, (name, file) in enumerate(zip(names, files)):
@@ -133,11 +171,40 @@ class CodedImageKind(FreeImageKind):
                 uv.append(found.uv_px)
                 sig += [sigma[r]] * len(found)
                 lines += [t.lines[r]] * len(found)
+                row += [r] * len(found)
                 bar.advance(detail=f"{name}: {len(found)} points")
         s = np.asarray(sig, float)
         prefix = o["prefix"] if o["prefix"] is not None else (BOARD_PREFIX if board else MARKER_PREFIX)
-        return CodedImageObservations(t.path, source.name, source.role, lines, source.robust, image, cam, point,
-                                      np.vstack(uv), np.column_stack([s, s]), where, o["dictionary"], prefix, board)
+        how = dict(files=where, dictionary=o["dictionary"], prefix=prefix, board=board)
+        if station is None:
+            return CodedImageObservations(t.path, source.name, source.role, lines, source.robust, image, cam, point,
+                                          np.vstack(uv), np.column_stack([s, s]), **how)
+        row = np.asarray(row, int)
+        return CodedStationImageObservations(t.path, source.name, source.role, lines, source.robust,
+                                             [station[r] for r in row], image, point, a[row], e[row], np.vstack(uv),
+                                             np.column_stack([s, s]), [face[r] for r in row], None, cam, **how)
+
+    # a station's images are image-kind rows: that kind's references, checks, pointings and families
+    def references(self, obs):
+        return IMAGE.references(obs) if self._on_station(obs) else super().references(obs)
+
+    def mounts(self, obs):
+        return IMAGE.mounts(obs) if self._on_station(obs) else super().mounts(obs)
+
+    def check(self, obs, project):
+        return IMAGE.check(obs, project) if self._on_station(obs) else super().check(obs, project)
+
+    def pointings(self, obs):
+        return IMAGE.pointings(obs) if self._on_station(obs) else super().pointings(obs)
+
+    def free_images(self, obs):
+        return None if self._on_station(obs) else super().free_images(obs)
+
+    def prepare(self, obs, ctx):
+        return IMAGE.prepare(obs, ctx) if self._on_station(obs) else super().prepare(obs, ctx)
+
+    def families(self, obs, ctx):
+        return IMAGE.families(obs, ctx) if self._on_station(obs) else super().families(obs, ctx)
 
     def write(self, obs, path, comment=None):
         header, rows = self.rows_for_writing(obs, Path(path).parent)
@@ -151,7 +218,12 @@ class CodedImageKind(FreeImageKind):
             first.setdefault(i, r)
         rows = [[i, obs.camera[r], os.path.relpath(obs.files[i], folder), float(obs.sigma_px[r, 0])]
                 for i, r in first.items()]
-        return ["image", "camera", "file", "sigma_px"], rows
+        if not self._on_station(obs):
+            return ["image", "camera", "file", "sigma_px"], rows
+        at = list(first.values())
+        for out, r, a, e in zip(rows, at, degrees(obs.a_rad[at]), degrees(obs.e_rad[at])):
+            out += [obs.station[r], a, e, obs.face[r]]
+        return ["image", "camera", "file", "sigma_px", "station", "a_deg", "e_deg", "face"], rows
 
 
 def _board_error(source, message: str, key: str) -> FileFormatError:
