@@ -97,9 +97,10 @@ def board_from_table(value, fail) -> object:
 
 class CodedImageKind(FreeImageKind):
     name = "coded-image"
-    title = ("image files of a camera with its own pose (no station), measured by detecting their ArUco markers or "
-             "ChArUco board corners")
-    constrains = "each image's pose, the camera's intrinsics and lens, and the coded points (as free-image)"
+    title = ("image files measured by detecting their ArUco markers or ChArUco board corners: of a camera with its "
+             "own pose, or with station and readings of a theodolite-camera")
+    constrains = ("as free-image (each image's pose, the camera, the coded points) or, with a station, as image (the "
+                  "station, mount, camera and points)")
     columns = (
         Column("image", "text", ("image", "photo"), True, "image name: its pose is a variable of this name"),
         Column("camera", "text", ("camera",), True, "the camera ([cameras.NAME]) whose intrinsics the image shares"),
