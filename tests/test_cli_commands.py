@@ -89,6 +89,18 @@ def test_calibrate_json(simulated, tmp_path, capsys):
     assert data["stations"]["TS1"]["parameters"]["x"]["sigma"] > 0
     assert {Path(t).name for t in s["tables"]} == {"estimates.csv", "points.csv", "residuals.csv"}
     assert "iteration" in cap.err  # progress on stderr
+    assert s["replaced"] == []
+
+
+def test_calibrate_again_says_what_it_replaced(simulated, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["calibrate", str(simulated / "project.toml"), "--out", str(out), "-q"]) == 0
+    assert "replaced" not in capsys.readouterr().out
+    (out / "notes.txt").write_text("mine\n")
+    assert main(["calibrate", str(simulated / "project.toml"), "--out", str(out), "-q"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith(("result:", "table:"))]
+    assert len(lines) == 4 and all(ln.endswith("(replaced the earlier one)") for ln in lines), lines
+    assert (out / "notes.txt").read_text() == "mine\n"  # what calibrate did not write is left alone
 
 
 def test_calibrate_text_shows_units_and_observability(simulated, tmp_path, capsys):

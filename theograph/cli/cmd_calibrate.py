@@ -113,13 +113,16 @@ def run(args):
 
         frame = project.frame.frame if project.frame else None
         # the result and its tables as one: all of them replace the folder's earlier ones, or none
+        before = {f.name for f in out.iterdir()} if out.is_dir() else set()
         with staged(out) as stage:
             save(solved, stage / RESULT_NAME)
             written = write_tables(solved.data, stage, frame, project.frame.crs if project.frame else None)
         path, tables = out / RESULT_NAME, [out / t.name for t in written]
+        replaced = [f for f in (path, *tables) if f.name in before]
         progress(f"wrote {path} and {len(tables)} CSV tables")
     else:
         # the last iterate is no result: beside an earlier calibration.json, never over it, and no tables
+        replaced = [out / NOT_CONVERGED_NAME] if (out / NOT_CONVERGED_NAME).exists() else []
         path = save(solved, out / NOT_CONVERGED_NAME)
         tables = []
         progress(f"wrote the last iterate to {path}")
@@ -131,6 +134,7 @@ def run(args):
     if args.json:
         s = summary(data, path)
         s["tables"] = [str(t) for t in tables]
+        s["replaced"] = [str(f) for f in replaced]
         s["doubts"] = doubts(data)
         if not converged or (s["doubts"] and args.strict):
             # what the exit code says (3), for scripts that read the summary
@@ -167,9 +171,12 @@ def run(args):
 
             say(args, format_truth(errors, str(args.truth)))
             say(args, "")
-        say(args, f"result: {path}")
+        def was(f):  # a re-run into the same folder says what it replaced
+            return " (replaced the earlier one)" if f in replaced else ""
+
+        say(args, f"result: {path}{was(path)}")
         for t in tables:
-            say(args, f"table:  {t}")
+            say(args, f"table:  {t}{was(t)}")
         if converged:  # the last iterate of a failed solve is no calibration to go on with
             say(args, f"next: theograph report {path}")
             say(args, f"      theograph view {path}")
