@@ -14,6 +14,7 @@ from theograph.model.free_camera import (
     pose_from_opk,
     pose_matrices,
     project_free,
+    rotation_vector_jacobian_opk,
 )
 from theograph.project import load_project
 from theograph.project.run import solve_project
@@ -39,6 +40,21 @@ def test_free_projection_equals_opencv_and_the_conventions_convert_both_ways():
     np.testing.assert_allclose(uv, ref, atol=1e-8)
     o, p, k, c = opk_from_pose(pose)
     np.testing.assert_allclose(pose_from_opk(o, p, k, c), pose, atol=1e-12)
+
+
+def test_rotation_vector_derivatives_by_omega_phi_kappa_equal_central_differences():
+    """The Jacobian that carries omega, phi, kappa sigmas of a given pose into its rotation vector's prior
+    (theograph.project.build), against central differences of pose_from_opk, batched: general angles, a camera
+    looking up (omega near pi: the rotation vector near zero) and one looking down (a nadir image, omega, phi
+    near 0: near a half turn, where the rotation vector is not continuous at exactly pi)."""
+    angles = np.vstack([RNG.uniform(-1.3, 1.3, (6, 3)), [[np.pi - 0.02, 0.1, -0.3], [0.05, -0.1, 0.3]]])
+    A = rotation_vector_jacobian_opk(angles[:, 0], angles[:, 1], angles[:, 2])
+    h = 1e-4  # log_so3 near a half turn loses digits: a larger step, second-order accurate
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        plus, minus = (pose_from_opk(*(angles + s * d).T, np.zeros((len(angles), 3)))[:, 3:] for s in (1, -1))
+        np.testing.assert_allclose(A[:, :, k], (plus - minus) / (2 * h), atol=1e-7)
 
 
 def test_omega_phi_kappa_zero_is_a_nadir_image_with_image_x_along_world_x():

@@ -28,10 +28,12 @@ def _register_import(subparsers) -> None:
                     "orientations (.ior), exterior orientations (.eor), photo coordinates (.phc), object\n"
                     "coordinates (.obc, optional) and scale bars (.scale, optional), and write a theograph\n"
                     "project: each camera in the 'photogrammetric' lens model, the photo coordinates as\n"
-                    "free-image pixels, new points as approximate coordinates, the other object points as\n"
-                    "control, the scale bars; a free network when no point is control.  Inactive images,\n"
-                    "points, measurements and bars are left out.  The layout is described, with what is not\n"
-                    "verified against AICON's own files, in docs/close-range.md.",
+                    "free-image pixels, the exterior orientations of the oriented images (status 2 or 3) as\n"
+                    "the free images' starting poses ([poses], poses.csv), new points as approximate\n"
+                    "coordinates, the other object points as control, the scale bars; a free network when\n"
+                    "no point is control.  Inactive images, points, measurements and bars are left out.  The\n"
+                    "layout is described, with what is not verified against AICON's own files, in\n"
+                    "docs/close-range.md.",
         epilog="exit codes: 0 written, 2 a missing or invalid file (the message names file, line and field)\n"
                "example:\n  theograph import-aicon aicon/ --out project/ && theograph calibrate project/project.toml")
     _paths(p, "folder", "folder holding the flat files", "project folder to write (project.toml and CSV files)",
@@ -52,13 +54,16 @@ def run_import(args):
     free = DEFAULT_FREE if args.free is None else tuple(s.strip() for s in args.free.split(",") if s.strip())
     name = args.name or args.folder.resolve().name
     project = write_project(ff, args.out, name, free)
+    images = {p.image for p in ff.photos}
     summary = {"project": str(project), "cameras": len({ff.images[p.image].camera for p in ff.photos}),
-               "images": len({p.image for p in ff.photos}), "measurements": len(ff.photos),
+               "images": len(images), "oriented": sum(ff.images[i].oriented for i in images),
+               "measurements": len(ff.photos),
                "points": len({p.point for p in ff.photos}), "scale_bars": len(ff.bars)}
     if args.json:
         emit_json({"ok": True, **summary})
     else:
-        say(args, f"wrote {project}: {summary['cameras']} camera(s), {summary['images']} image(s), "
+        say(args, f"wrote {project}: {summary['cameras']} camera(s), {summary['images']} image(s) "
+                  f"({summary['oriented']} with their exterior orientation as the starting pose), "
                   f"{summary['measurements']} measurements of {summary['points']} points, "
                   f"{summary['scale_bars']} scale bar(s)")
         say(args, f"next: theograph calibrate {project}")
@@ -72,8 +77,9 @@ def _register_export(subparsers) -> None:
         description="Write the free-image measurements and scale bars of a project as AICON-style flat files\n"
                     "NAME.ior, NAME.eor, NAME.obc, NAME.phc, NAME.scale.  From a result file: its project's\n"
                     "observations with the estimated cameras, image poses, points (with sigmas) and the\n"
-                    "residuals; from a project file: its starting values (images 'not oriented', object\n"
-                    "points only where the project gives coordinates).  Observations of other kinds have no\n"
+                    "residuals; from a project file: its starting values (images 'pre-oriented' where its\n"
+                    "[poses] gives them, else 'not oriented'; object points only where the project gives\n"
+                    "coordinates).  Observations of other kinds have no\n"
                     "place in these files and are listed as left out.  Cameras must use the 'photogrammetric'\n"
                     "or 'brown' lens model; the flat files state them in mm, so each needs its pixel size.",
         epilog="exit codes: 0 written, 2 an invalid input or a camera the files cannot state\n"

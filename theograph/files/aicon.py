@@ -421,6 +421,15 @@ def write_project(ff: FlatFiles, out_dir, name: str, free=DEFAULT_FREE) -> Path:
         if not control:
             w.table("datum")
             w.set("type", "free")
+        # the exterior orientations as the free images' starting poses: AICON's omega, phi, kappa are the
+        # project's (R = rot_x(omega) rot_y(phi) rot_z(kappa), photo frame x right, y up, z back)
+        oriented = [ff.images[i] for i in dict.fromkeys(p.image for p in ff.photos) if ff.images[i].oriented]
+        if oriented:
+            w.table("poses")
+            w.set("file", "poses.csv")
+            write_csv(stage / "poses.csv", ["image", "x_mm", "y_mm", "z_mm", "omega_rad", "phi_rad", "kappa_rad"],
+                      [[f"I{img.number}", *map(float, img.p_mm), *map(float, img.opk_rad)] for img in oriented],
+                      "Exterior orientations of the oriented images (starting values)")
         rows = []
         for p in ff.photos:
             img = ff.images[p.image]
@@ -458,7 +467,8 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
                       name: str | None = None) -> tuple[list[Path], list[str]]:
     """Write the free images of ``project`` (and their scale bars) as flat files ``NAME.ior`` ... into ``out_dir``
     (staged: all or nothing); values from ``result`` (a result-file dictionary) where given, else the project's
-    starting values (images then 'not oriented', points only where the project states coordinates).
+    starting values (images 'pre-oriented' where ``[poses]`` gives them, else 'not oriented'; points only where
+    the project states coordinates).
 
     ``pixel_mm``: camera name -> pixel width in mm (``"*"`` for every camera).  Returns (files, notes: what the
     files cannot hold and were left out)."""
@@ -514,12 +524,17 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
                                 str(spec.height_px), widths=[24, 24, 8, 8])]
     image_camera = {i: c for o in free for i, c in zip(o.image, o.camera)}
     res_poses = (result or {}).get("poses", {})
+    given = project.poses.index() if project.poses is not None and result is None else {}
     eor = []
     for i in images:
         if i in res_poses:
             pose = np.array([res_poses[i]["parameters"][n]["value"] for n in POSE_NAMES])
             om, ph, ka, p = opk_from_pose(pose)
             vals, status = [*(mm_from_m(np.asarray(p))), float(om), float(ph), float(ka)], "3"
+        elif i in given:  # the project's [poses] row, as written: pre-oriented
+            r = given[i]
+            pose = project.poses.pose[r]
+            vals, status = [*mm_from_m(pose[:3]), *map(float, project.poses.opk_rad[r])], "2"
         else:
             vals, status = [0.0] * 6, "1"
         eor.append(_row(img_number[i], cam_number[image_camera[i]], *map(_number_text, vals), "0", "1", status,

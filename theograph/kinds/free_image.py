@@ -4,7 +4,9 @@ A hand-held or tripod camera is on no station: each image has its own pose (a va
 image, :data:`~theograph.model.free_camera.POSE_PARAMETERS`), and all images of one camera share its
 intrinsics and lens model (the project's ``[cameras.NAME]``, the same camera variables theodolite-cameras
 use).  Free images and theodolite-camera images of the same points go into one graph.  The poses start
-from the images alone (:mod:`theograph.starting.bundle`): no approximate coordinates are needed.
+from the images alone (:mod:`theograph.starting.bundle`): no approximate coordinates are needed; a project's
+``[poses]`` may give some or all of them (starting values, held, or under a prior), the others then start
+outward from those.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ class FreeImageKind(ObservationKind):
     title = "pixel positions (u right, v down) of points in images of a camera with its own pose (no station)"
     constrains = "each image's pose (position and rotation), the camera's intrinsics and lens, and the points"
     columns = (
-        Column("image", "text", ("image", "photo"), True, "image name: its pose is a variable of this name"),
+        Column("image", "text", ("image", "photo"), True, "image name: its pose is a variable of this name, started from the images or given in [poses]"),
         Column("camera", "text", ("camera",), True, "the camera ([cameras.NAME]) whose intrinsics the image shares"),
         Column("point", "text", ("point", "target"), True, "the point imaged (a coded target's ID)"),
         Column("u", "px", ("u",), True, "pixel column (OpenCV: 0 is the centre of the left pixel)"),

@@ -87,6 +87,21 @@ def pose_from_opk(omega, phi, kappa, p_world_camera) -> np.ndarray:
     return pose_vector(R_world_photo @ R_PHOTO_CAMERA, p_world_camera)
 
 
+def rotation_vector_jacobian_opk(omega, phi, kappa) -> np.ndarray:
+    """Derivatives (..., 3, 3) of a pose's rotation vector (rx, ry, rz) w.r.t. ``(omega, phi, kappa)`` (...) rad
+    (columns), at those angles: the covariance of the rotation vector is ``A diag(sigma_opk^2) A^T``.
+
+    A change of omega turns the camera about the world x axis, of phi about ``rot_x(omega)`` y, of kappa about
+    ``rot_x(omega) rot_y(phi)`` z; a world-frame turn ``d theta`` is ``Jl(w) dw`` of the rotation vector ``w``
+    (``exp(w + dw) ~ exp(Jl(w) dw) exp(w)``, ``Jl(w) = Jr(w)^T``)."""
+    omega, phi, kappa = np.broadcast_arrays(*(np.asarray(a, float) for a in (omega, phi, kappa)))
+    Rx = rot_x(omega)
+    axes = np.stack([np.broadcast_to(np.eye(3)[0], omega.shape + (3,)), Rx[..., :, 1],
+                     (Rx @ rot_y(phi))[..., :, 2]], axis=-1)  # world-frame turn per unit angle, as columns
+    w = pose_from_opk(omega, phi, kappa, np.zeros(omega.shape + (3,)))[..., _ROT]
+    return np.linalg.solve(np.swapaxes(right_jacobian_so3(w), -1, -2), axes)
+
+
 def opk_from_pose(pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(omega, phi, kappa)`` (...) rad and ``p_world_camera`` (..., 3) m of pose vectors (..., 6); phi in
     [-pi/2, pi/2] (at phi = +-pi/2 omega and kappa are one rotation: kappa is returned 0)."""

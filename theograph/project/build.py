@@ -50,7 +50,7 @@ class Built:
     warnings: list[str] = field(default_factory=list)  # what the build found suspicious (a misnamed point)
     notes: list[str] = field(default_factory=list)  # what the user should know (control observed by nothing)
     poses: list[str] = field(default_factory=list)  # the free images' pose variables
-    start_notes: list[str] = field(default_factory=list)  # how the free images' starting values were found
+    start_notes: list = field(default_factory=list)  # StartNote: where the free images' poses started
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -178,7 +178,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
     ctx = kinds.BuildContext(prob, project, role, {"poses": bundle.poses} if bundle else {})
     if bundle is not None:
         built.poses = list(bundle.poses)
-        built.start_notes = list(bundle.notes)
+        _add_poses(project, built, bundle, observations)
     for o in observations:
         kinds.kind_of(o).prepare(o, ctx)
     for o in observations:
@@ -258,8 +258,9 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     cams = [c for f in free for c in f.camera]
     vec = {c: problem.value(c) for c in dict.fromkeys(cams)}
     k = min(v.size for v in vec.values())
+    given = _given_poses(project, image)
     start = bundle_start(image, [p for f in free for p in f.point], np.vstack([f.uv_px for f in free]),
-                         np.stack([vec[c][:k] for c in cams]))
+                         np.stack([vec[c][:k] for c in cams]), given=given)
     if start.unplaced:
         raise ObservabilityError(f"{len(start.unplaced)} free image(s) see fewer than 6 points that other images "
                                  f"place ({', '.join(start.unplaced[:6])}): they cannot be oriented")
@@ -287,7 +288,70 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
         known.update({n: np.asarray(x, float) for n, x in zip(project.approximate.names, project.approximate.xyz_m)
                       if n not in known and n in tied})
     bars = [r for o in observations for r in kinds.kind_of(o).ranges(o)]
-    return to_world(start, known, bars)
+    return to_world(start, known, bars, given)
+
+
+def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
+    """image -> pose vector (6,) of the ``[poses]`` rows of the free images ``images``."""
+    if project.poses is None:
+        return {}
+    at = set(images)
+    return {n: project.poses.pose[r] for r, n in enumerate(project.poses.images) if n in at}
+
+
+def _add_poses(project: Project, built: Built, bundle, observations) -> None:
+    """The free images' pose variables (in the order of the observations, as the kinds would add them) at the
+    bundle's starting values, held or under a prior where ``[poses]`` says so, and the notes on where each
+    pose started."""
+    from theograph.factors.priors import JointParameterPrior
+    from theograph.model.free_camera import POSE_NAMES, pose_parameters, rotation_vector_jacobian_opk
+    from theograph.project.starting import StartNote
+
+    prob = built.problem
+    images = [i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None for i in f.image]
+    images = [i for i in dict.fromkeys(images) if i in bundle.poses and i not in prob.by_name]
+    given = project.poses
+    row = given.index() if given is not None else {}
+    held, priors = [], []
+    for i in images:
+        ps = pose_parameters(dict(zip(POSE_NAMES, bundle.poses[i])))
+        r = row.get(i) if i in bundle.given else None
+        if r is not None and given.state[r] == "fixed":
+            ps.fix(*POSE_NAMES)
+            held.append(i)
+        prob.add_pose(i, ps)
+        if r is not None and given.state[r] == "prior":
+            sig = given.sigma[r]
+            names, cov = [], []
+            if np.isfinite(sig[0]):
+                names += ["x", "y", "z"]
+                cov.append(np.diag(sig[:3] ** 2))
+            if np.isfinite(sig[3]):
+                A = rotation_vector_jacobian_opk(*given.opk_rad[r])  # omega, phi, kappa -> rotation vector
+                names += ["rx", "ry", "rz"]
+                cov.append(A @ np.diag(sig[3:] ** 2) @ A.T)
+            k = len(names)
+            full = np.zeros((k, k))
+            for b, c in enumerate(cov):
+                full[3 * b:3 * b + 3, 3 * b:3 * b + 3] = c
+            family = prob.add_family(JointParameterPrior(
+                [(i, n) for n in names], given.pose[r][[POSE_NAMES.index(n) for n in names]], full,
+                name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
+            built.families.append(family.name)
+            priors.append(i)
+    parameters = ("x", "y", "z", "omega", "phi", "kappa")
+    from_file = [i for i in images if i in bundle.given]
+    computed = [i for i in images if i not in bundle.given]
+    if from_file:
+        how = [f"given in {basename(given.path)}"]
+        if held:
+            how.append(f"held: {', '.join(held)}")
+        if priors:
+            how.append(f"under a prior: {', '.join(priors)}")
+        built.start_notes.append(StartNote(", ".join(from_file), parameters, "; ".join(how), given=True))
+    if computed:
+        built.start_notes.append(StartNote(", ".join(computed), parameters,
+                                           "from the images: " + "; ".join(bundle.notes)))
 
 
 def initial_points(project: Project, problem: Problem, observations, names, located=None,

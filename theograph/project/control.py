@@ -1,5 +1,6 @@
-"""The ``[control]`` and ``[points]`` tables of a project: surveyed points that define the frame (fixed, or
-under their surveyed covariance) and approximate coordinates of unknown points (starting values only)."""
+"""The ``[control]``, ``[points]`` and ``[poses]`` tables of a project: surveyed points that define the frame
+(fixed, or under their surveyed covariance), approximate coordinates of unknown points (starting values only),
+and exterior orientations of free images (starting values, held, or under a prior)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,86 @@ class ControlPoints:
 
     def index(self) -> dict[str, int]:
         return {n: i for i, n in enumerate(self.names)}
+
+
+POSE_STATES = ("free", "fixed", "prior")
+
+
+@dataclass
+class GivenPoses:
+    """Exterior orientations of free images (``[poses]``), local frame: ``pose`` (P, 6) pose vectors
+    (:data:`~theograph.model.free_camera.POSE_PARAMETERS`), ``opk_rad`` (P, 3) omega, phi, kappa as written;
+    ``state`` (P,) 'free' (a starting value), 'fixed' (held) or 'prior'; ``sigma`` (P, 6) the prior's sigmas of
+    x, y, z (m) and omega, phi, kappa (rad), NaN where none (a group of three without sigmas is free)."""
+
+    path: str
+    images: list[str]
+    pose: np.ndarray
+    opk_rad: np.ndarray
+    state: list[str]
+    sigma: np.ndarray
+    lines: list[int] = field(default_factory=list)
+
+    def __len__(self):
+        return len(self.images)
+
+    def index(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.images)}
+
+
+_POSE_POSITION = ("x", "y", "z")
+_POSE_ANGLES = ("omega", "phi", "kappa")
+
+
+def read_poses_file(path, state: str = "free") -> GivenPoses:
+    """Columns: image, x_<length>, y_<length>, z_<length> (projection centre, local frame), omega_<angle>,
+    phi_<angle>, kappa_<angle> (photogrammetry's ``R_world_photo = rot_x(omega) rot_y(phi) rot_z(kappa)``,
+    :func:`~theograph.model.free_camera.pose_from_opk`); optional ``state`` ('free', 'fixed', 'prior'; empty:
+    ``state``, or 'prior' where the row has sigmas) and the prior's sigmas ``sigma_x_<length>``, ``sigma_y_``,
+    ``sigma_z_`` and ``sigma_omega_<angle>``, ``sigma_phi_``, ``sigma_kappa_`` (each group all or none)."""
+    from theograph.model.free_camera import pose_from_opk
+
+    t = read_csv(path)
+    t.match([Column("image", "text", ("image",), True), Column("state", "text", ("state",))]
+            + [Column(c, "length", (c,), True) for c in _POSE_POSITION]
+            + [Column(c, "angle", (c,), True) for c in _POSE_ANGLES]
+            + [Column(f"sigma_{c}", "length", (f"sigma_{c}",)) for c in _POSE_POSITION]
+            + [Column(f"sigma_{c}", "angle", (f"sigma_{c}",)) for c in _POSE_ANGLES])
+    images = t.unique_texts("image", "image")
+    xyz = np.column_stack([checked_values(t, c, "coordinate") for c in _POSE_POSITION])
+    opk = np.column_stack([checked_values(t, c, "angle") for c in _POSE_ANGLES])
+    m = len(t)
+    sigma = np.full((m, 6), np.nan)
+    for k, (c, quantity) in enumerate([(c, "sigma_length") for c in _POSE_POSITION]
+                                      + [(c, "sigma_angle") for c in _POSE_ANGLES]):
+        if t.has(f"sigma_{c}"):
+            sigma[:, k] = t.values(f"sigma_{c}", required=False)
+            check_column(t, f"sigma_{c}", sigma[:, k], quantity)
+    cells = t.texts("state", required=False) if t.has("state") else [""] * m
+    states = []
+    for r in range(m):
+        for group in (_POSE_POSITION, _POSE_ANGLES):
+            k0 = 0 if group is _POSE_POSITION else 3
+            given = np.isfinite(sigma[r, k0:k0 + 3])
+            if given.any() and not given.all():
+                missing = group[int(np.argmin(given))]
+                raise t.error(f"sigmas of {', '.join(group)} come together; sigma_{missing} is missing", r,
+                              t.column_name(f"sigma_{group[int(np.argmax(given))]}"))
+        has_sigma = bool(np.isfinite(sigma[r]).any())
+        st = cells[r].strip().lower() or ("prior" if has_sigma else state)
+        if st not in POSE_STATES:
+            raise t.error(f"expected a state {' or '.join(map(repr, POSE_STATES))}, got {cells[r]!r}", r,
+                          t.column_name("state"))
+        if st == "prior" and not has_sigma:
+            raise t.error("a prior needs sigmas: sigma_x/y/z, sigma_omega/phi/kappa or both groups", r,
+                          t.column_name("state") if t.has("state") else "image")
+        if st != "prior" and has_sigma:
+            first = next(c for k, c in enumerate(_POSE_POSITION + _POSE_ANGLES) if np.isfinite(sigma[r, k]))
+            raise t.error(f"the row has sigmas, which make a prior, and the state {st!r}; leave out the sigmas or "
+                          "the state", r, t.column_name(f"sigma_{first}"))
+        states.append(st)
+    return GivenPoses(t.path, images, pose_from_opk(opk[:, 0], opk[:, 1], opk[:, 2], xyz), opk, states, sigma,
+                      t.lines)
 
 
 @dataclass

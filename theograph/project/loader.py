@@ -39,11 +39,11 @@ from theograph.model.parameters import (
     split_theodolite_camera,
     theodolite_camera_parameters,
 )
-from theograph.project.control import read_approximate_file, read_control_file
+from theograph.project.control import POSE_STATES, read_approximate_file, read_control_file, read_poses_file
 from theograph.project.model import SCHEMA, CameraSpec, DatumSpec, FrameSpec, Project, SolverSpec, StationSpec
 from theograph.units import to_internal
 
-TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "control", "points",
+TOP_KEYS = ("schema", "name", "description", "frame", "cameras", "stations", "control", "points", "poses",
             "observations", "solver", "datum")
 FRAME_KEYS = ("crs", "origin", "allow_ballpark", "description")
 CAMERA_KEYS = ("distortion", "width_px", "height_px", "description")
@@ -52,6 +52,7 @@ SENSES = {"azimuth_counts": ("clockwise", "counterclockwise"), "elevation_counts
 MOUNT_KEYS = ("description",)
 CONTROL_KEYS = ("file", "crs", "cov_units") + tuple(f"sigma_{u}" for u in LENGTH_KEY_UNITS)
 POINTS_KEYS = ("file",)
+POSES_KEYS = ("file", "state")
 SOLVER_KEYS = ("method", "max_iterations", "relative_tolerance", "on_deficiency")
 DATUM_KEYS = ("type", "points", "scale")
 
@@ -394,6 +395,36 @@ def _cross_check(project: Project) -> None:
                     raise o.error(f"point name {n!r} is also a {reserved[n]} name; rename one", r, ref.column)
         kind.check(o, project)
     _check_approximate(project, observed, reserved)
+    _check_poses(project)
+
+
+def _check_poses(project: Project) -> None:
+    """``[poses]`` rows give exterior orientations of free images: an image no free-image row names (a
+    misspelt image, or one of a station) is an error."""
+    given = project.poses
+    if given is None:
+        return
+    images = {i for o in project.observations if (f := kinds.kind_of(o).free_images(o)) is not None
+              for i in f.image}
+    for r, n in enumerate(given.images):
+        if n not in images:
+            import difflib
+
+            close = difflib.get_close_matches(n, sorted(images), n=1, cutoff=0.5)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            what = (f"{n!r} is a station, not a free image; a station's pose goes in its [stations] table"
+                    if n in project.stations else f"no free-image observation has the image {n!r}{hint}")
+            raise FileFormatError(what, path=given.path, line=given.lines[r], field="image")
+
+
+def _poses(doc, data, base):
+    t = table(doc, data, "poses", ())
+    if t is None:
+        return None
+    check_keys(doc, t, POSES_KEYS, ("poses",))
+    # a prior needs its sigmas, which only the file's rows give
+    state = string(doc, t, "state", ("poses",), "free", choices=POSE_STATES[:2])
+    return read_poses_file(file_path(doc, t, ("poses",), base), state)
 
 
 def _check_approximate(project: Project, observed: set[str], reserved: dict) -> None:
@@ -447,11 +478,12 @@ def load_project(path) -> Project:
     if pts is not None:
         check_keys(doc, pts, POINTS_KEYS, ("points",))
         approx = read_approximate_file(file_path(doc, pts, ("points",), base))
+    poses = _poses(doc, data, base)
     observations = _observations(doc, data, base, frame)
     if not observations:
         raise doc.error("no observations: add [[observations]] entries (type and file)", ("observations",))
     project = Project(path, name, string(doc, data, "description", (), "") or "", frame, cameras, stations,
-                      control, approx, observations, _solver(doc, data), _datum(doc, data))
+                      control, approx, observations, _solver(doc, data), _datum(doc, data), poses)
     _cross_check(project)
     _check_datum(project)
     return with_reading_senses(project)

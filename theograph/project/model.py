@@ -7,7 +7,7 @@ from pathlib import Path
 
 from theograph.kinds.base import Observations
 from theograph.model.parameters import ParameterSet
-from theograph.project.control import ApproximatePoints, ControlPoints
+from theograph.project.control import ApproximatePoints, ControlPoints, GivenPoses
 
 SCHEMA = "theograph.project/1"
 
@@ -103,6 +103,7 @@ class Project:
     observations: list[Observations] = field(default_factory=list)
     solver: SolverSpec = field(default_factory=SolverSpec)
     datum: DatumSpec = field(default_factory=DatumSpec)
+    poses: GivenPoses | None = None  # [poses]: exterior orientations of free images
 
     @property
     def directory(self) -> Path:
@@ -129,6 +130,8 @@ class Project:
         if self.control is not None:
             out["control"] = {"file": self._relative(self.control.path), "crs": self.control.crs,
                               "count": len(self.control)}
+        if self.poses is not None:
+            out["poses"] = {"file": self._relative(self.poses.path), "count": len(self.poses)}
         if self.frame is not None:
             out["frame"] = {"crs": self.frame.crs, "origin": list(self.frame.origin)}
         else:

@@ -52,7 +52,7 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
         if built.unused_stations:
             progress(f"not in this solve (no {role} observations): {', '.join(built.unused_stations)}")
     if progress and built.starts is not None:
-        for note in built.starts.notes:
+        for note in built.starts.notes + built.start_notes:
             progress("starting values: " + note.text())
     try:
         result = solve(built.problem, settings)
@@ -67,7 +67,7 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
     result = with_inner_constraints(result)
     solved = Solved(project, built, result, result_dict(project, built, result))
     if built.starts is not None:
-        solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes],
+        solved.data["starting_values"] = {"notes": [n.to_dict() for n in built.starts.notes + built.start_notes],
                                           "hypothesis": built.starts.hypothesis, "restarts": restarts,
                                           "warnings": _start_warnings(built, restarts)}
     if role == "calibration":
@@ -313,8 +313,11 @@ def format_statistics(data: dict) -> str:
 def format_starting(data: dict) -> str:
     """What calibrate computed as starting values, in one line, and WARNING lines ('' when nothing)."""
     sv = data.get("starting_values") or {}
-    notes = [n for n in sv.get("notes", []) if n.get("computed", True)]
+    notes = [n for n in sv.get("notes", []) if n.get("computed", True) and not n.get("given")]
+    given = [n for n in sv.get("notes", []) if n.get("given")]
     lines = []
+    if given:
+        lines.append("Starting values given: " + "; ".join(f"{n['variable']} ({n['how']})" for n in given))
     if notes:
         lines.append("Starting values computed: " + "; ".join(f"{n['variable']} ({', '.join(n['parameters'])})"
                                                             for n in notes) + " (how: the result's starting_values)")

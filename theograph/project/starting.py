@@ -42,13 +42,14 @@ class StartNote:
     parameters: tuple
     how: str
     computed: bool = True  # False: the file does not give them and they could not be computed (zero)
+    given: bool = False  # True: a file the project names gives them (not computed)
 
     def text(self) -> str:
         return f"{self.variable}: {', '.join(self.parameters)}: {self.how}"
 
     def to_dict(self) -> dict:
         return {"variable": self.variable, "parameters": list(self.parameters), "how": self.how,
-                "computed": self.computed}
+                "computed": self.computed and not self.given, "given": self.given}
 
 
 @dataclass

@@ -10,6 +10,12 @@ until every image that can be is placed.  Lens distortion is ignored here (the a
 The reconstruction is in the first image's frame at an arbitrary scale.  :func:`to_world` moves it onto
 points whose world coordinates are known (a 3-D similarity; from control, or from theodolite-camera rays),
 or, with no such points, scales it by scale bars.
+
+Poses given in the world frame (a project's ``[poses]``) replace the relative orientation: from two or more
+of them the points they see are intersected and the other images resected outward, all in the world frame;
+where they do not reach every image (or only one is given), the images are oriented as above and the given
+poses' projection centres join the known points (one given pose alone places the reconstruction by its
+rotation and centre), and the given poses keep their values.
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ class BundleStart:
     points: dict[str, np.ndarray]
     unplaced: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    given: list[str] = field(default_factory=list)  # images whose poses were given (the others are computed)
+    world: bool = False  # in the world frame already (started from given poses), else in a frame of its own
 
 
 def normalised(uv_px: np.ndarray, camera: np.ndarray) -> np.ndarray:
@@ -91,11 +99,24 @@ def _relative(xa: np.ndarray, xb: np.ndarray):
 
 
 def bundle_start(image: list[str], point: list[str], uv_px: np.ndarray, camera_of_row: np.ndarray,
-                 progress=None) -> BundleStart:
-    """Poses and points from image measurements alone (module docstring): rows ``image``, ``point`` (M,)
-    names, pixels ``uv_px`` (M, 2) and each row's camera vector ``camera_of_row`` (M, K) at its starting
-    intrinsics.  The frame is the first image's, its scale the pair's baseline of 1.  Raises GeometryError
-    when no two images share enough points."""
+                 progress=None, given: dict[str, np.ndarray] | None = None) -> BundleStart:
+    """Poses and points from image measurements (module docstring): rows ``image``, ``point`` (M,) names,
+    pixels ``uv_px`` (M, 2) and each row's camera vector ``camera_of_row`` (M, K) at its starting intrinsics;
+    ``given`` image -> pose vector (6,) in the world frame.  From two or more given poses that reach every
+    image the frame is the world's; otherwise the first image's, its scale the pair's baseline of 1.  Raises
+    GeometryError when no two images share enough points."""
+    given = {n: np.asarray(p, float) for n, p in (given or {}).items() if n in set(image)}
+    if len(given) >= 2:
+        start = _bundle(image, point, uv_px, camera_of_row, progress, given)
+        if not start.unplaced:
+            return start
+    start = _bundle(image, point, uv_px, camera_of_row, progress, {})
+    start.given = list(given)
+    return start
+
+
+def _bundle(image, point, uv_px, camera_of_row, progress, given: dict[str, np.ndarray]) -> BundleStart:
+    """:func:`bundle_start` from the relative orientation of a pair (no ``given``) or from the ``given`` poses."""
     xn = normalised(np.asarray(uv_px, float), camera_of_row)
     images = list(dict.fromkeys(image))
     names = list(dict.fromkeys(point))
@@ -108,7 +129,7 @@ def bundle_start(image: list[str], point: list[str], uv_px: np.ndarray, camera_o
     pairs = sorted(((len(sets[a] & sets[b]), a, b) for a in range(len(images)) for b in range(a + 1, len(images))),
                    reverse=True)
     best = None
-    for shared, a, b in pairs[:12]:
+    for shared, a, b in ([] if given else pairs[:12]):
         if shared < _MIN_SHARED:
             break
         common = sorted(sets[a] & sets[b])
@@ -128,14 +149,19 @@ def bundle_start(image: list[str], point: list[str], uv_px: np.ndarray, camera_o
         score = min(parallax, _GOOD_PARALLAX_RAD) * int(inl.sum())
         if best is None or score > best[0]:
             best = (score, a, b, R, t)
-    if best is None:
+    if given:
+        poses = {images.index(n): p for n, p in given.items()}
+        notes = [f"outward from the {len(given)} given pose(s)"]
+    elif best is None:
         raise GeometryError(f"no two of the {len(images)} free images share {_MIN_SHARED} points with a relative "
                             "orientation: they cannot be oriented from the images alone")
-    _, a, b, R, t = best
-    poses = {a: pose_vector(np.eye(3), np.zeros(3)), b: pose_from_opencv(cv2.Rodrigues(R)[0].reshape(3), t)}
+    else:
+        _, a, b, R, t = best
+        poses = {a: pose_vector(np.eye(3), np.zeros(3)), b: pose_from_opencv(cv2.Rodrigues(R)[0].reshape(3), t)}
+        notes = [f"relative orientation of {images[a]} and {images[b]} ({len(sets[a] & sets[b])} common points, "
+                 "essential matrix)"]
+    first = len(poses)
     xyz = np.full((len(names), 3), np.nan)
-    notes = [f"relative orientation of {images[a]} and {images[b]} ({len(sets[a] & sets[b])} common points, "
-             "essential matrix)"]
 
     def triangulate():
         placed = np.array(sorted(poses))
@@ -179,9 +205,11 @@ def bundle_start(image: list[str], point: list[str], uv_px: np.ndarray, camera_o
     if progress:
         progress(f"free images: {len(poses)} of {len(images)} oriented, {int(np.sum(np.isfinite(xyz[:, 0])))} "
                  "points placed from the images alone")
-    notes.append(f"{len(poses) - 2} image(s) resected, {int(np.sum(np.isfinite(xyz[:, 0])))} point(s) intersected")
+    notes.append(f"{len(poses) - first} image(s) resected, {int(np.sum(np.isfinite(xyz[:, 0])))} point(s) "
+                 "intersected")
     return BundleStart({images[k]: p for k, p in poses.items()},
-                       {n: xyz[j] for j, n in enumerate(names) if np.isfinite(xyz[j, 0])}, unplaced, notes)
+                       {n: xyz[j] for j, n in enumerate(names) if np.isfinite(xyz[j, 0])}, unplaced, notes,
+                       list(given), bool(given))
 
 
 def similarity_3d(local: np.ndarray, world: np.ndarray, scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
@@ -198,23 +226,40 @@ def similarity_3d(local: np.ndarray, world: np.ndarray, scale: bool = True) -> t
     return s, R, wc - s * R @ lc
 
 
-def to_world(start: BundleStart, known: dict[str, np.ndarray], bars: list[tuple[str, str, float]] = ()) -> BundleStart:
-    """The start moved into the world: onto ``known`` points (name -> (3,) m; at least 3 shared, a 3-D
-    similarity), else scaled by the scale ``bars`` ((from, to, length m)) whose ends it placed, else as it is
-    (a free network's frame)."""
+def to_world(start: BundleStart, known: dict[str, np.ndarray], bars: list[tuple[str, str, float]] = (),
+             given: dict[str, np.ndarray] | None = None) -> BundleStart:
+    """The start moved into the world: onto ``known`` points (name -> (3,) m) and the projection centres of
+    the ``given`` poses (image -> pose vector (6,), world frame; at least 3 places, a 3-D similarity), else onto
+    the one given pose (its rotation and centre; scaled by the bars), else scaled by the scale ``bars`` ((from,
+    to, length m)) whose ends it placed, else as it is (a free network's frame).  The given poses keep their
+    values.  A start already in the world frame is returned as it is."""
+    if start.world:
+        return start
+    given = {n: np.asarray(p, float) for n, p in (given or {}).items() if n in start.poses}
     shared = [n for n in start.points if n in known]
     notes = list(start.notes)
-    if len(shared) >= 3:
-        s, R, t = similarity_3d(np.array([start.points[n] for n in shared]), np.array([known[n] for n in shared]))
-        notes.append(f"moved onto {len(shared)} point(s) located otherwise (3-D similarity)")
+    local = [start.points[n] for n in shared] + [start.poses[n][:3] for n in given]
+    world = [known[n] for n in shared] + [given[n][:3] for n in given]
+    if len(local) >= 3 and np.linalg.matrix_rank(np.array(local) - np.mean(local, axis=0), tol=1e-9) >= 2:
+        s, R, t = similarity_3d(np.array(local), np.array(world))
+        notes.append(f"moved onto {len(shared)} point(s) located otherwise"
+                     + (f" and {len(given)} given projection centre(s)" if given else "") + " (3-D similarity)")
     else:
         ratios = [length / np.linalg.norm(start.points[a] - start.points[b]) for a, b, length in bars
                   if a in start.points and b in start.points]
         s, R, t = (float(np.mean(ratios)) if ratios else 1.0), np.eye(3), np.zeros(3)
         notes.append(f"scaled by {len(ratios)} scale bar(s)" if ratios else "in the first image's frame, baseline 1")
+        if given:
+            # one given pose: the reconstruction's rotation and centre of that image become the given ones
+            n = next(iter(given))
+            R_local, c_local = pose_matrices(start.poses[n])
+            R_given, c_given = pose_matrices(given[n])
+            R = R_given @ R_local.T
+            t = c_given - s * R @ c_local
+            notes.append(f"placed by the given pose of {n}")
     points = {n: s * R @ x + t for n, x in start.points.items()}
     poses = {}
     for name, pose in start.poses.items():
         R_wc, c = pose_matrices(pose)
-        poses[name] = pose_vector(R @ R_wc, s * R @ c + t)
-    return BundleStart(poses, points, list(start.unplaced), notes)
+        poses[name] = given[name] if name in given else pose_vector(R @ R_wc, s * R @ c + t)
+    return BundleStart(poses, points, list(start.unplaced), notes, list(start.given), True)

@@ -1,0 +1,195 @@
+"""Free images' exterior orientations given in a project (``[poses]``, docs/project-format.md 3.7): read with
+errors naming file, line and field; used as starting values (the other images resected outward from them),
+held, or under a prior; the same minimum as the start from the images alone, also from a poor orientation."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_aicon import DATA, _free_project
+
+from theograph.cli import main
+from theograph.errors import FileFormatError
+from theograph.model.free_camera import POSE_NAMES, opk_from_pose, pose_from_opk
+from theograph.project import load_project
+from theograph.project.run import solve_project
+from theograph.units import deg_from_rad, rad_from_deg
+
+HEADER = "image,x_m,y_m,z_m,omega_deg,phi_deg,kappa_deg"
+
+
+def _project(folder: Path, points: bool = True) -> Path:
+    """The shipped example's free images and scale bars as a free network of their own (test_aicon), solved
+    to a tight tolerance so that two starts reach one minimum to 1e-9; with ``points`` its points start from
+    the truth (the datum, minimum norm of the corrections to them, is then the same from any start), else from
+    the images."""
+    project = _free_project(folder)
+    seen = {line.split(",")[2] for line in (DATA / "free_images.csv").read_text().splitlines()[2:] if line}
+    pts = (folder / "points.csv").read_text().splitlines()
+    (folder / "points.csv").write_text("\n".join([pts[0]] + [r for r in pts[1:] if r.split(",")[0] in seen]) + "\n")
+    text = project.read_text() + "\n[solver]\nrelative_tolerance = 1e-14\n"
+    if not points:
+        text = text.replace('[points]\nfile = "points.csv"\n', "")
+    project.write_text(text)
+    return project
+
+
+def _with_poses(project: Path, rows: list[str], header: str = HEADER, table: str = "") -> Path:
+    (project.parent / "poses.csv").write_text("\n".join([header] + rows) + "\n")
+    text = project.read_text()
+    if "[poses]" not in text:
+        project.write_text(text.replace("[datum]", f'[poses]\nfile = "poses.csv"\n{table}\n[datum]'))
+    return project
+
+
+def _pose(data: dict, image: str) -> np.ndarray:
+    return np.array([data["poses"][image]["parameters"][n]["value"] for n in POSE_NAMES])
+
+
+def _rows(data: dict, images, offset_m=0.0, offset_deg=0.0, extra: str = "", seed: int = 0) -> list[str]:
+    """poses.csv rows of the solution's poses of ``images``, moved by Gaussian offsets (m, deg per axis)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for n in images:
+        om, ph, ka, p = opk_from_pose(_pose(data, n))
+        p = p + rng.normal(size=3) * offset_m
+        a = deg_from_rad(np.array([om, ph, ka])) + rng.normal(size=3) * offset_deg
+        out.append(",".join([n, *(repr(float(v)) for v in (*p, *a))]) + extra)
+    return out
+
+
+def _largest_difference(a: dict, b: dict) -> tuple[float, float]:
+    """Largest difference of the points (m) and of the pose parameters (m, rad) of two results."""
+    points = max(float(np.max(np.abs(np.subtract(b["points"][n]["xyz_m"], e["xyz_m"])))) for n, e in a["points"].items())
+    poses = max(float(np.max(np.abs(_pose(b, n) - _pose(a, n)))) for n in a["poses"])
+    return points, poses
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The network solved from the images alone: (folder, project file, result dictionary)."""
+    base = tmp_path_factory.mktemp("poses")
+    project = _project(base / "reference")
+    return base, project, solve_project(load_project(project)).data
+
+
+def _copy(reference, name: str, points: bool = True) -> Path:
+    base = reference[0]
+    if (base / name).exists():
+        shutil.rmtree(base / name)
+    return _project(base / name, points)
+
+
+@pytest.mark.parametrize("images", [["I01", "I05", "I09"], ["I07"], "all"])
+def test_given_poses_reach_the_minimum_of_the_start_from_the_images(reference, images):
+    """Three given poses (the others resected outward from them), one (the images oriented by themselves and
+    placed by it) or every pose: the same points, poses and sigma0 as the start from the images, to 1e-9."""
+    _, _, a = reference
+    images = list(a["poses"]) if images == "all" else images
+    project = _with_poses(_copy(reference, "some"), _rows(a, images))
+    b = solve_project(load_project(project)).data
+    points, poses = _largest_difference(a, b)
+    assert points < 1e-9 and poses < 1e-9
+    assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
+    notes = b["starting_values"]["notes"]
+    given = [n for n in notes if n["given"]]
+    assert len(given) == 1 and given[0]["variable"] == ", ".join(images) and "poses.csv" in given[0]["how"]
+    computed = [n for n in notes if not n["given"] and n["computed"]]
+    assert (computed == []) == (len(images) == 20)
+    if len(images) == 3:  # started from the given poses, not from a relative orientation
+        assert "outward from the 3 given pose(s)" in computed[0]["how"]
+        assert "I01" not in computed[0]["variable"] and "I02" in computed[0]["variable"]
+
+
+@pytest.mark.parametrize("points", [True, False])
+def test_a_poor_exterior_orientation_still_converges(reference, points):
+    """Every pose given 5 cm and 2 deg (per axis) off: the same minimum; without approximate coordinates the
+    points start from rays of those poses (a free network's datum then follows the start: compared are the
+    datum-free quantities, the camera and sigma0, and the shape, a distance)."""
+    _, _, a = reference
+    project = _with_poses(_copy(reference, "poor", points), _rows(a, a["poses"], 0.05, 2.0, seed=4))
+    b = solve_project(load_project(project)).data
+    assert b["solver"]["converged"]
+    assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
+    if points:
+        assert max(_largest_difference(a, b)) < 1e-9
+    else:
+        for n, e in a["cameras"]["K1"]["parameters"].items():
+            if e["state"] != "fixed":  # to a ten-thousandth of its sigma
+                assert abs(b["cameras"]["K1"]["parameters"][n]["value"] - e["value"]) < 1e-4 * e["sigma"]
+        names = sorted(a["points"])[:2]
+        dist = [np.linalg.norm(np.subtract(d["points"][names[0]]["xyz_m"], d["points"][names[1]]["xyz_m"]))
+                for d in (a, b)]
+        assert dist[1] == pytest.approx(dist[0], rel=1e-9)
+
+
+def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
+    """``state = fixed``: the pose is not estimated and ends where the file puts it (2 cm and 0.5 deg off the
+    free solution); in a free network that pose then fixes the datum, so the network moves onto it with the
+    same sigma0.  A prior (1 mm, 0.01 deg) at another such place does the same within its sigmas; one at the free
+    solution moves nothing."""
+    _, _, a = reference
+    held, prior = "I04", "I11"
+    header = HEADER + ",state,sigma_x_m,sigma_y_m,sigma_z_m,sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg"
+    for state, extra in (("fixed", ",fixed,,,,,,"), ("prior", ",prior,0.001,0.001,0.001,0.01,0.01,0.01")):
+        name = held if state == "fixed" else prior
+        rows = _rows(a, [name], 0.02, 0.5, extra, seed=2)
+        project = _with_poses(_copy(reference, state), rows, header)
+        assert load_project(project).poses.state == [state]
+        b = solve_project(load_project(project)).data
+        x, y, z, om, ph, ka = (float(v) for v in rows[0].split(",")[1:7])
+        expected = pose_from_opk(*rad_from_deg(np.array([om, ph, ka])), np.array([x, y, z]))
+        assert float(np.max(np.abs(_pose(b, name) - expected))) <= (0.0 if state == "fixed" else 1e-9)
+        assert float(np.max(np.abs(_pose(b, name) - _pose(a, name)))) > 1e-3
+        assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
+        notes = [n for n in b["starting_values"]["notes"] if n["given"]][0]["how"]
+        if state == "fixed":
+            assert all(p["state"] == "fixed" for p in b["poses"][held]["parameters"].values())
+            assert f"held: {held}" in notes
+        else:
+            assert any(f["family"].startswith(f"pose prior {prior} (poses.csv:2)") for f in b["residuals"])
+            assert f"under a prior: {prior}" in notes
+    project = _with_poses(_copy(reference, "at"), _rows(a, [prior], extra=extra), header)
+    assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9
+
+
+@pytest.mark.parametrize("header, row, table, field, line, words", [
+    (HEADER, "I01,1.0,2.0,3.0,10.0,nan,5.0", "", "phi_deg", 3, "finite"),
+    (HEADER, "I01,1.0,2.0,3.0,10.0,inf,5.0", "", "phi_deg", 3, "finite"),
+    (HEADER, "I99,1.0,2.0,3.0,10.0,20.0,5.0", "", "image", 3, "no free-image observation has the image 'I99'"),
+    (HEADER, "I02,1.0,2.0,3.0,10.0,20.0,5.0\nI02,1.0,2.0,3.0,10.0,20.0,5.0", "", "image", 4, "appears twice"),
+    (HEADER + ",state", "I01,1.0,2.0,3.0,10.0,20.0,5.0,held", "", "state", 3, "expected a state"),
+    (HEADER + ",state", "I01,1.0,2.0,3.0,10.0,20.0,5.0,prior", "", "state", 3, "a prior needs sigmas"),
+    (HEADER + ",sigma_x_mm,sigma_y_mm", "I01,1.0,2.0,3.0,10.0,20.0,5.0,1,1", "", "sigma_x_mm", 3,
+     "sigma_z is missing"),
+    (HEADER + ",state,sigma_x_mm,sigma_y_mm,sigma_z_mm", "I01,1.0,2.0,3.0,10.0,20.0,5.0,fixed,1,1,1", "",
+     "sigma_x_mm", 3, "make a prior"),
+    (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,20.0,5.0,0,0,0", "",
+     "sigma_omega_deg", 3, "angle sigma"),
+    ("image,x_m,y_m,z_m,omega_deg,phi_deg", "I01,1.0,2.0,3.0,10.0,20.0", "", "kappa", 1, "missing column"),
+    (HEADER, "I01,1.0,2.0,3.0,10.0,20.0,5.0", 'state = "prior"\n', "poses.state", None, "expected one of"),
+])
+def test_bad_poses_are_errors_naming_file_line_and_field(reference, capsys, header, row, table, field, line,
+                                                         words):
+    project = _copy(reference, "bad")
+    n = len(header.split(","))
+    first = ",".join((["I03", "0.1", "0.2", "0.3", "180.0", "0.0", "0.0"] + [""] * n)[:n])
+    (project.parent / "poses.csv").write_text(f"{header}\n{first}\n{row}\n")
+    project.write_text(project.read_text().replace("[datum]", f'[poses]\nfile = "poses.csv"\n{table}\n[datum]'))
+    with pytest.raises(FileFormatError, match=words) as info:
+        load_project(project)
+    assert info.value.field == field
+    if line is not None:
+        assert Path(info.value.path).name == "poses.csv" and info.value.line == line
+    assert main(["calibrate", str(project), "--check", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_kinds_description_names_the_poses_table(capsys):
+    """``theograph kinds free-image`` points to ``[poses]``, where given poses go."""
+    assert main(["kinds", "free-image"]) == 0
+    assert "given in [poses]" in capsys.readouterr().out
