@@ -13,7 +13,7 @@ import pytest
 
 from theograph.cli import main
 from theograph.files.aicon import Camera, camera_of, read_flat_files
-from theograph.model.free_camera import pose_from_opk, project_free
+from theograph.model.free_camera import POSE_NAMES, pose_from_opk, project_free
 
 DATA = Path(__file__).resolve().parents[1] / "theograph" / "data" / "close_range"
 PIXEL_UM = 4.5
@@ -102,6 +102,39 @@ def test_export_import_round_trip_solves_identically(solved):
         other = b["poses"][f"I{int(name[1:])}"]["parameters"]
         for p, v in e["parameters"].items():
             assert other[p]["value"] == pytest.approx(v["value"], rel=0, abs=1e-9)
+    assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
+
+
+def test_an_imported_result_starts_from_its_exterior_orientations_and_solves_as_the_original(solved, tmp_path):
+    """A solved network exported (its poses 'adjusted'), imported (the exterior orientations as [poses],
+    omega, phi, kappa as AICON states them) and solved gives the original's points, poses, camera and sigma0
+    (to 1e-9); the start says the poses came from the file."""
+    from theograph.project import load_project
+    from theograph.project.run import solve_project
+
+    base, project, a = solved
+    result = tmp_path / "calibration.json"
+    result.write_text(json.dumps(a))
+    assert main(["export-aicon", str(result), "--out", str(tmp_path / "flat"), "--pixel-um", str(PIXEL_UM),
+                 "-q"]) == 0
+    assert main(["import-aicon", str(tmp_path / "flat"), "--out", str(tmp_path / "imported"), "-q"]) == 0
+    imported = load_project(tmp_path / "imported" / "project.toml")
+    poses = imported.poses
+    assert poses is not None and len(poses) == 20 and set(poses.state) == {"free"}
+    for r, name in enumerate(poses.images):
+        original = np.array([a["poses"][f"I{int(name[1:]):02d}"]["parameters"][n]["value"] for n in POSE_NAMES])
+        assert np.max(np.abs(poses.pose[r] - original)) < 1e-12
+    b = solve_project(imported).data
+    assert [n["variable"].split(", ")[:2] for n in b["starting_values"]["notes"] if n["given"]] == [["I1", "I2"]]
+    assert not [n for n in b["starting_values"]["notes"] if n["computed"]]
+    for n, e in a["points"].items():
+        assert np.allclose(b["points"][n]["xyz_m"], e["xyz_m"], rtol=0, atol=1e-9)
+    for name, e in a["poses"].items():
+        other = b["poses"][f"I{int(name[1:])}"]["parameters"]
+        for p, v in e["parameters"].items():
+            assert other[p]["value"] == pytest.approx(v["value"], rel=0, abs=1e-9)
+    assert b["cameras"]["K1"]["parameters"]["focal_px"]["value"] == pytest.approx(
+        a["cameras"]["K1"]["parameters"]["focal_px"]["value"], rel=1e-9)
     assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
 
 
@@ -194,6 +227,10 @@ def test_reading_statuses_and_the_scale_bar_name(tmp_path):
     text = (tmp_path / "p" / "project.toml").read_text()
     assert "[control]" in text and "[datum]" not in text and 'distortion = "photogrammetric"' in text
     assert (tmp_path / "p" / "control.csv").read_text().count("\n") == 3  # comment, header, point 102
+    # the exterior orientation of the oriented image (status 2) is its starting pose; image 1 is not oriented
+    assert '[poses]\nfile = "poses.csv"' in text
+    assert (tmp_path / "p" / "poses.csv").read_text().splitlines()[2:] == ["I2,300.0,0.0,2000.0,3.141592653589793,"
+                                                                           "0.1,0.0"]
 
 
 @pytest.mark.parametrize("ext, old, new, where", [
@@ -235,5 +272,8 @@ def test_imported_numbers_come_back_on_export(tmp_path):
     assert main(["import-aicon", str(folder), "--out", str(tmp_path / "p"), "-q"]) == 0
     assert main(["export-aicon", str(tmp_path / "p" / "project.toml"), "--out", str(tmp_path / "back"),
                  "--pixel-um", "3.9166666666666665", "-q"]) == 0
-    eor = [line.split()[:2] for line in (tmp_path / "back" / "ok.eor").read_text().splitlines()]
-    assert eor == [["1", "4"], ["12", "4"]]
+    eor = [line.split() for line in (tmp_path / "back" / "ok.eor").read_text().splitlines()]
+    assert [line[:2] for line in eor] == [["1", "4"], ["12", "4"]]
+    # the given pose comes back pre-oriented (status 2), the image without one not oriented (1)
+    assert eor[1][2:8] == ["300.0", "0.0", "2000.0", "3.141592653589793", "0.1", "0.0"] and eor[1][-1] == "2"
+    assert eor[0][-1] == "1"

@@ -461,7 +461,8 @@ def starting(c: Content, o: Options) -> str:
     if notes:
         sf = _sigma_factor(c, o)
         variables = {v.name: v for v in c.stations + c.mounts + c.cameras}
-        html.append("<p>How calibrate found each starting value the project file left out. The result file does "
+        html.append("<p>How calibrate found each starting value the project file left out (and which free images' "
+                    "poses a file the project names gave). The result file does "
                     "not store the starting values themselves: where a note gives them, they are in its text. "
                     "The last column is the <b>solution</b>, the final estimate of the same parameters in the "
                     "units of the parameter tables, for comparison; it is not the starting value.</p>")
