@@ -21,6 +21,7 @@ from theograph.project.run import solve_project
 from theograph.project.truth import read_truth, truth_errors
 from theograph.simulate.close_range import close_range_scene, write_close_range
 from theograph.starting.bundle import bundle_start, similarity_3d
+from theograph.units import rad_from_deg
 
 RNG = np.random.default_rng(5)
 
@@ -55,6 +56,21 @@ def test_rotation_vector_derivatives_by_omega_phi_kappa_equal_central_difference
         d[k] = h
         plus, minus = (pose_from_opk(*(angles + s * d).T, np.zeros((len(angles), 3)))[:, 3:] for s in (1, -1))
         np.testing.assert_allclose(A[:, :, k], (plus - minus) / (2 * h), atol=1e-7)
+
+
+def test_omega_phi_kappa_sigmas_carried_into_the_rotation_vector_match_monte_carlo():
+    """A given pose's prior (sigmas of omega, phi, kappa) as a covariance of its rotation vector,
+    ``A diag(sigma^2) A^T``: the scatter of rotation vectors of angles drawn with those sigmas agrees within 5 %
+    in every direction (the eigenvalues of the covariance whitened by the predicted one)."""
+    rng = np.random.default_rng(11)
+    angles, sigma = np.array([1.62, -0.35, 0.8]), rad_from_deg(np.array([0.5, 2.0, 1.0]))
+    A = rotation_vector_jacobian_opk(*angles)
+    predicted = A @ np.diag(sigma**2) @ A.T
+    drawn = angles + rng.normal(size=(20000, 3)) * sigma
+    r = pose_from_opk(*drawn.T, np.zeros((len(drawn), 3)))[:, 3:]
+    L = np.linalg.cholesky(predicted)
+    white = np.linalg.solve(L, np.cov(r.T)) @ np.linalg.inv(L).T
+    assert np.allclose(np.linalg.eigvalsh(white), 1.0, atol=0.05)
 
 
 def test_omega_phi_kappa_zero_is_a_nadir_image_with_image_x_along_world_x():

@@ -146,6 +146,7 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
         assert float(np.max(np.abs(_pose(b, name) - _pose(a, name)))) > 1e-3
         assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
         notes = [n for n in b["starting_values"]["notes"] if n["given"]][0]["how"]
+        assert f"no datum defect (the poses [poses] holds or puts under a prior ({name}) fix it)" in b["notes"][0]
         if state == "fixed":
             assert all(p["state"] == "fixed" for p in b["poses"][held]["parameters"].values())
             assert f"held: {held}" in notes

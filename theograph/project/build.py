@@ -214,8 +214,12 @@ def _free_network(project: Project, built: Built) -> None:
         raise doc.error("scale = \"observed\", but nothing observes the scale: add a scale bar or a distance, or "
                         "use \"auto\"", path + ("scale",))
     if defect.size == 0:
-        built.notes.append("[datum] type = \"free\": the network has no datum defect (control fixes it); no inner "
-                           "constraints were needed")
+        held = [i for i in built.poses if prob[i].dim < 6 or any(f.startswith(f"pose prior {i} ")
+                                                                 for f in built.families)]
+        why = (["control"] if built.control_points or not held else []) + (
+            [f"the poses [poses] holds or puts under a prior ({', '.join(held)})"] if held else [])
+        built.notes.append(f"[datum] type = \"free\": the network has no datum defect ({' and '.join(why)} "
+                           f"{'fix' if len(why) > 1 or held else 'fixes'} it); no inner constraints were needed")
         return
     ic = prob.add_family(InnerConstraints(prob, defect, points, ev))
     built.families.append(ic.name)
