@@ -157,6 +157,24 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
     assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9
 
 
+def test_a_pose_that_does_not_fit_its_image_is_a_warning(reference):
+    """A pose turned by a half turn about its own viewing direction (kappa + 180 deg: the image upside down)
+    among correct ones: the build warns, naming the image and its line, before anything is solved."""
+    from theograph.project import build_problem
+
+    _, _, a = reference
+    rows = _rows(a, ["I01", "I05", "I09"])
+    cells = rows[1].split(",")
+    cells[6] = repr(float(cells[6]) + 180.0)
+    rows[1] = ",".join(cells)
+    built = build_problem(load_project(_with_poses(_copy(reference, "upside-down"), rows)))
+    assert len(built.warnings) == 1
+    assert "1 pose(s) of poses.csv do not fit their images" in built.warnings[0]
+    assert "I05 (line 3): " in built.warnings[0] and "I01" not in built.warnings[0]
+    correct = build_problem(load_project(_with_poses(_copy(reference, "upright"), _rows(a, ["I01", "I05", "I09"]))))
+    assert correct.warnings == []
+
+
 @pytest.mark.parametrize("header, row, table, field, line, words", [
     (HEADER, "I01,1.0,2.0,3.0,10.0,nan,5.0", "", "phi_deg", 3, "finite"),
     (HEADER, "I01,1.0,2.0,3.0,10.0,inf,5.0", "", "phi_deg", 3, "finite"),

@@ -195,6 +195,8 @@ def run(args):
     import sys
 
     if not converged:
+        for why in data.get("warnings", []):  # what the build found suspicious may be why
+            sys.stderr.write(f"theograph: warning: {why}\n")
         sys.stderr.write(f"theograph: error: the solver did not converge ({data['solver']['reason']}); "
                          f"the last iterate is in {path}: check the units in the column names (a_deg, a_gon ...), "
                          "the starting values (leave them out for calibrate to compute), and the largest residuals "

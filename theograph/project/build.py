@@ -28,8 +28,10 @@ from theograph.kinds.base import basename
 from theograph.model import camera_pose, world_from_telescope
 from theograph.model.parameters import INTRINSIC_INDEX, STATION_INDEX, ParameterSet, mount_name
 from theograph.project.model import Project, held_as_a_place
+from theograph.units import deg_from_rad, rad_from_deg
 
 _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
+_MISFIT_RAD = float(rad_from_deg(10.0))  # a given pose whose rays miss the points by more does not fit its image
 
 
 @dataclass
@@ -253,7 +255,14 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
     images alone, moved onto the control points, the points the stations locate and the approximate
     coordinates (or scaled by scale bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
-    from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, intersect_rays, to_world
+    from theograph.starting.bundle import (
+        MIN_RAY_ANGLE_RAD,
+        bundle_start,
+        intersect_rays,
+        normalised,
+        ray_misfit,
+        to_world,
+    )
 
     free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
     if not free:
@@ -263,8 +272,10 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     vec = {c: problem.value(c) for c in dict.fromkeys(cams)}
     k = min(v.size for v in vec.values())
     given = _given_poses(project, image)
-    start = bundle_start(image, [p for f in free for p in f.point], np.vstack([f.uv_px for f in free]),
-                         np.stack([vec[c][:k] for c in cams]), given=given)
+    free_point = [p for f in free for p in f.point]
+    uv = np.vstack([f.uv_px for f in free])
+    camera_of_row = np.stack([vec[c][:k] for c in cams])
+    start = bundle_start(image, free_point, uv, camera_of_row, given=given)
     if start.unplaced:
         raise ObservabilityError(f"{len(start.unplaced)} free image(s) see fewer than 6 points that other images "
                                  f"place ({', '.join(start.unplaced[:6])}): they cannot be oriented")
@@ -292,7 +303,16 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
         known.update({n: np.asarray(x, float) for n, x in zip(project.approximate.names, project.approximate.xyz_m)
                       if n not in known and n in tied})
     bars = [r for o in observations for r in kinds.kind_of(o).ranges(o)]
-    return to_world(start, known, bars, given)
+    world = to_world(start, known, bars, given)
+    # how well each given pose fits the points placed by the images: a wrong convention or unit shows here
+    xn = normalised(uv, camera_of_row)
+    image_rows, point_rows = np.asarray(image), np.asarray(free_point)
+    for n in world.given:
+        rows = np.flatnonzero((image_rows == n) & np.isin(point_rows, list(world.points)))
+        if rows.size:
+            world.misfit_rad[n] = ray_misfit(world.poses[n], xn[rows],
+                                             np.array([world.points[p] for p in point_rows[rows]]))
+    return world
 
 
 def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
@@ -346,6 +366,13 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     parameters = ("x", "y", "z", "omega", "phi", "kappa")
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]
+    off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
+    if off:
+        shown = ", ".join(f"{i} (line {given.lines[row[i]]}): {deg_from_rad(a):.0f} deg" for i, a in off.items())
+        built.warnings.append(f"{len(off)} pose(s) of {basename(given.path)} do not fit their images: their rays "
+                              f"miss the points placed from the images by (median) {shown}; check the "
+                              "angles' convention (omega, phi, kappa of R_world_photo, the photo frame's z "
+                              "backwards) and units")
     if from_file:
         how = [f"given in {basename(given.path)}"]
         if held:

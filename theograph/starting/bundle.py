@@ -48,6 +48,7 @@ class BundleStart:
     notes: list[str] = field(default_factory=list)
     given: list[str] = field(default_factory=list)  # images whose poses were given (the others are computed)
     world: bool = False  # in the world frame already (started from given poses), else in a frame of its own
+    misfit_rad: dict[str, float] = field(default_factory=dict)  # given image -> :func:`ray_misfit` at the start
 
 
 def normalised(uv_px: np.ndarray, camera: np.ndarray) -> np.ndarray:
@@ -85,6 +86,16 @@ def _rays(pose: np.ndarray, xn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     R, c = pose_matrices(pose)
     d = apply(R, np.column_stack([xn, np.ones(len(xn))]))
     return np.broadcast_to(c, d.shape), d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def ray_misfit(pose: np.ndarray, xn: np.ndarray, xyz: np.ndarray) -> float:
+    """Median angle (rad) between the rays of normalised image points ``xn`` (N, 2) through the pose ``pose``
+    (6,) and the directions from its projection centre to the points ``xyz`` (N, 3) m they image (more than
+    pi/2 for a point behind the camera): how well a pose fits points placed otherwise."""
+    origin, d = _rays(pose, xn)
+    to = xyz - origin
+    cos = np.sum(d * to, axis=1) / np.maximum(np.linalg.norm(to, axis=1), 1e-300)
+    return float(np.median(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
 def _relative(xa: np.ndarray, xb: np.ndarray):
