@@ -175,6 +175,22 @@ def test_a_pose_that_does_not_fit_its_image_is_a_warning(reference):
     assert correct.warnings == []
 
 
+def test_poses_facing_away_are_exit_2_with_the_misfit(reference, capsys):
+    """Every given pose turned about world x by a half turn (omega + 180 deg): points behind the cameras at
+    the start; the error (exit code 2) says which poses of the file do not fit."""
+    _, _, a = reference
+    rows = []
+    for row in _rows(a, ["I01", "I05", "I09"]):
+        cells = row.split(",")
+        cells[4] = repr(float(cells[4]) + 180.0)
+        rows.append(",".join(cells))
+    project = _with_poses(_copy(reference, "away"), rows)
+    assert main(["calibrate", str(project), "--out", str(project.parent / "out"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "behind the camera" in err and "pose(s) of poses.csv do not fit their images" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize("header, row, table, field, line, words", [
     (HEADER, "I01,1.0,2.0,3.0,10.0,nan,5.0", "", "phi_deg", 3, "finite"),
     (HEADER, "I01,1.0,2.0,3.0,10.0,inf,5.0", "", "phi_deg", 3, "finite"),

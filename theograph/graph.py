@@ -393,7 +393,7 @@ class Problem:
                 raise
             # name the observation (its file and line) instead of an index into the family
             raise GeometryError(f"{fam.name}: {exc.what}, first {labels[int(rows[0])]}: the current values of the "
-                                "station, mount or camera face away from it (give better starting values, or "
+                                "station, mount or camera (or the image's pose) face away from it (give better starting values, or "
                                 "leave the values out for calibrate to compute them)") from None
         w = np.ones(lin.residual.shape[0])
         if robust and fam.robust is not None:

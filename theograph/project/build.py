@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from theograph import kinds
-from theograph.errors import InputError, ObservabilityError
+from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.factors.priors import PointPriors
 from theograph.graph import Problem
 from theograph.kinds.base import basename
@@ -190,7 +190,12 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
             prob.add_family(fam)
             built.families.append(fam.name)
     if role != "intersection" and project.datum.kind == "free":
-        _free_network(project, built)
+        try:
+            _free_network(project, built)
+        except GeometryError as exc:  # evaluated at the start: a given pose that does not fit shows here
+            if not built.warnings:
+                raise
+            raise GeometryError(f"{exc}; {'; '.join(built.warnings)}") from None
     return built
 
 

@@ -107,8 +107,10 @@ def _add_direction_maps(solved: Solved, progress) -> None:
 
 
 def _raise_with_starts(exc: Exception, built: Built):
-    """Re-raise ``exc``, naming the starting values that could not be computed (they started at zero)."""
+    """Re-raise ``exc``, naming the starting values that could not be computed (they started at zero) and what
+    the build found suspicious (given poses that do not fit their images)."""
     missing = [n.text() for n in (built.starts.notes if built.starts is not None else []) if n.computed is False]
+    missing += list(built.warnings)
     if not missing:
         raise exc
     raise type(exc)(f"{exc}; {'; '.join(missing)}") from None
