@@ -375,7 +375,9 @@ def mm_of(uv_px: np.ndarray, pixel_mm: tuple[float, float], size_px: tuple[int, 
 
 def write_project(ff: FlatFiles, out_dir, name: str, free=DEFAULT_FREE) -> Path:
     """Write ``ff`` as a project folder (``project.toml`` and its CSV files, staged: all or nothing); returns the
-    project file.  Cameras are named ``K<number>``, images ``I<number>``; points keep their names."""
+    project file.  Cameras are named ``K<number>``, images ``I<number>``; points keep their names; the exterior
+    orientations of the oriented images (status 2 or 3) are the free images' starting poses (``[poses]``,
+    ``poses.csv``)."""
     from theograph.files.output import staged
     from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 
