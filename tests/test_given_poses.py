@@ -155,6 +155,15 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
             assert f"under a prior: {prior}" in notes
     project = _with_poses(_copy(reference, "at"), _rows(a, [prior], extra=extra), header)
     assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9
+    # a prior on the projection centres only (a camera's GNSS positions): three of them fix the network's
+    # translation and rotation, so the centres are fitted in least squares and the rotations left free
+    rows = _rows(a, ["I01", "I08", "I15"], 0.01, extra=",,0.002,0.002,0.002,,,")
+    d = solve_project(load_project(_with_poses(_copy(reference, "centres"), rows, header))).data
+    families = [f for f in d["residuals"] if f["family"].startswith("pose prior")]
+    assert len(families) == 3 and all(len(f["raw"][0]) == 3 for f in families)
+    assert all(p["state"] != "fixed" for p in d["poses"]["I08"]["parameters"].values())
+    miss = np.array([f["raw"][0] for f in families])  # estimated minus given centre, m
+    assert 1e-4 < float(np.max(np.abs(miss))) < 0.03  # 1 cm scatter no rigid motion removes, least squares
 
 
 def test_a_pose_that_does_not_fit_its_image_is_a_warning(reference):

@@ -258,8 +258,10 @@ def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
 
 def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str]):
     """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
-    images alone, moved onto the control points, the points the stations locate and the approximate
-    coordinates (or scaled by scale bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
+    images and the poses ``[poses]`` gives, moved onto the control points, the points the stations locate and
+    the approximate coordinates (or scaled by scale bars) unless started from given poses in the world frame;
+    each given pose's misfit to the points placed (``misfit_rad``); None without free images.  Raises
+    ObservabilityError naming images that cannot be oriented."""
     from theograph.starting.bundle import (
         MIN_RAY_ANGLE_RAD,
         bundle_start,
@@ -350,25 +352,18 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
             held.append(i)
         prob.add_pose(i, ps)
         if r is not None and given.state[r] == "prior":
-            sig = given.sigma[r]
-            names, cov = [], []
-            if np.isfinite(sig[0]):
-                names += ["x", "y", "z"]
-                cov.append(np.diag(sig[:3] ** 2))
-            if np.isfinite(sig[3]):
-                A = rotation_vector_jacobian_opk(*given.opk_rad[r])  # omega, phi, kappa -> rotation vector
-                names += ["rx", "ry", "rz"]
-                cov.append(A @ np.diag(sig[3:] ** 2) @ A.T)
-            k = len(names)
-            full = np.zeros((k, k))
-            for b, c in enumerate(cov):
-                full[3 * b:3 * b + 3, 3 * b:3 * b + 3] = c
+            sig = given.sigma[r]  # x, y, z m; omega, phi, kappa rad; NaN: that group has no prior
+            cov = np.zeros((6, 6))
+            cov[:3, :3] = np.diag(sig[:3] ** 2)
+            A = rotation_vector_jacobian_opk(*given.opk_rad[r])  # omega, phi, kappa -> rotation vector
+            cov[3:, 3:] = A @ np.diag(sig[3:] ** 2) @ A.T
+            keep = np.flatnonzero(np.isfinite(sig))
             family = prob.add_family(JointParameterPrior(
-                [(i, n) for n in names], given.pose[r][[POSE_NAMES.index(n) for n in names]], full,
+                [(i, POSE_NAMES[c]) for c in keep], given.pose[r][keep], cov[np.ix_(keep, keep)],
                 name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
             built.families.append(family.name)
             priors.append(i)
-    parameters = ("x", "y", "z", "omega", "phi", "kappa")
+    parameters = POSE_NAMES
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]
     off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
