@@ -372,7 +372,7 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
         built.warnings.append(f"{len(off)} pose(s) of {basename(given.path)} do not fit their images: their rays "
                               f"miss the points placed from the images by (median) {shown}; check the "
                               "angles' convention (omega, phi, kappa of R_world_photo, the photo frame's z "
-                              "backwards) and units")
+                              "backwards) and units: a mistaken one misses by tens of degrees")
     if from_file:
         how = [f"given in {basename(given.path)}"]
         if held:
