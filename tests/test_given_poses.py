@@ -13,7 +13,7 @@ from test_aicon import DATA, _free_project
 
 from theograph.cli import main
 from theograph.errors import FileFormatError
-from theograph.model.free_camera import POSE_NAMES, opk_from_pose, pose_from_opk
+from theograph.model.free_camera import POSE_NAMES, opk_from_pose, pose_from_opk, pose_matrices
 from theograph.project import load_project
 from theograph.project.run import solve_project
 from theograph.units import deg_from_rad, rad_from_deg
@@ -62,9 +62,13 @@ def _rows(data: dict, images, offset_m=0.0, offset_deg=0.0, extra: str = "", see
 
 
 def _largest_difference(a: dict, b: dict) -> tuple[float, float]:
-    """Largest difference of the points (m) and of the pose parameters (m, rad) of two results."""
+    """Largest difference of the points (m) and of the poses (centres m, rotation matrices) of two results (the
+    rotation vectors of one rotation may differ by a turn near a half turn)."""
     points = max(float(np.max(np.abs(np.subtract(b["points"][n]["xyz_m"], e["xyz_m"])))) for n, e in a["points"].items())
-    poses = max(float(np.max(np.abs(_pose(b, n) - _pose(a, n)))) for n in a["poses"])
+    poses = 0.0
+    for n in a["poses"]:
+        (Ra, ca), (Rb, cb) = pose_matrices(_pose(a, n)), pose_matrices(_pose(b, n))
+        poses = max(poses, float(np.max(np.abs(Ra - Rb))), float(np.max(np.abs(ca - cb))))
     return points, poses
 
 
@@ -104,13 +108,13 @@ def test_given_poses_reach_the_minimum_of_the_start_from_the_images(reference, i
         assert "I01" not in computed[0]["variable"] and "I02" in computed[0]["variable"]
 
 
-@pytest.mark.parametrize("points", [True, False])
-def test_a_poor_exterior_orientation_still_converges(reference, points):
-    """Every pose given 5 cm and 2 deg (per axis) off: the same minimum; without approximate coordinates the
-    points start from rays of those poses (a free network's datum then follows the start: compared are the
-    datum-free quantities, the camera and sigma0, and the shape, a distance)."""
+@pytest.mark.parametrize("offset_m, offset_deg, points", [(0.05, 2.0, True), (0.05, 2.0, False), (0.2, 10.0, True)])
+def test_a_poor_exterior_orientation_still_converges(reference, offset_m, offset_deg, points):
+    """Every pose given 5 cm and 2 deg (per axis) off, or 20 cm and 10 deg: the same minimum; without
+    approximate coordinates the points start from rays of those poses (a free network's datum then follows the
+    start: compared are the datum-free quantities, the camera and sigma0, and the shape, a distance)."""
     _, _, a = reference
-    project = _with_poses(_copy(reference, "poor", points), _rows(a, a["poses"], 0.05, 2.0, seed=4))
+    project = _with_poses(_copy(reference, "poor", points), _rows(a, a["poses"], offset_m, offset_deg, seed=4))
     b = solve_project(load_project(project)).data
     assert b["solver"]["converged"]
     assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
