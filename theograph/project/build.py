@@ -21,15 +21,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from theograph import kinds
-from theograph.errors import InputError, ObservabilityError
+from theograph.errors import GeometryError, InputError, ObservabilityError
 from theograph.factors.priors import PointPriors
 from theograph.graph import Problem
 from theograph.kinds.base import basename
 from theograph.model import camera_pose, world_from_telescope
 from theograph.model.parameters import INTRINSIC_INDEX, STATION_INDEX, ParameterSet, mount_name
 from theograph.project.model import Project, held_as_a_place
+from theograph.units import deg_from_rad, rad_from_deg
 
 _XYZ = [STATION_INDEX["x"], STATION_INDEX["y"], STATION_INDEX["z"]]
+_MISFIT_RAD = float(rad_from_deg(10.0))  # a given pose whose rays miss the points by more does not fit its image
 
 
 @dataclass
@@ -50,7 +52,7 @@ class Built:
     warnings: list[str] = field(default_factory=list)  # what the build found suspicious (a misnamed point)
     notes: list[str] = field(default_factory=list)  # what the user should know (control observed by nothing)
     poses: list[str] = field(default_factory=list)  # the free images' pose variables
-    start_notes: list[str] = field(default_factory=list)  # how the free images' starting values were found
+    start_notes: list = field(default_factory=list)  # StartNote: where the free images' poses started
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -178,7 +180,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
     ctx = kinds.BuildContext(prob, project, role, {"poses": bundle.poses} if bundle else {})
     if bundle is not None:
         built.poses = list(bundle.poses)
-        built.start_notes = list(bundle.notes)
+        _add_poses(project, built, bundle, observations)
     for o in observations:
         kinds.kind_of(o).prepare(o, ctx)
     for o in observations:
@@ -188,7 +190,12 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
             prob.add_family(fam)
             built.families.append(fam.name)
     if role != "intersection" and project.datum.kind == "free":
-        _free_network(project, built)
+        try:
+            _free_network(project, built)
+        except GeometryError as exc:  # evaluated at the start: a given pose that does not fit shows here
+            if not built.warnings:
+                raise
+            raise GeometryError(f"{exc}; {'; '.join(built.warnings)}") from None
     return built
 
 
@@ -214,8 +221,12 @@ def _free_network(project: Project, built: Built) -> None:
         raise doc.error("scale = \"observed\", but nothing observes the scale: add a scale bar or a distance, or "
                         "use \"auto\"", path + ("scale",))
     if defect.size == 0:
-        built.notes.append("[datum] type = \"free\": the network has no datum defect (control fixes it); no inner "
-                           "constraints were needed")
+        held = [i for i in built.poses if prob[i].dim < 6 or any(f.startswith(f"pose prior {i} ")
+                                                                 for f in built.families)]
+        why = (["control"] if built.control_points or not held else []) + (
+            [f"the poses [poses] holds or puts under a prior ({', '.join(held)})"] if held else [])
+        built.notes.append(f"[datum] type = \"free\": the network has no datum defect ({' and '.join(why)} "
+                           f"{'fix' if len(why) > 1 or held else 'fixes'} it); no inner constraints were needed")
         return
     ic = prob.add_family(InnerConstraints(prob, defect, points, ev))
     built.families.append(ic.name)
@@ -247,9 +258,18 @@ def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
 
 def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str]):
     """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
-    images alone, moved onto the control points, the points the stations locate and the approximate
-    coordinates (or scaled by scale bars); None without free images.  Raises ObservabilityError naming images that cannot be oriented."""
-    from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, intersect_rays, to_world
+    images and the poses ``[poses]`` gives, moved onto the control points, the points the stations locate and
+    the approximate coordinates (or scaled by scale bars) unless started from given poses in the world frame;
+    each given pose's misfit to the points placed (``misfit_rad``); None without free images.  Raises
+    ObservabilityError naming images that cannot be oriented."""
+    from theograph.starting.bundle import (
+        MIN_RAY_ANGLE_RAD,
+        bundle_start,
+        intersect_rays,
+        normalised,
+        ray_misfit,
+        to_world,
+    )
 
     free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
     if not free:
@@ -258,8 +278,11 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     cams = [c for f in free for c in f.camera]
     vec = {c: problem.value(c) for c in dict.fromkeys(cams)}
     k = min(v.size for v in vec.values())
-    start = bundle_start(image, [p for f in free for p in f.point], np.vstack([f.uv_px for f in free]),
-                         np.stack([vec[c][:k] for c in cams]))
+    given = _given_poses(project, image)
+    free_point = [p for f in free for p in f.point]
+    uv = np.vstack([f.uv_px for f in free])
+    camera_of_row = np.stack([vec[c][:k] for c in cams])
+    start = bundle_start(image, free_point, uv, camera_of_row, given=given)
     if start.unplaced:
         raise ObservabilityError(f"{len(start.unplaced)} free image(s) see fewer than 6 points that other images "
                                  f"place ({', '.join(start.unplaced[:6])}): they cannot be oriented")
@@ -287,7 +310,79 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
         known.update({n: np.asarray(x, float) for n, x in zip(project.approximate.names, project.approximate.xyz_m)
                       if n not in known and n in tied})
     bars = [r for o in observations for r in kinds.kind_of(o).ranges(o)]
-    return to_world(start, known, bars)
+    world = to_world(start, known, bars, given)
+    # how well each given pose fits the points placed by the images: a wrong convention or unit shows here
+    xn = normalised(uv, camera_of_row)
+    image_rows, point_rows = np.asarray(image), np.asarray(free_point)
+    for n in world.given:
+        rows = np.flatnonzero((image_rows == n) & np.isin(point_rows, list(world.points)))
+        if rows.size:
+            world.misfit_rad[n] = ray_misfit(world.poses[n], xn[rows],
+                                             np.array([world.points[p] for p in point_rows[rows]]))
+    return world
+
+
+def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
+    """image -> pose vector (6,) of the ``[poses]`` rows of the free images ``images``."""
+    if project.poses is None:
+        return {}
+    at = set(images)
+    return {n: project.poses.pose[r] for r, n in enumerate(project.poses.images) if n in at}
+
+
+def _add_poses(project: Project, built: Built, bundle, observations) -> None:
+    """The free images' pose variables (in the order of the observations, as the kinds would add them) at the
+    bundle's starting values, held or under a prior where ``[poses]`` says so, and the notes on where each
+    pose started."""
+    from theograph.factors.priors import JointParameterPrior
+    from theograph.model.free_camera import POSE_NAMES, pose_parameters, rotation_vector_jacobian_opk
+    from theograph.project.starting import StartNote
+
+    prob = built.problem
+    images = [i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None for i in f.image]
+    images = [i for i in dict.fromkeys(images) if i in bundle.poses and i not in prob.by_name]
+    given = project.poses
+    row = given.index() if given is not None else {}
+    held, priors = [], []
+    for i in images:
+        ps = pose_parameters(dict(zip(POSE_NAMES, bundle.poses[i])))
+        r = row.get(i) if i in bundle.given else None
+        if r is not None and given.state[r] == "fixed":
+            ps.fix(*POSE_NAMES)
+            held.append(i)
+        prob.add_pose(i, ps)
+        if r is not None and given.state[r] == "prior":
+            sig = given.sigma[r]  # x, y, z m; omega, phi, kappa rad; NaN: that group has no prior
+            cov = np.zeros((6, 6))
+            cov[:3, :3] = np.diag(sig[:3] ** 2)
+            A = rotation_vector_jacobian_opk(*given.opk_rad[r])  # omega, phi, kappa -> rotation vector
+            cov[3:, 3:] = A @ np.diag(sig[3:] ** 2) @ A.T
+            keep = np.flatnonzero(np.isfinite(sig))
+            family = prob.add_family(JointParameterPrior(
+                [(i, POSE_NAMES[c]) for c in keep], given.pose[r][keep], cov[np.ix_(keep, keep)],
+                name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
+            built.families.append(family.name)
+            priors.append(i)
+    parameters = POSE_NAMES
+    from_file = [i for i in images if i in bundle.given]
+    computed = [i for i in images if i not in bundle.given]
+    off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
+    if off:
+        shown = ", ".join(f"{i} (line {given.lines[row[i]]}): {deg_from_rad(a):.0f} deg" for i, a in off.items())
+        built.warnings.append(f"{len(off)} pose(s) of {basename(given.path)} do not fit their images: their rays "
+                              f"miss the points placed from the images by (median) {shown}; check the "
+                              "angles' convention (omega, phi, kappa of R_world_photo, the photo frame's z "
+                              "backwards) and units: a mistaken one misses by tens of degrees")
+    if from_file:
+        how = [f"given in {basename(given.path)}"]
+        if held:
+            how.append(f"held: {', '.join(held)}")
+        if priors:
+            how.append(f"under a prior: {', '.join(priors)}")
+        built.start_notes.append(StartNote(", ".join(from_file), parameters, "; ".join(how), given=True))
+    if computed:
+        built.start_notes.append(StartNote(", ".join(computed), parameters,
+                                           "from the images: " + "; ".join(bundle.notes)))
 
 
 def initial_points(project: Project, problem: Problem, observations, names, located=None,
