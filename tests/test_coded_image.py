@@ -263,3 +263,14 @@ def test_a_station_image_without_its_readings_names_the_column(project, header, 
     with pytest.raises(FileFormatError, match=words) as err:
         load_project(project)
     assert err.value.field == column and err.value.line == 1
+
+
+def test_coded_images_export_as_aicon_photo_coordinates(scene, project, tmp_path, capsys):
+    from theograph.files.aicon import read_flat_files
+
+    obs = load_project(project).observations[0]
+    assert main(["export-aicon", str(project), "--out", str(tmp_path / "flat"), "--pixel-um", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert not any("coded-image" in n for n in out["notes"]), out["notes"]
+    ff = read_flat_files(tmp_path / "flat")
+    assert len(ff.photos) == len(obs)

@@ -124,7 +124,10 @@ def run_export(args):
 
         result = read_result(args.input)
         project = load_project(Path(result["project"]["file"]))
-    files, notes = export_flat_files(project, args.out, pixel_mm, result, args.name)
+    from theograph import kinds
+
+    free = [o for o in project.observations if kinds.kind_of(o).free_images(o) is not None]
+    files, notes = export_flat_files(project, args.out, pixel_mm, result, args.name, free)
     for n in notes:
         progress("note: " + n)
     if args.json:

@@ -466,14 +466,16 @@ def _row(*cells, widths=None) -> str:
 
 
 def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict | None = None,
-                      name: str | None = None) -> tuple[list[Path], list[str]]:
+                      name: str | None = None, free_images: list | None = None) -> tuple[list[Path], list[str]]:
     """Write the free images of ``project`` (and their scale bars) as flat files ``NAME.ior`` ... into ``out_dir``
     (staged: all or nothing); values from ``result`` (a result-file dictionary) where given, else the project's
     starting values (images 'pre-oriented' where ``[poses]`` gives them, else 'not oriented'; points only where
     the project states coordinates).
 
-    ``pixel_mm``: camera name -> pixel width in mm (``"*"`` for every camera).  Returns (files, notes: what the
-    files cannot hold and were left out)."""
+    ``pixel_mm``: camera name -> pixel width in mm (``"*"`` for every camera).  ``free_images``: the
+    project's observation tables that are images of free cameras (``image``, ``camera``, ``point``,
+    ``uv_px``, ``sigma_px``; the caller asks the kinds registry, so that e.g. coded-image rows are included),
+    else its ``free-image`` entries.  Returns (files, notes: what the files cannot hold and were left out)."""
     from theograph.files.output import staged
     from theograph.files.writer import write_text_atomic
     from theograph.model.free_camera import POSE_NAMES, opk_from_pose
@@ -482,9 +484,12 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
 
     name = name or project.name
     notes = []
-    free = [o for o in project.observations if o.kind == "free-image" and o.role == "calibration"]
+    if free_images is None:
+        free_images = [o for o in project.observations if o.kind == "free-image"]
+    free = [o for o in free_images if o.role == "calibration"]
     bars = [o for o in project.observations if o.kind == "scale-bar" and o.role == "calibration"]
-    other = sorted({o.kind for o in project.observations} - {"free-image", "scale-bar"})
+    exported = {id(o) for o in free + bars}
+    other = sorted({o.kind for o in project.observations if id(o) not in exported})
     if other:
         notes.append(f"left out (no place in the flat files): {', '.join(other)} observations")
     if not free:
