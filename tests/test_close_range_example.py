@@ -47,11 +47,36 @@ def test_calibrate_solves_the_free_network_within_its_sigmas(calibrated, capsys)
     assert len(truth["errors"]) > 700 and truth["max_ratio"] < 4.5, truth["errors"][:3]
 
 
+def test_the_poses_table_reads_back_as_the_projects_poses(calibrated):
+    """calibrate's poses.csv: every free image with its camera, centre, omega, phi, kappa and their sigmas, in
+    the columns [poses] reads: read back, the same poses (to the digits written) and priors of those sigmas."""
+    import numpy as np
+
+    from theograph.model.free_camera import POSE_NAMES
+    from theograph.project.control import read_poses_file
+    from theograph.units import rad_from_arcsec
+
+    data = json.loads((calibrated / "calibration.json").read_text())
+    text = (calibrated / "poses.csv").read_text()
+    assert "image,camera,state,x_m,y_m,z_m,omega_deg,phi_deg,kappa_deg,sigma_x_mm" in text
+    assert ",K1,," in text
+    given = read_poses_file(calibrated / "poses.csv")
+    assert given.images == list(data["poses"]) and set(given.state) == {"prior"}
+    for r, n in enumerate(given.images):
+        pose = np.array([data["poses"][n]["parameters"][k]["value"] for k in POSE_NAMES])
+        np.testing.assert_allclose(given.pose[r], pose, atol=1e-12)
+        angles = data["poses"][n]["omega_phi_kappa"]
+        np.testing.assert_allclose(given.sigma[r, 3:], [angles[k]["sigma"] for k in ("omega", "phi", "kappa")],
+                                   rtol=1e-12)
+        assert 0 < given.sigma[r, 3] < float(rad_from_arcsec(1000.0))  # omega, kappa: large where phi is near 90 deg
+
+
 def test_the_report_shows_cameras_points_and_free_images(calibrated):
     assert main(["report", str(calibrated / "calibration.json"), "--out", str(calibrated), "-q"]) == 0
     html = (calibrated / "calibration.html").read_text()
     assert "Free images (20)" in html and "Camera K1" in html and "Camera C2" in html
     assert "T200" in html and "I20" in html
+    assert "\u03c3omega \u2033" in html and "\u03c3rx" not in html
 
 
 def test_the_recording_shows_cameras_rays_and_ellipsoids(calibrated):

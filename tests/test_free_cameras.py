@@ -8,7 +8,9 @@ import pytest
 from theograph.errors import FileFormatError
 from theograph.model import camera_parameters
 from theograph.model.free_camera import (
+    canonical_rotation_vector,
     opencv_from_pose,
+    opk_jacobian_rotation_vector,
     opk_from_pose,
     pose_from_opencv,
     pose_from_opk,
@@ -56,6 +58,42 @@ def test_rotation_vector_derivatives_by_omega_phi_kappa_equal_central_difference
         d[k] = h
         plus, minus = (pose_from_opk(*(angles + s * d).T, np.zeros((len(angles), 3)))[:, 3:] for s in (1, -1))
         np.testing.assert_allclose(A[:, :, k], (plus - minus) / (2 * h), atol=1e-7)
+
+
+def test_angles_and_the_short_vector_of_any_rotation_vector_have_derivatives_equal_to_central_differences():
+    """The derivatives that carry a solved pose's covariance into omega, phi, kappa and into the rotation vector
+    at most a half turn long (theograph.results), against central differences, for vectors shorter and longer
+    than a half turn (additive updates can leave one there); the short vector is the same rotation, and one
+    vector and the same vector a turn longer give the same angles' derivatives."""
+    from theograph.rotations import exp_so3
+
+    rng = np.random.default_rng(3)
+    axis = rng.normal(size=(8, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    w = axis * np.array([0.3, 1.5, 2.8, 3.3, 4.0, 5.5, -2.0, 3.0])[:, None]
+    c, D = canonical_rotation_vector(w)
+    assert np.all(np.linalg.norm(c, axis=1) <= np.pi + 1e-15)
+    np.testing.assert_allclose(exp_so3(c), exp_so3(w), atol=1e-14)
+    np.testing.assert_array_equal(c[np.linalg.norm(w, axis=1) <= np.pi], w[np.linalg.norm(w, axis=1) <= np.pi])
+    B = opk_jacobian_rotation_vector(w)
+
+    def angles(v):
+        return np.stack(opk_from_pose(np.concatenate([np.zeros(v.shape), v], axis=-1))[:3], axis=-1)
+
+    h = 1e-6
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        np.testing.assert_allclose(D[:, :, k], (canonical_rotation_vector(w + d)[0]
+                                                - canonical_rotation_vector(w - d)[0]) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(B[:, :, k], (angles(w + d) - angles(w - d)) / (2 * h), atol=1e-8)
+    longer = w - 2 * np.pi * axis  # the same rotation, a turn apart
+    # a unit covariance of w is M M^T of the longer vector (one world-frame turn: D_longer d_longer = D dw);
+    # the angles' covariance is the same from both
+    M = np.linalg.solve(canonical_rotation_vector(longer)[1], D)
+    B_longer = opk_jacobian_rotation_vector(longer)
+    np.testing.assert_allclose(B_longer @ M @ np.swapaxes(B_longer @ M, 1, 2), B @ np.swapaxes(B, 1, 2),
+                               rtol=1e-9, atol=1e-12)
 
 
 def test_omega_phi_kappa_sigmas_carried_into_the_rotation_vector_match_monte_carlo():

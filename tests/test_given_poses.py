@@ -130,6 +130,36 @@ def test_a_poor_exterior_orientation_still_converges(reference, offset_m, offset
         assert dist[1] == pytest.approx(dist[0], rel=1e-9)
 
 
+def test_a_poor_start_reports_the_same_poses_and_sigmas(reference):
+    """Every pose given 20 cm and 15 deg off (a start from which some rotation vectors end more than a half turn
+    long): the result holds each pose's rotation vector at most a half turn long, and the same vector, omega,
+    phi, kappa and their sigmas as the start from the images, to 1e-6 relative; the truth is compared in
+    omega, phi, kappa."""
+    from theograph.project.truth import truth_errors
+
+    _, _, a = reference
+    project = _with_poses(_copy(reference, "poorer"), _rows(a, a["poses"], 0.2, 15.0, seed=0))
+    b = solve_project(load_project(project)).data
+    assert b["solver"]["converged"]
+    for n, ea in a["poses"].items():
+        eb = b["poses"][n]
+        assert np.linalg.norm(_pose(b, n)[3:]) <= np.pi
+        np.testing.assert_allclose(_pose(b, n), _pose(a, n), atol=1e-9)
+        for k in ("x", "y", "z", "rx", "ry", "rz"):
+            assert eb["parameters"][k]["sigma"] == pytest.approx(ea["parameters"][k]["sigma"], rel=1e-6)
+        for k in ("omega", "phi", "kappa"):
+            assert eb["omega_phi_kappa"][k]["sigma"] == pytest.approx(ea["omega_phi_kappa"][k]["sigma"], rel=1e-6)
+            assert eb["omega_phi_kappa"][k]["value"] == pytest.approx(ea["omega_phi_kappa"][k]["value"], abs=1e-7)
+        labels, cov = b["covariance"][n]["labels"], np.array(b["covariance"][n]["matrix"])
+        assert labels[3].endswith(".rx")
+        assert np.sqrt(cov[3, 3]) == pytest.approx(eb["parameters"]["rx"]["sigma"], rel=1e-12)
+    truth = {"poses": {n: {"parameters": {k: e["parameters"][k]["value"] for k in POSE_NAMES}}
+                       for n, e in a["poses"].items()}}
+    errors = [e for e in truth_errors(b, truth) if e.label.startswith("I")]
+    assert {e.label.rpartition(".")[2] for e in errors} == {"x", "y", "z", "omega", "phi", "kappa"}
+    assert max(e.ratio for e in errors) < 1e-3
+
+
 def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
     """``state = fixed``: the pose is not estimated and ends where the file puts it (2 cm and 0.5 deg off the
     free solution); in a free network that pose then fixes the datum, so the network moves onto it with the

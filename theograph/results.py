@@ -96,18 +96,64 @@ def _joint_instrument_covariance(result) -> dict | None:
     return {"labels": list(labels), "matrix": [[_finite_or_none(x) for x in row] for row in c]}
 
 
-def _pose_entry(result, v) -> dict:
-    """A free image's pose: its parameters (projection centre, rotation vector of R_world_camera) and the same
-    rotation as photogrammetry's omega, phi, kappa and as OpenCV's rvec, tvec."""
-    from theograph.model.free_camera import opencv_from_pose, opk_from_pose
-    from theograph.units import deg_from_rad
+def _cameras_of_poses(problem) -> dict[str, str]:
+    """Free image (pose variable) -> the camera that took it, from the families that name both."""
+    out = {}
+    for f in problem.families:
+        roles = dict(getattr(f, "roles", ()))
+        if roles.get("pose") == "pose" and roles.get("camera") == "camera" and len(f):
+            out.update(zip(f.role_names(problem, "pose"), f.role_names(problem, "camera")))
+    return out
 
-    pose = result.problem.value(v)
+
+def _pose_entry(result, v) -> tuple[dict, np.ndarray | None]:
+    """A free image's pose: its parameters (projection centre, rotation vector of R_world_camera, at most a
+    half turn long), the same rotation as photogrammetry's omega, phi, kappa with their sigmas, and as OpenCV's
+    rvec, tvec; and the marginal covariance of the estimated parameters (None without one).
+
+    The solver updates the rotation vector additively, so it may end longer than a half turn: the result holds
+    the vector of the same rotation that is not (and its covariance through the derivatives of one vector
+    w.r.t. the other), so that neither the vector nor its sigmas depend on where the solve started."""
+    from theograph.model.free_camera import (
+        canonical_rotation_vector,
+        opencv_from_pose,
+        opk_from_pose,
+        opk_jacobian_rotation_vector,
+    )
+
+    pose = result.problem.value(v).copy()
+    params = _param_entries(result, v)
+    cov = None
+    if v.name in result.marginals:
+        cov = np.zeros((6, 6))
+        idx = np.flatnonzero(v.mask)
+        cov[np.ix_(idx, idx)] = result.marginals[v.name]
+    sigma_opk = [None] * 3
+    if cov is not None:
+        B = opk_jacobian_rotation_vector(pose[3:])
+        sigma_opk = [_finite_or_none(s) for s in np.sqrt(np.diag(B @ cov[3:, 3:] @ B.T))]
+    canonical, D = canonical_rotation_vector(pose[3:])
+    if not np.array_equal(canonical, pose[3:]):
+        pose[3:] = canonical
+        if cov is not None:
+            cov[3:, :] = D @ cov[3:, :]
+            cov[:, 3:] = cov[:, 3:] @ D.T
+        for k, name in enumerate(("rx", "ry", "rz")):
+            e = params[name]
+            e["value"], e["value_deg"] = float(canonical[k]), float(deg_from_rad(canonical[k]))
+            if cov is not None and v.mask[3 + k]:
+                e["sigma"] = _finite_or_none(math.sqrt(cov[3 + k, 3 + k]))
+                e["sigma_arcsec"] = _finite_or_none(arcsec_from_rad(math.sqrt(cov[3 + k, 3 + k])))
     omega, phi, kappa, _ = opk_from_pose(pose)
     rvec, tvec = opencv_from_pose(pose)
-    return {"parameters": _param_entries(result, v),
-            "omega_phi_kappa_deg": [float(deg_from_rad(a)) for a in (omega, phi, kappa)],
-            "opencv": {"rvec_rad": rvec.tolist(), "tvec_m": tvec.tolist()}}
+    angles = {}
+    for name, a, s in zip(("omega", "phi", "kappa"), (omega, phi, kappa), sigma_opk):
+        angles[name] = {"value": float(a), "sigma": s, "unit": "rad", "value_deg": float(deg_from_rad(a)),
+                        "sigma_arcsec": None if s is None else float(arcsec_from_rad(s))}
+    entry = {"parameters": params, "omega_phi_kappa": angles,
+             "omega_phi_kappa_deg": [float(deg_from_rad(a)) for a in (omega, phi, kappa)],
+             "opencv": {"rvec_rad": rvec.tolist(), "tvec_m": tvec.tolist()}}
+    return entry, None if cov is None else cov[np.ix_(np.flatnonzero(v.mask), np.flatnonzero(v.mask))]
 
 
 def result_to_dict(result, project: dict | None = None, extra: dict | None = None,
@@ -116,6 +162,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
     section unless ``observations`` is False or ``extra`` brings its own)."""
     prob = result.problem
     stations, mounts, cameras, points, vectors, covariance, poses = {}, {}, {}, {}, {}, {}, {}
+    camera_of_pose = _cameras_of_poses(prob)
     for v in prob.variables:
         if v.kind == "station":
             stations[v.name] = {"parameters": _param_entries(result, v)}
@@ -125,7 +172,9 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
         elif v.kind == "camera":
             cameras[v.name] = {"distortion": v.distortion, "parameters": _param_entries(result, v)}
         elif v.kind == "pose":
-            poses[v.name] = _pose_entry(result, v)
+            poses[v.name], pose_cov = _pose_entry(result, v)
+            if v.name in camera_of_pose:
+                poses[v.name] = {"camera": camera_of_pose[v.name], **poses[v.name]}
         elif v.kind == "point":
             entry = {"xyz_m": prob.value(v).tolist(), "fixed": bool(v.dim == 0)}
             if v.dim < 3:
@@ -142,7 +191,7 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
             vectors[v.name] = {"kind": v.kind, "labels": list(v.labels), "units": list(v.units),
                                "values": prob.value(v).tolist()}
         if v.name in result.marginals and v.kind != "point":
-            c = result.marginals[v.name]
+            c = pose_cov if v.kind == "pose" else result.marginals[v.name]
             covariance[v.name] = {"labels": list(v.estimated_labels()),
                                   "matrix": [[_finite_or_none(x) for x in row] for row in c]}
     joint = _joint_instrument_covariance(result)

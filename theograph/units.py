@@ -187,6 +187,12 @@ def angle_text(rad: float, *, azimuth: bool = False, decimals_deg: int = 6, deci
     return f"{arcsec:{sign}.{decimals}f}\""
 
 
+def significant_text(x: float, digits: int = 2, signed: bool = False) -> str:
+    """The number ``x`` (already in the unit shown) to ``digits`` significant digits, without a unit (a table
+    column whose header names it: ``0.075``, ``0.15``, ``1.2``, ``12``)."""
+    return _significant(float(x), digits, "+" if signed else "")
+
+
 def _significant(x: float, digits: int, sign: str) -> str:
     if x == 0 or not math.isfinite(x):
         return f"{x:{sign}g}"

@@ -95,11 +95,41 @@ def rotation_vector_jacobian_opk(omega, phi, kappa) -> np.ndarray:
     ``rot_x(omega) rot_y(phi)`` z; a world-frame turn ``d theta`` is ``Jl(w) dw`` of the rotation vector ``w``
     (``exp(w + dw) ~ exp(Jl(w) dw) exp(w)``, ``Jl(w) = Jr(w)^T``)."""
     omega, phi, kappa = np.broadcast_arrays(*(np.asarray(a, float) for a in (omega, phi, kappa)))
-    Rx = rot_x(omega)
-    axes = np.stack([np.broadcast_to(np.eye(3)[0], omega.shape + (3,)), Rx[..., :, 1],
-                     (Rx @ rot_y(phi))[..., :, 2]], axis=-1)  # world-frame turn per unit angle, as columns
     w = pose_from_opk(omega, phi, kappa, np.zeros(omega.shape + (3,)))[..., _ROT]
-    return np.linalg.solve(np.swapaxes(right_jacobian_so3(w), -1, -2), axes)
+    return np.linalg.solve(_left_jacobian(w), _opk_axes(omega, phi, kappa))
+
+
+def _opk_axes(omega, phi, kappa) -> np.ndarray:
+    """World-frame turn (..., 3, 3) per unit change of omega, phi, kappa (columns), at those angles (rad)."""
+    Rx = rot_x(omega)
+    return np.stack([np.broadcast_to(np.eye(3)[0], np.shape(omega) + (3,)), Rx[..., :, 1],
+                     (Rx @ rot_y(phi))[..., :, 2]], axis=-1)
+
+
+def _left_jacobian(w) -> np.ndarray:
+    """SO(3)'s left Jacobian (..., 3, 3) at rotation vectors ``w`` (..., 3): ``exp(w + dw) ~ exp(Jl dw) exp(w)``."""
+    return np.swapaxes(right_jacobian_so3(w), -1, -2)
+
+
+def opk_jacobian_rotation_vector(w) -> np.ndarray:
+    """Derivatives (..., 3, 3) of ``(omega, phi, kappa)`` (rows) w.r.t. a pose's rotation vector ``w`` (..., 3)
+    rad (columns), for any vector of the rotation (also one longer than a half turn, as additive updates can
+    leave it): the covariance of the angles is ``B cov_w B^T``.  Singular where phi = +-pi/2."""
+    w = np.asarray(w, float)
+    omega, phi, kappa, _ = opk_from_pose(np.concatenate([np.zeros(w.shape), w], axis=-1))
+    return np.linalg.solve(_opk_axes(omega, phi, kappa), _left_jacobian(w))
+
+
+def canonical_rotation_vector(w) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation vector (..., 3) rad of the same rotation as ``w`` (..., 3) with length at most pi, and its
+    derivatives (..., 3, 3) w.r.t. ``w`` (a covariance of ``w`` becomes ``D cov_w D^T``)."""
+    from theograph.units import wrap_pi
+
+    w = np.asarray(w, float)
+    theta = np.linalg.norm(w, axis=-1, keepdims=True)
+    c = w * np.where(theta > np.pi, wrap_pi(theta) / np.where(theta > 0, theta, 1.0), 1.0)
+    # one world-frame turn of both: Jl(c) dc = Jl(w) dw
+    return c, np.linalg.solve(_left_jacobian(c), _left_jacobian(w))
 
 
 def opk_from_pose(pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

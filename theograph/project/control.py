@@ -66,13 +66,15 @@ _POSE_ANGLES = ("omega", "phi", "kappa")
 def read_poses_file(path, state: str = "free") -> GivenPoses:
     """Columns: image, x_<length>, y_<length>, z_<length> (projection centre, local frame), omega_<angle>,
     phi_<angle>, kappa_<angle> (photogrammetry's ``R_world_photo = rot_x(omega) rot_y(phi) rot_z(kappa)``,
-    :func:`~theograph.model.free_camera.pose_from_opk`); optional ``state`` ('free', 'fixed', 'prior'; empty:
+    :func:`~theograph.model.free_camera.pose_from_opk`); optional ``camera`` (read, not used: the observations
+    say which camera took an image), ``state`` ('free', 'fixed', 'prior'; empty:
     ``state``, or 'prior' where the row has sigmas) and the prior's sigmas ``sigma_x_<length>``, ``sigma_y_``,
     ``sigma_z_`` and ``sigma_omega_<angle>``, ``sigma_phi_``, ``sigma_kappa_`` (each group all or none)."""
     from theograph.model.free_camera import pose_from_opk
 
     t = read_csv(path)
-    t.match([Column("image", "text", ("image",), True), Column("state", "text", ("state",))]
+    t.match([Column("image", "text", ("image",), True), Column("state", "text", ("state",)),
+             Column("camera", "text", ("camera",))]  # which camera took it (calibrate's poses.csv): for people
             + [Column(c, "length", (c,), True) for c in _POSE_POSITION]
             + [Column(c, "angle", (c,), True) for c in _POSE_ANGLES]
             + [Column(f"sigma_{c}", "length", (f"sigma_{c}",)) for c in _POSE_POSITION]

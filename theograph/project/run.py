@@ -20,7 +20,7 @@ from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
-from theograph.units import angle_text, mm_from_m
+from theograph.units import angle_text, mm_from_m, significant_text
 
 
 @dataclass
@@ -275,6 +275,12 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     return val, sig
 
 
+def _opk_sigmas(entry: dict) -> list:
+    """Sigmas (rad, None where none) of a result pose's omega, phi, kappa (a file without them: None)."""
+    angles = entry.get("omega_phi_kappa") or {}
+    return [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")]
+
+
 def format_estimates(data: dict, show_fixed: bool = False) -> str:
     """Estimated station and camera parameters with sigmas and units, as text."""
     lines = ["Sigmas of the estimates from the observations' stated sigmas (multiply by sigma0 for a-posteriori)"]
@@ -297,15 +303,15 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
     if poses:
         lines.append(f"Free images ({len(poses)}): projection centre and omega, phi, kappa")
         lines.append(f"  {'image':<10} {'x_m':>10} {'y_m':>10} {'z_m':>10}  {'sigma x/y/z mm':>16}  "
-                     f"{'omega_deg':>10} {'phi_deg':>10} {'kappa_deg':>10}  {'sigma rx/ry/rz':>18}")
+                     f"{'omega_deg':>10} {'phi_deg':>10} {'kappa_deg':>10}  {'sigma omega/phi/kappa':>21}")
         for name, entry in poses.items():
             par = entry["parameters"]
-            sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
-            pos = "/".join("-" if v is None else f"{mm_from_m(v):.2f}" for v in sig[:3])
-            rot = "/".join("-" if v is None else angle_text(v, decimals_arcsec=1) for v in sig[3:])
+            pos = "/".join("-" if par[k].get("sigma") is None else significant_text(mm_from_m(par[k]["sigma"]), 2)
+                           for k in ("x", "y", "z"))
+            rot = "/".join("-" if s is None else angle_text(s, significant=3) for s in _opk_sigmas(entry))
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
-                         f"  {pos:>16}  {opk}  {rot:>18}")
+                         f"  {pos:>16}  {opk}  {rot:>21}")
     from theograph.project.tables import vector_estimates
 
     vectors = vector_estimates(data)
@@ -445,10 +451,10 @@ def format_points(data: dict, names=None, truth: dict | None = None) -> str:
         p = data["points"][n]
         xyz = p["xyz_m"]
         sig = p.get("sigma_m") or [None] * 3
-        sigs = "/".join("-" if s is None else f"{mm_from_m(s):.1f}" for s in sig)
+        sigs = "/".join("-" if s is None else significant_text(mm_from_m(s), 2) for s in sig)
         line = f"  {n:<8} {xyz[0]:>11.4f} {xyz[1]:>11.4f} {xyz[2]:>11.4f}   {sigs:>23}"
         if truth and n in truth:
-            err = "/".join(f"{mm_from_m(a - b):+.1f}" for a, b in zip(xyz, truth[n]))
+            err = "/".join(significant_text(mm_from_m(a - b), 2, signed=True) for a, b in zip(xyz, truth[n]))
             line += f"   {err}"
         lines.append(line)
     return "\n".join(lines)

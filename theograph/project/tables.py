@@ -10,6 +10,8 @@ for spreadsheets and quick looks.
   lengths' sigmas);
 - ``points.csv``: coordinates (m, local frame), sigmas and covariance entries; with a frame and a CRS
   also the coordinates in that CRS;
+- ``poses.csv`` (with free images): one row per free image: its camera, projection centre, omega, phi, kappa
+  and their sigmas, in the columns ``[poses]`` reads (docs/project-format.md 3.8);
 - ``residuals.csv``: one row per observation: raw residual components (px, arcsec, m), whitened ones,
   the norm of the whitened residual, the robust weight.
 """
@@ -22,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from theograph.files.writer import write_csv
-from theograph.units import arcsec_from_rad, deg_from_rad
+from theograph.units import arcsec_from_rad, deg_from_rad, mm_from_m
 
 ESTIMATE_COLUMNS = ["variable", "kind", "parameter", "state", "unit", "value", "sigma", "display_unit",
                     "display_value", "display_sigma"]
@@ -122,6 +124,36 @@ def _f(x):
     return x if math.isfinite(x) else None
 
 
+POSE_COLUMNS = ["image", "camera", "state", "x_m", "y_m", "z_m", "omega_deg", "phi_deg", "kappa_deg",
+                "sigma_x_mm", "sigma_y_mm", "sigma_z_mm", "sigma_omega_arcsec", "sigma_phi_arcsec", "sigma_kappa_arcsec"]
+
+
+def pose_rows(result: dict) -> list[list]:
+    """Rows of :data:`POSE_COLUMNS` of the result's free images: a held pose has the state ``fixed`` and no
+    sigmas; a sigma the result does not have (undetermined, no covariance) is empty."""
+    rows = []
+    for image, entry in (result.get("poses") or {}).items():
+        par = entry["parameters"]
+        angles = entry.get("omega_phi_kappa") or {}
+        fixed = all(p.get("state") == "fixed" for p in par.values())
+        sig = [None if fixed or par[k].get("sigma") is None else float(mm_from_m(par[k]["sigma"]))
+               for k in ("x", "y", "z")]
+        sig += [None if fixed or (angles.get(k) or {}).get("sigma") is None
+                else float(arcsec_from_rad(angles[k]["sigma"])) for k in ("omega", "phi", "kappa")]
+        rows.append([image, entry.get("camera", ""), "fixed" if fixed else "",
+                     *(float(par[k]["value"]) for k in ("x", "y", "z")), *map(float, entry["omega_phi_kappa_deg"]),
+                     *sig])
+    return rows
+
+
+def write_poses_csv(result: dict, path) -> Path:
+    return write_csv(path, POSE_COLUMNS, pose_rows(result),
+                     "Free images' poses: projection centre (local frame) and omega, phi, kappa of R_world_photo "
+                     "(docs/conventions.md), a-priori sigmas (scale by sigma0 for a-posteriori).\n"
+                     "As a project's [poses] table the rows with sigmas are priors; without the sigma_ columns "
+                     "they are starting values")
+
+
 RESIDUAL_COLUMNS = ["family", "group", "observation", "unit", "r1", "r2", "r3", "w1", "w2", "w3", "w_norm",
                     "weight", "redundancy1", "redundancy2", "redundancy3", "w_test1", "w_test2", "w_test3",
                     "mdb1", "mdb2", "mdb3"]
@@ -168,15 +200,17 @@ def write_residuals_csv(result: dict, path) -> Path:
 
 
 def write_tables(result: dict, directory, frame=None, crs: str | None = None, prefix: str = "",
-                 which=("estimates", "points", "residuals")) -> list[Path]:
-    """Tables into ``directory``: ``{prefix}estimates.csv``, ``{prefix}points.csv``, ``{prefix}residuals.csv``
-    (those in ``which`` that the result has)."""
+                 which=("estimates", "points", "poses", "residuals")) -> list[Path]:
+    """Tables into ``directory``: ``{prefix}estimates.csv``, ``{prefix}points.csv``, ``{prefix}poses.csv``,
+    ``{prefix}residuals.csv`` (those in ``which`` that the result has)."""
     d = Path(directory)
     out = []
     if "estimates" in which and (result.get("stations") or result.get("mounts") or result.get("cameras")):
         out.append(write_estimates_csv(result, d / f"{prefix}estimates.csv"))
     if "points" in which and result.get("points"):
         out.append(write_points_csv(result, d / f"{prefix}points.csv", frame, crs))
+    if "poses" in which and result.get("poses"):
+        out.append(write_poses_csv(result, d / f"{prefix}poses.csv"))
     if "residuals" in which:
         out.append(write_residuals_csv(result, d / f"{prefix}residuals.csv"))
     return out

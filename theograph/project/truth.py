@@ -86,7 +86,14 @@ def truth_errors(result: dict, truth: dict) -> list[TruthError]:
     for section in ("stations", "mounts", "cameras", "poses"):
         for name, entry in (result.get(section) or {}).items():
             known = ((truth.get(section) or {}).get(name) or {}).get("parameters") or {}
-            for pname, p in entry["parameters"].items():
+            if section == "poses":
+                known = _pose_angles(known)
+                # a rotation vector's components are no angles to subtract: the pose's omega, phi, kappa are
+                params = {**{k: p for k, p in entry["parameters"].items() if k in ("x", "y", "z")},
+                          **(entry.get("omega_phi_kappa") or {})}
+            else:
+                params = entry["parameters"]
+            for pname, p in params.items():
                 if pname in known and p.get("state") != "fixed" and p.get("sigma"):
                     out.append(_error(f"{name}.{pname}", p["unit"], p["value"], known[pname], p["sigma"]))
     for name, entry in (result.get("points") or {}).items():
@@ -109,6 +116,16 @@ def truth_errors(result: dict, truth: dict) -> list[TruthError]:
             if m[i][i]:
                 out.append(_error(lab, unit, entry["values"][k], known["values"][k], math.sqrt(m[i][i])))
     return sorted(out, key=lambda e: -e.ratio)
+
+
+def _pose_angles(known: dict) -> dict:
+    """A truth pose's parameters (x, y, z m, rotation vector rad) with its omega, phi, kappa (rad) added."""
+    from theograph.model.free_camera import POSE_NAMES, opk_from_pose
+
+    if not all(k in known for k in POSE_NAMES):
+        return known
+    omega, phi, kappa, _ = opk_from_pose(np.array([known[k] for k in POSE_NAMES], float))
+    return {**known, "omega": float(omega), "phi": float(phi), "kappa": float(kappa)}
 
 
 def _error(label, unit, est, true, sigma) -> TruthError:

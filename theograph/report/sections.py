@@ -594,17 +594,20 @@ def parameters(c: Content, o: Options) -> str:
         html.append(f'<h3 id="free-images">Free images ({len(poses)})</h3>')
         html.append('<p class="note">Each image\'s projection centre and its rotation as photogrammetry\'s omega, phi, '
                     "kappa (docs/conventions.md, \"Free cameras\"); sigmas of the centre in millimetres and of the "
-                    "rotation vector's components in arcseconds.</p>")
+                    "angles in arcseconds.</p>")
         rows = []
         for name, entry in poses.items():
             par = entry["parameters"]
-            sig = [par[k].get("sigma") for k in ("x", "y", "z", "rx", "ry", "rz")]
+            sig = [par[k].get("sigma") for k in ("x", "y", "z")]
+            angles = entry.get("omega_phi_kappa") or {}
+            sig += [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")]
             rows.append([e(name)] + [f"{par[k]['value']:.4f}" for k in ("x", "y", "z")]
                         + [fmt.sigma_text(None if x is None else fmt.mm(x * sf)) for x in sig[:3]]
                         + [f"{a:.5f}" for a in entry["omega_phi_kappa_deg"]]
                         + [fmt.sigma_text(None if x is None else float(arcsec_from_rad(x * sf))) for x in sig[3:]])
         html.append(_table(["image", "x m", "y m", "z m", "\u03c3x mm", "\u03c3y mm", "\u03c3z mm", "omega \u00b0",
-                            "phi \u00b0", "kappa \u00b0", "\u03c3rx \u2033", "\u03c3ry \u2033", "\u03c3rz \u2033"], rows,
+                            "phi \u00b0", "kappa \u00b0", "\u03c3omega \u2033", "\u03c3phi \u2033",
+                            "\u03c3kappa \u2033"], rows,
                            raw=True))
     if not c.stations and not c.cameras:
         html.append("<p>The result file holds no stations or cameras.</p>")
