@@ -101,3 +101,38 @@ def test_intersects_printed_next_step_writes_the_intersection_page(runs, capsys)
     finally:
         os.chdir(here)
     assert "<h1>Intersection of demo</h1>" in (cwd / "ix" / "report" / "intersection.html").read_text(encoding="utf-8")
+
+
+def _blocks(text: str) -> list[list[str]]:
+    """The command lines of every fenced code block of a Markdown text."""
+    blocks, inside = [], False
+    for line in text.splitlines():
+        if line.startswith("```"):
+            inside = not inside
+            if inside:
+                blocks.append([])
+        elif inside:
+            blocks[-1].append(line.split("#")[0].strip())
+    return blocks
+
+
+def test_the_docs_read_a_result_where_calibrate_wrote_it():
+    """In docs/ and the README, a command after ``theograph calibrate`` without ``--out`` on a shipped example
+    reads the result from the folder calibrate writes it to (``NAME-results`` in the working directory)."""
+    import tomllib
+
+    wrong = []
+    for doc in [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]:
+        for block in _blocks(doc.read_text()):
+            folder = None
+            for line in block:
+                words = line.split()
+                if words[:2] == ["theograph", "calibrate"]:
+                    project = ROOT / words[2]
+                    shipped = "--out" not in words and project.is_file() and DATA in project.resolve().parents
+                    folder = (tomllib.loads(project.read_text())["name"] + "-results") if shipped else None
+                elif folder is not None and any(w.endswith("/calibration.json") for w in words):
+                    result = next(w for w in words if w.endswith("/calibration.json"))
+                    if result != f"{folder}/calibration.json":
+                        wrong.append(f"{doc.name}: {line!r} (calibrate wrote {folder}/calibration.json)")
+    assert wrong == []

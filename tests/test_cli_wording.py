@@ -12,7 +12,7 @@ import pytest
 from scripts import EXAMPLES, load_script
 
 from theograph.cli import build_parser, main
-from theograph.project.run import format_estimates
+from theograph.project.run import format_estimates, format_points
 from theograph.results import determined_sentence
 from theograph.units import angle_text
 
@@ -54,6 +54,15 @@ def test_the_calibrate_table_uses_the_one_angle_format():
     assert re.search(r"mount_pitch\s+41.25\"\s+2.06\"", text)
     assert re.search(r"orientation\s+331.352110 deg\s+2.06\"", text)
     assert re.search(r"x\s+1.0000 m\s+2.00 mm", text)
+
+
+def test_point_sigmas_and_errors_have_two_significant_digits():
+    """A close-range network's sigmas of 0.075 to 0.15 mm read as such, not all as 0.1 mm."""
+    data = {"points": {"T1": {"xyz_m": [1.0, 2.0, 3.0], "sigma_m": [7.5e-5, 1.5e-4, 1.23e-3]},
+                       "T2": {"xyz_m": [1.0, 2.0, 3.0], "sigma_m": [None, 2e-3, 12.6e-3]}}}
+    text = format_points(data, truth={"T1": [1.0 - 4.2e-5, 2.0, 3.0 + 3e-4]})
+    assert "0.075/0.15/1.2" in text and "+0.042/+0/-0.30" in text
+    assert "-/2.0/13" in text
 
 
 def test_the_single_station_example_prints_its_orientation_in_degrees(capsys):

@@ -77,13 +77,17 @@ def test_the_report_shows_cameras_points_and_free_images(calibrated):
     assert "Free images (20)" in html and "Camera K1" in html and "Camera C2" in html
     assert "T200" in html and "I20" in html
     assert "\u03c3omega \u2033" in html and "\u03c3rx" not in html
+    # a free network's axes are its own: no compass words
+    assert ">x [m]</text>" in html and ">y [m]</text>" in html and "(east) [m]" not in html
+    assert "clockwise from the y axis" in html and "clockwise from north" not in html
 
 
-def test_the_recording_shows_cameras_rays_and_ellipsoids(calibrated):
+def test_the_recording_shows_cameras_rays_and_ellipsoids(calibrated, capsys):
     from viz.readback import read_recording
 
     rrd = calibrated / "calibration.rrd"
-    assert main(["view", str(calibrated / "calibration.json"), "--rrd", str(rrd), "-q"]) == 0
+    assert main(["view", str(calibrated / "calibration.json"), "--rrd", str(rrd)]) == 0
+    assert "24 theodolite-camera image(s) (24 frusta) and 20 free image(s)" in capsys.readouterr().out
     rec = read_recording(rrd)
     frusta = [e for e in rec.entities("/world/free_images") if e.count("/") == 3]
     assert len(frusta) == 20 and "Pinhole:image_from_camera" in rec.components(frusta[0])

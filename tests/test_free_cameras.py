@@ -10,8 +10,8 @@ from theograph.model import camera_parameters
 from theograph.model.free_camera import (
     canonical_rotation_vector,
     opencv_from_pose,
-    opk_jacobian_rotation_vector,
     opk_from_pose,
+    opk_jacobian_rotation_vector,
     pose_from_opencv,
     pose_from_opk,
     pose_matrices,

@@ -211,11 +211,40 @@ def test_a_pose_that_does_not_fit_its_image_is_a_warning(reference):
     cells[6] = repr(float(cells[6]) + 180.0)
     rows[1] = ",".join(cells)
     built = build_problem(load_project(_with_poses(_copy(reference, "upside-down"), rows)))
-    assert len(built.warnings) == 1
-    assert "1 pose(s) of poses.csv do not fit their images" in built.warnings[0]
-    assert "I05 (line 3): " in built.warnings[0] and "I01" not in built.warnings[0]
+    assert len(built.start_warnings) == 1 and built.warnings == []
+    assert built.start_warnings[0].startswith("pose I05 (poses.csv line 3): its rays miss the points placed from the "
+                                        "images by ")
+    assert "deg (median); check the angle convention" in built.start_warnings[0]
+    assert "I01" not in built.start_warnings[0]
     correct = build_problem(load_project(_with_poses(_copy(reference, "upright"), _rows(a, ["I01", "I05", "I09"]))))
-    assert correct.warnings == []
+    assert correct.start_warnings == []
+
+
+def test_a_start_off_its_image_that_converges_is_no_doubt_for_strict(reference, capsys):
+    """One pose given 20 cm and 15 deg off: the build warns about the start, and the solve reaches the minimum of
+    the start from the images; ``--strict`` accepts that solution (exit 0) and the warning is printed once, as
+    one about the start."""
+    _, _, a = reference
+    rows = _rows(a, ["I01", "I03", "I09"])
+    om, ph, ka, p = opk_from_pose(_pose(a, "I03"))
+    a_deg = deg_from_rad(np.array([om, ph, ka])) + [15.0, -15.0, 15.0]
+    rows[1] = ",".join(["I03", *(repr(float(v)) for v in (*(p + [0.2, -0.1, 0.1]), *a_deg))])
+    project = _with_poses(_copy(reference, "off"), rows)
+    out = project.parent / "out"
+    assert main(["calibrate", str(project), "--out", str(out), "--strict", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("theograph: warning:") == 1 and "Traceback" not in err
+    assert "warning: about the start: pose I03 (poses.csv line 3): its rays miss the points placed from" in err
+    import json
+
+    data = json.loads((out / "calibration.json").read_text())
+    assert max(_largest_difference(a, data)) < 1e-9
+    assert main(["calibrate", str(project), "--out", str(out), "--strict", "--json", "-q"]) == 0
+    assert json.loads(capsys.readouterr().out)["doubts"] == []
+    # the recording of a result of free images only counts them
+    assert main(["view", str(out / "calibration.json"), "--rrd", str(out / "c.rrd")]) == 0
+    text = capsys.readouterr().out
+    assert "20 free image(s)," in text and "theodolite-camera" not in text
 
 
 def test_poses_facing_away_are_exit_2_with_the_misfit(reference, capsys):
@@ -230,7 +259,7 @@ def test_poses_facing_away_are_exit_2_with_the_misfit(reference, capsys):
     project = _with_poses(_copy(reference, "away"), rows)
     assert main(["calibrate", str(project), "--out", str(project.parent / "out"), "-q"]) == 2
     err = capsys.readouterr().err
-    assert "behind the camera" in err and "pose(s) of poses.csv do not fit their images" in err
+    assert "behind the camera" in err and "3 poses of poses.csv start off their images: their rays miss" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 

@@ -306,3 +306,25 @@ def test_kind_files_with_mistakes_name_line_and_column(tmp_path, kind, header, r
         kinds.read_file(kind, path)
     e = err.value
     assert Path(e.path).name == "bad.csv" and e.field == field and words in str(e), str(e)
+
+
+def test_the_readme_counts_and_names_every_kind():
+    """README's sentence on ``theograph kinds`` gives the registry's number of kinds and names each of them."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    start = readme.index("`theograph kinds` lists the ")
+    sentence = readme[start:readme.index("All of them go into one graph", start)]
+    canonical = list(dict.fromkeys(kinds.get(n).name for n in kinds.names()))
+    assert int(re.match(r"`theograph kinds` lists the (\d+) kinds", sentence).group(1)) == len(canonical)
+    assert set(re.findall(r"`([a-z-]+)`", sentence)) == set(canonical)
+
+
+def test_the_kinds_header_says_in_which_units_residuals_are(capsys):
+    from theograph.cli import main
+
+    assert main(["kinds", "angle"]) == 0
+    out = capsys.readouterr().out
+    assert "Each kind's residuals are in the unit named below (arcsec for angles)" in out
+    assert "one value in arcsec" in out

@@ -495,6 +495,7 @@ def test_multi_station_report_has_a_section_per_station_with_its_residuals(tmp_p
         assert f"Station {s}: images" in text
         assert f"{len(rows)} observations \u00b7 RMS residual {rms:.3g} px" in text
     assert "local east-north-up frame at origin (116.3913, 39.9075, 45) in EPSG:4326" in text
+    assert "x (east) [m]" in page and "clockwise from north" in text  # a geodetic frame's plan view
     assert "<title>Calibration of demo</title>" in page and "<h1>Calibration of demo</h1>" in page
 
 

@@ -72,6 +72,7 @@ def run(args):
         save,
         solve_project,
         summary,
+        warnings_about_start,
     )
     from theograph.project.tables import write_tables
 
@@ -187,7 +188,8 @@ def run(args):
     import sys
 
     if not converged:
-        for why in data.get("warnings", []):  # what the build found suspicious may be why
+        # what the build found suspicious may be why
+        for why in data.get("warnings", []) + warnings_about_start(data):
             sys.stderr.write(f"theograph: warning: {why}\n")
         sys.stderr.write(f"theograph: error: the solver did not converge ({data['solver']['reason']}); "
                          f"the last iterate is in {path}: check the units in the column names (a_deg, a_gon ...), "
@@ -195,6 +197,9 @@ def run(args):
                          "of the iterate ('theograph report' reads it)\n")
         return EXIT_UNSOLVED
     reasons = doubts(data)
+    for why in warnings_about_start(data):
+        if why not in reasons:  # the solve reached a plausible solution all the same: no doubt for --strict
+            sys.stderr.write(f"theograph: warning: about the start: {why}\n")
     for why in reasons:
         sys.stderr.write(f"theograph: warning: {why}\n")
     if reasons and args.strict:

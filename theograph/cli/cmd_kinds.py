@@ -46,5 +46,5 @@ def units_line() -> str:
 
     return (f"Units in column and key names: <angle> is one of {', '.join(ANGLE_UNITS)}, or dms (text such as "
             f"12°30'15.2\"); <length> one of {', '.join(LENGTH_UNITS)}; covariances <length>2 (m2, mm2).\n"
-            "Residuals are given in the units residuals.csv, calibrate and the report print them: angles in arcsec\n"
-            "(the result file keeps radians).")
+            "Each kind's residuals are in the unit named below (arcsec for angles), as residuals.csv, calibrate's\n"
+            "output and the report give them; the result file keeps radians.")

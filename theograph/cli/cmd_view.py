@@ -91,8 +91,12 @@ def run(args):
     progress(f"writing {rrd}")
     write_scene(scene, style, rrd, progress)
     im = scene.images
+    n_free = len(dict.fromkeys(scene.free_images.image)) if scene.free_images is not None else 0
     info = {"ok": True, "rrd": str(rrd), "stations": len(scene.stations), "points": len(scene.points),
             "images": im.n_images if im is not None else 0, "observations": len(im) if im is not None else 0,
+            # free images each have a frustum of their own (never capped by --max-images)
+            "free_images": n_free,
+            "free_observations": len(scene.free_images) if scene.free_images is not None else 0,
             # the w-test's count as calibrate prints it (one rule: theograph.results.w_test_flags)
             "flagged": _w_test_flagged(scene),
             "flagged_observations": sum(int(t.flagged.sum()) for t in (im, scene.free_images, scene.sightings,
@@ -105,8 +109,8 @@ def run(args):
         emit_json(info)
     else:
         say(args, f"recording: {rrd}")
-        say(args, f"  {info['stations']} station(s), {info['points']} point(s), {info['images']} image(s) "
-                  f"({info['frusta']} frusta), " + ("no w-tests in the result" if info["flagged"] is None else
+        say(args, f"  {info['stations']} station(s), {info['points']} point(s), {_images_text(info)}, "
+                  + ("no w-tests in the result" if info["flagged"] is None else
                                                     f"{info['flagged']} residual row(s) flagged by the w-test")
                   + f", {info['flagged_observations']} observation(s) drawn red")
         say(args, f"  ellipsoids at {100 * args.confidence:g} % (k = {style.k:.3f}), residual arrows "
@@ -119,6 +123,17 @@ def run(args):
         progress("starting the rerun viewer")
         spawn_viewer(rrd)
     return 0
+
+
+def _images_text(info: dict) -> str:
+    """The images a recording shows, theodolite-camera ones (with their frusta, which --max-images caps) and
+    free ones apart: '24 theodolite-camera image(s) (24 frusta) and 20 free image(s)'."""
+    parts = []
+    if info["images"] or not info["free_images"]:
+        parts.append(f"{info['images']} theodolite-camera image(s) ({info['frusta']} frusta)")
+    if info["free_images"]:
+        parts.append(f"{info['free_images']} free image(s)")
+    return " and ".join(parts)
 
 
 def _w_test_flagged(scene) -> int | None:

@@ -53,6 +53,9 @@ class Built:
     notes: list[str] = field(default_factory=list)  # what the user should know (control observed by nothing)
     poses: list[str] = field(default_factory=list)  # the free images' pose variables
     start_notes: list = field(default_factory=list)  # StartNote: where the free images' poses started
+    # what the build found suspicious about the start (a given pose off its images): a doubt about the
+    # starting values, not about a solution that converged plausibly from them
+    start_warnings: list[str] = field(default_factory=list)
 
     @property
     def station_cameras(self) -> dict[str, list[str]]:
@@ -193,9 +196,9 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
         try:
             _free_network(project, built)
         except GeometryError as exc:  # evaluated at the start: a given pose that does not fit shows here
-            if not built.warnings:
+            if not built.warnings + built.start_warnings:
                 raise
-            raise GeometryError(f"{exc}; {'; '.join(built.warnings)}") from None
+            raise GeometryError(f"{exc}; {'; '.join(built.warnings + built.start_warnings)}") from None
     return built
 
 
@@ -368,11 +371,17 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     computed = [i for i in images if i not in bundle.given]
     off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
     if off:
-        shown = ", ".join(f"{i} (line {given.lines[row[i]]}): {deg_from_rad(a):.0f} deg" for i, a in off.items())
-        built.warnings.append(f"{len(off)} pose(s) of {basename(given.path)} do not fit their images: their rays "
-                              f"miss the points placed from the images by (median) {shown}; check the "
-                              "angles' convention (omega, phi, kappa of R_world_photo, the photo frame's z "
-                              "backwards) and units: a mistaken one misses by tens of degrees")
+        name = basename(given.path)
+        check = ("check the angle convention (omega, phi, kappa of R_world_photo, the photo frame's z backwards) "
+                 "and the units of the file: a mistaken one misses by tens of degrees")
+        if len(off) == 1:
+            (i, a), = off.items()
+            built.start_warnings.append(f"pose {i} ({name} line {given.lines[row[i]]}): its rays miss the points placed "
+                                  f"from the images by {deg_from_rad(a):.0f} deg (median); {check}")
+        else:
+            shown = ", ".join(f"{i} (line {given.lines[row[i]]}) by {deg_from_rad(a):.0f} deg" for i, a in off.items())
+            built.start_warnings.append(f"{len(off)} poses of {name} start off their images: their rays miss the points "
+                                  f"placed from the images (median) {shown}; {check}")
     if from_file:
         how = [f"given in {basename(given.path)}"]
         if held:

@@ -74,6 +74,8 @@ def solve_project(project: Project, role: str = "calibration", calibration=None,
         _add_direction_maps(solved, progress)
     if built.warnings:
         solved.data["warnings"] = list(built.warnings)
+    if built.start_warnings:
+        solved.data["start_warnings"] = list(built.start_warnings)
     if built.notes:
         solved.data["notes"] = list(built.notes)
         if progress:
@@ -110,7 +112,7 @@ def _raise_with_starts(exc: Exception, built: Built):
     """Re-raise ``exc``, naming the starting values that could not be computed (they started at zero) and what
     the build found suspicious (given poses that do not fit their images)."""
     missing = [n.text() for n in (built.starts.notes if built.starts is not None else []) if n.computed is False]
-    missing += list(built.warnings)
+    missing += list(built.warnings) + list(built.start_warnings)
     if not missing:
         raise exc
     raise type(exc)(f"{exc}; {'; '.join(missing)}") from None
@@ -366,8 +368,10 @@ def format_robust(data: dict) -> str:
 
 def doubts(data: dict, alpha: float = 0.05) -> list[str]:
     """Why a converged solution is not to be trusted as it stands, in words: the global test rejected
-    (sigma0 far from 1) and the starting-value warnings (a solution that looks implausible); [] when none.
-    ``calibrate`` prints them last and, with ``--strict``, exits with 3."""
+    (sigma0 far from 1), the starting-value warnings (a solution that looks implausible) and what the build
+    found suspicious (a misnamed point); beside any of them, as a likely cause, the warnings about the start
+    (:func:`warnings_about_start`); [] when none.  ``calibrate`` prints them last and, with ``--strict``,
+    exits with 3."""
     st = data.get("statistics") or {}
     out = []
     text = global_test_text(st, alpha)
@@ -378,7 +382,14 @@ def doubts(data: dict, alpha: float = 0.05) -> list[str]:
         out.append(f"sigma0 = {st['sigma0']:.3g} is far from 1 (the global test rejects the variance factor "
                    f"{st['variance_factor']:.4g}, outside [{lo:.3f}, {hi:.3f}])"
                    + (f": {why[0].lower() + why[1:]}" if why else ""))
-    return out + list((data.get("starting_values") or {}).get("warnings", [])) + list(data.get("warnings", []))
+    out += list((data.get("starting_values") or {}).get("warnings", [])) + list(data.get("warnings", []))
+    return out + warnings_about_start(data) if out else []
+
+
+def warnings_about_start(data: dict) -> list[str]:
+    """What the build found suspicious about the start (a given pose whose rays miss the points the images
+    place): a note about the starting values, no doubt about a solution that converged plausibly from them."""
+    return list(data.get("start_warnings", []))
 
 
 def format_tests(data: dict, show: int = 5) -> str:
@@ -477,7 +488,7 @@ def summary(data: dict, result_path=None) -> dict:
             "observability": {"ok": obs.get("ok"), "findings": [f["message"] for f in obs.get("findings", [])]},
             "robust": data.get("robust", []),
             "warnings": [g["warning"] for g in data.get("robust", []) if g["warning"]]
-                        + list((data.get("starting_values") or {}).get("warnings", [])),
+                        + list((data.get("starting_values") or {}).get("warnings", [])) + warnings_about_start(data),
             "result": None if result_path is None else str(result_path), "estimates": est,
             "points": {n: {"xyz_m": p["xyz_m"], "sigma_m": p.get("sigma_m")} for n, p in data["points"].items()
                        if not p.get("fixed")}}

@@ -142,6 +142,14 @@ def _datum_text(p: dict) -> str:
     return f"local east-north-up frame{o} in {crs}"
 
 
+def _compass(c: Content) -> bool:
+    """Whether the world frame's x and y are east and north for people: a geodetic frame (a CRS) and a datum
+    that is not free (a free network's axes are where its inner constraints put them)."""
+    frame = c.project.get("frame")
+    crs = frame.get("crs") if isinstance(frame, dict) else None
+    return crs not in (None, "local") and (c.data.get("datum") or {}).get("type") != "free"
+
+
 def summary(c: Content, o: Options) -> str:
     p = c.project
     d = c.data
@@ -186,7 +194,7 @@ def summary(c: Content, o: Options) -> str:
                         *(fmt.value_text(q.name, q.value, q.sigma, q.unit) if q else "\u2014" for q in xyz),
                         fmt.value_text("orientation", ori.value, ori.sigma, ori.unit) if ori else "\u2014",
                         str(len(est)), ", ".join(und) if und else "none"])
-        html.append(_table(["station", "cameras", "x (east)", "y (north)", "z (up)", "orientation",
+        html.append(_table(["station", "cameras", *svgplot.axis_names(_compass(c)), "orientation",
                             "estimated parameters", "undetermined"], trs, num_cols=(2, 3, 4, 5, 6)))
     if c.cameras:
         html.append("<h3>Cameras</h3>")
@@ -663,19 +671,20 @@ def points(c: Content, o: Options) -> str:
     with_ell = sum(1 for it in items if it[2] is not None)
     html.append(svgplot.plan_view(items, stations, confidence=o.confidence,
                                   title=f"Plan view: {len(c.points)} points, {len(stations)} stations",
-                                  clip_id="planclip", label_points=len(items) <= 80))
+                                  clip_id="planclip", label_points=len(items) <= 80, compass=_compass(c)))
     level = f"{o.confidence * 100:g} %"
+    direction = "azimuth of a" if _compass(c) else "direction of a"
     if with_ell:
         html.append(f"<p>{with_ell} of {len(c.points)} points have a covariance; their horizontal {level} "
                     "confidence ellipses are drawn magnified (the bar gives the scale). The table gives the "
-                    f"semi-axes a \u2265 b, the azimuth of a (clockwise from north) and the {level} "
-                    "half-interval of the height.</p>")
+                    f"semi-axes a \u2265 b, the {direction} (clockwise from "
+                    f"{'north' if _compass(c) else 'the y axis'}) and the {level} half-interval of the height.</p>")
     else:
         html.append(f"<p>None of the {len(c.points)} points has a covariance in the result file (fixed points, "
                     "or covariances not computed), so no error ellipses are drawn.</p>")
     shown = rows[:o.max_point_rows]
     html.append(_table(["point", "kind", "x [m]", "y [m]", "z [m]", "\u03c3x [mm]", "\u03c3y [mm]", "\u03c3z [mm]",
-                        "a [mm]", "b [mm]", "azimuth of a", "\u00b1z [mm]"], shown, cls="points",
+                        "a [mm]", "b [mm]", direction, "\u00b1z [mm]"], shown, cls="points",
                        num_cols=tuple(range(2, 12))))
     if len(rows) > len(shown):
         html.append(f"<p class=note>{len(rows) - len(shown)} more points are in the result file.</p>")

@@ -237,14 +237,22 @@ def _nice_at_most(x: float) -> float:
     return 10.0**k
 
 
+def axis_names(compass: bool = True) -> tuple[str, str, str]:
+    """Names of the world frame's axes for people: with their compass directions where x, y are east and
+    north (a geodetic frame), plain where they are only the network's (a free datum, a local frame)."""
+    return ("x (east)", "y (north)", "z (up)") if compass else ("x", "y", "z")
+
+
 def plan_view(points: list[tuple[str, np.ndarray, tuple[float, float, float] | None, str]],
               stations: list[tuple[str, np.ndarray]], *, confidence: float, title: str, clip_id: str = "pv",
-              width: float | None = None, height: float = 600.0, label_points: bool = True) -> str:
-    """Plan view (x east right, y north up, metres) of ``points`` (name, xyz (3,) m, horizontal error
-    ellipse (a, b, azimuth of a) in m and rad clockwise from north, or None; style 'unknown' | 'control'
-    | 'fixed'), the ellipses magnified by a round factor so that the largest is visible, and ``stations``
-    (name, xyz (3,) m).  ``confidence`` is the ellipses' level, for the legend.  ``width`` (px) follows
-    the data's aspect ratio unless given."""
+              width: float | None = None, height: float = 600.0, label_points: bool = True,
+              compass: bool = True) -> str:
+    """Plan view (x right, y up, metres) of ``points`` (name, xyz (3,) m, horizontal error ellipse (a, b,
+    azimuth of a) in m and rad clockwise from +y, or None; style 'unknown' | 'control' | 'fixed'), the
+    ellipses magnified by a round factor so that the largest is visible, and ``stations`` (name, xyz (3,) m).
+    ``confidence`` is the ellipses' level, for the legend.  ``width`` (px) follows the data's aspect ratio
+    unless given.  ``compass``: the axes are labelled east and north (a frame whose x, y are; not a free
+    network's)."""
     xy = [p[1][:2] for p in points] + [s[1][:2] for s in stations]
     if not xy:
         width = width or 400.0
@@ -266,7 +274,7 @@ def plan_view(points: list[tuple[str, np.ndarray, tuple[float, float, float] | N
     step_ticks = nice_ticks(lo[0], hi[0], 6)
     xt = step_ticks
     yt = nice_ticks(lo[1], hi[1], max(2, int(6 * (hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-9))))
-    out += _axes(m, xt, yt, "x (east) [m]", "y (north) [m]", clip_id)
+    out += _axes(m, xt, yt, *(f"{a} [m]" for a in axis_names(compass)[:2]), clip_id)
     axes = [p[2] if p[2] is not None and all(math.isfinite(v) for v in p[2]) else None for p in points]
     largest = max((a for a in (x[0] for x in axes if x) if a > 0), default=0.0)
     mag = _nice_at_most(0.045 * span / largest) if largest > 0 else 1.0
