@@ -81,7 +81,8 @@ def _csv_row(project, r: int, row: str) -> None:
 @pytest.mark.parametrize("row, words", [
     ("IMG2,K1,images/missing.png", r"'images/missing.png'.*file not found"),
     ("IMG2,K1,coded_images.csv", "OpenCV cannot read it as an image"),
-    ("IMG2,K1,images/blank.png", r"no ChArUco corner of DICT_4X4_50 found in 'images/blank.png'"),
+    ("IMG2,K1,images/blank.png", r"no ArUco marker of DICT_4X4_50 \(and so no ChArUco corner\) found in "
+                                 r"'images/blank.png'"),
 ])
 def test_a_bad_image_names_the_csv_file_line_and_field(project, row, words):
     import cv2
@@ -108,6 +109,17 @@ def test_a_bad_option_names_the_project_file_line_and_key(project, entry, key, w
         load_project(project)
     assert err.value.path.endswith("project.toml") and err.value.field == f"observations[0].{key}"
     assert err.value.line is not None
+
+
+@pytest.mark.parametrize("squares, words", [
+    ("[5, 7]", r"17 marker\(s\) of DICT_4X4_50 found in 'images/IMG1.png' but no ChArUco corner of a 5x7 board "
+               r"\(40 mm squares, 30 mm markers\): check its squares \(columns x rows: is it 7x5\?\)"),
+    ("[70, 50]", "a 70x50 ChArUco board has 1750 markers, more than the 50 of DICT_4X4_50"),
+])
+def test_a_wrong_board_says_the_markers_were_found(project, squares, words):
+    project.write_text(project.read_text().replace("squares = [7, 5]", f"squares = {squares}"))
+    with pytest.raises(FileFormatError, match=words):
+        load_project(project)
 
 
 def test_the_command_line_reports_a_bad_image_without_a_traceback(project, capsys):
@@ -145,23 +157,136 @@ def test_detect_targets_writes_a_free_image_file_and_a_project_that_calibrates(s
     toml.write_text('schema = "theograph.project/1"\n[cameras.K1]\ndistortion = "pinhole"\nfocal_px = 700.0\n'
                     'cx_px = 319.5\ncy_px = 239.5\nfree = []\n\n' + "\n".join(ln.strip() for ln in shown) + "\n")
     assert main(["calibrate", str(toml), "-q"]) == 0
-    # or the command writes the project itself
-    assert main([*argv, "--project", str(tmp_path / "sub" / "q.toml"), "--focal-px", "700"]) == 0
-    assert f"next: theograph calibrate {tmp_path / 'sub' / 'q.toml'}" in capsys.readouterr().out
-    assert main(["calibrate", str(tmp_path / "sub" / "q.toml"), "-q"]) == 0
+    # or the command writes the project itself (replacing its CSV files only when told)
+    q = tmp_path / "sub" / "q.toml"
+    assert main([*argv, "--project", str(q), "--focal-px", "700", "--overwrite"]) == 0
+    assert f"next: theograph calibrate {q}" in capsys.readouterr().out
+    assert main(["calibrate", str(q), "-q"]) == 0
+    # its camera block says what calibrate does: the focal length is estimated, the rest held
+    text = q.read_text()
+    assert 'free = ["focal_px"]' in text and "its focal length is estimated" in text
+    assert load_project(q).cameras["K1"].params.estimated_names() == ("focal_px",)
+    assert "sigma0" not in capsys.readouterr().err  # the default sigma fits the detections: no global-test warning
+
+
+def test_detect_targets_writes_float64_numbers_that_read_back_exactly(project, tmp_path):
+    """Board corners from the square side in float64 (0.04, not float32's 0.03999999910593033); pixels as the
+    shortest decimal of OpenCV's float32 values (306.3616, not 306.3616027832031)."""
+    import cv2
+
+    from theograph.targets.coded import (
+        _subpixel_parameters,
+        board_points,
+        charuco_board,
+        charuco_points,
+        detect_charuco,
+    )
+
+    image = project.parent / "images" / "IMG1.png"
+    out, control = tmp_path / "free.csv", tmp_path / "board.csv"
+    assert main(["detect-targets", str(image), "--camera", "K1", "--board", "7x5", "--square-mm", "40",
+                 "--marker-mm", "30", "--out", str(out), "--control", str(control), "-q"]) == 0
+    assert "C0,0.04,0.04,0.0\n" in control.read_text() and "C23,0.24,0.16,0.0\n" in control.read_text()
+    board = Board((7, 5), 0.04, 0.03)
+    opencv = charuco_points(charuco_board(board.squares, board.square_m, board.marker_m))
+    ours = board_points(board)
+    assert list(ours) == list(opencv)
+    np.testing.assert_allclose(np.array(list(ours.values())), np.array(list(opencv.values())), atol=1e-8)
+    assert ours["C23"].tolist() == [0.24, 0.16, 0.0]
+    rows = [ln.split(",") for ln in out.read_text().splitlines()[2:]]
+    assert max(len(r[3].replace(".", "").lstrip("0")) for r in rows) <= 9  # float32 holds ~7 digits, not 16
+    uv = kinds.read_file("free-image", out).uv_px
+    grey = cv2.imread(str(image), cv2.IMREAD_GRAYSCALE)
+    np.testing.assert_array_equal(uv, detect_charuco(grey, charuco_board((7, 5), 0.04, 0.03)).uv_px)  # read back
+    det = cv2.aruco.CharucoDetector(charuco_board((7, 5), 0.04, 0.03))
+    det.setDetectorParameters(_subpixel_parameters())
+    corners = det.detectBoard(grey)[0]
+    np.testing.assert_array_equal(uv.astype(np.float32), corners.reshape(-1, 2))  # OpenCV's values, to the bit
+
+
+def test_detect_targets_replaces_files_only_with_overwrite(project, tmp_path, capsys):
+    """An edited project and its CSV files are refused (exit 2, every file named, nothing written); with
+    --overwrite they are replaced, and the run says so."""
+    images = [str(p) for p in sorted((project.parent / "images").glob("IMG*.png"))]
+    tmp_path = tmp_path / "run"
+    out, toml = tmp_path / "free.csv", tmp_path / "p.toml"
+    argv = ["detect-targets", *images, "--camera", "K1", "--out", str(out), "--project", str(toml),
+            "--focal-px", "700", "-q"]
+    assert main(argv) == 0
+    toml.write_text(toml.read_text() + "# my edit\n")
+    before = {p: p.read_bytes() for p in (out, toml)}
+    capsys.readouterr()
+    assert main([*argv, "--sigma-px", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert f"would replace {out}, {toml}" in err and "--overwrite" in err and "Traceback" not in err
+    assert {p: p.read_bytes() for p in (out, toml)} == before and sorted(tmp_path.iterdir()) == [out, toml]
+    assert main([*argv, "--sigma-px", "0.5", "--overwrite", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["replaced"] == [str(out), str(toml)] and "# my edit" not in toml.read_text()
+    assert sorted(tmp_path.iterdir()) == [out, toml] and ",0.5,0.5" in out.read_text()
+    assert main([*argv, "--sigma-px", "0.4", "--overwrite"]) == 0
+    assert f"replaced the earlier {out}, {toml} (--overwrite)" in capsys.readouterr().out
+
+
+def test_markers_without_a_board_print_that_the_network_has_no_scale(tmp_path, capsys):
+    """The printed (and written) lines of a free network say it has no scale and how to give it one;
+    calibrate warns, once, and not once a scale bar gives it one."""
+    import cv2
+
+    images = []
+    for n, img in charuco_scene(0, n_images=5).images.items():
+        images.append(str(tmp_path / f"{n}.png"))
+        cv2.imwrite(images[-1], img)
+    out = tmp_path / "free.csv"
+    assert main(["detect-targets", *images, "--camera", "K1", "--out", str(out), "-q"]) == 0
+    printed = capsys.readouterr().out
+    assert "this network has no scale" in printed and 'type = "scale-bar"' in printed
+    assert "sigma 0.08 px" in printed
+    toml = tmp_path / "p.toml"
+    assert main(["detect-targets", *images, "--camera", "K1", "--out", str(out), "--project", str(toml),
+                 "--focal-px", "700", "-q", "--overwrite"]) == 0
+    assert "this network has no scale" in toml.read_text()
+    capsys.readouterr()
+    assert main(["calibrate", str(toml), "-q", "--out", str(tmp_path / "r1")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("nothing observes the scale of this free network") == 1, err
+    (tmp_path / "scale_bars.csv").write_text("from,to,length_mm,sigma_mm\nM0.0,M16.2,200.0,0.1\n")
+    toml.write_text(toml.read_text() + '\n[[observations]]\ntype = "scale-bar"\nfile = "scale_bars.csv"\n')
+    assert main(["calibrate", str(toml), "-q", "--out", str(tmp_path / "r2")]) == 0
+    assert "nothing observes the scale" not in capsys.readouterr().err
+
+
+def test_the_sigma_defaults_in_the_help_are_the_library_s():
+    from theograph.cli.cmd_detect_targets import SIGMA_HELP
+    from theograph.targets.coded import BOARD_SIGMA_PX, MARKER_SIGMA_PX
+
+    assert f"default {BOARD_SIGMA_PX} for ChArUco corners, {MARKER_SIGMA_PX} for marker corners" in SIGMA_HELP
 
 
 @pytest.mark.parametrize("extra, words", [
-    (["--board", "7x5"], "positive --square-mm and --marker-mm"),
+    (["--board", "7x5"], "--board 7x5 needs the board's sizes: give --square-mm and --marker-mm"),
+    (["--board", "7x5", "--square-mm", "40"], "give --marker-mm (e.g."),
+    (["--board", "7x5", "--square-mm", "40", "--marker-mm", "50"],
+     "a ChArUco marker must be smaller than its square; got --marker-mm 50.0, --square-mm 40.0"),
+    (["--board", "7x5", "--square-mm", "-40", "--marker-mm", "30"], "--square-mm must be a positive length in mm"),
+    (["--board", "5x7", "--square-mm", "40", "--marker-mm", "30"],
+     "17 marker(s) of DICT_4X4_50 found in IMG1.png but no ChArUco corner of a 5x7 board (40 mm squares, 30 mm "
+     "markers): check its squares (columns x rows: is it 7x5?), its square and marker sizes and the dictionary"),
+    (["--board", "9x7", "--square-mm", "40", "--marker-mm", "30"], "but no ChArUco corner of a 9x7 board"),
+    (["--board", "70x50", "--square-mm", "40", "--marker-mm", "30"], "more than the 50 of DICT_4X4_50"),
     (["--dictionary", "DICT_9X9"], "unknown ArUco dictionary 'DICT_9X9'"),
-    (["--focal-px", "700"], "--project and a positive --focal-px come together"),
+    (["--dictionary", "DICT_5X5_250"], "no ArUco marker of DICT_5X5_250 found in IMG1.png"),
+    (["--focal-px", "700"], "--focal-px is the starting focal length of the project --project writes"),
+    (["--project", "p.toml"], "--project needs --focal-px: the free images' starting values"),
+    (["--project", "p.toml", "--focal-px", "0"], "--focal-px must be positive, got 0.0"),
     (["--control", "c.csv"], "give --board too"),
 ])
 def test_detect_targets_mistakes_exit_2_and_write_nothing(project, tmp_path, capsys, extra, words):
     out = tmp_path / "free.csv"
     image = project.parent / "images" / "IMG1.png"
     assert main(["detect-targets", str(image), "--camera", "K1", "--out", str(out), "-q", *extra]) == 2
-    assert words in capsys.readouterr().err and not out.exists()
+    err = capsys.readouterr().err
+    assert words in err and "None" not in err and not out.exists()
 
 
 def test_detect_targets_on_a_missing_or_empty_image(project, tmp_path, capsys):
@@ -174,7 +299,7 @@ def test_detect_targets_on_a_missing_or_empty_image(project, tmp_path, capsys):
 
     cv2.imwrite(str(blank), np.full((40, 40), 255, np.uint8))
     assert main(["detect-targets", str(blank), "--camera", "K1", "--out", str(out), "--json"]) == 2
-    assert "no coded target" in capsys.readouterr().err and not out.exists()
+    assert "no ArUco marker of DICT_4X4_50 found in blank.png" in capsys.readouterr().err and not out.exists()
     assert main(["detect-targets", str(blank), str(tmp_path / "IMG1.png"), "--camera", "K1", "--out", str(out),
                  "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)

@@ -9,6 +9,12 @@ from pathlib import Path
 
 from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
 
+# theograph.targets.coded's BOARD_SIGMA_PX and MARKER_SIGMA_PX, stated here so that building the parser imports
+# no numpy (tests/test_coded_image.py checks that they agree)
+SIGMA_HELP = ("pixel sigma written for every point (default 0.06 for ChArUco corners, 0.08 for marker corners: the "
+              "scatter of these detections in rendered images, theograph.simulate.coded_images, docs/targets.md; a "
+              "real lens and sensor may scatter more: sigma0 after calibrate tells)")
+
 
 def _squares(text: str) -> tuple[int, int]:
     cols, _, rows = text.lower().partition("x")
@@ -33,7 +39,8 @@ def register(subparsers) -> None:
                     "written, in the board's own frame (x along its columns, y along its rows, z 0), as a\n"
                     "control-point file: they give a network its datum and scale.  A project can instead name\n"
                     "the image files themselves in a coded-image entry (docs/project-format.md).",
-        epilog="exit codes: 0 written, 2 an image that cannot be read, no coded target in any image, or a bad option\n"
+        epilog="exit codes: 0 written, 2 an image that cannot be read, no coded target in any image, a file that\n"
+               "would be replaced (without --overwrite) or a bad option\n"
                "examples:\n  theograph detect-targets photos/*.png --camera K1\n"
                "  theograph detect-targets photos/*.png --camera K1 --board 7x5 --square-mm 40 --marker-mm 30 "
                "--control board.csv")
@@ -45,7 +52,8 @@ def register(subparsers) -> None:
     p.add_argument("--square-mm", type=float, default=None, help="the board's square side in mm")
     p.add_argument("--marker-mm", type=float, default=None, help="the board's marker side in mm")
     p.add_argument("--prefix", default=None, help="point-name prefix (default M for markers, C for board corners)")
-    p.add_argument("--sigma-px", type=float, default=0.3, help="pixel sigma written for every point (default 0.3)")
+    p.add_argument("--sigma-px", type=float, default=None,
+                   help=SIGMA_HELP)
     p.add_argument("--out", type=Path, default=Path("free_images.csv"),
                    help="the free-image CSV file to write (default free_images.csv)")
     p.add_argument("--control", type=Path, default=None, metavar="CSV",
@@ -53,7 +61,10 @@ def register(subparsers) -> None:
     p.add_argument("--project", type=Path, default=None, metavar="TOML",
                    help="also write a project file that calibrates the images (needs --focal-px)")
     p.add_argument("--focal-px", type=float, default=None,
-                   help="with --project: the camera's focal length in px (the principal point starts at the centre)")
+                   help="with --project: the camera's focal length in px, its starting value (the lens's focal "
+                        "length over the pixel pitch; the principal point starts at the centre)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace files of the names to write that exist (else they are refused)")
     add_output_options(p)
     p.set_defaults(func=run)
 
@@ -63,39 +74,73 @@ def _board(args):
     from theograph.targets.coded import Board
     from theograph.units import m_from_mm
 
-    lengths = (args.square_mm, args.marker_mm)
+    lengths = {"--square-mm": args.square_mm, "--marker-mm": args.marker_mm}
     if args.board is None:
-        if any(v is not None for v in lengths) or args.control is not None:
+        if any(v is not None for v in lengths.values()) or args.control is not None:
             raise InputError("--square-mm, --marker-mm and --control belong to a ChArUco board: give --board too")
         return None
-    if not all(v is not None and v > 0 for v in lengths):
-        raise InputError(f"a board needs positive --square-mm and --marker-mm, got {args.square_mm!r} and "
-                         f"{args.marker_mm!r}")
+    missing = [k for k, v in lengths.items() if v is None]
+    if missing:
+        raise InputError(f"--board {args.board[0]}x{args.board[1]} needs the board's sizes: give "
+                         f"{' and '.join(missing)} (e.g. --square-mm 40 --marker-mm 30)")
+    for k, v in lengths.items():
+        if not v > 0:
+            raise InputError(f"{k} must be a positive length in mm, got {v!r}")
+    if not args.marker_mm < args.square_mm:
+        raise InputError(f"a ChArUco marker must be smaller than its square; got --marker-mm {args.marker_mm!r}, "
+                         f"--square-mm {args.square_mm!r}")
     return Board(args.board, float(m_from_mm(args.square_mm)), float(m_from_mm(args.marker_mm)))
 
 
+def _check_focal(args) -> None:
+    from theograph.errors import InputError
+
+    if args.project is not None and args.focal_px is None:
+        raise InputError("--project needs --focal-px: the free images' starting values are computed from the "
+                         "camera's focal length in px (the lens's focal length over the pixel pitch, e.g. 8 mm / "
+                         "3.45 um = 2319 px)")
+    if args.project is None and args.focal_px is not None:
+        raise InputError("--focal-px is the starting focal length of the project --project writes: give --project "
+                         "too")
+    if args.focal_px is not None and not args.focal_px > 0:
+        raise InputError(f"--focal-px must be positive, got {args.focal_px!r}")
+
+
 def run(args) -> int:
+    from contextlib import ExitStack
+
     from theograph import kinds
     from theograph.errors import InputError
-    from theograph.files.output import check_target
+    from theograph.files.output import check_replacing, check_target, replacing
     from theograph.files.writer import write_csv
     from theograph.progress import counting
-    from theograph.targets.coded import board_points, detector, free_image_observations, read_image
+    from theograph.targets.coded import (
+        BOARD_SIGMA_PX,
+        MARKER_SIGMA_PX,
+        board_points,
+        detector,
+        free_image_observations,
+        nothing_found,
+        read_image,
+    )
 
     progress = progress_for(args)
     board = _board(args)
     find = detector(args.dictionary, args.prefix, board)
+    if args.sigma_px is None:
+        args.sigma_px = BOARD_SIGMA_PX if board is not None else MARKER_SIGMA_PX
     if not args.sigma_px > 0:
         raise InputError(f"--sigma-px must be positive, got {args.sigma_px!r}")
-    if (args.project is None) != (args.focal_px is None) or (args.focal_px is not None and not args.focal_px > 0):
-        raise InputError(f"--project and a positive --focal-px come together, got --focal-px {args.focal_px!r}")
+    _check_focal(args)
     names = [p.stem for p in args.images]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise InputError(f"two image files have the name {twice[0]!r} (images are named by their file names)")
+    targets = [t for t in (args.out, args.control, args.project) if t is not None]
     for target, option in ((args.out, "--out"), (args.control, "--control"), (args.project, "--project")):
         if target is not None:
             check_target(target, option)
+    replaced = check_replacing(targets, args.overwrite, "detect-targets")
     measured, size = {}, None
     with counting(progress, len(args.images), "images searched for coded targets") as bar:
         for name, path in zip(names, args.images):
@@ -103,29 +148,47 @@ def run(args) -> int:
             size = size or image.shape[::-1]
             measured[name] = find(image)
             bar.advance(detail=f"{name}: {len(measured[name])} points")
+    if not any(len(m) for m in measured.values()):
+        files = {n: p.name for n, p in zip(names, args.images)}
+        most = max(measured, key=lambda n: measured[n].markers)
+        if board is not None and measured[most].markers:
+            others = sum(m.markers > 0 for m in measured.values()) - 1
+            where = files[most] + (f" (and markers in {others} other image(s))" if others else "")
+            raise InputError(nothing_found(where, args.dictionary, board, measured[most].markers))
+        shown = ", ".join(list(files.values())[:5]) + (f" and {len(files) - 5} more" if len(files) > 5 else "")
+        raise InputError(nothing_found(shown, args.dictionary, board, 0))
     obs = free_image_observations(measured, args.camera, args.sigma_px, name=args.out.stem, path=str(args.out))
     what = "ChArUco corners" if board is not None else "marker corners"
-    kinds.get("free-image").write(obs, args.out, f"{what} ({args.dictionary}) found by theograph detect-targets")
-    if args.control is not None:
-        pts = board_points(board, args.dictionary, args.prefix)
-        write_csv(args.control, ["point", "x_m", "y_m", "z_m"], [[n, *map(float, x)] for n, x in pts.items()],
-                  "ChArUco board corners in the board's frame (x along its columns, y along its rows)")
-    counts = {n: len(m) for n, m in measured.items()}
     folder = (args.project if args.project is not None else args.out).resolve().parent
-    lines = _entries(args, folder)
-    if args.project is not None:
-        _write_project(args, size, lines)
+    lines = _entries(args, folder, board)
+    by_folder: dict[Path, list[str]] = {}
+    for t in targets:
+        by_folder.setdefault(t.absolute().parent, []).append(t.name)
+    with ExitStack() as stack:  # the files are written as one: a failure leaves every folder as it was
+        for f, entries in by_folder.items():
+            stack.enter_context(replacing(f, entries))
+        kinds.get("free-image").write(obs, args.out, f"{what} ({args.dictionary}) found by theograph detect-targets")
+        if args.control is not None:
+            pts = board_points(board, args.dictionary, args.prefix)
+            write_csv(args.control, ["point", "x_m", "y_m", "z_m"], [[n, *map(float, x)] for n, x in pts.items()],
+                      "ChArUco board corners in the board's frame (x along its columns, y along its rows)")
+        if args.project is not None:
+            _write_project(args, size, lines)
+    counts = {n: len(m) for n, m in measured.items()}
     if args.json:
         emit_json({"ok": True, "file": str(args.out), "control": None if args.control is None else str(args.control),
                    "project": None if args.project is None else str(args.project), "points_per_image": counts,
-                   "rows": len(obs)})
+                   "rows": len(obs), "sigma_px": args.sigma_px, "replaced": [str(p) for p in replaced]})
         return 0
     width = max(len(n) for n in counts)
     for n, k in counts.items():
         say(args, f"  {n:{width}s}  {k:4d} {what}" + ("  (no coded target: left out)" if k == 0 else ""))
-    say(args, f"wrote {args.out}: {len(obs)} rows of {sum(k > 0 for k in counts.values())} image(s)"
+    say(args, f"wrote {args.out}: {len(obs)} rows of {sum(k > 0 for k in counts.values())} image(s), sigma "
+              f"{args.sigma_px:g} px"
               + (f"; the board's corners to {args.control}" if args.control is not None else "")
               + (f"; the project {args.project}" if args.project is not None else ""))
+    if replaced:
+        say(args, f"replaced the earlier {', '.join(map(str, replaced))} (--overwrite)")
     if args.project is not None:
         say(args, f"next: theograph calibrate {args.project}")
         return 0
@@ -136,8 +199,9 @@ def run(args) -> int:
     return 0
 
 
-def _entries(args, folder: Path) -> list[str]:
-    """The project-file lines that use the written files, from ``folder`` (the project file's)."""
+def _entries(args, folder: Path, board) -> list[str]:
+    """The project-file lines that use the written files, from ``folder`` (the project file's); without
+    control, comments that say the network has no scale and how to give it one."""
     import os
 
     def rel(p: Path) -> str:
@@ -146,7 +210,17 @@ def _entries(args, folder: Path) -> list[str]:
     if args.control is not None:
         head = ["[control]", f'file = "{rel(args.control)}"', "sigma_mm = 0.1"]
     else:
-        head = ["[datum]", 'type = "free"']
+        how = ("run again with --control board.csv (the board's corners as control: datum and scale), or add a "
+               "scale bar" if board is not None else "add a scale bar")
+        head = ["[datum]", 'type = "free"',
+                "# Without a board's corners as control, control points or scale bars this network has no scale:",
+                "# its lengths (x_m, sigmas in mm) are in the arbitrary unit of its starting values, not metres, and",
+                f"# calibrate warns.  To give it one, {how}: two points whose distance is known, e.g. marker",
+                "# corners, in scale_bars.csv (columns from,to,length_mm,sigma_mm) and the entry",
+                "#   [[observations]]",
+                '#   type = "scale-bar"',
+                '#   file = "scale_bars.csv"',
+                '# or control points: [control] file = "control.csv" (point,x_m,y_m,z_m; docs/targets.md).']
     return [*head, "", "[[observations]]", 'type = "free-image"', f'file = "{rel(args.out)}"']
 
 
@@ -155,8 +229,8 @@ def _write_project(args, size, lines: list[str]) -> None:
 
     w = TomlWriter()
     w.comment("Written by theograph detect-targets: the camera starts at --focal-px with the principal point at the\n"
-              "image centre; to estimate its intrinsics list them in free, e.g. free = [\"focal_px\", \"cx_px\", "
-              "\"cy_px\", \"k1\"].")
+              "image centre; its focal length is estimated and its other intrinsics are held: to estimate them too\n"
+              'list them in free, e.g. free = ["focal_px", "cx_px", "cy_px", "k1"].')
     w.set("schema", "theograph.project/1")
     w.set("name", args.project.stem)
     w.table("cameras", args.camera)
@@ -166,7 +240,7 @@ def _write_project(args, size, lines: list[str]) -> None:
     w.set("focal_px", float(args.focal_px))
     w.set("cx_px", (size[0] - 1) / 2.0)
     w.set("cy_px", (size[1] - 1) / 2.0)
-    w.set("free", [])
+    w.set("free", ["focal_px"])
     w.blank()
     w.lines += lines
     write_text_atomic(args.project, w.text())

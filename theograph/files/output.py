@@ -11,7 +11,7 @@ result and its tables) are written into a staging folder first and moved into pl
 are written (:func:`staged`): a failure on the way leaves the target folder as it was.  Files that name
 each other by their final paths (a result naming its project file) are written in place instead, with the
 entries they replace moved aside first (:func:`replacing`), so that a failure again leaves the folder as it
-was.
+was.  A command replaces existing files only when told (``--overwrite``): :func:`check_replacing`.
 """
 
 from __future__ import annotations
@@ -78,6 +78,17 @@ def check_target(path, option: str = "output file", estimate: int = 0, create: b
         raise OutputError(f"{option} {path} is a directory, not a file", path=path)
     prepare_folder(path.parent, f"{option} {path}: the folder", estimate, create)
     return path
+
+
+def check_replacing(paths, overwrite: bool, command: str) -> list[Path]:
+    """The files of ``paths`` that exist, which ``command`` (e.g. ``'import-aicon'``) is about to replace; when
+    there are any and ``overwrite`` is false an :class:`OutputError` (exit code 2) naming them and
+    ``--overwrite`` instead, so that nothing the user may have edited is replaced without a word."""
+    there = [Path(p) for p in dict.fromkeys(map(str, paths)) if os.path.lexists(p)]
+    if there and not overwrite:
+        raise OutputError(f"{command} would replace {', '.join(map(str, there))}: choose another output or pass "
+                          "--overwrite to replace " + ("it" if len(there) == 1 else "them"), path=there[0])
+    return there
 
 
 def default_permissions(path) -> None:

@@ -126,7 +126,7 @@ class CodedImageKind(FreeImageKind):
         return isinstance(obs, ImageObservations)
 
     def read(self, source):
-        from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detector, read_image
+        from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detector, nothing_found, read_image
 
         t = source.table
         t.match(list(self.columns))
@@ -163,8 +163,8 @@ class CodedImageKind(FreeImageKind):
                 except InputError as exc:
                     raise t.error(f"{file!r}: {exc}", r, t.column_name("file")) from None
                 if not len(found):
-                    raise t.error(f"no {'ChArUco corner' if board else 'ArUco marker'} of {o['dictionary']} found in "
-                                  f"{file!r}", r, t.column_name("file"))
+                    raise t.error(nothing_found(repr(file), o["dictionary"], board, found.markers), r,
+                                  t.column_name("file"))
                 where[name] = str(path.resolve())
                 image += [name] * len(found)
                 cam += [camera[r]] * len(found)

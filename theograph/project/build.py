@@ -228,6 +228,12 @@ def _free_network(project: Project, built: Built) -> None:
         built.notes.append(f"[datum] type = \"free\": the network has no datum defect ({' and '.join(why)} "
                            f"{'fix' if len(why) > 1 or held else 'fixes'} it); no inner constraints were needed")
         return
+    if spec.scale == "auto" and "scale" in defect.names:
+        # said once, in words: the lengths of the result are not metres (the datum line names 'scale' only)
+        built.warnings.append("nothing observes the scale of this free network (no control point, scale bar or "
+                              "distance): its lengths are in the arbitrary unit of its starting values, not metres; "
+                              "add a scale bar (kind scale-bar) or control points, or state scale = \"free\" in "
+                              "[datum] if no scale is wanted")
     ic = prob.add_family(InnerConstraints(prob, defect, points, ev))
     built.families.append(ic.name)
 

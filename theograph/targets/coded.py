@@ -28,10 +28,13 @@ DICTIONARIES = ("DICT_4X4_50", "DICT_4X4_250", "DICT_5X5_250", "DICT_6X6_250", "
 
 @dataclass(frozen=True)
 class CodedTargets:
-    """The coded points of one image: ``names`` (N,) point names, ``uv_px`` (N, 2) px."""
+    """The coded points of one image: ``names`` (N,) point names, ``uv_px`` (N, 2) px; ``markers`` the ArUco
+    markers found (for a board also those from which no chessboard corner could be interpolated: markers
+    without corners point at a board stated wrongly)."""
 
     names: list[str]
     uv_px: np.ndarray
+    markers: int = 0
 
     def __len__(self) -> int:
         return len(self.names)
@@ -51,6 +54,14 @@ class Board:
 MARKER_PREFIX = "M"
 BOARD_PREFIX = "C"
 
+#: Pixel sigmas of ChArUco corners and of ArUco marker corners as this module detects them: sigma0 of bundles
+#: (stated sigma 1 px) of eight rendered scenes of :mod:`theograph.simulate.coded_images` (seeds 0-7, five
+#: 640 x 480 images each, blur 0.5 px, read noise 2 grey levels) was 0.031-0.096 (median 0.064) for board
+#: corners, 0.074-0.098 (median 0.083) for marker corners (docs/targets.md).  Real lenses and sensors may
+#: scatter more: sigma0 after calibrate tells.
+BOARD_SIGMA_PX = 0.06
+MARKER_SIGMA_PX = 0.08
+
 
 def dictionary(name: str):
     """OpenCV's predefined ArUco dictionary ``name`` (one of :data:`DICTIONARIES`, or any ``cv2.aruco.DICT_*``)."""
@@ -60,6 +71,12 @@ def dictionary(name: str):
     if code is None:
         raise InputError(f"unknown ArUco dictionary {name!r}; e.g. {', '.join(DICTIONARIES)}")
     return cv2.aruco.getPredefinedDictionary(code)
+
+
+def _pixels(uv) -> np.ndarray:
+    """OpenCV's float32 pixel coordinates (any shape holding pairs) as (N, 2) float64, each the shortest decimal
+    of its float32 value (306.3616 rather than 306.3616027832031: the float32 value again when rounded back)."""
+    return np.asarray(uv, np.float32).reshape(-1, 2).astype(str).astype(float)
 
 
 def _grey(image) -> np.ndarray:
@@ -84,14 +101,15 @@ def detect_markers(image, dictionary_name: str = "DICT_4X4_50", prefix: str = "M
     if ids is None:
         return CodedTargets([], np.zeros((0, 2)))
     ids = ids.reshape(-1)
+    found = len(ids)
     unique, counts = np.unique(ids, return_counts=True)
     once = set(unique[counts == 1].tolist())
     names, uv = [], []
     for c, i in sorted(zip(corners, ids), key=lambda x: int(x[1])):
         if int(i) in once:
             names += [f"{prefix}{int(i)}.{k}" for k in range(4)]
-            uv.append(np.asarray(c, float).reshape(4, 2))
-    return CodedTargets(names, np.vstack(uv) if uv else np.zeros((0, 2)))
+            uv.append(_pixels(c))
+    return CodedTargets(names, np.vstack(uv) if uv else np.zeros((0, 2)), found)
 
 
 def _subpixel_parameters():
@@ -112,8 +130,13 @@ def charuco_board(squares: tuple[int, int], square_m: float, marker_m: float,
     if not (0 < marker_m < square_m):
         raise InputError(f"a ChArUco marker must be smaller than its square; got marker {marker_m!r} m, "
                          f"square {square_m!r} m")
-    return cv2.aruco.CharucoBoard(tuple(int(s) for s in squares), float(square_m), float(marker_m),
-                                  dictionary(dictionary_name))
+    d = dictionary(dictionary_name)
+    cols, rows = (int(s) for s in squares)
+    if cols * rows // 2 > d.bytesList.shape[0]:
+        raise InputError(f"a {cols}x{rows} ChArUco board has {cols * rows // 2} markers, more than the "
+                         f"{d.bytesList.shape[0]} of {dictionary_name}: check its squares (columns x rows) or the "
+                         "dictionary")
+    return cv2.aruco.CharucoBoard((cols, rows), float(square_m), float(marker_m), d)
 
 
 def detect_charuco(image, board, prefix: str = "C") -> CodedTargets:
@@ -123,14 +146,16 @@ def detect_charuco(image, board, prefix: str = "C") -> CodedTargets:
 
     det = cv2.aruco.CharucoDetector(board)
     det.setDetectorParameters(_subpixel_parameters())
-    corners, ids, _, _ = det.detectBoard(_grey(image))
-    if ids is None or corners is None:
-        return CodedTargets([], np.zeros((0, 2)))
-    return CodedTargets([f"{prefix}{int(i)}" for i in ids.reshape(-1)], np.asarray(corners, float).reshape(-1, 2))
+    corners, ids, _, marker_ids = det.detectBoard(_grey(image))
+    markers = 0 if marker_ids is None else len(marker_ids)
+    if ids is None or corners is None or len(ids) == 0:
+        return CodedTargets([], np.zeros((0, 2)), markers)
+    return CodedTargets([f"{prefix}{int(i)}" for i in ids.reshape(-1)], _pixels(corners), markers)
 
 
 def charuco_points(board, prefix: str = "C") -> dict[str, np.ndarray]:
-    """The board's corners in its own frame: name -> (3,) m (x along the columns, y along the rows, z 0)."""
+    """The corners of OpenCV's ChArUco ``board`` in its own frame: name -> (3,) m (x along the columns, y along
+    the rows, z 0), as OpenCV states them (float32 values; :func:`board_points` computes them in float64)."""
     return {f"{prefix}{i}": np.asarray(p, float) for i, p in enumerate(board.getChessboardCorners())}
 
 
@@ -149,9 +174,34 @@ def detector(dictionary_name: str = "DICT_4X4_50", prefix: str | None = None,
 
 
 def board_points(board: Board, dictionary_name: str = "DICT_4X4_50", prefix: str | None = None) -> dict[str, np.ndarray]:
-    """The corners of ``board`` in its own frame (:func:`charuco_points`) by their point names."""
-    b = charuco_board(board.squares, board.square_m, board.marker_m, dictionary_name)
-    return charuco_points(b, BOARD_PREFIX if prefix is None else prefix)
+    """The chessboard corners of ``board`` in its own frame by their point names: name -> (3,) m (x along the
+    columns, y along the rows, z 0), in float64 from the square side (OpenCV's corner order: corner ``i`` is
+    inner column ``i % (columns - 1)``, inner row ``i // (columns - 1)``, each one square from the edge)."""
+    charuco_board(board.squares, board.square_m, board.marker_m, dictionary_name)  # checked as detection checks it
+    p = BOARD_PREFIX if prefix is None else prefix
+    inner = board.squares[0] - 1
+    n = inner * (board.squares[1] - 1)
+    return {f"{p}{i}": np.array([(i % inner + 1) * board.square_m, (i // inner + 1) * board.square_m, 0.0])
+            for i in range(n)}
+
+
+def nothing_found(where: str, dictionary_name: str, board: Board | None, markers: int) -> str:
+    """Why no coded point was found in the image(s) ``where`` (e.g. ``'IMG1.png'``), in words: ``markers``
+    ArUco markers of ``dictionary_name`` were found but no chessboard corner of ``board`` (a board stated
+    wrongly: its squares, sizes or dictionary), or nothing at all (another dictionary, or no target in view)."""
+    from theograph.units import mm_from_m
+
+    if board is None:
+        return (f"no ArUco marker of {dictionary_name} found in {where}: check the dictionary (the markers' "
+                "bits, e.g. DICT_5X5_250) and that the markers are in view and in focus")
+    cols, rows = board.squares
+    if markers == 0:
+        return (f"no ArUco marker of {dictionary_name} (and so no ChArUco corner) found in {where}: check the "
+                "dictionary and that the board is in view and in focus")
+    swapped = f": is it {rows}x{cols}?" if cols != rows else ""
+    return (f"{markers} marker(s) of {dictionary_name} found in {where} but no ChArUco corner of a {cols}x{rows} "
+            f"board ({mm_from_m(board.square_m):g} mm squares, {mm_from_m(board.marker_m):g} mm markers): check "
+            f"its squares (columns x rows{swapped}), its square and marker sizes and the dictionary")
 
 
 def read_image(path) -> np.ndarray:
