@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from theograph.cli import main
+from theograph.errors import FileFormatError
 from theograph.files.aicon import Camera, camera_of, read_flat_files
 from theograph.model.free_camera import POSE_NAMES, pose_from_opk, project_free
 
@@ -235,7 +236,11 @@ def test_reading_statuses_and_the_scale_bar_name(tmp_path):
 
 @pytest.mark.parametrize("ext, old, new, where", [
     ("phc", "       1      102   -1.0  0.5   0.0005 0.0005   0 0   1 1 1",
-     "       1      102   -1.0  0.5   0.0005 0.0005   0 0   1 1", "net.phc, line 2, field 'status'"),
+     "       1      102   -1.0  0.5   0.0005 0.0005   0 0   1 1", "net.phc, line 2, field 'internal'"),
+    ("eor", "0.1  0.0  0  1  2", "0.1  0.0  0  1", "net.eor, line 2, field 'orientation_status': expected 11 fields"),
+    ("eor", "0.1  0.0  0  1  2", "0.1  0.0  0  1  2  7", "net.eor, line 2, field 'orientation_status': expected 11 fields "
+                                                 "(image, camera"),
+    ("ior", "23.5  15.6  6000  4000", "23.5  15.6", "net.ior, line 6, field 'width_px'"),
     ("obc", "   -10.0  5.0  0.0", "   -10.0  five  0.0", "net.obc, line 2, field 'Y_mm'"),
     ("phc", "       2      101   1.2", "       7      101   1.2", "net.phc, line 3, field 'image'"),
     ("eor", "       2      1   300.0", "       2      4   300.0", "net.eor, line 2, field 'camera'"),
@@ -277,3 +282,62 @@ def test_imported_numbers_come_back_on_export(tmp_path):
     # the given pose comes back pre-oriented (status 2), the image without one not oriented (1)
     assert eor[1][2:8] == ["300.0", "0.0", "2000.0", "3.141592653589793", "0.1", "0.0"] and eor[1][-1] == "2"
     assert eor[0][-1] == "1"
+
+
+@pytest.mark.parametrize("ext, old, new, words", [
+    ("eor", "0.1  0.0  0  1  2", "0.1  0.0  0  1", "got 10: the last field (orientation_status) is missing"),
+    ("eor", "0.1  0.0  0  1  2", "0.1  0.0  0", "got 9: the last 2 fields (image_status, orientation_status) are missing"),
+    ("eor", "0.1  0.0  0  1  2", "0.1  0.0  0  1  2  7", "got 12: 1 field(s) too many after orientation_status"),
+    ("obc", "0.01 0.01 0.01   2 1 0 0", "0.01", "expected 4 or 11 fields (point, X_mm, Y_mm, Z_mm, sigma_X_mm, "
+     "sigma_Y_mm, sigma_Z_mm, rays, status, new, datum), got 5: the last 6 fields (sigma_Y_mm, sigma_Z_mm, rays, "
+     "status, new, datum) are missing"),
+    ("ior", "23.5  15.6  6000  4000", "23.5  15.6", "on line 5 of a camera's five (sensor_width_mm, sensor_height_mm, "
+     "width_px, height_px), got 2: the last 2 fields (width_px, height_px) are missing"),
+])
+def test_a_short_line_names_its_missing_fields(tmp_path, ext, old, new, words):
+    text = {"ior": IOR, "eor": EOR, "obc": OBC}[ext]
+    assert old in text
+    with pytest.raises(FileFormatError) as err:
+        read_flat_files(_write(tmp_path / "bad", **{ext: text.replace(old, new, 1)}))
+    assert words in str(err.value), str(err.value)
+
+
+def test_import_replaces_an_existing_project_only_with_overwrite(tmp_path, capsys):
+    """An edited project.toml and poses.csv in --out are refused (exit 2, named, --overwrite suggested, nothing
+    written); with --overwrite they are replaced and the run says which files."""
+    folder, out = _write(tmp_path / "flat"), tmp_path / "p"
+    assert main(["import-aicon", str(folder), "--out", str(out), "-q"]) == 0
+    (out / "project.toml").write_text((out / "project.toml").read_text() + "# edited\n")
+    (out / "poses.csv").write_text("image,x_mm,y_mm,z_mm,omega_rad,phi_rad,kappa_rad\nI2,1,2,3,0,0,0\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    assert main(["import-aicon", str(folder), "--out", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert f"import-aicon would replace {out / 'control.csv'}, " in err and str(out / "poses.csv") in err
+    assert str(out / "project.toml") in err and "--overwrite" in err and "Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing written, no staging left
+    assert main(["import-aicon", str(folder), "--out", str(out), "--overwrite"]) == 0
+    said = capsys.readouterr().out
+    assert "replaced the earlier control.csv, free_images.csv, points.csv, poses.csv, project.toml, scale_bars.csv" \
+           in said
+    assert "# edited" not in (out / "project.toml").read_text() and "I2,300.0" in (out / "poses.csv").read_text()
+    assert sorted(p.name for p in out.iterdir()) == sorted(before)
+
+
+def test_export_counts_what_it_leaves_out_and_numbers_as_jaicov(tmp_path, capsys):
+    """The shipped example's theodolite-camera images have no place in the flat files: the export says how many
+    rows of which kind it left out, and why, on stdout (-q or not).  Cameras and images are numbered from 1,
+    scale bars from 0, as JAiCov's example files number them."""
+    from theograph.project import load_project
+
+    project = load_project(DATA / "project.toml")
+    rows = sum(len(o) for o in project.observations if o.kind == "image")
+    assert rows > 0
+    assert main(["export-aicon", str(DATA / "project.toml"), "--out", str(tmp_path / "flat"), "--pixel-um",
+                 str(PIXEL_UM), "-q"]) == 0
+    said = capsys.readouterr().out
+    assert "note: left out, as the flat files hold only the calibration's images of free cameras" in said
+    assert f"{rows} 'image' row(s) (images of theodolite-cameras)" in said
+    bars = [ln.split()[0] for ln in (tmp_path / "flat" / "close_range.scale").read_text().splitlines()]
+    images = [ln.split()[0] for ln in (tmp_path / "flat" / "close_range.eor").read_text().splitlines()]
+    assert bars == ["0", "1"] and images[0] == "1"

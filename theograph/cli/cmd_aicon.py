@@ -34,12 +34,15 @@ def _register_import(subparsers) -> None:
                     "no point is control.  Inactive images, points, measurements and bars are left out.  The\n"
                     "layout is described, with what is not verified against AICON's own files, in\n"
                     "docs/close-range.md.",
-        epilog="exit codes: 0 written, 2 a missing or invalid file (the message names file, line and field)\n"
+        epilog="exit codes: 0 written, 2 a missing or invalid file (the message names file, line and field), or\n"
+               "files in --out it would replace (without --overwrite)\n"
                "example:\n  theograph import-aicon aicon/ --out project/ && theograph calibrate project/project.toml")
     _paths(p, "folder", "folder holding the flat files", "project folder to write (project.toml and CSV files)",
            "project name (default: the folder's name)")
     p.add_argument("--free", default=None, metavar="P1,P2,...",
                    help="camera parameters to estimate (default focal_px,cx_px,cy_px,a1,a2,b1,b2)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the files of the names to write that exist in --out (else they are refused)")
     add_output_options(p)
     p.set_defaults(func=run_import)
 
@@ -53,19 +56,21 @@ def run_import(args):
     progress(f"read {', '.join(str(p) for p in ff.paths.values())}")
     free = DEFAULT_FREE if args.free is None else tuple(s.strip() for s in args.free.split(",") if s.strip())
     name = args.name or args.folder.resolve().name
-    project = write_project(ff, args.out, name, free)
+    project, replaced = write_project(ff, args.out, name, free, overwrite=args.overwrite)
     images = {p.image for p in ff.photos}
     summary = {"project": str(project), "cameras": len({ff.images[p.image].camera for p in ff.photos}),
                "images": len(images), "oriented": sum(ff.images[i].oriented for i in images),
                "measurements": len(ff.photos),
                "points": len({p.point for p in ff.photos}), "scale_bars": len(ff.bars)}
     if args.json:
-        emit_json({"ok": True, **summary})
+        emit_json({"ok": True, **summary, "replaced": [str(p) for p in replaced]})
     else:
         say(args, f"wrote {project}: {summary['cameras']} camera(s), {summary['images']} image(s) "
                   f"({summary['oriented']} with their exterior orientation as the starting pose), "
                   f"{summary['measurements']} measurements of {summary['points']} points, "
                   f"{summary['scale_bars']} scale bar(s)")
+        if replaced:
+            say(args, f"replaced the earlier {', '.join(p.name for p in replaced)} in {args.out} (--overwrite)")
         say(args, f"next: theograph calibrate {project}")
     return 0
 
@@ -113,7 +118,6 @@ def run_export(args):
     from theograph.files.aicon import export_flat_files
     from theograph.project import load_project
 
-    progress = progress_for(args)
     output_directory(args.out, create=False)
     pixel_mm = _pixel_sizes(args.pixel_um)
     result = None
@@ -128,11 +132,11 @@ def run_export(args):
 
     free = [o for o in project.observations if kinds.kind_of(o).free_images(o) is not None]
     files, notes = export_flat_files(project, args.out, pixel_mm, result, args.name, free)
-    for n in notes:
-        progress("note: " + n)
     if args.json:
         emit_json({"ok": True, "files": [str(f) for f in files], "notes": notes})
-    else:
+    else:  # on stdout, not as progress: what is left out is part of the result, -q or not
         for f in files:
             say(args, f"wrote {f}")
+        for n in notes:
+            say(args, "note: " + n)
     return 0

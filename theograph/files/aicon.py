@@ -12,7 +12,9 @@ those of the ``photogrammetric`` lens model (corrections evaluated at the ideal 
 ``z = ck < 0``).  AICON's balanced radial distortion (its second zero crossing ``r0``) is folded exactly into
 the principal distance on reading (see :func:`camera_of`); files are written with ``r0 = 0``.
 
-Every error is a :class:`~theograph.errors.FileFormatError` naming the file, the line and the field.
+Cameras and images are numbered from 1, scale bars from 0, as JAiCov's example files number them (its
+``.scale`` holds bar 0).  Every error is a :class:`~theograph.errors.FileFormatError` naming the file, the line
+and the field (a short line: its first missing field).
 """
 
 from __future__ import annotations
@@ -169,11 +171,27 @@ def _lines(path, counts: tuple[int, ...], names: tuple[str, ...], split=str.spli
             continue
         tokens = split(s)
         if len(tokens) not in counts:
-            want = " or ".join(str(c) for c in counts)
-            raise FileFormatError(f"expected {want} fields ({', '.join(names[:max(counts)])}), got {len(tokens)}: "
-                                  f"{s[:80]!r}", path=str(path), line=no,
-                                  field=names[min(len(tokens), max(counts)) - 1] if tokens else None)
+            raise _count_error(path, no, s, len(tokens), counts, names)
         yield _Line(path, no, tokens, names)
+
+
+def _count_error(path, no: int, text: str, got: int, counts: tuple[int, ...], names: tuple[str, ...],
+                 what: str = "") -> FileFormatError:
+    """A line of ``got`` fields where one of ``counts`` is expected: the error names the first missing field
+    (and says which are missing), or the last expected one when there are too many."""
+    want = " or ".join(str(c) for c in counts)
+    full = max(counts)
+    short = [c for c in counts if c > got]
+    if short:  # the fields after the last one given are missing
+        missing = names[got:min(short)]
+        which = (f"the last field ({missing[0]}) is missing" if len(missing) == 1 else
+                 f"the last {len(missing)} fields ({', '.join(missing)}) are missing")
+        field = missing[0]
+    else:
+        which = f"{got - full} field(s) too many after {names[full - 1]}"
+        field = names[full - 1]
+    return FileFormatError(f"expected {want} fields{what} ({', '.join(names[:full])}), got {got}: {which}: "
+                           f"{text[:80]!r}", path=str(path), line=no, field=field)
 
 
 def read_ior(path) -> dict[str, Camera]:
@@ -187,9 +205,8 @@ def read_ior(path) -> dict[str, Camera]:
         names = IOR_LINES[len(block)]
         tokens = s.split()
         if len(tokens) != len(names):
-            raise FileFormatError(f"expected {len(names)} fields on line {len(block) + 1} of a camera's five "
-                                  f"({', '.join(names)}), got {len(tokens)}: {s[:80]!r}", path=str(path), line=no,
-                                  field=names[min(len(tokens), len(names)) - 1])
+            raise _count_error(path, no, s, len(tokens), (len(names),), names,
+                               f" on line {len(block) + 1} of a camera's five")
         block.append(_Line(path, no, tokens, names))
         if len(block) == len(IOR_LINES):
             cam = _camera(block)
@@ -373,12 +390,13 @@ def mm_of(uv_px: np.ndarray, pixel_mm: tuple[float, float], size_px: tuple[int, 
     return np.column_stack([(uv_px[:, 0] - (w - 1) / 2.0) * px, ((h - 1) / 2.0 - uv_px[:, 1]) * py])
 
 
-def write_project(ff: FlatFiles, out_dir, name: str, free=DEFAULT_FREE) -> Path:
+def write_project(ff: FlatFiles, out_dir, name: str, free=DEFAULT_FREE,
+                  overwrite: bool = False) -> tuple[Path, list[Path]]:
     """Write ``ff`` as a project folder (``project.toml`` and its CSV files, staged: all or nothing); returns the
-    project file.  Cameras are named ``K<number>``, images ``I<number>``; points keep their names; the exterior
-    orientations of the oriented images (status 2 or 3) are the free images' starting poses (``[poses]``,
-    ``poses.csv``)."""
-    from theograph.files.output import staged
+    project file and the files it replaced (refused, an OutputError naming them, unless ``overwrite``).
+    Cameras are named ``K<number>``, images ``I<number>``; points keep their names; the exterior orientations
+    of the oriented images (status 2 or 3) are the free images' starting poses (``[poses]``, ``poses.csv``)."""
+    from theograph.files.output import check_replacing, staged
     from theograph.files.writer import TomlWriter, parameter_lines, write_csv, write_text_atomic
 
     cam_name = {n: f"K{n}" for n in ff.cameras}
@@ -453,7 +471,9 @@ def write_project(ff: FlatFiles, out_dir, name: str, free=DEFAULT_FREE) -> Path:
             w.set("type", "scale-bar")
             w.set("file", "scale_bars.csv")
         write_text_atomic(stage / "project.toml", w.text())
-    return Path(out_dir) / "project.toml"
+        written = sorted(Path(out_dir) / p.relative_to(stage) for p in stage.rglob("*") if p.is_file())
+        replaced = check_replacing(written, overwrite, "import-aicon")  # before anything is moved into place
+    return Path(out_dir) / "project.toml", replaced
 
 
 # ----------------------------------------------------------------------------------- writing
@@ -489,9 +509,16 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
     free = [o for o in free_images if o.role == "calibration"]
     bars = [o for o in project.observations if o.kind == "scale-bar" and o.role == "calibration"]
     exported = {id(o) for o in free + bars}
-    other = sorted({o.kind for o in project.observations if id(o) not in exported})
-    if other:
-        notes.append(f"left out (no place in the flat files): {', '.join(other)} observations")
+    left: dict[str, int] = {}
+    for o in project.observations:
+        if id(o) not in exported:
+            what = f"{o.kind!r}" + (f" ({o.role})" if o.role != "calibration" else "")
+            left[what] = left.get(what, 0) + len(o)
+    if left:
+        notes.append("left out, as the flat files hold only the calibration's images of free cameras (a pose of "
+                     "their own) and its scale bars: " + ", ".join(f"{n} {k} row(s)" + (
+                         " (images of theodolite-cameras)" if k in ("'image'", "'coded-image'") else "")
+                         for k, n in left.items()))
     if not free:
         raise InputError(f"{project.path}: no free-image observations to export")
     res_cams = (result or {}).get("cameras", {})
@@ -563,7 +590,7 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
             rays[pt] = rays.get(pt, 0) + 1
     obc = _object_lines(project, result, rays)
     scale = []
-    k = 0
+    k = 0  # bars from 0, as JAiCov's example .scale numbers its bar (cameras and images from 1)
     for o in bars:
         for r in range(len(o)):
             a, b = o.frm[r], o.to[r]
