@@ -193,6 +193,7 @@ def test_detect_targets_writes_float64_numbers_that_read_back_exactly(project, t
     assert list(ours) == list(opencv)
     np.testing.assert_allclose(np.array(list(ours.values())), np.array(list(opencv.values())), atol=1e-8)
     assert ours["C23"].tolist() == [0.24, 0.16, 0.0]
+    assert "\nC0,0.04,0.04,0.0," in (project.parent / "control.csv").read_text()  # the simulated project's too
     rows = [ln.split(",") for ln in out.read_text().splitlines()[2:]]
     assert max(len(r[3].replace(".", "").lstrip("0")) for r in rows) <= 9  # float32 holds ~7 digits, not 16
     uv = kinds.read_file("free-image", out).uv_px

@@ -19,7 +19,7 @@ import numpy as np
 from theograph.errors import InputError
 from theograph.model.free_camera import pose_matrices, pose_vector
 from theograph.simulate.close_range import look_at
-from theograph.targets.coded import Board
+from theograph.targets.coded import BOARD_SIGMA_PX, Board
 
 #: The default board: 7 x 5 squares of 40 mm with 30 mm markers (17 markers, 24 chessboard corners).
 BOARD = Board((7, 5), 0.04, 0.03)
@@ -133,10 +133,11 @@ def charuco_scene(seed: int = 0, n_images: int = 5, *, board: Board = BOARD, dic
 
 
 def write_coded_project(scene: CodedScene, out_dir, *, control: tuple[str, ...] = (), control_sigma_m: float = 1e-4,
-                        sigma_px: float = 0.2, free: tuple[str, ...] = (), focal_start_px: float | None = None,
+                        sigma_px: float = BOARD_SIGMA_PX, free: tuple[str, ...] = (), focal_start_px: float | None = None,
                         name: str = "coded_targets") -> Path:
     """Write ``scene`` as a project into ``out_dir``: the images (``images/IMGk.png``), ``coded_images.csv``
-    (a ``coded-image`` entry with the board), ``control.csv`` (the board corners ``control`` at their board
+    (a ``coded-image`` entry with the board, its points at ``sigma_px``: by default the measured scatter of
+    board corners), ``control.csv`` (the board corners ``control`` at their board
     coordinates with ``control_sigma_m``: they give the network its datum and scale), ``project.toml`` (camera
     K1, pinhole, ``free`` its estimated intrinsics, starting at the truth or at ``focal_start_px``) and
     ``truth.json``.  Returns the project file."""
