@@ -182,7 +182,9 @@ def run(args) -> int:
         return 0
     width = max(len(n) for n in counts)
     for n, k in counts.items():
-        say(args, f"  {n:{width}s}  {k:4d} {what}" + ("  (no coded target: left out)" if k == 0 else ""))
+        none = (f"{measured[n].markers} marker(s) but no board corner" if board is not None and measured[n].markers
+                else "no coded target")
+        say(args, f"  {n:{width}s}  {k:4d} {what}" + (f"  ({none}: left out)" if k == 0 else ""))
     say(args, f"wrote {args.out}: {len(obs)} rows of {sum(k > 0 for k in counts.values())} image(s), sigma "
               f"{args.sigma_px:g} px"
               + (f"; the board's corners to {args.control}" if args.control is not None else "")
