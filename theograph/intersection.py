@@ -51,6 +51,9 @@ from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
 _S = STATION_INDEX
 _M = MOUNT_INDEX
 _C = INTRINSIC_INDEX
+# the station parameters of each circle's reading correction (theograph.model.instrument.corrected_readings)
+_A_TERMS = ("scale_a", "ecc_a_cos", "ecc_a_sin")
+_E_TERMS = ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error")
 
 
 @dataclass
@@ -265,49 +268,28 @@ class _Kernel:
         if st.is_camera:
             self.Jr_mount = right_jacobian_so3(mt[[_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]])
             self.Rtc = Rtc
-        self.terms_R, self.terms_o = [], []
+        # one matrix gives the pose from the basis a(A) b(E) (column 3 ia + ib): rows 0-8 R (row-major),
+        # 9-11 the origin's offset from the centre, 12-14 the trunnion axis (world) per unit dE/d read;
+        # terms below round-off (a theodolite's eccentricity) are left out
+        self.W_pose = np.zeros((15, 9))
         for ia, Ka in enumerate(Ma):
+            self.W_pose[12:, 3 * ia + 2] = self.M_col0[ia]
             for ib, Xb in enumerate((_XC, _XS, _X1)):
                 K = Ka @ Xb
                 KR = K @ Wp
                 if np.any(np.abs(KR) > 1e-15):
-                    self.terms_R.append((ia, ib, KR))
+                    self.W_pose[:9, 3 * ia + ib] = KR.reshape(9)
                 Ko = K @ ecc_t
                 if np.any(np.abs(Ko) > 1e-15):
-                    self.terms_o.append((ia, ib, Ko))
+                    self.W_pose[9:12, 3 * ia + ib] = Ko
+
+    @property
+    def is_camera(self) -> bool:
+        return self.st.is_camera
 
     def poses(self, a, e):
         """(R (3,3,n), origin (3,n), axis_A (3,n), axis_E (3,n)) for raw readings a, e (n,)."""
-        n = a.size
-        sb = np.broadcast_to(self.st.station, (n, N_STATION))
-        A, E, dA, dE = corrected_readings(sb, a, e)
-        fa = (np.cos(A), np.sin(A), None)
-        fb = (np.cos(E), np.sin(E), None)
-        prods = {}
-
-        def basis(ia, ib):
-            key = (ia, ib)
-            v = prods.get(key)
-            if v is None:
-                x, y = fa[ia], fb[ib]
-                v = prods[key] = (x * y if x is not None and y is not None else x if x is not None else y)
-            return v
-
-        R = np.zeros((3, 3, n))
-        for ia, ib, K in self.terms_R:
-            b = basis(ia, ib)
-            if b is None:
-                R += K[:, :, None]
-            else:
-                R += K[:, :, None] * b[None, None, :]
-        origin = np.repeat(self.centre[:, None], n, axis=1)
-        for ia, ib, K in self.terms_o:
-            b = basis(ia, ib)
-            origin += K[:, None] if b is None else K[:, None] * b[None, :]
-        axis_E = (self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1]
-                  + self.M_col0[2][:, None]) * dE["read"][None, :]
-        axis_A = self.axis_A[:, None] * dA["read"][None, :]
-        self._last = dict(fa=fa, dA=dA, dE=dE)
+        R, origin, axis_A, axis_E, self._last = _Batch([self], a.size).poses(a, e)
         return R, origin, axis_A, axis_E
 
     def calibration_jacobian(self, p, a, e, uv):
@@ -354,13 +336,13 @@ class _Kernel:
         if want[_S["collimation"]]:
             out[:, _S["collimation"]] = turn(-(R[:, 0] * self.coll_w[0] + R[:, 1] * self.coll_w[1]
                                                + R[:, 2] * self.coll_w[2]))
-        if any_of(("scale_a", "ecc_a_cos", "ecc_a_sin")):
+        if any_of(_A_TERMS):
             dr_A = turn(self.axis_A[:, None] * ones)  # per radian of corrected A
-            for name in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
+            for name in _A_TERMS:
                 out[:, _S[name]] = dr_A * dA[name]
-        if any_of(("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error")):
+        if any_of(_E_TERMS):
             dr_E = turn(self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1] + self.M_col0[2][:, None])
-            for name in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
+            for name in _E_TERMS:
                 out[:, _S[name]] = dr_E * dE[name]
         if self.st.is_camera and np.any(want[N_STATION:]):
             om = N_STATION  # the mount's columns
@@ -398,12 +380,88 @@ class _Kernel:
 
     def rays(self, R, uv):
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
-        if not self.st.is_camera:
+        return _Batch([self], uv.shape[1]).rays(R, uv)
+
+    def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
+        """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
+        (2, 2, n) or None (:meth:`_Batch.residuals`)."""
+        return _Batch([self], p.shape[1]).residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+
+
+class _Batch:
+    """Stations of one kind (cameras of one distortion model, or theodolites) observing a chunk of n
+    target-epochs, taken together so that one numpy operation serves them all: station i's n observations
+    are columns i n ... (i + 1) n - 1 of every (..., s n) array, and the stations' constants are repeated
+    to match (for one station they stay (..., 1) and broadcast)."""
+
+    def __init__(self, kernels: list, n: int, index=None):
+        self.kernels = kernels
+        self.index = index  # the stations' positions in intersect()'s list
+        self.s, self.n = len(kernels), n
+        self.m = self.s * n
+        k0 = kernels[0]
+        self.is_camera = k0.is_camera
+
+        def per_obs(values):  # (..., s) per-station constants -> (..., s n) (or (..., 1) for one station)
+            values = np.asarray(values, float)
+            return values if self.s == 1 else np.repeat(values, n, axis=-1)
+
+        self.per_obs = per_obs
+        self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
+        self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
+        stations = np.stack([k.st.station for k in kernels])
+        self.station_rows = (np.broadcast_to(stations, (n, N_STATION)) if self.s == 1 else
+                             np.repeat(stations, n, axis=0))  # (m, 15)
+        if self.is_camera:
+            self.f = per_obs([k.f for k in kernels])
+            self.asp = per_obs([k.asp for k in kernels])
+            self.cx = per_obs([k.cx for k in kernels])
+            self.cy = per_obs([k.cy for k in kernels])
+            # (m, K), a view of (K, m): each coefficient's column is contiguous for the distortion model
+            self.coef = per_obs(np.stack([k.coef for k in kernels], axis=1)).T
+            self.distort = k0.distort
+
+    def poses(self, a, e, columns=None):
+        """(R (3,3,m), origin (3,m), axis_A (3,m), axis_E (3,m), kept) for raw readings a, e (s, n) (or (n,)
+        for one station); ``kept`` holds what :meth:`_Kernel._calibration_jacobian` needs (the
+        trigonometry of the corrected A and the readings' derivatives over the station parameters
+        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`)."""
+        m, n = self.m, self.n
+        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
+        cA, sA = np.cos(A), np.sin(A)
+        one = np.ones(m)
+        B = (np.stack([cA, sA, one])[:, None] * np.stack([np.cos(E), np.sin(E), one])[None]).reshape(9, m)
+        with single_threaded():  # thin products: BLAS's threads cost far more than they save
+            if self.s == 1:
+                Y = self.kernels[0].W_pose @ B
+            else:
+                Y = np.empty((15, m))
+                for i, k in enumerate(self.kernels):
+                    Y[:, i * n:(i + 1) * n] = k.W_pose @ B[:, i * n:(i + 1) * n]
+        R = Y[:9].reshape(3, 3, m)
+        origin = Y[9:12] + self.centre
+        axis_E = Y[12:] * dE["read"]
+        axis_A = self.axis_A * dA["read"]
+        return R, origin, axis_A, axis_E, dict(fa=(cA, sA, None), dA=dA, dE=dE)
+
+    def station(self, i, pose, kept, uv):
+        """Station i's part of a :meth:`poses` result (``pose`` its first four, ``kept`` the fifth) and of
+        the image points ``uv`` (2, m)."""
+        if self.s == 1:
+            return pose, kept, uv
+        sl = slice(i * self.n, (i + 1) * self.n)
+        kept = {"fa": tuple(None if x is None else x[sl] for x in kept["fa"]),
+                "dA": {q: v[sl] for q, v in kept["dA"].items()}, "dE": {q: v[sl] for q, v in kept["dE"].items()}}
+        return tuple(x[..., sl] for x in pose), kept, uv[:, sl]
+
+    def rays(self, R, uv):
+        """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
+        if not self.is_camera:
             return R[:, 2]
         xd = np.stack([(uv[0] - self.cx) / self.f, (uv[1] - self.cy) / (self.f * self.asp)], axis=-1)
         xn = xd.copy()
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
-            x, _, _ = self.distort(xn, self.coef, False)  # (K,) coefficients: the models broadcast them
+            x, _, _ = self.distort(xn, self.coef, False)
             xn = xn - (x - xd)
         d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
         return d / np.sqrt(np.sum(d * d, axis=0))
@@ -413,14 +471,14 @@ class _Kernel:
         (2, 2, n) or None.  ``cache`` keeps the distortion Jacobian of the first call (it hardly changes
         over the few millimetres the point moves; the residual itself is always exact)."""
         d = p - origin
-        q = [R[0, i] * d[0] + R[1, i] * d[1] + R[2, i] * d[2] for i in range(3)]  # R^T d
+        q = np.einsum("jim,jm->im", R, d)  # R^T d
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
         Jq = np.empty((2, 3, z.size))
-        if self.st.is_camera:
+        if self.is_camera:
             xn = np.stack([q[0] / z, q[1] / z], axis=-1)
             Jx = cache.get("Jx")
             if Jx is None:
-                xd, Jx, _ = self.distort(xn, self.coef, True)  # (K,): the models broadcast them
+                xd, Jx, _ = self.distort(xn, self.coef, True, False)
                 cache["Jx"] = Jx
             else:
                 xd, _, _ = self.distort(xn, self.coef, False)
@@ -437,18 +495,17 @@ class _Kernel:
             dy = qy * qy + z * z
             Jq[0, 0], Jq[0, 1], Jq[0, 2] = z / dx, 0.0, -qx / dx
             Jq[1, 0], Jq[1, 1], Jq[1, 2] = 0.0, -z / dy, qy / dy
-        Jp = np.empty_like(Jq)
-        for k in range(3):  # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
-            Jp[:, k] = Jq[:, 0] * R[k, 0] + Jq[:, 1] * R[k, 1] + Jq[:, 2] * R[k, 2]
+        Jp = np.einsum("ijm,kjm->ikm", Jq, R)  # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
         if not readings:
             return r, Jp, None
-        dc = p - self.centre[:, None]
+        dc = p - self.centre
         Jr = np.empty((2, 2, z.size))
         for j, ax in enumerate((axis_A, axis_E)):
             u = np.stack([ax[1] * dc[2] - ax[2] * dc[1], ax[2] * dc[0] - ax[0] * dc[2], ax[0] * dc[1] - ax[1] * dc[0]])
             # the pose turns about ax through the rotation centre: d q = -R^T (ax x (p - centre))
             Jr[:, j] = -(Jp[:, 0] * u[0] + Jp[:, 1] * u[1] + Jp[:, 2] * u[2])
         return r, Jp, Jr
+
 
 
 def _kernel(st: IntersectionStation) -> _Kernel:
@@ -516,23 +573,75 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
     return s11 / det, -s01 / det, s00 / det
 
 
-def _accumulate(N, g, chi, J, P, r, w):
-    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (n,) (0 for missing) in place."""
-    p00, p01, p11 = (x * w for x in P)
+def _per_epoch(x, s, reduce=np.sum):
+    """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
+    (:class:`_Batch`); ``reduce`` np.sum or np.any."""
+    return x if s == 1 else reduce(x.reshape(x.shape[:-1] + (s, -1)), axis=-2)
+
+
+def _accumulate(N, g, chi, J, P, r, w, s=1):
+    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
+    observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
+    p11) as :func:`_precision` gives it, or (p, None, p) for p I."""
+    if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
+        p00 = p11 = P[0] * w
+        p01 = None
+    else:
+        p00, p01, p11 = (x * w for x in P)
     r0, r1 = r[0], r[1]
-    if not (np.isfinite(r0.sum() + r1.sum()) and np.isfinite(J.sum()) and np.isfinite(p00.sum() + p01.sum() + p11.sum())):
+    if not (np.isfinite(r0.sum() + r1.sum()) and np.isfinite(J.sum()) and np.isfinite(p00.sum() + p11.sum())
+            and (p01 is None or np.isfinite(p01.sum()))):
         r0, r1, J = np.nan_to_num(r0), np.nan_to_num(r1), np.nan_to_num(J)
-        p00, p01, p11 = np.nan_to_num(p00), np.nan_to_num(p01), np.nan_to_num(p11)
-    PJ0 = p00 * J[0] + p01 * J[1]  # (3, n)
-    PJ1 = p01 * J[0] + p11 * J[1]
+        p00, p11 = np.nan_to_num(p00), np.nan_to_num(p11)
+        p01 = None if p01 is None else np.nan_to_num(p01)
+    if p01 is None:
+        PJ0 = p00 * J[0]  # (3, m)
+        PJ1 = p11 * J[1]
+    else:
+        PJ0 = p00 * J[0] + p01 * J[1]
+        PJ1 = p01 * J[0] + p11 * J[1]
+    terms = np.empty((10, r0.size))  # N's upper triangle row by row, g, chi
+    t = 0
     for k in range(3):
         for l in range(k, 3):
-            v = J[0, k] * PJ0[l] + J[1, k] * PJ1[l]
-            N[k, l] += v
+            np.add(J[0, k] * PJ0[l], J[1, k] * PJ1[l], out=terms[t])
+            t += 1
+    terms[6:9] = PJ0 * r0 + PJ1 * r1
+    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+    terms = _per_epoch(terms, s)
+    t = 0
+    for k in range(3):
+        for l in range(k, 3):
+            N[k, l] += terms[t]
             if l != k:
-                N[l, k] += v
-    g += PJ0 * r0 + PJ1 * r1
-    chi += p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+                N[l, k] += terms[t]
+            t += 1
+    g += terms[6:9]
+    chi += terms[9]
+
+
+def _reading_columns(wanted):
+    """The station parameters (15,) bool whose reading derivatives :meth:`_Batch.poses` must give for the
+    calibration Jacobian columns ``wanted`` (15,) bool: all of a circle's terms when one of them is wanted
+    (:meth:`_Kernel._calibration_jacobian` takes them together)."""
+    out = np.zeros(N_STATION, bool)
+    for terms in (_A_TERMS, _E_TERMS):
+        if any(wanted[_S[q]] for q in terms):
+            out[[_S[q] for q in terms]] = True
+    return out
+
+
+def _batch_of(kernels, index, n, sig_px, sig_read) -> _Batch:
+    """The :class:`_Batch` of the stations ``index`` for chunks of n target-epochs, with their noise:
+    ``var_px`` (px^2), ``var_a``, ``var_e`` (rad^2) per observation and ``readings`` (whether the reading
+    noise enters)."""
+    b = _Batch([kernels[j] for j in index], n, index)
+    b.var_px = b.per_obs(sig_px[index] ** 2)
+    b.w_px = 1.0 / b.var_px
+    b.var_a = b.per_obs(sig_read[index, 0] ** 2)
+    b.var_e = b.per_obs(sig_read[index, 1] ** 2)
+    b.readings = bool(np.any(sig_read[index] > 0))
+    return b
 
 
 def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, sigma_read_rad=0.0,
@@ -595,6 +704,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         cc = calibration_covariance
         pos = {lab: i for i, lab in enumerate(cc.labels)}
         cal_cols = [[(k, pos[lab]) for k, lab in enumerate(s.labels()) if lab in pos] for s in stations]
+        # per station, the parameters the covariance has (the others are exact)
+        wanted_of = [np.isin(np.arange(len(s.labels())), [c for c, _ in cols]) for s, cols in zip(stations, cal_cols)]
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
@@ -610,43 +721,64 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     conv = np.zeros(T, bool)
     n_obs = mask.sum(axis=1)
     iters = 0
+    # stations of one kind are solved together (_Batch): their observations end to end in one array
+    kinds = {}
+    for j, k in enumerate(kernels):
+        kinds.setdefault((k.is_camera, k.st.distortion if k.is_camera else None, with_read[j]), []).append(j)
+    batches_of = {}  # chunk length -> the batches (the last chunk may be shorter)
     for c0 in range(0, T, chunk):
         sl = slice(c0, min(T, c0 + chunk))
         n = sl.stop - sl.start
         m = mask[sl]
-        w_obs = m.astype(float)
-        poses, uvs = [], []
+        batches = batches_of.get(n)
+        if batches is None:
+            batches = batches_of[n] = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
+            for b in batches:  # the reading derivatives the calibration Jacobian needs (none when neglected)
+                b.columns = _reading_columns(np.any([wanted_of[j][:N_STATION] for j in b.index], axis=0)
+                                             if calibration == "propagate" else np.zeros(N_STATION, bool))
         Aray = np.zeros((3, 3, n))
         bray = np.zeros((3, n))
-        for j, k in enumerate(kernels):
-            aj = np.where(m[:, j], a[sl, j], 0.0)
-            ej = np.where(m[:, j], e[sl, j], 0.0)
-            R, o, axA, axE = k.poses(aj, ej)
-            poses.append(((R, o, axA, axE), k._last))
-            uvj = (np.where(m[:, j, None], uv[sl, j], [k.cx, k.cy]).T if k.st.is_camera else np.zeros((2, n)))
-            uvs.append(uvj)
-            d = k.rays(R, uvj)
-            for r_ in range(3):
-                for c_ in range(3):
-                    P_rc = ((1.0 if r_ == c_ else 0.0) - d[r_] * d[c_]) * w_obs[:, j]
-                    Aray[r_, c_] += P_rc
-                    bray[r_] += P_rc * o[c_]
+        work = []  # per batch: (pose, kept, image points, weights)
+        for b in batches:
+            mb = m[:, b.index]  # (n, s)
+            ab = np.where(mb, a[sl, b.index], 0.0).T
+            eb = np.where(mb, e[sl, b.index], 0.0).T
+            w = mb.T.reshape(b.m).astype(float)
+            R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+            if b.is_camera:  # missing image points replaced by the principal point (weight 0)
+                cxy = np.stack([[k.cx, k.cy] for k in b.kernels])  # (s, 2)
+                uvb = np.where(mb[..., None], uv[sl, b.index], cxy).transpose(2, 1, 0).reshape(2, b.m)
+            else:
+                uvb = np.zeros((2, b.m))
+            work.append(((R, o, axA, axE), kept, uvb, w))
+            d = b.rays(R, uvb)
+            # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
+            P = d[:, None] * d[None]
+            P *= -w
+            P[0, 0] += w
+            P[1, 1] += w
+            P[2, 2] += w
+            Pb = P[:, 0] * o[0] + P[:, 1] * o[1] + P[:, 2] * o[2]
+            Aray += _per_epoch(P, b.s)
+            bray += _per_epoch(Pb, b.s)
         Ainv = _inv3_sym(Aray)
         p = np.einsum("ijn,jn->in", Ainv, bray)
         ok = (m.sum(axis=1) >= 2) & np.all(np.isfinite(p), axis=0)
         p = np.where(ok[None, :], p, 0.0)
-        caches = [dict() for _ in kernels]
+        caches = [dict() for _ in batches]
         done = ~ok
         for it in range(max_iterations):
             N = np.zeros((3, 3, n))
             g = np.zeros((3, n))
             chi = np.zeros(n)
-            for j, k in enumerate(kernels):
-                r, Jp, Jr = k.residuals(p, *poses[j][0], uvs[j], caches[j], with_read[j])
-                P = _precision(Jr, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera, n)
-                bad_obs = ~np.isfinite(r[0] + r[1]) & m[:, j]
-                ok &= ~bad_obs
-                _accumulate(N, g, chi, Jp, P, r, w_obs[:, j])
+            for b, (pose, _, uvb, w), cache in zip(batches, work, caches):
+                pb = p if b.s == 1 else np.tile(p, (1, b.s))
+                r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
+                P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
+                                                                             b.m)
+                bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
+                ok &= ~_per_epoch(bad_obs, b.s, np.any)
+                _accumulate(N, g, chi, Jp, P, r, w, b.s)
             Ninv = _inv3_sym(N)
             step = -np.einsum("ijn,jn->in", Ninv, g)
             bad = ~np.all(np.isfinite(step), axis=0)
@@ -668,6 +800,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         chi2[sl] = np.where(good, chi, np.nan)
         if calibration == "propagate":
             G = np.zeros((3, Scal.shape[0], n))  # d point / d calibration, component-major
+            place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
                     continue
@@ -676,7 +809,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     continue
                 # the poses of the solve, at the observations that count (the readings of the others
                 # were replaced by zeros there)
-                pose, last = poses[j]
+                b, i, (pose_b, kept_b, uvb, _) = place[j]
+                pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
                 if sel.size < n:
                     pose = tuple(x[..., sel] for x in pose)
                     last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
@@ -685,9 +819,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 psel = p[:, sel] if sel.size < n else p
                 loc = np.array([c for c, _ in cols])
                 glob = np.array([g_ for _, g_ in cols])
-                wanted = np.zeros(len(k.st.labels()), bool)
-                wanted[loc] = True  # the parameters the covariance has; the others are exact
-                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvs[j][:, sel], with_read[j], wanted)
+                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j])
                 P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
                                sel.size)
                 # J_p^T P J_cal: (3, p, n), then -N^-1 of it into the station's columns of G
