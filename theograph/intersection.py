@@ -4,7 +4,9 @@ Every target-epoch (one target at one epoch) is seen by two or more calibrated s
 a theodolite-camera (an image point ``uv`` px at encoder readings ``a``, ``e``) or a theodolite (readings of
 the telescope pointed at the target).  All target-epochs of a trajectory are solved together in numpy:
 Gauss-Newton on the 3 coordinates of each target-epoch, its 3x3 normal equations accumulated over the
-stations that see it, all target-epochs vectorised (no Python loop over epochs), processed in chunks.
+stations that see it, all target-epochs vectorised (no Python loop over epochs), processed in chunks;
+stations of one kind (cameras of one distortion model, or theodolites) are evaluated together, their
+observations end to end in one array, so that the cost of a numpy call is paid once per kind.
 
 Model (the same as :mod:`theograph.model`, specialised for fixed stations): per observation the camera (or
 telescope) pose ``R_world_camera``, ``p_world_camera`` from the station's calibration and the readings is
@@ -407,6 +409,7 @@ class _Batch:
             return values if self.s == 1 else np.repeat(values, n, axis=-1)
 
         self.per_obs = per_obs
+        self._buffers = {}
         self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
         self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
         stations = np.stack([k.st.station for k in kernels])
@@ -421,6 +424,15 @@ class _Batch:
             self.coef = per_obs(np.stack([k.coef for k in kernels], axis=1)).T
             self.distort = k0.distort
 
+    def buffer(self, name: str, shape: tuple) -> np.ndarray:
+        """Work array ``name`` (uninitialised), kept with the batch: a batch that intersect() keeps between
+        calls reuses its memory (fresh pages cost more than the arithmetic on them).  A result in a
+        buffer is valid until the batch's next call of the same method."""
+        out = self._buffers.get(name)
+        if out is None or out.shape != shape:
+            out = self._buffers[name] = np.empty(shape)
+        return out
+
     def poses(self, a, e, columns=None):
         """(R (3,3,m), origin (3,m), axis_A (3,m), axis_E (3,m), kept) for raw readings a, e (s, n) (or (n,)
         for one station); ``kept`` holds what :meth:`_Kernel._calibration_jacobian` needs (the
@@ -428,21 +440,22 @@ class _Batch:
         ``columns`` (15,) bool, None: all; see :func:`_reading_columns`)."""
         m, n = self.m, self.n
         A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
-        cA, sA = np.cos(A), np.sin(A)
-        one = np.ones(m)
-        B = (np.stack([cA, sA, one])[:, None] * np.stack([np.cos(E), np.sin(E), one])[None]).reshape(9, m)
+        fa, fb = self.buffer("fa", (3, m)), self.buffer("fb", (3, m))  # (cos, sin, 1) of A and of E
+        np.cos(A, out=fa[0])
+        np.sin(A, out=fa[1])
+        np.cos(E, out=fb[0])
+        np.sin(E, out=fb[1])
+        fa[2] = fb[2] = 1.0
+        B = np.multiply(fa[:, None], fb[None], out=self.buffer("basis", (3, 3, m))).reshape(9, m)
+        Y = self.buffer("pose", (15, m))
         with single_threaded():  # thin products: BLAS's threads cost far more than they save
-            if self.s == 1:
-                Y = self.kernels[0].W_pose @ B
-            else:
-                Y = np.empty((15, m))
-                for i, k in enumerate(self.kernels):
-                    Y[:, i * n:(i + 1) * n] = k.W_pose @ B[:, i * n:(i + 1) * n]
+            for i, k in enumerate(self.kernels):
+                np.matmul(k.W_pose, B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
         R = Y[:9].reshape(3, 3, m)
-        origin = Y[9:12] + self.centre
-        axis_E = Y[12:] * dE["read"]
-        axis_A = self.axis_A * dA["read"]
-        return R, origin, axis_A, axis_E, dict(fa=(cA, sA, None), dA=dA, dE=dE)
+        origin = np.add(Y[9:12], self.centre, out=Y[9:12])
+        axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
+        axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
+        return R, origin, axis_A, axis_E, dict(fa=(fa[0], fa[1], None), dA=dA, dE=dE)
 
     def station(self, i, pose, kept, uv):
         """Station i's part of a :meth:`poses` result (``pose`` its first four, ``kept`` the fifth) and of
@@ -470,10 +483,11 @@ class _Batch:
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
         (2, 2, n) or None.  ``cache`` keeps the distortion Jacobian of the first call (it hardly changes
         over the few millimetres the point moves; the residual itself is always exact)."""
-        d = p - origin
-        q = np.einsum("jim,jm->im", R, d)  # R^T d
+        shape = p.shape
+        d = np.subtract(p, origin, out=self.buffer("d", shape))
+        q = np.einsum("jim,jm->im", R, d, out=self.buffer("q", shape))  # R^T d
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
-        Jq = np.empty((2, 3, z.size))
+        Jq = self.buffer("Jq", (2, 3, z.size))
         if self.is_camera:
             xn = np.stack([q[0] / z, q[1] / z], axis=-1)
             Jx = cache.get("Jx")
@@ -495,7 +509,8 @@ class _Batch:
             dy = qy * qy + z * z
             Jq[0, 0], Jq[0, 1], Jq[0, 2] = z / dx, 0.0, -qx / dx
             Jq[1, 0], Jq[1, 1], Jq[1, 2] = 0.0, -z / dy, qy / dy
-        Jp = np.einsum("ijm,kjm->ikm", Jq, R)  # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
+        # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
+        Jp = np.einsum("ijm,kjm->ikm", Jq, R, out=self.buffer("Jp", Jq.shape))
         if not readings:
             return r, Jp, None
         dc = p - self.centre
@@ -579,10 +594,10 @@ def _per_epoch(x, s, reduce=np.sum):
     return x if s == 1 else reduce(x.reshape(x.shape[:-1] + (s, -1)), axis=-2)
 
 
-def _accumulate(N, g, chi, J, P, r, w, s=1):
+def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
     """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
     observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
-    p11) as :func:`_precision` gives it, or (p, None, p) for p I."""
+    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``terms`` (10, s n) a work array or None."""
     if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
         p00 = p11 = P[0] * w
         p01 = None
@@ -600,7 +615,7 @@ def _accumulate(N, g, chi, J, P, r, w, s=1):
     else:
         PJ0 = p00 * J[0] + p01 * J[1]
         PJ1 = p01 * J[0] + p11 * J[1]
-    terms = np.empty((10, r0.size))  # N's upper triangle row by row, g, chi
+    terms = np.empty((10, r0.size)) if terms is None else terms  # N's upper triangle row by row, g, chi
     t = 0
     for k in range(3):
         for l in range(k, 3):
@@ -646,7 +661,7 @@ def _batch_of(kernels, index, n, sig_px, sig_read) -> _Batch:
 
 def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, sigma_read_rad=0.0,
               calibration: str = "neglect", calibration_covariance: CalibrationCovariance | None = None,
-              max_iterations: int = 10, tol_sigma: float = 1e-3, tol_m: float = 1e-12, chunk: int = 16_384,
+              max_iterations: int = 10, tol_sigma: float = 1e-3, tol_m: float = 1e-12, chunk: int = 4096,
               return_sensitivity: bool = False) -> Intersection:
     """Intersect T target-epochs observed by S ``stations``.
 
@@ -657,6 +672,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     'neglect' or 'propagate' (needs ``calibration_covariance``).  Target-epochs seen fewer than twice,
     or whose rays do not intersect, get NaN.  Gauss-Newton stops for a target-epoch when its last step is
     below ``tol_sigma`` of its own standard deviation (step^T N step < tol_sigma^2) or below ``tol_m``.
+    ``chunk`` target-epochs are solved at a time (the epochs are independent, so the result does not depend
+    on it): a few thousand keep the temporaries small enough to reuse the memory the process already has,
+    where fresh pages cost more than the arithmetic on them.
     """
     t0 = time.perf_counter()
     stations = list(stations)
@@ -725,17 +743,25 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     kinds = {}
     for j, k in enumerate(kernels):
         kinds.setdefault((k.is_camera, k.st.distortion if k.is_camera else None, with_read[j]), []).append(j)
-    batches_of = {}  # chunk length -> the batches (the last chunk may be shorter)
+    # the reading derivatives the calibration Jacobian needs, per kind (none when neglected)
+    columns = [_reading_columns(np.any([wanted_of[j][:N_STATION] for j in idx], axis=0)) if
+               calibration == "propagate" else np.zeros(N_STATION, bool) for idx in kinds.values()]
+    # chunk length -> the batches (the last chunk may be shorter), kept on the first station's kernel from
+    # the last call with the same stations and noise: taken out while in use (a concurrent call builds its own)
+    store = kernels[0].__dict__.setdefault("_kept_batches", {})
+    key = (tuple(map(id, kernels)), tuple(map(tuple, kinds.values())), sig_px.tobytes(), sig_read.tobytes(),
+           tuple(c.tobytes() for c in columns))
+    batches_of, used = store.pop(key, {}), {}
     for c0 in range(0, T, chunk):
         sl = slice(c0, min(T, c0 + chunk))
         n = sl.stop - sl.start
         m = mask[sl]
-        batches = batches_of.get(n)
+        batches = used.get(n) or batches_of.get(n)
         if batches is None:
-            batches = batches_of[n] = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
-            for b in batches:  # the reading derivatives the calibration Jacobian needs (none when neglected)
-                b.columns = _reading_columns(np.any([wanted_of[j][:N_STATION] for j in b.index], axis=0)
-                                             if calibration == "propagate" else np.zeros(N_STATION, bool))
+            batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
+            for b, c in zip(batches, columns):
+                b.columns = c
+        used[n] = batches
         Aray = np.zeros((3, 3, n))
         bray = np.zeros((3, n))
         work = []  # per batch: (pose, kept, image points, weights)
@@ -753,7 +779,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             work.append(((R, o, axA, axE), kept, uvb, w))
             d = b.rays(R, uvb)
             # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
-            P = d[:, None] * d[None]
+            P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
             P *= -w
             P[0, 0] += w
             P[1, 1] += w
@@ -778,7 +804,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                                                                              b.m)
                 bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
                 ok &= ~_per_epoch(bad_obs, b.s, np.any)
-                _accumulate(N, g, chi, Jp, P, r, w, b.s)
+                _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer("normals", (10, b.m)))
             Ninv = _inv3_sym(N)
             step = -np.einsum("ijn,jn->in", Ninv, g)
             bad = ~np.all(np.isfinite(step), axis=0)
@@ -842,6 +868,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             cov_c[sl] = np.where(good[:, None, None], np.moveaxis(cc_, 2, 0), np.nan)
             if sens is not None:
                 sens[sl] = np.where(good[:, None, None], np.moveaxis(G, 2, 0), np.nan)
+    while len(store) >= 4:  # the batches of a few station sets at most
+        store.pop(next(iter(store)))
+    store[key] = used  # the chunk lengths of this call only
     cov = cov_m + cov_c if cov_c is not None else cov_m
     return Intersection(pts, cov, cov_m, cov_c, chi2, 2 * n_obs - 3, n_obs, conv, iters, calibration,
                         time.perf_counter() - t0, sens,
