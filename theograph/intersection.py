@@ -413,8 +413,9 @@ class _Batch:
         self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
         self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
         stations = np.stack([k.st.station for k in kernels])
+        # (m, 15), each parameter's column contiguous
         self.station_rows = (np.broadcast_to(stations, (n, N_STATION)) if self.s == 1 else
-                             np.repeat(stations, n, axis=0))  # (m, 15)
+                             np.repeat(stations.T, n, axis=1).T)
         if self.is_camera:
             self.f = per_obs([k.f for k in kernels])
             self.asp = per_obs([k.asp for k in kernels])
@@ -422,6 +423,8 @@ class _Batch:
             self.cy = per_obs([k.cy for k in kernels])
             # (m, K), a view of (K, m): each coefficient's column is contiguous for the distortion model
             self.coef = per_obs(np.stack([k.coef for k in kernels], axis=1)).T
+            self.fxy = np.stack([self.f, self.f * self.asp])  # (2, m) px per unit of the image plane
+            self.cxy = np.stack([self.cx, self.cy])  # (2, m) principal point px
             self.distort = k0.distort
 
     def buffer(self, name: str, shape: tuple) -> np.ndarray:
@@ -471,8 +474,8 @@ class _Batch:
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
         if not self.is_camera:
             return R[:, 2]
-        xd = np.stack([(uv[0] - self.cx) / self.f, (uv[1] - self.cy) / (self.f * self.asp)], axis=-1)
-        xn = xd.copy()
+        xd = ((uv - self.cxy) / self.fxy).T  # (m, 2)
+        xn = xd
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
             x, _, _ = self.distort(xn, self.coef, False)
             xn = xn - (x - xd)
@@ -489,19 +492,18 @@ class _Batch:
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
         Jq = self.buffer("Jq", (2, 3, z.size))
         if self.is_camera:
-            xn = np.stack([q[0] / z, q[1] / z], axis=-1)
-            Jx = cache.get("Jx")
-            if Jx is None:
+            xn = (q[:2] / z).T  # (m, 2)
+            fJx = cache.get("fJx")
+            if fJx is None:
                 xd, Jx, _ = self.distort(xn, self.coef, True, False)
-                cache["Jx"] = Jx
+                Jx = Jx.transpose(1, 2, 0)  # (2, 2, m)
+                cache["fJx"] = fJx = (self.fxy * Jx[:, 0], self.fxy * Jx[:, 1])  # d px / d xn, (2, m) each
             else:
                 xd, _, _ = self.distort(xn, self.coef, False)
-            fy = self.f * self.asp
-            r = np.stack([self.f * xd[:, 0] + self.cx - uv[0], fy * xd[:, 1] + self.cy - uv[1]])
-            for i, fi in ((0, self.f), (1, fy)):
-                a0 = fi * Jx[:, i, 0] / z
-                a1 = fi * Jx[:, i, 1] / z
-                Jq[i, 0], Jq[i, 1], Jq[i, 2] = a0, a1, -(a0 * xn[:, 0] + a1 * xn[:, 1])
+            r = self.fxy * xd.T + self.cxy - uv
+            a0, a1 = fJx[0] / z, fJx[1] / z
+            Jq[:, 0], Jq[:, 1] = a0, a1
+            np.negative(a0 * xn[:, 0] + a1 * xn[:, 1], out=Jq[:, 2])
         else:
             qx, qy = q[0], q[1]
             r = np.stack([np.arctan2(qx, z), np.arctan2(-qy, z)])
@@ -570,7 +572,12 @@ def _inv3_sym(N):
     scale = np.maximum(np.abs(a * d * f), 1e-300)
     det = np.where(np.abs(det) > 1e-13 * scale, det, np.nan)
     inv = 1.0 / det
-    return np.array([[A, B, C], [B, D, E], [C, E, F]]) * inv
+    out = np.empty((3, 3) + inv.shape)
+    for (i, j), v in zip(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), (A, B, C, D, E, F)):
+        np.multiply(v, inv, out=out[i, j])
+        if i != j:
+            out[j, i] = out[i, j]
+    return out
 
 
 def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
@@ -591,7 +598,15 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
 def _per_epoch(x, s, reduce=np.sum):
     """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
     (:class:`_Batch`); ``reduce`` np.sum or np.any."""
-    return x if s == 1 else reduce(x.reshape(x.shape[:-1] + (s, -1)), axis=-2)
+    if s == 1:
+        return x
+    n = x.shape[-1] // s
+    if reduce is np.any:
+        return np.any(x.reshape(x.shape[:-1] + (s, n)), axis=-2)
+    out = x[..., :n] + x[..., n:2 * n]  # station by station, as a sum over the stations' axis adds them
+    for i in range(2, s):
+        out += x[..., i * n:(i + 1) * n]
+    return out
 
 
 def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
@@ -603,26 +618,13 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
         p01 = None
     else:
         p00, p01, p11 = (x * w for x in P)
-    r0, r1 = r[0], r[1]
-    if not (np.isfinite(r0.sum() + r1.sum()) and np.isfinite(J.sum()) and np.isfinite(p00.sum() + p11.sum())
-            and (p01 is None or np.isfinite(p01.sum()))):
-        r0, r1, J = np.nan_to_num(r0), np.nan_to_num(r1), np.nan_to_num(J)
-        p00, p11 = np.nan_to_num(p00), np.nan_to_num(p11)
-        p01 = None if p01 is None else np.nan_to_num(p01)
-    if p01 is None:
-        PJ0 = p00 * J[0]  # (3, m)
-        PJ1 = p11 * J[1]
-    else:
-        PJ0 = p00 * J[0] + p01 * J[1]
-        PJ1 = p01 * J[0] + p11 * J[1]
-    terms = np.empty((10, r0.size)) if terms is None else terms  # N's upper triangle row by row, g, chi
-    t = 0
-    for k in range(3):
-        for l in range(k, 3):
-            np.add(J[0, k] * PJ0[l], J[1, k] * PJ1[l], out=terms[t])
-            t += 1
-    terms[6:9] = PJ0 * r0 + PJ1 * r1
-    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+    terms = np.empty((10, r.shape[1])) if terms is None else terms  # N's upper triangle row by row, g, chi
+    _normal_terms(terms, J, p00, p01, p11, r[0], r[1])
+    # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
+    # the missing zeroed (the finite ones are left as they are)
+    if not np.isfinite(terms.sum()):
+        _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
+                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]))
     terms = _per_epoch(terms, s)
     t = 0
     for k in range(3):
@@ -633,6 +635,23 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
             t += 1
     g += terms[6:9]
     chi += terms[9]
+
+
+def _normal_terms(terms, J, p00, p01, p11, r0, r1):
+    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r."""
+    if p01 is None:
+        PJ0 = p00 * J[0]  # (3, m)
+        PJ1 = p11 * J[1]
+    else:
+        PJ0 = p00 * J[0] + p01 * J[1]
+        PJ1 = p01 * J[0] + p11 * J[1]
+    t = 0
+    for k in range(3):
+        for l in range(k, 3):
+            np.add(J[0, k] * PJ0[l], J[1, k] * PJ1[l], out=terms[t])
+            t += 1
+    terms[6:9] = PJ0 * r0 + PJ1 * r1
+    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
 
 
 def _reading_columns(wanted):
@@ -821,9 +840,10 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         # change them by second-order amounts only.
         good = ok & np.all(np.isfinite(Ninv.reshape(9, n)), axis=0)
         conv[sl] = good & done
-        pts[sl] = np.where(good[:, None], p.T, np.nan)
-        cov_m[sl] = np.where(good[:, None, None], np.moveaxis(Ninv, 2, 0), np.nan)
-        chi2[sl] = np.where(good, chi, np.nan)
+        pts[sl], cov_m[sl], chi2[sl] = p.T, np.moveaxis(Ninv, 2, 0), chi
+        if not good.all():
+            bad_epochs = np.flatnonzero(~good) + sl.start
+            pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
         if calibration == "propagate":
             G = np.zeros((3, Scal.shape[0], n))  # d point / d calibration, component-major
             place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
