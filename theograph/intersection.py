@@ -301,16 +301,20 @@ class _Kernel:
         pose = self.poses(a, e)
         return self._calibration_jacobian(p, pose, self._last, uv, False)[0]
 
-    def _calibration_jacobian(self, p, pose, last: dict, uv, readings: bool, wanted=None):
+    def _calibration_jacobian(self, p, pose, last: dict, uv, readings: bool, wanted=None, out=None):
         """:meth:`calibration_jacobian` at the ``pose`` :meth:`poses` gave (with what it kept, ``last``),
         and the residuals' d / d point and, with ``readings``, d / d readings (:meth:`residuals`).
-        ``wanted`` (21 + K,) bool: the columns to compute (None: all); the others are left zero."""
+        ``wanted`` (21 + K,) bool: the columns to compute (None: all); the others are left zero.  ``out``
+        (2, 21 + K, n): the array to write into (None: a new one)."""
         R, origin, axis_A, axis_E = pose
         fa, dA, dE = last["fa"], last["dA"], last["dE"]
         n = p.shape[1]
         r, Jp, Jr = self.residuals(p, R, origin, axis_A, axis_E, uv, {}, readings)
         n_cols = len(self.st.labels())
-        out = np.zeros((2, n_cols, n))
+        if out is None:
+            out = np.zeros((2, n_cols, n))
+        else:
+            out.fill(0.0)
         want = np.ones(n_cols, bool) if wanted is None else np.asarray(wanted, bool)
 
         def turn(axis, centre=self.centre):  # d r / d angle of the pose turning about axis (3, n) through centre
@@ -845,7 +849,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             bad_epochs = np.flatnonzero(~good) + sl.start
             pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
         if calibration == "propagate":
-            G = np.zeros((3, Scal.shape[0], n))  # d point / d calibration, component-major
+            G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
+            G.fill(0.0)
             place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
@@ -865,29 +870,40 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 psel = p[:, sel] if sel.size < n else p
                 loc = np.array([c for c, _ in cols])
                 glob = np.array([g_ for _, g_ in cols])
-                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j])
+                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                                                           b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
                 P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
                                sel.size)
-                # J_p^T P J_cal: (3, p, n), then -N^-1 of it into the station's columns of G
-                PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
-                PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
-                Jc = Jcal[:, loc]  # (2, p, n)
-                B = PJ0[:, None, :] * Jc[0][None] + PJ1[:, None, :] * Jc[1][None]  # (3, p, n)
+                # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
+                # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
+                if Jread is None:  # pixel noise alone: P = p I
+                    PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+                else:
+                    PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
+                    PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
                 Ni = Ninv[:, :, sel] if sel.size < n else Ninv
-                for i in range(3):  # (3, p, n)
-                    Gk = Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
+                M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
+                M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
+                contiguous = np.all(np.diff(loc) == 1)
+                Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
+                for i in range(3):  # (p, n) each
+                    Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
                     if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
                         G[i, glob[0]:glob[-1] + 1] -= Gk
                     else:
                         G[i, glob[:, None], sel[None, :]] -= Gk
             with single_threaded():  # thin products: BLAS's threads cost far more than they save
-                SG = Scal @ G  # (3, n_cal, n): Sigma G_i per component i
+                SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
             # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
-            cc_ = np.stack([np.stack([np.einsum("kn,kn->n", G[i], SG[j]) for j in range(3)]) for i in range(3)])
+            cc_ = np.einsum("ikn,jkn->ijn", G, SG)
             cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
-            cov_c[sl] = np.where(good[:, None, None], np.moveaxis(cc_, 2, 0), np.nan)
+            cov_c[sl] = np.moveaxis(cc_, 2, 0)
             if sens is not None:
-                sens[sl] = np.where(good[:, None, None], np.moveaxis(G, 2, 0), np.nan)
+                sens[sl] = np.moveaxis(G, 2, 0)
+            if not good.all():
+                cov_c[bad_epochs] = np.nan
+                if sens is not None:
+                    sens[bad_epochs] = np.nan
     while len(store) >= 4:  # the batches of a few station sets at most
         store.pop(next(iter(store)))
     store[key] = used  # the chunk lengths of this call only
