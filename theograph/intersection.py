@@ -562,26 +562,24 @@ def line_of_sight(station: IntersectionStation, a_rad, e_rad, uv_px, p_world):
             np.moveaxis(Jr, 2, 0).copy())
 
 
+# the upper triangle of a symmetric 3x3 matrix row by row (a b c; d e; f), and where each of the nine
+# entries is in it
+_UPPER_K, _UPPER_L = np.triu_indices(3)
+_FULL_FROM_UPPER = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+# the cofactors A..F of (a b c; b d e; c e f) as x0 x1 - x2 x3 over its upper triangle
+_COFACTORS = np.array([[3, 5, 4, 4], [2, 4, 1, 5], [1, 4, 2, 3], [0, 5, 2, 2], [1, 2, 0, 4], [0, 3, 1, 1]]).T
+
+
 def _inv3_sym(N):
     """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular)."""
-    a, b, c = N[0, 0], N[0, 1], N[0, 2]
-    d, e, f = N[1, 1], N[1, 2], N[2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * B + c * C
+    U = N[_UPPER_K, _UPPER_L]  # (6, n): a b c d e f
+    cof = U[_COFACTORS[0]] * U[_COFACTORS[1]] - U[_COFACTORS[2]] * U[_COFACTORS[3]]  # (6, n): A B C D E F
+    a, d, f = U[0], U[3], U[5]
+    det = a * cof[0] + U[1] * cof[1] + U[2] * cof[2]
     scale = np.maximum(np.abs(a * d * f), 1e-300)
     det = np.where(np.abs(det) > 1e-13 * scale, det, np.nan)
-    inv = 1.0 / det
-    out = np.empty((3, 3) + inv.shape)
-    for (i, j), v in zip(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), (A, B, C, D, E, F)):
-        np.multiply(v, inv, out=out[i, j])
-        if i != j:
-            out[j, i] = out[i, j]
-    return out
+    cof *= 1.0 / det
+    return cof[_FULL_FROM_UPPER].reshape((3, 3) + det.shape)
 
 
 def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
@@ -630,13 +628,7 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
                       np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]))
     terms = _per_epoch(terms, s)
-    t = 0
-    for k in range(3):
-        for l in range(k, 3):
-            N[k, l] += terms[t]
-            if l != k:
-                N[l, k] += terms[t]
-            t += 1
+    N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
     g += terms[6:9]
     chi += terms[9]
 
@@ -649,11 +641,7 @@ def _normal_terms(terms, J, p00, p01, p11, r0, r1):
     else:
         PJ0 = p00 * J[0] + p01 * J[1]
         PJ1 = p01 * J[0] + p11 * J[1]
-    t = 0
-    for k in range(3):
-        for l in range(k, 3):
-            np.add(J[0, k] * PJ0[l], J[1, k] * PJ1[l], out=terms[t])
-            t += 1
+    np.add(J[0, _UPPER_K] * PJ0[_UPPER_L], J[1, _UPPER_K] * PJ1[_UPPER_L], out=terms[:6])
     terms[6:9] = PJ0 * r0 + PJ1 * r1
     terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
 
