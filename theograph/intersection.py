@@ -614,7 +614,8 @@ def _per_epoch(x, s, reduce=np.sum):
 def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
     """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
     observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
-    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``terms`` (10, s n) a work array or None."""
+    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``terms`` (10, s n) a work array or None.
+    Returns whether every term was finite (so were the residuals, of the missing observations too)."""
     if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
         p00 = p11 = P[0] * w
         p01 = None
@@ -624,13 +625,15 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
     _normal_terms(terms, J, p00, p01, p11, r[0], r[1])
     # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
     # the missing zeroed (the finite ones are left as they are)
-    if not np.isfinite(terms.sum()):
+    finite = bool(np.isfinite(terms.sum()))
+    if not finite:
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
                       np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]))
     terms = _per_epoch(terms, s)
     N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
     g += terms[6:9]
     chi += terms[9]
+    return finite
 
 
 def _normal_terms(terms, J, p00, p01, p11, r0, r1):
@@ -777,14 +780,17 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         bray = np.zeros((3, n))
         work = []  # per batch: (pose, kept, image points, weights)
         for b in batches:
-            mb = m[:, b.index]  # (n, s)
-            ab = np.where(mb, a[sl, b.index], 0.0).T
-            eb = np.where(mb, e[sl, b.index], 0.0).T
+            cols = slice(None) if b.index == list(range(S)) else b.index
+            mb = m[:, cols]  # (n, s)
+            every = bool(mb.all())
+            # missing observations: readings 0 and image points at the principal point, weight 0
+            ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
+            eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
             w = mb.T.reshape(b.m).astype(float)
             R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
-            if b.is_camera:  # missing image points replaced by the principal point (weight 0)
-                cxy = np.stack([[k.cx, k.cy] for k in b.kernels])  # (s, 2)
-                uvb = np.where(mb[..., None], uv[sl, b.index], cxy).transpose(2, 1, 0).reshape(2, b.m)
+            if b.is_camera:
+                uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
+                uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
             else:
                 uvb = np.zeros((2, b.m))
             work.append(((R, o, axA, axE), kept, uvb, w))
@@ -813,9 +819,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
                 P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
                                                                              b.m)
-                bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
-                ok &= ~_per_epoch(bad_obs, b.s, np.any)
-                _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer("normals", (10, b.m)))
+                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer("normals", (10, b.m))):
+                    bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
+                    ok &= ~_per_epoch(bad_obs, b.s, np.any)
             Ninv = _inv3_sym(N)
             step = -np.einsum("ijn,jn->in", Ninv, g)
             bad = ~np.all(np.isfinite(step), axis=0)
