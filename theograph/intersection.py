@@ -611,24 +611,28 @@ def _per_epoch(x, s, reduce=np.sum):
     return out
 
 
-def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
+def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
     """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
     observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
-    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``terms`` (10, s n) a work array or None.
+    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``work`` a :meth:`_Batch.buffer` for the
+    work arrays, or None.
     Returns whether every term was finite (so were the residuals, of the missing observations too)."""
     if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
         p00 = p11 = P[0] * w
         p01 = None
     else:
         p00, p01, p11 = (x * w for x in P)
-    terms = np.empty((10, r.shape[1])) if terms is None else terms  # N's upper triangle row by row, g, chi
-    _normal_terms(terms, J, p00, p01, p11, r[0], r[1])
+    if work is None:
+        def work(name, shape):
+            return np.empty(shape)
+    terms = work("normals", (10, r.shape[1]))  # N's upper triangle row by row, g, chi
+    _normal_terms(terms, J, p00, p01, p11, r[0], r[1], work)
     # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
     # the missing zeroed (the finite ones are left as they are)
     finite = bool(np.isfinite(terms.sum()))
     if not finite:
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
-                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]))
+                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
     terms = _per_epoch(terms, s)
     N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
     g += terms[6:9]
@@ -636,15 +640,24 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, terms=None):
     return finite
 
 
-def _normal_terms(terms, J, p00, p01, p11, r0, r1):
-    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r."""
+def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
+    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r
+    (``work`` as :func:`_accumulate`'s)."""
+    m = r0.size
+    PJ0, PJ1 = work("PJ0", (3, m)), work("PJ1", (3, m))
     if p01 is None:
-        PJ0 = p00 * J[0]  # (3, m)
-        PJ1 = p11 * J[1]
+        np.multiply(p00, J[0], out=PJ0)
+        np.multiply(p11, J[1], out=PJ1)
     else:
-        PJ0 = p00 * J[0] + p01 * J[1]
-        PJ1 = p01 * J[0] + p11 * J[1]
-    np.add(J[0, _UPPER_K] * PJ0[_UPPER_L], J[1, _UPPER_K] * PJ1[_UPPER_L], out=terms[:6])
+        PJ0[:] = p00 * J[0] + p01 * J[1]
+        PJ1[:] = p01 * J[0] + p11 * J[1]
+    Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
+    np.take(J[0], _UPPER_K, axis=0, out=Jk)
+    np.take(PJ0, _UPPER_L, axis=0, out=PJl)
+    np.multiply(Jk, PJl, out=terms[:6])
+    np.take(J[1], _UPPER_K, axis=0, out=Jk)
+    np.take(PJ1, _UPPER_L, axis=0, out=PJl)
+    terms[:6] += np.multiply(Jk, PJl, out=Jk)
     terms[6:9] = PJ0 * r0 + PJ1 * r1
     terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
 
@@ -819,7 +832,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
                 P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
                                                                              b.m)
-                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer("normals", (10, b.m))):
+                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer):
                     bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
                     ok &= ~_per_epoch(bad_obs, b.s, np.any)
             Ninv = _inv3_sym(N)
