@@ -699,9 +699,11 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     'neglect' or 'propagate' (needs ``calibration_covariance``).  Target-epochs seen fewer than twice,
     or whose rays do not intersect, get NaN.  Gauss-Newton stops for a target-epoch when its last step is
     below ``tol_sigma`` of its own standard deviation (step^T N step < tol_sigma^2) or below ``tol_m``.
-    ``chunk`` target-epochs are solved at a time (the epochs are independent, so the result does not depend
-    on it): a few thousand keep the temporaries small enough to reuse the memory the process already has,
-    where fresh pages cost more than the arithmetic on them.
+    ``chunk`` target-epochs are solved at a time: a few thousand keep the temporaries small enough to reuse
+    the memory the process already has, where fresh pages cost more than the arithmetic on them (a
+    target-epoch that converges before others of its chunk keeps its point; its covariance is then evaluated
+    there once more).  The stations' constants and work arrays are kept on the first station for the next
+    call with the same stations and noise.
     """
     t0 = time.perf_counter()
     stations = list(stations)
