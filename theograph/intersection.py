@@ -570,10 +570,18 @@ _FULL_FROM_UPPER = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
 _COFACTORS = np.array([[3, 5, 4, 4], [2, 4, 1, 5], [1, 4, 2, 3], [0, 5, 2, 2], [1, 2, 0, 4], [0, 3, 1, 1]]).T
 
 
-def _inv3_sym(N):
-    """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular)."""
+def _inv3_sym(N, work=None):
+    """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular); ``work``
+    as :func:`_accumulate`'s."""
+    if work is None:
+        def work(name, shape):
+            return np.empty(shape)
+    n = N.shape[-1]
     U = N[_UPPER_K, _UPPER_L]  # (6, n): a b c d e f
-    cof = U[_COFACTORS[0]] * U[_COFACTORS[1]] - U[_COFACTORS[2]] * U[_COFACTORS[3]]  # (6, n): A B C D E F
+    x, y = work("cofactor_x", (6, n)), work("cofactor_y", (6, n))
+    np.multiply(np.take(U, _COFACTORS[0], axis=0, out=x), np.take(U, _COFACTORS[1], axis=0, out=y), out=x)
+    y = np.multiply(np.take(U, _COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
+    cof = np.subtract(x, y, out=x)  # (6, n): A B C D E F
     a, d, f = U[0], U[3], U[5]
     det = a * cof[0] + U[1] * cof[1] + U[2] * cof[2]
     scale = np.maximum(np.abs(a * d * f), 1e-300)
@@ -595,6 +603,14 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
         s11 = s11 + sig_px2
     det = s00 * s11 - s01 * s01
     return s11 / det, -s01 / det, s00 / det
+
+
+def _tiled(p, s, out):
+    """The points p (3, n) repeated for s stations laid end to end (:class:`_Batch`), into ``out`` (3, s n)."""
+    n = p.shape[1]
+    for i in range(s):
+        out[:, i * n:(i + 1) * n] = p
+    return out
 
 
 def _per_epoch(x, s, reduce=np.sum):
@@ -658,7 +674,8 @@ def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
     np.take(J[1], _UPPER_K, axis=0, out=Jk)
     np.take(PJ1, _UPPER_L, axis=0, out=PJl)
     terms[:6] += np.multiply(Jk, PJl, out=Jk)
-    terms[6:9] = PJ0 * r0 + PJ1 * r1
+    np.multiply(PJ0, r0, out=terms[6:9])
+    terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
     terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
 
 
@@ -808,7 +825,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
             else:
                 uvb = np.zeros((2, b.m))
-            work.append(((R, o, axA, axE), kept, uvb, w))
+            work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
+            del kept  # (neglected calibration: its memory is free for what follows)
             d = b.rays(R, uvb)
             # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
             P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
@@ -819,7 +837,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             Pb = P[:, 0] * o[0] + P[:, 1] * o[1] + P[:, 2] * o[2]
             Aray += _per_epoch(P, b.s)
             bray += _per_epoch(Pb, b.s)
-        Ainv = _inv3_sym(Aray)
+        Ainv = _inv3_sym(Aray, batches[0].buffer)
         p = np.einsum("ijn,jn->in", Ainv, bray)
         ok = (m.sum(axis=1) >= 2) & np.all(np.isfinite(p), axis=0)
         p = np.where(ok[None, :], p, 0.0)
@@ -830,14 +848,14 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             g = np.zeros((3, n))
             chi = np.zeros(n)
             for b, (pose, _, uvb, w), cache in zip(batches, work, caches):
-                pb = p if b.s == 1 else np.tile(p, (1, b.s))
+                pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
                 r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
                 P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
                                                                              b.m)
                 if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer):
                     bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
                     ok &= ~_per_epoch(bad_obs, b.s, np.any)
-            Ninv = _inv3_sym(N)
+            Ninv = _inv3_sym(N, batches[0].buffer)
             step = -np.einsum("ijn,jn->in", Ninv, g)
             bad = ~np.all(np.isfinite(step), axis=0)
             step = np.where((bad | done)[None, :], 0.0, step)
