@@ -931,7 +931,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 cov_c[bad_epochs] = np.nan
                 if sens is not None:
                     sens[bad_epochs] = np.nan
-    while len(store) >= 4:  # the batches of a few station sets at most
+    while len(store) >= 2:  # the batches of two station sets at most (tens of MB at the default chunk)
         store.pop(next(iter(store)))
     store[key] = used  # the chunk lengths of this call only
     cov = cov_m + cov_c if cov_c is not None else cov_m
