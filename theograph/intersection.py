@@ -4,7 +4,9 @@ Every target-epoch (one target at one epoch) is seen by two or more calibrated s
 a theodolite-camera (an image point ``uv`` px at encoder readings ``a``, ``e``) or a theodolite (readings of
 the telescope pointed at the target).  All target-epochs of a trajectory are solved together in numpy:
 Gauss-Newton on the 3 coordinates of each target-epoch, its 3x3 normal equations accumulated over the
-stations that see it, all target-epochs vectorised (no Python loop over epochs), processed in chunks.
+stations that see it, all target-epochs vectorised (no Python loop over epochs), processed in chunks;
+stations of one kind (cameras of one distortion model, or theodolites) are evaluated together, their
+observations end to end in one array, so that the cost of a numpy call is paid once per kind.
 
 Model (the same as :mod:`theograph.model`, specialised for fixed stations): per observation the camera (or
 telescope) pose ``R_world_camera``, ``p_world_camera`` from the station's calibration and the readings is
@@ -51,6 +53,9 @@ from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
 _S = STATION_INDEX
 _M = MOUNT_INDEX
 _C = INTRINSIC_INDEX
+# the station parameters of each circle's reading correction (theograph.model.instrument.corrected_readings)
+_A_TERMS = ("scale_a", "ecc_a_cos", "ecc_a_sin")
+_E_TERMS = ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error")
 
 
 @dataclass
@@ -265,49 +270,28 @@ class _Kernel:
         if st.is_camera:
             self.Jr_mount = right_jacobian_so3(mt[[_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]])
             self.Rtc = Rtc
-        self.terms_R, self.terms_o = [], []
+        # one matrix gives the pose from the basis a(A) b(E) (column 3 ia + ib): rows 0-8 R (row-major),
+        # 9-11 the origin's offset from the centre, 12-14 the trunnion axis (world) per unit dE/d read;
+        # terms below round-off (a theodolite's eccentricity) are left out
+        self.W_pose = np.zeros((15, 9))
         for ia, Ka in enumerate(Ma):
+            self.W_pose[12:, 3 * ia + 2] = self.M_col0[ia]
             for ib, Xb in enumerate((_XC, _XS, _X1)):
                 K = Ka @ Xb
                 KR = K @ Wp
                 if np.any(np.abs(KR) > 1e-15):
-                    self.terms_R.append((ia, ib, KR))
+                    self.W_pose[:9, 3 * ia + ib] = KR.reshape(9)
                 Ko = K @ ecc_t
                 if np.any(np.abs(Ko) > 1e-15):
-                    self.terms_o.append((ia, ib, Ko))
+                    self.W_pose[9:12, 3 * ia + ib] = Ko
+
+    @property
+    def is_camera(self) -> bool:
+        return self.st.is_camera
 
     def poses(self, a, e):
         """(R (3,3,n), origin (3,n), axis_A (3,n), axis_E (3,n)) for raw readings a, e (n,)."""
-        n = a.size
-        sb = np.broadcast_to(self.st.station, (n, N_STATION))
-        A, E, dA, dE = corrected_readings(sb, a, e)
-        fa = (np.cos(A), np.sin(A), None)
-        fb = (np.cos(E), np.sin(E), None)
-        prods = {}
-
-        def basis(ia, ib):
-            key = (ia, ib)
-            v = prods.get(key)
-            if v is None:
-                x, y = fa[ia], fb[ib]
-                v = prods[key] = (x * y if x is not None and y is not None else x if x is not None else y)
-            return v
-
-        R = np.zeros((3, 3, n))
-        for ia, ib, K in self.terms_R:
-            b = basis(ia, ib)
-            if b is None:
-                R += K[:, :, None]
-            else:
-                R += K[:, :, None] * b[None, None, :]
-        origin = np.repeat(self.centre[:, None], n, axis=1)
-        for ia, ib, K in self.terms_o:
-            b = basis(ia, ib)
-            origin += K[:, None] if b is None else K[:, None] * b[None, :]
-        axis_E = (self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1]
-                  + self.M_col0[2][:, None]) * dE["read"][None, :]
-        axis_A = self.axis_A[:, None] * dA["read"][None, :]
-        self._last = dict(fa=fa, dA=dA, dE=dE)
+        R, origin, axis_A, axis_E, self._last = _Batch([self], a.size).poses(a, e)
         return R, origin, axis_A, axis_E
 
     def calibration_jacobian(self, p, a, e, uv):
@@ -317,16 +301,20 @@ class _Kernel:
         pose = self.poses(a, e)
         return self._calibration_jacobian(p, pose, self._last, uv, False)[0]
 
-    def _calibration_jacobian(self, p, pose, last: dict, uv, readings: bool, wanted=None):
+    def _calibration_jacobian(self, p, pose, last: dict, uv, readings: bool, wanted=None, out=None):
         """:meth:`calibration_jacobian` at the ``pose`` :meth:`poses` gave (with what it kept, ``last``),
         and the residuals' d / d point and, with ``readings``, d / d readings (:meth:`residuals`).
-        ``wanted`` (21 + K,) bool: the columns to compute (None: all); the others are left zero."""
+        ``wanted`` (21 + K,) bool: the columns to compute (None: all); the others are left zero.  ``out``
+        (2, 21 + K, n): the array to write into (None: a new one)."""
         R, origin, axis_A, axis_E = pose
         fa, dA, dE = last["fa"], last["dA"], last["dE"]
         n = p.shape[1]
         r, Jp, Jr = self.residuals(p, R, origin, axis_A, axis_E, uv, {}, readings)
         n_cols = len(self.st.labels())
-        out = np.zeros((2, n_cols, n))
+        if out is None:
+            out = np.zeros((2, n_cols, n))
+        else:
+            out.fill(0.0)
         want = np.ones(n_cols, bool) if wanted is None else np.asarray(wanted, bool)
 
         def turn(axis, centre=self.centre):  # d r / d angle of the pose turning about axis (3, n) through centre
@@ -354,13 +342,13 @@ class _Kernel:
         if want[_S["collimation"]]:
             out[:, _S["collimation"]] = turn(-(R[:, 0] * self.coll_w[0] + R[:, 1] * self.coll_w[1]
                                                + R[:, 2] * self.coll_w[2]))
-        if any_of(("scale_a", "ecc_a_cos", "ecc_a_sin")):
+        if any_of(_A_TERMS):
             dr_A = turn(self.axis_A[:, None] * ones)  # per radian of corrected A
-            for name in ("scale_a", "ecc_a_cos", "ecc_a_sin"):
+            for name in _A_TERMS:
                 out[:, _S[name]] = dr_A * dA[name]
-        if any_of(("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error")):
+        if any_of(_E_TERMS):
             dr_E = turn(self.M_col0[0][:, None] * fa[0] + self.M_col0[1][:, None] * fa[1] + self.M_col0[2][:, None])
-            for name in ("scale_e", "ecc_e_cos", "ecc_e_sin", "index_error"):
+            for name in _E_TERMS:
                 out[:, _S[name]] = dr_E * dE[name]
         if self.st.is_camera and np.any(want[N_STATION:]):
             om = N_STATION  # the mount's columns
@@ -398,12 +386,102 @@ class _Kernel:
 
     def rays(self, R, uv):
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
-        if not self.st.is_camera:
+        return _Batch([self], uv.shape[1]).rays(R, uv)
+
+    def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
+        """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
+        (2, 2, n) or None (:meth:`_Batch.residuals`)."""
+        return _Batch([self], p.shape[1]).residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+
+
+class _Batch:
+    """Stations of one kind (cameras of one distortion model, or theodolites) observing a chunk of n
+    target-epochs, taken together so that one numpy operation serves them all: station i's n observations
+    are columns i n ... (i + 1) n - 1 of every (..., s n) array, and the stations' constants are repeated
+    to match (for one station they stay (..., 1) and broadcast)."""
+
+    def __init__(self, kernels: list, n: int, index=None):
+        self.kernels = kernels
+        self.index = index  # the stations' positions in intersect()'s list
+        self.s, self.n = len(kernels), n
+        self.m = self.s * n
+        k0 = kernels[0]
+        self.is_camera = k0.is_camera
+
+        def per_obs(values):  # (..., s) per-station constants -> (..., s n) (or (..., 1) for one station)
+            values = np.asarray(values, float)
+            return values if self.s == 1 else np.repeat(values, n, axis=-1)
+
+        self.per_obs = per_obs
+        self._buffers = {}
+        self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
+        self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
+        stations = np.stack([k.st.station for k in kernels])
+        # (m, 15), each parameter's column contiguous
+        self.station_rows = (np.broadcast_to(stations, (n, N_STATION)) if self.s == 1 else
+                             np.repeat(stations.T, n, axis=1).T)
+        if self.is_camera:
+            self.f = per_obs([k.f for k in kernels])
+            self.asp = per_obs([k.asp for k in kernels])
+            self.cx = per_obs([k.cx for k in kernels])
+            self.cy = per_obs([k.cy for k in kernels])
+            # (m, K), a view of (K, m): each coefficient's column is contiguous for the distortion model
+            self.coef = per_obs(np.stack([k.coef for k in kernels], axis=1)).T
+            self.fxy = np.stack([self.f, self.f * self.asp])  # (2, m) px per unit of the image plane
+            self.cxy = np.stack([self.cx, self.cy])  # (2, m) principal point px
+            self.distort = k0.distort
+
+    def buffer(self, name: str, shape: tuple) -> np.ndarray:
+        """Work array ``name`` (uninitialised), kept with the batch: a batch that intersect() keeps between
+        calls reuses its memory (fresh pages cost more than the arithmetic on them).  A result in a
+        buffer is valid until the batch's next call of the same method."""
+        out = self._buffers.get(name)
+        if out is None or out.shape != shape:
+            out = self._buffers[name] = np.empty(shape)
+        return out
+
+    def poses(self, a, e, columns=None):
+        """(R (3,3,m), origin (3,m), axis_A (3,m), axis_E (3,m), kept) for raw readings a, e (s, n) (or (n,)
+        for one station); ``kept`` holds what :meth:`_Kernel._calibration_jacobian` needs (the
+        trigonometry of the corrected A and the readings' derivatives over the station parameters
+        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`)."""
+        m, n = self.m, self.n
+        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
+        fa, fb = self.buffer("fa", (3, m)), self.buffer("fb", (3, m))  # (cos, sin, 1) of A and of E
+        np.cos(A, out=fa[0])
+        np.sin(A, out=fa[1])
+        np.cos(E, out=fb[0])
+        np.sin(E, out=fb[1])
+        fa[2] = fb[2] = 1.0
+        B = np.multiply(fa[:, None], fb[None], out=self.buffer("basis", (3, 3, m))).reshape(9, m)
+        Y = self.buffer("pose", (15, m))
+        with single_threaded():  # thin products: BLAS's threads cost far more than they save
+            for i, k in enumerate(self.kernels):
+                np.matmul(k.W_pose, B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
+        R = Y[:9].reshape(3, 3, m)
+        origin = np.add(Y[9:12], self.centre, out=Y[9:12])
+        axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
+        axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
+        return R, origin, axis_A, axis_E, dict(fa=(fa[0], fa[1], None), dA=dA, dE=dE)
+
+    def station(self, i, pose, kept, uv):
+        """Station i's part of a :meth:`poses` result (``pose`` its first four, ``kept`` the fifth) and of
+        the image points ``uv`` (2, m)."""
+        if self.s == 1:
+            return pose, kept, uv
+        sl = slice(i * self.n, (i + 1) * self.n)
+        kept = {"fa": tuple(None if x is None else x[sl] for x in kept["fa"]),
+                "dA": {q: v[sl] for q, v in kept["dA"].items()}, "dE": {q: v[sl] for q, v in kept["dE"].items()}}
+        return tuple(x[..., sl] for x in pose), kept, uv[:, sl]
+
+    def rays(self, R, uv):
+        """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
+        if not self.is_camera:
             return R[:, 2]
-        xd = np.stack([(uv[0] - self.cx) / self.f, (uv[1] - self.cy) / (self.f * self.asp)], axis=-1)
-        xn = xd.copy()
+        xd = ((uv - self.cxy) / self.fxy).T  # (m, 2)
+        xn = xd
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
-            x, _, _ = self.distort(xn, self.coef, False)  # (K,) coefficients: the models broadcast them
+            x, _, _ = self.distort(xn, self.coef, False)
             xn = xn - (x - xd)
         d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
         return d / np.sqrt(np.sum(d * d, axis=0))
@@ -412,24 +490,24 @@ class _Kernel:
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
         (2, 2, n) or None.  ``cache`` keeps the distortion Jacobian of the first call (it hardly changes
         over the few millimetres the point moves; the residual itself is always exact)."""
-        d = p - origin
-        q = [R[0, i] * d[0] + R[1, i] * d[1] + R[2, i] * d[2] for i in range(3)]  # R^T d
+        shape = p.shape
+        d = np.subtract(p, origin, out=self.buffer("d", shape))
+        q = np.einsum("jim,jm->im", R, d, out=self.buffer("q", shape))  # R^T d
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
-        Jq = np.empty((2, 3, z.size))
-        if self.st.is_camera:
-            xn = np.stack([q[0] / z, q[1] / z], axis=-1)
-            Jx = cache.get("Jx")
-            if Jx is None:
-                xd, Jx, _ = self.distort(xn, self.coef, True)  # (K,): the models broadcast them
-                cache["Jx"] = Jx
+        Jq = self.buffer("Jq", (2, 3, z.size))
+        if self.is_camera:
+            xn = (q[:2] / z).T  # (m, 2)
+            fJx = cache.get("fJx")
+            if fJx is None:
+                xd, Jx, _ = self.distort(xn, self.coef, True, False)
+                Jx = Jx.transpose(1, 2, 0)  # (2, 2, m)
+                cache["fJx"] = fJx = (self.fxy * Jx[:, 0], self.fxy * Jx[:, 1])  # d px / d xn, (2, m) each
             else:
                 xd, _, _ = self.distort(xn, self.coef, False)
-            fy = self.f * self.asp
-            r = np.stack([self.f * xd[:, 0] + self.cx - uv[0], fy * xd[:, 1] + self.cy - uv[1]])
-            for i, fi in ((0, self.f), (1, fy)):
-                a0 = fi * Jx[:, i, 0] / z
-                a1 = fi * Jx[:, i, 1] / z
-                Jq[i, 0], Jq[i, 1], Jq[i, 2] = a0, a1, -(a0 * xn[:, 0] + a1 * xn[:, 1])
+            r = self.fxy * xd.T + self.cxy - uv
+            a0, a1 = fJx[0] / z, fJx[1] / z
+            Jq[:, 0], Jq[:, 1] = a0, a1
+            np.negative(a0 * xn[:, 0] + a1 * xn[:, 1], out=Jq[:, 2])
         else:
             qx, qy = q[0], q[1]
             r = np.stack([np.arctan2(qx, z), np.arctan2(-qy, z)])
@@ -437,18 +515,18 @@ class _Kernel:
             dy = qy * qy + z * z
             Jq[0, 0], Jq[0, 1], Jq[0, 2] = z / dx, 0.0, -qx / dx
             Jq[1, 0], Jq[1, 1], Jq[1, 2] = 0.0, -z / dy, qy / dy
-        Jp = np.empty_like(Jq)
-        for k in range(3):  # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
-            Jp[:, k] = Jq[:, 0] * R[k, 0] + Jq[:, 1] * R[k, 1] + Jq[:, 2] * R[k, 2]
+        # d q / d p = R^T, so d r / d p_k = sum_j Jq_j R[k, j]
+        Jp = np.einsum("ijm,kjm->ikm", Jq, R, out=self.buffer("Jp", Jq.shape))
         if not readings:
             return r, Jp, None
-        dc = p - self.centre[:, None]
+        dc = p - self.centre
         Jr = np.empty((2, 2, z.size))
         for j, ax in enumerate((axis_A, axis_E)):
             u = np.stack([ax[1] * dc[2] - ax[2] * dc[1], ax[2] * dc[0] - ax[0] * dc[2], ax[0] * dc[1] - ax[1] * dc[0]])
             # the pose turns about ax through the rotation centre: d q = -R^T (ax x (p - centre))
             Jr[:, j] = -(Jp[:, 0] * u[0] + Jp[:, 1] * u[1] + Jp[:, 2] * u[2])
         return r, Jp, Jr
+
 
 
 def _kernel(st: IntersectionStation) -> _Kernel:
@@ -484,21 +562,32 @@ def line_of_sight(station: IntersectionStation, a_rad, e_rad, uv_px, p_world):
             np.moveaxis(Jr, 2, 0).copy())
 
 
-def _inv3_sym(N):
-    """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular)."""
-    a, b, c = N[0, 0], N[0, 1], N[0, 2]
-    d, e, f = N[1, 1], N[1, 2], N[2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * B + c * C
+# the upper triangle of a symmetric 3x3 matrix row by row (a b c; d e; f), and where each of the nine
+# entries is in it
+_UPPER_K, _UPPER_L = np.triu_indices(3)
+_FULL_FROM_UPPER = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+# the cofactors A..F of (a b c; b d e; c e f) as x0 x1 - x2 x3 over its upper triangle
+_COFACTORS = np.array([[3, 5, 4, 4], [2, 4, 1, 5], [1, 4, 2, 3], [0, 5, 2, 2], [1, 2, 0, 4], [0, 3, 1, 1]]).T
+
+
+def _inv3_sym(N, work=None):
+    """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular); ``work``
+    as :func:`_accumulate`'s."""
+    if work is None:
+        def work(name, shape):
+            return np.empty(shape)
+    n = N.shape[-1]
+    U = N[_UPPER_K, _UPPER_L]  # (6, n): a b c d e f
+    x, y = work("cofactor_x", (6, n)), work("cofactor_y", (6, n))
+    np.multiply(np.take(U, _COFACTORS[0], axis=0, out=x), np.take(U, _COFACTORS[1], axis=0, out=y), out=x)
+    y = np.multiply(np.take(U, _COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
+    cof = np.subtract(x, y, out=x)  # (6, n): A B C D E F
+    a, d, f = U[0], U[3], U[5]
+    det = a * cof[0] + U[1] * cof[1] + U[2] * cof[2]
     scale = np.maximum(np.abs(a * d * f), 1e-300)
     det = np.where(np.abs(det) > 1e-13 * scale, det, np.nan)
-    inv = 1.0 / det
-    return np.array([[A, B, C], [B, D, E], [C, E, F]]) * inv
+    cof *= 1.0 / det
+    return cof[_FULL_FROM_UPPER].reshape((3, 3) + det.shape)
 
 
 def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
@@ -516,28 +605,107 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
     return s11 / det, -s01 / det, s00 / det
 
 
-def _accumulate(N, g, chi, J, P, r, w):
-    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (n,) (0 for missing) in place."""
-    p00, p01, p11 = (x * w for x in P)
-    r0, r1 = r[0], r[1]
-    if not (np.isfinite(r0.sum() + r1.sum()) and np.isfinite(J.sum()) and np.isfinite(p00.sum() + p01.sum() + p11.sum())):
-        r0, r1, J = np.nan_to_num(r0), np.nan_to_num(r1), np.nan_to_num(J)
-        p00, p01, p11 = np.nan_to_num(p00), np.nan_to_num(p01), np.nan_to_num(p11)
-    PJ0 = p00 * J[0] + p01 * J[1]  # (3, n)
-    PJ1 = p01 * J[0] + p11 * J[1]
-    for k in range(3):
-        for l in range(k, 3):
-            v = J[0, k] * PJ0[l] + J[1, k] * PJ1[l]
-            N[k, l] += v
-            if l != k:
-                N[l, k] += v
-    g += PJ0 * r0 + PJ1 * r1
-    chi += p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+def _tiled(p, s, out):
+    """The points p (3, n) repeated for s stations laid end to end (:class:`_Batch`), into ``out`` (3, s n)."""
+    n = p.shape[1]
+    for i in range(s):
+        out[:, i * n:(i + 1) * n] = p
+    return out
+
+
+def _per_epoch(x, s, reduce=np.sum):
+    """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
+    (:class:`_Batch`); ``reduce`` np.sum or np.any."""
+    if s == 1:
+        return x
+    n = x.shape[-1] // s
+    if reduce is np.any:
+        return np.any(x.reshape(x.shape[:-1] + (s, n)), axis=-2)
+    out = x[..., :n] + x[..., n:2 * n]  # station by station, as a sum over the stations' axis adds them
+    for i in range(2, s):
+        out += x[..., i * n:(i + 1) * n]
+    return out
+
+
+def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
+    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
+    observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
+    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``work`` a :meth:`_Batch.buffer` for the
+    work arrays, or None.
+    Returns whether every term was finite (so were the residuals, of the missing observations too)."""
+    if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
+        p00 = p11 = P[0] * w
+        p01 = None
+    else:
+        p00, p01, p11 = (x * w for x in P)
+    if work is None:
+        def work(name, shape):
+            return np.empty(shape)
+    terms = work("normals", (10, r.shape[1]))  # N's upper triangle row by row, g, chi
+    _normal_terms(terms, J, p00, p01, p11, r[0], r[1], work)
+    # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
+    # the missing zeroed (the finite ones are left as they are)
+    finite = bool(np.isfinite(terms.sum()))
+    if not finite:
+        _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
+                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
+    terms = _per_epoch(terms, s)
+    N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
+    g += terms[6:9]
+    chi += terms[9]
+    return finite
+
+
+def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
+    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r
+    (``work`` as :func:`_accumulate`'s)."""
+    m = r0.size
+    PJ0, PJ1 = work("PJ0", (3, m)), work("PJ1", (3, m))
+    if p01 is None:
+        np.multiply(p00, J[0], out=PJ0)
+        np.multiply(p11, J[1], out=PJ1)
+    else:
+        PJ0[:] = p00 * J[0] + p01 * J[1]
+        PJ1[:] = p01 * J[0] + p11 * J[1]
+    Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
+    np.take(J[0], _UPPER_K, axis=0, out=Jk)
+    np.take(PJ0, _UPPER_L, axis=0, out=PJl)
+    np.multiply(Jk, PJl, out=terms[:6])
+    np.take(J[1], _UPPER_K, axis=0, out=Jk)
+    np.take(PJ1, _UPPER_L, axis=0, out=PJl)
+    terms[:6] += np.multiply(Jk, PJl, out=Jk)
+    np.multiply(PJ0, r0, out=terms[6:9])
+    terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
+    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+
+
+def _reading_columns(wanted):
+    """The station parameters (15,) bool whose reading derivatives :meth:`_Batch.poses` must give for the
+    calibration Jacobian columns ``wanted`` (15,) bool: all of a circle's terms when one of them is wanted
+    (:meth:`_Kernel._calibration_jacobian` takes them together)."""
+    out = np.zeros(N_STATION, bool)
+    for terms in (_A_TERMS, _E_TERMS):
+        if any(wanted[_S[q]] for q in terms):
+            out[[_S[q] for q in terms]] = True
+    return out
+
+
+def _batch_of(kernels, index, n, sig_px, sig_read) -> _Batch:
+    """The :class:`_Batch` of the stations ``index`` for chunks of n target-epochs, with their noise:
+    ``var_px`` (px^2), ``var_a``, ``var_e`` (rad^2) per observation and ``readings`` (whether the reading
+    noise enters)."""
+    b = _Batch([kernels[j] for j in index], n, index)
+    b.var_px = b.per_obs(sig_px[index] ** 2)
+    b.w_px = 1.0 / b.var_px
+    b.var_a = b.per_obs(sig_read[index, 0] ** 2)
+    b.var_e = b.per_obs(sig_read[index, 1] ** 2)
+    b.readings = bool(np.any(sig_read[index] > 0))
+    return b
 
 
 def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, sigma_read_rad=0.0,
               calibration: str = "neglect", calibration_covariance: CalibrationCovariance | None = None,
-              max_iterations: int = 10, tol_sigma: float = 1e-3, tol_m: float = 1e-12, chunk: int = 16_384,
+              max_iterations: int = 10, tol_sigma: float = 1e-3, tol_m: float = 1e-12, chunk: int = 4096,
               return_sensitivity: bool = False) -> Intersection:
     """Intersect T target-epochs observed by S ``stations``.
 
@@ -548,6 +716,11 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     'neglect' or 'propagate' (needs ``calibration_covariance``).  Target-epochs seen fewer than twice,
     or whose rays do not intersect, get NaN.  Gauss-Newton stops for a target-epoch when its last step is
     below ``tol_sigma`` of its own standard deviation (step^T N step < tol_sigma^2) or below ``tol_m``.
+    ``chunk`` target-epochs are solved at a time: a few thousand keep the temporaries small enough to reuse
+    the memory the process already has, where fresh pages cost more than the arithmetic on them (a
+    target-epoch that converges before others of its chunk keeps its point; its covariance is then evaluated
+    there once more).  The stations' constants and work arrays are kept on the first station for the next
+    call with the same stations and noise.
     """
     t0 = time.perf_counter()
     stations = list(stations)
@@ -595,6 +768,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         cc = calibration_covariance
         pos = {lab: i for i, lab in enumerate(cc.labels)}
         cal_cols = [[(k, pos[lab]) for k, lab in enumerate(s.labels()) if lab in pos] for s in stations]
+        # per station, the parameters the covariance has (the others are exact)
+        wanted_of = [np.isin(np.arange(len(s.labels())), [c for c, _ in cols]) for s, cols in zip(stations, cal_cols)]
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
@@ -610,44 +785,77 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     conv = np.zeros(T, bool)
     n_obs = mask.sum(axis=1)
     iters = 0
+    # stations of one kind are solved together (_Batch): their observations end to end in one array
+    kinds = {}
+    for j, k in enumerate(kernels):
+        kinds.setdefault((k.is_camera, k.st.distortion if k.is_camera else None, with_read[j]), []).append(j)
+    # the reading derivatives the calibration Jacobian needs, per kind (none when neglected)
+    columns = [_reading_columns(np.any([wanted_of[j][:N_STATION] for j in idx], axis=0)) if
+               calibration == "propagate" else np.zeros(N_STATION, bool) for idx in kinds.values()]
+    # chunk length -> the batches (the last chunk may be shorter), kept on the first station's kernel from
+    # the last call with the same stations and noise: taken out while in use (a concurrent call builds its own)
+    store = kernels[0].__dict__.setdefault("_kept_batches", {})
+    key = (tuple(map(id, kernels)), tuple(map(tuple, kinds.values())), sig_px.tobytes(), sig_read.tobytes(),
+           tuple(c.tobytes() for c in columns))
+    batches_of, used = store.pop(key, {}), {}
     for c0 in range(0, T, chunk):
         sl = slice(c0, min(T, c0 + chunk))
         n = sl.stop - sl.start
         m = mask[sl]
-        w_obs = m.astype(float)
-        poses, uvs = [], []
+        batches = used.get(n) or batches_of.get(n)
+        if batches is None:
+            batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
+            for b, c in zip(batches, columns):
+                b.columns = c
+        used[n] = batches
         Aray = np.zeros((3, 3, n))
         bray = np.zeros((3, n))
-        for j, k in enumerate(kernels):
-            aj = np.where(m[:, j], a[sl, j], 0.0)
-            ej = np.where(m[:, j], e[sl, j], 0.0)
-            R, o, axA, axE = k.poses(aj, ej)
-            poses.append(((R, o, axA, axE), k._last))
-            uvj = (np.where(m[:, j, None], uv[sl, j], [k.cx, k.cy]).T if k.st.is_camera else np.zeros((2, n)))
-            uvs.append(uvj)
-            d = k.rays(R, uvj)
-            for r_ in range(3):
-                for c_ in range(3):
-                    P_rc = ((1.0 if r_ == c_ else 0.0) - d[r_] * d[c_]) * w_obs[:, j]
-                    Aray[r_, c_] += P_rc
-                    bray[r_] += P_rc * o[c_]
-        Ainv = _inv3_sym(Aray)
+        work = []  # per batch: (pose, kept, image points, weights)
+        for b in batches:
+            cols = slice(None) if b.index == list(range(S)) else b.index
+            mb = m[:, cols]  # (n, s)
+            every = bool(mb.all())
+            # missing observations: readings 0 and image points at the principal point, weight 0
+            ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
+            eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
+            w = mb.T.reshape(b.m).astype(float)
+            R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+            if b.is_camera:
+                uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
+                uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
+            else:
+                uvb = np.zeros((2, b.m))
+            work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
+            del kept  # (neglected calibration: its memory is free for what follows)
+            d = b.rays(R, uvb)
+            # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
+            P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
+            P *= -w
+            P[0, 0] += w
+            P[1, 1] += w
+            P[2, 2] += w
+            Pb = P[:, 0] * o[0] + P[:, 1] * o[1] + P[:, 2] * o[2]
+            Aray += _per_epoch(P, b.s)
+            bray += _per_epoch(Pb, b.s)
+        Ainv = _inv3_sym(Aray, batches[0].buffer)
         p = np.einsum("ijn,jn->in", Ainv, bray)
         ok = (m.sum(axis=1) >= 2) & np.all(np.isfinite(p), axis=0)
         p = np.where(ok[None, :], p, 0.0)
-        caches = [dict() for _ in kernels]
+        caches = [dict() for _ in batches]
         done = ~ok
         for it in range(max_iterations):
             N = np.zeros((3, 3, n))
             g = np.zeros((3, n))
             chi = np.zeros(n)
-            for j, k in enumerate(kernels):
-                r, Jp, Jr = k.residuals(p, *poses[j][0], uvs[j], caches[j], with_read[j])
-                P = _precision(Jr, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera, n)
-                bad_obs = ~np.isfinite(r[0] + r[1]) & m[:, j]
-                ok &= ~bad_obs
-                _accumulate(N, g, chi, Jp, P, r, w_obs[:, j])
-            Ninv = _inv3_sym(N)
+            for b, (pose, _, uvb, w), cache in zip(batches, work, caches):
+                pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
+                r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
+                P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
+                                                                             b.m)
+                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer):
+                    bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
+                    ok &= ~_per_epoch(bad_obs, b.s, np.any)
+            Ninv = _inv3_sym(N, batches[0].buffer)
             step = -np.einsum("ijn,jn->in", Ninv, g)
             bad = ~np.all(np.isfinite(step), axis=0)
             step = np.where((bad | done)[None, :], 0.0, step)
@@ -663,11 +871,14 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         # change them by second-order amounts only.
         good = ok & np.all(np.isfinite(Ninv.reshape(9, n)), axis=0)
         conv[sl] = good & done
-        pts[sl] = np.where(good[:, None], p.T, np.nan)
-        cov_m[sl] = np.where(good[:, None, None], np.moveaxis(Ninv, 2, 0), np.nan)
-        chi2[sl] = np.where(good, chi, np.nan)
+        pts[sl], cov_m[sl], chi2[sl] = p.T, np.moveaxis(Ninv, 2, 0), chi
+        if not good.all():
+            bad_epochs = np.flatnonzero(~good) + sl.start
+            pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
         if calibration == "propagate":
-            G = np.zeros((3, Scal.shape[0], n))  # d point / d calibration, component-major
+            G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
+            G.fill(0.0)
+            place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
             for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
                 if not cols:
                     continue
@@ -676,7 +887,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     continue
                 # the poses of the solve, at the observations that count (the readings of the others
                 # were replaced by zeros there)
-                pose, last = poses[j]
+                b, i, (pose_b, kept_b, uvb, _) = place[j]
+                pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
                 if sel.size < n:
                     pose = tuple(x[..., sel] for x in pose)
                     last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
@@ -685,31 +897,43 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 psel = p[:, sel] if sel.size < n else p
                 loc = np.array([c for c, _ in cols])
                 glob = np.array([g_ for _, g_ in cols])
-                wanted = np.zeros(len(k.st.labels()), bool)
-                wanted[loc] = True  # the parameters the covariance has; the others are exact
-                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvs[j][:, sel], with_read[j], wanted)
+                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                                                           b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
                 P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
                                sel.size)
-                # J_p^T P J_cal: (3, p, n), then -N^-1 of it into the station's columns of G
-                PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
-                PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
-                Jc = Jcal[:, loc]  # (2, p, n)
-                B = PJ0[:, None, :] * Jc[0][None] + PJ1[:, None, :] * Jc[1][None]  # (3, p, n)
+                # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
+                # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
+                if Jread is None:  # pixel noise alone: P = p I
+                    PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+                else:
+                    PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
+                    PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
                 Ni = Ninv[:, :, sel] if sel.size < n else Ninv
-                for i in range(3):  # (3, p, n)
-                    Gk = Ni[i, 0][None] * B[0] + Ni[i, 1][None] * B[1] + Ni[i, 2][None] * B[2]
+                M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
+                M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
+                contiguous = np.all(np.diff(loc) == 1)
+                Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
+                for i in range(3):  # (p, n) each
+                    Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
                     if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
                         G[i, glob[0]:glob[-1] + 1] -= Gk
                     else:
                         G[i, glob[:, None], sel[None, :]] -= Gk
             with single_threaded():  # thin products: BLAS's threads cost far more than they save
-                SG = Scal @ G  # (3, n_cal, n): Sigma G_i per component i
+                SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
             # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
-            cc_ = np.stack([np.stack([np.einsum("kn,kn->n", G[i], SG[j]) for j in range(3)]) for i in range(3)])
+            cc_ = np.einsum("ikn,jkn->ijn", G, SG)
             cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
-            cov_c[sl] = np.where(good[:, None, None], np.moveaxis(cc_, 2, 0), np.nan)
+            cov_c[sl] = np.moveaxis(cc_, 2, 0)
             if sens is not None:
-                sens[sl] = np.where(good[:, None, None], np.moveaxis(G, 2, 0), np.nan)
+                sens[sl] = np.moveaxis(G, 2, 0)
+            if not good.all():
+                cov_c[bad_epochs] = np.nan
+                if sens is not None:
+                    sens[bad_epochs] = np.nan
+    while len(store) >= 2:  # the batches of two station sets at most (tens of MB at the default chunk)
+        store.pop(next(iter(store)))
+    store[key] = used  # the chunk lengths of this call only
     cov = cov_m + cov_c if cov_c is not None else cov_m
     return Intersection(pts, cov, cov_m, cov_c, chi2, 2 * n_obs - 3, n_obs, conv, iters, calibration,
                         time.perf_counter() - t0, sens,
