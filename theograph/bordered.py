@@ -27,7 +27,6 @@ import contextlib
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from theograph.blas import single_threaded
 from theograph.schur import BlockCovariance, NotEliminable, cholesky
@@ -109,6 +108,8 @@ class Bordered:
 
     def z(self, x_r: np.ndarray) -> np.ndarray:
         """The auxiliary unknowns (k,) of the instrument's solution ``x_r`` (n_r,)."""
+        import scipy.linalg
+
         return scipy.linalg.cho_solve(self.K, self.E.T @ x_r + self.rz)
 
     def y(self, y: np.ndarray, x_r: np.ndarray) -> np.ndarray:
@@ -121,6 +122,8 @@ def eliminate(pb, elimination, Vp: np.ndarray, Vr: np.ndarray):
     """The point elimination ``(L^-1, T, y, S_A, rhs_A)`` of :meth:`theograph.schur.PointBlocks.eliminate`
     with the border ``Vp`` (n_p, 3, k), ``Vr`` (n_r, k) (scaled columns) eliminated too: ``(L^-1, T, y, S,
     rhs, Bordered)`` with ``S = S_A + E K^-1 E^T`` (n_r, n_r)."""
+    import scipy.linalg  # here, not at the top: a graph without points never needs it
+
     Linv, T, y, S, rhs = elimination
     k = Vr.shape[1]
     with single_threaded():
@@ -191,6 +194,8 @@ class BorderedCovariance(BlockCovariance):
 def covariance(pb, elimination, dims) -> BorderedCovariance:
     """The covariances (scaled columns) of ``H = A + V V^T`` from the undamped :func:`eliminate`:
     :class:`~theograph.schur.BlockCovariance` over the instrument and the border's columns."""
+    import scipy.linalg
+
     Linv, T, _, S, _, bd = elimination
     n_r, k = pb.n_r, bd.E.shape[1]
     with single_threaded():

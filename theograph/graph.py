@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-import scipy.linalg
 
-from theograph import bordered
+from theograph import bordered, dense
 from theograph.blas import single_threaded
 from theograph.errors import GeometryError, IndeterminateError, InputError
 from theograph.factors.base import FactorFamily
@@ -979,6 +978,8 @@ class LinearSystem:
         return out
 
     def _solve_blocks(self, lam: float) -> np.ndarray:
+        import scipy.linalg  # the point-block path's; a network solved by GTSAM never needs it
+
         pb = self.blocks
         Linv, T, y, S, rhs, bd = self._block_elimination(lam)
         x_r = scipy.linalg.cho_solve((schur_cholesky(S), False), rhs) if pb.n_r else np.zeros(0)
@@ -990,6 +991,8 @@ class LinearSystem:
     def block_covariance(self) -> BlockCovariance:
         """The covariances (scaled columns) from the undamped elimination of the points in numpy; raises
         :class:`~theograph.schur.NotEliminable` where it cannot be made (the caller asks GTSAM)."""
+        import scipy.linalg
+
         elimination = self._block_elimination(0.0)
         if elimination[5] is not None:
             return bordered.covariance(self.blocks, elimination, self.structure.dims)
@@ -1004,13 +1007,10 @@ class LinearSystem:
         equations keeps fewer digits there than GTSAM's QR of the remaining Jacobian factors)."""
         keys, H, eta = self._reduced
         with single_threaded():
-            c, info = scipy.linalg.lapack.dpotrf(H, lower=0, clean=0)
-            if info != 0:
+            L_inv = dense.cholesky_inverse(H)
+            if L_inv is None or dense.rcond(H, L_inv) < 1e-8:
                 return None
-            rcond, info = scipy.linalg.lapack.dpocon(c, float(np.max(np.sum(np.abs(H), axis=0))))
-            if info != 0 or rcond < 1e-8:
-                return None
-            x, info = scipy.linalg.lapack.dpotrs(c, eta, lower=0)
+            x = L_inv.T @ (L_inv @ eta)
         dims = self.structure.dims[keys]
         out = gtsam.VectorValues()
         for k, o, d in zip(keys, np.cumsum(dims) - dims, dims):

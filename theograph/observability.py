@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
-import scipy.linalg
 
 from theograph.blas import single_threaded
+from theograph.dense import cholesky_inverse
 from theograph.model.parameters import Prior
 from theograph.results import determined_sentence
 from theograph.units import quantity_text
@@ -68,6 +68,8 @@ class ObservabilityReport:
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues (ascending) of the unit-diagonal information matrix of the determined parameters."""
         if self._eigenvalues is None:
+            import scipy.linalg
+
             with single_threaded():
                 self._eigenvalues = scipy.linalg.eigh(self.information, eigvals_only=True, driver="evd")
         return self._eigenvalues
@@ -215,22 +217,21 @@ def analyse_information(H: np.ndarray, labels, units, *, kind_null="undetermined
     s = s_unit if scale is None else s_unit * np.asarray(scale, float)[keep]  # unit diagonal -> own units
     Hs = 0.5 * (Hs + Hs.T)
     with single_threaded():
-        # Most problems are well determined: the Cholesky factor Hs = U^T U gives the sigmas,
-        # diag(Hs^-1) = row norms^2 of U^-1, and proves it, since
-        # lambda_min(Hs) = 1 / |U^-1|_2^2 >= 1 / |U^-1|_F^2 = 1 / trace(Hs^-1).  Only otherwise are the
+        # Most problems are well determined: the Cholesky factor Hs = L L^T gives the sigmas,
+        # diag(Hs^-1) = column norms^2 of L^-1, and proves it, since
+        # lambda_min(Hs) = 1 / |L^-1|_2^2 >= 1 / |L^-1|_F^2 = 1 / trace(Hs^-1).  Only otherwise are the
         # eigenvectors computed, to describe the null or weak directions.
-        c, info = scipy.linalg.lapack.dpotrf(Hs, lower=0, clean=0)
-        if info == 0:
-            u_inv, info = scipy.linalg.lapack.dtrtri(c, lower=0)
-        if info == 0:
-            u_inv = np.triu(u_inv)
-            var = np.einsum("ij,ij->i", u_inv, u_inv)
+        L_inv = cholesky_inverse(Hs)
+        if L_inv is not None:
+            var = np.einsum("ij,ij->j", L_inv, L_inv)
             if 1.0 / np.sum(var) >= weak_tol:
                 sigmas = np.full(len(labels), np.inf)
                 sigmas[keep] = np.sqrt(var) * s
                 inflation = np.full(len(labels), np.inf)
                 inflation[keep] = var
                 return ObservabilityReport(labels, None, findings, sigmas, information=Hs, inflation=inflation)
+        import scipy.linalg  # here, not at the top: a well-determined problem does not need it
+
         # Divide and conquer ('evd'): the same decomposition, ~1.6x faster than the default here.
         ev, V = scipy.linalg.eigh(Hs, driver="evd")
     for tol_kind, sel in ((kind_null, ev < null_tol), ("weak", (ev >= null_tol) & (ev < weak_tol))):
