@@ -1,14 +1,15 @@
 """Covariances of a solve: the numpy elimination of the points at the solution (:mod:`theograph.schur`),
-or GTSAM's Bayes tree of the linear system (or, for a small system GTSAM refuses, a dense inverse),
-answering marginal and joint covariance queries in the problem's own units, with parameters the solve held
-reported as undetermined."""
+or GTSAM's Bayes tree of the linear system, or a dense inverse (a small system without point blocks, or one
+GTSAM refuses), answering marginal and joint covariance queries in the problem's own units, with parameters
+the solve held reported as undetermined."""
 
 from __future__ import annotations
 
 import gtsam
 import numpy as np
 
-from theograph.errors import InputError
+from theograph.dense import cholesky_inverse
+from theograph.errors import IndeterminateError, InputError
 
 
 class Covariances:
@@ -22,6 +23,7 @@ class Covariances:
     from every answer (a datum's covariance correction, e.g. inner constraints)."""
 
     DENSE_LIMIT = 3000  # unknowns up to which a refused elimination falls back to a dense inverse
+    SMALL = 1000  # unknowns up to which a graph without point blocks gets a dense inverse at once
 
     def __init__(self, tree, scale: np.ndarray, est_offset: np.ndarray, dims: np.ndarray,
                  held: dict[int, tuple[np.ndarray, np.ndarray]] | None = None, correction: np.ndarray | None = None,
@@ -40,9 +42,9 @@ class Covariances:
 
     @classmethod
     def from_system(cls, problem, system) -> Covariances:
-        """Eliminate the undamped linear system ``system`` of ``problem`` (multifrontal, the structure's
-        ordering)."""
-        from theograph.errors import IndeterminateError
+        """Eliminate the undamped linear system ``system`` of ``problem``: the points in numpy where they are
+        3x3 blocks, else densely up to :attr:`SMALL` unknowns, else GTSAM's multifrontal elimination (the
+        structure's ordering)."""
         from theograph.graph import gtsam_errors
         from theograph.schur import NotEliminable
 
@@ -60,6 +62,14 @@ class Covariances:
             # Bayes tree one dense clique, whose per-variable marginals GTSAM recomputes at every query
             return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
                        dense=_dense_covariance(problem, system))
+        if system.blocks is None and st.n_estimated <= cls.SMALL:
+            # GTSAM answers each marginal from the Bayes tree anew (~1 ms a variable at 150 unknowns, most
+            # of a small network's adjustment); one dense inverse answers them all in a few milliseconds
+            try:
+                return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
+                           dense=_dense_covariance(problem, system))
+            except IndeterminateError:
+                pass  # GTSAM's elimination names what is indeterminate
         try:
             with gtsam_errors(problem, "computing the covariances"):
                 tree = system.emitted(0.0).eliminateMultifrontal(st.ordering)
@@ -172,8 +182,6 @@ class Covariances:
 def _dense_covariance(problem, system) -> np.ndarray:
     """The covariance (n_est, n_est) in the system's scaled columns, from its dense information matrix
     scaled to unit diagonal before inversion; raises :class:`IndeterminateError` where that is singular."""
-    from theograph.errors import IndeterminateError
-
     st = problem.structure
     order = gtsam.Ordering()
     for k in np.flatnonzero(st.dims > 0):
@@ -184,12 +192,10 @@ def _dense_covariance(problem, system) -> np.ndarray:
         bad = st.estimated_labels(np.flatnonzero(st.dims > 0))[0][int(np.flatnonzero(~(d > 0))[0])]
         raise IndeterminateError(f"the linear system is indeterminate: no observation depends on {bad}",
                                  bad.rpartition(".")[0])
-    try:
-        L = np.linalg.cholesky(H / d[:, None] / d[None, :])
-    except np.linalg.LinAlgError:
+    L_inv = cholesky_inverse(H / d[:, None] / d[None, :])
+    if L_inv is None:
         raise IndeterminateError("the linear system is indeterminate: its information matrix is singular even "
-                                 "when scaled to unit diagonal") from None
-    L_inv = np.linalg.inv(L)
+                                 "when scaled to unit diagonal")
     return (L_inv.T @ L_inv) / d[:, None] / d[None, :]
 
 
