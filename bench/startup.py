@@ -1,16 +1,21 @@
 """Benchmark: how long the command line takes as a whole process, against an empty interpreter.
 
-Timed, each as a fresh process, in turn with ``python -c pass`` (the same interpreter): ``theograph
---help``, ``theograph kinds`` and ``theograph gama`` on a 50-point network (:func:`network_text`: 48 adjusted points, a
-direction set to the 6 nearest points from each and distances to the 3 nearest; written to a temporary
-folder).  Each figure is the child's CPU time
-(user + system, from the operating system's accounting of the finished process), and each ratio the median
-over the pairs of the command's time to the empty interpreter's in the same pair: the machine is shared,
-and a pair's two runs see nearly the same speed.
+Timed, each as a fresh process, in rounds with ``python -c pass`` (the same interpreter): ``theograph
+--help``, ``theograph kinds`` and ``theograph gama`` on a 50-point network (:func:`network_text`: 48 adjusted
+points, a direction set to the 6 nearest points from each and distances to the 3 nearest; written to a
+temporary folder).  Each figure is the child's CPU time (user + system, from the operating system's
+accounting of the finished process), and each ratio the median over the rounds of the command's time to
+the empty interpreter's in the same round: the machine is shared, and a round's runs see nearly the same
+speed.  The wall time is printed beside it.  The children keep their compiled bytecode in a temporary
+folder (``PYTHONPYCACHEPREFIX``, also where ``PYTHONDONTWRITEBYTECODE`` is set), compiled in the untimed
+first round, so that what is timed is the start-up of an installed package, not the compiling of its
+sources.  ``--against PYTHON`` times another interpreter's ``theograph`` (a virtual environment with another
+checkout installed) in the same rounds and prints the median ratio of ours to its CPU time.
 
 Targets (:data:`TARGETS`, as ratios to ``python -c pass``, which takes ~0.04 s on the 2-core reference
 machine): ``--help`` and ``kinds`` under 6.25x (0.25 s there), ``gama`` on the 50 points under 15x (0.6 s).
-Run: ``python -m theograph.bench.startup [--pairs N]``; the exit status is 1 when a target is missed.
+Run: ``python -m theograph.bench.startup [--pairs N] [--against PYTHON]``; the exit status is 1 when a
+target is missed.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from theograph.bench import verdict
@@ -69,38 +75,56 @@ def network_text(side: int = 7, n_points: int = 50, spacing_m: float = 100.0) ->
     return "\n".join(lines)
 
 
-def cpu_seconds(argv: list[str]) -> float:
-    """User + system CPU seconds of one run of ``argv`` as a child process (its output discarded)."""
-    pid = os.posix_spawn(argv[0], argv, dict(os.environ), file_actions=[
+def timed(argv: list[str], env: dict) -> tuple[float, float]:
+    """(user + system CPU seconds, wall seconds) of one run of ``argv`` as a child process with the
+    environment ``env`` (its output discarded)."""
+    t0 = time.perf_counter()
+    pid = os.posix_spawn(argv[0], argv, env, file_actions=[
         (os.POSIX_SPAWN_OPEN, 1, os.devnull, os.O_WRONLY, 0), (os.POSIX_SPAWN_OPEN, 2, os.devnull, os.O_WRONLY, 0)])
     _, status, usage = os.wait4(pid, 0)
+    wall = time.perf_counter() - t0
     if os.waitstatus_to_exitcode(status) != 0:
         raise RuntimeError(f"{' '.join(argv)} failed (exit status {os.waitstatus_to_exitcode(status)})")
-    return usage.ru_utime + usage.ru_stime
+    return usage.ru_utime + usage.ru_stime, wall
 
 
-def run(pairs: int = 7, verbose: bool = True) -> dict:
-    """{name: (median ratio, median seconds, median seconds of the empty interpreter)} over ``pairs``
-    pairs (after one untimed pair each)."""
+def run(pairs: int = 7, verbose: bool = True, against: str | None = None) -> dict:
+    """{name: (median CPU ratio to the empty interpreter, median CPU seconds, median CPU seconds of the
+    empty interpreter, median wall seconds, median CPU ratio to ``against``'s or None)} over ``pairs``
+    rounds (after one untimed round each).  ``against``: another interpreter (a virtual environment with
+    another checkout installed) whose ``theograph`` runs the same commands in the same rounds."""
     say = print if verbose else (lambda *a, **k: None)
     empty = [sys.executable, "-c", "pass"]
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         network = Path(tmp) / "network50.gkf"
         network.write_text(network_text())
-        say(f"{'command':<16} {'CPU s':>7} {'python -c pass':>15} {'ratio':>6}  (medians of {pairs} pairs)")
+        # the children keep their compiled bytecode here, as an installed package has it (not in the tree)
+        env = dict(os.environ, PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"))
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        other = f" {'other CPU s':>11} {'ours/other':>10}" if against else ""
+        say(f"{'command':<16} {'CPU s':>7} {'python -c pass':>15} {'ratio':>6} {'wall s':>7}{other}"
+            f"  (medians of {pairs} rounds)")
         for name, args, _ in TARGETS:
-            cmd = [sys.executable, "-m", "theograph.cli"] + [a.format(network=network) for a in args]
-            cpu_seconds(cmd), cpu_seconds(empty)
-            ours, ref = [], []
+            argv = ["-m", "theograph.cli"] + [a.format(network=network) for a in args]
+            runs = {"ours": [sys.executable] + argv, "empty": empty}
+            if against:
+                runs["other"] = [against] + argv
+            for cmd in runs.values():
+                timed(cmd, env)
+            times = {k: [] for k in runs}
+            order = list(runs)
             for i in range(pairs):
-                first, second = (cmd, empty) if i % 2 == 0 else (empty, cmd)
-                a, b = cpu_seconds(first), cpu_seconds(second)
-                ours.append(a if first is cmd else b)
-                ref.append(b if first is cmd else a)
-            ratio = statistics.median(o / r for o, r in zip(ours, ref))
-            out[name] = (ratio, statistics.median(ours), statistics.median(ref))
-            say(f"{name:<16} {out[name][1]:>7.3f} {out[name][2]:>15.3f} {ratio:>6.2f}", flush=True)
+                for k in order[i % len(order):] + order[:i % len(order)]:  # each in turn first
+                    times[k].append(timed(runs[k], env))
+            cpu = {k: [c for c, _ in v] for k, v in times.items()}
+            ratio = statistics.median(o / r for o, r in zip(cpu["ours"], cpu["empty"]))
+            vs = statistics.median(o / r for o, r in zip(cpu["ours"], cpu["other"])) if against else None
+            out[name] = (ratio, statistics.median(cpu["ours"]), statistics.median(cpu["empty"]),
+                         statistics.median(w for _, w in times["ours"]), vs)
+            extra = f" {statistics.median(cpu['other']):>11.3f} {vs:>10.2f}" if against else ""
+            say(f"{name:<16} {out[name][1]:>7.3f} {out[name][2]:>15.3f} {ratio:>6.2f} {out[name][3]:>7.3f}{extra}",
+                flush=True)
     return out
 
 
@@ -112,9 +136,11 @@ def check_targets(out: dict) -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m theograph.bench.startup", description=__doc__.splitlines()[0])
-    ap.add_argument("--pairs", type=int, default=7, help="timed pairs per command (default 7)")
+    ap.add_argument("--pairs", type=int, default=7, help="timed rounds per command (default 7)")
+    ap.add_argument("--against", metavar="PYTHON", help="also time another interpreter's theograph (a virtual "
+                    "environment with another checkout installed) in the same rounds")
     args = ap.parse_args(argv)
-    out = run(args.pairs)
+    out = run(args.pairs, against=args.against)
     limits = ", ".join(f"{name} <= {limit:g}x" for name, _, limit in TARGETS)
     return verdict(check_targets(out), f"all targets met ({limits} python -c pass)")
 

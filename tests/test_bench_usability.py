@@ -71,5 +71,5 @@ def test_the_startup_benchmarks_network_has_50_points(tmp_path):
 @pytest.mark.parametrize("gama, code", [(14.0, 0), (16.0, 1)])
 def test_the_startup_benchmark_exits_1_when_a_target_is_missed(monkeypatch, gama, code):
     out = {"--help": (2.0, 0.1, 0.05), "kinds": (4.0, 0.2, 0.05), "gama 50 points": (gama, 0.7, 0.05)}
-    monkeypatch.setattr(bench_startup, "run", lambda pairs: out)
+    monkeypatch.setattr(bench_startup, "run", lambda pairs, against=None: out)
     assert bench_startup.main([]) == code

@@ -1,6 +1,8 @@
 """The command line starts without the heavy packages: building the parser (``theograph --help``) imports
-neither numpy nor gtsam, OpenCV, rerun, pyproj or scipy, and describing the kinds (``theograph kinds``)
-none but numpy.  Each check runs in a fresh interpreter, since this one has imported everything already."""
+neither numpy nor gtsam, OpenCV, rerun, pyproj or scipy, describing the kinds (``theograph kinds``) none but
+numpy, and adjusting a local network (``theograph gama``) neither OpenCV, rerun, pyproj, scipy's special
+functions or statistics nor the report.  Each check runs in a fresh interpreter, since this one has imported
+everything already."""
 
 from __future__ import annotations
 
@@ -13,12 +15,16 @@ import pytest
 HEAVY = ("gtsam", "cv2", "rerun", "pyproj", "scipy")
 
 
-def _imported_after(code: str) -> set[str]:
-    """The top-level packages of HEAVY and numpy that a fresh interpreter has imported after ``code``."""
-    probe = (f"{code}\nimport json, sys\n"
-             f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & {set(HEAVY + ('numpy',))!r})))")
+def _modules_after(code: str) -> set[str]:
+    """Every module a fresh interpreter has imported after ``code``."""
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     return set(json.loads(out.strip().splitlines()[-1]))
+
+
+def _imported_after(code: str) -> set[str]:
+    """The top-level packages of HEAVY and numpy that a fresh interpreter has imported after ``code``."""
+    return {m.split(".")[0] for m in _modules_after(code)} & set(HEAVY + ("numpy",))
 
 
 def test_building_the_parser_imports_no_heavy_package():
@@ -46,6 +52,23 @@ def test_describing_the_kinds_imports_only_numpy():
             "    assert main(['kinds']) == 0\n"
             "assert 'gnss-vector' in out.getvalue()")
     assert _imported_after(code) <= {"numpy"}
+
+
+def test_adjusting_a_local_network_imports_neither_opencv_rerun_pyproj_scipy_special_nor_the_report(tmp_path):
+    from theograph.bench.startup import network_text
+
+    network = tmp_path / "network.gkf"
+    network.write_text(network_text())
+    code = ("import contextlib, io\n"
+            "from theograph.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+            f"    assert main(['gama', {str(network)!r}]) == 0\n"
+            "assert 'P47' in out.getvalue()")
+    modules = _modules_after(code)
+    assert {"numpy", "gtsam"} <= {m.split(".")[0] for m in modules}  # it did adjust
+    assert not {m.split(".")[0] for m in modules} & {"cv2", "rerun", "pyproj"}
+    assert not [m for m in modules if m.startswith(("scipy.special", "scipy.stats", "scipy.optimize",
+                                                     "theograph.report", "theograph.viz"))]
 
 
 def test_the_probe_sees_heavy_imports():
