@@ -63,8 +63,8 @@ class Covariances:
             return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
                        dense=_dense_covariance(problem, system))
         if system.blocks is None and st.n_estimated <= cls.SMALL:
-            # GTSAM answers each marginal from the Bayes tree anew (~1 ms a variable at 150 unknowns, most
-            # of a small network's adjustment); one dense inverse answers them all in a few milliseconds
+            # GTSAM answers each marginal from the Bayes tree anew; one dense inverse answers them all, in a
+            # seventh of the time at 146 unknowns (98 variables: bench.startup's network)
             try:
                 return cls(None, system.scale, st.est_offset, st.dims, problem=problem,
                            dense=_dense_covariance(problem, system))
