@@ -32,6 +32,7 @@ class PixelFamily(NamedFamily):
     ``mount`` and ``camera`` first) and implement :meth:`predict` returning a Projection."""
 
     unit = "px"
+    problem_caches = NamedFamily.problem_caches + ("_columns",)
     # Projection attribute of each role's Jacobian
     slot_of_role = {"station": "d_station", "mount": "d_mount", "camera": "d_camera", "point": "d_point",
                     "readings": "d_read"}
@@ -87,10 +88,20 @@ class PixelFamily(NamedFamily):
                     camera=problem.gather(cam_u, camera_size(distortion)),
                     station_index=st_l, mount_index=mt_l, camera_index=cam_l)
         if estimated_only:
-            rows.update(station_columns=estimated_columns(problem, st_u),
-                        mount_columns=estimated_columns(problem, mt_u),
-                        camera_columns=estimated_columns(problem, cam_u))
+            rows.update(zip(("station_columns", "mount_columns", "camera_columns"),
+                            self._estimated_columns(problem)[1:]))
         return distortion, rows
+
+    def _estimated_columns(self, problem) -> tuple:
+        """(structure, the station's, mount's and camera's estimated columns): made once per structure
+        (a changed mask makes a new one)."""
+        st = problem.structure
+        cached = getattr(self, "_columns", None)
+        if cached is None or cached[0] is not st:
+            _, st_u, _, mt_u, _, cam_u, _ = self.derived(problem)
+            cached = self._columns = (st, estimated_columns(problem, st_u), estimated_columns(problem, mt_u),
+                                      estimated_columns(problem, cam_u))
+        return cached
 
     def predict(self, problem, jacobians: bool = True, estimated_only: bool = False):
         raise NotImplementedError
@@ -117,13 +128,14 @@ class PixelFamily(NamedFamily):
             if not jacobians:
                 return Linearized(r, raw)
             wj = w[:, :, None]
+            _, _, mcols, ccols = self._estimated_columns(problem)
+            estimated = {"d_mount": mcols.any(), "d_camera": ccols.any()}
             slots = []
             for idx, attr in roles:
                 J = getattr(pr, attr)
                 # The prediction's arrays are this call's own: whiten them in place (at 1e5 observations the
                 # station Jacobian alone is 34 MB).  A fixed variable's Jacobian is all zeros: no slot matrix.
-                slots.append((idx, np.multiply(J, wj, out=J) if attr in ("d_station", "d_point", "d_read")
-                              or J.any() else None))
+                slots.append((idx, np.multiply(J, wj, out=J) if estimated.get(attr, True) else None))
             return Linearized(r, raw, slots)
         W = self.whitening(problem)
         r = apply(W, raw)

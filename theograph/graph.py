@@ -121,13 +121,19 @@ class Problem:
         full.flags.writeable = False
         snap._full = full
         snap.variables = []
+        # the masks copied at once, each variable's a view of the copy (read-only, as the copy is)
+        masks = np.concatenate([v.mask for v in self.variables]) if self.variables else np.zeros(0, bool)
+        masks.flags.writeable = False
+        new, start = object.__new__, 0
         for v in self.variables:
-            c = object.__new__(Variable)  # copy.copy of a dataclass costs ~5x this
-            c.__dict__.update(v.__dict__)
-            c.mask = v.mask.copy()
-            c.mask.flags.writeable = False
+            c = new(Variable)  # copy.copy of a dataclass costs ~5x this
+            d = v.__dict__.copy()
+            end = start + v.mask.size
+            d["mask"] = masks[start:end]
+            start = end
             if v.params is not None:
-                c.params = v.params.copy()
+                d["params"] = v.params.copy()
+            c.__dict__ = d
             snap.variables.append(c)
         snap.by_name = {v.name: v for v in snap.variables}
         snap._chunks = [full]  # what Problem.full concatenates, should variables follow (in a copy)

@@ -182,6 +182,16 @@ def apply_transpose(R, v):
     return (v[..., None, :] @ R)[..., 0, :]
 
 
+def times_transpose(G, R):
+    """Batched ``G @ R^T``: (N, r, 3) rows and (N, K, 3) matrices -> (N, r, K), column by column (a stack
+    of small products by numpy's matmul costs about twice as much)."""
+    out = np.empty(G.shape[:-1] + (R.shape[-2],))
+    g0, g1, g2 = G[..., 0], G[..., 1], G[..., 2]
+    for k in range(R.shape[-2]):
+        out[..., k] = g0 * R[..., None, k, 0] + g1 * R[..., None, k, 1] + g2 * R[..., None, k, 2]
+    return out
+
+
 def cross(a, b):
     """Batched cross product over the last axis (broadcasting); faster than np.cross on small stacks."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]

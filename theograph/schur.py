@@ -168,6 +168,26 @@ class PointBlocks:
                 pos[at] = rank[np.searchsorted(pairs, (pt[:, None] * (n_r + 1) + rcol)[at])]
             f.append(pos)
             f.append(_column_groups(rcol, n_r))
+            f.append(self._point_scatter(pt, pos) if f[1] else None)
+        self._chunk_columns()  # part of the layout: every elimination needs it
+
+    def _point_scatter(self, pt, pos) -> list:
+        """Per chunk of :data:`_ROWS` rows of a family: its rows with a point (None: all) and where every
+        entry of their products ``J_p^T [J_p | J_r | r]`` (K, 3, 3 + W + 1) goes in the points' flat
+        accumulator (n_p, 3, 3 + (U + 1) + 1) of ``H_pp``, ``H_pr`` (with the padding column) and ``g_p``."""
+        U = self.U
+        C = U + 5
+        out = []
+        for a in range(0, pt.size, _ROWS):
+            p, ps = pt[a:a + _ROWS], pos[a:a + _ROWS]
+            sel = None if np.all(p >= 0) else np.flatnonzero(p >= 0)
+            if sel is not None:
+                p, ps = p[sel], ps[sel]
+            col = np.concatenate([np.broadcast_to(np.arange(3), (p.size, 3)), 3 + ps, np.full((p.size, 1), U + 4)],
+                                 axis=1)
+            # np.intp: bincount casts any other integer type first, at twice the cost of the scatter
+            out.append((sel, ((p[:, None, None] * 3 + np.arange(3)[:, None]) * C + col[:, None, :]).astype(np.intp).ravel()))
+        return out
 
     # ----- one linearisation ---------------------------------------------------------------------
     def rows(self, fam, lin, w, rows: slice):
@@ -175,7 +195,7 @@ class PointBlocks:
         :attr:`families`): residuals (K, m), instrument Jacobian (K, m, W) in the columns ``rcol[rows]``
         (None without instrument columns) and point Jacobian (K, m, 3) (None without points; zero on rows
         without a point)."""
-        pt, pslots, rslots, rcol, _, _ = fam
+        pt, pslots, rslots, rcol = fam[:4]
         a, b = rows.start, rows.stop
         m = lin.residual.shape[1]
         weighted = not np.all(w == 1.0)
@@ -219,14 +239,12 @@ class PointBlocks:
         weighted rows."""
         n_p, n_r, U = self.n_p, self.n_r, self.U
         R = n_r + 1
-        Hpp = np.zeros(n_p * 9)
-        gp = np.zeros(n_p * 3)
-        Hpr = np.zeros(n_p * 3 * (U + 1))
+        C = U + 5  # per point row: H_pp (3), H_pr with the padding column (U + 1), g_p (1)
+        Hp = np.zeros(n_p * 3 * C)
         Hrr = np.zeros(R * R)
         gr = np.zeros(R)
-        a3 = np.arange(3)
         for fam, (_, lin, w) in zip(self.families, evaluated):
-            pt, pslots, rslots, rcol, pos, groups = fam
+            rcol, groups, scatter = fam[3], fam[5], fam[6]
             M, m = lin.residual.shape
             W = rcol.shape[1]
             for c, a in enumerate(range(0, M, _ROWS)):
@@ -248,21 +266,17 @@ class PointBlocks:
                         gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
                 if Jp is None:
                     continue
-                p = pt[rows]
-                on = p >= 0
-                if not on.all():
-                    p, Jp, r = p[on], Jp[on], r[on]
+                on, at = scatter[c]
+                if on is not None:
+                    Jp, r = Jp[on], r[on]
                     if W:
-                        Jr, pr = Jr[on], pos[rows][on]
-                elif W:
-                    pr = pos[rows]
-                Hpp += np.bincount((p[:, None, None] * 9 + a3[:, None] * 3 + a3).ravel(),
-                                   np.einsum("kma,kmb->kab", Jp, Jp).ravel(), n_p * 9)
-                gp += np.bincount((p[:, None] * 3 + a3).ravel(), np.einsum("kma,km->ka", Jp, r).ravel(), n_p * 3)
-                if W:
-                    Hpr += np.bincount(((p[:, None, None] * 3 + a3[:, None]) * (U + 1) + pr[:, None, :]).ravel(),
-                                       np.einsum("kma,kmw->kaw", Jp, Jr).ravel(), n_p * 3 * (U + 1))
-        return (Hpp.reshape(n_p, 3, 3), gp.reshape(n_p, 3), Hpr.reshape(n_p, 3, U + 1)[:, :, :U],
+                        Jr = Jr[on]
+                # one product per row for H_pp, H_pr and g_p (one small matmul costs about as much as one
+                # of the three), scattered at once
+                P = np.swapaxes(Jp, 1, 2) @ np.concatenate([Jp, Jr, r[:, :, None]] if W else [Jp, r[:, :, None]], axis=2)
+                Hp += np.bincount(at, P.ravel(), n_p * 3 * C)
+        Hp = Hp.reshape(n_p, 3, C)
+        return (Hp[:, :, :3].copy(), Hp[:, :, U + 4].copy(), Hp[:, :, 3:3 + U].copy(),
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
 
     def _chunk_columns(self) -> list:

@@ -48,6 +48,7 @@ from theograph.rotations import (
     rot_y,
     rot_z,
     rotate_right,
+    times_transpose,
 )
 from theograph.threads import map_chunks
 
@@ -260,12 +261,13 @@ class TelescopeGeometry:
         every angle, instead of a derivative of ``q`` per angle.
         """
         cols = self.station_columns
-        g = G @ np.swapaxes(self.R_world_telescope, 1, 2)
+        g = times_transpose(G, self.R_world_telescope)
         n, r = G.shape[:2]
         d_station = np.zeros((n, r, N_STATION))
         d_read = np.zeros((n, r, 2)) if self.reading_jacobian else None
         if self.angles:
-            d_angle = cross(self.d_world[:, None, :], g) @ np.swapaxes(self.axes, 1, 2)  # (N, r, K)
+            # a.(d x g) = g.(a x d): the axes crossed with d once per observation, not once per output row
+            d_angle = times_transpose(g, cross(self.axes, self.d_world[:, None, :]))  # (N, r, K)
             direct, direct_cols = [], []
             for k, j in enumerate(self.angles):
                 name = _CHAIN[j][0]
@@ -394,7 +396,7 @@ def camera_pixels(p_c: np.ndarray, camera: np.ndarray, model, ccols: np.ndarray,
     FJ = J_xn * np.stack([f, fy], axis=-1)[:, :, None]
     d_pc = np.empty((n, 2, 3))
     d_pc[:, :, :2] = FJ * inv_z[:, None, None]
-    d_pc[:, :, 2] = -(FJ @ xn[:, :, None])[:, :, 0] * inv_z[:, None]
+    d_pc[:, :, 2] = -(FJ[:, :, 0] * xn[:, 0, None] + FJ[:, :, 1] * xn[:, 1, None]) * inv_z[:, None]
     d_camera = np.zeros((n, 2, k))
     if ccols.any():
         d_camera[:, 0, _C["focal_px"]] = xd[:, 0]
@@ -447,7 +449,11 @@ def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "
                            [slice(a, min(a + PROJECT_ROWS, n)) for a in range(0, n, PROJECT_ROWS)])
     except GeometryError:
         return _project(*args, check_depth)  # the message and rows of the whole batch
-    return Projection(*(None if parts[0].__dict__[f] is None else np.concatenate([q.__dict__[f] for q in parts])
+    # the Jacobians over parameters none of which is wanted are zeros: made so, not copied
+    zero = {"d_mount": not mcols.any(), "d_camera": not ccols.any()}
+    return Projection(*(None if parts[0].__dict__[f] is None
+                        else np.zeros((n,) + parts[0].__dict__[f].shape[1:]) if zero.get(f, False)
+                        else np.concatenate([q.__dict__[f] for q in parts])
                         for f in Projection.__dataclass_fields__))
 
 
@@ -487,7 +493,7 @@ def _project(station, mount, camera, a_read, e_read, p_world, model, jacobians, 
     if not jacobians:
         return Projection(lens.uv, z)
     d_pc = lens.d_pc
-    d_q = d_pc @ np.swapaxes(R_tc, 1, 2)  # p_c = R_tc^T (q - ecc)
+    d_q = times_transpose(d_pc, R_tc)  # p_c = R_tc^T (q - ecc)
     d_station, d_point, d_read = geo.pullback(d_q)
     d_mount = np.zeros((n, 2, N_MOUNT))
     rot = [j for j in range(3) if mcols[_MOUNT[j]]]
