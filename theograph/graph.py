@@ -960,6 +960,8 @@ class LinearSystem:
                 pass
             else:
                 pos = np.concatenate([self.blocks.rest_off[k] + np.arange(st.dims[k]) for k in keys])
+                if np.array_equal(pos, np.arange(pos.size)):  # the blocks' own order
+                    return S, rhs
                 return S[np.ix_(pos, pos)], rhs[pos]
         H, eta = self.eliminate_points().hessian(ordering)
         self._reduced = (keys, H, eta)

@@ -302,10 +302,7 @@ class PointBlocks:
         """Eliminate the points from ``[H_pp H_pr; H_rp H_rr] x = b`` (scaled, damped as wanted):
         ``(L_p^-1 (n_p, 3, 3), T_p (n_p, 3, U), L_p^-1 b_p (n_p, 3), S (n_r, n_r), S's right-hand side
         (n_r,))``.  Raises :class:`NotEliminable` where a point's block is not positive definite."""
-        try:
-            Linv = np.linalg.inv(np.linalg.cholesky(Hpp))
-        except np.linalg.LinAlgError:
-            raise NotEliminable("a point's information block is not positive definite") from None
+        Linv = inverse_cholesky_3x3(Hpp)
         T = Linv @ Hpr
         y = np.einsum("pab,pb->pa", Linv, bp)
         S = Hrr.copy()
@@ -317,7 +314,10 @@ class PointBlocks:
                 D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
                 D[at] = T[sl].ravel()
                 D = D.reshape(-1, uk.size + 1)[:, :-1]
-                S[np.ix_(uk, uk)] -= D.T @ D
+                if uk.size == n_r:  # every column (uk is sorted): no gather and scatter of S
+                    S -= D.T @ D
+                else:
+                    S[np.ix_(uk, uk)] -= D.T @ D
         return Linv, T, y, S, rhs
 
     @_one_blas_thread
@@ -367,6 +367,32 @@ class PointBlocks:
         """The points' part of the solution (n_p, 3) from the instrument's ``x_r`` (n_r,)."""
         xg = np.append(x_r, 0.0)[self.cols]
         return np.einsum("pba,pb->pa", Linv, y - np.einsum("pau,pu->pa", T, xg))
+
+
+def inverse_cholesky_3x3(H: np.ndarray) -> np.ndarray:
+    """``L^-1`` (n, 3, 3) with ``H = L L^T`` (lower ``L``) for a stack of symmetric 3x3 blocks ``H`` (n, 3, 3),
+    of which the lower triangle is read; written out, as numpy's batched LAPACK calls cost more in calls
+    than in arithmetic on 3x3 blocks.  Raises :class:`NotEliminable` where a block is not positive
+    definite (a pivot not positive, or NaN, as LAPACK's Cholesky tests it)."""
+    a, b, c = H[:, 0, 0], H[:, 1, 0], H[:, 2, 0]
+    d, e, f = H[:, 1, 1], H[:, 2, 1], H[:, 2, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        l11 = np.sqrt(a)
+        l21, l31 = b / l11, c / l11
+        p2 = d - l21 * l21
+        l22 = np.sqrt(p2)
+        l32 = (e - l31 * l21) / l22
+        p3 = f - l31 * l31 - l32 * l32
+    if not (np.all(a > 0.0) and np.all(p2 > 0.0) and np.all(p3 > 0.0)):
+        raise NotEliminable("a point's information block is not positive definite")
+    out = np.zeros(H.shape)
+    m11, m22, m33 = 1.0 / l11, 1.0 / l22, 1.0 / np.sqrt(p3)
+    m21 = -l21 * m11 * m22
+    out[:, 0, 0], out[:, 1, 1], out[:, 2, 2] = m11, m22, m33
+    out[:, 1, 0] = m21
+    out[:, 2, 1] = -l32 * m22 * m33
+    out[:, 2, 0] = -(l31 * m11 + l32 * m21) * m33
+    return out
 
 
 def cholesky(S: np.ndarray):
