@@ -45,31 +45,41 @@ def _unique(a: np.ndarray) -> np.ndarray:
 
 
 def _column_groups(rcol: np.ndarray, n_r: int):
-    """Per chunk of :data:`_ROWS` rows: the rows sorted by the instrument columns they touch (K,), and per
-    set of columns (start, end, columns (W,), their (W, W) block's flat positions in ``H_rr`` (W * W,)),
-    where there are at most :data:`MAX_GROUPS` sets in every chunk, each without a repeated column; else
-    None.  Rows touching the same columns (one station's images) then add to ``H_rr`` by one matrix product
-    per set instead of a scatter per row."""
+    """Per chunk of :data:`_ROWS` rows, where there are at most :data:`MAX_GROUPS` sets of instrument
+    columns in every chunk (else None): the rows touching the same columns (one station's images) stacked,
+    zero-padded, in pieces of ``L`` rows, ``(the position (K,) of every row among the pieces' rows, pieces,
+    L, where each entry of a piece's Gram matrix of [J_r | r] (W + 1, W + 1) goes in the flat accumulator
+    of H_rr ((n_r + 1)^2), g_r (n_r + 1) and one unused slot)``.  All sets then add to ``H_rr`` and ``g_r`` by
+    one stacked matrix product and one scatter instead of a scatter per row.  Sets larger than the
+    average are cut into several pieces, so that the padding at most doubles the rows."""
     M, W = rcol.shape
     if not W:
         return None
+    R = n_r + 1
     out = []
     for a in range(0, M, _ROWS):
         rc = rcol[a:a + _ROWS]
+        K = rc.shape[0]
         order = np.lexsort(rc.T[::-1])
         srt = rc[order]
         starts = np.flatnonzero(np.concatenate([[True], np.any(srt[1:] != srt[:-1], axis=1)]))
         if starts.size > MAX_GROUPS:
             return None
-        ends = np.append(starts[1:], srt.shape[0])
-        sets = []
-        for b, e in zip(starts.tolist(), ends.tolist()):
-            cols = srt[b]
-            real = cols[cols < n_r]
-            if np.unique(real).size != real.size:
-                return None
-            sets.append((b, e, cols, (cols[:, None] * (n_r + 1) + cols).ravel()))
-        out.append((order, sets))
+        sizes = np.diff(np.append(starts, K))
+        L = -(-K // starts.size)  # the average set, rounded up
+        n_pieces = -(-sizes // L)
+        first_piece = np.cumsum(n_pieces) - n_pieces
+        group = np.repeat(np.arange(starts.size), sizes)
+        rank = np.arange(K) - starts[group]
+        dest = np.empty(K, np.intp)
+        dest[order] = (first_piece[group] + rank // L) * L + rank % L
+        idx = []
+        for b, n in zip(starts.tolist(), n_pieces.tolist()):
+            v = np.append(srt[b], -1)  # -1: the residual's column
+            flat = np.where(v[:, None] < 0, R * R + R, np.where(v[None, :] < 0, R * R + v[:, None],
+                                                                  v[:, None] * R + v[None, :]))
+            idx += [flat.ravel()] * n
+        out.append((dest, int(n_pieces.sum()), L, np.concatenate(idx).astype(np.intp)))
     return out
 
 
@@ -241,8 +251,8 @@ class PointBlocks:
         R = n_r + 1
         C = U + 5  # per point row: H_pp (3), H_pr with the padding column (U + 1), g_p (1)
         Hp = np.zeros(n_p * 3 * C)
-        Hrr = np.zeros(R * R)
-        gr = np.zeros(R)
+        Hr = np.zeros(R * R + R + 1)  # H_rr, g_r and an unused slot
+        Hrr, gr = Hr[:R * R], Hr[R * R:R * R + R]
         for fam, (_, lin, w) in zip(self.families, evaluated):
             rcol, groups, scatter = fam[3], fam[5], fam[6]
             M, m = lin.residual.shape
@@ -253,12 +263,12 @@ class PointBlocks:
                 r, Jr, Jp = self.rows(fam, lin, w, rows)
                 if W:
                     if groups is not None:
-                        order, sets = groups[c]
-                        Js, rs = Jr[order], r[order]
-                        for g0, g1, cols, flat in sets:
-                            Jg = Js[g0:g1].reshape(-1, W)
-                            Hrr[flat] += (Jg.T @ Jg).ravel()  # flat positions: np.ix_ costs 50 us a call
-                            gr[cols] += Jg.T @ rs[g0:g1].ravel()
+                        dest, pieces, L, at = groups[c]
+                        stack = np.zeros((pieces * L, m, W + 1))
+                        stack[dest, :, :W] = Jr
+                        stack[dest, :, W] = r
+                        stack = stack.reshape(pieces, L * m, W + 1)
+                        Hr += np.bincount(at, (np.swapaxes(stack, 1, 2) @ stack).ravel(), Hr.size)
                     else:
                         rc = rcol[rows]
                         Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
