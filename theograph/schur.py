@@ -304,7 +304,7 @@ class PointBlocks:
                 inv = np.searchsorted(uk, self.cols[sl])  # padding -> uk.size
                 c = sl.stop - sl.start
                 at = ((np.arange(c)[:, None, None] * 3 + np.arange(3)[:, None]) * (uk.size + 1) + inv[:, None, :]).ravel()
-                self._chunk_cols.append((sl, at.astype(np.int32 if at.size and at.max() < 2**31 else np.int64), uk))
+                self._chunk_cols.append((sl, at.astype(np.intp), uk))  # intp: other types are cast at every use
         return self._chunk_cols
 
     @_one_blas_thread

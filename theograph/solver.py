@@ -103,18 +103,20 @@ def _tolerance(settings: SolverSettings, cost: float) -> float:
 
 
 def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, robust: bool,
-                         records: list[IterationRecord], system=None):
+                         records: list[IterationRecord], system=None, cost: float | None = None):
     """Iterate from the current estimate; returns (converged, reason, cost, evaluated at the solution,
     whether that evaluation has Jacobians) and appends to ``records``.  Trial points are evaluated with
     Jacobians (most steps are accepted, and an accepted step's evaluation is then the next linearisation).
     Where the linear model predicts a decrease too small to go on, an undamped least-squares step is not
     taken (the current point is the solution); any other such step is evaluated without Jacobians and is
     the last, if the cost confirms the prediction.  In the robust phase the kernels' scales are estimated
-    from the residuals at the start and after every accepted step; it ends only once they have settled."""
+    from the residuals at the start and after every accepted step; it ends only once they have settled.
+    ``cost``: the least-squares cost of ``evaluated``, where the caller has it."""
     n_unknowns = problem.structure.n_estimated
     if robust:
         evaluated, _ = rescale(evaluated, _n_rows(evaluated, problem), n_unknowns)
-    cost = problem.cost(evaluated, robust=robust)
+    if robust or cost is None:
+        cost = problem.cost(evaluated, robust=robust)
     # Redescending kernels (Tukey) can take a large undamped step to a state that rejects most observations
     # at a lower cost: the robust phase starts damped, next to the least-squares solution.
     gn_first = settings.gauss_newton_first and not robust
@@ -277,8 +279,8 @@ def _solve(problem: Problem, settings: SolverSettings | None) -> Result:
         if use_robust:
             evaluated = problem.evaluate(jacobians=True, robust=True)
             system = None
-        converged, reason, cost, evaluated, linearised = _levenberg_marquardt(problem, settings, evaluated,
-                                                                              use_robust, records, system)
+        converged, reason, cost, evaluated, linearised = _levenberg_marquardt(
+            problem, settings, evaluated, use_robust, records, system, None if robust else cost_initial)
     if not np.isfinite(cost):
         raise ConvergenceError("the cost is not finite at the solution")
     if not linearised and settings.covariance != "none":
