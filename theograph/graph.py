@@ -989,7 +989,8 @@ class LinearSystem:
     def _solve_blocks(self, lam: float) -> np.ndarray:
         pb = self.blocks
         Linv, T, y, S, rhs, bd = self._block_elimination(lam)
-        x_r = scipy.linalg.cho_solve((schur_cholesky(S), False), rhs) if pb.n_r else np.zeros(0)
+        # LAPACK's solve directly: scipy's cho_solve checks its arguments for ~40 us a call
+        x_r = scipy.linalg.lapack.dpotrs(schur_cholesky(S), rhs, lower=0)[0] if pb.n_r else np.zeros(0)
         x = np.empty(self.structure.n_estimated)
         x[pb.point_est] = pb.back_substitute(Linv, T, y if bd is None else bd.y(y, x_r), x_r)
         x[pb.rest_est] = x_r

@@ -412,6 +412,21 @@ def camera_pixels(p_c: np.ndarray, camera: np.ndarray, model, ccols: np.ndarray,
 
 
 _MOUNT = [_M["mount_pitch"], _M["mount_yaw"], _M["mount_roll"]]
+_LAST_MOUNTS: list = [None]  # (the mounts' rotation vectors as bytes, their rotations), of the last call
+
+
+def _mount_rotations(m_u: np.ndarray) -> np.ndarray:
+    """``R_telescope_camera`` (K, 3, 3, read-only) of the mounts' rotation vectors ``m_u`` (K, 3).  The last
+    ones are kept: the mounts rarely change between evaluations (a fixed mount never does), and the
+    exponential of a few rows costs more in numpy calls than the comparison."""
+    key = m_u.tobytes()
+    last = _LAST_MOUNTS[0]
+    if last is not None and last[0] == key:
+        return last[1]
+    R = exp_so3(m_u)
+    R.flags.writeable = False
+    _LAST_MOUNTS[0] = (key, R)
+    return R
 
 
 def project(station, mount, camera, a_read, e_read, p_world, distortion: str = "brown", jacobians: bool = True,
@@ -484,7 +499,7 @@ def _project(station, mount, camera, a_read, e_read, p_world, model, jacobians, 
     geo = telescope_geometry(station, a_read, e_read, p_world, jacobians=jacobians, station_index=station_index,
                              station_columns=scols, reading_jacobian=reading_jacobian)
     m_u = mount[:, _MOUNT]
-    R_tc = _rows(exp_so3(m_u), mount_index)
+    R_tc = _rows(_mount_rotations(m_u), mount_index)
     q = geo.q - _rows(mount[:, _ECC], mount_index)  # from the projection centre
     p_c = apply_transpose(R_tc, q)
     z = p_c[:, 2]
