@@ -73,13 +73,10 @@ def _column_groups(rcol: np.ndarray, n_r: int):
         rank = np.arange(K) - starts[group]
         dest = np.empty(K, np.intp)
         dest[order] = (first_piece[group] + rank // L) * L + rank % L
-        idx = []
-        for b, n in zip(starts.tolist(), n_pieces.tolist()):
-            v = np.append(srt[b], -1)  # -1: the residual's column
-            flat = np.where(v[:, None] < 0, R * R + R, np.where(v[None, :] < 0, R * R + v[:, None],
-                                                                  v[:, None] * R + v[None, :]))
-            idx += [flat.ravel()] * n
-        out.append((dest, int(n_pieces.sum()), L, np.concatenate(idx).astype(np.intp)))
+        v = np.concatenate([srt[starts], np.full((starts.size, 1), -1)], axis=1)  # -1: the residual's column
+        vi, vj = v[:, :, None], v[:, None, :]
+        flat = np.where(vi < 0, R * R + R, np.where(vj < 0, R * R + vi, vi * R + vj))  # (sets, W + 1, W + 1)
+        out.append((dest, int(n_pieces.sum()), L, np.repeat(flat, n_pieces, axis=0).ravel().astype(np.intp, copy=False)))
     return out
 
 
@@ -196,7 +193,7 @@ class PointBlocks:
             col = np.concatenate([np.broadcast_to(np.arange(3), (p.size, 3)), 3 + ps, np.full((p.size, 1), U + 4)],
                                  axis=1)
             # np.intp: bincount casts any other integer type first, at twice the cost of the scatter
-            out.append((sel, ((p[:, None, None] * 3 + np.arange(3)[:, None]) * C + col[:, None, :]).astype(np.intp).ravel()))
+            out.append((sel, ((p[:, None, None] * 3 + np.arange(3)[:, None]) * C + col[:, None, :]).astype(np.intp, copy=False).ravel()))
         return out
 
     # ----- one linearisation ---------------------------------------------------------------------
