@@ -316,15 +316,16 @@ class PointBlocks:
         rhs = br.copy()
         n_r = self.n_r
         if self.U:
-            rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
             for sl, at, uk in self._chunk_columns():
                 D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
                 D[at] = T[sl].ravel()
                 D = D.reshape(-1, uk.size + 1)[:, :-1]
                 if uk.size == n_r:  # every column (uk is sorted): no gather and scatter of S
                     S -= D.T @ D
+                    rhs -= D.T @ y[sl].ravel()
                 else:
                     S[np.ix_(uk, uk)] -= D.T @ D
+                    rhs[uk] -= D.T @ y[sl].ravel()
         return Linv, T, y, S, rhs
 
     @_one_blas_thread

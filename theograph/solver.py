@@ -183,7 +183,8 @@ def _levenberg_marquardt(problem: Problem, settings: SolverSettings, evaluated, 
                     cost = problem.cost(evaluated, robust=robust)
                 system = None
                 lam = lam * 0.1 if lam > 0 else 0.0
-                _log(settings, f"iteration {it}: cost {cost:.9g}, lambda {lam:.2g}")
+                if settings.progress is not None:
+                    _log(settings, f"iteration {it}: cost {cost:.9g}, lambda {lam:.2g}")
                 break
             problem.set_estimate(x)
             lam = max(lam * 10.0, settings.lambda_initial)
