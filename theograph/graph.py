@@ -120,13 +120,19 @@ class Problem:
         full.flags.writeable = False
         snap._full = full
         snap.variables = []
+        # the masks copied at once, each variable's a view of the copy (read-only, as the copy is)
+        masks = np.concatenate([v.mask for v in self.variables]) if self.variables else np.zeros(0, bool)
+        masks.flags.writeable = False
+        new, start = object.__new__, 0
         for v in self.variables:
-            c = object.__new__(Variable)  # copy.copy of a dataclass costs ~5x this
-            c.__dict__.update(v.__dict__)
-            c.mask = v.mask.copy()
-            c.mask.flags.writeable = False
+            c = new(Variable)  # copy.copy of a dataclass costs ~5x this
+            d = v.__dict__.copy()
+            end = start + v.mask.size
+            d["mask"] = masks[start:end]
+            start = end
             if v.params is not None:
-                c.params = v.params.copy()
+                d["params"] = v.params.copy()
+            c.__dict__ = d
             snap.variables.append(c)
         snap.by_name = {v.name: v for v in snap.variables}
         snap._chunks = [full]  # what Problem.full concatenates, should variables follow (in a copy)
@@ -953,6 +959,8 @@ class LinearSystem:
                 pass
             else:
                 pos = np.concatenate([self.blocks.rest_off[k] + np.arange(st.dims[k]) for k in keys])
+                if np.array_equal(pos, np.arange(pos.size)):  # the blocks' own order
+                    return S, rhs
                 return S[np.ix_(pos, pos)], rhs[pos]
         H, eta = self.eliminate_points().hessian(ordering)
         self._reduced = (keys, H, eta)
@@ -982,7 +990,8 @@ class LinearSystem:
 
         pb = self.blocks
         Linv, T, y, S, rhs, bd = self._block_elimination(lam)
-        x_r = scipy.linalg.cho_solve((schur_cholesky(S), False), rhs) if pb.n_r else np.zeros(0)
+        # LAPACK's solve directly: scipy's cho_solve checks its arguments for ~40 us a call
+        x_r = scipy.linalg.lapack.dpotrs(schur_cholesky(S), rhs, lower=0)[0] if pb.n_r else np.zeros(0)
         x = np.empty(self.structure.n_estimated)
         x[pb.point_est] = pb.back_substitute(Linv, T, y if bd is None else bd.y(y, x_r), x_r)
         x[pb.rest_est] = x_r

@@ -45,31 +45,38 @@ def _unique(a: np.ndarray) -> np.ndarray:
 
 
 def _column_groups(rcol: np.ndarray, n_r: int):
-    """Per chunk of :data:`_ROWS` rows: the rows sorted by the instrument columns they touch (K,), and per
-    set of columns (start, end, columns (W,), their (W, W) block's flat positions in ``H_rr`` (W * W,)),
-    where there are at most :data:`MAX_GROUPS` sets in every chunk, each without a repeated column; else
-    None.  Rows touching the same columns (one station's images) then add to ``H_rr`` by one matrix product
-    per set instead of a scatter per row."""
+    """Per chunk of :data:`_ROWS` rows, where there are at most :data:`MAX_GROUPS` sets of instrument
+    columns in every chunk (else None): the rows touching the same columns (one station's images) stacked,
+    zero-padded, in pieces of ``L`` rows, ``(the position (K,) of every row among the pieces' rows, pieces,
+    L, where each entry of a piece's Gram matrix of [J_r | r] (W + 1, W + 1) goes in the flat accumulator
+    of H_rr ((n_r + 1)^2), g_r (n_r + 1) and one unused slot)``.  All sets then add to ``H_rr`` and ``g_r`` by
+    one stacked matrix product and one scatter instead of a scatter per row.  Sets larger than the
+    average are cut into several pieces, so that the padding at most doubles the rows."""
     M, W = rcol.shape
     if not W:
         return None
+    R = n_r + 1
     out = []
     for a in range(0, M, _ROWS):
         rc = rcol[a:a + _ROWS]
+        K = rc.shape[0]
         order = np.lexsort(rc.T[::-1])
         srt = rc[order]
         starts = np.flatnonzero(np.concatenate([[True], np.any(srt[1:] != srt[:-1], axis=1)]))
         if starts.size > MAX_GROUPS:
             return None
-        ends = np.append(starts[1:], srt.shape[0])
-        sets = []
-        for b, e in zip(starts.tolist(), ends.tolist()):
-            cols = srt[b]
-            real = cols[cols < n_r]
-            if np.unique(real).size != real.size:
-                return None
-            sets.append((b, e, cols, (cols[:, None] * (n_r + 1) + cols).ravel()))
-        out.append((order, sets))
+        sizes = np.diff(np.append(starts, K))
+        L = -(-K // starts.size)  # the average set, rounded up
+        n_pieces = -(-sizes // L)
+        first_piece = np.cumsum(n_pieces) - n_pieces
+        group = np.repeat(np.arange(starts.size), sizes)
+        rank = np.arange(K) - starts[group]
+        dest = np.empty(K, np.intp)
+        dest[order] = (first_piece[group] + rank // L) * L + rank % L
+        v = np.concatenate([srt[starts], np.full((starts.size, 1), -1)], axis=1)  # -1: the residual's column
+        vi, vj = v[:, :, None], v[:, None, :]
+        flat = np.where(vi < 0, R * R + R, np.where(vj < 0, R * R + vi, vi * R + vj))  # (sets, W + 1, W + 1)
+        out.append((dest, int(n_pieces.sum()), L, np.repeat(flat, n_pieces, axis=0).ravel().astype(np.intp, copy=False)))
     return out
 
 
@@ -168,6 +175,26 @@ class PointBlocks:
                 pos[at] = rank[np.searchsorted(pairs, (pt[:, None] * (n_r + 1) + rcol)[at])]
             f.append(pos)
             f.append(_column_groups(rcol, n_r))
+            f.append(self._point_scatter(pt, pos) if f[1] else None)
+        self._chunk_columns()  # part of the layout: every elimination needs it
+
+    def _point_scatter(self, pt, pos) -> list:
+        """Per chunk of :data:`_ROWS` rows of a family: its rows with a point (None: all) and where every
+        entry of their products ``J_p^T [J_p | J_r | r]`` (K, 3, 3 + W + 1) goes in the points' flat
+        accumulator (n_p, 3, 3 + (U + 1) + 1) of ``H_pp``, ``H_pr`` (with the padding column) and ``g_p``."""
+        U = self.U
+        C = U + 5
+        out = []
+        for a in range(0, pt.size, _ROWS):
+            p, ps = pt[a:a + _ROWS], pos[a:a + _ROWS]
+            sel = None if np.all(p >= 0) else np.flatnonzero(p >= 0)
+            if sel is not None:
+                p, ps = p[sel], ps[sel]
+            col = np.concatenate([np.broadcast_to(np.arange(3), (p.size, 3)), 3 + ps, np.full((p.size, 1), U + 4)],
+                                 axis=1)
+            # np.intp: bincount casts any other integer type first, at twice the cost of the scatter
+            out.append((sel, ((p[:, None, None] * 3 + np.arange(3)[:, None]) * C + col[:, None, :]).astype(np.intp, copy=False).ravel()))
+        return out
 
     # ----- one linearisation ---------------------------------------------------------------------
     def rows(self, fam, lin, w, rows: slice):
@@ -175,7 +202,7 @@ class PointBlocks:
         :attr:`families`): residuals (K, m), instrument Jacobian (K, m, W) in the columns ``rcol[rows]``
         (None without instrument columns) and point Jacobian (K, m, 3) (None without points; zero on rows
         without a point)."""
-        pt, pslots, rslots, rcol, _, _ = fam
+        pt, pslots, rslots, rcol = fam[:4]
         a, b = rows.start, rows.stop
         m = lin.residual.shape[1]
         weighted = not np.all(w == 1.0)
@@ -219,14 +246,12 @@ class PointBlocks:
         weighted rows."""
         n_p, n_r, U = self.n_p, self.n_r, self.U
         R = n_r + 1
-        Hpp = np.zeros(n_p * 9)
-        gp = np.zeros(n_p * 3)
-        Hpr = np.zeros(n_p * 3 * (U + 1))
-        Hrr = np.zeros(R * R)
-        gr = np.zeros(R)
-        a3 = np.arange(3)
+        C = U + 5  # per point row: H_pp (3), H_pr with the padding column (U + 1), g_p (1)
+        Hp = np.zeros(n_p * 3 * C)
+        Hr = np.zeros(R * R + R + 1)  # H_rr, g_r and an unused slot
+        Hrr, gr = Hr[:R * R], Hr[R * R:R * R + R]
         for fam, (_, lin, w) in zip(self.families, evaluated):
-            pt, pslots, rslots, rcol, pos, groups = fam
+            rcol, groups, scatter = fam[3], fam[5], fam[6]
             M, m = lin.residual.shape
             W = rcol.shape[1]
             for c, a in enumerate(range(0, M, _ROWS)):
@@ -235,12 +260,12 @@ class PointBlocks:
                 r, Jr, Jp = self.rows(fam, lin, w, rows)
                 if W:
                     if groups is not None:
-                        order, sets = groups[c]
-                        Js, rs = Jr[order], r[order]
-                        for g0, g1, cols, flat in sets:
-                            Jg = Js[g0:g1].reshape(-1, W)
-                            Hrr[flat] += (Jg.T @ Jg).ravel()  # flat positions: np.ix_ costs 50 us a call
-                            gr[cols] += Jg.T @ rs[g0:g1].ravel()
+                        dest, pieces, L, at = groups[c]
+                        stack = np.zeros((pieces * L, m, W + 1))
+                        stack[dest, :, :W] = Jr
+                        stack[dest, :, W] = r
+                        stack = stack.reshape(pieces, L * m, W + 1)
+                        Hr += np.bincount(at, (np.swapaxes(stack, 1, 2) @ stack).ravel(), Hr.size)
                     else:
                         rc = rcol[rows]
                         Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
@@ -248,21 +273,17 @@ class PointBlocks:
                         gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
                 if Jp is None:
                     continue
-                p = pt[rows]
-                on = p >= 0
-                if not on.all():
-                    p, Jp, r = p[on], Jp[on], r[on]
+                on, at = scatter[c]
+                if on is not None:
+                    Jp, r = Jp[on], r[on]
                     if W:
-                        Jr, pr = Jr[on], pos[rows][on]
-                elif W:
-                    pr = pos[rows]
-                Hpp += np.bincount((p[:, None, None] * 9 + a3[:, None] * 3 + a3).ravel(),
-                                   np.einsum("kma,kmb->kab", Jp, Jp).ravel(), n_p * 9)
-                gp += np.bincount((p[:, None] * 3 + a3).ravel(), np.einsum("kma,km->ka", Jp, r).ravel(), n_p * 3)
-                if W:
-                    Hpr += np.bincount(((p[:, None, None] * 3 + a3[:, None]) * (U + 1) + pr[:, None, :]).ravel(),
-                                       np.einsum("kma,kmw->kaw", Jp, Jr).ravel(), n_p * 3 * (U + 1))
-        return (Hpp.reshape(n_p, 3, 3), gp.reshape(n_p, 3), Hpr.reshape(n_p, 3, U + 1)[:, :, :U],
+                        Jr = Jr[on]
+                # one product per row for H_pp, H_pr and g_p (one small matmul costs about as much as one
+                # of the three), scattered at once
+                P = np.swapaxes(Jp, 1, 2) @ np.concatenate([Jp, Jr, r[:, :, None]] if W else [Jp, r[:, :, None]], axis=2)
+                Hp += np.bincount(at, P.ravel(), n_p * 3 * C)
+        Hp = Hp.reshape(n_p, 3, C)
+        return (Hp[:, :, :3].copy(), Hp[:, :, U + 4].copy(), Hp[:, :, 3:3 + U].copy(),
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
 
     def _chunk_columns(self) -> list:
@@ -280,7 +301,7 @@ class PointBlocks:
                 inv = np.searchsorted(uk, self.cols[sl])  # padding -> uk.size
                 c = sl.stop - sl.start
                 at = ((np.arange(c)[:, None, None] * 3 + np.arange(3)[:, None]) * (uk.size + 1) + inv[:, None, :]).ravel()
-                self._chunk_cols.append((sl, at.astype(np.int32 if at.size and at.max() < 2**31 else np.int64), uk))
+                self._chunk_cols.append((sl, at.astype(np.intp), uk))  # intp: other types are cast at every use
         return self._chunk_cols
 
     @_one_blas_thread
@@ -288,22 +309,23 @@ class PointBlocks:
         """Eliminate the points from ``[H_pp H_pr; H_rp H_rr] x = b`` (scaled, damped as wanted):
         ``(L_p^-1 (n_p, 3, 3), T_p (n_p, 3, U), L_p^-1 b_p (n_p, 3), S (n_r, n_r), S's right-hand side
         (n_r,))``.  Raises :class:`NotEliminable` where a point's block is not positive definite."""
-        try:
-            Linv = np.linalg.inv(np.linalg.cholesky(Hpp))
-        except np.linalg.LinAlgError:
-            raise NotEliminable("a point's information block is not positive definite") from None
+        Linv = inverse_cholesky_3x3(Hpp)
         T = Linv @ Hpr
         y = np.einsum("pab,pb->pa", Linv, bp)
         S = Hrr.copy()
         rhs = br.copy()
         n_r = self.n_r
         if self.U:
-            rhs -= np.bincount(self.cols.ravel(), np.einsum("pau,pa->pu", T, y).ravel(), n_r + 1)[:n_r]
             for sl, at, uk in self._chunk_columns():
                 D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
                 D[at] = T[sl].ravel()
                 D = D.reshape(-1, uk.size + 1)[:, :-1]
-                S[np.ix_(uk, uk)] -= D.T @ D
+                if uk.size == n_r:  # every column (uk is sorted): no gather and scatter of S
+                    S -= D.T @ D
+                    rhs -= D.T @ y[sl].ravel()
+                else:
+                    S[np.ix_(uk, uk)] -= D.T @ D
+                    rhs[uk] -= D.T @ y[sl].ravel()
         return Linv, T, y, S, rhs
 
     @_one_blas_thread
@@ -353,6 +375,32 @@ class PointBlocks:
         """The points' part of the solution (n_p, 3) from the instrument's ``x_r`` (n_r,)."""
         xg = np.append(x_r, 0.0)[self.cols]
         return np.einsum("pba,pb->pa", Linv, y - np.einsum("pau,pu->pa", T, xg))
+
+
+def inverse_cholesky_3x3(H: np.ndarray) -> np.ndarray:
+    """``L^-1`` (n, 3, 3) with ``H = L L^T`` (lower ``L``) for a stack of symmetric 3x3 blocks ``H`` (n, 3, 3),
+    of which the lower triangle is read; written out, as numpy's batched LAPACK calls cost more in calls
+    than in arithmetic on 3x3 blocks.  Raises :class:`NotEliminable` where a block is not positive
+    definite (a pivot not positive, or NaN, as LAPACK's Cholesky tests it)."""
+    a, b, c = H[:, 0, 0], H[:, 1, 0], H[:, 2, 0]
+    d, e, f = H[:, 1, 1], H[:, 2, 1], H[:, 2, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        l11 = np.sqrt(a)
+        l21, l31 = b / l11, c / l11
+        p2 = d - l21 * l21
+        l22 = np.sqrt(p2)
+        l32 = (e - l31 * l21) / l22
+        p3 = f - l31 * l31 - l32 * l32
+    if not (np.all(a > 0.0) and np.all(p2 > 0.0) and np.all(p3 > 0.0)):
+        raise NotEliminable("a point's information block is not positive definite")
+    out = np.zeros(H.shape)
+    m11, m22, m33 = 1.0 / l11, 1.0 / l22, 1.0 / np.sqrt(p3)
+    m21 = -l21 * m11 * m22
+    out[:, 0, 0], out[:, 1, 1], out[:, 2, 2] = m11, m22, m33
+    out[:, 1, 0] = m21
+    out[:, 2, 1] = -l32 * m22 * m33
+    out[:, 2, 0] = -(l31 * m11 + l32 * m21) * m33
+    return out
 
 
 def cholesky(S: np.ndarray):
