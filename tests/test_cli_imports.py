@@ -1,7 +1,7 @@
 """The command line starts without the heavy packages: building the parser (``theograph --help``) imports
 neither numpy nor gtsam, OpenCV, rerun, pyproj or scipy, describing the kinds (``theograph kinds``) none but
-numpy, and adjusting a local network (``theograph gama``) neither OpenCV, rerun, pyproj, scipy's special
-functions or statistics nor the report.  Each check runs in a fresh interpreter, since this one has imported
+numpy, and adjusting a local network (``theograph gama``) only numpy and gtsam (no OpenCV, rerun, pyproj,
+scipy or the report).  Each check runs in a fresh interpreter, since this one has imported
 everything already."""
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def test_describing_the_kinds_imports_only_numpy():
     assert _imported_after(code) <= {"numpy"}
 
 
-def test_adjusting_a_local_network_imports_neither_opencv_rerun_pyproj_scipy_special_nor_the_report(tmp_path):
+def test_adjusting_a_local_network_imports_only_numpy_and_gtsam(tmp_path):
     from theograph.bench.startup import network_text
 
     network = tmp_path / "network.gkf"
@@ -66,11 +66,11 @@ def test_adjusting_a_local_network_imports_neither_opencv_rerun_pyproj_scipy_spe
             "assert 'P47' in out.getvalue()")
     modules = _modules_after(code)
     assert {"numpy", "gtsam"} <= {m.split(".")[0] for m in modules}  # it did adjust
-    assert not {m.split(".")[0] for m in modules} & {"cv2", "rerun", "pyproj"}
-    assert not [m for m in modules if m.startswith(("scipy.special", "scipy.stats", "scipy.optimize",
-                                                     "theograph.report", "theograph.viz"))]
+    assert {m.split(".")[0] for m in modules} & set(HEAVY) == {"gtsam"}
+    assert not [m for m in modules if m.startswith(("theograph.report", "theograph.viz"))]
 
 
 def test_the_probe_sees_heavy_imports():
-    # the check above must be able to fail: importing the graph brings gtsam and scipy
-    assert {"gtsam", "scipy"} <= _imported_after("import theograph.graph")
+    # the checks above must be able to fail: the graph brings gtsam, the targets' fits scipy
+    assert {"gtsam"} <= _imported_after("import theograph.graph")
+    assert {"scipy"} <= _imported_after("import theograph.targets.pole")

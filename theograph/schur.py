@@ -26,7 +26,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import scipy.linalg
 
 from theograph.blas import single_threaded
 
@@ -407,6 +406,8 @@ def cholesky(S: np.ndarray):
     """The upper Cholesky factor of ``S`` (n, n) for :func:`scipy.linalg.cho_solve`; raises
     :class:`NotEliminable` where ``S`` is not positive definite or conditioned worse than
     :data:`RCOND_MIN`."""
+    import scipy.linalg  # here, not at the top: a network without point blocks never loads scipy
+
     with single_threaded():
         c, info = scipy.linalg.lapack.dpotrf(S, lower=0, clean=1)
         if info != 0:
