@@ -119,7 +119,9 @@ def test_a_poor_exterior_orientation_still_converges(reference, offset_m, offset
     assert b["solver"]["converged"]
     assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
     if points:
-        assert max(_largest_difference(a, b)) < 1e-9
+        # the two solves stop at the same cost to the solver's tolerance, not at the same iterate: a few nm
+        # (1e-5 of the points' sigmas of ~0.1 mm) is where a different start leaves them
+        assert max(_largest_difference(a, b)) < 1e-8
     else:
         for n, e in a["cameras"]["K1"]["parameters"].items():
             if e["state"] != "fixed":  # to a ten-thousandth of its sigma
@@ -300,3 +302,26 @@ def test_the_kinds_description_names_the_poses_table(capsys):
     """``theograph kinds free-image`` points to ``[poses]``, where given poses go."""
     assert main(["kinds", "free-image"]) == 0
     assert "given in [poses]" in capsys.readouterr().out
+
+
+def test_a_results_poses_and_points_fed_back_reproduce_its_coordinates(reference, tmp_path):
+    """A free network's coordinates follow the points' start (the inner constraints are about it): the
+    result's own poses.csv (its sigma columns dropped: starting values) with its points.csv as ``[points]``,
+    both read as they are, give back its coordinates; the poses alone give the same shape, moved."""
+    from theograph.project.tables import write_tables
+
+    project = _copy(reference, "images_only", points=False)
+    a = solve_project(load_project(project)).data
+    write_tables(a, tmp_path, which=("points", "poses"))
+    poses = [ln for ln in (tmp_path / "poses.csv").read_text().splitlines() if not ln.startswith("#")]
+    n = poses[0].split(",").index("sigma_x_mm")
+    rows = [",".join(r.split(",")[:n]) for r in poses]
+    _with_poses(project, rows[1:], header=rows[0])
+    b = solve_project(load_project(project)).data  # the poses alone
+    assert b["statistics"]["sigma0"] == pytest.approx(a["statistics"]["sigma0"], rel=1e-9)
+    shutil.copy(tmp_path / "points.csv", project.parent / "result_points.csv")
+    text = project.read_text()
+    project.write_text(text.replace("[poses]", '[points]\nfile = "result_points.csv"\n\n[poses]'))
+    c = solve_project(load_project(project)).data
+    assert max(_largest_difference(a, c)) < 1e-8
+    assert max(_largest_difference(a, b)) > 1e-6  # what the points' start fixes

@@ -218,9 +218,18 @@ def _check_apart(t, names: list[str], xyz: np.ndarray) -> None:
                           t.column_name("x"))
 
 
+# a result's points.csv (theograph.results) reads as approximate coordinates as it is: these columns of it
+# are recognised and not used
+_RESULT_POINT_COLUMNS = ([Column("fixed", "text", ("fixed",))]
+                         + [Column(f"sigma_{c}", "length", (f"sigma_{c}",)) for c in "xyz"]
+                         + [Column(f"cov_{ab}", "area", (f"cov_{ab}",)) for ab in ("xy", "xz", "yz")])
+
+
 def read_approximate_file(path) -> ApproximatePoints:
-    """Columns: point, x_<length>, y_<length>, z_<length> (local frame)."""
+    """Columns: point, x_<length>, y_<length>, z_<length> (local frame); a result's ``points.csv`` reads as it
+    is (its ``fixed``, sigma and covariance columns are not used)."""
     t = read_csv(path)
-    t.match([Column("point", "text", ("point",), True)] + [Column(c, "length", (c,), True) for c in "xyz"])
+    t.match([Column("point", "text", ("point",), True)] + [Column(c, "length", (c,), True) for c in "xyz"]
+            + _RESULT_POINT_COLUMNS)
     xyz = np.column_stack([checked_values(t, c, "coordinate") for c in "xyz"])
     return ApproximatePoints(t.path, t.unique_texts("point", "point"), xyz, t.lines)
