@@ -47,6 +47,27 @@ def test_calibrate_solves_the_free_network_within_its_sigmas(calibrated, capsys)
     assert len(truth["errors"]) > 700 and truth["max_ratio"] < 4.5, truth["errors"][:3]
 
 
+def test_the_calibrate_text_names_poses_in_omega_phi_kappa_words(calibrated, capsys):
+    """A free image's pose in calibrate's text is a centre and a rotation (omega/phi/kappa), never the rotation
+    vector's rx, ry, rz; an image near phi = +-90 deg gets the note that only omega +- kappa is determined."""
+    assert main(["calibrate", str(EXAMPLE / "project.toml"), "--out", str(calibrated)]) == 0
+    cap = capsys.readouterr()
+    text = cap.out + cap.err
+    inflated = next(line for line in text.splitlines() if line.startswith("Variance inflated"))
+    assert "rotation (omega/phi/kappa)" in inflated
+    for word in ("rx", "ry", "rz"):
+        assert f".{word} " not in text and f" {word}," not in text and f" {word})" not in text, word
+    assert "I01, I02" in text and "(centre and rotation)" in text
+    data = json.loads((calibrated / "calibration.json").read_text())
+    assert any(r["parameter"].endswith((".rx", ".ry", ".rz")) for r in data["observability"]["inflated"])
+    near = {n for n, e in data["poses"].items() if abs(e["omega_phi_kappa_deg"][1]) > 80}
+    assert near == {"I01", "I11"}  # phi +85 and -85 deg
+    table = text[text.index("Free images (20)"):text.index("Unknown points")]
+    note = next(line for line in table.splitlines() if "|phi| > 80 deg" in line)
+    assert "I01 (omega + kappa)" in note and "I11 (omega - kappa)" in note
+    assert "I02" not in note
+
+
 def test_the_poses_table_reads_back_as_the_projects_poses(calibrated):
     """calibrate's poses.csv: every free image with its camera, centre, omega, phi, kappa and their sigmas, in
     the columns [poses] reads: read back, the same poses (to the digits written) and priors of those sigmas."""
@@ -77,6 +98,7 @@ def test_the_report_shows_cameras_points_and_free_images(calibrated):
     assert "Free images (20)" in html and "Camera K1" in html and "Camera C2" in html
     assert "T200" in html and "I20" in html
     assert "\u03c3omega \u2033" in html and "\u03c3rx" not in html
+    assert "<td>I11 rotation (omega/phi/kappa)</td>" in html and "I11.rx" not in html and "I11.ry" not in html
     # a free network's axes are its own: no compass words
     assert ">x [m]</text>" in html and ">y [m]</text>" in html and "(east) [m]" not in html
     assert "clockwise from the y axis" in html and "clockwise from north" not in html

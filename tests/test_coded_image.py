@@ -243,11 +243,17 @@ def test_markers_without_a_board_print_that_the_network_has_no_scale(tmp_path, c
     printed = capsys.readouterr().out
     assert "this network has no scale" in printed and 'type = "scale-bar"' in printed
     assert "sigma 0.08 px" in printed
+    # the default sigma is a typical value: the printed next step says the global test tells whether it fits
+    assert "sigma 0.08 px is the default" in printed and "--sigma-px set to sigma0 x 0.08" in printed
     toml = tmp_path / "p.toml"
     assert main(["detect-targets", *images, "--camera", "K1", "--out", str(out), "--project", str(toml),
                  "--focal-px", "700", "-q", "--overwrite"]) == 0
     assert "this network has no scale" in toml.read_text()
-    capsys.readouterr()
+    # said on stdout too, not only inside the project file; markers are no board
+    printed = capsys.readouterr().out
+    assert "WARNING: Without control points or scale bars this network has no scale" in printed, printed
+    assert f"({toml} says how to give it one)" in printed and "board's corners" not in printed
+    assert printed.index("WARNING") < printed.index("next: theograph calibrate")
     assert main(["calibrate", str(toml), "-q", "--out", str(tmp_path / "r1")]) == 0
     err = capsys.readouterr().err
     assert err.count("nothing observes the scale of this free network") == 1, err
@@ -255,6 +261,33 @@ def test_markers_without_a_board_print_that_the_network_has_no_scale(tmp_path, c
     toml.write_text(toml.read_text() + '\n[[observations]]\ntype = "scale-bar"\nfile = "scale_bars.csv"\n')
     assert main(["calibrate", str(toml), "-q", "--out", str(tmp_path / "r2")]) == 0
     assert "nothing observes the scale" not in capsys.readouterr().err
+
+
+def test_a_board_without_control_prints_wrapped_comments_for_a_board(project, tmp_path, capsys):
+    """With --board and no --control the printed (and written) comments fit the wrap width, suggest the
+    board's corners (as control, or two of them as a scale bar), and say so on stdout with --project; with
+    --sigma-px given, no note on the default."""
+    from theograph.cli.cmd_detect_targets import COMMENT_WIDTH
+
+    images = [str(p) for p in sorted((project.parent / "images").glob("IMG*.png"))]
+    board = ["--board", "7x5", "--square-mm", "40", "--marker-mm", "30"]
+    toml = tmp_path / "p.toml"
+    assert main(["detect-targets", *images, "--camera", "K1", "--out", str(tmp_path / "free.csv"), *board,
+                 "--project", str(toml), "--focal-px", "700", "-q"]) == 0
+    printed = capsys.readouterr().out
+    assert "WARNING: Without a board's corners as control, control points or scale bars" in printed
+    assert "sigma 0.06 px is the default" in printed and "sigma0 x 0.06" in printed
+    comments = [ln for ln in toml.read_text().splitlines() if ln.startswith("# ")]
+    assert max(map(len, comments)) <= COMMENT_WIDTH, max(comments, key=len)
+    text = " ".join(c[2:] for c in comments)
+    assert "--control board.csv" in text and "two board corners whose distance is known" in text
+    assert "marker corners" not in text and "corners of one marker" not in text
+    assert main(["detect-targets", *images, "--camera", "K1", "--out", str(tmp_path / "free.csv"), *board,
+                 "--sigma-px", "0.1", "-q", "--overwrite"]) == 0
+    printed = capsys.readouterr().out
+    shown = [ln for ln in printed.splitlines() if ln.startswith("  # ")]
+    assert shown and max(len(ln) - 2 for ln in shown) <= COMMENT_WIDTH
+    assert "is the default" not in printed and "sigma 0.1 px" in printed
 
 
 def test_the_sigma_defaults_in_the_help_are_the_library_s():
@@ -268,7 +301,7 @@ def test_the_sigma_defaults_in_the_help_are_the_library_s():
     (["--board", "7x5"], "--board 7x5 needs the board's sizes: give --square-mm and --marker-mm"),
     (["--board", "7x5", "--square-mm", "40"], "give --marker-mm (e.g."),
     (["--board", "7x5", "--square-mm", "40", "--marker-mm", "50"],
-     "a ChArUco marker must be smaller than its square; got --marker-mm 50.0, --square-mm 40.0"),
+     "a ChArUco marker must be smaller than its square; got --marker-mm 50, --square-mm 40"),
     (["--board", "7x5", "--square-mm", "-40", "--marker-mm", "30"], "--square-mm must be a positive length in mm"),
     (["--board", "5x7", "--square-mm", "40", "--marker-mm", "30"],
      "17 marker(s) of DICT_4X4_50 found in IMG1.png but no ChArUco corner of a 5x7 board (40 mm squares, 30 mm "
@@ -279,7 +312,9 @@ def test_the_sigma_defaults_in_the_help_are_the_library_s():
     (["--dictionary", "DICT_5X5_250"], "no ArUco marker of DICT_5X5_250 found in IMG1.png"),
     (["--focal-px", "700"], "--focal-px is the starting focal length of the project --project writes"),
     (["--project", "p.toml"], "--project needs --focal-px: the free images' starting values"),
-    (["--project", "p.toml", "--focal-px", "0"], "--focal-px must be positive, got 0.0"),
+    (["--project", "p.toml", "--focal-px", "0"], "--focal-px must be positive, got 0"),
+    (["--project", "p.toml", "--focal-px", "-4"], "--focal-px must be positive, got -4"),
+    (["--sigma-px", "-0.5"], "--sigma-px must be positive, got -0.5"),
     (["--control", "c.csv"], "give --board too"),
 ])
 def test_detect_targets_mistakes_exit_2_and_write_nothing(project, tmp_path, capsys, extra, words):

@@ -22,7 +22,7 @@ import numpy as np
 from theograph.blas import single_threaded
 from theograph.dense import cholesky_inverse
 from theograph.model.parameters import Prior
-from theograph.results import determined_sentence
+from theograph.results import determined_sentence, inflated_words
 from theograph.units import quantity_text
 
 NULL_TOL = 1e-10  # eigenvalue of the unit-diagonal information: exactly undetermined below this
@@ -63,6 +63,7 @@ class ObservabilityReport:
     # (n,) variance inflation of each parameter: its variance over what it would be were it uncorrelated
     # with the others, diag(Hs^-1) of the unit-diagonal information (1: independent; inf: undetermined)
     inflation: np.ndarray | None = None
+    poses: tuple[str, ...] = ()  # names of the free images' poses among the labels' variables
 
     @property
     def eigenvalues(self) -> np.ndarray:
@@ -106,9 +107,9 @@ class ObservabilityReport:
             lines = [determined_sentence(self.labels, self.condition)]
         else:
             lines = [f.message for f in self.findings]
-        weak = self.inflated()
+        weak = inflated_words(self.inflated(), self.poses)
         if weak:
-            shown = ", ".join(f"{lab} {v:.3g}" for lab, v, _ in weak[:8]) + (", ..." if len(weak) > 8 else "")
+            shown = ", ".join(f"{lab} {v:.3g}" for lab, v in weak[:8]) + (", ..." if len(weak) > 8 else "")
             lines.append(f"Variance inflated {INFLATION_LIMIT:g} times or more by correlations (the data separate "
                          f"these only weakly from others): {shown}.")
         return "\n".join(lines)
@@ -375,6 +376,7 @@ def analyse(problem, evaluated, *, exclude_parameter_priors: bool = False, dense
         scale = None
     rep = analyse_information(H, labels, units, scale=scale)
     rep.findings = findings + rep.findings
+    rep.poses = tuple(problem.variables[k].name for k in rest_keys if problem.variables[k].kind == "pose")
     return rep
 
 

@@ -311,6 +311,28 @@ def _mounts_from_stations(data: dict) -> dict:
 
 
 
+_ROTATION_VECTOR = ("rx", "ry", "rz")
+
+
+def inflated_words(rows, poses) -> list[tuple[str, float]]:
+    """``rows`` (label, variance inflation, ...) largest first, as words: the rotation-vector components of a
+    free image's pose (a name in ``poses``; ``NAME.rx``, ``.ry``, ``.rz``) become one entry 'NAME rotation
+    (omega/phi/kappa)' with the largest inflation of the three, at the place of that largest, since a pose is
+    reported in omega, phi, kappa and a rotation vector's components are no angles of those."""
+    poses = set(poses)
+    out, seen = [], set()
+    for row in rows:
+        label, v = row[0], float(row[1])
+        name, _, param = label.rpartition(".")
+        if name in poses and param in _ROTATION_VECTOR:
+            if name not in seen:
+                seen.add(name)
+                out.append((f"{name} rotation (omega/phi/kappa)", v))
+        else:
+            out.append((label, v))
+    return out
+
+
 def determined_sentence(labels, condition: float | None) -> str:
     """'All N estimated parameters are determined by the data (scaled condition number c).' for the
     estimated ``labels`` of an observability analysis.  Unknowns of one image or one observation set (an

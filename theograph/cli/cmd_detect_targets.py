@@ -15,6 +15,14 @@ SIGMA_HELP = ("pixel sigma written for every point (default 0.06 for ChArUco cor
               "scatter of these detections in rendered images, theograph.simulate.coded_images, docs/targets.md; a "
               "real lens and sensor may scatter more: sigma0 after calibrate tells)")
 
+COMMENT_WIDTH = 106  # the written project's comment lines, "# " included
+
+
+def _no_scale(board) -> str:
+    """Why a network without control has no scale (a board's corners can be its control)."""
+    given = "a board's corners as control, control points" if board is not None else "control points"
+    return f"Without {given} or scale bars this network has no scale"
+
 
 def _squares(text: str) -> tuple[int, int]:
     cols, _, rows = text.lower().partition("x")
@@ -85,10 +93,10 @@ def _board(args):
                          f"{' and '.join(missing)} (e.g. --square-mm 40 --marker-mm 30)")
     for k, v in lengths.items():
         if not v > 0:
-            raise InputError(f"{k} must be a positive length in mm, got {v!r}")
+            raise InputError(f"{k} must be a positive length in mm, got {v:.15g}")
     if not args.marker_mm < args.square_mm:
-        raise InputError(f"a ChArUco marker must be smaller than its square; got --marker-mm {args.marker_mm!r}, "
-                         f"--square-mm {args.square_mm!r}")
+        raise InputError(f"a ChArUco marker must be smaller than its square; got --marker-mm {args.marker_mm:.15g}, "
+                         f"--square-mm {args.square_mm:.15g}")
     return Board(args.board, float(m_from_mm(args.square_mm)), float(m_from_mm(args.marker_mm)))
 
 
@@ -103,7 +111,7 @@ def _check_focal(args) -> None:
         raise InputError("--focal-px is the starting focal length of the project --project writes: give --project "
                          "too")
     if args.focal_px is not None and not args.focal_px > 0:
-        raise InputError(f"--focal-px must be positive, got {args.focal_px!r}")
+        raise InputError(f"--focal-px must be positive, got {args.focal_px:.15g}")
 
 
 def run(args) -> int:
@@ -127,10 +135,11 @@ def run(args) -> int:
     progress = progress_for(args)
     board = _board(args)
     find = detector(args.dictionary, args.prefix, board)
-    if args.sigma_px is None:
+    default_sigma = args.sigma_px is None
+    if default_sigma:
         args.sigma_px = BOARD_SIGMA_PX if board is not None else MARKER_SIGMA_PX
     if not args.sigma_px > 0:
-        raise InputError(f"--sigma-px must be positive, got {args.sigma_px!r}")
+        raise InputError(f"--sigma-px must be positive, got {args.sigma_px:.15g}")
     _check_focal(args)
     names = [p.stem for p in args.images]
     twice = sorted({n for n in names if names.count(n) > 1})
@@ -191,20 +200,32 @@ def run(args) -> int:
               + (f"; the project {args.project}" if args.project is not None else ""))
     if replaced:
         say(args, f"replaced the earlier {', '.join(map(str, replaced))} (--overwrite)")
+    sigma_note = (f"      sigma {args.sigma_px:g} px is the default, a typical scatter of these detections: calibrate's "
+                  "global test tells\n      whether it fits these images; if it rejects, run this again with "
+                  f"--sigma-px set to sigma0 x {args.sigma_px:g}" if default_sigma else "")
     if args.project is not None:
+        if args.control is None:
+            say(args, f"WARNING: {_no_scale(board)}: its lengths are in an arbitrary unit, not metres ({args.project} "
+                      "says how to give it one)")
         say(args, f"next: theograph calibrate {args.project}")
+        if sigma_note:
+            say(args, sigma_note)
         return 0
     say(args, f"next: a project file in {folder} with these lines and camera {args.camera!r} ([cameras.{args.camera}] "
               "with its intrinsics), then theograph calibrate on it; or run again with --project project.toml "
               "--focal-px F to have it written")
+    if sigma_note:
+        say(args, sigma_note)
     say(args, "\n".join(f"  {ln}" for ln in lines))
     return 0
 
 
 def _entries(args, folder: Path, board) -> list[str]:
     """The project-file lines that use the written files, from ``folder`` (the project file's); without
-    control, comments that say the network has no scale and how to give it one."""
+    control, comments (lines of at most COMMENT_WIDTH characters) that say the network has no scale and how to
+    give it one."""
     import os
+    import textwrap
 
     def rel(p: Path) -> str:
         return Path(os.path.relpath(p.resolve(), folder)).as_posix()
@@ -212,13 +233,17 @@ def _entries(args, folder: Path, board) -> list[str]:
     if args.control is not None:
         head = ["[control]", f'file = "{rel(args.control)}"', "sigma_mm = 0.1"]
     else:
-        how = ("run again with --control board.csv (the board's corners as control: datum and scale), or add a "
-               "scale bar" if board is not None else "add a scale bar")
-        head = ["[datum]", 'type = "free"',
-                "# Without a board's corners as control, control points or scale bars this network has no scale:",
-                "# its lengths (x_m, sigmas in mm) are in the arbitrary unit of its starting values, not metres, and",
-                f"# calibrate warns.  To give it one, {how}: two points whose distance is known, e.g. marker",
-                "# corners, in scale_bars.csv (columns from,to,length_mm,sigma_mm) and the entry",
+        if board is not None:
+            how = ("run again with --control board.csv (the board's corners as control points: datum and scale), "
+                   "or add a scale bar: two board corners whose distance is known (a multiple of the square size "
+                   "along a row or column)")
+        else:
+            how = "add a scale bar: two points whose distance is known, e.g. two corners of one marker"
+        text = (f"{_no_scale(board)}: its lengths (x_m, sigmas in mm) are in the arbitrary unit of its starting values, not "
+                f"metres, and calibrate warns.  To give it one, {how}, in scale_bars.csv (columns from,to,length_mm,"
+                "sigma_mm) with the entry")
+        head = ["[datum]", 'type = "free"', *textwrap.wrap(text, COMMENT_WIDTH, initial_indent="# ",
+                                                            subsequent_indent="# ", break_on_hyphens=False),
                 "#   [[observations]]",
                 '#   type = "scale-bar"',
                 '#   file = "scale_bars.csv"',

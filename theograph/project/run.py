@@ -18,9 +18,13 @@ from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
+from theograph.project.starting import parameters_text
 from theograph.results import result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
 from theograph.units import angle_text, mm_from_m, significant_text
+
+# a free image's |phi| (deg) beyond which its omega and kappa are noted as nearly one rotation (gimbal lock)
+GIMBAL_PHI_DEG = 80.0
 
 
 @dataclass
@@ -314,6 +318,12 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>21}")
+        lock = [(name, e["omega_phi_kappa_deg"][1]) for name, e in poses.items()
+                if abs(e["omega_phi_kappa_deg"][1]) > GIMBAL_PHI_DEG]
+        if lock:
+            which = ", ".join(f"{n} ({'omega + kappa' if phi > 0 else 'omega - kappa'})" for n, phi in lock)
+            lines.append(f"  |phi| > {GIMBAL_PHI_DEG:g} deg: omega and kappa are ill-defined there (at phi = +-90 deg "
+                         f"they are one rotation), only their sum or difference is determined: {which}")
     from theograph.project.tables import vector_estimates
 
     vectors = vector_estimates(data)
@@ -348,7 +358,7 @@ def format_starting(data: dict) -> str:
     if given:
         lines.append("Starting values given: " + "; ".join(f"{n['variable']} ({n['how']})" for n in given))
     if notes:
-        lines.append("Starting values computed: " + "; ".join(f"{n['variable']} ({', '.join(n['parameters'])})"
+        lines.append("Starting values computed: " + "; ".join(f"{n['variable']} ({parameters_text(n['parameters'])})"
                                                             for n in notes) + " (how: the result's starting_values)")
     lines += [f"WARNING: {w}" for w in sv.get("warnings", [])]
     return "\n".join(lines)

@@ -34,6 +34,16 @@ _LEVEL_RAD = float(rad_from_deg(0.5))  # a fitted tilt beyond this is no levelle
 _ALTERNATIVES = 3
 
 
+_PARAMETER_WORDS = {("x", "y", "z", "rx", "ry", "rz"): "centre and rotation", ("rx", "ry", "rz"): "rotation"}
+
+
+def parameters_text(parameters) -> str:
+    """A note's parameters in words: a free image's pose (``x, y, z, rx, ry, rz``) is its 'centre and
+    rotation' (a rotation vector's components are no angles a photogrammetrist reads); others by name."""
+    parameters = tuple(parameters)
+    return _PARAMETER_WORDS.get(parameters, ", ".join(parameters))
+
+
 @dataclass(frozen=True)
 class StartNote:
     """How the starting values of ``parameters`` of ``variable`` (a station or camera) were found."""
@@ -45,7 +55,7 @@ class StartNote:
     given: bool = False  # True: a file the project names gives them (not computed)
 
     def text(self) -> str:
-        return f"{self.variable}: {', '.join(self.parameters)}: {self.how}"
+        return f"{self.variable}: {parameters_text(self.parameters)}: {self.how}"
 
     def to_dict(self) -> dict:
         return {"variable": self.variable, "parameters": list(self.parameters), "how": self.how,

@@ -19,7 +19,7 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
-from theograph.results import MIN_REDUNDANCY, determined_sentence
+from theograph.results import MIN_REDUNDANCY, determined_sentence, inflated_words
 from theograph.units import arcsec_from_rad, deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
@@ -467,13 +467,14 @@ def observability(c: Content, o: Options) -> str:
             html.append(f'<li><span class="kind {e(f.get("kind", ""))}">{e(f.get("kind", "finding"))}</span> '
                         f'{e(finding_message(f))}{extra}</li>')
         html.append("</ul>")
-    inflated = obs.get("inflated") or []
+    inflated = inflated_words([(r["parameter"], r["inflation"]) for r in obs.get("inflated") or []],
+                              c.data.get("poses") or {})
     if inflated:
         html.append(f"<p>Determined, but only weakly separated from others: the variance of these parameters is "
                     f"inflated {e(fmt.significant(obs.get('inflation_limit', 100.0), 3))} times or more by their "
                     "correlations (the correlations are in the parameter tables' correlation matrix).</p>")
         html.append(_table(["parameter", "variance inflation"],
-                           [[r["parameter"], fmt.significant(r["inflation"], 3)] for r in inflated[:30]]))
+                           [[lab, fmt.significant(v, 3)] for lab, v in inflated[:30]]))
     und = [f"{v.name}.{p.name}" for v in c.stations + c.mounts + c.cameras for p in v.parameters
            if p.undetermined]
     if und:
