@@ -109,10 +109,36 @@ def test_the_recording_shows_cameras_rays_and_ellipsoids(calibrated, capsys):
 
     rrd = calibrated / "calibration.rrd"
     assert main(["view", str(calibrated / "calibration.json"), "--rrd", str(rrd)]) == 0
-    assert "24 theodolite-camera image(s) (24 frusta) and 20 free image(s)" in capsys.readouterr().out
+    cap = capsys.readouterr()
+    assert "24 theodolite-camera image(s) (24 frusta) and 20 free image(s)" in cap.out
+    # the bar counts every image it draws, the free ones too
+    assert "images (frusta, points, residuals)" in cap.err and "44/44" in cap.err and "24/24" not in cap.err
+    assert "residual arrows x 100 (the RMS of " in cap.out and "image residuals drawn as about 3 %" in cap.out
     rec = read_recording(rrd)
     frusta = [e for e in rec.entities("/world/free_images") if e.count("/") == 3]
     assert len(frusta) == 20 and "Pinhole:image_from_camera" in rec.components(frusta[0])
     assert len(rec.entities("/world/rays/free")) == 20
     assert rec.values("/world/points/tie/ellipsoids", "Ellipsoids3D:half_sizes").shape == (204, 3)
     assert rec.entities("/world/images")  # the theodolite-cameras' frusta
+
+
+def test_free_images_alone_get_the_residual_scale_of_their_residuals(calibrated):
+    """A result of free images only (as an imported AICON project gives) has its arrows scaled by its own
+    residuals as the theodolite-cameras' are, not left at x 1."""
+    import dataclasses
+
+    import numpy as np
+    from theograph.viz import layers
+    from theograph.viz.geometry import residual_scale
+    from theograph.viz.scene import scene_from
+
+    scene = scene_from(calibrated / "calibration.json")
+    fi = scene.free_images
+    free_only = dataclasses.replace(scene, images=None)
+    ok = ~fi.flagged
+    expected = residual_scale(fi.residual_px[ok], np.median([scene.cameras[c].width_px for c in set(fi.camera)]))
+    assert expected > 1
+    style = layers.style_for(free_only)
+    assert style.residual_scale == expected and f"RMS of {int(ok.sum())} unflagged" in style.residual_scale_why
+    assert layers.images_drawn(free_only, style) == 20
+    assert layers.style_for(free_only, residual_scale_=7.0).residual_scale_why == "as given"

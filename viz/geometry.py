@@ -85,7 +85,10 @@ def nice_number(x: float) -> float:
     return 10.0**e
 
 
-def residual_scale(residuals_px, image_width_px: float, fraction: float = 0.03) -> float:
+RESIDUAL_FRACTION = 0.03  # of the image width: the drawn length of an RMS residual arrow
+
+
+def residual_scale(residuals_px, image_width_px: float, fraction: float = RESIDUAL_FRACTION) -> float:
     """Magnification of residual arrows: the RMS residual length drawn as about ``fraction`` of the image
     width, rounded down to a 1-2-5 number (>= 1).  ``residuals_px`` (M, 2)."""
     r = np.asarray(residuals_px, float)

@@ -34,12 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 from theograph.viz import colors as C
-from theograph.viz.geometry import confidence_ellipsoids, confidence_scale, residual_scale
+from theograph.viz.geometry import RESIDUAL_FRACTION, confidence_ellipsoids, confidence_scale, residual_scale
 from theograph.viz.scene import BLUNDER_WEIGHT, Scene
 
 from theograph.errors import InputError
 from theograph.model import camera_pose, world_from_station, world_from_telescope
-from theograph.progress import counting
 from theograph.units import deg_from_rad, mm_from_m, rad_from_deg
 
 
@@ -62,6 +61,7 @@ class Style:
     sigma_high_m: float = 1.0
     max_images: int = 400
     ellipsoid_scale: float = 1.0  # drawn ellipsoids magnified by this (1: true size)
+    residual_scale_why: str = ""  # how residual_scale was chosen, for the summary
 
     @property
     def k(self) -> float:
@@ -74,8 +74,9 @@ def _sigma_max(cov: np.ndarray) -> np.ndarray:
 
 def style_for(scene: Scene, confidence: float = 0.95, residual_scale_: float | None = None,
               max_images: int = 400, ellipsoid_scale: float = 1.0) -> Style:
-    """Sizes from the scene's extent; residual magnification from the RMS image residual (1-2-5 rounded,
-    about 3 % of the image width); the sigma colour range over stations and points."""
+    """Sizes from the scene's extent; residual magnification from the RMS image residual of the theodolite-
+    cameras' and the free images (1-2-5 rounded, about 3 % of the image width); the sigma colour range over
+    stations and points."""
     ext = scene.extent_m()
     sig = []
     covs = [s.cov_xyz_m2 for s in scene.stations.values() if s.cov_xyz_m2 is not None]
@@ -85,18 +86,24 @@ def style_for(scene: Scene, confidence: float = 0.95, residual_scale_: float | N
     if np.any(has):
         sig.append(_sigma_max(scene.points.cov_m2[has]))
     lo, hi = C.sigma_range(np.concatenate(sig) if sig else [])
-    rs = residual_scale_
+    rs, why = residual_scale_, "as given"
     if rs is None:
-        if scene.images is not None and len(scene.images):
-            width = np.median([scene.cameras[c].width_px for c in np.unique(scene.images.camera)])
+        # the theodolite-cameras' and the free images' arrows alike: both are drawn with this one scale
+        tables = [t for t in (scene.images, scene.free_images) if t is not None and len(t)]
+        if tables:
+            width = np.median([scene.cameras[c].width_px for c in np.unique(np.concatenate([t.camera for t in tables]))])
             # blunders would shrink the arrows of everything else: scale to the unflagged residuals
-            ok = np.all(np.isfinite(scene.images.residual_px), axis=1) & ~scene.images.flagged
-            rs = residual_scale(scene.images.residual_px[ok], width)
+            r = np.concatenate([t.residual_px[np.all(np.isfinite(t.residual_px), axis=1) & ~t.flagged]
+                                for t in tables])
+            rs = residual_scale(r, width)
+            why = (f"the RMS of {len(r)} unflagged image residuals drawn as about {100 * RESIDUAL_FRACTION:g} % "
+                   f"of the {width:.0f} px image width, rounded down to 1-2-5, at least 1")
         else:
-            rs = 1.0
+            rs, why = 1.0, "no image residuals"
     if not ellipsoid_scale > 0:
         raise InputError(f"ellipsoid_scale must be positive, got {ellipsoid_scale!r}")
-    return Style(confidence, 0.04 * ext, 0.06 * ext, float(rs), lo, hi, int(max_images), float(ellipsoid_scale))
+    return Style(confidence, 0.04 * ext, 0.06 * ext, float(rs), lo, hi, int(max_images), float(ellipsoid_scale),
+                 why)
 
 
 def _ellipsoids(cov, style: Style):
@@ -290,11 +297,20 @@ def chosen_images(im, max_images: int) -> np.ndarray:
     return np.sort(np.concatenate([bad, pick]))
 
 
-def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, progress=None) -> list[str]:
+def images_drawn(scene: Scene, style: Style) -> int:
+    """How many images :func:`log_images` and :func:`log_free_images` draw: the chosen theodolite-camera
+    images and every free image (the steps of the images' progress bar)."""
+    n = 0 if scene.images is None or not len(scene.images) else len(chosen_images(scene.images, style.max_images))
+    fi = scene.free_images
+    return n + (0 if fi is None or not len(fi) else len(dict.fromkeys(fi.image)))
+
+
+def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=None) -> list[str]:
     """One frustum per image (at most ``style.max_images``, see :func:`chosen_images`) at its encoder pose,
     with observed and
     reprojected points and magnified residual arrows in its image plane; frusta blue (face left), orange
-    (face right) or red (holding a flagged observation)."""
+    (face right) or red (holding a flagged observation).  ``bar``: a :class:`theograph.progress.Bar`
+    advanced once per image drawn (None: none)."""
     im = scene.images
     paths = []
     if im is None or not len(im):
@@ -309,10 +325,9 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, progress=Non
     M = np.array([scene.mounts[k] for k in im.mount[first]]).reshape(len(first), -1)
     R_wc, p_wc = camera_pose(S, M, im.a_rad[first], im.e_rad[first])
     flagged_all = im.flagged
-    with counting(progress, len(chosen), "images (frusta, points, residuals)") as bar:
-        for j, k in enumerate(chosen):
-            _log_image(rec, scene, style, im, order[starts[k]:starts[k + 1]], k, R_wc[j], p_wc[j], flagged_all,
-                       paths)
+    for j, k in enumerate(chosen):
+        _log_image(rec, scene, style, im, order[starts[k]:starts[k + 1]], k, R_wc[j], p_wc[j], flagged_all, paths)
+        if bar is not None:
             bar.advance()
     return paths
 
@@ -340,10 +355,11 @@ def _log_image(rec, scene, style, im, rows, k, R_wc, p_wc, flagged_all, paths) -
                      [f"{im.point[i]} ({im.face[i]})" for i in rows], style.residual_scale)
 
 
-def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list[str]:
+def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=None) -> list[str]:
     """Free-camera images: a frustum at each image's own pose (green; red holding a flagged observation) with its
     observed and reprojected points and magnified residuals, and the rays from its projection centre to the
-    points it saw (``world/free_images/{image}``, ``world/rays/free/{image}``)."""
+    points it saw (``world/free_images/{image}``, ``world/rays/free/{image}``).  ``bar``: as for
+    :func:`log_images`."""
     from theograph.model.free_camera import pose_matrices
 
     fi = scene.free_images
@@ -367,6 +383,8 @@ def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style) -> list
         rec.log(ray, rr.LineStrips3D([[p_wc, scene.points.xyz_m[pidx[p]]] for p in fi.point[rows]], colors=cols,
                                      labels=[str(p) for p in fi.point[rows]]), static=True)
         paths.append(ray)
+        if bar is not None:
+            bar.advance()
     return paths
 
 
@@ -538,7 +556,8 @@ def summary_text(scene: Scene, style: Style) -> str:
               "- Images: face left blue, face right orange; flagged blunders red (robust weight < "
               f"{BLUNDER_WEIGHT}, or a residual the w-test flags, as calibrate counts them); reprojected points "
               "light grey.",
-              f"- Residual arrows (observed -> reprojected) magnified x {style.residual_scale:g}.",
+              f"- Residual arrows (observed -> reprojected) magnified x {style.residual_scale:g}"
+              + (f" ({style.residual_scale_why})." if style.residual_scale_why else "."),
               f"- Frusta drawn {style.frustum_depth_m:.3g} m deep; axes {style.axis_length_m:.3g} m long.", ""]
     im = scene.images
     if im is not None and len(im):

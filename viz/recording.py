@@ -17,6 +17,7 @@ from theograph.viz.scene import Scene, merge, scene_from
 
 from theograph.errors import InputError, TheographError
 from theograph.files.output import write_atomic
+from theograph.progress import counting
 
 APPLICATION_ID = "theograph"
 
@@ -44,8 +45,10 @@ def log_scene(rec: rr.RecordingStream, scene: Scene, style: layers.Style, progre
     paths += layers.log_stations(rec, scene, style)
     paths += layers.log_points(rec, scene, style)
     paths += layers.log_rays(rec, scene, style)
-    paths += layers.log_images(rec, scene, style, progress)
-    paths += layers.log_free_images(rec, scene, style)
+    n = layers.images_drawn(scene, style)
+    with counting(progress if n else None, n, "images (frusta, points, residuals)") as bar:
+        paths += layers.log_images(rec, scene, style, bar)
+        paths += layers.log_free_images(rec, scene, style, bar)
     paths += layers.log_sensors(rec, scene, style)
     paths += layers.log_direction_uncertainty(rec, scene, style)
     paths += layers.log_convergence(rec, scene)

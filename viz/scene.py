@@ -129,8 +129,17 @@ class _ObservationRows:
             return (self.weight < BLUNDER_WEIGHT) | self.w_flagged
 
 
+class _PixelRows(_ObservationRows):
+    """An observation table of image points: ``uv_observed_px``, ``uv_reprojected_px`` (M, 2) px."""
+
+    @property
+    def residual_px(self) -> np.ndarray:
+        """Reprojected minus observed (M, 2) px: the solver's residual convention."""
+        return self.uv_reprojected_px - self.uv_observed_px
+
+
 @dataclass
-class ImageTable(_ObservationRows):
+class ImageTable(_PixelRows):
     """Every image observation (one row each, all projection families), M rows.
 
     ``station``, ``camera``, ``mount``, ``point``, ``family``, ``labels`` (M,) names; ``a_rad``, ``e_rad`` (M,) raw
@@ -156,11 +165,6 @@ class ImageTable(_ObservationRows):
     w_flagged: np.ndarray
     face: np.ndarray
     image: np.ndarray
-
-    @property
-    def residual_px(self) -> np.ndarray:
-        """Reprojected minus observed (M, 2) px: the solver's residual convention."""
-        return self.uv_reprojected_px - self.uv_observed_px
 
     @property
     def n_images(self) -> int:
@@ -205,7 +209,7 @@ class LinkTable(_ObservationRows):
 
 
 @dataclass
-class FreeImageTable(_ObservationRows):
+class FreeImageTable(_PixelRows):
     """Every free-camera image observation (M rows): ``image`` (its pose's name), ``camera``, ``point``,
     ``family``, ``labels`` (M,); ``uv_observed_px``, ``uv_reprojected_px`` (M, 2) px; ``weight``, ``w_test`` (M,)
     as in :class:`ImageTable`."""

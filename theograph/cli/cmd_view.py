@@ -114,7 +114,7 @@ def run(args):
                                                     f"{info['flagged']} residual row(s) flagged by the w-test")
                   + f", {info['flagged_observations']} observation(s) drawn red")
         say(args, f"  ellipsoids at {100 * args.confidence:g} % (k = {style.k:.3f}), residual arrows "
-                  f"x {style.residual_scale:g}")
+                  f"x {style.residual_scale:g} ({style.residual_scale_why})")
         for n in scene.notes:
             say(args, f"  note: {n}")
         if not args.spawn:
