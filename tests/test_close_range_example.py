@@ -99,6 +99,7 @@ def test_the_report_shows_cameras_points_and_free_images(calibrated):
     assert "T200" in html and "I20" in html
     assert "\u03c3omega \u2033" in html and "\u03c3rx" not in html
     assert "<td>I11 rotation (omega/phi/kappa)</td>" in html and "I11.rx" not in html and "I11.ry" not in html
+    assert "<td>centre and rotation</td>" in html and "x, y, z, rx, ry, rz" not in html
     # a free network's axes are its own: no compass words
     assert ">x [m]</text>" in html and ">y [m]</text>" in html and "(east) [m]" not in html
     assert "clockwise from the y axis" in html and "clockwise from north" not in html

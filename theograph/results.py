@@ -312,6 +312,15 @@ def _mounts_from_stations(data: dict) -> dict:
 
 
 _ROTATION_VECTOR = ("rx", "ry", "rz")
+_PARAMETER_WORDS = {("x", "y", "z", *_ROTATION_VECTOR): "centre and rotation", _ROTATION_VECTOR: "rotation"}
+
+
+def parameters_text(parameters) -> str:
+    """A starting-value note's parameters in words: a free image's pose (``x, y, z, rx, ry, rz``) is its
+    'centre and rotation' (a rotation vector's components are no angles a photogrammetrist reads); others by
+    name."""
+    parameters = tuple(parameters)
+    return _PARAMETER_WORDS.get(parameters, ", ".join(parameters))
 
 
 def inflated_words(rows, poses) -> list[tuple[str, float]]:

@@ -18,8 +18,7 @@ from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
-from theograph.project.starting import parameters_text
-from theograph.results import result_to_dict, write_json_atomic
+from theograph.results import parameters_text, result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
 from theograph.units import angle_text, mm_from_m, significant_text
 

@@ -23,6 +23,7 @@ from theograph.model import station_angles
 from theograph.model.parameters import Free
 from theograph.project.loader import with_reading_senses
 from theograph.project.model import Project
+from theograph.results import parameters_text
 from theograph.starting.station import SENSES, CameraStart, Lines, StationHypothesis, station_hypotheses
 from theograph.units import angle_text, deg_from_rad, rad_from_deg
 
@@ -32,16 +33,6 @@ _SENSE_WORDS = (("azimuth_counts", "clockwise", "counterclockwise"), ("elevation
 LEVELLING = ("tilt_x", "tilt_y")
 _LEVEL_RAD = float(rad_from_deg(0.5))  # a fitted tilt beyond this is no levelled instrument
 _ALTERNATIVES = 3
-
-
-_PARAMETER_WORDS = {("x", "y", "z", "rx", "ry", "rz"): "centre and rotation", ("rx", "ry", "rz"): "rotation"}
-
-
-def parameters_text(parameters) -> str:
-    """A note's parameters in words: a free image's pose (``x, y, z, rx, ry, rz``) is its 'centre and
-    rotation' (a rotation vector's components are no angles a photogrammetrist reads); others by name."""
-    parameters = tuple(parameters)
-    return _PARAMETER_WORDS.get(parameters, ", ".join(parameters))
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
-from theograph.results import MIN_REDUNDANCY, determined_sentence, inflated_words
+from theograph.results import MIN_REDUNDANCY, determined_sentence, inflated_words, parameters_text
 from theograph.units import arcsec_from_rad, deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
@@ -508,7 +508,7 @@ def starting(c: Content, o: Options) -> str:
         for n in notes:
             v = variables.get(n["variable"])
             found = [q for q in (v.get(name) for name in n["parameters"]) if q is not None] if v else []
-            rows.append([e(n["variable"]), e(", ".join(n["parameters"])), e(n["how"]),
+            rows.append([e(n["variable"]), e(parameters_text(n["parameters"])), e(n["how"]),
                          "<br>".join(e(_solution_text(q, sf)) for q in found) or "\u2014"])
         html.append(_table(["variable", "parameters", "how the starting value was found", "solution (final estimate)"],
                            rows, cls="starting", raw=True))
