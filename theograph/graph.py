@@ -96,6 +96,7 @@ class Problem:
         self._offsets = None  # Variable.offset of every variable, for gather
         self._size = 0  # length of Problem.full
         self._gtsam_factors = gtsam.NonlinearFactorGraph()
+        self._prepared = None  # the evaluation prepare made, for the solve's first (see keep_prepared)
 
     # ----- building ------------------------------------------------------------------------------
     def _check_mutable(self, what: str) -> None:
@@ -109,6 +110,7 @@ class Problem:
         self._check_mutable("invalidate it")
         self._structure = None
         self._offsets = None
+        self._prepared = None
 
     def snapshot(self) -> Problem:
         """A frozen copy at the current values: its own values, variables, masks and parameter states, and
@@ -140,6 +142,7 @@ class Problem:
         snap._structure = None
         snap._offsets = None
         snap._evaluations = {}
+        snap._prepared = None
         snap.frozen = True
         return snap
 
@@ -388,6 +391,26 @@ class Problem:
         (its families replaced by the snapshot's), so that it is not evaluated once more."""
         if self.frozen and len(evaluated) == len(self.families):
             self._evaluations[(jacobians, robust)] = [(f, lin, w) for f, (_, lin, w) in zip(self.families, evaluated)]
+
+    def keep_prepared(self, evaluated) -> None:
+        """Keep ``evaluated`` (this problem's least-squares evaluation with Jacobians at its current values)
+        for :meth:`prepared_evaluation`, with what it depends on: the values, the structure and the families."""
+        self._prepared = (self.full.copy(), self.structure, tuple(self.families), evaluated)
+
+    def prepared_evaluation(self):
+        """The evaluation :meth:`keep_prepared` kept, once (it is forgotten either way), if the values, the
+        structure and the families are still those it was made at; else None.  The values are compared, not
+        counted: :attr:`full` and :meth:`value` are views anyone may write into.  A change inside a family
+        (its sigmas, say) needs :meth:`invalidate`, as a change of its structure does."""
+        kept, self._prepared = self._prepared, None
+        if kept is None:
+            return None
+        full, structure, families, evaluated = kept
+        now = self.full
+        same = (structure is self._structure and len(families) == len(self.families)
+                and all(a is b for a, b in zip(families, self.families)) and full.shape == now.shape
+                and np.array_equal(full.view(np.uint64), now.view(np.uint64)))  # bit for bit (-0.0 is not 0.0)
+        return evaluated if same else None
 
     def _evaluate_family(self, fam, jacobians: bool, robust: bool):
         try:

@@ -205,7 +205,9 @@ def prepare(problem: Problem) -> None:
     """Build now what the first solve would otherwise build: the families' variable indices and
     observation labels, the problem's structure, and where the points are eliminated in numpy their block
     layout (:mod:`theograph.schur`), else the GTSAM factors of its linear system, which every later
-    linearisation refills.  Optional; a benchmark calls it to time the solve alone, as a GTSAM
+    linearisation refills.  Its evaluation of the families is kept as the next solve's first, if the values,
+    structure and families are still the same then (:meth:`Problem.prepared_evaluation`).
+    Optional; a benchmark calls it to time the solve alone, as a GTSAM
     optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
     evaluated = problem.evaluate(jacobians=True, robust=False)
@@ -213,6 +215,8 @@ def prepare(problem: Problem) -> None:
         problem.linear_system(evaluated).emitted(0.0)
     for f in problem.families:
         f.labels()  # made once per family
+    if not any(f.reweighted for f in problem.families):  # (the solve reweights those first)
+        problem.keep_prepared(evaluated)  # the solve's first evaluation, if nothing changes until then
 
 
 def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
@@ -248,7 +252,9 @@ def _solve(problem: Problem, settings: SolverSettings | None) -> Result:
         raise InputError("nothing to estimate: every parameter is fixed")
     problem.reweight()  # observation weights that depend on the state: at the starting values
     reset_scales(problem)  # the robust scales are this solve's own estimates
-    evaluated = problem.evaluate(jacobians=True, robust=False)
+    evaluated = problem.prepared_evaluation()  # prepare's, if made at these values
+    if evaluated is None:
+        evaluated = problem.evaluate(jacobians=True, robust=False)
     n_rows = _n_rows(evaluated, problem)
     if n_rows < st.n_estimated:
         raise InputError(f"too few observations: {n_rows} residual rows for {st.n_estimated} unknowns")
