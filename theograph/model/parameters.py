@@ -139,17 +139,26 @@ class Prior:
 State = Free | Fixed | Prior
 
 _NAMES: dict[int, tuple] = {}
+# one instance of each stateless state, shared by every parameter set's default states (they are frozen)
+_FREE, _FIXED = Free(), Fixed()
 
 
-def _names_of(specs: tuple) -> tuple[tuple[str, ...], dict[str, int]]:
-    """The names of a spec tuple and their positions, made once per tuple (a station's fix/free calls look
-    names up thousands of times while a network is built)."""
+def _spec_tables(specs: tuple) -> tuple:
+    """(specs, names, {name: position}, {name: default state}) of a spec tuple, made once per tuple (a
+    station's fix/free calls look names up thousands of times while a network is built)."""
     hit = _NAMES.get(id(specs))
     if hit is None:  # an entry holds its tuple, so its id is not reused while it is cached
         if len(_NAMES) > 256:  # spec tuples of a user's own: keep the cache small
             _NAMES.clear()
         names = tuple(sp.name for sp in specs)
-        hit = _NAMES[id(specs)] = (specs, names, {n: i for i, n in enumerate(names)})
+        hit = _NAMES[id(specs)] = (specs, names, {n: i for i, n in enumerate(names)},
+                                   {sp.name: _FREE if sp.default_free else _FIXED for sp in specs})
+    return hit
+
+
+def _names_of(specs: tuple) -> tuple[tuple[str, ...], dict[str, int]]:
+    """The names of a spec tuple and their positions (cached, see :func:`_spec_tables`)."""
+    hit = _spec_tables(specs)
     return hit[1], hit[2]
 
 
@@ -165,19 +174,23 @@ class ParameterSet:
     states: dict[str, State] = field(default_factory=dict)
 
     def __post_init__(self):
-        self.specs = tuple(self.specs)  # immutable: its names are cached by identity
+        self.specs = specs = tuple(self.specs)  # immutable: its names are cached by identity
         self.values = np.array(self.values, dtype=float).reshape(-1)
-        if self.values.shape != (len(self.specs),):
-            raise InputError(f"expected {len(self.specs)} parameter values, got shape {self.values.shape}")
-        if not np.all(np.isfinite(self.values)):
-            bad = [s.name for s, v in zip(self.specs, self.values) if not np.isfinite(v)]
+        if self.values.shape != (len(specs),):
+            raise InputError(f"expected {len(specs)} parameter values, got shape {self.values.shape}")
+        if not np.isfinite(self.values).all():
+            bad = [s.name for s, v in zip(specs, self.values) if not np.isfinite(v)]
             raise InputError(f"non-finite parameter values: {bad}")
-        names = self.names
-        for name in self.states:
-            if name not in names:
+        _, names, index, defaults = _spec_tables(specs)
+        states = self.states
+        if not states:
+            states.update(defaults)  # the defaults in the specs' order, as setdefault would add them
+            return
+        for name in states:
+            if name not in index:
                 raise InputError(f"unknown parameter {name!r}; known: {', '.join(names)}")
-        for spec in self.specs:
-            self.states.setdefault(spec.name, Free() if spec.default_free else Fixed())
+        for name, state in defaults.items():
+            states.setdefault(name, state)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -201,15 +214,20 @@ class ParameterSet:
         self.index(name)
         self.states[name] = state
 
-    def free(self, *names: str) -> ParameterSet:
+    def _set_states(self, names, state: State) -> ParameterSet:
+        # set_state for each name, the names' table looked up once
+        index, states = _names_of(self.specs)[1], self.states
         for n in names:
-            self.set_state(n, Free())
+            if n not in index:
+                self.index(n)  # raises, naming it
+            states[n] = state
         return self
 
+    def free(self, *names: str) -> ParameterSet:
+        return self._set_states(names, _FREE)
+
     def fix(self, *names: str) -> ParameterSet:
-        for n in names:
-            self.set_state(n, Fixed())
-        return self
+        return self._set_states(names, _FIXED)
 
     def prior(self, name: str, value: float | None = None, sigma: float = 1.0) -> ParameterSet:
         self.set_state(name, Prior(self[name] if value is None else float(value), float(sigma)))
