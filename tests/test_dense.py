@@ -1,6 +1,8 @@
 """theograph.dense against scipy's LAPACK (potrf, trtri, pocon), and the dense covariances of a small
 network GTSAM solves against GTSAM's Bayes tree."""
 
+import sys
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -14,8 +16,16 @@ def _spd(n, seed, cond=1e6):
     return (Q * np.geomspace(1.0, 1.0 / cond, n)) @ Q.T
 
 
+@pytest.fixture(params=["scipy loaded", "numpy only"])
+def path(request, monkeypatch):
+    """dense uses LAPACK through scipy only where scipy.linalg is loaded already: both ways."""
+    if request.param == "numpy only":
+        monkeypatch.delitem(sys.modules, "scipy.linalg")
+    return request.param
+
+
 @pytest.mark.parametrize("n", [1, 2, 64, 65, 130, 301])
-def test_inverse_and_condition_estimate_are_lapacks(n):
+def test_inverse_and_condition_estimate_are_lapacks(n, path):
     H = _spd(n, n)
     L_inv = dense.cholesky_inverse(H)
     c, info = scipy.linalg.lapack.dpotrf(H, lower=0, clean=1)
@@ -29,7 +39,7 @@ def test_inverse_and_condition_estimate_are_lapacks(n):
     assert exact * (1 - 1e-9) <= dense.rcond(H, L_inv) <= 3 * exact  # a lower bound on ||H^-1||_1
 
 
-def test_not_positive_definite_is_none():
+def test_not_positive_definite_is_none(path):
     H = _spd(5, 1)
     H[2, 2] = -1.0
     assert dense.cholesky_inverse(H) is None

@@ -6,10 +6,13 @@ than the whole adjustment (scipy 1.17 builds its array-API namespace on import, 
 f2py and numpy.ma).  ``np.linalg.cholesky`` is LAPACK's ``potrf``; the triangular inverse is made by halves
 with matrix products (twice the flops of LAPACK's ``trtri``, in BLAS 3), and ``||H^-1||_1`` estimated by Hager's
 method as LAPACK's ``pocon`` does (Higham, "FORTRAN codes for estimating the one-norm of a real or complex
-matrix", 1988).  The point-block path (:mod:`theograph.schur`) keeps scipy's LAPACK.
+matrix", 1988).  The point-block path (:mod:`theograph.schur`) keeps scipy's LAPACK, and where it has loaded
+scipy the inverse is LAPACK's ``potrf`` and ``trtri`` (a third of the time at 120 parameters).
 """
 
 from __future__ import annotations
+
+import sys
 
 import numpy as np
 
@@ -19,6 +22,13 @@ _DIRECT = 64  # below this size the triangular inverse is numpy's inverse of the
 def cholesky_inverse(H: np.ndarray) -> np.ndarray | None:
     """``L^-1`` (n, n), lower triangular, of the Cholesky factor ``H = L L^T`` of the symmetric ``H`` (n, n);
     None where ``H`` is not positive definite.  ``H^-1 = L^-T L^-1``."""
+    linalg = sys.modules.get("scipy.linalg")  # only where it is loaded already: importing it costs more
+    if linalg is not None:
+        L, info = linalg.lapack.dpotrf(H, lower=1, clean=1)
+        if info != 0:
+            return None
+        L_inv, info = linalg.lapack.dtrtri(L, lower=1)
+        return L_inv if info == 0 else None
     try:
         L = np.linalg.cholesky(H)
     except np.linalg.LinAlgError:
