@@ -70,7 +70,10 @@ def test_a_change_after_prepare_is_evaluated_afresh(make, change):
     ref = solver.solve(changed(make()), SETTINGS)
     prob = make()
     solver.prepare(prob)
-    res = solver.solve(changed(prob), SETTINGS)
+    changed(prob)
+    if change == "invalidate":  # the same values: only the kept evaluation's absence shows it forgotten
+        assert prob.prepared_evaluation() is None
+    res = solver.solve(prob, SETTINGS)
     assert_identical(res, ref)
     if change != "invalidate":  # the start differs from the prepared one's: a stale evaluation would show
         assert ref.cost_initial != solver.solve(make(), SETTINGS).cost_initial
