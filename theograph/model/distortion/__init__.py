@@ -77,10 +77,18 @@ def get(name: str) -> DistortionModel:
 def radial_scale_jacobian(xn: np.ndarray, scale: np.ndarray, dscale_dr2: np.ndarray) -> np.ndarray:
     """``d(scale(r^2) xn) / d xn`` (N, 2, 2) = ``scale I + 2 dscale/dr^2 xn xn^T``: the part every radially
     symmetric model shares."""
-    J = 2.0 * dscale_dr2[:, None, None] * xn[:, :, None] * xn[:, None, :]
-    J[:, 0, 0] += scale
-    J[:, 1, 1] += scale
-    return J
+    # built component-major (2, 2, N) and returned as its (N, 2, 2) view: the N-long rows are contiguous,
+    # where (N, 2, 2) entry by entry strides through memory (several times slower)
+    x, y = xn[..., 0], xn[..., 1]
+    s2 = 2.0 * dscale_dr2
+    J = np.empty((2, 2) + x.shape)
+    np.multiply(np.multiply(s2, x, out=J[0, 0]), x, out=J[0, 0])
+    np.multiply(np.multiply(s2, x, out=J[0, 1]), y, out=J[0, 1])
+    np.multiply(np.multiply(s2, y, out=J[1, 0]), x, out=J[1, 0])
+    np.multiply(np.multiply(s2, y, out=J[1, 1]), y, out=J[1, 1])
+    J[0, 0] += scale
+    J[1, 1] += scale
+    return np.moveaxis(J, (0, 1), (-2, -1))
 
 
 from theograph.model.distortion import brown, fisheye, image_radial, photogrammetric, pinhole, rational  # noqa: E402

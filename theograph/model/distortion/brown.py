@@ -13,15 +13,20 @@ from theograph.model import distortion as _d
 def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2) (None without
     ``jacobian``)."""
-    t = np.stack([2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y], axis=-1)
+    # both built component-major, (2, N) and (2, 2, N), and returned as their (N, 2) and (N, 2, 2) views:
+    # contiguous N-long rows, where the (N, 2, 2) layout strides through memory entry by entry
+    t = np.empty((2,) + x.shape)
+    t[0] = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    t[1] = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    t = np.moveaxis(t, 0, -1)
     if not jacobian:
         return t, None
-    J = np.empty(x.shape + (2, 2))
-    J[..., 0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
-    J[..., 0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
-    J[..., 1, 0] = 2.0 * p1 * x + 2.0 * p2 * y
-    J[..., 1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
-    return t, J
+    J = np.empty((2, 2) + x.shape)
+    J[0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
+    J[0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
+    J[1, 0] = J[0, 1]
+    J[1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
+    return t, np.moveaxis(J, (0, 1), (-2, -1))
 
 
 def tangential_coefficient_jacobian(x, y, r2):
