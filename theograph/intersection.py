@@ -579,8 +579,8 @@ def _inv3_sym(N, work=None):
     n = N.shape[-1]
     U = N[_UPPER_K, _UPPER_L]  # (6, n): a b c d e f
     x, y = work("cofactor_x", (6, n)), work("cofactor_y", (6, n))
-    np.multiply(np.take(U, _COFACTORS[0], axis=0, out=x), np.take(U, _COFACTORS[1], axis=0, out=y), out=x)
-    y = np.multiply(np.take(U, _COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
+    np.multiply(U.take(_COFACTORS[0], axis=0, out=x), U.take(_COFACTORS[1], axis=0, out=y), out=x)
+    y = np.multiply(U.take(_COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
     cof = np.subtract(x, y, out=x)  # (6, n): A B C D E F
     a, d, f = U[0], U[3], U[5]
     det = a * cof[0] + U[1] * cof[1] + U[2] * cof[2]
@@ -620,24 +620,24 @@ def _per_epoch(x, s, reduce=np.sum):
         return x
     n = x.shape[-1] // s
     if reduce is np.any:
-        return np.any(x.reshape(x.shape[:-1] + (s, n)), axis=-2)
+        return x.reshape(x.shape[:-1] + (s, n)).any(axis=-2)
     out = x[..., :n] + x[..., n:2 * n]  # station by station, as a sum over the stations' axis adds them
     for i in range(2, s):
         out += x[..., i * n:(i + 1) * n]
     return out
 
 
-def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
-    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
-    observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
-    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``work`` a :meth:`_Batch.buffer` for the
-    work arrays, or None.
+def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
+    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing; None: all 1)
+    in place (``add=False``: write them), the observations of s stations laid end to end (:class:`_Batch`)
+    summed per target-epoch.  ``P`` (p00, p01, p11) as :func:`_precision` gives it, or (p, None, p) for
+    p I; ``work`` a :meth:`_Batch.buffer` for the work arrays, or None.
     Returns whether every term was finite (so were the residuals, of the missing observations too)."""
     if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
-        p00 = p11 = P[0] * w
+        p00 = p11 = P[0] if w is None else P[0] * w
         p01 = None
     else:
-        p00, p01, p11 = (x * w for x in P)
+        p00, p01, p11 = P if w is None else (x * w for x in P)
     if work is None:
         def work(name, shape):
             return np.empty(shape)
@@ -650,9 +650,14 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
                       np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
     terms = _per_epoch(terms, s)
-    N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
-    g += terms[6:9]
-    chi += terms[9]
+    if add:
+        N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
+        g += terms[6:9]
+        chi += terms[9]
+    else:
+        terms.take(_FULL_FROM_UPPER, axis=0, out=N.reshape(9, -1))
+        g[:] = terms[6:9]
+        chi[:] = terms[9]
     return finite
 
 
@@ -668,11 +673,11 @@ def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
         PJ0[:] = p00 * J[0] + p01 * J[1]
         PJ1[:] = p01 * J[0] + p11 * J[1]
     Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
-    np.take(J[0], _UPPER_K, axis=0, out=Jk)
-    np.take(PJ0, _UPPER_L, axis=0, out=PJl)
+    J[0].take(_UPPER_K, axis=0, out=Jk)
+    PJ0.take(_UPPER_L, axis=0, out=PJl)
     np.multiply(Jk, PJl, out=terms[:6])
-    np.take(J[1], _UPPER_K, axis=0, out=Jk)
-    np.take(PJ1, _UPPER_L, axis=0, out=PJl)
+    J[1].take(_UPPER_K, axis=0, out=Jk)
+    PJ1.take(_UPPER_L, axis=0, out=PJl)
     terms[:6] += np.multiply(Jk, PJl, out=Jk)
     np.multiply(PJ0, r0, out=terms[6:9])
     terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
@@ -776,12 +781,13 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         # the one exception to CalibrationCovariance.propagate: here G is built component-major (3, n_cal, n)
         # for speed, and Sigma is used as it is there (symmetrised, not factored)
         Scal = 0.5 * (cc.matrix + cc.matrix.T)
-    pts = np.full((T, 3), np.nan)
-    cov_m = np.full((T, 3, 3), np.nan)
-    cov_c = np.full((T, 3, 3), np.nan) if calibration == "propagate" else None
-    sens = np.full((T, 3, len(calibration_covariance.labels)), np.nan) if (
+    # every chunk writes all of its rows (NaN where it fails)
+    pts = np.empty((T, 3))
+    cov_m = np.empty((T, 3, 3))
+    cov_c = np.empty((T, 3, 3)) if calibration == "propagate" else None
+    sens = np.empty((T, 3, len(calibration_covariance.labels))) if (
         return_sensitivity and calibration == "propagate") else None
-    chi2 = np.full(T, np.nan)
+    chi2 = np.empty(T)
     conv = np.zeros(T, bool)
     n_obs = mask.sum(axis=1)
     iters = 0
@@ -808,8 +814,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             for b, c in zip(batches, columns):
                 b.columns = c
         used[n] = batches
-        Aray = np.zeros((3, 3, n))
-        bray = np.zeros((3, n))
+        Aray = bray = None
         work = []  # per batch: (pose, kept, image points, weights)
         for b in batches:
             cols = slice(None) if b.index == list(range(S)) else b.index
@@ -818,7 +823,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             # missing observations: readings 0 and image points at the principal point, weight 0
             ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
             eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
-            w = mb.T.reshape(b.m).astype(float)
+            w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
             R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
             if b.is_camera:
                 uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
@@ -830,34 +835,43 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             d = b.rays(R, uvb)
             # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
             P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
-            P *= -w
+            if w is None:
+                np.negative(P, out=P)
+                w = 1.0
+            else:
+                P *= -w
             P[0, 0] += w
             P[1, 1] += w
             P[2, 2] += w
-            Pb = P[:, 0] * o[0] + P[:, 1] * o[1] + P[:, 2] * o[2]
-            Aray += _per_epoch(P, b.s)
-            bray += _per_epoch(Pb, b.s)
+            Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
+            Pb += P[:, 1] * o[1]
+            Pb += P[:, 2] * o[2]
+            if Aray is None:
+                Aray, bray = _per_epoch(P, b.s), _per_epoch(Pb, b.s)
+            else:
+                Aray = Aray + _per_epoch(P, b.s)
+                bray = bray + _per_epoch(Pb, b.s)
         Ainv = _inv3_sym(Aray, batches[0].buffer)
         p = np.einsum("ijn,jn->in", Ainv, bray)
-        ok = (m.sum(axis=1) >= 2) & np.all(np.isfinite(p), axis=0)
+        ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
         p = np.where(ok[None, :], p, 0.0)
         caches = [dict() for _ in batches]
         done = ~ok
         for it in range(max_iterations):
-            N = np.zeros((3, 3, n))
-            g = np.zeros((3, n))
-            chi = np.zeros(n)
-            for b, (pose, _, uvb, w), cache in zip(batches, work, caches):
+            N = batches[0].buffer("N", (3, 3, n))
+            g = batches[0].buffer("g", (3, n))
+            chi = np.empty(n)  # (returned)
+            for i, (b, (pose, _, uvb, w), cache) in enumerate(zip(batches, work, caches)):
                 pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
                 r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
                 P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
                                                                              b.m)
-                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer):
-                    bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
+                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
+                    bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
                     ok &= ~_per_epoch(bad_obs, b.s, np.any)
             Ninv = _inv3_sym(N, batches[0].buffer)
             step = -np.einsum("ijn,jn->in", Ninv, g)
-            bad = ~np.all(np.isfinite(step), axis=0)
+            bad = ~np.isfinite(step).all(axis=0)
             step = np.where((bad | done)[None, :], 0.0, step)
             p = p + step
             iters = max(iters, it + 1)
@@ -865,13 +879,13 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             mahal = np.einsum("in,ijn,jn->n", step, N, step)
             small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
             done = done | small | bad
-            if np.all(done):
+            if done.all():
                 break
         # N (and chi2) were evaluated before the last step, which is below tol_m: a new evaluation would
         # change them by second-order amounts only.
-        good = ok & np.all(np.isfinite(Ninv.reshape(9, n)), axis=0)
+        good = ok & np.isfinite(Ninv.reshape(9, n)).all(axis=0)
         conv[sl] = good & done
-        pts[sl], cov_m[sl], chi2[sl] = p.T, np.moveaxis(Ninv, 2, 0), chi
+        pts[sl], cov_m[sl], chi2[sl] = p.T, Ninv.transpose(2, 0, 1), chi
         if not good.all():
             bad_epochs = np.flatnonzero(~good) + sl.start
             pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
@@ -924,9 +938,9 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
             cc_ = np.einsum("ikn,jkn->ijn", G, SG)
             cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
-            cov_c[sl] = np.moveaxis(cc_, 2, 0)
+            cov_c[sl] = cc_.transpose(2, 0, 1)
             if sens is not None:
-                sens[sl] = np.moveaxis(G, 2, 0)
+                sens[sl] = G.transpose(2, 0, 1)
             if not good.all():
                 cov_c[bad_epochs] = np.nan
                 if sens is not None:

@@ -82,13 +82,13 @@ def radial_scale_jacobian(xn: np.ndarray, scale: np.ndarray, dscale_dr2: np.ndar
     x, y = xn[..., 0], xn[..., 1]
     s2 = 2.0 * dscale_dr2
     J = np.empty((2, 2) + x.shape)
-    np.multiply(np.multiply(s2, x, out=J[0, 0]), x, out=J[0, 0])
-    np.multiply(np.multiply(s2, x, out=J[0, 1]), y, out=J[0, 1])
-    np.multiply(np.multiply(s2, y, out=J[1, 0]), x, out=J[1, 0])
-    np.multiply(np.multiply(s2, y, out=J[1, 1]), y, out=J[1, 1])
+    for i, u in enumerate((x, y)):
+        for j, v in enumerate((x, y)):
+            Jij = J[i, j, ...]
+            np.multiply(np.multiply(s2, u, out=Jij), v, out=Jij)
     J[0, 0] += scale
     J[1, 1] += scale
-    return np.moveaxis(J, (0, 1), (-2, -1))
+    return J.transpose(*range(2, J.ndim), 0, 1)
 
 
 from theograph.model.distortion import brown, fisheye, image_radial, photogrammetric, pinhole, rational  # noqa: E402

@@ -18,7 +18,7 @@ def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     t = np.empty((2,) + x.shape)
     t[0] = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     t[1] = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    t = np.moveaxis(t, 0, -1)
+    t = t.transpose(*range(1, t.ndim), 0)
     if not jacobian:
         return t, None
     J = np.empty((2, 2) + x.shape)
@@ -26,7 +26,7 @@ def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     J[0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
     J[1, 0] = J[0, 1]
     J[1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
-    return t, np.moveaxis(J, (0, 1), (-2, -1))
+    return t, J.transpose(*range(2, J.ndim), 0, 1)
 
 
 def tangential_coefficient_jacobian(x, y, r2):
@@ -41,7 +41,8 @@ def tangential_coefficient_jacobian(x, y, r2):
 
 def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacobian: bool = True):
     """``coef`` (N, 5) = (k1, k2, p1, p2, k3)."""
-    coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
+    if not isinstance(coef, np.ndarray) or coef.shape != xn.shape[:-1] + (5,):
+        coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
     k1, k2, p1, p2, k3 = (coef[..., i] for i in range(5))
     x, y = xn[..., 0], xn[..., 1]
     r2 = x * x + y * y
