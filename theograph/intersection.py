@@ -496,7 +496,7 @@ class _Batch:
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
         Jq = self.buffer("Jq", (2, 3, z.size))
         if self.is_camera:
-            xn = (q[:2] / z).T  # (m, 2)
+            xn = np.divide(q[:2], z, out=self.buffer("xn", (2, z.size))).T  # (m, 2)
             fJx = cache.get("fJx")
             if fJx is None:
                 xd, Jx, _ = self.distort(xn, self.coef, True, False)
@@ -504,10 +504,14 @@ class _Batch:
                 cache["fJx"] = fJx = (self.fxy * Jx[:, 0], self.fxy * Jx[:, 1])  # d px / d xn, (2, m) each
             else:
                 xd, _, _ = self.distort(xn, self.coef, False)
-            r = self.fxy * xd.T + self.cxy - uv
-            a0, a1 = fJx[0] / z, fJx[1] / z
-            Jq[:, 0], Jq[:, 1] = a0, a1
-            np.negative(a0 * xn[:, 0] + a1 * xn[:, 1], out=Jq[:, 2])
+            r = np.multiply(self.fxy, xd.T, out=self.buffer("r", (2, z.size)))
+            r += self.cxy
+            r -= uv
+            a0 = np.divide(fJx[0], z, out=Jq[:, 0])
+            a1 = np.divide(fJx[1], z, out=Jq[:, 1])
+            Jz = np.multiply(a0, xn[:, 0], out=Jq[:, 2])
+            Jz += a1 * xn[:, 1]
+            np.negative(Jz, out=Jz)
         else:
             qx, qy = q[0], q[1]
             r = np.stack([np.arctan2(qx, z), np.arctan2(-qy, z)])
@@ -748,9 +752,10 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         uv = np.zeros((T, S, 2))
     if mask is None:
         mask = np.isfinite(a) & np.isfinite(e)
-        for j, c in enumerate(cams):
-            if c:
-                mask[:, j] &= np.all(np.isfinite(uv[:, j]), axis=-1)
+        if any(cams):
+            finite_uv = np.isfinite(uv)
+            finite_uv = finite_uv[..., 0] & finite_uv[..., 1]
+            mask &= finite_uv if all(cams) else finite_uv | ~np.array(cams, bool)
     mask = np.asarray(mask, bool)
     if mask.shape != (T, S):
         raise InputError(f"mask must have shape ({T}, {S}), got {mask.shape}")
@@ -767,7 +772,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     if not all(cams) and np.any(np.all(sig_read[~np.array(cams, bool)] == 0, axis=1)):
         raise InputError("theodolite stations need a positive sigma_read_rad (their only noise)")
     kernels = [_kernel(s) for s in stations]
-    with_read = [bool(np.any(sig_read[j] > 0)) for j in range(S)]
+    with_read = (sig_read > 0).any(axis=1).tolist()
     cal_cols = None
     if calibration == "propagate":
         cc = calibration_covariance
@@ -804,147 +809,148 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     key = (tuple(map(id, kernels)), tuple(map(tuple, kinds.values())), sig_px.tobytes(), sig_read.tobytes(),
            tuple(c.tobytes() for c in columns))
     batches_of, used = store.pop(key, {}), {}
-    for c0 in range(0, T, chunk):
-        sl = slice(c0, min(T, c0 + chunk))
-        n = sl.stop - sl.start
-        m = mask[sl]
-        batches = used.get(n) or batches_of.get(n)
-        if batches is None:
-            batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
-            for b, c in zip(batches, columns):
-                b.columns = c
-        used[n] = batches
-        Aray = bray = None
-        work = []  # per batch: (pose, kept, image points, weights)
-        for b in batches:
-            cols = slice(None) if b.index == list(range(S)) else b.index
-            mb = m[:, cols]  # (n, s)
-            every = bool(mb.all())
-            # missing observations: readings 0 and image points at the principal point, weight 0
-            ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
-            eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
-            w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
-            R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
-            if b.is_camera:
-                uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
-                uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
-            else:
-                uvb = np.zeros((2, b.m))
-            work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
-            del kept  # (neglected calibration: its memory is free for what follows)
-            d = b.rays(R, uvb)
-            # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
-            P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
-            if w is None:
-                np.negative(P, out=P)
-                w = 1.0
-            else:
-                P *= -w
-            P[0, 0] += w
-            P[1, 1] += w
-            P[2, 2] += w
-            Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
-            Pb += P[:, 1] * o[1]
-            Pb += P[:, 2] * o[2]
-            if Aray is None:
-                Aray, bray = _per_epoch(P, b.s), _per_epoch(Pb, b.s)
-            else:
-                Aray = Aray + _per_epoch(P, b.s)
-                bray = bray + _per_epoch(Pb, b.s)
-        Ainv = _inv3_sym(Aray, batches[0].buffer)
-        p = np.einsum("ijn,jn->in", Ainv, bray)
-        ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
-        p = np.where(ok[None, :], p, 0.0)
-        caches = [dict() for _ in batches]
-        done = ~ok
-        for it in range(max_iterations):
-            N = batches[0].buffer("N", (3, 3, n))
-            g = batches[0].buffer("g", (3, n))
-            chi = np.empty(n)  # (returned)
-            for i, (b, (pose, _, uvb, w), cache) in enumerate(zip(batches, work, caches)):
-                pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
-                r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
-                P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
-                                                                             b.m)
-                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
-                    bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
-                    ok &= ~_per_epoch(bad_obs, b.s, np.any)
-            Ninv = _inv3_sym(N, batches[0].buffer)
-            step = -np.einsum("ijn,jn->in", Ninv, g)
-            bad = ~np.isfinite(step).all(axis=0)
-            step = np.where((bad | done)[None, :], 0.0, step)
-            p = p + step
-            iters = max(iters, it + 1)
-            # converged: the step is tiny against the point's own precision (or absolutely tiny)
-            mahal = np.einsum("in,ijn,jn->n", step, N, step)
-            small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
-            done = done | small | bad
-            if done.all():
-                break
-        # N (and chi2) were evaluated before the last step, which is below tol_m: a new evaluation would
-        # change them by second-order amounts only.
-        good = ok & np.isfinite(Ninv.reshape(9, n)).all(axis=0)
-        conv[sl] = good & done
-        pts[sl], cov_m[sl], chi2[sl] = p.T, Ninv.transpose(2, 0, 1), chi
-        if not good.all():
-            bad_epochs = np.flatnonzero(~good) + sl.start
-            pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
-        if calibration == "propagate":
-            G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
-            G.fill(0.0)
-            place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
-            for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
-                if not cols:
-                    continue
-                sel = np.flatnonzero(m[:, j] & good)
-                if sel.size == 0:
-                    continue
-                # the poses of the solve, at the observations that count (the readings of the others
-                # were replaced by zeros there)
-                b, i, (pose_b, kept_b, uvb, _) = place[j]
-                pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
-                if sel.size < n:
-                    pose = tuple(x[..., sel] for x in pose)
-                    last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
-                            "dA": {q: v[sel] for q, v in last["dA"].items()},
-                            "dE": {q: v[sel] for q, v in last["dE"].items()}}
-                psel = p[:, sel] if sel.size < n else p
-                loc = np.array([c for c, _ in cols])
-                glob = np.array([g_ for _, g_ in cols])
-                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
-                                                           b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
-                P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
-                               sel.size)
-                # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
-                # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
-                if Jread is None:  # pixel noise alone: P = p I
-                    PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+    with single_threaded():  # thin products throughout: BLAS's threads cost far more than they save
+        for c0 in range(0, T, chunk):
+            sl = slice(c0, min(T, c0 + chunk))
+            n = sl.stop - sl.start
+            m = mask[sl]
+            batches = used.get(n) or batches_of.get(n)
+            if batches is None:
+                batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
+                for b, c in zip(batches, columns):
+                    b.columns = c
+            used[n] = batches
+            Aray = bray = None
+            work = []  # per batch: (pose, kept, image points, weights)
+            for b in batches:
+                cols = slice(None) if b.index == list(range(S)) else b.index
+                mb = m[:, cols]  # (n, s)
+                every = bool(mb.all())
+                # missing observations: readings 0 and image points at the principal point, weight 0
+                ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
+                eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
+                w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
+                R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+                if b.is_camera:
+                    uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
+                    uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
                 else:
-                    PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
-                    PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
-                Ni = Ninv[:, :, sel] if sel.size < n else Ninv
-                M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
-                M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
-                contiguous = np.all(np.diff(loc) == 1)
-                Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
-                for i in range(3):  # (p, n) each
-                    Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
-                    if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
-                        G[i, glob[0]:glob[-1] + 1] -= Gk
-                    else:
-                        G[i, glob[:, None], sel[None, :]] -= Gk
-            with single_threaded():  # thin products: BLAS's threads cost far more than they save
-                SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
-            # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
-            cc_ = np.einsum("ikn,jkn->ijn", G, SG)
-            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
-            cov_c[sl] = cc_.transpose(2, 0, 1)
-            if sens is not None:
-                sens[sl] = G.transpose(2, 0, 1)
+                    uvb = np.zeros((2, b.m))
+                work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
+                del kept  # (neglected calibration: its memory is free for what follows)
+                d = b.rays(R, uvb)
+                # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
+                P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
+                if w is None:
+                    np.negative(P, out=P)
+                    w = 1.0
+                else:
+                    P *= -w
+                P[0, 0] += w
+                P[1, 1] += w
+                P[2, 2] += w
+                Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
+                Pb += P[:, 1] * o[1]
+                Pb += P[:, 2] * o[2]
+                if Aray is None:
+                    Aray, bray = _per_epoch(P, b.s), _per_epoch(Pb, b.s)
+                else:
+                    Aray = Aray + _per_epoch(P, b.s)
+                    bray = bray + _per_epoch(Pb, b.s)
+            Ainv = _inv3_sym(Aray, batches[0].buffer)
+            p = np.einsum("ijn,jn->in", Ainv, bray)
+            ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
+            p = np.where(ok[None, :], p, 0.0)
+            caches = [dict() for _ in batches]
+            done = ~ok
+            for it in range(max_iterations):
+                N = batches[0].buffer("N", (3, 3, n))
+                g = batches[0].buffer("g", (3, n))
+                chi = np.empty(n)  # (returned)
+                for i, (b, (pose, _, uvb, w), cache) in enumerate(zip(batches, work, caches)):
+                    pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
+                    r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
+                    P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
+                                                                                 b.m)
+                    if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
+                        bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
+                        ok &= ~_per_epoch(bad_obs, b.s, np.any)
+                Ninv = _inv3_sym(N, batches[0].buffer)
+                step = -np.einsum("ijn,jn->in", Ninv, g)
+                bad = ~np.isfinite(step).all(axis=0)
+                step = np.where((bad | done)[None, :], 0.0, step)
+                p = p + step
+                iters = max(iters, it + 1)
+                # converged: the step is tiny against the point's own precision (or absolutely tiny)
+                mahal = np.einsum("in,ijn,jn->n", step, N, step)
+                small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
+                done = done | small | bad
+                if done.all():
+                    break
+            # N (and chi2) were evaluated before the last step, which is below tol_m: a new evaluation would
+            # change them by second-order amounts only.
+            good = ok & np.isfinite(Ninv.reshape(9, n)).all(axis=0)
+            conv[sl] = good & done
+            pts[sl], cov_m[sl], chi2[sl] = p.T, Ninv.transpose(2, 0, 1), chi
             if not good.all():
-                cov_c[bad_epochs] = np.nan
+                bad_epochs = np.flatnonzero(~good) + sl.start
+                pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
+            if calibration == "propagate":
+                G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
+                G.fill(0.0)
+                place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
+                for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
+                    if not cols:
+                        continue
+                    sel = np.flatnonzero(m[:, j] & good)
+                    if sel.size == 0:
+                        continue
+                    # the poses of the solve, at the observations that count (the readings of the others
+                    # were replaced by zeros there)
+                    b, i, (pose_b, kept_b, uvb, _) = place[j]
+                    pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
+                    if sel.size < n:
+                        pose = tuple(x[..., sel] for x in pose)
+                        last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
+                                "dA": {q: v[sel] for q, v in last["dA"].items()},
+                                "dE": {q: v[sel] for q, v in last["dE"].items()}}
+                    psel = p[:, sel] if sel.size < n else p
+                    loc = np.array([c for c, _ in cols])
+                    glob = np.array([g_ for _, g_ in cols])
+                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                                                               b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
+                    P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
+                                   sel.size)
+                    # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
+                    # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
+                    if Jread is None:  # pixel noise alone: P = p I
+                        PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+                    else:
+                        PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
+                        PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
+                    Ni = Ninv[:, :, sel] if sel.size < n else Ninv
+                    M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
+                    M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
+                    contiguous = np.all(np.diff(loc) == 1)
+                    Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
+                    for i in range(3):  # (p, n) each
+                        Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
+                        if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
+                            G[i, glob[0]:glob[-1] + 1] -= Gk
+                        else:
+                            G[i, glob[:, None], sel[None, :]] -= Gk
+                with single_threaded():  # thin products: BLAS's threads cost far more than they save
+                    SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
+                # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
+                cc_ = np.einsum("ikn,jkn->ijn", G, SG)
+                cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
+                cov_c[sl] = cc_.transpose(2, 0, 1)
                 if sens is not None:
-                    sens[bad_epochs] = np.nan
+                    sens[sl] = G.transpose(2, 0, 1)
+                if not good.all():
+                    cov_c[bad_epochs] = np.nan
+                    if sens is not None:
+                        sens[bad_epochs] = np.nan
     while len(store) >= 2:  # the batches of two station sets at most (tens of MB at the default chunk)
         store.pop(next(iter(store)))
     store[key] = used  # the chunk lengths of this call only
