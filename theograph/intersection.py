@@ -478,13 +478,19 @@ class _Batch:
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
         if not self.is_camera:
             return R[:, 2]
-        xd = ((uv - self.cxy) / self.fxy).T  # (m, 2)
+        m = uv.shape[1]
+        xd = np.subtract(uv, self.cxy, out=self.buffer("ray_xd", (2, m)))
+        xd = np.divide(xd, self.fxy, out=xd).T  # (m, 2)
         xn = xd
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
             x, _, _ = self.distort(xn, self.coef, False)
-            xn = xn - (x - xd)
-        d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
-        return d / np.sqrt(np.sum(d * d, axis=0))
+            dx = np.subtract(x, xd, out=self.buffer("ray_dx", (2, m)).T)
+            xn = np.subtract(xn, dx, out=self.buffer("ray_xn", (2, m)).T)
+        d = np.multiply(R[:, 0], xn[:, 0], out=self.buffer("ray", (3, m)))
+        d += R[:, 1] * xn[:, 1]
+        d += R[:, 2]
+        d /= np.sqrt(np.sum(d * d, axis=0))
+        return d
 
     def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
