@@ -16,8 +16,22 @@ def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     # both built component-major, (2, N) and (2, 2, N), and returned as their (N, 2) and (N, 2, 2) views:
     # contiguous N-long rows, where the (N, 2, 2) layout strides through memory entry by entry
     t = np.empty((2,) + x.shape)
-    t[0] = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    t[1] = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    u = np.multiply(2.0, p1, out=np.empty(x.shape))  # 2 p1 x y + p2 (r^2 + 2 x^2), in place
+    v = np.multiply(2.0, x, out=np.empty(x.shape))
+    u *= x
+    u *= y
+    v *= x
+    v += r2
+    v *= p2
+    np.add(u, v, out=t[0, ...])
+    np.multiply(2.0, y, out=u)  # p1 (r^2 + 2 y^2) + 2 p2 x y
+    u *= y
+    u += r2
+    u *= p1
+    np.multiply(2.0, p2, out=v)
+    v *= x
+    v *= y
+    np.add(u, v, out=t[1, ...])
     t = t.transpose(*range(1, t.ndim), 0)
     if not jacobian:
         return t, None
