@@ -66,7 +66,8 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     if not jacobians:
         return xd, None, None
     dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-    J_xn = _d.radial_scale_jacobian(xn, radial, dradial) + Jt
+    J_xn = _d.radial_scale_jacobian(xn, radial, dradial)
+    J_xn += Jt  # (in place: no third (N, 2, 2) array)
     if not coef_jacobian:
         return xd, J_xn, None
     J_coef = np.empty(xn.shape[:-1] + (2, 5))

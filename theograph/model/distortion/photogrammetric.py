@@ -51,7 +51,8 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     if not jacobians:
         return xd, None, None
     dradial = a1 + r2 * (2.0 * a2 + 3.0 * a3 * r2)
-    J_xn = _d.radial_scale_jacobian(xn, radial, dradial) + Jt
+    J_xn = _d.radial_scale_jacobian(xn, radial, dradial)
+    J_xn += Jt  # (in place: no third (N, 2, 2) array)
     J_xn[..., 0, 0] += c1
     J_xn[..., 0, 1] += c2
     if not coef_jacobian:

@@ -27,7 +27,8 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
     dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2)
     dscale = (dnum * den - num * dden) / (den * den)
-    J_xn = _d.radial_scale_jacobian(xn, scale, dscale) + Jt
+    J_xn = _d.radial_scale_jacobian(xn, scale, dscale)
+    J_xn += Jt  # (in place: no third (N, 2, 2) array)
     if not coef_jacobian:
         return xd, J_xn, None
     J_coef = np.empty(xn.shape[:-1] + (2, 8))
