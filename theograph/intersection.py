@@ -582,7 +582,7 @@ _COFACTORS = np.array([[3, 5, 4, 4], [2, 4, 1, 5], [1, 4, 2, 3], [0, 5, 2, 2], [
 
 def _inv3_sym(N, work=None):
     """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular); ``work``
-    as :func:`_accumulate`'s."""
+    as :func:`_accumulate`'s (the result is its work array 'inverse')."""
     if work is None:
         def work(name, shape):
             return np.empty(shape)
@@ -597,7 +597,7 @@ def _inv3_sym(N, work=None):
     scale = np.maximum(np.abs(a * d * f), 1e-300)
     det = np.where(np.abs(det) > 1e-13 * scale, det, np.nan)
     cof *= 1.0 / det
-    return cof[_FULL_FROM_UPPER].reshape((3, 3) + det.shape)
+    return cof.take(_FULL_FROM_UPPER, axis=0, out=work("inverse", (9, n))).reshape((3, 3) + det.shape)
 
 
 def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
@@ -623,15 +623,16 @@ def _tiled(p, s, out):
     return out
 
 
-def _per_epoch(x, s, reduce=np.sum):
+def _per_epoch(x, s, reduce=np.sum, out=None):
     """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
-    (:class:`_Batch`); ``reduce`` np.sum or np.any."""
+    (:class:`_Batch`); ``reduce`` np.sum or np.any; ``out`` (..., n) the array for the sums (None: a new
+    one; x itself for one station)."""
     if s == 1:
         return x
     n = x.shape[-1] // s
     if reduce is np.any:
         return x.reshape(x.shape[:-1] + (s, n)).any(axis=-2)
-    out = x[..., :n] + x[..., n:2 * n]  # station by station, as a sum over the stations' axis adds them
+    out = np.add(x[..., :n], x[..., n:2 * n], out=out)  # station by station, as a sum over the stations' axis
     for i in range(2, s):
         out += x[..., i * n:(i + 1) * n]
     return out
@@ -659,7 +660,7 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
     if not finite:
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
                       np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
-    terms = _per_epoch(terms, s)
+    terms = _per_epoch(terms, s, out=work("normals_epoch", (10, r.shape[1] // s)) if s > 1 else None)
     if add:
         N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
         g += terms[6:9]
@@ -833,13 +834,22 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 mb = m[:, cols]  # (n, s)
                 every = bool(mb.all())
                 # missing observations: readings 0 and image points at the principal point, weight 0
-                ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
-                eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
+                # (s, n) each, contiguous, in the batch's work arrays
+                ab, eb = b.buffer("a_read", (b.s, n)), b.buffer("e_read", (b.s, n))
+                if every:
+                    ab[:], eb[:] = a[sl, cols].T, e[sl, cols].T
+                else:
+                    np.copyto(ab, 0.0)
+                    np.copyto(eb, 0.0)
+                    np.copyto(ab, a[sl, cols].T, where=mb.T)
+                    np.copyto(eb, e[sl, cols].T, where=mb.T)
                 w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
                 R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
                 if b.is_camera:
                     uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
-                    uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
+                    uvk = b.buffer("uv", (2, b.s, n))
+                    uvk[:] = uvb.transpose(2, 1, 0)
+                    uvb = uvk.reshape(2, b.m)
                 else:
                     uvb = np.zeros((2, b.m))
                 work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
@@ -859,7 +869,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 Pb += P[:, 1] * o[1]
                 Pb += P[:, 2] * o[2]
                 if Aray is None:
-                    Aray, bray = _per_epoch(P, b.s), _per_epoch(Pb, b.s)
+                    Aray = _per_epoch(P, b.s, out=b.buffer("rays_epoch", (3, 3, n)) if b.s > 1 else None)
+                    bray = _per_epoch(Pb, b.s, out=b.buffer("rays_rhs_epoch", (3, n)) if b.s > 1 else None)
                 else:
                     Aray = Aray + _per_epoch(P, b.s)
                     bray = bray + _per_epoch(Pb, b.s)
