@@ -391,7 +391,17 @@ class _Kernel:
     def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
         (2, 2, n) or None (:meth:`_Batch.residuals`)."""
-        return _Batch([self], p.shape[1]).residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+        # the station's own batch for this n, kept from the last call (taken out while in use: a concurrent
+        # call builds its own); its results are fresh copies only where the caller keeps them
+        b = self.__dict__.pop("_own_batch", None)
+        if b is None or b.n != p.shape[1]:
+            b = _Batch([self], p.shape[1])
+        try:
+            r, Jp, Jr = b.residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+            return r.copy(), Jp.copy(), Jr
+        finally:
+            if p.shape[1] <= 65536:  # (a chunk's worth: larger work arrays are not kept)
+                self._own_batch = b
 
 
 class _Batch:
@@ -784,9 +794,12 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     if calibration == "propagate":
         cc = calibration_covariance
         pos = {lab: i for i, lab in enumerate(cc.labels)}
-        cal_cols = [[(k, pos[lab]) for k, lab in enumerate(s.labels()) if lab in pos] for s in stations]
+        labels_of = [s.labels() for s in stations]
+        cal_cols = [[(k, pos[lab]) for k, lab in enumerate(labs) if lab in pos] for labs in labels_of]
         # per station, the parameters the covariance has (the others are exact)
-        wanted_of = [np.isin(np.arange(len(s.labels())), [c for c, _ in cols]) for s, cols in zip(stations, cal_cols)]
+        wanted_of = [np.zeros(len(labs), bool) for labs in labels_of]
+        for wanted, cols in zip(wanted_of, cal_cols):
+            wanted[[c for c, _ in cols]] = True
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
