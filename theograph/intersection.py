@@ -890,7 +890,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
             Ainv = _inv3_sym(Aray, batches[0].buffer)
             p = np.einsum("ijn,jn->in", Ainv, bray)
             ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
-            p = np.where(ok[None, :], p, 0.0)
+            if not ok.all():
+                p = np.where(ok[None, :], p, 0.0)
             caches = [dict() for _ in batches]
             done = ~ok
             for it in range(max_iterations):
@@ -906,9 +907,12 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                         bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
                         ok &= ~_per_epoch(bad_obs, b.s, np.any)
                 Ninv = _inv3_sym(N, batches[0].buffer)
-                step = -np.einsum("ijn,jn->in", Ninv, g)
+                step = np.einsum("ijn,jn->in", Ninv, g, out=batches[0].buffer("step", (3, n)))
+                np.negative(step, out=step)
                 bad = ~np.isfinite(step).all(axis=0)
-                step = np.where((bad | done)[None, :], 0.0, step)
+                stop = bad | done
+                if stop.any():
+                    step[:, stop] = 0.0
                 p = p + step
                 iters = max(iters, it + 1)
                 # converged: the step is tiny against the point's own precision (or absolutely tiny)
