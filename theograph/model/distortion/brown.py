@@ -60,9 +60,15 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     k1, k2, p1, p2, k3 = (coef[..., i] for i in range(5))
     x, y = xn[..., 0], xn[..., 1]
     r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    radial = np.multiply(r2, k3, out=np.empty(r2.shape))  # 1 + r2 (k1 + r2 (k2 + r2 k3)), in place
+    radial += k2
+    radial *= r2
+    radial += k1
+    radial *= r2
+    radial += 1.0
     t, Jt = tangential(x, y, r2, p1, p2, jacobians)
-    xd = xn * radial[..., None] + t
+    xd = xn * radial[..., None]
+    xd += t
     if not jacobians:
         return xd, None, None
     dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
