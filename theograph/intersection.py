@@ -391,7 +391,17 @@ class _Kernel:
     def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
         (2, 2, n) or None (:meth:`_Batch.residuals`)."""
-        return _Batch([self], p.shape[1]).residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+        # the station's own batch for this n, kept from the last call (taken out while in use: a concurrent
+        # call builds its own); its results are fresh copies only where the caller keeps them
+        b = self.__dict__.pop("_own_batch", None)
+        if b is None or b.n != p.shape[1]:
+            b = _Batch([self], p.shape[1])
+        try:
+            r, Jp, Jr = b.residuals(p, R, origin, axis_A, axis_E, uv, cache, readings)
+            return r.copy(), Jp.copy(), Jr
+        finally:
+            if p.shape[1] <= 65536:  # (a chunk's worth: larger work arrays are not kept)
+                self._own_batch = b
 
 
 class _Batch:
@@ -478,13 +488,19 @@ class _Batch:
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
         if not self.is_camera:
             return R[:, 2]
-        xd = ((uv - self.cxy) / self.fxy).T  # (m, 2)
+        m = uv.shape[1]
+        xd = np.subtract(uv, self.cxy, out=self.buffer("ray_xd", (2, m)))
+        xd = np.divide(xd, self.fxy, out=xd).T  # (m, 2)
         xn = xd
         for _ in range(2):  # invert the distortion by fixed-point iteration (good enough for a start)
             x, _, _ = self.distort(xn, self.coef, False)
-            xn = xn - (x - xd)
-        d = R[:, 0] * xn[:, 0] + R[:, 1] * xn[:, 1] + R[:, 2]
-        return d / np.sqrt(np.sum(d * d, axis=0))
+            dx = np.subtract(x, xd, out=self.buffer("ray_dx", (2, m)).T)
+            xn = np.subtract(xn, dx, out=self.buffer("ray_xn", (2, m)).T)
+        d = np.multiply(R[:, 0], xn[:, 0], out=self.buffer("ray", (3, m)))
+        d += R[:, 1] * xn[:, 1]
+        d += R[:, 2]
+        d /= np.sqrt(np.sum(d * d, axis=0))
+        return d
 
     def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
         """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
@@ -496,7 +512,7 @@ class _Batch:
         z = np.where(q[2] > 0, q[2], np.nan)  # behind the camera: this target-epoch fails
         Jq = self.buffer("Jq", (2, 3, z.size))
         if self.is_camera:
-            xn = (q[:2] / z).T  # (m, 2)
+            xn = np.divide(q[:2], z, out=self.buffer("xn", (2, z.size))).T  # (m, 2)
             fJx = cache.get("fJx")
             if fJx is None:
                 xd, Jx, _ = self.distort(xn, self.coef, True, False)
@@ -504,10 +520,14 @@ class _Batch:
                 cache["fJx"] = fJx = (self.fxy * Jx[:, 0], self.fxy * Jx[:, 1])  # d px / d xn, (2, m) each
             else:
                 xd, _, _ = self.distort(xn, self.coef, False)
-            r = self.fxy * xd.T + self.cxy - uv
-            a0, a1 = fJx[0] / z, fJx[1] / z
-            Jq[:, 0], Jq[:, 1] = a0, a1
-            np.negative(a0 * xn[:, 0] + a1 * xn[:, 1], out=Jq[:, 2])
+            r = np.multiply(self.fxy, xd.T, out=self.buffer("r", (2, z.size)))
+            r += self.cxy
+            r -= uv
+            a0 = np.divide(fJx[0], z, out=Jq[:, 0])
+            a1 = np.divide(fJx[1], z, out=Jq[:, 1])
+            Jz = np.multiply(a0, xn[:, 0], out=Jq[:, 2])
+            Jz += a1 * xn[:, 1]
+            np.negative(Jz, out=Jz)
         else:
             qx, qy = q[0], q[1]
             r = np.stack([np.arctan2(qx, z), np.arctan2(-qy, z)])
@@ -572,22 +592,22 @@ _COFACTORS = np.array([[3, 5, 4, 4], [2, 4, 1, 5], [1, 4, 2, 3], [0, 5, 2, 2], [
 
 def _inv3_sym(N, work=None):
     """Inverses (3, 3, n) of symmetric 3x3 matrices (3, 3, n) by cofactors (NaN where singular); ``work``
-    as :func:`_accumulate`'s."""
+    as :func:`_accumulate`'s (the result is its work array 'inverse')."""
     if work is None:
         def work(name, shape):
             return np.empty(shape)
     n = N.shape[-1]
     U = N[_UPPER_K, _UPPER_L]  # (6, n): a b c d e f
     x, y = work("cofactor_x", (6, n)), work("cofactor_y", (6, n))
-    np.multiply(np.take(U, _COFACTORS[0], axis=0, out=x), np.take(U, _COFACTORS[1], axis=0, out=y), out=x)
-    y = np.multiply(np.take(U, _COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
+    np.multiply(U.take(_COFACTORS[0], axis=0, out=x), U.take(_COFACTORS[1], axis=0, out=y), out=x)
+    y = np.multiply(U.take(_COFACTORS[2], axis=0, out=y), U[_COFACTORS[3]], out=y)
     cof = np.subtract(x, y, out=x)  # (6, n): A B C D E F
     a, d, f = U[0], U[3], U[5]
     det = a * cof[0] + U[1] * cof[1] + U[2] * cof[2]
     scale = np.maximum(np.abs(a * d * f), 1e-300)
     det = np.where(np.abs(det) > 1e-13 * scale, det, np.nan)
     cof *= 1.0 / det
-    return cof[_FULL_FROM_UPPER].reshape((3, 3) + det.shape)
+    return cof.take(_FULL_FROM_UPPER, axis=0, out=work("inverse", (9, n))).reshape((3, 3) + det.shape)
 
 
 def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
@@ -613,31 +633,32 @@ def _tiled(p, s, out):
     return out
 
 
-def _per_epoch(x, s, reduce=np.sum):
+def _per_epoch(x, s, reduce=np.sum, out=None):
     """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
-    (:class:`_Batch`); ``reduce`` np.sum or np.any."""
+    (:class:`_Batch`); ``reduce`` np.sum or np.any; ``out`` (..., n) the array for the sums (None: a new
+    one; x itself for one station)."""
     if s == 1:
         return x
     n = x.shape[-1] // s
     if reduce is np.any:
-        return np.any(x.reshape(x.shape[:-1] + (s, n)), axis=-2)
-    out = x[..., :n] + x[..., n:2 * n]  # station by station, as a sum over the stations' axis adds them
+        return x.reshape(x.shape[:-1] + (s, n)).any(axis=-2)
+    out = np.add(x[..., :n], x[..., n:2 * n], out=out)  # station by station, as a sum over the stations' axis
     for i in range(2, s):
         out += x[..., i * n:(i + 1) * n]
     return out
 
 
-def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
-    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing) in place, the
-    observations of s stations laid end to end (:class:`_Batch`) summed per target-epoch.  ``P`` (p00, p01,
-    p11) as :func:`_precision` gives it, or (p, None, p) for p I; ``work`` a :meth:`_Batch.buffer` for the
-    work arrays, or None.
+def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
+    """Add J^T P J, J^T P r, r^T P r of observations weighted by ``w`` (s n,) (0 for missing; None: all 1)
+    in place (``add=False``: write them), the observations of s stations laid end to end (:class:`_Batch`)
+    summed per target-epoch.  ``P`` (p00, p01, p11) as :func:`_precision` gives it, or (p, None, p) for
+    p I; ``work`` a :meth:`_Batch.buffer` for the work arrays, or None.
     Returns whether every term was finite (so were the residuals, of the missing observations too)."""
     if P[1] is None:  # uncorrelated components of equal weight (pixel noise alone)
-        p00 = p11 = P[0] * w
+        p00 = p11 = P[0] if w is None else P[0] * w
         p01 = None
     else:
-        p00, p01, p11 = (x * w for x in P)
+        p00, p01, p11 = P if w is None else (x * w for x in P)
     if work is None:
         def work(name, shape):
             return np.empty(shape)
@@ -649,10 +670,15 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, work=None):
     if not finite:
         _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
                       np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
-    terms = _per_epoch(terms, s)
-    N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
-    g += terms[6:9]
-    chi += terms[9]
+    terms = _per_epoch(terms, s, out=work("normals_epoch", (10, r.shape[1] // s)) if s > 1 else None)
+    if add:
+        N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
+        g += terms[6:9]
+        chi += terms[9]
+    else:
+        terms.take(_FULL_FROM_UPPER, axis=0, out=N.reshape(9, -1))
+        g[:] = terms[6:9]
+        chi[:] = terms[9]
     return finite
 
 
@@ -668,11 +694,11 @@ def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
         PJ0[:] = p00 * J[0] + p01 * J[1]
         PJ1[:] = p01 * J[0] + p11 * J[1]
     Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
-    np.take(J[0], _UPPER_K, axis=0, out=Jk)
-    np.take(PJ0, _UPPER_L, axis=0, out=PJl)
+    J[0].take(_UPPER_K, axis=0, out=Jk)
+    PJ0.take(_UPPER_L, axis=0, out=PJl)
     np.multiply(Jk, PJl, out=terms[:6])
-    np.take(J[1], _UPPER_K, axis=0, out=Jk)
-    np.take(PJ1, _UPPER_L, axis=0, out=PJl)
+    J[1].take(_UPPER_K, axis=0, out=Jk)
+    PJ1.take(_UPPER_L, axis=0, out=PJl)
     terms[:6] += np.multiply(Jk, PJl, out=Jk)
     np.multiply(PJ0, r0, out=terms[6:9])
     terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
@@ -743,9 +769,10 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         uv = np.zeros((T, S, 2))
     if mask is None:
         mask = np.isfinite(a) & np.isfinite(e)
-        for j, c in enumerate(cams):
-            if c:
-                mask[:, j] &= np.all(np.isfinite(uv[:, j]), axis=-1)
+        if any(cams):
+            finite_uv = np.isfinite(uv)
+            finite_uv = finite_uv[..., 0] & finite_uv[..., 1]
+            mask &= finite_uv if all(cams) else finite_uv | ~np.array(cams, bool)
     mask = np.asarray(mask, bool)
     if mask.shape != (T, S):
         raise InputError(f"mask must have shape ({T}, {S}), got {mask.shape}")
@@ -762,26 +789,30 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     if not all(cams) and np.any(np.all(sig_read[~np.array(cams, bool)] == 0, axis=1)):
         raise InputError("theodolite stations need a positive sigma_read_rad (their only noise)")
     kernels = [_kernel(s) for s in stations]
-    with_read = [bool(np.any(sig_read[j] > 0)) for j in range(S)]
+    with_read = (sig_read > 0).any(axis=1).tolist()
     cal_cols = None
     if calibration == "propagate":
         cc = calibration_covariance
         pos = {lab: i for i, lab in enumerate(cc.labels)}
-        cal_cols = [[(k, pos[lab]) for k, lab in enumerate(s.labels()) if lab in pos] for s in stations]
+        labels_of = [s.labels() for s in stations]
+        cal_cols = [[(k, pos[lab]) for k, lab in enumerate(labs) if lab in pos] for labs in labels_of]
         # per station, the parameters the covariance has (the others are exact)
-        wanted_of = [np.isin(np.arange(len(s.labels())), [c for c, _ in cols]) for s, cols in zip(stations, cal_cols)]
+        wanted_of = [np.zeros(len(labs), bool) for labs in labels_of]
+        for wanted, cols in zip(wanted_of, cal_cols):
+            wanted[[c for c, _ in cols]] = True
         if not any(cal_cols):
             raise InputError("the calibration covariance names none of the stations' parameters; labels look "
                              f"like {cc.labels[:3]}, expected e.g. {stations[0].labels()[:2]}")
         # the one exception to CalibrationCovariance.propagate: here G is built component-major (3, n_cal, n)
         # for speed, and Sigma is used as it is there (symmetrised, not factored)
         Scal = 0.5 * (cc.matrix + cc.matrix.T)
-    pts = np.full((T, 3), np.nan)
-    cov_m = np.full((T, 3, 3), np.nan)
-    cov_c = np.full((T, 3, 3), np.nan) if calibration == "propagate" else None
-    sens = np.full((T, 3, len(calibration_covariance.labels)), np.nan) if (
+    # every chunk writes all of its rows (NaN where it fails)
+    pts = np.empty((T, 3))
+    cov_m = np.empty((T, 3, 3))
+    cov_c = np.empty((T, 3, 3)) if calibration == "propagate" else None
+    sens = np.empty((T, 3, len(calibration_covariance.labels))) if (
         return_sensitivity and calibration == "propagate") else None
-    chi2 = np.full(T, np.nan)
+    chi2 = np.empty(T)
     conv = np.zeros(T, bool)
     n_obs = mask.sum(axis=1)
     iters = 0
@@ -798,139 +829,162 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
     key = (tuple(map(id, kernels)), tuple(map(tuple, kinds.values())), sig_px.tobytes(), sig_read.tobytes(),
            tuple(c.tobytes() for c in columns))
     batches_of, used = store.pop(key, {}), {}
-    for c0 in range(0, T, chunk):
-        sl = slice(c0, min(T, c0 + chunk))
-        n = sl.stop - sl.start
-        m = mask[sl]
-        batches = used.get(n) or batches_of.get(n)
-        if batches is None:
-            batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
-            for b, c in zip(batches, columns):
-                b.columns = c
-        used[n] = batches
-        Aray = np.zeros((3, 3, n))
-        bray = np.zeros((3, n))
-        work = []  # per batch: (pose, kept, image points, weights)
-        for b in batches:
-            cols = slice(None) if b.index == list(range(S)) else b.index
-            mb = m[:, cols]  # (n, s)
-            every = bool(mb.all())
-            # missing observations: readings 0 and image points at the principal point, weight 0
-            ab = (a[sl, cols] if every else np.where(mb, a[sl, cols], 0.0)).T
-            eb = (e[sl, cols] if every else np.where(mb, e[sl, cols], 0.0)).T
-            w = mb.T.reshape(b.m).astype(float)
-            R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
-            if b.is_camera:
-                uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
-                uvb = uvb.transpose(2, 1, 0).reshape(2, b.m)
-            else:
-                uvb = np.zeros((2, b.m))
-            work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
-            del kept  # (neglected calibration: its memory is free for what follows)
-            d = b.rays(R, uvb)
-            # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
-            P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
-            P *= -w
-            P[0, 0] += w
-            P[1, 1] += w
-            P[2, 2] += w
-            Pb = P[:, 0] * o[0] + P[:, 1] * o[1] + P[:, 2] * o[2]
-            Aray += _per_epoch(P, b.s)
-            bray += _per_epoch(Pb, b.s)
-        Ainv = _inv3_sym(Aray, batches[0].buffer)
-        p = np.einsum("ijn,jn->in", Ainv, bray)
-        ok = (m.sum(axis=1) >= 2) & np.all(np.isfinite(p), axis=0)
-        p = np.where(ok[None, :], p, 0.0)
-        caches = [dict() for _ in batches]
-        done = ~ok
-        for it in range(max_iterations):
-            N = np.zeros((3, 3, n))
-            g = np.zeros((3, n))
-            chi = np.zeros(n)
-            for b, (pose, _, uvb, w), cache in zip(batches, work, caches):
-                pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
-                r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
-                P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
-                                                                             b.m)
-                if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer):
-                    bad_obs = ~np.isfinite(r[0] + r[1]) & (w > 0)
-                    ok &= ~_per_epoch(bad_obs, b.s, np.any)
-            Ninv = _inv3_sym(N, batches[0].buffer)
-            step = -np.einsum("ijn,jn->in", Ninv, g)
-            bad = ~np.all(np.isfinite(step), axis=0)
-            step = np.where((bad | done)[None, :], 0.0, step)
-            p = p + step
-            iters = max(iters, it + 1)
-            # converged: the step is tiny against the point's own precision (or absolutely tiny)
-            mahal = np.einsum("in,ijn,jn->n", step, N, step)
-            small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
-            done = done | small | bad
-            if np.all(done):
-                break
-        # N (and chi2) were evaluated before the last step, which is below tol_m: a new evaluation would
-        # change them by second-order amounts only.
-        good = ok & np.all(np.isfinite(Ninv.reshape(9, n)), axis=0)
-        conv[sl] = good & done
-        pts[sl], cov_m[sl], chi2[sl] = p.T, np.moveaxis(Ninv, 2, 0), chi
-        if not good.all():
-            bad_epochs = np.flatnonzero(~good) + sl.start
-            pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
-        if calibration == "propagate":
-            G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
-            G.fill(0.0)
-            place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
-            for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
-                if not cols:
-                    continue
-                sel = np.flatnonzero(m[:, j] & good)
-                if sel.size == 0:
-                    continue
-                # the poses of the solve, at the observations that count (the readings of the others
-                # were replaced by zeros there)
-                b, i, (pose_b, kept_b, uvb, _) = place[j]
-                pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
-                if sel.size < n:
-                    pose = tuple(x[..., sel] for x in pose)
-                    last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
-                            "dA": {q: v[sel] for q, v in last["dA"].items()},
-                            "dE": {q: v[sel] for q, v in last["dE"].items()}}
-                psel = p[:, sel] if sel.size < n else p
-                loc = np.array([c for c, _ in cols])
-                glob = np.array([g_ for _, g_ in cols])
-                Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
-                                                           b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
-                P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
-                               sel.size)
-                # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
-                # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
-                if Jread is None:  # pixel noise alone: P = p I
-                    PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+    with single_threaded():  # thin products throughout: BLAS's threads cost far more than they save
+        for c0 in range(0, T, chunk):
+            sl = slice(c0, min(T, c0 + chunk))
+            n = sl.stop - sl.start
+            m = mask[sl]
+            batches = used.get(n) or batches_of.get(n)
+            if batches is None:
+                batches = [_batch_of(kernels, idx, n, sig_px, sig_read) for idx in kinds.values()]
+                for b, c in zip(batches, columns):
+                    b.columns = c
+            used[n] = batches
+            Aray = bray = None
+            work = []  # per batch: (pose, kept, image points, weights)
+            for b in batches:
+                cols = slice(None) if b.index == list(range(S)) else b.index
+                mb = m[:, cols]  # (n, s)
+                every = bool(mb.all())
+                # missing observations: readings 0 and image points at the principal point, weight 0
+                # (s, n) each, contiguous, in the batch's work arrays
+                ab, eb = b.buffer("a_read", (b.s, n)), b.buffer("e_read", (b.s, n))
+                if every:
+                    ab[:], eb[:] = a[sl, cols].T, e[sl, cols].T
                 else:
-                    PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
-                    PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
-                Ni = Ninv[:, :, sel] if sel.size < n else Ninv
-                M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
-                M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
-                contiguous = np.all(np.diff(loc) == 1)
-                Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
-                for i in range(3):  # (p, n) each
-                    Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
-                    if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
-                        G[i, glob[0]:glob[-1] + 1] -= Gk
-                    else:
-                        G[i, glob[:, None], sel[None, :]] -= Gk
-            with single_threaded():  # thin products: BLAS's threads cost far more than they save
-                SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
-            # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
-            cc_ = np.einsum("ikn,jkn->ijn", G, SG)
-            cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
-            cov_c[sl] = np.moveaxis(cc_, 2, 0)
-            if sens is not None:
-                sens[sl] = np.moveaxis(G, 2, 0)
+                    np.copyto(ab, 0.0)
+                    np.copyto(eb, 0.0)
+                    np.copyto(ab, a[sl, cols].T, where=mb.T)
+                    np.copyto(eb, e[sl, cols].T, where=mb.T)
+                w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
+                R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+                if b.is_camera:
+                    uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
+                    uvk = b.buffer("uv", (2, b.s, n))
+                    uvk[:] = uvb.transpose(2, 1, 0)
+                    uvb = uvk.reshape(2, b.m)
+                else:
+                    uvb = np.zeros((2, b.m))
+                work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
+                del kept  # (neglected calibration: its memory is free for what follows)
+                d = b.rays(R, uvb)
+                # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
+                P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
+                if w is None:
+                    np.negative(P, out=P)
+                    w = 1.0
+                else:
+                    P *= -w
+                P[0, 0] += w
+                P[1, 1] += w
+                P[2, 2] += w
+                Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
+                Pb += P[:, 1] * o[1]
+                Pb += P[:, 2] * o[2]
+                if Aray is None:
+                    Aray = _per_epoch(P, b.s, out=b.buffer("rays_epoch", (3, 3, n)) if b.s > 1 else None)
+                    bray = _per_epoch(Pb, b.s, out=b.buffer("rays_rhs_epoch", (3, n)) if b.s > 1 else None)
+                else:
+                    Aray = Aray + _per_epoch(P, b.s)
+                    bray = bray + _per_epoch(Pb, b.s)
+            Ainv = _inv3_sym(Aray, batches[0].buffer)
+            p = np.einsum("ijn,jn->in", Ainv, bray)
+            ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
+            if not ok.all():
+                p = np.where(ok[None, :], p, 0.0)
+            caches = [dict() for _ in batches]
+            done = ~ok
+            for it in range(max_iterations):
+                N = batches[0].buffer("N", (3, 3, n))
+                g = batches[0].buffer("g", (3, n))
+                chi = np.empty(n)  # (returned)
+                for i, (b, (pose, _, uvb, w), cache) in enumerate(zip(batches, work, caches)):
+                    pb = p if b.s == 1 else _tiled(p, b.s, b.buffer("point", (3, b.m)))
+                    r, Jp, Jr = b.residuals(pb, *pose, uvb, cache, b.readings)
+                    P = (b.w_px, None, b.w_px) if Jr is None else _precision(Jr, b.var_px, b.var_a, b.var_e, b.is_camera,
+                                                                                 b.m)
+                    if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
+                        bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
+                        ok &= ~_per_epoch(bad_obs, b.s, np.any)
+                Ninv = _inv3_sym(N, batches[0].buffer)
+                step = np.einsum("ijn,jn->in", Ninv, g, out=batches[0].buffer("step", (3, n)))
+                np.negative(step, out=step)
+                bad = ~np.isfinite(step).all(axis=0)
+                stop = bad | done
+                if stop.any():
+                    step[:, stop] = 0.0
+                p = p + step
+                iters = max(iters, it + 1)
+                # converged: the step is tiny against the point's own precision (or absolutely tiny)
+                mahal = np.einsum("in,ijn,jn->n", step, N, step)
+                small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
+                done = done | small | bad
+                if done.all():
+                    break
+            # N (and chi2) were evaluated before the last step, which is below tol_m: a new evaluation would
+            # change them by second-order amounts only.
+            good = ok & np.isfinite(Ninv.reshape(9, n)).all(axis=0)
+            conv[sl] = good & done
+            pts[sl], cov_m[sl], chi2[sl] = p.T, Ninv.transpose(2, 0, 1), chi
             if not good.all():
-                cov_c[bad_epochs] = np.nan
+                bad_epochs = np.flatnonzero(~good) + sl.start
+                pts[bad_epochs], cov_m[bad_epochs], chi2[bad_epochs] = np.nan, np.nan, np.nan
+            if calibration == "propagate":
+                G = batches[0].buffer("G", (3, Scal.shape[0], n))  # d point / d calibration, component-major
+                G.fill(0.0)
+                place = {j: (b, i, wk) for b, wk in zip(batches, work) for i, j in enumerate(b.index)}
+                for j, (k, cols) in enumerate(zip(kernels, cal_cols)):
+                    if not cols:
+                        continue
+                    sel = np.flatnonzero(m[:, j] & good)
+                    if sel.size == 0:
+                        continue
+                    # the poses of the solve, at the observations that count (the readings of the others
+                    # were replaced by zeros there)
+                    b, i, (pose_b, kept_b, uvb, _) = place[j]
+                    pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
+                    if sel.size < n:
+                        pose = tuple(x[..., sel] for x in pose)
+                        last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
+                                "dA": {q: v[sel] for q, v in last["dA"].items()},
+                                "dE": {q: v[sel] for q, v in last["dE"].items()}}
+                    psel = p[:, sel] if sel.size < n else p
+                    loc = np.array([c for c, _ in cols])
+                    glob = np.array([g_ for _, g_ in cols])
+                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                                                               b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
+                    P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
+                                   sel.size)
+                    # -N^-1 J_p^T P J_cal into the station's columns of G, the 3x2 product -N^-1 J_p^T P (M0, M1 its
+                    # columns, (3, n) each) first: fewer operations than J_p^T P J_cal (3, p, n) first
+                    if Jread is None:  # pixel noise alone: P = p I
+                        PJ0, PJ1 = P[0] * Jp_[0], P[2] * Jp_[1]
+                    else:
+                        PJ0 = P[0] * Jp_[0] + P[1] * Jp_[1]
+                        PJ1 = P[1] * Jp_[0] + P[2] * Jp_[1]
+                    Ni = Ninv[:, :, sel] if sel.size < n else Ninv
+                    M0 = Ni[:, 0] * PJ0[0] + Ni[:, 1] * PJ0[1] + Ni[:, 2] * PJ0[2]
+                    M1 = Ni[:, 0] * PJ1[0] + Ni[:, 1] * PJ1[1] + Ni[:, 2] * PJ1[2]
+                    contiguous = np.all(np.diff(loc) == 1)
+                    Jc = Jcal[:, loc[0]:loc[-1] + 1] if contiguous else Jcal[:, loc]  # (2, p, n)
+                    for i in range(3):  # (p, n) each
+                        Gk = M0[i] * Jc[0] + M1[i] * Jc[1]
+                        if sel.size == n and np.all(np.diff(glob) == 1):  # a slice, not a scatter
+                            G[i, glob[0]:glob[-1] + 1] -= Gk
+                        else:
+                            G[i, glob[:, None], sel[None, :]] -= Gk
+                with single_threaded():  # thin products: BLAS's threads cost far more than they save
+                    SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
+                # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
+                cc_ = np.einsum("ikn,jkn->ijn", G, SG)
+                cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))
+                cov_c[sl] = cc_.transpose(2, 0, 1)
                 if sens is not None:
-                    sens[bad_epochs] = np.nan
+                    sens[sl] = G.transpose(2, 0, 1)
+                if not good.all():
+                    cov_c[bad_epochs] = np.nan
+                    if sens is not None:
+                        sens[bad_epochs] = np.nan
     while len(store) >= 2:  # the batches of two station sets at most (tens of MB at the default chunk)
         store.pop(next(iter(store)))
     store[key] = used  # the chunk lengths of this call only

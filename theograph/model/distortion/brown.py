@@ -13,15 +13,34 @@ from theograph.model import distortion as _d
 def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2) (None without
     ``jacobian``)."""
-    t = np.stack([2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x), p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y], axis=-1)
+    # both built component-major, (2, N) and (2, 2, N), and returned as their (N, 2) and (N, 2, 2) views:
+    # contiguous N-long rows, where the (N, 2, 2) layout strides through memory entry by entry
+    t = np.empty((2,) + x.shape)
+    u = np.multiply(2.0, p1, out=np.empty(x.shape))  # 2 p1 x y + p2 (r^2 + 2 x^2), in place
+    v = np.multiply(2.0, x, out=np.empty(x.shape))
+    u *= x
+    u *= y
+    v *= x
+    v += r2
+    v *= p2
+    np.add(u, v, out=t[0, ...])
+    np.multiply(2.0, y, out=u)  # p1 (r^2 + 2 y^2) + 2 p2 x y
+    u *= y
+    u += r2
+    u *= p1
+    np.multiply(2.0, p2, out=v)
+    v *= x
+    v *= y
+    np.add(u, v, out=t[1, ...])
+    t = t.transpose(*range(1, t.ndim), 0)
     if not jacobian:
         return t, None
-    J = np.empty(x.shape + (2, 2))
-    J[..., 0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
-    J[..., 0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
-    J[..., 1, 0] = 2.0 * p1 * x + 2.0 * p2 * y
-    J[..., 1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
-    return t, J
+    J = np.empty((2, 2) + x.shape)
+    J[0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
+    J[0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
+    J[1, 0] = J[0, 1]
+    J[1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
+    return t, J.transpose(*range(2, J.ndim), 0, 1)
 
 
 def tangential_coefficient_jacobian(x, y, r2):
@@ -36,17 +55,25 @@ def tangential_coefficient_jacobian(x, y, r2):
 
 def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacobian: bool = True):
     """``coef`` (N, 5) = (k1, k2, p1, p2, k3)."""
-    coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
+    if not isinstance(coef, np.ndarray) or coef.shape != xn.shape[:-1] + (5,):
+        coef = np.broadcast_to(coef, xn.shape[:-1] + (5,))
     k1, k2, p1, p2, k3 = (coef[..., i] for i in range(5))
     x, y = xn[..., 0], xn[..., 1]
     r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    radial = np.multiply(r2, k3, out=np.empty(r2.shape))  # 1 + r2 (k1 + r2 (k2 + r2 k3)), in place
+    radial += k2
+    radial *= r2
+    radial += k1
+    radial *= r2
+    radial += 1.0
     t, Jt = tangential(x, y, r2, p1, p2, jacobians)
-    xd = xn * radial[..., None] + t
+    xd = xn * radial[..., None]
+    xd += t
     if not jacobians:
         return xd, None, None
     dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-    J_xn = _d.radial_scale_jacobian(xn, radial, dradial) + Jt
+    J_xn = _d.radial_scale_jacobian(xn, radial, dradial)
+    J_xn += Jt  # (in place: no third (N, 2, 2) array)
     if not coef_jacobian:
         return xd, J_xn, None
     J_coef = np.empty(xn.shape[:-1] + (2, 5))
