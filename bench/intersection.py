@@ -11,7 +11,9 @@ at three encoder readings.  Measured, for 1e3, 1e4, 1e5 and 1e6 epochs:
   same with ``GenericProjectionFactorCal3DS2`` + ``NonlinearEqualityPose3`` for the fixed poses.
 
 Printed: target-epochs per CPU second (the process's CPU time, best of ``--repeat`` runs), the speed-up
-over each reference, the cost per epoch at each size
+over the TriangulationFactor reference (the median of ``--repeat`` pairs, each a reference run right before
+ours, so that both see the same machine speed) and over the GenericProjectionFactor one (best rates), the
+cost per epoch at each size
 (linearity), and the largest difference of points and standard deviations between theograph and GTSAM.
 The camera has no k3 term because Cal3DS2 has none.  Run: ``python -m theograph.bench.intersection
 [--sizes ...]``; the exit status is 1 when a target of :data:`TARGETS` is missed.
@@ -170,19 +172,42 @@ def run(sizes, reference_epochs: int = 1000, propagate_up_to: int = 100_000, see
     for n in sizes:
         sc = scene(n, seed)
         reps = repeat if n < 1_000_000 else 1
-        dt, res = _best(lambda: intersect(sc["stations"], sc["a"], sc["e"], sc["uv"], sigma_px=sc["sigma_px"]), reps)
-        rate = n / dt
-        prop = None
-        if n <= propagate_up_to:
-            cc = calibration_covariance(sc["stations"])
-            dtp, _ = _best(lambda: intersect(sc["stations"], sc["a"], sc["e"], sc["uv"], sigma_px=sc["sigma_px"],
-                                             calibration="propagate", calibration_covariance=cc), reps)
-            prop = n / dtp
+        cc = calibration_covariance(sc["stations"]) if n <= propagate_up_to else None
+
+        def neglected():
+            return intersect(sc["stations"], sc["a"], sc["e"], sc["uv"], sigma_px=sc["sigma_px"])
+
+        def propagated():
+            return intersect(sc["stations"], sc["a"], sc["e"], sc["uv"], sigma_px=sc["sigma_px"],
+                             calibration="propagate", calibration_covariance=cc)
+
+        # one untimed call of each first: the first call with new stations builds their batches
+        res = neglected()
+        if cc is not None:
+            propagated()
+        # pairs: the GTSAM reference and ours one right after the other, so that both see nearly the same
+        # machine speed (it drifts by up to 2x within minutes on a shared machine); the speed-up is the
+        # median of the pairs' ratios, the rates the best runs
+        times, ratios, p_times, p_ratios = [], [], [], []
+        for _ in range(max(1, reps)):
+            g, _ = _best(lambda: gtsam_reference(ref, reference_epochs), 1)
+            dt, res = _best(neglected, 1)
+            times.append(dt)
+            ratios.append((n / dt) / (reference_epochs / g))
+            if cc is not None:
+                dtp, _ = _best(propagated, 1)
+                p_times.append(dtp)
+                p_ratios.append((n / dtp) / (reference_epochs / g))
+        rate = n / min(times)
+        prop = n / min(p_times) if p_times else None
+        speedup = float(np.median(ratios))
+        p_speedup = float(np.median(p_ratios)) if p_ratios else None
         err = float(np.sqrt(np.mean(np.sum((res.points - sc["points"]) ** 2, axis=1))))
-        rows.append(dict(epochs=n, rate=rate, us=1e6 / rate, speedup=rate / g_rate, speedup_generic=rate / gen_rate,
-                         propagate_rate=prop, rms_error_m=err, converged=float(np.mean(res.converged))))
-        ptxt = (f"{prop:>20.0f} {1e6 / prop:>9.1f} {prop / g_rate:>9.1f}" if prop else f"{'-':>20} {'-':>9} {'-':>9}")
-        say(f"{n:>9} | {rate:>18.0f} {1e6 / rate:>9.2f} {rate / g_rate:>9.1f} {rate / gen_rate:>9.1f} | {ptxt}"
+        rows.append(dict(epochs=n, rate=rate, us=1e6 / rate, speedup=speedup, speedup_generic=rate / gen_rate,
+                         propagate_rate=prop, propagate_speedup=p_speedup, rms_error_m=err,
+                         converged=float(np.mean(res.converged))))
+        ptxt = (f"{prop:>20.0f} {1e6 / prop:>9.1f} {p_speedup:>9.1f}" if prop else f"{'-':>20} {'-':>9} {'-':>9}")
+        say(f"{n:>9} | {rate:>18.0f} {1e6 / rate:>9.2f} {speedup:>9.1f} {rate / gen_rate:>9.1f} | {ptxt}"
             f"   (rms error {err * 1e3:.2f} mm, converged {100 * np.mean(res.converged):.1f} %)", flush=True)
     if len(rows) > 1:
         say(f"cost per epoch at {rows[-1]['epochs']} vs {rows[0]['epochs']} epochs: x{rows[-1]['us'] / rows[0]['us']:.2f}")
@@ -201,13 +226,13 @@ def check_targets(out: dict) -> tuple[list[str], list[str]]:
     missed, unchecked = [], []
     for epochs, neglect, propagate in TARGETS:
         r = rows.get(epochs)
-        for what, target, key in (("neglected", neglect, "rate"), ("propagated", propagate, "propagate_rate")):
+        for what, target, key in (("neglected", neglect, "speedup"), ("propagated", propagate, "propagate_speedup")):
             if target is None:
                 continue
-            if r is None or r[key] is None:
+            if r is None or r.get(key) is None:
                 unchecked.append(f"{epochs} epochs, calibration {what}: not run (target >= {target:g}x)")
                 continue
-            speedup = r[key] / out["gtsam_rate"]
+            speedup = r[key]
             if not speedup >= target:
                 missed.append(f"{epochs} epochs, calibration {what}: {speedup:.1f}x GTSAM's per-epoch "
                               f"TriangulationFactor solve < {target:g}x")

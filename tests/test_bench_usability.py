@@ -42,8 +42,10 @@ def test_the_targets_benchmark_exits_1_when_a_target_is_missed(monkeypatch, caps
 def _intersection_result(neglect_1e3, propagate_1e4):
     g = 1000.0  # GTSAM's epochs per second
     return {"gtsam_rate": g, "rows": [
-        {"epochs": 1000, "rate": neglect_1e3 * g, "propagate_rate": None},
-        {"epochs": 10_000, "rate": 100 * g, "propagate_rate": propagate_1e4 * g}]}
+        {"epochs": 1000, "rate": neglect_1e3 * g, "speedup": neglect_1e3, "propagate_rate": None,
+         "propagate_speedup": None},
+        {"epochs": 10_000, "rate": 100 * g, "speedup": 100.0, "propagate_rate": propagate_1e4 * g,
+         "propagate_speedup": propagate_1e4}]}
 
 
 @pytest.mark.parametrize("neglect, propagate, code", [(31, 11, 0), (29, 11, 1), (31, 9, 1)])
