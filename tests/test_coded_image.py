@@ -16,11 +16,12 @@ import pytest
 from theograph import kinds
 from theograph.cli import main
 from theograph.errors import FileFormatError, InputError
+from theograph.kinds.coded_image import free_image_observations
 from theograph.project import load_project
 from theograph.project.run import solve_project
 from theograph.project.truth import truth_errors
 from theograph.simulate.coded_images import charuco_scene, write_coded_project
-from theograph.targets.coded import Board, detector, free_image_observations, read_image
+from theograph.targets.coded import Board, detector, read_image
 
 CONTROL = ("C0", "C5", "C18", "C23")
 

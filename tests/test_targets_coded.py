@@ -7,13 +7,13 @@ import pytest
 
 from theograph import kinds
 from theograph.errors import InputError
+from theograph.kinds.coded_image import free_image_observations
 from theograph.targets.coded import (
     charuco_board,
     charuco_points,
     detect_charuco,
     detect_markers,
     dictionary,
-    free_image_observations,
 )
 
 # a sheet seen obliquely: sheet pixels -> image pixels

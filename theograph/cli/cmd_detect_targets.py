@@ -121,13 +121,13 @@ def run(args) -> int:
     from theograph.errors import InputError
     from theograph.files.output import check_replacing, check_target, replacing
     from theograph.files.writer import write_csv
+    from theograph.kinds.coded_image import free_image_observations
     from theograph.progress import counting
     from theograph.targets.coded import (
         BOARD_SIGMA_PX,
         MARKER_SIGMA_PX,
         board_points,
         detector,
-        free_image_observations,
         nothing_found,
         read_image,
     )

@@ -36,6 +36,25 @@ from theograph.units import to_internal
 BAR_FROM_IMAGES = 3
 
 
+def free_image_observations(measured: dict, camera: str, sigma_px: float, name: str = "coded",
+                            path: str = "coded targets"):
+    """A ``free-image`` observation table of the coded points ``measured`` (image name ->
+    :class:`theograph.targets.coded.CodedTargets`) of ``camera``, every pixel with sigma ``sigma_px``; images
+    with no coded point are left out."""
+    if not (np.isfinite(sigma_px) and sigma_px > 0):
+        raise InputError(f"sigma_px must be positive, got {sigma_px!r}")
+    image, point, uv = [], [], []
+    for img, m in measured.items():
+        image += [img] * len(m)
+        point += list(m.names)
+        uv.append(m.uv_px)
+    if not image:
+        raise InputError("no coded target was found in any image")
+    uv = np.vstack(uv)
+    return FreeImageObservations(path, name, "calibration", [0] * len(image), None, image, [camera] * len(image),
+                                 point, uv, np.full(uv.shape, float(sigma_px)))
+
+
 @dataclass(kw_only=True)
 class CodedFiles:
     """How the rows were measured: ``files`` image name -> the image file (absolute path); ``dictionary``,

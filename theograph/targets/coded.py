@@ -7,8 +7,8 @@ chessboard corners as ``{prefix}{id}`` (OpenCV's corner IDs).  Corners are refin
 (``cv2.CORNER_REFINE_SUBPIX`` for markers; ChArUco's own refinement).  Pixels follow the package's
 convention, which is OpenCV's (the centre of the top-left pixel is (0, 0)).
 
-:func:`free_image_observations` turns the measurements of several images into the rows of a
-``free-image`` observation table (:mod:`theograph.kinds.free_image`), which the kind writes as its CSV file;
+:func:`theograph.kinds.coded_image.free_image_observations` turns the measurements of several images into
+the rows of a ``free-image`` observation table, which the kind writes as its CSV file;
 the ``coded-image`` kind (:mod:`theograph.kinds.coded_image`) and ``theograph detect-targets`` measure image
 files with :func:`read_image` and :func:`detector`.
 """
@@ -218,23 +218,3 @@ def read_image(path) -> np.ndarray:
     if img is None or img.size == 0:
         raise InputError(f"image file {str(path)!r}: OpenCV cannot read it as an image")
     return _grey(img)
-
-
-def free_image_observations(measured: dict[str, CodedTargets], camera: str, sigma_px: float, name: str = "coded",
-                            path: str = "coded targets"):
-    """A ``free-image`` observation table of the coded points ``measured`` (image name -> :class:`CodedTargets`)
-    of ``camera``, every pixel with sigma ``sigma_px``; images with no coded point are left out."""
-    from theograph.kinds.free_image import FreeImageObservations
-
-    if not (np.isfinite(sigma_px) and sigma_px > 0):
-        raise InputError(f"sigma_px must be positive, got {sigma_px!r}")
-    image, point, uv = [], [], []
-    for img, m in measured.items():
-        image += [img] * len(m)
-        point += list(m.names)
-        uv.append(m.uv_px)
-    if not image:
-        raise InputError("no coded target was found in any image")
-    uv = np.vstack(uv)
-    return FreeImageObservations(path, name, "calibration", [0] * len(image), None, image, [camera] * len(image),
-                                 point, uv, np.full(uv.shape, float(sigma_px)))
