@@ -102,3 +102,18 @@ def test_examples_are_solved_as_by_gtsam(monkeypatch, example):
     assert pairs and any(used for _, _, used in pairs)
     for res, ref, _ in pairs:
         assert_same(res, ref)
+
+
+def test_positions_of_row_codes_equal_a_search_of_each():
+    from theograph.schur import _positions
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        M, d = int(rng.integers(1, 30)), int(rng.integers(1, 8))
+        if trial % 2:  # runs of consecutive codes, as a variable's columns give
+            q = np.cumsum(rng.integers(0, 3, (M, d)), axis=1) + rng.integers(0, 50, (M, 1))
+        else:
+            q = np.sort(rng.integers(0, 40, (M, d)), axis=1)
+        at = rng.random((M, d)) < 0.8
+        codes = np.unique(np.concatenate([q[at], rng.integers(0, 80, 5)]))  # gaps break some runs
+        assert np.array_equal(_positions(codes, q, at), np.searchsorted(codes, q[at])), trial

@@ -43,6 +43,32 @@ def _unique(a: np.ndarray) -> np.ndarray:
     return a[np.concatenate([[True], a[1:] != a[:-1]])] if a.size else a
 
 
+def _positions(codes: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Where each ``q[at]`` (row-major) is among the sorted distinct ``codes`` (n,), all of which it must be.
+    ``q`` (M, d): a row's codes rise by one along a variable's columns, and so do the codes around each of
+    them, so only the first code of every such run is searched and the rest follow by their offset in it;
+    checked, and searched one by one where a run does not hold (a binary search per code of millions of
+    scattered codes was most of a large layout's time)."""
+    qa = q[at]
+    if qa.size < 2:
+        return np.searchsorted(codes, qa)
+    follows = np.zeros(q.shape, bool)
+    follows[:, 1:] = at[:, 1:] & at[:, :-1] & (q[:, 1:] == q[:, :-1] + 1)
+    first = ~follows[at]
+    start = np.flatnonzero(first)
+    run = np.cumsum(first) - 1
+    heads = qa[start]
+    order = np.argsort(heads, kind="stable")  # sorted queries search the codes in one sweep of the cache
+    found = np.empty(heads.size, np.intp)
+    found[order] = np.searchsorted(codes, heads[order])
+    idx = found[run] + (np.arange(qa.size) - start[run])
+    ok = idx < codes.size
+    ok[ok] = codes[idx[ok]] == qa[ok]
+    if not ok.all():
+        idx[~ok] = np.searchsorted(codes, qa[~ok])
+    return idx
+
+
 def _column_groups(rcol: np.ndarray, n_r: int):
     """Per chunk of :data:`_ROWS` rows, where there are at most :data:`MAX_GROUPS` sets of instrument
     columns in every chunk (else None): the rows touching the same columns (one station's images) stacked,
@@ -171,7 +197,7 @@ class PointBlocks:
             pos = np.full(rcol.shape, self.U)  # the padding position, dropped after the scatter
             at = (pt >= 0)[:, None] & (rcol < n_r)
             if at.any():
-                pos[at] = rank[np.searchsorted(pairs, (pt[:, None] * (n_r + 1) + rcol)[at])]
+                pos[at] = rank[_positions(pairs, pt[:, None] * (n_r + 1) + rcol, at)]
             f.append(pos)
             f.append(_column_groups(rcol, n_r))
             f.append(self._point_scatter(pt, pos) if f[1] else None)
