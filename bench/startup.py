@@ -31,6 +31,8 @@ from pathlib import Path
 
 from theograph.bench import verdict
 
+from theograph.units import gon_from_rad
+
 #: (name, arguments after ``python -m theograph.cli``, largest ratio to ``python -c pass``)
 TARGETS = (("--help", ["--help"], 6.25), ("kinds", ["kinds"], 6.25), ("gama 50 points", ["gama", "{network}", "-q"], 15.0))
 
@@ -49,7 +51,7 @@ def network_text(side: int = 7, n_points: int = 50, spacing_m: float = 100.0) ->
         return sorted((q for q in xy if q != p), key=lambda q: math.dist(xy[p], xy[q]))[:k]
 
     def bearing_gon(a, b):  # gama-local's default axes-xy "ne": x north, y east, left-handed angles
-        return math.degrees(math.atan2(xy[b][1] - xy[a][1], xy[b][0] - xy[a][0])) / 0.9 % 400
+        return float(gon_from_rad(math.atan2(xy[b][1] - xy[a][1], xy[b][0] - xy[a][0]))) % 400
 
     lines = ['<?xml version="1.0" ?>', '<gama-local xmlns="http://www.gnu.org/software/gama/gama-local">',
              '<network axes-xy="ne" angles="left-handed">', '<parameters sigma-apr="10" />',

@@ -82,6 +82,12 @@ def border_families(problem, evaluated) -> list:
     return out if rows <= MAX_ROWS else []
 
 
+def without_border(problem, evaluated) -> list:
+    """``evaluated`` without the border families (:func:`border_families`): what the point blocks are made of."""
+    families = border_families(problem, evaluated)
+    return [e for e in evaluated if e[0] not in families] if families else evaluated
+
+
 def split(problem, evaluated):
     """``(evaluated without the border families, Border)`` (:func:`border_families`), or ``(evaluated,
     None)`` where there is no border."""

@@ -35,7 +35,7 @@ from theograph.model.parameters import (
     mount_name,
     split_theodolite_camera,
 )
-from theograph.schur import BlockCovariance, NotEliminable, point_blocks
+from theograph.schur import RCOND_MIN, BlockCovariance, NotEliminable, point_blocks
 from theograph.schur import cholesky as schur_cholesky
 
 # the order in which GTSAM eliminates the variables of each kind: points first, shared parameters last
@@ -1040,7 +1040,7 @@ class LinearSystem:
         keys, H, eta = self._reduced
         with single_threaded():
             L_inv = dense.cholesky_inverse(H)
-            if L_inv is None or dense.rcond(H, L_inv) < 1e-8:
+            if L_inv is None or dense.rcond(H, L_inv) < RCOND_MIN:
                 return None
             x = L_inv.T @ (L_inv @ eta)
         dims = self.structure.dims[keys]

@@ -973,8 +973,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                             G[i, glob[0]:glob[-1] + 1] -= Gk
                         else:
                             G[i, glob[:, None], sel[None, :]] -= Gk
-                with single_threaded():  # thin products: BLAS's threads cost far more than they save
-                    SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
+                # thin products, inside the chunk loop's single_threaded(): BLAS's threads cost more than they save
+                SG = np.matmul(Scal, G, out=batches[0].buffer("SG", G.shape))  # (3, n_cal, n): Sigma G_i per i
                 # G Sigma G^T per target-epoch, (3, 3, n), symmetric by construction of its halves' mean
                 cc_ = np.einsum("ikn,jkn->ijn", G, SG)
                 cc_ = 0.5 * (cc_ + np.swapaxes(cc_, 0, 1))

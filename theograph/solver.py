@@ -211,7 +211,10 @@ def prepare(problem: Problem) -> None:
     optimizer is timed on a graph that is already built."""
     _with_parameter_priors(problem)
     evaluated = problem.evaluate(jacobians=True, robust=False)
-    if problem.structure.point_blocks(evaluated) is None:  # else the points are eliminated in numpy
+    from theograph.bordered import without_border
+
+    # the question the solve's linear system asks (graph.LinearSystem): on the rows beside the border
+    if problem.structure.point_blocks(without_border(problem, evaluated)) is None:  # else eliminated in numpy
         problem.linear_system(evaluated).emitted(0.0)
     for f in problem.families:
         f.labels()  # made once per family

@@ -45,7 +45,7 @@ def distort(xn: np.ndarray, coef: np.ndarray, jacobians: bool = True, coef_jacob
     r2 = x * x + y * y
     radial = 1.0 + r2 * (a1 + r2 * (a2 + r2 * a3))
     # the decentring terms are OpenCV's tangential ones with p1 = b2, p2 = b1
-    t, Jt = tangential(x, y, r2, b2, b1)
+    t, Jt = tangential(x, y, r2, b2, b1, jacobians)
     xd = xn * radial[..., None] + t
     xd[..., 0] += c1 * x + c2 * y
     if not jacobians:
