@@ -205,26 +205,30 @@ class CodedImageKind(FreeImageKind):
                                              np.column_stack([s, s]), [face[r] for r in row], None, cam, **how)
 
     # a station's images are image-kind rows: that kind's references, checks, pointings and families
+    def _kind_of_rows(self, obs):
+        """The kind whose methods ``obs``'s rows take: the image kind for a station's images, else free-image."""
+        return IMAGE if self._on_station(obs) else super()
+
     def references(self, obs):
-        return IMAGE.references(obs) if self._on_station(obs) else super().references(obs)
+        return self._kind_of_rows(obs).references(obs)
 
     def mounts(self, obs):
-        return IMAGE.mounts(obs) if self._on_station(obs) else super().mounts(obs)
+        return self._kind_of_rows(obs).mounts(obs)
 
     def check(self, obs, project):
-        return IMAGE.check(obs, project) if self._on_station(obs) else super().check(obs, project)
+        return self._kind_of_rows(obs).check(obs, project)
 
     def pointings(self, obs):
-        return IMAGE.pointings(obs) if self._on_station(obs) else super().pointings(obs)
+        return self._kind_of_rows(obs).pointings(obs)
 
     def free_images(self, obs):
         return None if self._on_station(obs) else super().free_images(obs)
 
     def prepare(self, obs, ctx):
-        return IMAGE.prepare(obs, ctx) if self._on_station(obs) else super().prepare(obs, ctx)
+        return self._kind_of_rows(obs).prepare(obs, ctx)
 
     def families(self, obs, ctx):
-        return IMAGE.families(obs, ctx) if self._on_station(obs) else super().families(obs, ctx)
+        return self._kind_of_rows(obs).families(obs, ctx)
 
     def write(self, obs, path, comment=None):
         header, rows = self.rows_for_writing(obs, Path(path).parent)

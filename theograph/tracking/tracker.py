@@ -192,6 +192,7 @@ class Tracker:
         self.graph = TrajectoryGraph(self.settings.model)
         self._open: list[_OpenEpoch] = []
         self._last_G: np.ndarray | None = None
+        self._last_cov_calibration: np.ndarray | None = None  # G Sigma G^T of _last_G
         self._last_arrival: dict[str, float] = {}
         self._intersections = [0]  # intersected epochs so far (every calibration_every-th gets G)
 
@@ -347,9 +348,12 @@ class Tracker:
                 est.state, est.cov = graph.add_epoch(t, meas)
         if est.sensitivity is not None:
             self._last_G = est.sensitivity
+            self._last_cov_calibration = None  # made from it when first wanted
         if est.kind != "skipped" and live and self._last_G is not None and self.calibration_covariance is not None:
-            G = self._last_G
-            est.cov_calibration = G @ self.calibration_covariance.matrix @ G.T
+            if self._last_cov_calibration is None:  # one G Sigma G^T per sensitivity, not per epoch
+                G = self._last_G
+                self._last_cov_calibration = G @ self.calibration_covariance.matrix @ G.T
+            est.cov_calibration = self._last_cov_calibration
         return est
 
     def _intersect(self, obs, counter: list):
@@ -385,14 +389,23 @@ class Tracker:
         used = [r for r in redo if r.state is not None]
         for r, x, c in zip(used, X, C):
             r.state, r.cov = x, c
-        if self.calibration_covariance is not None:
-            with_G = [i for i, r in enumerate(redo) if r.sensitivity is not None]
-            for i, r in enumerate(redo):
-                if r.state is None or not with_G:
-                    continue
-                j = with_G[int(np.argmin([abs(redo[k].t_s - r.t_s) for k in with_G]))]
-                G = redo[j].sensitivity
-                r.cov_calibration = G @ self.calibration_covariance.matrix @ G.T
+        with_G = [i for i, r in enumerate(redo) if r.sensitivity is not None]
+        if self.calibration_covariance is not None and with_G:
+            # each smoothed epoch takes the nearest sensitivity in time (the earlier one of a tie)
+            t_all = np.array([redo[k].t_s for k in with_G])
+            order = np.argsort(t_all, kind="stable")
+            t_G = t_all[order]
+            t = np.array([r.t_s for r in redo])
+            after = np.clip(np.searchsorted(t_G, t, side="left"), 1, len(t_G) - 1) if len(t_G) > 1 else None
+            nearest = order[np.zeros(len(t), int) if after is None else
+                            np.where(np.abs(t_G[after - 1] - t) <= np.abs(t_G[after] - t), after - 1, after)]
+            cov = {}
+            for r, j in zip(redo, nearest):
+                if r.state is not None:
+                    if j not in cov:
+                        G = redo[with_G[j]].sensitivity
+                        cov[j] = G @ self.calibration_covariance.matrix @ G.T
+                    r.cov_calibration = cov[j]
         return TrackResult(self.epochs, redo, self.frames, self.readings, self.settings, self.out_of_order)
 
 
