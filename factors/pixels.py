@@ -24,7 +24,8 @@ def default_mounts(station, camera, n: int) -> list[str]:
     cam = [camera] * n if isinstance(camera, str) else list(camera)
     if len(st) != n or len(cam) != n:
         raise InputError(f"expected {n} station and camera names, got {len(st)} and {len(cam)}")
-    return [mount_name(s, c) for s, c in zip(st, cam)]
+    made = {}  # a mount name per distinct (station, camera): a large family has few of them
+    return [made.get(sc) or made.setdefault(sc, mount_name(*sc)) for sc in zip(st, cam)]
 
 
 class PixelFamily(NamedFamily):
@@ -40,8 +41,7 @@ class PixelFamily(NamedFamily):
     def _pixels(self, name: str, uv: np.ndarray, sigma_px, reading_sigma_rad) -> None:
         m = uv.shape[0]
         self.W = whitening_from_sigma(sigma_px, m, 2)
-        self.pixel_cov = np.linalg.inv(np.swapaxes(self.W, 1, 2) @ self.W)
-        self.reading_cov = None
+        self.pixel_cov = self.reading_cov = None  # the pixel covariance is needed only beside reading noise
         if reading_sigma_rad is not None:
             rs = np.asarray(reading_sigma_rad, float)
             try:
@@ -52,6 +52,7 @@ class PixelFamily(NamedFamily):
             if np.any(rs < 0) or not np.all(np.isfinite(rs)):
                 raise InputError(f"{name}: reading sigmas must be finite and >= 0; got {rs.min()!r}..{rs.max()!r}")
             self.reading_cov = rs**2
+            self.pixel_cov = np.linalg.inv(np.swapaxes(self.W, 1, 2) @ self.W)
         diagonal = not (np.any(self.W[:, 0, 1] != 0.0) or np.any(self.W[:, 1, 0] != 0.0))
         self._diagonal_w = np.stack([self.W[:, 0, 0], self.W[:, 1, 1]], axis=-1) if diagonal else None
 

@@ -116,4 +116,4 @@ def test_positions_of_row_codes_equal_a_search_of_each():
             q = np.sort(rng.integers(0, 40, (M, d)), axis=1)
         at = rng.random((M, d)) < 0.8
         codes = np.unique(np.concatenate([q[at], rng.integers(0, 80, 5)]))  # gaps break some runs
-        assert np.array_equal(_positions(codes, q, at), np.searchsorted(codes, q[at])), trial
+        assert np.array_equal(_positions(codes, q, at)[at], np.searchsorted(codes, q[at])), trial

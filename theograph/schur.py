@@ -44,28 +44,22 @@ def _unique(a: np.ndarray) -> np.ndarray:
 
 
 def _positions(codes: np.ndarray, q: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """Where each ``q[at]`` (row-major) is among the sorted distinct ``codes`` (n,), all of which it must be.
-    ``q`` (M, d): a row's codes rise by one along a variable's columns, and so do the codes around each of
-    them, so only the first code of every such run is searched and the rest follow by their offset in it;
-    checked, and searched one by one where a run does not hold (a binary search per code of millions of
-    scattered codes was most of a large layout's time)."""
-    qa = q[at]
-    if qa.size < 2:
-        return np.searchsorted(codes, qa)
+    """Where each ``q[at]`` is among the sorted distinct ``codes`` (n,), all of which it must be: (M, d),
+    defined where ``at``.  ``q`` (M, d): a row's codes rise by one along a variable's columns, so only the
+    first code of every such run is searched; the others, consecutive integers all among the distinct
+    sorted codes, are at the places after it (a binary search per code of millions of scattered codes was
+    most of a large layout's time)."""
     follows = np.zeros(q.shape, bool)
     follows[:, 1:] = at[:, 1:] & at[:, :-1] & (q[:, 1:] == q[:, :-1] + 1)
-    first = ~follows[at]
-    start = np.flatnonzero(first)
-    run = np.cumsum(first) - 1
-    heads = qa[start]
-    order = np.argsort(heads, kind="stable")  # sorted queries search the codes in one sweep of the cache
+    head = at & ~follows
+    heads = q[head]
+    order = np.argsort(heads)  # sorted queries search the codes in one sweep of the cache
     found = np.empty(heads.size, np.intp)
     found[order] = np.searchsorted(codes, heads[order])
-    idx = found[run] + (np.arange(qa.size) - start[run])
-    ok = idx < codes.size
-    ok[ok] = codes[idx[ok]] == qa[ok]
-    if not ok.all():
-        idx[~ok] = np.searchsorted(codes, qa[~ok])
+    idx = np.zeros(q.shape, np.intp)
+    idx[head] = found
+    for j in range(1, q.shape[1]):
+        idx[:, j] = np.where(follows[:, j], idx[:, j - 1] + 1, idx[:, j])
     return idx
 
 
@@ -194,10 +188,10 @@ class PointBlocks:
         self.cols[p_of, rank] = c_of
         for f in self.families:
             pt, rcol = f[0], f[3]
-            pos = np.full(rcol.shape, self.U)  # the padding position, dropped after the scatter
             at = (pt >= 0)[:, None] & (rcol < n_r)
+            pos = np.full(rcol.shape, self.U)  # U: the padding position, dropped after the scatter
             if at.any():
-                pos[at] = rank[_positions(pairs, pt[:, None] * (n_r + 1) + rcol, at)]
+                pos = np.where(at, rank[_positions(pairs, pt[:, None] * (n_r + 1) + rcol, at)], self.U)
             f.append(pos)
             f.append(_column_groups(rcol, n_r))
             f.append(self._point_scatter(pt, pos) if f[1] else None)
