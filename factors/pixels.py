@@ -41,6 +41,9 @@ class PixelFamily(NamedFamily):
     def _pixels(self, name: str, uv: np.ndarray, sigma_px, reading_sigma_rad) -> None:
         m = uv.shape[0]
         self.W = whitening_from_sigma(sigma_px, m, 2)
+        d = np.diagonal(self.W, axis1=1, axis2=2)  # W is triangular: W^T W is singular where d^2 underflows
+        if not np.all(np.prod(d * d, axis=1) > 0):
+            raise np.linalg.LinAlgError(f"{name}: a pixel weight 1/sigma^2 is zero in double precision")
         self.pixel_cov = self.reading_cov = None  # the pixel covariance is needed only beside reading noise
         if reading_sigma_rad is not None:
             rs = np.asarray(reading_sigma_rad, float)

@@ -74,3 +74,19 @@ def test_the_probe_sees_heavy_imports():
     # the checks above must be able to fail: the graph brings gtsam, the targets' fits scipy
     assert {"gtsam"} <= _imported_after("import theograph.graph")
     assert {"scipy"} <= _imported_after("import theograph.targets.pole")
+
+
+@pytest.mark.parametrize("given, expected", [(None, "1"), ("2", "2")])
+def test_the_command_line_runs_blas_on_one_thread_unless_told(given, expected):
+    """The CLI sets OPENBLAS_NUM_THREADS before numpy is imported (a user's own setting wins): numpy then
+    reports that many BLAS threads."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    code = ("import theograph.cli, numpy\n"
+            "from threadpoolctl import threadpool_info\n"
+            "print([i['num_threads'] for i in threadpool_info() if i['internal_api'] == 'openblas'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    assert out.split() == [f"[{expected}]"]

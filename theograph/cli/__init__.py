@@ -19,9 +19,15 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pkgutil
 import sys
 import traceback
+
+# OpenBLAS on one thread unless the user says otherwise, set before anything imports numpy: the adjustment
+# runs its products on one thread anyway (theograph.blas: they are small or thin), and a pool of BLAS threads
+# started at import spins for a while, a quarter of the CPU time of a short command such as `kinds`.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from theograph.progress import Progress  # noqa: F401  (commands take it from here)
 
