@@ -281,8 +281,28 @@ def free_camera_images():
     return p, p.add_family(FreeCameraImages(f.image, f.camera, f.point, f.uv, 0.2))
 
 
+def _pose_prior(opk_deg, sigma):
+    """One free image's pose 3 cm and a few degrees off a prior of its centre and omega/phi/kappa."""
+    def make():
+        from theograph.factors.pose_prior import PosePrior
+
+        from theograph.model.free_camera import pose_from_opk, pose_parameters
+
+        p = Problem()
+        opk = np.radians(np.asarray(opk_deg, float))
+        centre = np.array([10.0, -4.0, 30.0])
+        off = pose_from_opk(*(opk + np.radians([2.0, -3.0, 4.0])), centre + [0.03, -0.02, 0.01])
+        p.add_pose("I1", pose_parameters(dict(zip(("x", "y", "z", "rx", "ry", "rz"), off))))
+        return p, p.add_family(PosePrior("I1", centre, opk, sigma))
+    return make
+
+
 SAMPLES = {
     "free-camera images": free_camera_images,
+    "pose prior": _pose_prior([5.0, -8.0, 30.0], [0.01, 0.01, 0.02, 1e-3, 1e-3, 2e-3]),
+    "pose prior, kappa near a half turn, no omega": _pose_prior([1.0, 2.0, 178.0],
+                                                                [0.01, np.nan, 0.02, np.nan, 1e-3, 2e-3]),
+    "pose prior, centre only": _pose_prior([0.0, 0.0, 90.0], [0.01, 0.01, 0.02, np.nan, np.nan, np.nan]),
     "projection": projection_plain, "projection, correlated pixels": projection_correlated_pixels,
     "projection, encoder noise propagated": projection_reading_noise,
     "projection, encoder readings as variables": projection_reading_variables,

@@ -16,14 +16,12 @@ from theograph.model.free_camera import (
     pose_from_opk,
     pose_matrices,
     project_free,
-    rotation_vector_jacobian_opk,
 )
 from theograph.project import load_project
 from theograph.project.run import solve_project
 from theograph.project.truth import read_truth, truth_errors
 from theograph.simulate.close_range import close_range_scene, write_close_range
 from theograph.starting.bundle import bundle_start, similarity_3d
-from theograph.units import rad_from_deg
 
 RNG = np.random.default_rng(5)
 
@@ -43,21 +41,6 @@ def test_free_projection_equals_opencv_and_the_conventions_convert_both_ways():
     np.testing.assert_allclose(uv, ref, atol=1e-8)
     o, p, k, c = opk_from_pose(pose)
     np.testing.assert_allclose(pose_from_opk(o, p, k, c), pose, atol=1e-12)
-
-
-def test_rotation_vector_derivatives_by_omega_phi_kappa_equal_central_differences():
-    """The Jacobian that carries omega, phi, kappa sigmas of a given pose into its rotation vector's prior
-    (theograph.project.build), against central differences of pose_from_opk, batched: general angles, a camera
-    looking up (omega near pi: the rotation vector near zero) and one looking down (a nadir image, omega, phi
-    near 0: near a half turn, where the rotation vector is not continuous at exactly pi)."""
-    angles = np.vstack([RNG.uniform(-1.3, 1.3, (6, 3)), [[np.pi - 0.02, 0.1, -0.3], [0.05, -0.1, 0.3]]])
-    A = rotation_vector_jacobian_opk(angles[:, 0], angles[:, 1], angles[:, 2])
-    h = 1e-4  # log_so3 near a half turn loses digits: a larger step, second-order accurate
-    for k in range(3):
-        d = np.zeros(3)
-        d[k] = h
-        plus, minus = (pose_from_opk(*(angles + s * d).T, np.zeros((len(angles), 3)))[:, 3:] for s in (1, -1))
-        np.testing.assert_allclose(A[:, :, k], (plus - minus) / (2 * h), atol=1e-7)
 
 
 def test_angles_and_the_short_vector_of_any_rotation_vector_have_derivatives_equal_to_central_differences():
@@ -94,21 +77,6 @@ def test_angles_and_the_short_vector_of_any_rotation_vector_have_derivatives_equ
     B_longer = opk_jacobian_rotation_vector(longer)
     np.testing.assert_allclose(B_longer @ M @ np.swapaxes(B_longer @ M, 1, 2), B @ np.swapaxes(B, 1, 2),
                                rtol=1e-9, atol=1e-12)
-
-
-def test_omega_phi_kappa_sigmas_carried_into_the_rotation_vector_match_monte_carlo():
-    """A given pose's prior (sigmas of omega, phi, kappa) as a covariance of its rotation vector,
-    ``A diag(sigma^2) A^T``: the scatter of rotation vectors of angles drawn with those sigmas agrees within 5 %
-    in every direction (the eigenvalues of the covariance whitened by the predicted one)."""
-    rng = np.random.default_rng(11)
-    angles, sigma = np.array([1.62, -0.35, 0.8]), rad_from_deg(np.array([0.5, 2.0, 1.0]))
-    A = rotation_vector_jacobian_opk(*angles)
-    predicted = A @ np.diag(sigma**2) @ A.T
-    drawn = angles + rng.normal(size=(20000, 3)) * sigma
-    r = pose_from_opk(*drawn.T, np.zeros((len(drawn), 3)))[:, 3:]
-    L = np.linalg.cholesky(predicted)
-    white = np.linalg.solve(L, np.cov(r.T)) @ np.linalg.inv(L).T
-    assert np.allclose(np.linalg.eigvalsh(white), 1.0, atol=0.05)
 
 
 def test_omega_phi_kappa_zero_is_a_nadir_image_with_image_x_along_world_x():

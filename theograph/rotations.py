@@ -109,6 +109,11 @@ def right_jacobian_so3(w):
     return np.eye(3) - a * K + b * (K @ K)
 
 
+def left_jacobian_so3(w):
+    """Left Jacobian Jl(w) = Jr(w)^T of SO(3): exp(w + dw) ~ exp(Jl(w) dw) exp(w); shape (..., 3) -> (..., 3, 3)."""
+    return np.swapaxes(right_jacobian_so3(w), -1, -2)
+
+
 def log_so3(R):
     """Rotation vector of rotation matrix ``R``; shape (..., 3, 3) -> (..., 3)."""
     R = np.asarray(R, dtype=float)

@@ -24,7 +24,18 @@ from theograph.errors import InputError
 from theograph.model import distortion as _distortion
 from theograph.model.instrument import _rows, _rows_index, camera_pixels, check_in_front
 from theograph.model.parameters import N_INTRINSICS, ParameterSet, ParameterSpec, _vector
-from theograph.rotations import apply, apply_transpose, cross, exp_so3, log_so3, right_jacobian_so3, rot_x, rot_y, rot_z
+from theograph.rotations import (
+    apply,
+    apply_transpose,
+    cross,
+    exp_so3,
+    left_jacobian_so3,
+    log_so3,
+    right_jacobian_so3,
+    rot_x,
+    rot_y,
+    rot_z,
+)
 
 POSE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("x", "m", "world x of the projection centre, p_world_camera[0]", True),
@@ -87,28 +98,12 @@ def pose_from_opk(omega, phi, kappa, p_world_camera) -> np.ndarray:
     return pose_vector(R_world_photo @ R_PHOTO_CAMERA, p_world_camera)
 
 
-def rotation_vector_jacobian_opk(omega, phi, kappa) -> np.ndarray:
-    """Derivatives (..., 3, 3) of a pose's rotation vector (rx, ry, rz) w.r.t. ``(omega, phi, kappa)`` (...) rad
-    (columns), at those angles: the covariance of the rotation vector is ``A diag(sigma_opk^2) A^T``.
-
-    A change of omega turns the camera about the world x axis, of phi about ``rot_x(omega)`` y, of kappa about
-    ``rot_x(omega) rot_y(phi)`` z; a world-frame turn ``d theta`` is ``Jl(w) dw`` of the rotation vector ``w``
-    (``exp(w + dw) ~ exp(Jl(w) dw) exp(w)``, ``Jl(w) = Jr(w)^T``)."""
-    omega, phi, kappa = np.broadcast_arrays(*(np.asarray(a, float) for a in (omega, phi, kappa)))
-    w = pose_from_opk(omega, phi, kappa, np.zeros(omega.shape + (3,)))[..., _ROT]
-    return np.linalg.solve(_left_jacobian(w), _opk_axes(omega, phi, kappa))
-
-
-def _opk_axes(omega, phi, kappa) -> np.ndarray:
-    """World-frame turn (..., 3, 3) per unit change of omega, phi, kappa (columns), at those angles (rad)."""
+def world_turn_jacobian_opk(omega, phi, kappa) -> np.ndarray:
+    """World-frame turn (..., 3, 3) of R_world_photo per unit change of omega, phi, kappa (columns), at those
+    angles (rad): ``R(angles + d) ~ exp(G d) R(angles)``.  Singular where phi = +-pi/2."""
     Rx = rot_x(omega)
     return np.stack([np.broadcast_to(np.eye(3)[0], np.shape(omega) + (3,)), Rx[..., :, 1],
                      (Rx @ rot_y(phi))[..., :, 2]], axis=-1)
-
-
-def _left_jacobian(w) -> np.ndarray:
-    """SO(3)'s left Jacobian (..., 3, 3) at rotation vectors ``w`` (..., 3): ``exp(w + dw) ~ exp(Jl dw) exp(w)``."""
-    return np.swapaxes(right_jacobian_so3(w), -1, -2)
 
 
 def opk_jacobian_rotation_vector(w) -> np.ndarray:
@@ -117,7 +112,7 @@ def opk_jacobian_rotation_vector(w) -> np.ndarray:
     leave it): the covariance of the angles is ``B cov_w B^T``.  Singular where phi = +-pi/2."""
     w = np.asarray(w, float)
     omega, phi, kappa, _ = opk_from_pose(np.concatenate([np.zeros(w.shape), w], axis=-1))
-    return np.linalg.solve(_opk_axes(omega, phi, kappa), _left_jacobian(w))
+    return np.linalg.solve(world_turn_jacobian_opk(omega, phi, kappa), left_jacobian_so3(w))
 
 
 def canonical_rotation_vector(w) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +124,7 @@ def canonical_rotation_vector(w) -> tuple[np.ndarray, np.ndarray]:
     theta = np.linalg.norm(w, axis=-1, keepdims=True)
     c = w * np.where(theta > np.pi, wrap_pi(theta) / np.where(theta > 0, theta, 1.0), 1.0)
     # one world-frame turn of both: Jl(c) dc = Jl(w) dw
-    return c, np.linalg.solve(_left_jacobian(c), _left_jacobian(w))
+    return c, np.linalg.solve(left_jacobian_so3(c), left_jacobian_so3(w))
 
 
 def opk_from_pose(pose) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

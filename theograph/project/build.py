@@ -343,8 +343,8 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     """The free images' pose variables (in the order of the observations, as the kinds would add them) at the
     bundle's starting values, held or under a prior where ``[poses]`` says so, and the notes on where each
     pose started."""
-    from theograph.factors.priors import JointParameterPrior
-    from theograph.model.free_camera import POSE_NAMES, pose_parameters, rotation_vector_jacobian_opk
+    from theograph.factors.pose_prior import PosePrior
+    from theograph.model.free_camera import POSE_NAMES, pose_parameters
     from theograph.project.starting import StartNote
 
     prob = built.problem
@@ -361,15 +361,9 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
             held.append(i)
         prob.add_pose(i, ps)
         if r is not None and given.state[r] == "prior":
-            sig = given.sigma[r]  # x, y, z m; omega, phi, kappa rad; NaN: that group has no prior
-            cov = np.zeros((6, 6))
-            cov[:3, :3] = np.diag(sig[:3] ** 2)
-            A = rotation_vector_jacobian_opk(*given.opk_rad[r])  # omega, phi, kappa -> rotation vector
-            cov[3:, 3:] = A @ np.diag(sig[3:] ** 2) @ A.T
-            keep = np.flatnonzero(np.isfinite(sig))
-            family = prob.add_family(JointParameterPrior(
-                [(i, POSE_NAMES[c]) for c in keep], given.pose[r][keep], cov[np.ix_(keep, keep)],
-                name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
+            # x, y, z m; omega, phi, kappa rad; NaN: that component has no prior
+            family = prob.add_family(PosePrior(i, given.pose[r][:3], given.opk_rad[r], given.sigma[r],
+                                               name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
             built.families.append(family.name)
             priors.append(i)
     parameters = POSE_NAMES
