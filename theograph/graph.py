@@ -16,6 +16,7 @@ runs inside GTSAM's loops, so the cost per observation stays flat as problems gr
 from __future__ import annotations
 
 import contextlib
+import gc
 import re
 from dataclasses import dataclass
 
@@ -40,6 +41,20 @@ from theograph.schur import cholesky as schur_cholesky
 
 # the order in which GTSAM eliminates the variables of each kind: points first, shared parameters last
 KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "pose": 3, "station": 3, "mount": 4, "camera": 5}
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector paused: while many small objects are made (a copy of every
+    variable), the allocations would trigger collections that traverse every object of a large problem
+    (two thirds of a 1e5-point snapshot's time); they make no reference cycles."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 @dataclass
@@ -126,17 +141,18 @@ class Problem:
         masks = np.concatenate([v.mask for v in self.variables]) if self.variables else np.zeros(0, bool)
         masks.flags.writeable = False
         new, start = object.__new__, 0
-        for v in self.variables:
-            c = new(Variable)  # copy.copy of a dataclass costs ~5x this
-            d = v.__dict__.copy()
-            end = start + v.mask.size
-            d["mask"] = masks[start:end]
-            start = end
-            if v.params is not None:
-                d["params"] = v.params.copy()
-            c.__dict__ = d
-            snap.variables.append(c)
-        snap.by_name = {v.name: v for v in snap.variables}
+        with _collector_paused():
+            for v in self.variables:
+                c = new(Variable)  # copy.copy of a dataclass costs ~5x this
+                d = v.__dict__.copy()
+                end = start + v.mask.size
+                d["mask"] = masks[start:end]
+                start = end
+                if v.params is not None:
+                    d["params"] = v.params.copy()
+                c.__dict__ = d
+                snap.variables.append(c)
+            snap.by_name = {v.name: v for v in snap.variables}
         snap._chunks = [full]  # what Problem.full concatenates, should variables follow (in a copy)
         snap.families = [f.detached() for f in self.families]
         snap._structure = None
