@@ -169,3 +169,44 @@ def test_a_free_image_of_an_unknown_camera_is_named_by_file_line_and_field(mixed
     with pytest.raises(FileFormatError, match="K9") as err:
         load_project(tmp_path / "project.toml")
     assert err.value.line == 4 and err.value.field == "camera"
+
+
+def test_the_3d_view_reprojects_each_free_image_through_its_own_cameras_lens():
+    """One free-image record of two cameras of different lens models (Brown, fisheye) and parameters: the
+    scene's reprojected pixels of each camera's rows are that camera's own projection (project_free with
+    its model and parameters), the second camera's too."""
+    from theograph.viz.scene import scene_from
+
+    from theograph.model.free_camera import POSE_NAMES
+    from theograph.results import OBSERVATIONS_SCHEMA
+
+    model = {"K1": "brown", "K2": "fisheye"}
+    lenses = {"K1": camera_parameters({"focal_px": 2400.0, "cx_px": 1000.0, "cy_px": 750.0, "k1": -0.1,
+                                       "k2": 0.04, "p1": 1e-3}, "brown"),
+              "K2": camera_parameters({"focal_px": 1500.0, "cx_px": 960.0, "cy_px": 600.0, "k1": 0.05,
+                                       "k2": -0.01, "k3": 0.002}, "fisheye")}
+    poses = {"I1": pose_from_opk(0.05, -0.1, 0.2, [0.3, -0.2, 6.0]),
+             "I2": pose_from_opk(-0.1, 0.15, 1.0, [-0.4, 0.5, 5.0])}
+    of_image = {"I1": "K1", "I2": "K2"}
+    points = [f"P{k}" for k in range(8)]
+    rng = np.random.default_rng(8)
+    xyz = np.column_stack([rng.uniform(-1.5, 1.5, (8, 2)), rng.uniform(-0.3, 0.3, 8)])
+    direct = {i: project_free(np.repeat(poses[i][None], 8, 0), np.repeat(lenses[c].values[None], 8, 0), xyz,
+                              model[c], jacobians=False).uv for i, c in of_image.items()}
+    image = [i for i in poses for _ in points]
+    camera = [of_image[i] for i in image]
+    uv = np.vstack([direct[i] for i in poses]) + 0.3
+    data = {"stations": {}, "points": {n: {"xyz_m": x.tolist()} for n, x in zip(points, xyz)},
+            "cameras": {c: {"distortion": model[c],
+                            "parameters": {n: {"value": float(v)} for n, v in zip(p.names, p.values)}}
+                        for c, p in lenses.items()},
+            "poses": {i: {"parameters": {k: {"value": float(v)} for k, v in zip(POSE_NAMES, p)}}
+                      for i, p in poses.items()},
+            "observations": {"schema": OBSERVATIONS_SCHEMA, "families": [
+                {"name": "free images", "kind": "free-image", "pose": image, "camera": camera,
+                 "point": points * 2, "uv_px": uv.tolist()}]}}
+    fi = scene_from(data).free_images
+    assert list(fi.camera) == camera
+    for i in poses:
+        np.testing.assert_allclose(fi.uv_reprojected_px[fi.image == i], direct[i], atol=1e-9)
+        np.testing.assert_allclose(fi.uv_observed_px[fi.image == i], direct[i] + 0.3, atol=1e-12)

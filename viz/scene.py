@@ -763,18 +763,31 @@ def _add_free_images(scene: Scene, data: dict, w_tests: dict, fam: dict, out: li
     image = np.asarray(fam["pose"], object)[sel]
     camera = np.asarray(fam["camera"], object)[sel]
     point = np.asarray(fam["point"], object)[sel]
-    cam = np.array([scene.cameras[c].params for c in camera]).reshape(sel.size, -1)
-    uv_rep = np.full((sel.size, 2), np.nan)
-    try:
-        uv_rep = project_free(np.array([scene.poses[i] for i in image]), cam,
-                              scene.points.xyz_m[[pidx[p] for p in point]], scene.cameras[camera[0]].distortion,
-                              jacobians=False).uv
-    except GeometryError as exc:
-        scene.notes.append(f"reprojection failed for {name}: {exc}")
+    pose = np.array([scene.poses[i] for i in image]).reshape(sel.size, -1)
+    pts = scene.points.xyz_m[[pidx[p] for p in point]].reshape(sel.size, 3)
+    uv_rep = _reproject_by_model(scene, camera, lambda rows, cam, model: project_free(
+        pose[rows], cam, pts[rows], model, jacobians=False).uv, f"family {name}, ")
     labels = np.asarray(fam.get("labels") or [f"{name}[{i}]" for i in range(m)], object)[sel]
     out.append({"family": np.full(sel.size, name, object), "labels": labels, "image": image, "camera": camera,
                 "point": point, "uv_obs": np.asarray(fam["uv_px"], float).reshape(m, 2)[sel], "uv_rep": uv_rep,
                 "weight": w[sel], "w_test": wt[sel], "w_flagged": wf[sel]})
+
+
+def _reproject_by_model(scene: Scene, camera: np.ndarray, reproject, where: str) -> np.ndarray:
+    """Reprojected pixels (M, 2) px of observation rows taken by ``camera`` (M,) names, each row through its
+    own camera's lens model and parameters: ``reproject(rows, cam, model)`` gives the pixels (R, 2) of the
+    rows ``rows`` (R,) indices, whose cameras' parameters are ``cam`` (R, K), all of lens model ``model``.
+    NaN where a model's reprojection fails (with a note, ``where`` before the model's name)."""
+    uv_rep = np.full((len(camera), 2), np.nan)
+    dist = np.array([scene.cameras[c].distortion for c in camera])
+    for model in np.unique(dist):
+        rows = np.flatnonzero(dist == model)
+        cam = np.array([scene.cameras[c].params for c in np.asarray(camera)[rows]]).reshape(rows.size, -1)
+        try:
+            uv_rep[rows] = reproject(rows, cam, str(model))
+        except GeometryError as exc:
+            scene.notes.append(f"reprojection failed for {where}{model!r} images: {exc}")
+    return uv_rep
 
 
 def _add_links(scene: Scene, data: dict, w_tests: dict, fam: dict, roles, out: list) -> None:
@@ -815,16 +828,8 @@ def _image_table(scene: Scene, parts: list[dict]) -> ImageTable:
     pidx = scene.points.index()
     pts = scene.points.xyz_m[[pidx[p] for p in r["point"]]].reshape(m, 3)
     uv_obs = r["uv_px"].reshape(m, 2)
-    uv_rep = np.full((m, 2), np.nan)
-    dist = np.array([scene.cameras[c].distortion for c in r["camera"]])
-    for model in np.unique(dist):
-        sel = dist == model
-        cam = np.array([scene.cameras[c].params for c in r["camera"][sel]]).reshape(int(sel.sum()), -1)
-        try:
-            uv_rep[sel] = project(st[sel], mt[sel], cam, r["a_rad"][sel], r["e_rad"][sel], pts[sel], str(model),
-                                  jacobians=False).uv
-        except GeometryError as exc:
-            scene.notes.append(f"reprojection failed for {model!r} images: {exc}")
+    uv_rep = _reproject_by_model(scene, r["camera"], lambda rows, cam, model: project(
+        st[rows], mt[rows], cam, r["a_rad"][rows], r["e_rad"][rows], pts[rows], model, jacobians=False).uv, "")
     diff = np.abs((uv_rep - uv_obs) - r["raw"].reshape(m, 2))
     if np.any(np.isfinite(diff)) and float(np.nanmax(diff)) > 1e-3:
         scene.notes.append(f"reprojections from the result's estimates differ from its stored residuals by up to "
