@@ -368,8 +368,13 @@ def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=Non
         return paths
     pidx = scene.points.index()
     flagged_all = fi.flagged
-    for name in dict.fromkeys(fi.image):
-        rows = np.flatnonzero(fi.image == name)
+    # the rows of each image at once (one sort, not a scan of every row per image), images in order of
+    # first appearance, each image's rows in table order
+    names, first, inverse = np.unique(fi.image, return_index=True, return_inverse=True)
+    order = np.argsort(inverse.reshape(-1), kind="stable")
+    starts = np.searchsorted(inverse.reshape(-1)[order], np.arange(names.size + 1))
+    for k in np.argsort(first):
+        name, rows = names[k], order[starts[k]:starts[k + 1]]
         R_wc, p_wc = pose_matrices(scene.poses[name])
         cam = scene.cameras[fi.camera[rows[0]]]
         flagged = flagged_all[rows]
