@@ -194,7 +194,6 @@ class BuildContext:
     problem: object
     project: object
     role: str
-    starts: dict = field(default_factory=dict)  # starting values computed for the kinds' own variables ("poses")
 
     def robust(self, obs: Observations):
         from theograph.robust import kernel

@@ -83,15 +83,9 @@ class FreeImageKind(ObservationKind):
     def free_images(self, obs):
         return obs
 
-    def prepare(self, obs, ctx):
-        from theograph.model.free_camera import POSE_NAMES, pose_parameters
-
-        poses = ctx.starts.get("poses", {})
-        for i in dict.fromkeys(obs.image):
-            if i not in ctx.problem.by_name:
-                ctx.problem.add_pose(i, pose_parameters(dict(zip(POSE_NAMES, poses.get(i, np.zeros(6))))))
-
     def families(self, obs, ctx):
+        # the images' pose variables are the builder's: it starts them from the images of every free-image
+        # table at once (theograph.project.build)
         # one family per lens model: a family evaluates one model at a time
         camera = np.asarray(obs.camera)
         of_camera = {c: ctx.problem[c].distortion for c in dict.fromkeys(obs.camera)}

@@ -180,7 +180,7 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
                                     labels=[f"{basename(control.path)}:{control.lines[i]} {p}" for p, i in
                                             zip(prior, idx)]))
         built.families.append("control points")
-    ctx = kinds.BuildContext(prob, project, role, {"poses": bundle.poses} if bundle else {})
+    ctx = kinds.BuildContext(prob, project, role)
     if bundle is not None:
         built.poses = list(bundle.poses)
         _add_poses(project, built, bundle, observations)
@@ -340,8 +340,8 @@ def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
 
 
 def _add_poses(project: Project, built: Built, bundle, observations) -> None:
-    """The free images' pose variables (in the order of the observations, as the kinds would add them) at the
-    bundle's starting values, held or under a prior where ``[poses]`` says so, and the notes on where each
+    """The free images' pose variables (in the order of the observations' images) at the bundle's starting
+    values, held or under a prior where ``[poses]`` says so, and the notes on where each
     pose started."""
     from theograph.factors.priors import JointParameterPrior
     from theograph.model.free_camera import POSE_NAMES, pose_parameters, rotation_vector_jacobian_opk
