@@ -328,3 +328,31 @@ def test_the_kinds_header_says_in_which_units_residuals_are(capsys):
     out = capsys.readouterr().out
     assert "Each kind's residuals are in the unit named below (arcsec for angles)" in out
     assert "one value in arcsec" in out
+
+
+def test_the_stations_lines_of_sight_are_made_once_for_both_starts(all_kinds, tmp_path, monkeypatch):
+    """With free images and a point that only the stations see (T2's free-image rows removed), the free images'
+    start and the points' starts share the stations' rays: each observation's rays are made once, and T2 starts
+    at the least-squares intersection of its rays at the stations' starting values."""
+    from theograph.project import build
+
+    shutil.copytree(all_kinds.parent, tmp_path / "p")
+    _, header, rows = _rows(tmp_path / "p" / "free_images.csv")
+    _write(tmp_path / "p" / "free_images.csv", header, [r for r in rows if r[header.index("point")] != "T2"])
+    project = load_project(tmp_path / "p" / "project.toml")
+    made = []
+    real_rays = build.rays
+    monkeypatch.setattr(build, "rays", lambda problem, pt: made.append(pt) or real_rays(problem, pt))
+    built = build_problem(project)
+    pointings = [pt for o in project.observations_for("calibration")
+                 if (pt := kinds.kind_of(o).pointings(o)) is not None and len(pt)]
+    assert len(made) == len(pointings) > 1
+    A, b = np.zeros((3, 3)), np.zeros(3)
+    for pt in pointings:
+        origin, d = real_rays(built.problem, pt)
+        for i in np.flatnonzero(np.asarray(pt.point) == "T2"):
+            P = np.eye(3) - np.outer(d[i], d[i])
+            A += P
+            b += P @ origin[i]
+    assert np.linalg.eigvalsh(A)[0] > 1e-3
+    np.testing.assert_allclose(built.problem.value("T2"), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)

@@ -16,6 +16,7 @@ project file may give approximate coordinates instead.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -166,8 +167,11 @@ def build_problem(project: Project, role: str = "calibration", calibration=None,
     for p in control_names:
         i = cidx[p]
         prob.add_point(p, control.xyz_m[i], fixed=bool(control.fixed[i]))
-    bundle = _free_images_start(project, prob, observations, tie, control_names)
-    start = initial_points(project, prob, observations, tie, located=bundle.points if bundle else None)
+    # the stations' lines of sight, made and intersected once (when first needed) for both starts
+    sight = functools.cache(lambda: station_rays(prob, observations))
+    bundle = _free_images_start(project, prob, observations, tie, control_names, sight)
+    start = initial_points(project, prob, observations, tie, located=bundle.points if bundle else None,
+                           sightings=sight)
     for p in tie:
         prob.add_point(p, start[p])
     built = Built(prob, role, used_stations, used_cameras, control_names, tie, mounts=mounts,
@@ -265,20 +269,66 @@ def rays(problem: Problem, pt) -> tuple[np.ndarray, np.ndarray]:
     return origin, d
 
 
-def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str]):
+@dataclass
+class StationRays:
+    """The stations' lines of sight of a set of observations (:func:`station_rays`) and their least-squares
+    intersection per point.
+
+    Rows (K): ``station``, ``point`` names, ``origin`` (K, 3) m and unit ``direction`` (K, 3) in the world frame
+    (:func:`rays`), ``group`` (K,) each row's index into ``names``.  Points (n): ``names`` in order of first
+    appearance, ``xyz`` (n, 3) m their intersections (NaN where the rays do not determine one), ``angle`` (n,)
+    rad the widest angle between two of a point's rays, ``normal`` (n, 3, 3) the sum of its rays' projections
+    ``I - d d^T`` (:func:`theograph.starting.bundle.ray_normal_equations`), ``count`` (n,) its rays,
+    ``first`` (n,) the (observations, row) of its first ray."""
+
+    station: list[str]
+    point: list[str]
+    origin: np.ndarray
+    direction: np.ndarray
+    group: np.ndarray
+    names: list[str]
+    xyz: np.ndarray
+    angle: np.ndarray
+    normal: np.ndarray
+    count: np.ndarray
+    first: list[tuple]
+
+
+def station_rays(problem: Problem, observations) -> StationRays:
+    """The lines of sight of ``observations`` (:meth:`~theograph.kinds.base.ObservationKind.pointings`) at the
+    problem's current station, mount and camera values, intersected per point (:class:`StationRays`)."""
+    from theograph.starting.bundle import intersect_rays, ray_normal_equations
+
+    origin, direction, station, point, source = [np.zeros((0, 3))], [np.zeros((0, 3))], [], [], []
+    for o in observations:
+        pt = kinds.kind_of(o).pointings(o)
+        if pt is not None and len(pt):
+            org, d = rays(problem, pt)
+            origin.append(org)
+            direction.append(d)
+            station += list(pt.station)
+            point += list(pt.point)
+            source += [(o, int(r)) for r in pt.rows]
+    names = list(dict.fromkeys(point))
+    index = {n: j for j, n in enumerate(names)}
+    group = np.array([index[p] for p in point], int)
+    origin, direction = np.vstack(origin), np.vstack(direction)
+    normal = ray_normal_equations(origin, direction, group, len(names))
+    xyz, angle = intersect_rays(origin, direction, group, len(names), normal)
+    _, first = np.unique(group, return_index=True)
+    return StationRays(station, point, origin, direction, group, names, xyz, angle, normal[0],
+                       np.bincount(group, minlength=len(names)), [source[k] for k in first])
+
+
+def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str],
+                       sightings=None):
     """The poses and points of the free images (:class:`theograph.starting.bundle.BundleStart`) from the
     images and the poses ``[poses]`` gives, moved onto the control points, the points the stations locate and
     the approximate coordinates (or scaled by scale bars) unless started from given poses in the world frame;
     each given pose's misfit to the points placed (``misfit_rad``); None without free images.  Raises
-    ObservabilityError naming images that cannot be oriented."""
-    from theograph.starting.bundle import (
-        MIN_RAY_ANGLE_RAD,
-        bundle_start,
-        intersect_rays,
-        normalised,
-        ray_misfit,
-        to_world,
-    )
+    ObservabilityError naming images that cannot be oriented.  ``sightings``: a callable giving the stations'
+    :class:`StationRays` of ``observations`` (default: made here)."""
+    from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, normalised, ray_misfit, to_world
 
     free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
     if not free:
@@ -298,20 +348,9 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     known = {p: np.asarray(problem.value(p), float) for p in control}
     # points the stations' lines of sight intersect at a clear angle (many rays from one station meet near
     # the station, not at the point)
-    origin, direction, point = [], [], []
-    for o in observations:
-        pt = kinds.kind_of(o).pointings(o)
-        if pt is not None and len(pt):
-            org, d = rays(problem, pt)
-            origin.append(org)
-            direction.append(d)
-            point += list(pt.point)
-    if point:
-        names = list(dict.fromkeys(point))
-        xyz, angle = intersect_rays(np.vstack(origin), np.vstack(direction),
-                                    np.array([names.index(p) for p in point]), len(names))
-        known.update({n: xyz[j] for j, n in enumerate(names) if n not in known and angle[j] > MIN_RAY_ANGLE_RAD
-                      and np.isfinite(xyz[j, 0])})
+    lines = sightings() if sightings is not None else station_rays(problem, observations)
+    known.update({n: lines.xyz[j] for j, n in enumerate(lines.names) if n not in known
+                  and lines.angle[j] > MIN_RAY_ANGLE_RAD and np.isfinite(lines.xyz[j, 0])})
     if project.approximate is not None:
         # approximate coordinates ([points]) place the reconstruction too: without them the points would start
         # where they say and the images where the reconstruction's own frame puts them
@@ -401,12 +440,13 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
 
 
 def initial_points(project: Project, problem: Problem, observations, names, located=None,
-                   required: bool = True) -> dict[str, np.ndarray]:
+                   required: bool = True, sightings=None) -> dict[str, np.ndarray]:
     """Starting coordinates (3,) m of the unknown points ``names``: from ``[points]``, else from what the
     kinds give (coordinates, priors), else from ``located`` (name -> (3,) m, e.g. the free images' start), else
     intersected from the lines of sight of ``observations`` (with a measured distance: the polar point), else
     carried along GNSS baselines from known places.  Raises ObservabilityError for a point that its
-    observations cannot locate (``required``; else leaves it out)."""
+    observations cannot locate (``required``; else leaves it out).  ``sightings``: a callable giving the
+    stations' :class:`StationRays` of ``observations`` (default: made here)."""
     out = {}
     approx = project.approximate
     if approx is not None:
@@ -423,51 +463,41 @@ def initial_points(project: Project, problem: Problem, observations, names, loca
     todo = [n for n in names if n not in out]
     if not todo:
         return out
-    want = set(todo)
-    A = {n: np.zeros((3, 3)) for n in todo}
-    b = {n: np.zeros(3) for n in todo}
-    count = {n: 0 for n in todo}
-    where: dict[str, str] = {}
+    lines = sightings() if sightings is not None else station_rays(problem, observations)
+    index = {n: j for j, n in enumerate(lines.names)}
     dist = {}
     for o in observations:
         for frm, to, dm in kinds.kind_of(o).ranges(o):
             dist.setdefault((frm, to), float(dm))
     polar: dict[str, list[np.ndarray]] = {n: [] for n in todo}
-    for o in observations:
-        pt = kinds.kind_of(o).pointings(o)
-        if pt is None:
-            continue
-        sel = [i for i, p in enumerate(pt.point) if p in want]
-        if not sel:
-            continue
-        origin, d = rays(problem, pt)
-        for i in sel:
-            p = pt.point[i]
-            P = np.eye(3) - np.outer(d[i], d[i])
-            A[p] += P
-            b[p] += P @ origin[i]
-            count[p] += 1
-            where.setdefault(p, o.where(int(pt.rows[i])))
-            if (pt.station[i], p) in dist:
+    if dist:
+        wanted = np.zeros(len(lines.names) + 1, bool)  # the last for the points no line of sight reaches
+        wanted[[index.get(n, -1) for n in todo]] = True
+        for k in np.flatnonzero(wanted[lines.group]):
+            p, s = lines.point[k], lines.station[k]
+            if (s, p) in dist:
                 # ray plus distance (polar point): good even where rays from two stations are nearly parallel
-                polar[p].append(origin[i] + d[i] * dist[(pt.station[i], p)])
+                polar[p].append(lines.origin[k] + lines.direction[k] * dist[(s, p)])
     unresolved = {}
     for p in todo:
         if polar[p]:
             out[p] = np.mean(polar[p], axis=0)
             continue
-        w = np.linalg.eigvalsh(A[p])
-        if count[p] >= 2 and w[0] > 1e-8 * count[p]:
-            out[p] = np.linalg.solve(A[p], b[p])
+        j = index.get(p)
+        count = 0 if j is None else int(lines.count[j])
+        if count >= 2 and np.linalg.eigvalsh(lines.normal[j])[0] > 1e-8 * count:
+            out[p] = lines.xyz[j].copy()  # determined, so not NaN (det(normal) > 1e-12)
             continue
-        unresolved[p] = ("no line of sight" if count[p] == 0 else "only one ray" if count[p] < 2
+        unresolved[p] = ("no line of sight" if count == 0 else "only one ray" if count < 2
                          else "only parallel rays")
     if unresolved:
         _approximate(problem, observations, out, unresolved)
     for p, why in unresolved.items():
         if p in out or not required:
             continue
-        _cannot_locate(project, observations, p, why, where.get(p))
+        j = index.get(p)
+        _cannot_locate(project, observations, p, why,
+                       None if j is None else lines.first[j][0].where(lines.first[j][1]))
     return out
 
 

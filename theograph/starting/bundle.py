@@ -60,14 +60,24 @@ def normalised(uv_px: np.ndarray, camera: np.ndarray) -> np.ndarray:
                             (uv_px[:, 1] - c[:, INTRINSIC_INDEX["cy_px"]]) / (f * c[:, INTRINSIC_INDEX["aspect"]])])
 
 
-def intersect_rays(origin: np.ndarray, direction: np.ndarray, group: np.ndarray, n: int):
-    """Least-squares intersections (n, 3) of rays ``origin`` (K, 3), unit ``direction`` (K, 3) grouped by
-    ``group`` (K,) in 0..n-1, and the largest angle (n,) rad between two rays of a group."""
+def ray_normal_equations(origin: np.ndarray, direction: np.ndarray, group: np.ndarray, n: int):
+    """The normal equations ``A x = b`` of the least-squares intersections of rays ``origin`` (K, 3), unit
+    ``direction`` (K, 3) grouped by ``group`` (K,) in 0..n-1: ``A`` (n, 3, 3) each group's sum of the rays'
+    projections ``I - d d^T`` (its smallest eigenvalue says how well the rays fix the point), ``b`` (n, 3) the
+    sum of the projected origins."""
     P = np.eye(3)[None] - direction[:, :, None] * direction[:, None, :]
     A = np.zeros((n, 3, 3))
     b = np.zeros((n, 3))
     np.add.at(A, group, P)
     np.add.at(b, group, apply(P, origin))
+    return A, b
+
+
+def intersect_rays(origin: np.ndarray, direction: np.ndarray, group: np.ndarray, n: int, normal=None):
+    """Least-squares intersections (n, 3) of rays ``origin`` (K, 3), unit ``direction`` (K, 3) grouped by
+    ``group`` (K,) in 0..n-1 (NaN where the rays do not determine one), and the largest angle (n,) rad between
+    two rays of a group.  ``normal``: their :func:`ray_normal_equations` where already made."""
+    A, b = ray_normal_equations(origin, direction, group, n) if normal is None else normal
     ok = np.linalg.det(A) > 1e-12
     x = np.full((n, 3), np.nan)
     x[ok] = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]
