@@ -122,14 +122,13 @@ def run(args) -> int:
     from theograph.files.output import check_replacing, check_target, replacing
     from theograph.files.writer import write_csv
     from theograph.kinds.coded_image import free_image_observations
-    from theograph.progress import counting
     from theograph.targets.coded import (
         BOARD_SIGMA_PX,
         MARKER_SIGMA_PX,
         board_points,
+        detect_in_files,
         detector,
         nothing_found,
-        read_image,
     )
 
     progress = progress_for(args)
@@ -150,13 +149,7 @@ def run(args) -> int:
         if target is not None:
             check_target(target, option)
     replaced = check_replacing(targets, args.overwrite, "detect-targets")
-    measured, size = {}, None
-    with counting(progress, len(args.images), "images searched for coded targets") as bar:
-        for name, path in zip(names, args.images):
-            image = read_image(path)
-            size = size or image.shape[::-1]
-            measured[name] = find(image)
-            bar.advance(detail=f"{name}: {len(measured[name])} points")
+    measured, size = detect_in_files(names, args.images, find, progress)
     if not any(len(m) for m in measured.values()):
         files = {n: p.name for n, p in zip(names, args.images)}
         most = max(measured, key=lambda n: measured[n].markers)

@@ -29,7 +29,6 @@ from theograph.kinds.base import Option, degrees
 from theograph.kinds.free_image import FreeImageKind, FreeImageObservations
 from theograph.kinds.image import KIND as IMAGE
 from theograph.kinds.image import ImageObservations
-from theograph.progress import counting
 from theograph.units import to_internal
 
 #: More images than this are searched with a progress bar.
@@ -145,7 +144,7 @@ class CodedImageKind(FreeImageKind):
         return isinstance(obs, ImageObservations)
 
     def read(self, source):
-        from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detector, nothing_found, read_image
+        from theograph.targets.coded import BOARD_PREFIX, MARKER_PREFIX, detect_in_files, detector, nothing_found
 
         t = source.table
         t.match(list(self.columns))
@@ -172,27 +171,24 @@ class CodedImageKind(FreeImageKind):
         except InputError as exc:
             raise source.entry_error(str(exc), "dictionary" if "dictionary" in str(exc) else "board") from None
         base = Path(t.path).parent
+        paths = [Path(file) if Path(file).is_absolute() else base / file for file in files]
+        measured, _ = detect_in_files(
+            names, paths, find, source.progress if len(t) > BAR_FROM_IMAGES else None,
+            f"images of {source.name} searched for coded targets",
+            unreadable=lambda r, exc: t.error(f"{files[r]!r}: {exc}", r, t.column_name("file")),
+            empty=lambda r, found: t.error(nothing_found(repr(files[r]), o["dictionary"], board, found.markers), r,
+                                           t.column_name("file")))
         image, cam, point, uv, sig, lines, where, row = [], [], [], [], [], [], {}, []
-        progress = source.progress if len(t) > BAR_FROM_IMAGES else None
-        with counting(progress, len(t), f"images of {source.name} searched for coded targets") as bar:
-            for r, (name, file) in enumerate(zip(names, files)):
-                path = Path(file) if Path(file).is_absolute() else base / file
-                try:
-                    found = find(read_image(path))
-                except InputError as exc:
-                    raise t.error(f"{file!r}: {exc}", r, t.column_name("file")) from None
-                if not len(found):
-                    raise t.error(nothing_found(repr(file), o["dictionary"], board, found.markers), r,
-                                  t.column_name("file"))
-                where[name] = str(path.resolve())
-                image += [name] * len(found)
-                cam += [camera[r]] * len(found)
-                point += list(found.names)
-                uv.append(found.uv_px)
-                sig += [sigma[r]] * len(found)
-                lines += [t.lines[r]] * len(found)
-                row += [r] * len(found)
-                bar.advance(detail=f"{name}: {len(found)} points")
+        for r, (name, path) in enumerate(zip(names, paths)):
+            found = measured[name]
+            where[name] = str(path.resolve())
+            image += [name] * len(found)
+            cam += [camera[r]] * len(found)
+            point += list(found.names)
+            uv.append(found.uv_px)
+            sig += [sigma[r]] * len(found)
+            lines += [t.lines[r]] * len(found)
+            row += [r] * len(found)
         s = np.asarray(sig, float)
         prefix = o["prefix"] if o["prefix"] is not None else (BOARD_PREFIX if board else MARKER_PREFIX)
         how = dict(files=where, dictionary=o["dictionary"], prefix=prefix, board=board)

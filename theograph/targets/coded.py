@@ -10,7 +10,7 @@ convention, which is OpenCV's (the centre of the top-left pixel is (0, 0)).
 :func:`theograph.kinds.coded_image.free_image_observations` turns the measurements of several images into
 the rows of a ``free-image`` observation table, which the kind writes as its CSV file;
 the ``coded-image`` kind (:mod:`theograph.kinds.coded_image`) and ``theograph detect-targets`` measure image
-files with :func:`read_image` and :func:`detector`.
+files with :func:`detect_in_files` (:func:`read_image` and :func:`detector`).
 """
 
 from __future__ import annotations
@@ -218,3 +218,32 @@ def read_image(path) -> np.ndarray:
     if img is None or img.size == 0:
         raise InputError(f"image file {str(path)!r}: OpenCV cannot read it as an image")
     return _grey(img)
+
+
+def detect_in_files(names, paths, find: Callable[[np.ndarray], CodedTargets], progress=None,
+                    label: str = "images searched for coded targets", *, unreadable=None, empty=None):
+    """The coded targets ``find`` (:func:`detector`) finds in the image files ``paths`` (K,) of the images
+    ``names`` (K,) (distinct), read by :func:`read_image` with a bar ``label`` on ``progress``
+    (:func:`theograph.progress.counting`, each step naming its image and count): ({image name:
+    :class:`CodedTargets`} in file order, the first image's size (width, height) px).
+
+    ``unreadable(k, exc)``: the exception to raise for file ``k`` that cannot be read instead of
+    :func:`read_image`'s InputError ``exc``; ``empty(k, found)``: the exception to raise at once for file ``k``
+    where nothing was found (None: the image is kept, with no point)."""
+    from theograph.progress import counting
+
+    measured, size = {}, None
+    with counting(progress, len(paths), label) as bar:
+        for k, (name, path) in enumerate(zip(names, paths)):
+            try:
+                image = read_image(path)
+            except InputError as exc:
+                if unreadable is None:
+                    raise
+                raise unreadable(k, exc) from None
+            size = size or image.shape[::-1]
+            found = measured[name] = find(image)
+            if empty is not None and not len(found):
+                raise empty(k, found)
+            bar.advance(detail=f"{name}: {len(found)} points")
+    return measured, size
