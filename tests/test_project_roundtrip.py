@@ -145,7 +145,7 @@ def test_unknown_point_seen_once_is_reported_not_guessed(demo, tmp_path):
         setattr(o, attr, [getattr(o, attr)[i] for i in keep])
     for attr in ("a_rad", "e_rad", "uv_px", "sigma_px"):
         setattr(o, attr, getattr(o, attr)[keep])
-    with pytest.raises(ObservabilityError, match="'T3'.*only one ray"):
+    with pytest.raises(ObservabilityError, match=r"'T3' \(targets.csv line 5\) has only one ray"):
         build_problem(project, "intersection", solved.result)
 
 

@@ -279,7 +279,8 @@ class StationRays:
     appearance, ``xyz`` (n, 3) m their intersections (NaN where the rays do not determine one), ``angle`` (n,)
     rad the widest angle between two of a point's rays, ``normal`` (n, 3, 3) the sum of its rays' projections
     ``I - d d^T`` (:func:`theograph.starting.bundle.ray_normal_equations`), ``count`` (n,) its rays,
-    ``first`` (n,) the (observations, row) of its first ray."""
+    ``first`` (n,) the row of its first ray; ``blocks`` the (observations, their rows) the rows come from, one
+    after the other."""
 
     station: list[str]
     point: list[str]
@@ -291,7 +292,17 @@ class StationRays:
     angle: np.ndarray
     normal: np.ndarray
     count: np.ndarray
-    first: list[tuple]
+    first: np.ndarray
+    blocks: list[tuple]
+
+    def where(self, j: int) -> str:
+        """Where point ``j``'s first ray is (file and line)."""
+        k = int(self.first[j])
+        for o, rows in self.blocks:
+            if k < len(rows):
+                return o.where(int(rows[k]))
+            k -= len(rows)
+        raise IndexError(j)
 
 
 def station_rays(problem: Problem, observations) -> StationRays:
@@ -299,7 +310,7 @@ def station_rays(problem: Problem, observations) -> StationRays:
     problem's current station, mount and camera values, intersected per point (:class:`StationRays`)."""
     from theograph.starting.bundle import intersect_rays, ray_normal_equations
 
-    origin, direction, station, point, source = [np.zeros((0, 3))], [np.zeros((0, 3))], [], [], []
+    origin, direction, station, point, blocks = [np.zeros((0, 3))], [np.zeros((0, 3))], [], [], []
     for o in observations:
         pt = kinds.kind_of(o).pointings(o)
         if pt is not None and len(pt):
@@ -308,7 +319,7 @@ def station_rays(problem: Problem, observations) -> StationRays:
             direction.append(d)
             station += list(pt.station)
             point += list(pt.point)
-            source += [(o, int(r)) for r in pt.rows]
+            blocks.append((o, pt.rows))
     names = list(dict.fromkeys(point))
     index = {n: j for j, n in enumerate(names)}
     group = np.array([index[p] for p in point], int)
@@ -317,7 +328,7 @@ def station_rays(problem: Problem, observations) -> StationRays:
     xyz, angle = intersect_rays(origin, direction, group, len(names), normal)
     _, first = np.unique(group, return_index=True)
     return StationRays(station, point, origin, direction, group, names, xyz, angle, normal[0],
-                       np.bincount(group, minlength=len(names)), [source[k] for k in first])
+                       np.bincount(group, minlength=len(names)), first, blocks)
 
 
 def _free_images_start(project: Project, problem: Problem, observations, tie: list[str], control: list[str],
@@ -380,8 +391,7 @@ def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
 
 def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     """The free images' pose variables (in the order of the observations' images) at the bundle's starting
-    values, held or under a prior where ``[poses]`` says so, and the notes on where each
-    pose started."""
+    values, held or under a prior where ``[poses]`` says so, and the notes on where each pose started."""
     from theograph.factors.priors import JointParameterPrior
     from theograph.model.free_camera import POSE_NAMES, pose_parameters, rotation_vector_jacobian_opk
     from theograph.project.starting import StartNote
@@ -495,9 +505,7 @@ def initial_points(project: Project, problem: Problem, observations, names, loca
     for p, why in unresolved.items():
         if p in out or not required:
             continue
-        j = index.get(p)
-        _cannot_locate(project, observations, p, why,
-                       None if j is None else lines.first[j][0].where(lines.first[j][1]))
+        _cannot_locate(project, observations, p, why, lines.where(index[p]) if p in index else None)
     return out
 
 
