@@ -175,22 +175,35 @@ class Problem:
         return self._gtsam_factors.linearize(self.gtsam_values()) if self.has_gtsam_factors else None
 
     def _add(self, name: str, kind: str, values, labels, units, mask, params=None, distortion=None) -> Variable:
-        self._check_mutable(f"add the variable {name!r}")
-        if name in self.by_name:
-            raise InputError(f"a variable named {name!r} exists already")
-        values = np.array(values, dtype=float).reshape(-1)
-        if not np.all(np.isfinite(values)):
-            raise InputError(f"{kind} {name!r} has non-finite values: {values.tolist()}")
-        var = Variable(len(self.variables), name, kind, tuple(labels), tuple(units),
-                       np.asarray(mask, bool).copy(), params, distortion)
-        var.offset = self._size
+        return self._add_many([name], kind, values, [labels], units, mask, params, distortion)[0]
+
+    def _add_many(self, names: list[str], kind: str, values, labels, units, mask, params=None, distortion=None,
+                  what: str | None = None) -> list[Variable]:
+        """Variables ``names`` (n) of one ``kind`` at once, their values the rows of ``values`` (n, k) in
+        internal units, ``labels`` (n lists of k), ``units`` (k), ``mask`` (k,) (each variable gets a copy);
+        ``what`` names the addition in the error of a frozen problem (default: the first variable)."""
+        if self.frozen:
+            self._check_mutable(what or f"add the variable {names[0]!r}")
+        values = np.array(values, dtype=float).reshape(len(names), -1)
+        if not self.by_name.keys().isdisjoint(names) or (len(names) > 1 and len(set(names)) != len(names)):
+            seen = set(self.by_name)
+            for n in names:
+                if n in seen:
+                    raise InputError(f"a variable named {n!r} exists already")
+                seen.add(n)
+        if not np.isfinite(values).all():
+            bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0]
+            raise InputError(f"{kind} {names[bad]!r} has non-finite values: {values[bad].tolist()}")
+        k, base, offset, units, mask = values.shape[1], len(self.variables), self._size, tuple(units), np.asarray(mask, bool)
+        new = [Variable(base + i, names[i], kind, tuple(labels[i]), units, mask.copy(), params, distortion,
+                        offset + k * i) for i in range(len(names))]
+        self.variables.extend(new)
+        self.by_name.update(zip(names, new))
+        self._chunks.append(values.reshape(-1))
         self._size += values.size
-        self._chunks.append(values)
-        self.variables.append(var)
-        self.by_name[name] = var
         self._full = None
         self._structure = None
-        return var
+        return new
 
     def add_station(self, name: str, params: ParameterSet) -> Variable:
         if params.specs != STATION_PARAMETERS:
@@ -258,32 +271,14 @@ class Problem:
         return self._add(name, "point", p, [f"{name}.x", f"{name}.y", f"{name}.z"], ["m"] * 3, mask)
 
     def add_points(self, names, p_world, fixed: bool = False) -> list[Variable]:
+        """Points ``names`` (n) at ``p_world`` (n, 3) m, world frame, made at once (the points are most of a
+        large problem's variables); ``fixed`` as for :meth:`add_point`."""
         p = np.asarray(p_world, float)
         if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] != len(names):
             raise InputError(f"expected ({len(names)}, 3) point coordinates, got {p.shape}")
         names = list(names)
-        self._check_mutable(f"add the points {names[:3]!r}...")
-        bad = np.flatnonzero(~np.all(np.isfinite(p), axis=1))
-        if bad.size:
-            raise InputError(f"point {names[bad[0]]!r} has non-finite values: {p[bad[0]].tolist()}")
-        if len(set(names)) != len(names) or not self.by_name.keys().isdisjoint(names):
-            seen = set(self.by_name)
-            for n in names:
-                if n in seen:
-                    raise InputError(f"a variable named {n!r} exists already")
-                seen.add(n)
-        # the variables made at once (the points are most of a large problem's variables)
-        mask = np.full(3, not fixed)
-        base, offset, units = len(self.variables), self._size, ("m", "m", "m")
-        new = [Variable(base + i, n, "point", (f"{n}.x", f"{n}.y", f"{n}.z"), units, mask.copy(), None, None,
-                        offset + 3 * i) for i, n in enumerate(names)]
-        self.variables.extend(new)
-        self.by_name.update(zip(names, new))
-        self._chunks.append(p.reshape(-1).copy())
-        self._size += p.size
-        self._full = None
-        self._structure = None
-        return new
+        return self._add_many(names, "point", p, [(f"{n}.x", f"{n}.y", f"{n}.z") for n in names], ("m", "m", "m"),
+                              np.full(3, not fixed), what=f"add the points {names[:3]!r}...")
 
     def add_readings(self, name: str, a_rad: float, e_rad: float) -> Variable:
         """Encoder readings of one image as a variable (errors in variables); pair with a prior family."""
