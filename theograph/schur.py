@@ -267,6 +267,15 @@ class PointBlocks:
         R = n_r + 1
         C = U + 5  # per point row: H_pp (3), H_pr with the padding column (U + 1), g_p (1)
         Hp = np.zeros(n_p * 3 * C)
+        # the points' products are scattered in batches at least as long as Hp: a scatter's output (all of
+        # Hp) made per chunk of rows was most of the assembly of a large problem (bincount's output is dense)
+        pending, n_pending = [], 0
+
+        def scatter_pending():
+            Hp[:] += np.bincount(np.concatenate([a for a, _ in pending]), np.concatenate([v for _, v in pending]),
+                                 Hp.size)
+            pending.clear()
+
         Hr = np.zeros(R * R + R + 1)  # H_rr, g_r and an unused slot
         Hrr, gr = Hr[:R * R], Hr[R * R:R * R + R]
         for fam, (_, lin, w) in zip(self.families, evaluated):
@@ -300,7 +309,13 @@ class PointBlocks:
                 # one product per row for H_pp, H_pr and g_p (one small matmul costs about as much as one
                 # of the three), scattered at once
                 P = np.swapaxes(Jp, 1, 2) @ np.concatenate([Jp, Jr, r[:, :, None]] if W else [Jp, r[:, :, None]], axis=2)
-                Hp += np.bincount(at, P.ravel(), n_p * 3 * C)
+                pending.append((at, P.ravel()))
+                n_pending += at.size
+                if n_pending >= Hp.size:
+                    scatter_pending()
+                    n_pending = 0
+        if pending:
+            scatter_pending()
         Hp = Hp.reshape(n_p, 3, C)
         return (Hp[:, :, :3].copy(), Hp[:, :, U + 4].copy(), Hp[:, :, 3:3 + U].copy(),
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
