@@ -20,6 +20,7 @@ from theograph.factors.base import FactorFamily, Linearized
 from theograph.errors import InputError
 from theograph.model.free_camera import N_POSE, POSE_INDEX, pose_from_opk, world_turn_jacobian_opk
 from theograph.rotations import exp_so3, left_jacobian_so3, log_so3
+from theograph.units import deg_from_rad
 
 COMPONENTS = ("x", "y", "z", "omega", "phi", "kappa")
 UNITS = ("m", "m", "m", "rad", "rad", "rad")
@@ -56,7 +57,7 @@ class PosePrior(FactorFamily):
         axes = world_turn_jacobian_opk(*self.opk)
         if self.keep.max() >= 3:
             if np.linalg.cond(axes) > 1e8:
-                raise InputError(f"{self.name}: phi = {np.degrees(self.opk[1]):.6g} deg is a gimbal lock of omega, phi, "
+                raise InputError(f"{self.name}: phi = {float(deg_from_rad(self.opk[1])):.6g} deg is a gimbal lock of omega, phi, "
                                  "kappa: only omega + kappa (or omega - kappa) is defined there, so their sigmas "
                                  "cannot be applied; give the rotation no prior (leave its sigmas empty)")
         self.B = np.linalg.inv(axes) if self.keep.max() >= 3 else None  # world turn -> omega, phi, kappa
