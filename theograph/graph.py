@@ -45,9 +45,9 @@ KIND_ORDER = {"point": 0, "readings": 1, "vector": 2, "pose": 3, "station": 3, "
 
 @contextlib.contextmanager
 def _collector_paused():
-    """Python's cyclic garbage collector paused: while many small objects are made (a copy of every
-    variable), the allocations would trigger collections that traverse every object of a large problem
-    (two thirds of a 1e5-point snapshot's time); they make no reference cycles."""
+    """Python's cyclic garbage collector paused: while many small objects are made (the points' variables,
+    a copy of every variable), the allocations would trigger collections that traverse every object of a
+    large problem (two thirds of a 1e5-point snapshot's time); they make no reference cycles."""
     was = gc.isenabled()
     gc.disable()
     try:
@@ -211,8 +211,9 @@ class Problem:
             bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))[0]
             raise InputError(f"{kind} {names[bad]!r} has non-finite values: {values[bad].tolist()}")
         k, base, offset, units, mask = values.shape[1], len(self.variables), self._size, tuple(units), np.asarray(mask, bool)
-        new = [Variable(base + i, names[i], kind, tuple(labels[i]), units, mask.copy(), params, distortion,
-                        offset + k * i) for i in range(len(names))]
+        with _collector_paused() if len(names) > 1000 else contextlib.nullcontext():
+            new = [Variable(base + i, names[i], kind, tuple(labels[i]), units, mask.copy(), params, distortion,
+                            offset + k * i) for i in range(len(names))]
         self.variables.extend(new)
         self.by_name.update(zip(names, new))
         self._chunks.append(values.reshape(-1))
