@@ -79,27 +79,3 @@ def test_map_chunks_keeps_the_order_and_restores_one_thread():
     with threads(2):
         assert map_chunks(lambda x: x * x, range(10)) == [x * x for x in range(10)]
     assert map_chunks(lambda x: -x, [1, 2]) == [-1, -2]
-
-
-def test_the_point_elimination_in_many_batches_and_chunks_is_the_same_on_two_threads(monkeypatch):
-    """The assembly's batches of rows and the elimination's chunks of points, several of each, give the same
-    solve bit for bit on one thread and on two, and the solve of one batch and one chunk to 1e-9 m."""
-    from theograph import schur
-
-    net = ring_network(3000, seed=5)
-    whole = _ring_problem(net, np.random.default_rng(1))
-    solve(whole, SolverSettings(covariance="none", relative_tolerance=1e-10))
-    monkeypatch.setattr(schur, "_ROWS", 256)
-    monkeypatch.setattr(schur, "_MIN_CHUNK_POINTS", 20)
-    monkeypatch.setattr(schur, "_ELEMENTS", 3 * 40 * 4 * 6)  # ~40 points a chunk
-    out = []
-    for n in (1, 2):
-        prob = _ring_problem(net, np.random.default_rng(1))
-        with threads(n):
-            res = solve(prob, SolverSettings(covariance="none", relative_tolerance=1e-10))
-        blocks = prob.linear_system(prob.evaluate(jacobians=True, robust=False)).blocks
-        assert len(blocks._chunk_columns()) > 3
-        out.append((prob.full.copy(), res.cost, len(res.iterations)))
-    assert np.array_equal(out[0][0], out[1][0])
-    assert out[0][1:] == out[1][1:]
-    assert np.max(np.abs(out[0][0] - whole.full)) < 1e-9

@@ -28,14 +28,12 @@ import functools
 import numpy as np
 
 from theograph.blas import single_threaded
-from theograph.threads import each_chunk
 
 MAX_REST = 3000  # instrument columns beyond this: S would be too large to factorise densely
 RCOND_MIN = 1e-8  # below, a Cholesky factor of S keeps fewer digits than GTSAM's QR of the Jacobian factors
 _ROWS = 65536  # observations assembled at once (bounds the (rows, W, W) temporaries)
 MAX_GROUPS = 64  # sets of instrument columns per chunk of rows up to which H_rr is made by matrix products
 _ELEMENTS = 4_000_000  # elements of a dense (3 * points, columns) block built at once
-_MIN_CHUNK_POINTS = 2000  # points below which a chunk's product is too short to share between threads
 
 
 def _unique(a: np.ndarray) -> np.ndarray:
@@ -264,35 +262,29 @@ class PointBlocks:
     def assemble(self, evaluated):
         """The unscaled normal equations of ``evaluated`` in blocks: ``H_pp`` (n_p, 3, 3), ``g_p`` (n_p, 3),
         ``H_pr`` (n_p, 3, U), ``H_rr`` (n_r, n_r), ``g_r`` (n_r,), with ``g = J^T r`` of the whitened,
-        weighted rows.
-
-        The chunks of rows are taken in batches whose points' products are at least as long as the points'
-        accumulator, and each batch's products are scattered at once: bincount makes its whole dense output
-        per call, and one per chunk of rows was half the assembly of a large problem.  The batches are
-        independent (on the threads of :func:`theograph.threads.threads`) and are added up in order, so
-        the sums do not depend on the number of threads."""
+        weighted rows."""
         n_p, n_r, U = self.n_p, self.n_r, self.U
         R = n_r + 1
         C = U + 5  # per point row: H_pp (3), H_pr with the padding column (U + 1), g_p (1)
-        size_p, size_r = n_p * 3 * C, R * R + R + 1  # H_rr, g_r and an unused slot
-        batches, batch, n_batch = [], [], 0
-        for f, (fam, (_, lin, _)) in enumerate(zip(self.families, evaluated)):
-            M = lin.residual.shape[0]
-            for c, a in enumerate(range(0, M, _ROWS)):
-                batch.append((f, c, slice(a, min(a + _ROWS, M))))
-                n_batch += fam[6][c][1].size if fam[6] is not None else 0
-                if n_batch >= size_p:
-                    batches.append(batch)
-                    batch, n_batch = [], 0
-        if batch:
-            batches.append(batch)
+        Hp = np.zeros(n_p * 3 * C)
+        # the points' products are scattered in batches at least as long as Hp: a scatter's output (all of
+        # Hp) made per chunk of rows was most of the assembly of a large problem (bincount's output is dense)
+        pending, n_pending = [], 0
 
-        def run(batch):
-            parts, ats, products = [], [], []  # per chunk its share of H_rr and g_r; the points' products
-            for f, c, rows in batch:
-                fam, (_, lin, w) = self.families[f], evaluated[f]
-                rcol, groups, scatter = fam[3], fam[5], fam[6]
-                m, W = lin.residual.shape[1], rcol.shape[1]
+        def scatter_pending():
+            Hp[:] += np.bincount(np.concatenate([a for a, _ in pending]), np.concatenate([v for _, v in pending]),
+                                 Hp.size)
+            pending.clear()
+
+        Hr = np.zeros(R * R + R + 1)  # H_rr, g_r and an unused slot
+        Hrr, gr = Hr[:R * R], Hr[R * R:R * R + R]
+        for fam, (_, lin, w) in zip(self.families, evaluated):
+            rcol, groups, scatter = fam[3], fam[5], fam[6]
+            M, m = lin.residual.shape
+            W = rcol.shape[1]
+            for c, a in enumerate(range(0, M, _ROWS)):
+                b = min(a + _ROWS, M)
+                rows = slice(a, b)
                 r, Jr, Jp = self.rows(fam, lin, w, rows)
                 if W:
                     if groups is not None:
@@ -301,13 +293,12 @@ class PointBlocks:
                         stack[dest, :, :W] = Jr
                         stack[dest, :, W] = r
                         stack = stack.reshape(pieces, L * m, W + 1)
-                        parts.append(np.bincount(at, (np.swapaxes(stack, 1, 2) @ stack).ravel(), size_r))
+                        Hr += np.bincount(at, (np.swapaxes(stack, 1, 2) @ stack).ravel(), Hr.size)
                     else:
                         rc = rcol[rows]
-                        part = np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
-                                           np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), size_r)
-                        part[R * R:R * R + R] = np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
-                        parts.append(part)
+                        Hrr += np.bincount((rc[:, :, None] * R + rc[:, None, :]).ravel(),
+                                           np.einsum("kmv,kmw->kvw", Jr, Jr).ravel(), R * R)
+                        gr += np.bincount(rc.ravel(), np.einsum("kmw,km->kw", Jr, r).ravel(), R)
                 if Jp is None:
                     continue
                 on, at = scatter[c]
@@ -316,21 +307,16 @@ class PointBlocks:
                     if W:
                         Jr = Jr[on]
                 # one product per row for H_pp, H_pr and g_p (one small matmul costs about as much as one
-                # of the three)
+                # of the three), scattered at once
                 P = np.swapaxes(Jp, 1, 2) @ np.concatenate([Jp, Jr, r[:, :, None]] if W else [Jp, r[:, :, None]], axis=2)
-                ats.append(at)
-                products.append(P.ravel())
-            hp = np.bincount(np.concatenate(ats), np.concatenate(products), size_p) if ats else None
-            return parts, hp
-
-        Hp, Hr = np.zeros(size_p), np.zeros(size_r)
-        for parts, hp in each_chunk(run, batches):
-            for part in parts:
-                Hr += part
-            if hp is not None:
-                Hp += hp
+                pending.append((at, P.ravel()))
+                n_pending += at.size
+                if n_pending >= Hp.size:
+                    scatter_pending()
+                    n_pending = 0
+        if pending:
+            scatter_pending()
         Hp = Hp.reshape(n_p, 3, C)
-        Hrr, gr = Hr[:R * R], Hr[R * R:R * R + R]
         return (Hp[:, :, :3].copy(), Hp[:, :, U + 4].copy(), Hp[:, :, 3:3 + U].copy(),
                 Hrr.reshape(R, R)[:n_r, :n_r], gr[:n_r])
 
@@ -342,8 +328,6 @@ class PointBlocks:
         if self._chunk_cols is None:
             self._chunk_cols = []
             step = max(1, _ELEMENTS // max(1, 3 * self.n_r))
-            if self.n_p >= 2 * _MIN_CHUNK_POINTS:  # at least two chunks: threads can share the products
-                step = min(step, -(-self.n_p // 2))
             for a in range(0, self.n_p, step):
                 sl = slice(a, min(a + step, self.n_p))
                 u = _unique(self.cols[sl].ravel())
@@ -358,36 +342,24 @@ class PointBlocks:
     def eliminate(self, Hpp, Hpr, Hrr, bp, br):
         """Eliminate the points from ``[H_pp H_pr; H_rp H_rr] x = b`` (scaled, damped as wanted):
         ``(L_p^-1 (n_p, 3, 3), T_p (n_p, 3, U), L_p^-1 b_p (n_p, 3), S (n_r, n_r), S's right-hand side
-        (n_r,))``.  Raises :class:`NotEliminable` where a point's block is not positive definite.  The chunks
-        of points are independent (on the threads of :func:`theograph.threads.threads`); their shares of
-        ``S`` are subtracted in order, so the result does not depend on the number of threads."""
+        (n_r,))``.  Raises :class:`NotEliminable` where a point's block is not positive definite."""
         Linv = inverse_cholesky_3x3(Hpp)
+        T = Linv @ Hpr
+        y = np.einsum("pab,pb->pa", Linv, bp)
         S = Hrr.copy()
         rhs = br.copy()
         n_r = self.n_r
-        if not self.U:
-            return Linv, Linv @ Hpr, np.einsum("pab,pb->pa", Linv, bp), S, rhs
-
-        def run(chunk):
-            sl, at, uk = chunk
-            T = Linv[sl] @ Hpr[sl]
-            y = np.einsum("pab,pb->pa", Linv[sl], bp[sl])
-            D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
-            D[at] = T.ravel()
-            D = D.reshape(-1, uk.size + 1)[:, :-1]
-            return T, y, D.T @ D, D.T @ y.ravel()
-
-        T = np.empty_like(Hpr)
-        y = np.empty_like(bp)
-        chunks = self._chunk_columns()
-        for (sl, _, uk), (T_c, y_c, DD, Dy) in zip(chunks, each_chunk(run, chunks)):
-            T[sl], y[sl] = T_c, y_c
-            if uk.size == n_r:  # every column (uk is sorted): no gather and scatter of S
-                S -= DD
-                rhs -= Dy
-            else:
-                S[np.ix_(uk, uk)] -= DD
-                rhs[uk] -= Dy
+        if self.U:
+            for sl, at, uk in self._chunk_columns():
+                D = np.zeros((sl.stop - sl.start) * 3 * (uk.size + 1))  # the last column: the padding's
+                D[at] = T[sl].ravel()
+                D = D.reshape(-1, uk.size + 1)[:, :-1]
+                if uk.size == n_r:  # every column (uk is sorted): no gather and scatter of S
+                    S -= D.T @ D
+                    rhs -= D.T @ y[sl].ravel()
+                else:
+                    S[np.ix_(uk, uk)] -= D.T @ D
+                    rhs[uk] -= D.T @ y[sl].ravel()
         return Linv, T, y, S, rhs
 
     @_one_blas_thread

@@ -38,13 +38,3 @@ def map_chunks(function, items) -> list:
     if _POOL is None or len(items) < 2:
         return [function(item) for item in items]
     return list(_POOL.map(function, items))
-
-
-def each_chunk(function, items):
-    """``function(item)`` for each of ``items``, in their order, as an iterator: on one thread each is
-    computed when it is asked for (so that only one result is held at a time), on the threads of
-    :func:`threads` all are started at once."""
-    items = list(items)
-    if _POOL is None or len(items) < 2:
-        return map(function, items)
-    return _POOL.map(function, items)
