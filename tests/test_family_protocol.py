@@ -16,6 +16,7 @@ from theograph.factors.check import check_family
 from theograph.factors.collimator import CollimatorFactors
 from theograph.factors.geodetic import SlopeDistances
 from theograph.factors.pixels import PixelFamily
+from theograph.factors.pose_prior import _PosePriors
 from theograph.factors.priors import ParameterPriors, PointPriors, ReadingPriors
 from theograph.factors.projection import ProjectionFactors
 from theograph.factors.sighting import SightingFactors
@@ -281,28 +282,30 @@ def free_camera_images():
     return p, p.add_family(FreeCameraImages(f.image, f.camera, f.point, f.uv, 0.2))
 
 
-def _pose_prior(opk_deg, sigma):
-    """One free image's pose 3 cm and a few degrees off a prior of its centre and omega/phi/kappa."""
+def _pose_priors(rotations: bool):
+    """Three free images' poses 3 cm and a few degrees off priors of their centres or rotations: general
+    angles, a nadir image across the half turn of its rotation vector, kappa near a half turn."""
     def make():
-        from theograph.factors.pose_prior import PosePrior
+        from theograph.factors.pose_prior import PoseCentrePriors, PoseRotationPriors
 
         from theograph.model.free_camera import pose_from_opk, pose_parameters
 
         p = Problem()
-        opk = np.radians(np.asarray(opk_deg, float))
-        centre = np.array([10.0, -4.0, 30.0])
-        off = pose_from_opk(*(opk + np.radians([2.0, -3.0, 4.0])), centre + [0.03, -0.02, 0.01])
-        p.add_pose("I1", pose_parameters(dict(zip(("x", "y", "z", "rx", "ry", "rz"), off))))
-        return p, p.add_family(PosePrior("I1", centre, opk, sigma))
+        opk = np.radians([[5.0, -8.0, 30.0], [0.5, 0.2, -0.3], [1.0, 2.0, 178.0]])
+        centre = np.array([[10.0, -4.0, 30.0], [12.0, -4.0, 30.0], [14.0, -4.0, 30.0]])
+        names = ["I1", "I2", "I3"]
+        for n, a, c in zip(names, opk, centre):
+            off = pose_from_opk(*(a + np.radians([2.0, -3.0, 4.0])), c + [0.03, -0.02, 0.01])
+            p.add_pose(n, pose_parameters(dict(zip(("x", "y", "z", "rx", "ry", "rz"), off))))
+        if rotations:
+            return p, p.add_family(PoseRotationPriors(names, opk, [1e-3, 1e-3, 2e-3]))
+        return p, p.add_family(PoseCentrePriors(names, centre, [0.01, 0.01, 0.02]))
     return make
 
 
 SAMPLES = {
     "free-camera images": free_camera_images,
-    "pose prior": _pose_prior([5.0, -8.0, 30.0], [0.01, 0.01, 0.02, 1e-3, 1e-3, 2e-3]),
-    "pose prior, kappa near a half turn, no omega": _pose_prior([1.0, 2.0, 178.0],
-                                                                [0.01, np.nan, 0.02, np.nan, 1e-3, 2e-3]),
-    "pose prior, centre only": _pose_prior([0.0, 0.0, 90.0], [0.01, 0.01, 0.02, np.nan, np.nan, np.nan]),
+    "pose priors: centres": _pose_priors(False), "pose priors: rotations": _pose_priors(True),
     "projection": projection_plain, "projection, correlated pixels": projection_correlated_pixels,
     "projection, encoder noise propagated": projection_reading_noise,
     "projection, encoder readings as variables": projection_reading_variables,
@@ -313,7 +316,7 @@ SAMPLES = {
     "scaled": scaled, "document 000 residuals": doc000_residuals, "document 002 reprojection": doc002_reprojection,
     **{f"geodetic {i}": _geodetic(make) for i, make in enumerate(GEODETIC)},
 }
-ABSTRACT = {FactorFamily, NamedFamily, PixelFamily, G.GeodeticFamily, G._TwoPoint}
+ABSTRACT = {FactorFamily, NamedFamily, PixelFamily, G.GeodeticFamily, G._TwoPoint, _PosePriors}
 
 
 def _all_family_classes() -> set[type]:

@@ -187,7 +187,10 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
             assert all(p["state"] == "fixed" for p in b["poses"][held]["parameters"].values())
             assert f"held: {held}" in notes
         else:
-            assert any(f["family"].startswith(f"pose prior {prior} (poses.csv:2)") for f in b["residuals"])
+            fams = {f["family"]: f for f in b["residuals"] if f["family"].startswith("pose priors: ")}
+            assert set(fams) == {"pose priors: centres (poses.csv)", "pose priors: rotations (poses.csv)"}
+            assert all(f["labels"] == [f"{prior} (poses.csv:2)"] for f in fams.values())
+            assert fams["pose priors: rotations (poses.csv)"]["unit"] == "rad"
             assert f"under a prior: {prior}" in notes
     project = _with_poses(_copy(reference, "at"), _rows(a, [prior], extra=extra), header)
     assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9
@@ -195,10 +198,11 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
     # translation and rotation, so the centres are fitted in least squares and the rotations left free
     rows = _rows(a, ["I01", "I08", "I15"], 0.01, extra=",,0.002,0.002,0.002,,,")
     d = solve_project(load_project(_with_poses(_copy(reference, "centres"), rows, header))).data
-    families = [f for f in d["residuals"] if f["family"].startswith("pose prior")]
-    assert len(families) == 3 and all(len(f["raw"][0]) == 3 for f in families)
+    families = [f for f in d["residuals"] if f["family"].startswith("pose priors")]
+    assert [f["family"] for f in families] == ["pose priors: centres (poses.csv)"]
+    assert families[0]["labels"] == ["I01 (poses.csv:2)", "I08 (poses.csv:3)", "I15 (poses.csv:4)"]
     assert all(p["state"] != "fixed" for p in d["poses"]["I08"]["parameters"].values())
-    miss = np.array([f["raw"][0] for f in families])  # estimated minus given centre, m
+    miss = np.array(families[0]["raw"])  # estimated minus given centre (3, 3), m
     assert 1e-4 < float(np.max(np.abs(miss))) < 0.03  # 1 cm scatter no rigid motion removes, least squares
 
 
@@ -274,6 +278,10 @@ def test_poses_facing_away_are_exit_2_with_the_misfit(reference, capsys):
     (HEADER + ",state", "I01,1.0,2.0,3.0,10.0,20.0,5.0,prior", "", "state", 3, "a prior needs sigmas"),
     (HEADER + ",sigma_x_mm,sigma_y_mm", "I01,1.0,2.0,3.0,10.0,20.0,5.0,1,1", "", "sigma_x_mm", 3,
      "sigma_z is missing"),
+    (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,20.0,5.0,0.1,,0.1", "",
+     "sigma_phi_deg", 3, "sigma_phi_deg is empty"),
+    (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,90,5.0,0.1,0.1,0.1", "",
+     "phi_deg", 3, "phi = 90 is a gimbal lock of omega, phi, kappa"),
     (HEADER + ",state,sigma_x_mm,sigma_y_mm,sigma_z_mm", "I01,1.0,2.0,3.0,10.0,20.0,5.0,fixed,1,1,1", "",
      "sigma_x_mm", 3, "make a prior"),
     (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,20.0,5.0,0,0,0", "",

@@ -1,23 +1,24 @@
-"""The prior of a given exterior orientation (theograph.factors.pose_prior): its rotation residual is the turn
-from the given rotation, in omega, phi, kappa, whatever rotation vector the pose holds."""
+"""The priors of given exterior orientations (theograph.factors.pose_prior): the rotation's residual is the
+turn from the given rotation, in omega, phi, kappa, whatever rotation vector the pose holds."""
 
 import numpy as np
 import pytest
-from theograph.factors.pose_prior import PosePrior
+from theograph.factors.pose_prior import PoseCentrePriors, PoseRotationPriors
 
 from theograph.errors import InputError
 from theograph.graph import Problem
-from theograph.model.free_camera import opk_from_pose, pose_from_opk, pose_parameters
+from theograph.model.free_camera import pose_from_opk, pose_parameters
 from theograph.units import rad_from_deg
 
 CENTRE = np.array([120.0, -40.0, 300.0])
 NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
 
-def _problem(pose, opk_given, sigma):
+def _problem(poses):
     p = Problem()
-    p.add_pose("I1", pose_parameters(dict(zip(NAMES, pose))))
-    return p, p.add_family(PosePrior("I1", CENTRE, opk_given, sigma))
+    for k, pose in enumerate(poses):
+        p.add_pose(f"I{k}", pose_parameters(dict(zip(NAMES, pose))))
+    return p
 
 
 def test_a_nadir_image_has_one_residual_whichever_vector_holds_its_rotation():
@@ -33,41 +34,43 @@ def test_a_nadir_image_has_one_residual_whichever_vector_holds_its_rotation():
     other[3:] = w * (1.0 - 2.0 * np.pi / np.linalg.norm(w))  # the same rotation, the vector past the half turn
     assert np.linalg.norm(other[3:]) > np.pi
     assert np.linalg.norm(pose_from_opk(*given, CENTRE)[3:] - w) > 6.0
-    sigma = np.array([0.01, 0.01, 0.01, 1e-3, 1e-3, 1e-3])
-    raws = [_problem(x, given, sigma)[1].evaluate(_problem(x, given, sigma)[0]).raw[0] for x in (pose, other)]
-    assert np.max(np.abs(raws[0] - raws[1])) < 1e-12
-    np.testing.assert_allclose(raws[0][:3], [0.01, 0.0, -0.02], atol=1e-12)
-    np.testing.assert_allclose(raws[0][3:], truth - given, rtol=0.02)  # to first order in the offsets
+    p = _problem([pose, other])
+    rot = PoseRotationPriors(["I0", "I1"], [given, given], 1e-3)
+    cen = PoseCentrePriors(["I0", "I1"], [CENTRE, CENTRE], 0.01)
+    raw = rot.evaluate(p).raw
+    assert np.max(np.abs(raw[0] - raw[1])) < 1e-12
+    np.testing.assert_allclose(raw[0], truth - given, rtol=0.02)  # to first order in the offsets
+    np.testing.assert_allclose(cen.evaluate(p).raw, [[0.01, 0.0, -0.02]] * 2, atol=1e-12)
 
 
 def test_the_whitened_residual_of_poses_drawn_from_the_prior_has_unit_covariance():
-    """Poses drawn from the prior's own distribution (centre and omega, phi, kappa normal with its sigmas,
+    """Poses drawn from the priors' own distribution (centre and omega, phi, kappa normal with their sigmas,
     0.5 to 2 deg) give whitened residuals of unit covariance (Monte Carlo, 20 000 draws, within 5 %)."""
     rng = np.random.default_rng(5)
     given = rad_from_deg(np.array([10.0, -25.0, 140.0]))
-    sigma = np.array([0.02, 0.01, 0.05, *rad_from_deg(np.array([0.5, 1.0, 2.0]))])
+    sigma_m, sigma_rad = np.array([0.02, 0.01, 0.05]), rad_from_deg(np.array([0.5, 1.0, 2.0]))
     n = 20000
-    opk = given + rng.normal(size=(n, 3)) * sigma[3:]
-    centre = CENTRE + rng.normal(size=(n, 3)) * sigma[:3]
-    poses = pose_from_opk(opk[:, 0], opk[:, 1], opk[:, 2], centre)
-    p, fam = _problem(poses[0], given, sigma)
-    var = p.by_name["I1"]
-    r = np.empty((n, 6))
-    for i in range(n):
-        p.full[var.offset:var.offset + var.size] = poses[i]
-        r[i] = fam.evaluate(p, jacobians=False).residual[0]
+    opk = given + rng.normal(size=(n, 3)) * sigma_rad
+    centre = CENTRE + rng.normal(size=(n, 3)) * sigma_m
+    p = _problem(pose_from_opk(opk[:, 0], opk[:, 1], opk[:, 2], centre))
+    images = [f"I{k}" for k in range(n)]
+    r = np.hstack([PoseCentrePriors(images, np.tile(CENTRE, (n, 1)), sigma_m).evaluate(p, jacobians=False).residual,
+                   PoseRotationPriors(images, np.tile(given, (n, 1)), sigma_rad).evaluate(p, jacobians=False).residual])
     cov = np.cov(r.T)
     assert np.max(np.abs(np.diag(cov) - 1.0)) < 0.05
     assert np.max(np.abs(cov - np.diag(np.diag(cov)))) < 0.05
 
 
-def test_the_given_angles_round_trip_and_a_gimbal_lock_is_refused():
+def test_the_given_pose_has_no_residual_and_a_gimbal_lock_is_refused():
     given = rad_from_deg(np.array([3.0, 40.0, -100.0]))
-    p, fam = _problem(pose_from_opk(*given, CENTRE), given, [0.01] * 3 + [1e-3] * 3)
-    assert np.max(np.abs(fam.evaluate(p).raw)) < 1e-12
-    assert np.allclose(opk_from_pose(pose_from_opk(*given, CENTRE))[:3], given)
-    with pytest.raises(InputError, match=r"phi = 90 deg is a gimbal lock.*leave its sigmas empty"):
-        PosePrior("I1", CENTRE, rad_from_deg(np.array([0.0, 90.0, 0.0])), [0.01] * 3 + [1e-3] * 3)
-    PosePrior("I1", CENTRE, rad_from_deg(np.array([0.0, 90.0, 0.0])), [0.01] * 3 + [np.nan] * 3)  # centre only: fine
-    with pytest.raises(InputError, match="at least one given"):
-        PosePrior("I1", CENTRE, given, [np.nan] * 6)
+    p = _problem([pose_from_opk(*given, CENTRE)])
+    assert np.max(np.abs(PoseRotationPriors(["I0"], [given], 1e-3).evaluate(p).raw)) < 1e-12
+    assert np.max(np.abs(PoseCentrePriors(["I0"], [CENTRE], 0.01).evaluate(p).raw)) < 1e-12
+    with pytest.raises(InputError, match=r"I0: phi = 90 deg is a gimbal lock.*give that rotation no prior"):
+        PoseRotationPriors(["I0"], [rad_from_deg(np.array([0.0, 90.0, 0.0]))], 1e-3)
+    with pytest.raises(InputError, match="must be finite"):
+        PoseCentrePriors(["I0"], [[0.0, np.nan, 0.0]], 0.01)
+    with pytest.raises(InputError, match="'I0' is a pose, not a point|is a pose"):
+        from theograph.factors.priors import PointPriors
+
+        p.add_family(PointPriors(["I0"], [CENTRE], sigma_m=0.01)).evaluate(p)

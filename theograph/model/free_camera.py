@@ -106,6 +106,15 @@ def world_turn_jacobian_opk(omega, phi, kappa) -> np.ndarray:
                      (Rx @ rot_y(phi))[..., :, 2]], axis=-1)
 
 
+GIMBAL_COS = 1e-6  # |cos(phi)| below which omega and kappa are one rotation (phi within 0.2" of +-90 deg)
+
+
+def gimbal_lock(phi) -> np.ndarray:
+    """Where omega, phi, kappa are at their gimbal lock, phi = +-90 deg (bool, shape of ``phi``, rad): only
+    omega + kappa (or omega - kappa) is defined there, and :func:`world_turn_jacobian_opk` is singular."""
+    return np.abs(np.cos(np.asarray(phi, float))) < GIMBAL_COS
+
+
 def opk_jacobian_rotation_vector(w) -> np.ndarray:
     """Derivatives (..., 3, 3) of ``(omega, phi, kappa)`` (rows) w.r.t. a pose's rotation vector ``w`` (..., 3)
     rad (columns), for any vector of the rotation (also one longer than a half turn, as additive updates can

@@ -228,8 +228,10 @@ def _free_network(project: Project, built: Built) -> None:
         raise doc.error("scale = \"observed\", but nothing observes the scale: add a scale bar or a distance, or "
                         "use \"auto\"", path + ("scale",))
     if defect.size == 0:
-        held = [i for i in built.poses if prob[i].dim < 6 or any(f.startswith(f"pose prior {i} ")
-                                                                 for f in built.families)]
+        from theograph.factors.pose_prior import PoseCentrePriors, PoseRotationPriors
+
+        under_prior = {i for f in prob.families if isinstance(f, (PoseCentrePriors, PoseRotationPriors)) for i in f.images}
+        held = [i for i in built.poses if prob[i].dim < 6 or i in under_prior]
         why = (["control"] if built.control_points or not held else []) + (
             [f"the poses [poses] holds or puts under a prior ({', '.join(held)})"] if held else [])
         built.notes.append(f"[datum] type = \"free\": the network has no datum defect ({' and '.join(why)} "
@@ -392,7 +394,7 @@ def _given_poses(project: Project, images: list[str]) -> dict[str, np.ndarray]:
 def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     """The free images' pose variables (in the order of the observations' images) at the bundle's starting
     values, held or under a prior where ``[poses]`` says so, and the notes on where each pose started."""
-    from theograph.factors.pose_prior import PosePrior
+    from theograph.factors.pose_prior import PoseCentrePriors, PoseRotationPriors
     from theograph.model.free_camera import POSE_NAMES, pose_parameters
     from theograph.project.starting import StartNote
 
@@ -410,11 +412,20 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
             held.append(i)
         prob.add_pose(i, ps)
         if r is not None and given.state[r] == "prior":
-            # x, y, z m; omega, phi, kappa rad; NaN: that component has no prior
-            family = prob.add_family(PosePrior(i, given.pose[r][:3], given.opk_rad[r], given.sigma[r],
-                                               name=f"pose prior {i} ({basename(given.path)}:{given.lines[r]})"))
-            built.families.append(family.name)
             priors.append(i)
+    if priors:
+        # one family per quantity for the table, an observation per image (sigmas NaN: no prior on that group)
+        name = basename(given.path)
+        rows = [row[i] for i in priors]
+        for family, cols, values in ((PoseCentrePriors, slice(0, 3), given.pose[:, :3]),
+                                     (PoseRotationPriors, slice(3, 6), given.opk_rad)):
+            on = [r for r in rows if np.all(np.isfinite(given.sigma[r, cols]))]
+            if on:
+                what = "centres" if family is PoseCentrePriors else "rotations"
+                added = prob.add_family(family([given.images[r] for r in on], values[on], given.sigma[on, cols],
+                                               name=f"pose priors: {what} ({name})",
+                                               labels=[f"{given.images[r]} ({name}:{given.lines[r]})" for r in on]))
+                built.families.append(added.name)
     parameters = POSE_NAMES
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]

@@ -70,7 +70,7 @@ def read_poses_file(path, state: str = "free") -> GivenPoses:
     say which camera took an image), ``state`` ('free', 'fixed', 'prior'; empty:
     ``state``, or 'prior' where the row has sigmas) and the prior's sigmas ``sigma_x_<length>``, ``sigma_y_``,
     ``sigma_z_`` and ``sigma_omega_<angle>``, ``sigma_phi_``, ``sigma_kappa_`` (each group all or none)."""
-    from theograph.model.free_camera import pose_from_opk
+    from theograph.model.free_camera import gimbal_lock, pose_from_opk
 
     t = read_csv(path)
     t.match([Column("image", "text", ("image",), True), Column("state", "text", ("state",)),
@@ -96,9 +96,11 @@ def read_poses_file(path, state: str = "free") -> GivenPoses:
             k0 = 0 if group is _POSE_POSITION else 3
             given = np.isfinite(sigma[r, k0:k0 + 3])
             if given.any() and not given.all():
-                missing = group[int(np.argmin(given))]
-                raise t.error(f"sigmas of {', '.join(group)} come together; sigma_{missing} is missing", r,
-                              t.column_name(f"sigma_{group[int(np.argmax(given))]}"))
+                missing = f"sigma_{group[int(np.argmin(given))]}"
+                named = t.column_name(missing) if t.has(missing) else None
+                raise t.error(f"sigmas of {', '.join(group)} come together; {named or missing} is "
+                              f"{'empty' if named else 'missing'}", r,
+                              named or t.column_name(f"sigma_{group[int(np.argmax(given))]}"))
         has_sigma = bool(np.isfinite(sigma[r]).any())
         st = cells[r].strip().lower() or ("prior" if has_sigma else state)
         if st not in POSE_STATES:
@@ -107,6 +109,11 @@ def read_poses_file(path, state: str = "free") -> GivenPoses:
         if st == "prior" and not has_sigma:
             raise t.error("a prior needs sigmas: sigma_x/y/z, sigma_omega/phi/kappa or both groups", r,
                           t.column_name("state") if t.has("state") else "image")
+        if st == "prior" and np.isfinite(sigma[r, 3]) and gimbal_lock(opk[r, 1]):
+            raise t.error(f"phi = {t.cells('phi')[r].strip()} is "
+                          "a gimbal lock of omega, phi, kappa (only omega + kappa or omega - kappa is defined there), "
+                          "so the angles' sigmas cannot be applied; leave the row's sigma_omega/phi/kappa cells empty "
+                          "(a prior on the centre only)", r, t.column_name("phi"))
         if st != "prior" and has_sigma:
             first = next(c for k, c in enumerate(_POSE_POSITION + _POSE_ANGLES) if np.isfinite(sigma[r, k]))
             raise t.error(f"the row has sigmas, which make a prior, and the state {st!r}; leave out the sigmas or "

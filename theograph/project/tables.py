@@ -150,8 +150,8 @@ def write_poses_csv(result: dict, path) -> Path:
     return write_csv(path, POSE_COLUMNS, pose_rows(result),
                      "Free images' poses: projection centre (local frame) and omega, phi, kappa of R_world_photo "
                      "(docs/conventions.md), a-priori sigmas (scale by sigma0 for a-posteriori).\n"
-                     "As a project's [poses] table the rows with sigmas are priors; without the sigma_ columns "
-                     "they are starting values")
+                     "As a project's [poses] table the rows with sigmas are priors (only for new observations: "
+                     "with the same images they count twice); without the sigma_ columns they are starting values")
 
 
 RESIDUAL_COLUMNS = ["family", "group", "observation", "unit", "r1", "r2", "r3", "w1", "w2", "w3", "w_norm",
