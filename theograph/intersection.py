@@ -48,7 +48,7 @@ from theograph.model.parameters import (
     camera_specs,
     mount_name,
 )
-from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
+from theograph.rotations import cos_sin, exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
 
 _S = STATION_INDEX
 _M = MOUNT_INDEX
@@ -450,28 +450,33 @@ class _Batch:
             out = self._buffers[name] = np.empty(shape)
         return out
 
-    def poses(self, a, e, columns=None):
+    def poses(self, a, e, columns=None, axes=True):
         """(R (3,3,m), origin (3,m), axis_A (3,m), axis_E (3,m), kept) for raw readings a, e (s, n) (or (n,)
         for one station); ``kept`` holds what :meth:`_Kernel._calibration_jacobian` needs (the
         trigonometry of the corrected A and the readings' derivatives over the station parameters
-        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`)."""
+        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`).  ``axes=False``: the axes
+        (which only the reading noise needs) are None."""
         m, n = self.m, self.n
         A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
-        fa, fb = self.buffer("fa", (3, m)), self.buffer("fb", (3, m))  # (cos, sin, 1) of A and of E
-        np.cos(A, out=fa[0])
-        np.sin(A, out=fa[1])
-        np.cos(E, out=fb[0])
-        np.sin(E, out=fb[1])
-        fa[2] = fb[2] = 1.0
+        AE = self.buffer("AE", (2, m))
+        AE[0], AE[1] = A, E
+        # (cos, sin, 1) of A and E: row k of trig[:, 0] (= fa) and of trig[:, 1] (= fb)
+        trig = self.buffer("trig", (3, 2, m))
+        cos_sin(AE, trig[0], trig[1])
+        trig[2] = 1.0
+        fa, fb = trig[:, 0], trig[:, 1]
         B = np.multiply(fa[:, None], fb[None], out=self.buffer("basis", (3, 3, m))).reshape(9, m)
-        Y = self.buffer("pose", (15, m))
+        rows = 15 if axes else 12
+        Y = self.buffer("pose", (rows, m))
         with single_threaded():  # thin products: BLAS's threads cost far more than they save
             for i, k in enumerate(self.kernels):
-                np.matmul(k.W_pose, B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
+                np.matmul(k.W_pose[:rows], B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
         R = Y[:9].reshape(3, 3, m)
         origin = np.add(Y[9:12], self.centre, out=Y[9:12])
-        axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
-        axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
+        axis_A = axis_E = None
+        if axes:
+            axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
+            axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
         return R, origin, axis_A, axis_E, dict(fa=(fa[0], fa[1], None), dA=dA, dE=dE)
 
     def station(self, i, pose, kept, uv):
@@ -479,10 +484,7 @@ class _Batch:
         the image points ``uv`` (2, m)."""
         if self.s == 1:
             return pose, kept, uv
-        sl = slice(i * self.n, (i + 1) * self.n)
-        kept = {"fa": tuple(None if x is None else x[sl] for x in kept["fa"]),
-                "dA": {q: v[sl] for q, v in kept["dA"].items()}, "dE": {q: v[sl] for q, v in kept["dE"].items()}}
-        return tuple(x[..., sl] for x in pose), kept, uv[:, sl]
+        return _observations(pose, kept, uv, slice(i * self.n, (i + 1) * self.n))
 
     def rays(self, R, uv):
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
@@ -547,6 +549,17 @@ class _Batch:
             Jr[:, j] = -(Jp[:, 0] * u[0] + Jp[:, 1] * u[1] + Jp[:, 2] * u[2])
         return r, Jp, Jr
 
+
+
+def _observations(pose, kept, uv, at):
+    """The observations ``at`` (a slice or indices of the last axis) of a :meth:`_Batch.poses` result
+    (``pose`` its first four, whose None stay None; ``kept`` the fifth) and of the image points ``uv`` (2, m)."""
+    def part(x):
+        return None if x is None else x[..., at]
+
+    kept = {"fa": tuple(map(part, kept["fa"])), "dA": {q: part(v) for q, v in kept["dA"].items()},
+            "dE": {q: part(v) for q, v in kept["dE"].items()}}
+    return tuple(map(part, pose)), kept, part(uv)
 
 
 def _kernel(st: IntersectionStation) -> _Kernel:
@@ -857,7 +870,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     np.copyto(ab, a[sl, cols].T, where=mb.T)
                     np.copyto(eb, e[sl, cols].T, where=mb.T)
                 w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
-                R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+                R, o, axA, axE, kept = b.poses(ab, eb, b.columns, b.readings)
                 if b.is_camera:
                     uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
                     uvk = b.buffer("uv", (2, b.s, n))
@@ -944,14 +957,11 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     b, i, (pose_b, kept_b, uvb, _) = place[j]
                     pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
                     if sel.size < n:
-                        pose = tuple(x[..., sel] for x in pose)
-                        last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
-                                "dA": {q: v[sel] for q, v in last["dA"].items()},
-                                "dE": {q: v[sel] for q, v in last["dE"].items()}}
+                        pose, last, uvj = _observations(pose, last, uvj, sel)
                     psel = p[:, sel] if sel.size < n else p
                     loc = np.array([c for c, _ in cols])
                     glob = np.array([g_ for _, g_ in cols])
-                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj, with_read[j], wanted_of[j],
                                                                b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
                     P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
                                    sel.size)

@@ -10,36 +10,41 @@ import numpy as np
 from theograph.model import distortion as _d
 
 
+
 def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2) (None without
     ``jacobian``)."""
     # both built component-major, (2, N) and (2, 2, N), and returned as their (N, 2) and (N, 2, 2) views:
-    # contiguous N-long rows, where the (N, 2, 2) layout strides through memory entry by entry
-    t = np.empty((2,) + x.shape)
-    u = np.multiply(2.0, p1, out=np.empty(x.shape))  # 2 p1 x y + p2 (r^2 + 2 x^2), in place
-    v = np.multiply(2.0, x, out=np.empty(x.shape))
-    u *= x
-    u *= y
-    v *= x
-    v += r2
-    v *= p2
-    np.add(u, v, out=t[0, ...])
-    np.multiply(2.0, y, out=u)  # p1 (r^2 + 2 y^2) + 2 p2 x y
-    u *= y
+    # contiguous N-long rows, where the (N, 2, 2) layout strides through memory entry by entry; the x and y
+    # rows are computed together, each numpy operation on both (the same products, in the same order)
+    shape = x.shape
+    xy = np.stack((x, y))
+    two_p = np.empty((2,) + shape)  # 2 p1, 2 p2
+    np.multiply(2.0, p1, out=two_p[0, ...])
+    np.multiply(2.0, p2, out=two_p[1, ...])
+    t = np.multiply(two_p, x, out=np.empty((2,) + shape))  # 2 p1 x y + p2 (r^2 + 2 x^2), 2 p2 x y + p1 (r^2 + 2 y^2)
+    t *= y
+    u = np.multiply(2.0, xy, out=np.empty((2,) + shape))
+    u *= xy
     u += r2
-    u *= p1
-    np.multiply(2.0, p2, out=v)
-    v *= x
-    v *= y
-    np.add(u, v, out=t[1, ...])
+    u[0, ...] *= p2
+    u[1, ...] *= p1
+    t += u
     t = t.transpose(*range(1, t.ndim), 0)
     if not jacobian:
         return t, None
-    J = np.empty((2, 2) + x.shape)
-    J[0, 0] = 2.0 * p1 * y + 6.0 * p2 * x
-    J[0, 1] = 2.0 * p1 * x + 2.0 * p2 * y
-    J[1, 0] = J[0, 1]
-    J[1, 1] = 6.0 * p1 * y + 2.0 * p2 * x
+    J = np.empty((2, 2) + shape)
+    J4 = J.reshape((4,) + shape)  # rows 00, 01, 10, 11
+    diag = J4[0::3]  # 2 p1 y + 6 p2 x, 6 p1 y + 2 p2 x
+    column = (2,) + (1,) * len(shape)  # (2, 1, ...): a factor per row
+    np.multiply(p1, np.reshape((2.0, 6.0), column), out=diag)
+    diag *= y
+    np.multiply(p2, np.reshape((6.0, 2.0), column), out=u)
+    u *= x
+    diag += u
+    np.multiply(two_p, xy, out=u)  # 2 p1 x + 2 p2 y
+    np.add(u[0, ...], u[1, ...], out=J4[1, ...])
+    J4[2, ...] = J4[1, ...]
     return t, J.transpose(*range(2, J.ndim), 0, 1)
 
 
