@@ -675,47 +675,41 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
     if work is None:
         def work(name, shape):
             return np.empty(shape)
-    terms = work("normals", (10, r.shape[1]))  # N's upper triangle row by row, g, chi
-    _normal_terms(terms, J, p00, p01, p11, r[0], r[1], work)
-    # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
-    # the missing zeroed (the finite ones are left as they are)
-    finite = bool(np.isfinite(terms.sum()))
+    out = (N, g, chi) if not add else (work("N_add", N.shape), work("g_add", g.shape), work("chi_add", chi.shape))
+    _normal_equations(out, J, p00, p01, p11, r, s, work)
+    # every input enters a term as a factor, so a missing observation's NaN shows in its epoch's sums: then
+    # again with the missing zeroed (the finite ones are left as they are)
+    finite = bool(np.isfinite(out[0].sum() + out[1].sum() + out[2].sum()))
     if not finite:
-        _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
-                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
-    terms = _per_epoch(terms, s, out=work("normals_epoch", (10, r.shape[1] // s)) if s > 1 else None)
+        _normal_equations(out, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
+                          np.nan_to_num(p11), np.nan_to_num(r), s, work)
     if add:
-        N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
-        g += terms[6:9]
-        chi += terms[9]
-    else:
-        terms.take(_FULL_FROM_UPPER, axis=0, out=N.reshape(9, -1))
-        g[:] = terms[6:9]
-        chi[:] = terms[9]
+        N += out[0]
+        g += out[1]
+        chi += out[2]
     return finite
 
 
-def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
-    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r
-    (``work`` as :func:`_accumulate`'s)."""
-    m = r0.size
-    PJ0, PJ1 = work("PJ0", (3, m)), work("PJ1", (3, m))
-    if p01 is None:
-        np.multiply(p00, J[0], out=PJ0)
-        np.multiply(p11, J[1], out=PJ1)
+def _normal_equations(out, J, p00, p01, p11, r, s, work):
+    """J^T P J (3, 3, n), J^T P r (3, n), r^T P r (n,) into ``out`` (their three arrays), summed over the
+    s stations' observations of each target-epoch, for Jacobians ``J`` (2, 3, s n) and residuals ``r``
+    (2, s n) (``work`` as :func:`_accumulate`'s).  Each sum over the two residual components and the
+    stations is one einsum: no per-observation products are stored."""
+    m = r.shape[1]
+    PJ, Pr = work("PJ", (2, 3, m)), work("Pr", (2, m))
+    if p01 is None:  # p00 = p11
+        np.multiply(J, p00, out=PJ)
+        np.multiply(r, p00, out=Pr)
     else:
-        PJ0[:] = p00 * J[0] + p01 * J[1]
-        PJ1[:] = p01 * J[0] + p11 * J[1]
-    Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
-    J[0].take(_UPPER_K, axis=0, out=Jk)
-    PJ0.take(_UPPER_L, axis=0, out=PJl)
-    np.multiply(Jk, PJl, out=terms[:6])
-    J[1].take(_UPPER_K, axis=0, out=Jk)
-    PJ1.take(_UPPER_L, axis=0, out=PJl)
-    terms[:6] += np.multiply(Jk, PJl, out=Jk)
-    np.multiply(PJ0, r0, out=terms[6:9])
-    terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
-    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+        PJ[0] = p00 * J[0] + p01 * J[1]
+        PJ[1] = p01 * J[0] + p11 * J[1]
+        Pr[0] = p00 * r[0] + p01 * r[1]
+        Pr[1] = p01 * r[0] + p11 * r[1]
+    n = m // s
+    J4, PJ4 = J.reshape(2, 3, s, n), PJ.reshape(2, 3, s, n)
+    np.einsum("iksn,ilsn->kln", J4, PJ4, out=out[0])
+    np.einsum("iksn,isn->kn", PJ4, r.reshape(2, s, n), out=out[1])
+    np.einsum("isn,isn->n", Pr.reshape(2, s, n), r.reshape(2, s, n), out=out[2])
 
 
 def _reading_columns(wanted):
