@@ -10,7 +10,6 @@ import numpy as np
 from theograph.model import distortion as _d
 
 
-
 def tangential(x, y, r2, p1, p2, jacobian: bool = True):
     """OpenCV's tangential terms (N, 2) and their derivative over (x, y) (N, 2, 2) (None without
     ``jacobian``)."""
