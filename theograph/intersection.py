@@ -646,19 +646,30 @@ def _tiled(p, s, out):
     return out
 
 
-def _per_epoch(x, s, reduce=np.sum, out=None):
-    """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
-    (:class:`_Batch`); ``reduce`` np.sum or np.any; ``out`` (..., n) the array for the sums (None: a new
-    one; x itself for one station)."""
-    if s == 1:
-        return x
-    n = x.shape[-1] // s
-    if reduce is np.any:
-        return x.reshape(x.shape[:-1] + (s, n)).any(axis=-2)
-    out = np.add(x[..., :n], x[..., n:2 * n], out=out)  # station by station, as a sum over the stations' axis
-    for i in range(2, s):
-        out += x[..., i * n:(i + 1) * n]
-    return out
+def _any_per_epoch(x, s):
+    """Per target-epoch (n,) whether any of the s stations' observations x (s n,) bool, laid end to end
+    (:class:`_Batch`), is set."""
+    return x if s == 1 else x.reshape(s, -1).any(axis=0)
+
+
+def _ray_normals(d, o, w, s, work):
+    """The normal equations ``A p = b`` of the rays' intersection, sum_k w_k (I - d_k d_k^T) (p - o_k) = 0
+    over the s stations' rays (directions ``d`` (3, s n) unit, origins ``o`` (3, s n), laid end to end as in
+    :class:`_Batch`) of each target-epoch: ``A`` (3, 3, n), ``b`` (3, n); ``w`` (s n,) weights (0 for
+    missing; None: all 1); ``work`` as :func:`_accumulate`'s.  Each sum over the stations is one einsum."""
+    m = d.shape[1]
+    n = m // s
+    wd = d if w is None else np.multiply(d, w, out=work("ray_wd", (3, m)))
+    d3, wd3, o3 = d.reshape(3, s, n), wd.reshape(3, s, n), o.reshape(3, s, n)
+    A = np.einsum("ksn,lsn->kln", wd3, d3, out=work("rays_epoch", (3, 3, n)))  # sum w d d^T
+    np.negative(A, out=A)
+    w_sum = float(s) if w is None else w.reshape(s, n).sum(axis=0)
+    for k in range(3):
+        A[k, k] += w_sum
+    d_o = np.einsum("ksn,ksn->sn", d3, o3, out=work("ray_d_o", (s, n)))  # d . o per ray
+    b = np.einsum("ksn,sn->kn", wd3, d_o, out=work("rays_rhs_epoch", (3, n)))  # sum w d (d . o)
+    w_o = o3.sum(axis=1) if w is None else np.einsum("ksn,sn->kn", o3, w.reshape(s, n))  # sum w o
+    return A, np.subtract(w_o, b, out=b)
 
 
 def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
@@ -874,26 +885,8 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     uvb = np.zeros((2, b.m))
                 work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
                 del kept  # (neglected calibration: its memory is free for what follows)
-                d = b.rays(R, uvb)
-                # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
-                P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
-                if w is None:
-                    np.negative(P, out=P)
-                    w = 1.0
-                else:
-                    P *= -w
-                P[0, 0] += w
-                P[1, 1] += w
-                P[2, 2] += w
-                Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
-                Pb += P[:, 1] * o[1]
-                Pb += P[:, 2] * o[2]
-                if Aray is None:
-                    Aray = _per_epoch(P, b.s, out=b.buffer("rays_epoch", (3, 3, n)) if b.s > 1 else None)
-                    bray = _per_epoch(Pb, b.s, out=b.buffer("rays_rhs_epoch", (3, n)) if b.s > 1 else None)
-                else:
-                    Aray = Aray + _per_epoch(P, b.s)
-                    bray = bray + _per_epoch(Pb, b.s)
+                A_b, b_b = _ray_normals(b.rays(R, uvb), o, w, b.s, b.buffer)
+                Aray, bray = (A_b, b_b) if Aray is None else (Aray + A_b, bray + b_b)
             Ainv = _inv3_sym(Aray, batches[0].buffer)
             p = np.einsum("ijn,jn->in", Ainv, bray)
             ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
@@ -912,7 +905,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                                                                                  b.m)
                     if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
                         bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
-                        ok &= ~_per_epoch(bad_obs, b.s, np.any)
+                        ok &= ~_any_per_epoch(bad_obs, b.s)
                 Ninv = _inv3_sym(N, batches[0].buffer)
                 step = np.einsum("ijn,jn->in", Ninv, g, out=batches[0].buffer("step", (3, n)))
                 np.negative(step, out=step)
