@@ -426,10 +426,8 @@ class _Batch:
         self._buffers = {}
         self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
         self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
-        stations = np.stack([k.st.station for k in kernels])
-        # (m, 15), each parameter's column contiguous
-        self.station_rows = (np.broadcast_to(stations, (n, N_STATION)) if self.s == 1 else
-                             np.repeat(stations.T, n, axis=1).T)
+        # (s, 1, 15): broadcasts against the (s, n) readings in corrected_readings
+        self.station_rows = np.stack([k.st.station for k in kernels])[:, None, :]
         if self.is_camera:
             self.f = per_obs([k.f for k in kernels])
             self.asp = per_obs([k.asp for k in kernels])
@@ -457,9 +455,12 @@ class _Batch:
         ``columns`` (15,) bool, None: all; see :func:`_reading_columns`).  ``axes=False``: the axes
         (which only the reading noise needs) are None."""
         m, n = self.m, self.n
-        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
+        sn = (self.s, n)
+        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, sn), np.reshape(e, sn), columns)
+        # (m,) each, as the observations are laid out (a constant of a station repeated over its n)
+        dA, dE = ({q: np.broadcast_to(v, sn).reshape(m) for q, v in d.items()} for d in (dA, dE))
         AE = self.buffer("AE", (2, m))
-        AE[0], AE[1] = A, E
+        AE[0], AE[1] = A.reshape(m), E.reshape(m)
         # (cos, sin, 1) of A and E: row k of trig[:, 0] (= fa) and of trig[:, 1] (= fb)
         trig = self.buffer("trig", (3, 2, m))
         cos_sin(AE, trig[0], trig[1])
@@ -832,7 +833,10 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         return_sensitivity and calibration == "propagate") else None
     chi2 = np.empty(T)
     conv = np.zeros(T, bool)
-    n_obs = mask.sum(axis=1)
+    # per epoch, station by station: a bool sum along the short axis costs several times more
+    n_obs = mask[:, 0].astype(np.intp)
+    for j in range(1, S):
+        n_obs += mask[:, j]
     iters = 0
     # stations of one kind are solved together (_Batch): their observations end to end in one array
     kinds = {}
@@ -889,7 +893,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 Aray, bray = (A_b, b_b) if Aray is None else (Aray + A_b, bray + b_b)
             Ainv = _inv3_sym(Aray, batches[0].buffer)
             p = np.einsum("ijn,jn->in", Ainv, bray)
-            ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
+            ok = (n_obs[sl] >= 2) & np.isfinite(p).all(axis=0)
             if not ok.all():
                 p = np.where(ok[None, :], p, 0.0)
             caches = [dict() for _ in batches]
@@ -917,7 +921,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                 iters = max(iters, it + 1)
                 # converged: the step is tiny against the point's own precision (or absolutely tiny)
                 mahal = np.einsum("in,ijn,jn->n", step, N, step)
-                small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
+                small = (mahal <= tol_sigma**2) | (np.einsum("in,in->n", step, step) <= tol_m * tol_m)
                 done = done | small | bad
                 if done.all():
                     break

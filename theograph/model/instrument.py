@@ -109,6 +109,8 @@ def _check(station, a_read, e_read, p_world, station_index=None):
 def corrected_readings(station: np.ndarray, a_read: np.ndarray, e_read: np.ndarray, columns=None):
     """Encoder readings corrected for scale, eccentricity and index error.
 
+    ``station`` (N, P) parameter rows, or any (..., P) that broadcasts against the readings ``a_read``,
+    ``e_read`` (N,) (e.g. (S, 1, P) for (S, n) readings of S stations).
     Returns ``(a, e, dA, dE)``: corrected angles (N,) and their derivatives as dicts name -> (N,) over
     the raw reading ('read') and the station parameters that enter.  ``columns`` (21,) bool: the station
     parameters whose derivatives are wanted (None: all); an eccentricity term that is zero and not wanted
@@ -118,19 +120,19 @@ def corrected_readings(station: np.ndarray, a_read: np.ndarray, e_read: np.ndarr
 
     def eccentricity(names, angle):
         cos_n, sin_n = names
-        if (columns is None or columns[_S[cos_n]] or columns[_S[sin_n]] or s[:, _S[cos_n]].any()
-                or s[:, _S[sin_n]].any()):
+        if (columns is None or columns[_S[cos_n]] or columns[_S[sin_n]] or s[..., _S[cos_n]].any()
+                or s[..., _S[sin_n]].any()):
             c, sn = np.cos(angle), np.sin(angle)
-            return (s[:, _S[cos_n]] * c + s[:, _S[sin_n]] * sn, -s[:, _S[cos_n]] * sn + s[:, _S[sin_n]] * c,
+            return (s[..., _S[cos_n]] * c + s[..., _S[sin_n]] * sn, -s[..., _S[cos_n]] * sn + s[..., _S[sin_n]] * c,
                     {cos_n: c, sin_n: sn})
         return 0.0, 0.0, {}
 
     ecc_a, decc_a, da = eccentricity(("ecc_a_cos", "ecc_a_sin"), a_read)
     ecc_e, decc_e, de = eccentricity(("ecc_e_cos", "ecc_e_sin"), e_read)
-    a = a_read * (1.0 + s[:, _S["scale_a"]]) + ecc_a
-    e = e_read * (1.0 + s[:, _S["scale_e"]]) + ecc_e + s[:, _S["index_error"]]
-    dA = {"read": 1.0 + s[:, _S["scale_a"]] + decc_a, "scale_a": a_read, **da}
-    dE = {"read": 1.0 + s[:, _S["scale_e"]] + decc_e, "scale_e": e_read, **de,
+    a = a_read * (1.0 + s[..., _S["scale_a"]]) + ecc_a
+    e = e_read * (1.0 + s[..., _S["scale_e"]]) + ecc_e + s[..., _S["index_error"]]
+    dA = {"read": 1.0 + s[..., _S["scale_a"]] + decc_a, "scale_a": a_read, **da}
+    dE = {"read": 1.0 + s[..., _S["scale_e"]] + decc_e, "scale_e": e_read, **de,
           "index_error": np.ones_like(e_read)}
     return a, e, dA, dE
 
