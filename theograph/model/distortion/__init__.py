@@ -79,11 +79,9 @@ def radial_scale_jacobian(xn: np.ndarray, scale: np.ndarray, dscale_dr2: np.ndar
     symmetric model shares."""
     # built component-major (2, 2, N) and returned as its (N, 2, 2) view: the N-long rows are contiguous,
     # where (N, 2, 2) entry by entry strides through memory (several times slower)
-    x, y = xn[..., 0], xn[..., 1]
-    xy = np.stack((x, y))
-    s2 = 2.0 * dscale_dr2
-    s2xy = s2 * xy
-    J = np.multiply(s2xy[:, None], xy[None], out=np.empty((2, 2) + x.shape))  # (2 dscale/dr^2 u_i) u_j
+    xy = np.moveaxis(xn, -1, 0)  # (2, N) view
+    s2xy = (2.0 * dscale_dr2) * xy
+    J = np.multiply(s2xy[:, None], xy[None], out=np.empty((2, 2) + xn.shape[:-1]))  # (2 dscale/dr^2 u_i) u_j
     J[0, 0] += scale
     J[1, 1] += scale
     return J.transpose(*range(2, J.ndim), 0, 1)
