@@ -641,9 +641,7 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
 
 def _tiled(p, s, out):
     """The points p (3, n) repeated for s stations laid end to end (:class:`_Batch`), into ``out`` (3, s n)."""
-    n = p.shape[1]
-    for i in range(s):
-        out[:, i * n:(i + 1) * n] = p
+    np.copyto(out.reshape(3, s, p.shape[1]), p[:, None])
     return out
 
 
@@ -911,13 +909,13 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                         bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
                         ok &= ~_any_per_epoch(bad_obs, b.s)
                 Ninv = _inv3_sym(N, batches[0].buffer)
+                # the step is -N^-1 g: subtracted, not negated (the tests below are even in it)
                 step = np.einsum("ijn,jn->in", Ninv, g, out=batches[0].buffer("step", (3, n)))
-                np.negative(step, out=step)
                 bad = ~np.isfinite(step).all(axis=0)
                 stop = bad | done
                 if stop.any():
                     step[:, stop] = 0.0
-                p = p + step
+                p = p - step
                 iters = max(iters, it + 1)
                 # converged: the step is tiny against the point's own precision (or absolutely tiny)
                 mahal = np.einsum("in,ijn,jn->n", step, N, step)
