@@ -26,7 +26,7 @@ from theograph.model.parameters import (
     camera_index,
     camera_size,
 )
-from theograph.rotations import angles_from_direction, direction_from_angles, rot_x, rot_y, rot_z, rotate_right
+from theograph.rotations import angles_from_direction, cos_sin, direction_from_angles, rot_x, rot_y, rot_z, rotate_right
 
 COEFFICIENTS = {"pinhole": [], "brown": [0.05, 0.01, 1e-3, 1e-3, 0.005], "image_radial": [0.05],
                 "rational": [0.05, 0.01, 1e-3, 1e-3, 0.005, 0.02, -0.005, 0.001], "fisheye": [0.02, -0.01, 3e-3, -1e-3]}
@@ -248,3 +248,32 @@ def test_rotate_right_equals_the_matrix_product():
     t = rng.uniform(-4, 4, 7)
     for axis, rot in enumerate((rot_x, rot_y, rot_z)):
         np.testing.assert_allclose(rotate_right(L, t, axis), L @ rot(t), rtol=0, atol=1e-14)
+
+
+def test_cos_sin_from_the_half_angle_tangent_equals_numpys():
+    rng = np.random.default_rng(5)
+    t = np.concatenate([rng.uniform(-20, 20, 20000), np.pi * np.arange(-4, 5) / 2, [1e-300, -1e-12, 1e3]])
+    c, s = cos_sin(t.reshape(2, -1))
+    np.testing.assert_allclose(c.ravel(), np.cos(t), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(s.ravel(), np.sin(t), rtol=0, atol=4e-16)
+    out = np.empty(3), np.empty(3)
+    with np.errstate(invalid="ignore"):
+        c, s = cos_sin(np.array([np.nan, np.inf, 0.0]), *out)
+    assert c is out[0] and s is out[1]
+    assert np.isnan(c[:2]).all() and np.isnan(s[:2]).all() and (c[2], s[2]) == (1.0, 0.0)
+
+
+def test_corrected_readings_take_station_rows_that_broadcast():
+    from theograph.model.instrument import corrected_readings
+
+    rng = np.random.default_rng(6)
+    rows = rng.normal(0, 1e-3, (3, len(STATION_NAMES)))
+    a, e = rng.uniform(0, 6, (3, 40)), rng.uniform(-1, 1, (3, 40))
+    A, E, dA, dE = corrected_readings(rows[:, None, :], a, e)
+    A1, E1, dA1, dE1 = corrected_readings(np.repeat(rows, 40, axis=0), a.ravel(), e.ravel())
+    np.testing.assert_array_equal(A.ravel(), A1)
+    np.testing.assert_array_equal(E.ravel(), E1)
+    for d, d1 in ((dA, dA1), (dE, dE1)):
+        assert d.keys() == d1.keys()
+        for q in d1:
+            np.testing.assert_array_equal(np.broadcast_to(d[q], a.shape).ravel(), d1[q])
