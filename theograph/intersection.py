@@ -48,7 +48,7 @@ from theograph.model.parameters import (
     camera_specs,
     mount_name,
 )
-from theograph.rotations import exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
+from theograph.rotations import cos_sin, exp_so3, right_jacobian_so3, rot_x, rot_y, rot_z
 
 _S = STATION_INDEX
 _M = MOUNT_INDEX
@@ -426,10 +426,8 @@ class _Batch:
         self._buffers = {}
         self.centre = per_obs(np.stack([k.centre for k in kernels], axis=1))  # (3, m)
         self.axis_A = per_obs(np.stack([k.axis_A for k in kernels], axis=1))
-        stations = np.stack([k.st.station for k in kernels])
-        # (m, 15), each parameter's column contiguous
-        self.station_rows = (np.broadcast_to(stations, (n, N_STATION)) if self.s == 1 else
-                             np.repeat(stations.T, n, axis=1).T)
+        # (s, 1, 15): broadcasts against the (s, n) readings in corrected_readings
+        self.station_rows = np.stack([k.st.station for k in kernels])[:, None, :]
         if self.is_camera:
             self.f = per_obs([k.f for k in kernels])
             self.asp = per_obs([k.asp for k in kernels])
@@ -450,28 +448,36 @@ class _Batch:
             out = self._buffers[name] = np.empty(shape)
         return out
 
-    def poses(self, a, e, columns=None):
+    def poses(self, a, e, columns=None, axes=True):
         """(R (3,3,m), origin (3,m), axis_A (3,m), axis_E (3,m), kept) for raw readings a, e (s, n) (or (n,)
         for one station); ``kept`` holds what :meth:`_Kernel._calibration_jacobian` needs (the
         trigonometry of the corrected A and the readings' derivatives over the station parameters
-        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`)."""
+        ``columns`` (15,) bool, None: all; see :func:`_reading_columns`).  ``axes=False``: the axes
+        (which only the reading noise needs) are None."""
         m, n = self.m, self.n
-        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, m), np.reshape(e, m), columns)
-        fa, fb = self.buffer("fa", (3, m)), self.buffer("fb", (3, m))  # (cos, sin, 1) of A and of E
-        np.cos(A, out=fa[0])
-        np.sin(A, out=fa[1])
-        np.cos(E, out=fb[0])
-        np.sin(E, out=fb[1])
-        fa[2] = fb[2] = 1.0
+        sn = (self.s, n)
+        A, E, dA, dE = corrected_readings(self.station_rows, np.reshape(a, sn), np.reshape(e, sn), columns)
+        # (m,) each, as the observations are laid out (a constant of a station repeated over its n)
+        dA, dE = ({q: np.broadcast_to(v, sn).reshape(m) for q, v in d.items()} for d in (dA, dE))
+        AE = self.buffer("AE", (2, m))
+        AE[0], AE[1] = A.reshape(m), E.reshape(m)
+        # (cos, sin, 1) of A and E: row k of trig[:, 0] (= fa) and of trig[:, 1] (= fb)
+        trig = self.buffer("trig", (3, 2, m))
+        cos_sin(AE, trig[0], trig[1])
+        trig[2] = 1.0
+        fa, fb = trig[:, 0], trig[:, 1]
         B = np.multiply(fa[:, None], fb[None], out=self.buffer("basis", (3, 3, m))).reshape(9, m)
-        Y = self.buffer("pose", (15, m))
+        rows = 15 if axes else 12
+        Y = self.buffer("pose", (rows, m))
         with single_threaded():  # thin products: BLAS's threads cost far more than they save
             for i, k in enumerate(self.kernels):
-                np.matmul(k.W_pose, B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
+                np.matmul(k.W_pose[:rows], B[:, i * n:(i + 1) * n], out=Y[:, i * n:(i + 1) * n])
         R = Y[:9].reshape(3, 3, m)
         origin = np.add(Y[9:12], self.centre, out=Y[9:12])
-        axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
-        axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
+        axis_A = axis_E = None
+        if axes:
+            axis_E = np.multiply(Y[12:], dE["read"], out=Y[12:])
+            axis_A = np.multiply(self.axis_A, dA["read"], out=self.buffer("axis_A", (3, m)))
         return R, origin, axis_A, axis_E, dict(fa=(fa[0], fa[1], None), dA=dA, dE=dE)
 
     def station(self, i, pose, kept, uv):
@@ -479,10 +485,7 @@ class _Batch:
         the image points ``uv`` (2, m)."""
         if self.s == 1:
             return pose, kept, uv
-        sl = slice(i * self.n, (i + 1) * self.n)
-        kept = {"fa": tuple(None if x is None else x[sl] for x in kept["fa"]),
-                "dA": {q: v[sl] for q, v in kept["dA"].items()}, "dE": {q: v[sl] for q, v in kept["dE"].items()}}
-        return tuple(x[..., sl] for x in pose), kept, uv[:, sl]
+        return _observations(pose, kept, uv, slice(i * self.n, (i + 1) * self.n))
 
     def rays(self, R, uv):
         """Unit ray directions (3, n) of image points uv (2, n) (cameras) or lines of sight."""
@@ -547,6 +550,17 @@ class _Batch:
             Jr[:, j] = -(Jp[:, 0] * u[0] + Jp[:, 1] * u[1] + Jp[:, 2] * u[2])
         return r, Jp, Jr
 
+
+
+def _observations(pose, kept, uv, at):
+    """The observations ``at`` (a slice or indices of the last axis) of a :meth:`_Batch.poses` result
+    (``pose`` its first four, whose None stay None; ``kept`` the fifth) and of the image points ``uv`` (2, m)."""
+    def part(x):
+        return None if x is None else x[..., at]
+
+    kept = {"fa": tuple(map(part, kept["fa"])), "dA": {q: part(v) for q, v in kept["dA"].items()},
+            "dE": {q: part(v) for q, v in kept["dE"].items()}}
+    return tuple(map(part, pose)), kept, part(uv)
 
 
 def _kernel(st: IntersectionStation) -> _Kernel:
@@ -627,25 +641,34 @@ def _precision(Jr, sig_px2, var_a, var_e, is_camera, n):
 
 def _tiled(p, s, out):
     """The points p (3, n) repeated for s stations laid end to end (:class:`_Batch`), into ``out`` (3, s n)."""
-    n = p.shape[1]
-    for i in range(s):
-        out[:, i * n:(i + 1) * n] = p
+    np.copyto(out.reshape(3, s, p.shape[1]), p[:, None])
     return out
 
 
-def _per_epoch(x, s, reduce=np.sum, out=None):
-    """Per target-epoch totals (..., n) of per-observation values x (..., s n) of s stations laid end to end
-    (:class:`_Batch`); ``reduce`` np.sum or np.any; ``out`` (..., n) the array for the sums (None: a new
-    one; x itself for one station)."""
-    if s == 1:
-        return x
-    n = x.shape[-1] // s
-    if reduce is np.any:
-        return x.reshape(x.shape[:-1] + (s, n)).any(axis=-2)
-    out = np.add(x[..., :n], x[..., n:2 * n], out=out)  # station by station, as a sum over the stations' axis
-    for i in range(2, s):
-        out += x[..., i * n:(i + 1) * n]
-    return out
+def _any_per_epoch(x, s):
+    """Per target-epoch (n,) whether any of the s stations' observations x (s n,) bool, laid end to end
+    (:class:`_Batch`), is set."""
+    return x if s == 1 else x.reshape(s, -1).any(axis=0)
+
+
+def _ray_normals(d, o, w, s, work):
+    """The normal equations ``A p = b`` of the rays' intersection, sum_k w_k (I - d_k d_k^T) (p - o_k) = 0
+    over the s stations' rays (directions ``d`` (3, s n) unit, origins ``o`` (3, s n), laid end to end as in
+    :class:`_Batch`) of each target-epoch: ``A`` (3, 3, n), ``b`` (3, n); ``w`` (s n,) weights (0 for
+    missing; None: all 1); ``work`` as :func:`_accumulate`'s.  Each sum over the stations is one einsum."""
+    m = d.shape[1]
+    n = m // s
+    wd = d if w is None else np.multiply(d, w, out=work("ray_wd", (3, m)))
+    d3, wd3, o3 = d.reshape(3, s, n), wd.reshape(3, s, n), o.reshape(3, s, n)
+    A = np.einsum("ksn,lsn->kln", wd3, d3, out=work("rays_epoch", (3, 3, n)))  # sum w d d^T
+    np.negative(A, out=A)
+    w_sum = float(s) if w is None else w.reshape(s, n).sum(axis=0)
+    for k in range(3):
+        A[k, k] += w_sum
+    d_o = np.einsum("ksn,ksn->sn", d3, o3, out=work("ray_d_o", (s, n)))  # d . o per ray
+    b = np.einsum("ksn,sn->kn", wd3, d_o, out=work("rays_rhs_epoch", (3, n)))  # sum w d (d . o)
+    w_o = o3.sum(axis=1) if w is None else np.einsum("ksn,sn->kn", o3, w.reshape(s, n))  # sum w o
+    return A, np.subtract(w_o, b, out=b)
 
 
 def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
@@ -662,47 +685,41 @@ def _accumulate(N, g, chi, J, P, r, w, s=1, work=None, add=True):
     if work is None:
         def work(name, shape):
             return np.empty(shape)
-    terms = work("normals", (10, r.shape[1]))  # N's upper triangle row by row, g, chi
-    _normal_terms(terms, J, p00, p01, p11, r[0], r[1], work)
-    # every input enters a term as a factor, so a missing observation's NaN shows there: then again with
-    # the missing zeroed (the finite ones are left as they are)
-    finite = bool(np.isfinite(terms.sum()))
+    out = (N, g, chi) if not add else (work("N_add", N.shape), work("g_add", g.shape), work("chi_add", chi.shape))
+    _normal_equations(out, J, p00, p01, p11, r, s, work)
+    # every input enters a term as a factor, so a missing observation's NaN shows in its epoch's sums: then
+    # again with the missing zeroed (the finite ones are left as they are)
+    finite = bool(np.isfinite(out[0].sum() + out[1].sum() + out[2].sum()))
     if not finite:
-        _normal_terms(terms, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
-                      np.nan_to_num(p11), np.nan_to_num(r[0]), np.nan_to_num(r[1]), work)
-    terms = _per_epoch(terms, s, out=work("normals_epoch", (10, r.shape[1] // s)) if s > 1 else None)
+        _normal_equations(out, np.nan_to_num(J), np.nan_to_num(p00), None if p01 is None else np.nan_to_num(p01),
+                          np.nan_to_num(p11), np.nan_to_num(r), s, work)
     if add:
-        N.reshape(9, -1)[:] += terms[_FULL_FROM_UPPER]
-        g += terms[6:9]
-        chi += terms[9]
-    else:
-        terms.take(_FULL_FROM_UPPER, axis=0, out=N.reshape(9, -1))
-        g[:] = terms[6:9]
-        chi[:] = terms[9]
+        N += out[0]
+        g += out[1]
+        chi += out[2]
     return finite
 
 
-def _normal_terms(terms, J, p00, p01, p11, r0, r1, work):
-    """Per observation into ``terms`` (10, m): J^T P J's upper triangle row by row, J^T P r, r^T P r
-    (``work`` as :func:`_accumulate`'s)."""
-    m = r0.size
-    PJ0, PJ1 = work("PJ0", (3, m)), work("PJ1", (3, m))
-    if p01 is None:
-        np.multiply(p00, J[0], out=PJ0)
-        np.multiply(p11, J[1], out=PJ1)
+def _normal_equations(out, J, p00, p01, p11, r, s, work):
+    """J^T P J (3, 3, n), J^T P r (3, n), r^T P r (n,) into ``out`` (their three arrays), summed over the
+    s stations' observations of each target-epoch, for Jacobians ``J`` (2, 3, s n) and residuals ``r``
+    (2, s n) (``work`` as :func:`_accumulate`'s).  Each sum over the two residual components and the
+    stations is one einsum: no per-observation products are stored."""
+    m = r.shape[1]
+    PJ, Pr = work("PJ", (2, 3, m)), work("Pr", (2, m))
+    if p01 is None:  # p00 = p11
+        np.multiply(J, p00, out=PJ)
+        np.multiply(r, p00, out=Pr)
     else:
-        PJ0[:] = p00 * J[0] + p01 * J[1]
-        PJ1[:] = p01 * J[0] + p11 * J[1]
-    Jk, PJl = work("upper_k", (6, m)), work("upper_l", (6, m))  # J[i, k] and PJi[l] over the upper triangle
-    J[0].take(_UPPER_K, axis=0, out=Jk)
-    PJ0.take(_UPPER_L, axis=0, out=PJl)
-    np.multiply(Jk, PJl, out=terms[:6])
-    J[1].take(_UPPER_K, axis=0, out=Jk)
-    PJ1.take(_UPPER_L, axis=0, out=PJl)
-    terms[:6] += np.multiply(Jk, PJl, out=Jk)
-    np.multiply(PJ0, r0, out=terms[6:9])
-    terms[6:9] += np.multiply(PJ1, r1, out=PJ1)
-    terms[9] = p00 * r0 * r0 + p11 * r1 * r1 if p01 is None else p00 * r0 * r0 + 2 * p01 * r0 * r1 + p11 * r1 * r1
+        PJ[0] = p00 * J[0] + p01 * J[1]
+        PJ[1] = p01 * J[0] + p11 * J[1]
+        Pr[0] = p00 * r[0] + p01 * r[1]
+        Pr[1] = p01 * r[0] + p11 * r[1]
+    n = m // s
+    J4, PJ4 = J.reshape(2, 3, s, n), PJ.reshape(2, 3, s, n)
+    np.einsum("iksn,ilsn->kln", J4, PJ4, out=out[0])
+    np.einsum("iksn,isn->kn", PJ4, r.reshape(2, s, n), out=out[1])
+    np.einsum("isn,isn->n", Pr.reshape(2, s, n), r.reshape(2, s, n), out=out[2])
 
 
 def _reading_columns(wanted):
@@ -814,7 +831,10 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
         return_sensitivity and calibration == "propagate") else None
     chi2 = np.empty(T)
     conv = np.zeros(T, bool)
-    n_obs = mask.sum(axis=1)
+    # per epoch, station by station: a bool sum along the short axis costs several times more
+    n_obs = mask[:, 0].astype(np.intp)
+    for j in range(1, S):
+        n_obs += mask[:, j]
     iters = 0
     # stations of one kind are solved together (_Batch): their observations end to end in one array
     kinds = {}
@@ -857,7 +877,7 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     np.copyto(ab, a[sl, cols].T, where=mb.T)
                     np.copyto(eb, e[sl, cols].T, where=mb.T)
                 w = None if every else mb.T.reshape(b.m).astype(float)  # None: all weights 1
-                R, o, axA, axE, kept = b.poses(ab, eb, b.columns)
+                R, o, axA, axE, kept = b.poses(ab, eb, b.columns, b.readings)
                 if b.is_camera:
                     uvb = uv[sl, cols] if every else np.where(mb[..., None], uv[sl, cols], b.cxy[:, ::b.n].T)
                     uvk = b.buffer("uv", (2, b.s, n))
@@ -867,29 +887,11 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     uvb = np.zeros((2, b.m))
                 work.append(((R, o, axA, axE), kept if calibration == "propagate" else None, uvb, w))
                 del kept  # (neglected calibration: its memory is free for what follows)
-                d = b.rays(R, uvb)
-                # the rays' normal equations sum_k (I - d d^T) (p - o) = 0, per observation, then per epoch
-                P = np.multiply(d[:, None], d[None], out=b.buffer("rays", (3, 3, b.m)))
-                if w is None:
-                    np.negative(P, out=P)
-                    w = 1.0
-                else:
-                    P *= -w
-                P[0, 0] += w
-                P[1, 1] += w
-                P[2, 2] += w
-                Pb = np.multiply(P[:, 0], o[0], out=b.buffer("rays_rhs", (3, b.m)))
-                Pb += P[:, 1] * o[1]
-                Pb += P[:, 2] * o[2]
-                if Aray is None:
-                    Aray = _per_epoch(P, b.s, out=b.buffer("rays_epoch", (3, 3, n)) if b.s > 1 else None)
-                    bray = _per_epoch(Pb, b.s, out=b.buffer("rays_rhs_epoch", (3, n)) if b.s > 1 else None)
-                else:
-                    Aray = Aray + _per_epoch(P, b.s)
-                    bray = bray + _per_epoch(Pb, b.s)
+                A_b, b_b = _ray_normals(b.rays(R, uvb), o, w, b.s, b.buffer)
+                Aray, bray = (A_b, b_b) if Aray is None else (Aray + A_b, bray + b_b)
             Ainv = _inv3_sym(Aray, batches[0].buffer)
             p = np.einsum("ijn,jn->in", Ainv, bray)
-            ok = (m.sum(axis=1) >= 2) & np.isfinite(p).all(axis=0)
+            ok = (n_obs[sl] >= 2) & np.isfinite(p).all(axis=0)
             if not ok.all():
                 p = np.where(ok[None, :], p, 0.0)
             caches = [dict() for _ in batches]
@@ -905,19 +907,19 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                                                                                  b.m)
                     if not _accumulate(N, g, chi, Jp, P, r, w, b.s, b.buffer, add=i > 0):
                         bad_obs = ~np.isfinite(r[0] + r[1]) & (True if w is None else w > 0)
-                        ok &= ~_per_epoch(bad_obs, b.s, np.any)
+                        ok &= ~_any_per_epoch(bad_obs, b.s)
                 Ninv = _inv3_sym(N, batches[0].buffer)
+                # the step is -N^-1 g: subtracted, not negated (the tests below are even in it)
                 step = np.einsum("ijn,jn->in", Ninv, g, out=batches[0].buffer("step", (3, n)))
-                np.negative(step, out=step)
                 bad = ~np.isfinite(step).all(axis=0)
                 stop = bad | done
                 if stop.any():
                     step[:, stop] = 0.0
-                p = p + step
+                p = p - step
                 iters = max(iters, it + 1)
                 # converged: the step is tiny against the point's own precision (or absolutely tiny)
                 mahal = np.einsum("in,ijn,jn->n", step, N, step)
-                small = (mahal <= tol_sigma**2) | (np.sqrt(np.sum(step * step, axis=0)) <= tol_m)
+                small = (mahal <= tol_sigma**2) | (np.einsum("in,in->n", step, step) <= tol_m * tol_m)
                 done = done | small | bad
                 if done.all():
                     break
@@ -944,14 +946,11 @@ def intersect(stations, a_rad, e_rad, uv_px=None, *, mask=None, sigma_px=0.5, si
                     b, i, (pose_b, kept_b, uvb, _) = place[j]
                     pose, last, uvj = b.station(i, pose_b, kept_b, uvb)
                     if sel.size < n:
-                        pose = tuple(x[..., sel] for x in pose)
-                        last = {"fa": tuple(None if x is None else x[sel] for x in last["fa"]),
-                                "dA": {q: v[sel] for q, v in last["dA"].items()},
-                                "dE": {q: v[sel] for q, v in last["dE"].items()}}
+                        pose, last, uvj = _observations(pose, last, uvj, sel)
                     psel = p[:, sel] if sel.size < n else p
                     loc = np.array([c for c, _ in cols])
                     glob = np.array([g_ for _, g_ in cols])
-                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj[:, sel], with_read[j], wanted_of[j],
+                    Jcal, Jp_, Jread = k._calibration_jacobian(psel, pose, last, uvj, with_read[j], wanted_of[j],
                                                                b.buffer("Jcal", (2, wanted_of[j].size, sel.size)))
                     P = _precision(Jread, sig_px[j] ** 2, sig_read[j, 0] ** 2, sig_read[j, 1] ** 2, k.st.is_camera,
                                    sel.size)
