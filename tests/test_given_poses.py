@@ -16,7 +16,7 @@ from theograph.errors import FileFormatError
 from theograph.model.free_camera import POSE_NAMES, opk_from_pose, pose_from_opk, pose_matrices
 from theograph.project import load_project
 from theograph.project.run import solve_project
-from theograph.units import deg_from_rad, rad_from_deg
+from theograph.units import arcsec_from_rad, deg_from_rad, rad_from_deg
 
 HEADER = "image,x_m,y_m,z_m,omega_deg,phi_deg,kappa_deg"
 
@@ -191,6 +191,13 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
             assert set(fams) == {"pose priors: centres (poses.csv)", "pose priors: rotations (poses.csv)"}
             assert all(f["labels"] == [f"{prior} (poses.csv:2)"] for f in fams.values())
             assert fams["pose priors: rotations (poses.csv)"]["unit"] == "rad"
+            from theograph.project.tables import residual_rows
+
+            rows = {(r[0], r[2]): r for r in residual_rows(b) if r[0].startswith("pose priors")}
+            rot = rows[("pose priors: rotations (poses.csv)", f"{prior} (poses.csv:2)")]
+            raw = fams["pose priors: rotations (poses.csv)"]["raw"][0]
+            assert rot[3] == "arcsec" and rot[4:7] == pytest.approx([float(arcsec_from_rad(x)) for x in raw], rel=1e-12)
+            assert rows[("pose priors: centres (poses.csv)", f"{prior} (poses.csv:2)")][3] == "m"
             assert f"under a prior: {prior}" in notes
     project = _with_poses(_copy(reference, "at"), _rows(a, [prior], extra=extra), header)
     assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9

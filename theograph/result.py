@@ -48,6 +48,8 @@ class FamilyResiduals:
     weights: np.ndarray
     angular_arcsec: np.ndarray | None = None  # image families: atan(residual / focal length), eq (33) of doc 000
     kind: str | None = None
+    components: tuple[str, ...] = ()  # the m components' names
+    row_units: list[str] | None = None  # the unit of every residual row (M * m), where ``unit`` is 'internal'
 
 
 @dataclass(frozen=True)

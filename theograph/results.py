@@ -201,6 +201,10 @@ def result_to_dict(result, project: dict | None = None, extra: dict | None = Non
                  "raw": r.raw.tolist(), "whitened": r.whitened.tolist(), "weights": r.weights.tolist()}
         if r.angular_arcsec is not None:
             entry["angular_arcsec"] = r.angular_arcsec.tolist()
+        if r.components:
+            entry["components"] = list(r.components)
+        if r.row_units is not None:
+            entry["row_units"] = list(r.row_units)
         residuals.append(entry)
     vf = result.variance_factor
     stats = {"n_rows": result.n_rows, "n_parameters": result.n_parameters, "dof": result.dof,

@@ -306,7 +306,8 @@ def _solve(problem: Problem, settings: SolverSettings | None) -> Result:
         if isinstance(f, ParameterPriors) and not len(f):
             continue
         residuals.append(FamilyResiduals(f.name, f.group, f.unit, f.labels(), lin.raw, lin.residual, w,
-                                         f.angular_arcsec(problem, lin.raw), f.kind))
+                                         f.angular_arcsec(problem, lin.raw), f.kind, tuple(f.components),
+                                         f.row_units() if f.unit == "internal" else None))
     n_rows = _n_rows(evaluated, problem)
     covariances, marginals = None, {}
     if settings.covariance != "none":

@@ -166,30 +166,52 @@ def _three(a, i) -> list:
     return vals + [None] * (3 - len(vals))
 
 
+def _residual_unit(unit: str) -> tuple[str, float]:
+    """The unit residuals are written in, and the factor from ``unit``: rad as arcsec, the rest as they are."""
+    return ("arcsec", float(arcsec_from_rad(1.0))) if unit == "rad" else (unit, 1.0)
+
+
 def residual_rows(result: dict) -> list[list]:
+    """Rows of :data:`RESIDUAL_COLUMNS`: one per observation of up to three components of one unit; an
+    observation of more components, or of a family whose components have units of their own ('internal':
+    parameter priors), has one row per component, labelled ``observation.component``."""
     rows = []
     for fam in result.get("residuals", []):
-        unit = fam["unit"]
         M = len(fam["labels"])
         raw = np.asarray(fam["raw"], float).reshape(M, -1)
         wh = np.asarray(fam["whitened"], float).reshape(M, -1)
+        m = raw.shape[1]
         tests = {}
         for k in _TESTS:
             v = fam.get(k)
             tests[k] = (np.asarray([[np.nan if x is None else x for x in (row if isinstance(row, list) else [row])]
                                     for row in v], float).reshape(M, -1) if v is not None else None)
-        scale = 1.0
-        if unit == "rad":
-            raw, unit = arcsec_from_rad(raw), "arcsec"
-            scale = float(arcsec_from_rad(1.0))
         norm = np.linalg.norm(wh, axis=1)
+        units = fam.get("row_units")
+        if units is None and m <= 3:
+            unit, scale = _residual_unit(fam["unit"])
+            for i, lab in enumerate(fam["labels"]):
+                extra = []
+                for k in _TESTS:
+                    t = tests[k]
+                    extra += [None] * 3 if t is None else _three(t * scale if k == "mdb" else t, i)
+                rows.append([fam["family"], fam["group"], lab, unit, *_three(raw * scale, i), *_three(wh, i),
+                             float(norm[i]), float(fam["weights"][i]), *extra])
+            continue
+        comps = fam.get("components") or [str(c + 1) for c in range(m)]
+        units = units or [fam["unit"]] * (M * m)
         for i, lab in enumerate(fam["labels"]):
-            extra = []
-            for k in _TESTS:
-                t = tests[k]
-                extra += [None] * 3 if t is None else _three(t * scale if k == "mdb" else t, i)
-            rows.append([fam["family"], fam["group"], lab, unit, *_three(raw, i), *_three(wh, i), float(norm[i]),
-                         float(fam["weights"][i]), *extra])
+            for c in range(m):
+                unit, scale = _residual_unit(units[i * m + c])
+                extra = []
+                for k in _TESTS:
+                    t = tests[k]
+                    v = None if t is None or not math.isfinite(t[i, c]) else float(t[i, c] * (scale if k == "mdb" else 1.0))
+                    extra += [v, None, None]
+                cells = [None if not math.isfinite(x) else float(x) for x in (raw[i, c] * scale, wh[i, c])]
+                name = f"{lab}.{comps[c]}" if m > 1 else lab
+                rows.append([fam["family"], fam["group"], name, unit, cells[0], None, None, cells[1], None, None,
+                             float(norm[i]), float(fam["weights"][i]), *extra])
     return rows
 
 
