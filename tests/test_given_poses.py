@@ -198,7 +198,7 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
             raw = fams["pose priors: rotations (poses.csv)"]["raw"][0]
             assert rot[3] == "arcsec" and rot[4:7] == pytest.approx([float(arcsec_from_rad(x)) for x in raw], rel=1e-12)
             assert rows[("pose priors: centres (poses.csv)", f"{prior} (poses.csv:2)")][3] == "m"
-            assert f"under a prior: {prior}" in notes
+            assert f"centres and rotations under a prior: {prior}" in notes
     project = _with_poses(_copy(reference, "at"), _rows(a, [prior], extra=extra), header)
     assert max(_largest_difference(a, solve_project(load_project(project)).data)) < 1e-9
     # a prior on the projection centres only (a camera's GNSS positions): three of them fix the network's

@@ -447,7 +447,16 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
         if held:
             how.append(f"held: {', '.join(held)}")
         if priors:
-            how.append(f"under a prior: {', '.join(priors)}")
+            def which(group: slice) -> str:
+                on = [i for i in priors if np.all(np.isfinite(given.sigma[row[i], group]))]
+                return "" if not on else "all" if on == from_file and len(on) > 1 else ", ".join(on)
+
+            centres, rotations = which(slice(0, 3)), which(slice(3, 6))
+            if centres == rotations:
+                how.append(f"centres and rotations under a prior: {centres}")
+            else:
+                how += [f"{what} under a prior: {names}" for what, names in (("centres", centres), ("rotations", rotations))
+                        if names]
         built.start_notes.append(StartNote(", ".join(from_file), parameters, "; ".join(how), given=True))
     if computed:
         built.start_notes.append(StartNote(", ".join(computed), parameters,

@@ -358,7 +358,7 @@ def format_starting(data: dict) -> str:
         lines.append("Starting values given: " + "; ".join(f"{n['variable']} ({n['how']})" for n in given))
     if notes:
         lines.append("Starting values computed: " + "; ".join(f"{n['variable']} ({parameters_text(n['parameters'])})"
-                                                            for n in notes) + " (how: the result's starting_values)")
+                                                            for n in notes) + " (the result file's starting_values says how)")
     lines += [f"WARNING: {w}" for w in sv.get("warnings", [])]
     return "\n".join(lines)
 
