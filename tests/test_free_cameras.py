@@ -178,3 +178,23 @@ def test_the_3d_view_reprojects_each_free_image_through_its_own_cameras_lens():
     for i in poses:
         np.testing.assert_allclose(fi.uv_reprojected_px[fi.image == i], direct[i], atol=1e-9)
         np.testing.assert_allclose(fi.uv_observed_px[fi.image == i], direct[i] + 0.3, atol=1e-12)
+
+
+def test_a_point_in_only_one_free_image_is_named_with_its_image_and_what_to_do(tmp_path):
+    from theograph.errors import ObservabilityError
+    from theograph.project.build import build_problem
+
+    sc = close_range_scene(seed=4, n_points=100, n_images=12, stations=0, bars=1)
+    write_close_range(sc, tmp_path)
+    lines = (tmp_path / "free_images.csv").read_text().splitlines()
+    rows = [k for k, line in enumerate(lines) if ",T007," in line]
+    assert len(rows) >= 2
+    kept = lines[rows[0]].split(",")[0]
+    lines = [line for k, line in enumerate(lines) if k not in rows[1:]]
+    (tmp_path / "free_images.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ObservabilityError) as err:
+        build_problem(load_project(tmp_path / "project.toml"))
+    message = str(err.value)
+    assert f"'T007' (free_images.csv line {rows[0] + 1}) is seen in only 1 image ({kept})" in message
+    assert "measure it in a second image or remove its rows" in message
+    assert "station" not in message and "no line of sight" not in message

@@ -586,6 +586,17 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
         raise o.error(f"{name!r} is no station or control point and nothing else locates it; did you mean "
                       f"the {what} {close[0]!r}?", r, column)
     at = where or (first[0].where(first[1]) if first else None)
+    # the free images that see it: their rays are no station's lines of sight, so they are named apart
+    images = list(dict.fromkeys(i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None
+                                for i, p in zip(f.image, f.point) if p == name))
+    if images:
+        shown = ", ".join(images[:6]) + (", ..." if len(images) > 6 else "")
+        seen = f"only {len(images)} image" if len(images) < 2 else f"{len(images)} images"
+        also = "" if why == "no line of sight" else f", has {why} from a station,"
+        raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} is seen in {seen} ({shown}){also} and "
+                                 "no polar measurement, intersection or baseline from a known place locates it: "
+                                 "measure it in a second image or remove its rows, or give its coordinates (as "
+                                 "control, or in [points])")
     raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} has {why} and no polar measurement, "
                              "intersection or baseline from a known place: it cannot be located; observe it "
                              "from a second station or give its coordinates (as control, or in [points])")
