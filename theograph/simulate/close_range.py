@@ -316,16 +316,12 @@ def make_close_range(out_dir) -> Path:
 
 
 def main(argv=None) -> int:
-    import sys
+    """``python -m theograph.simulate.close_range OUT_DIR``: write the shipped example into OUT_DIR."""
+    from theograph.simulate import module_main
 
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        sys.stderr.write("usage: python -m theograph.simulate.close_range OUT_DIR\n")
-        return 2
-    project = make_close_range(argv[0])
-    sys.stdout.write(f"wrote {project.parent}\nnext: theograph calibrate {project} --truth "
-                     f"{project.parent / 'truth.json'}\n")
-    return 0
+    return module_main(argv, "python -m theograph.simulate.close_range",
+                       "Write the shipped close-range example (theograph/data/close_range) into OUT_DIR.",
+                       lambda out, progress: make_close_range(out))
 
 
 if __name__ == "__main__":

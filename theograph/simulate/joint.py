@@ -17,7 +17,6 @@ and compares every estimate with the truth.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -119,14 +118,11 @@ def _lab(lab: Path, cam) -> Path:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        sys.stderr.write("usage: python -m theograph.simulate.joint OUT_DIR\n")
-        return 2
-    project = make_joint(argv[0], progress=lambda m: sys.stderr.write(m + "\n"))
-    sys.stdout.write(f"wrote {project.parent}\nnext: theograph calibrate {project} --truth "
-                     f"{project.parent / 'truth.json'}\n")
-    return 0
+    """``python -m theograph.simulate.joint OUT_DIR``: write the joint example into OUT_DIR."""
+    from theograph.simulate import module_main
+
+    return module_main(argv, "python -m theograph.simulate.joint",
+                       "Write the joint example (theograph/data/joint) into OUT_DIR.", make_joint)
 
 
 if __name__ == "__main__":
