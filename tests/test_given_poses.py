@@ -265,6 +265,26 @@ def test_poses_facing_away_are_exit_2_with_the_misfit(reference, capsys):
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
+def test_the_worst_given_pose_is_named_first_in_free_image_words(reference, capsys):
+    """I01 (first in the files) given 85 deg off in phi, some of its points behind it, and I05 turned by a half
+    turn, all of its points behind it: the error names I05 first (the image with the most points behind,
+    and the largest misfit among the given poses), in words of images and poses, not of stations."""
+    _, _, a = reference
+    rows = _rows(a, ["I01", "I05", "I09"])
+    for k, field, add in ((0, 5, 85.0), (1, 4, 180.0)):
+        cells = rows[k].split(",")
+        cells[field] = repr(float(cells[field]) + add)
+        rows[k] = ",".join(cells)
+    project = _with_poses(_copy(reference, "worst"), rows)
+    assert main(["calibrate", str(project), "--out", str(project.parent / "out"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "behind the camera (depth <= 0), most in image I05 (" in err and "; also in I01 (" in err
+    assert err.index("I05") < err.index("I01")
+    assert "the current pose of image I05 faces away" in err and "station" not in err
+    assert err.index("I05 (line 3) by ") < err.index("I01 (line 2) by ")
+
+
 @pytest.mark.parametrize("header, row, table, field, line, words", [
     (HEADER, "I01,1.0,2.0,3.0,10.0,nan,5.0", "", "phi_deg", 3, "finite"),
     (HEADER, "I01,1.0,2.0,3.0,10.0,inf,5.0", "", "phi_deg", 3, "finite"),

@@ -432,6 +432,8 @@ class Problem:
             if exc.what is None or rows is None or not len(rows) or int(rows[0]) >= len(labels):
                 raise
             # name the observation (its file and line) instead of an index into the family
+            if "pose" in dict(getattr(fam, "roles", ())):
+                raise GeometryError(f"{fam.name}: {exc.what}, {_worst_image(fam, self, rows, labels)}") from None
             raise GeometryError(f"{fam.name}: {exc.what}, first {labels[int(rows[0])]}: the current values of the "
                                 "station, mount or camera (or the image's pose) face away from it (give better starting values, or "
                                 "leave the values out for calibrate to compute them)") from None
@@ -499,6 +501,23 @@ class Problem:
 
 
 _NEAR_VARIABLE = re.compile(r"near\s+variable\s+(\d+)")
+
+
+def _worst_image(family, problem: Problem, rows, labels: list[str]) -> str:
+    """Where the observations ``rows`` of a family of free images (its role ``pose``) have their points behind
+    the camera, the image with the most of them first (one wrong pose puts many of its points there, and a few
+    of its neighbours' that started outward from it): the words after the count of the error."""
+    rows = np.asarray(rows, int)
+    image = np.asarray(family.role_names(problem, "pose"))
+    names, counts = np.unique(image[rows], return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    worst = str(names[order[0]])
+    first = int(rows[image[rows] == worst][0])
+    others = ", ".join(f"{names[k]} ({counts[k]})" for k in order[1:6]) + (", ..." if len(order) > 6 else "")
+    return (f"most in image {worst} ({counts[order[0]]} of its {int(np.count_nonzero(image == worst))}), first "
+            f"{labels[first]}{f'; also in {others}' if others else ''}: the current pose of image {worst} faces away "
+            "from its points (check its row of [poses] if it has one, or leave it out for calibrate to start it "
+            "from the images)")
 
 
 @contextlib.contextmanager

@@ -418,7 +418,8 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     parameters = POSE_NAMES
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]
-    off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
+    # worst first: a wrong pose also moves the points its neighbours are measured against
+    off = dict(sorted(((i, a) for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD), key=lambda t: -t[1]))
     if off:
         name = basename(given.path)
         check = ("check the angle convention (omega, phi, kappa of R_world_photo, the photo frame's z backwards) "
