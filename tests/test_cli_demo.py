@@ -130,3 +130,30 @@ def test_demo_writes_only_its_outputs_and_all_or_nothing(tmp_path, capsys, monke
     with pytest.raises(OSError):
         demo.run_demo(tmp_path / "new", extras=False)
     assert not (tmp_path / "new").exists()
+
+
+def test_demo_prints_next_steps_that_work_as_printed(tmp_path, capsys, monkeypatch):
+    """The 'next:' lines name the reports as file:// addresses, the recording with the viewer's command, and a
+    calibrate command that runs as printed (shell quoting for a folder with a space)."""
+    import os
+    import shlex
+    import shutil
+    import sys
+    from urllib.parse import unquote, urlparse
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--out", "demo out", "-q"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    start = next(k for k, line in enumerate(out) if line.startswith("next: "))
+    steps = [out[start][len("next: "):]] + [line.strip() for line in out[start + 1:] if line.startswith("      ")]
+    assert steps[0].startswith("open in a browser: file://")
+    pages = [Path(unquote(urlparse(u).path)) for u in steps[0].split(": ", 1)[1].split()]
+    assert [p.name for p in pages] == ["calibration.html", "intersection.html"] and all(p.is_file() for p in pages)
+    viewer = shlex.split(steps[1], comments=True)
+    assert viewer[0] == "rerun" and len(viewer) == 2 and Path(viewer[1]).is_file() and viewer[1].endswith(".rrd")
+    bin_dir = os.path.dirname(sys.executable)
+    assert shutil.which("rerun", path=os.pathsep.join([bin_dir, os.environ.get("PATH", "")])) is not None
+    command = shlex.split(steps[2], comments=True)
+    assert command[:2] == ["theograph", "calibrate"] and len(command) == 3
+    assert main(command[1:] + ["-q"]) == 0
+    assert "next: theograph report" in capsys.readouterr().out

@@ -382,5 +382,22 @@ def format_demo(d: DemoResult) -> str:
                      + (", ..." if len(names) > 8 else "") + ")")
     for s in d.skipped:
         lines.append(f"   (skipped {s})")
-    lines += ["", f"Done in {d.seconds['total']:.1f} s."]
+    lines += ["", *next_steps(d), "", f"Done in {d.seconds['total']:.1f} s."]
     return "\n".join(lines)
+
+
+def next_steps(d: DemoResult) -> list[str]:
+    """What to do with the demo's output, as printed lines that work as written: the HTML reports as
+    ``file://`` addresses for a browser, the command that opens the 3-D recording (rerun-sdk's viewer) and the
+    one that calibrates the simulated project by itself (which prints its own next steps)."""
+    import shlex
+
+    html = [f for f in d.files if f.suffix == ".html"]
+    rrd = [f for f in d.files if f.suffix == ".rrd"]
+    steps = []
+    if html:
+        steps.append("open in a browser: " + "  ".join(Path(f).resolve().as_uri() for f in html))
+    if rrd:
+        steps.append(f"rerun {shlex.quote(str(rrd[0]))}    # the 3-D recording in rerun's viewer")
+    steps.append(f"theograph calibrate {shlex.quote(str(d.project))}    # the simulated project by itself")
+    return ["next: " + steps[0]] + ["      " + s for s in steps[1:]]
