@@ -46,16 +46,16 @@ def test_levels_given_wrong_are_refused(tmp_path, capsys):
 
 
 def test_one_progress_bar_for_the_collimator_experiment(tmp_path, capsys, monkeypatch):
-    """65 trials (offset 6 levels, field-angle 6, table1 1, 5 trials each) on one bar: a line per tenth
-    into a log, not one per trial; -q: none.  (The bar's every-5-s line of a slow run is switched off, so
-    that the count does not depend on the machine's speed.)"""
+    """65 trials (offset 6 levels, field-angle 6, table1 1, 5 trials each) on one bar: into a log its final
+    line, not one per trial; -q: none.  (The bar's lines of slow work are switched off, so that the count
+    does not depend on the machine's speed.)"""
     import theograph.progress
 
     monkeypatch.setattr(theograph.progress, "LINE_INTERVAL_S", 1e9)
     out = tmp_path / "o"
     assert main(["experiment", "collimator", "--trials", "5", "--workers", "1", "--out", str(out)]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert 2 <= len(err) <= 11, err
+    assert len(err) == 1, err
     assert all("collimator trials" in line for line in err) and "65/65" in err[-1]
     assert main(["experiment", "collimator", "--study", "table1", "--trials", "2", "--workers", "1", "-q",
                  "--out", str(out)]) == 0

@@ -8,9 +8,10 @@ opens a bar through :func:`counting`, which works with any such callable:
             ...
             bar.advance()
 
-On a terminal the bar is redrawn in place (at most ten times a second); into a file or a pipe it
-writes a line at every tenth of the work and at least every ``LINE_INTERVAL_S`` seconds, so logs stay short
-and a long step never goes silent.
+On a terminal the bar is redrawn in place (at most ten times a second); into a file or a pipe (a log) it
+writes its final state, and before that a line only for work that goes on: at a new quarter of the work once
+``LINE_INTERVAL_S`` seconds have passed since its last line, and after ``QUIET_LINES`` such intervals without
+one (at most a few lines, and a long step never goes silent; work of a few seconds writes one line).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from collections.abc import Callable
 BAR_WIDTH = 24
 REDRAW_INTERVAL_S = 0.1
 LINE_INTERVAL_S = 5.0
+QUIET_LINES = 12  # a log line at least every QUIET_LINES * LINE_INTERVAL_S seconds (a minute)
+LOG_MARKS = 4  # the quarters of the work: at most one log line each, besides the final one and the quiet ones
 
 
 def _clock(seconds: float) -> str:
@@ -35,7 +38,8 @@ class Bar:
     """A count of ``total`` steps named ``label``, written through ``write(line, final)``.
 
     ``write`` receives the whole bar line each time; ``final`` is True for the last one.  ``in_place``
-    chooses the terminal behaviour (redraw often) over the log behaviour (a line per tenth)."""
+    chooses the terminal behaviour (redraw often) over the log behaviour (the final line, and a few before it
+    for work that lasts: see the module's docstring)."""
 
     def __init__(self, total: int, label: str, write: Callable[[str, bool], None], in_place: bool,
                  clock: Callable[[], float] = time.perf_counter):
@@ -47,8 +51,8 @@ class Bar:
         self._in_place = in_place
         self._clock = clock
         self._t0 = clock()
-        self._last_t = -1e9
-        self._last_tenth = -1
+        self._last_t = -1e9 if in_place else self._t0  # a log's first line waits for the work to last
+        self._last_mark = 0
         self._closed = False
 
     def advance(self, steps: int = 1, detail: str = "") -> None:
@@ -57,14 +61,15 @@ class Bar:
         if detail:
             self.detail = detail
         now = self._clock()
-        tenth = (10 * self.done // self.total) if self.total else -1
+        mark = (LOG_MARKS * self.done // self.total) if self.total else 0
+        quiet = now - self._last_t
         if self._in_place:
-            due = now - self._last_t >= REDRAW_INTERVAL_S
+            due = quiet >= REDRAW_INTERVAL_S
         else:
-            due = tenth != self._last_tenth or now - self._last_t >= LINE_INTERVAL_S
+            due = (mark != self._last_mark and quiet >= LINE_INTERVAL_S) or quiet >= QUIET_LINES * LINE_INTERVAL_S
         if due and self.done < self.total:
             self._emit(now, final=False)
-            self._last_tenth = tenth
+            self._last_mark = mark
 
     def line(self, now: float | None = None) -> str:
         """The bar as text: ``label [#####-----] 12/66  0:03 elapsed, 0:11 left  detail``."""
