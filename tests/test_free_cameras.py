@@ -198,3 +198,21 @@ def test_a_point_in_only_one_free_image_is_named_with_its_image_and_what_to_do(t
     assert f"'T007' (free_images.csv line {rows[0] + 1}) is seen in only 1 image ({kept})" in message
     assert "measure it in a second image or remove its rows" in message
     assert "station" not in message and "no line of sight" not in message
+
+
+def test_a_point_in_two_free_images_that_do_not_place_it_is_not_told_to_find_a_second_image(tmp_path):
+    """The words for a point whose free images' rays meet at too small an angle to place it (the build's
+    message, called directly: such a geometry is hard to simulate)."""
+    from theograph.errors import ObservabilityError
+    from theograph.project.build import _cannot_locate
+
+    sc = close_range_scene(seed=4, n_points=100, n_images=12, stations=0, bars=1)
+    project = load_project(write_close_range(sc, tmp_path))
+    lines = (tmp_path / "free_images.csv").read_text().splitlines()
+    images = [line.split(",")[0] for line in lines if ",T007," in line]
+    with pytest.raises(ObservabilityError) as err:
+        _cannot_locate(project, project.observations, "T007", "no line of sight", None)
+    message = str(err.value)
+    assert f"is seen in {len(images)} images ({', '.join(images[:6])}" in message
+    assert "rays meet at less than 2 deg" in message and "from another direction" in message
+    assert "second image" not in message and "station" not in message

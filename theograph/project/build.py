@@ -591,13 +591,19 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
     images = list(dict.fromkeys(i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None
                                 for i, p in zip(f.image, f.point) if p == name))
     if images:
+        from theograph.starting.bundle import MIN_RAY_ANGLE_RAD
+
         shown = ", ".join(images[:6]) + (", ..." if len(images) > 6 else "")
-        seen = f"only {len(images)} image" if len(images) < 2 else f"{len(images)} images"
+        if len(images) < 2:
+            seen, advice = f"only 1 image ({shown})", "measure it in a second image or remove its rows"
+        else:  # the start from the images places a point whose rays meet at a clear angle
+            seen = (f"{len(images)} images ({shown}) whose rays meet at less than "
+                    f"{deg_from_rad(MIN_RAY_ANGLE_RAD):g} deg")
+            advice = "measure it in an image taken from another direction or remove its rows"
         also = "" if why == "no line of sight" else f", has {why} from a station,"
-        raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} is seen in {seen} ({shown}){also} and "
-                                 "no polar measurement, intersection or baseline from a known place locates it: "
-                                 "measure it in a second image or remove its rows, or give its coordinates (as "
-                                 "control, or in [points])")
+        raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} is seen in {seen}{also} and no polar "
+                                 f"measurement, intersection or baseline from a known place locates it: {advice}, "
+                                 "or give its coordinates (as control, or in [points])")
     raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} has {why} and no polar measurement, "
                              "intersection or baseline from a known place: it cannot be located; observe it "
                              "from a second station or give its coordinates (as control, or in [points])")
