@@ -429,7 +429,8 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     parameters = POSE_NAMES
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]
-    off = {i: a for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD}
+    # worst first: a wrong pose also moves the points its neighbours are measured against
+    off = dict(sorted(((i, a) for i, a in bundle.misfit_rad.items() if a > _MISFIT_RAD), key=lambda t: -t[1]))
     if off:
         name = basename(given.path)
         check = ("check the angle convention (omega, phi, kappa of R_world_photo, the photo frame's z backwards) "
@@ -606,6 +607,23 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
         raise o.error(f"{name!r} is no station or control point and nothing else locates it; did you mean "
                       f"the {what} {close[0]!r}?", r, column)
     at = where or (first[0].where(first[1]) if first else None)
+    # the free images that see it: their rays are no station's lines of sight, so they are named apart
+    images = list(dict.fromkeys(i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None
+                                for i, p in zip(f.image, f.point) if p == name))
+    if images:
+        from theograph.starting.bundle import MIN_RAY_ANGLE_RAD
+
+        shown = ", ".join(images[:6]) + (", ..." if len(images) > 6 else "")
+        if len(images) < 2:
+            seen, advice = f"only 1 image ({shown})", "measure it in a second image or remove its rows"
+        else:  # the start from the images places a point whose rays meet at a clear angle
+            seen = (f"{len(images)} images ({shown}) whose rays meet at less than "
+                    f"{deg_from_rad(MIN_RAY_ANGLE_RAD):g} deg")
+            advice = "measure it in an image taken from another direction or remove its rows"
+        also = "" if why == "no line of sight" else f", has {why} from a station,"
+        raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} is seen in {seen}{also} and no polar "
+                                 f"measurement, intersection or baseline from a known place locates it: {advice}, "
+                                 "or give its coordinates (as control, or in [points])")
     raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} has {why} and no polar measurement, "
                              "intersection or baseline from a known place: it cannot be located; observe it "
                              "from a second station or give its coordinates (as control, or in [points])")
