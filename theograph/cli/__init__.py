@@ -40,6 +40,14 @@ EXIT_UNSOLVED = 3
 _ORDER = ("demo", "simulate", "calibrate", "intersect", "experiment", "report", "view", "acquire")
 
 
+def command(*words) -> str:
+    """A command line of ``words`` that a shell runs as printed (paths with spaces quoted), for the next steps
+    commands print."""
+    import shlex
+
+    return " ".join(shlex.quote(str(w)) for w in words)
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with the project's one-line error format (exit code 2)."""
 

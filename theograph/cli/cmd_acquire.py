@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, command, emit_json, progress_for, say
 
 DEVICES = ("geocom", "pelco-d", "ptu", "stream")
 #: default encoder sigma [arcsec] per device when --encoder-sigma-arcsec is not given (PTU: its step / sqrt 12)
@@ -372,5 +372,5 @@ def run(args):
         if session.stopped_early:
             say(args, f"recording ended early: {session.stop_reason}")
         if (args.out / "project.toml").exists() and scene is not None:
-            say(args, f"next: theograph calibrate {args.out / 'project.toml'}")
+            say(args, "next: " + command("theograph", "calibrate", args.out / "project.toml"))
     return 0

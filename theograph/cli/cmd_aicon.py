@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, command, emit_json, output_directory, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -71,7 +71,7 @@ def run_import(args):
                   f"{summary['scale_bars']} scale bar(s)")
         if replaced:
             say(args, f"replaced the earlier {', '.join(p.name for p in replaced)} in {args.out} (--overwrite)")
-        say(args, f"next: theograph calibrate {project}")
+        say(args, "next: " + command("theograph", "calibrate", project))
     return 0
 
 

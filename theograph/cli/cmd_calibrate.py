@@ -8,6 +8,7 @@ from theograph.cli import (
     EXIT_UNSOLVED,
     HelpFormatter,
     add_output_options,
+    command,
     default_output,
     emit_json,
     output_directory,
@@ -179,7 +180,7 @@ def run(args):
         for t in tables:
             say(args, f"table:  {t}{was(t)}")
         if converged:  # the last iterate of a failed solve is no calibration to go on with
-            say(args, f"next: theograph report {path}")
+            say(args, "next: " + command("theograph", "report", path))
             say(args, f"      theograph view {path}")
         if converged and project.observations_for("intersection"):
             # the targets of this project, with the calibration just made

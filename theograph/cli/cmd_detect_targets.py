@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, command, emit_json, progress_for, say
 
 # theograph.targets.coded's BOARD_SIGMA_PX and MARKER_SIGMA_PX, stated here so that building the parser imports
 # no numpy (tests/test_coded_image.py checks that they agree)
@@ -200,7 +200,7 @@ def run(args) -> int:
         if args.control is None:
             say(args, f"WARNING: {_no_scale(board)}: its lengths are in an arbitrary unit, not metres ({args.project} "
                       "says how to give it one)")
-        say(args, f"next: theograph calibrate {args.project}")
+        say(args, "next: " + command("theograph", "calibrate", args.project))
         if sigma_note:
             say(args, sigma_note)
         return 0

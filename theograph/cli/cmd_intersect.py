@@ -10,6 +10,7 @@ from theograph.cli import (
     EXIT_UNSOLVED,
     HelpFormatter,
     add_output_options,
+    command,
     emit_json,
     output_directory,
     progress_for,
@@ -106,7 +107,7 @@ def run(args):
         say(args, "")
         for f in files:
             say(args, f"wrote: {f}")
-        say(args, f"next: theograph report {files[0]}")
+        say(args, "next: " + command("theograph", "report", files[0]))
     if code:
         sys.stderr.write(f"theograph: error: {'; '.join(problems)}; the {len(ix.targets)} others are in "
                          f"{files[0]}\n")

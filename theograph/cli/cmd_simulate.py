@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, emit_json, output_directory, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, command, emit_json, output_directory, progress_for, say
 
 MARK = "# Simulated by theograph"
 
@@ -78,5 +78,5 @@ def run(args):
     say(args, "  " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in sim.counts.items() if v))
     for f in sim.files:
         say(args, f"  wrote {f}")
-    say(args, f"next: theograph calibrate {sim.project}")
+    say(args, "next: " + command("theograph", "calibrate", sim.project))
     return 0
