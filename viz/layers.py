@@ -75,8 +75,8 @@ def _sigma_max(cov: np.ndarray) -> np.ndarray:
 def style_for(scene: Scene, confidence: float = 0.95, residual_scale_: float | None = None,
               max_images: int = 400, ellipsoid_scale: float = 1.0) -> Style:
     """Sizes from the scene's extent; residual magnification from the RMS image residual of the theodolite-
-    cameras' and the free images (1-2-5 rounded, about 3 % of the image width); the sigma colour range over
-    stations and points."""
+    cameras' and the free images (1-2-5 rounded, about 3 % of the image width, the median width of cameras of
+    several sizes); the sigma colour range over stations and points."""
     ext = scene.extent_m()
     sig = []
     covs = [s.cov_xyz_m2 for s in scene.stations.values() if s.cov_xyz_m2 is not None]
@@ -91,13 +91,17 @@ def style_for(scene: Scene, confidence: float = 0.95, residual_scale_: float | N
         # the theodolite-cameras' and the free images' arrows alike: both are drawn with this one scale
         tables = [t for t in (scene.images, scene.free_images) if t is not None and len(t)]
         if tables:
-            width = np.median([scene.cameras[c].width_px for c in np.unique(np.concatenate([t.camera for t in tables]))])
+            widths = [scene.cameras[c].width_px for c in np.unique(np.concatenate([t.camera for t in tables]))]
+            width = float(np.median(widths))
             # blunders would shrink the arrows of everything else: scale to the unflagged residuals
             r = np.concatenate([t.residual_px[np.all(np.isfinite(t.residual_px), axis=1) & ~t.flagged]
                                 for t in tables])
             rs = residual_scale(r, width)
+            of = (f"the {width:.0f} px image width" if min(widths) == max(widths) else
+                  f"{width:.0f} px, the median of the image widths of the {len(widths)} cameras "
+                  f"({min(widths):.0f} to {max(widths):.0f} px)")
             why = (f"the RMS of {len(r)} unflagged image residuals drawn as about {100 * RESIDUAL_FRACTION:g} % "
-                   f"of the {width:.0f} px image width, rounded down to 1-2-5, at least 1")
+                   f"of {of}, rounded down to 1-2-5, at least 1")
         else:
             rs, why = 1.0, "no image residuals"
     if not ellipsoid_scale > 0:

@@ -9,13 +9,19 @@ residuals, iterations, covariance) become empty, and the report says so.
 Which station and image an observation belongs to: a residual entry may carry optional per-observation
 lists ``stations`` (M,), ``images`` (M,) and ``uv_px`` (M, 2) (the observed pixel), or a top-level
 ``observations`` section (``theograph.observations/1``) may hold the family's observation record
-(``name``, ``station``, ``image``, ``uv_px``, as ``FactorFamily.observation_record`` makes it); without
-them the station
-is the label's token that names a station of the result (or the only station), and the image is the token
-after it in the project files' label format ``"<file>:<line> <station> <image> <point>"``.  Optional
+(``name``, ``station``, ``image``, ``camera``, ``uv_px``, as ``FactorFamily.observation_record`` makes it;
+a free image's record names its image as the ``pose`` variable); without them the station is the label's
+token that names a station of the result (or the only station), and the image is the token after it in the
+project files' label format ``"<file>:<line> <station> <image> <point>"`` (for free images
+``"<file>:<line> <image> <point>"``).  Optional
 ``redundancy`` (M, m) (redundancy numbers) and ``w_test`` (M, m) (Baarda's w) are shown where present; a
 row whose redundancy number is below the ``tests`` section's ``min_redundancy`` (calibrate's
 :data:`theograph.results.MIN_REDUNDANCY` where the file has none) is not tested, and has no test value.
+
+A family of unit ``internal`` (parameter priors) has a unit per residual row, found from the result itself
+(:func:`_row_units`): a row named ``VARIABLE.PARAMETER`` (or a record's ``entries``) has that parameter's
+unit, a pose prior's rows those of its record's ``xyz_m`` and ``omega_phi_kappa_rad``; a row it cannot
+place keeps the unit ``internal``.
 """
 
 from __future__ import annotations
@@ -103,9 +109,13 @@ class Point:
 class Family:
     """Residuals of one factor family.  ``raw`` (M, m) in internal ``unit`` (predicted - observed),
     ``whitened`` (M, m) normalised by the a-priori sigmas, ``weights`` (M,) robust-kernel weights,
-    ``angular_arcsec`` (M, m) or None; per observation ``stations``/``images`` (None where unknown);
-    optional ``uv_px`` (M, 2), ``redundancy`` and ``w_test`` (M, m).  ``min_redundancy``: the redundancy
-    number below which a residual row is not tested (the other observations hardly check it)."""
+    ``angular_arcsec`` (M, m) or None; per observation ``stations``/``images`` (None where unknown) and
+    ``cameras`` (None without an observation record); optional ``uv_px`` (M, 2), ``redundancy`` and
+    ``w_test`` (M, m).  ``min_redundancy``: the redundancy number below which a residual row is not tested
+    (the other observations hardly check it).  ``row_units`` (M, m) the internal unit of every row ('rad',
+    'm', 'px', '1'; ``unit`` everywhere but in families of unit 'internal', 'internal' where unknown);
+    ``components`` (m,) the rows' names where the family gives them ('x', 'omega', 'C1.focal_px'), else
+    None."""
 
     index: int
     name: str
@@ -123,6 +133,13 @@ class Family:
     w_test: np.ndarray | None = None
     kind: str = ""  # the observation kind that made the family ('' for priors made in code)
     min_redundancy: float = MIN_REDUNDANCY
+    cameras: list[str | None] | None = None
+    row_units: np.ndarray | None = None
+    components: tuple[str, ...] | None = None
+
+    def __post_init__(self):
+        if self.row_units is None:
+            self.row_units = np.full(self.raw.shape, self.unit, dtype=object)
 
     def __len__(self):
         return len(self.labels)
@@ -319,11 +336,61 @@ def _points(rd: _Reader, data: dict) -> list[Point]:
     return out
 
 
-def _image_token(label: str, station: str | None) -> str | None:
+FREE_IMAGE_KINDS = ("free-image", "coded-image")  # kinds whose observations are free images' (no station)
+
+
+def _image_token(label: str, station: str | None, kind: str = "") -> str | None:
     tokens = label.split()
     if station is not None and len(tokens) == 4 and ":" in tokens[0] and tokens[1] == station:
         return tokens[2]
+    if station is None and kind in FREE_IMAGE_KINDS and len(tokens) == 3 and ":" in tokens[0]:
+        return tokens[1]
     return None
+
+
+def _parameter_units(data: dict) -> dict[tuple[str, str], str]:
+    """(variable, parameter) -> internal unit of every station, mount, camera and free image's parameter in
+    the result (a free image's omega, phi, kappa too)."""
+    out = {}
+    for section in ("stations", "mounts", "cameras", "poses"):
+        entries = data.get(section)
+        if not isinstance(entries, dict):
+            continue
+        for var, entry in entries.items():
+            if not isinstance(entry, dict):
+                continue
+            for key in ("parameters", "omega_phi_kappa"):
+                params = entry.get(key)
+                if isinstance(params, dict):
+                    out.update({(var, n): p["unit"] for n, p in params.items()
+                                if isinstance(p, dict) and isinstance(p.get("unit"), str)})
+    return out
+
+
+def _row_units(labels: list[str], m: int, rec: dict | None, units: dict[tuple[str, str], str]):
+    """((M, m) units, (m,) component names or None) of a family of unit 'internal' from the result itself:
+    the parameters its record's ``entries`` name (a joint parameter prior), the parameter each row's label
+    names (``S1.index_error``: one row per parameter), or a pose prior record's given components (the rows
+    are the centre's x, y, z in the unit of ``xyz_m``, then the omega, phi, kappa in that of
+    ``omega_phi_kappa_rad``, those with a sigma); 'internal' where none of these applies."""
+    out = np.full((len(labels), m), "internal", dtype=object)
+    entries = rec.get("entries") if rec else None
+    if isinstance(entries, list) and len(entries) == m and all(isinstance(x, list) and len(x) == 2 for x in entries):
+        names = tuple(f"{v}.{p}" for v, p in entries)
+        out[:] = [units.get((str(v), str(p)), "internal") for v, p in entries]
+        return out, names
+    sigma = rec.get("sigma") if rec else None
+    if rec and isinstance(sigma, list) and len(sigma) == 6 and "xyz_m" in rec and "omega_phi_kappa_rad" in rec:
+        given = [k for k, s in enumerate(sigma) if s is not None]
+        if len(given) == m:
+            names = ("x", "y", "z", "omega", "phi", "kappa")
+            out[:] = [("m", "rad")[k // 3] for k in given]
+            return out, tuple(names[k] for k in given)
+    if m == 1:
+        for i, lab in enumerate(labels):
+            var, _, param = lab.rpartition(".")
+            out[i, 0] = units.get((var, param), "internal")
+    return out, None
 
 
 def _records(rd: _Reader, data: dict) -> dict:
@@ -359,6 +426,7 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
     entries = rd.section(data, "residuals", kind=list, default=[])
     names = set(station_names)
     records = _records(rd, data)
+    units = _parameter_units(data)
     # the minimum the file's tests used (calibrate writes it), else the one calibrate uses now
     min_r = rd.number(rd.section(data, "tests", default={}), "min_redundancy", "tests", optional=True)
     min_r = MIN_REDUNDANCY if min_r is None else min_r
@@ -368,9 +436,14 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
         if not isinstance(e, dict):
             rd.fail(where, f"expected an object, got {type(e).__name__}")
         rec = records.get(e.get("family"))
-        if rec is not None and len(rec.get("labels", e.get("labels", []))) == len(e.get("labels", [])):
-            # Per-observation stations, images and pixels from the observation record of the family.
-            e = {**{k: rec[v] for k, v in (("stations", "station"), ("images", "image"), ("uv_px", "uv_px"))
+        if rec is not None and len(rec.get("labels", e.get("labels", []))) != len(e.get("labels", [])):
+            rec = None  # a record of another family of the same name
+        if rec is not None:
+            # Per-observation stations, images, cameras and pixels from the observation record of the family
+            # (a free image is the pose variable of its name).
+            image = "image" if isinstance(rec.get("image"), list) else "pose"
+            e = {**{k: rec[v] for k, v in (("stations", "station"), ("images", image), ("cameras", "camera"),
+                                           ("uv_px", "uv_px"))
                     if isinstance(rec.get(v), list) and (k != "uv_px" or e.get("unit") == "px")}, **e}
         labels = e.get("labels")
         if not isinstance(labels, list):
@@ -391,11 +464,16 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
         stations = rd.strings(e, "stations", where, n)
         if stations is None:
             stations = [_station_of(lab, names, group) for lab in labels]
+        kind = str(e.get("kind") or "")
         images = rd.strings(e, "images", where, n)
         if images is None:
-            images = [_image_token(lab, s) for lab, s in zip(labels, stations)]
-        out.append(Family(i, str(e.get("family", f"family {i + 1}")), group, str(e.get("unit", "")), labels, raw,
-                          whitened, weights, ang, stations, images, uv, red, wt, str(e.get("kind") or ""), min_r))
+            images = [_image_token(lab, s, kind) for lab, s in zip(labels, stations)]
+        cameras = rd.strings(e, "cameras", where, n)
+        unit = str(e.get("unit", ""))
+        row_units, components = _row_units(labels, m, rec, units) if unit == "internal" else (None, None)
+        out.append(Family(i, str(e.get("family", f"family {i + 1}")), group, unit, labels, raw,
+                          whitened, weights, ang, stations, images, uv, red, wt, kind, min_r, cameras, row_units,
+                          components))
     return out
 
 

@@ -97,7 +97,8 @@ def render_html(content: Content, options: S.Options | None = None) -> str:
     else:
         test = S.global_test(content, o)
         maps = direction_maps.section(content, o)
-        listed = [s for s in SECTIONS if s[0] != "direction-maps" or maps]
+        titles = {"residuals": S.residuals_title(content)}
+        listed = [(i, titles.get(i, t)) for i, t in SECTIONS if i != "direction-maps" or maps]
         body = [S.header(content, o, test), S.contents(listed), S.summary(content, o),
                 S.starting(content, o), S.statistics(content, o, test), S.observability(content, o),
                 S.parameters(content, o), S.points(content, o), S.residuals(content, o), S.images(content, o),

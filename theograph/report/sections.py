@@ -38,7 +38,7 @@ class Options:
     """``confidence``: level of the error ellipses; ``aposteriori``: scale sigmas and ellipses by the
     a-posteriori variance factor (default: a-priori, as stored); ``alpha``: level of each single outlier
     test (Baarda's alpha0 = 0.001: critical |w| = 3.29); ``max_blunders``: rows of the blunder list;
-    ``max_images``: images drawn one by one."""
+    ``max_images``: images drawn one by one; ``max_image_rows``: rows of the table of images."""
 
     confidence: float = 0.95
     aposteriori: bool = False
@@ -46,6 +46,7 @@ class Options:
     global_alpha: float = 0.05
     max_blunders: int = 25
     max_images: int = 12
+    max_image_rows: int = 100
     max_point_rows: int = 300
 
     @property
@@ -172,11 +173,15 @@ def summary(c: Content, o: Options) -> str:
         k = "fixed" if pt.fixed else (pt.kind or "estimated")
         kinds[k] = kinds.get(k, 0) + 1
     st = c.statistics
-    counts = [("Stations", e(len(c.stations))), ("Cameras", e(len(c.cameras))),
-              ("Points", e(f"{len(c.points)}" + (" (" + ", ".join(f"{v} {k}" for k, v in kinds.items()) + ")"
-                                                 if kinds else "")))]
+    poses = c.data.get("poses") or {}
+    # a close-range result of free images alone has no station to count
+    counts = ([("Stations", e(len(c.stations)))] if c.stations or not poses else []) + [("Cameras", e(len(c.cameras)))]
+    if poses:
+        counts.append(("Free images", e(len(poses))))
+    counts.append(("Points", e(f"{len(c.points)}" + (" (" + ", ".join(f"{v} {k}" for k, v in kinds.items()) + ")"
+                                                     if kinds else ""))))
     for f in c.families:
-        counts.append((f"Observations: {f.name}", e(f"{len(f)} ({len(f) * f.dim} residual rows, {f.unit})")))
+        counts.append((f"Observations: {f.name}", e(f"{len(f)} ({len(f) * f.dim} residual rows, {_units_text(f)})")))
     if st.get("n_parameters") is not None:
         counts.append(("Unknowns", e(int(st["n_parameters"]))))
     if st.get("dof") is not None:
@@ -300,12 +305,10 @@ def statistics(c: Content, o: Options, test) -> str:
         html.append("<h3>Residuals by observation family</h3>")
         trs = []
         for f in c.families:
-            scale, unit = fmt.display_scale(f.unit)
-            rms = _rms(f.raw) * scale
             ang = _rms(f.angular_arcsec) if f.angular_arcsec is not None else None
             nw = np.abs(f.normalised)
-            trs.append([f.name, f.kind or "\u2014", f.group, str(len(f)), str(len(f) * f.dim), f.unit,
-                        f"{fmt.significant(rms, 3)} {unit}".strip(),
+            trs.append([f.name, f.kind or "\u2014", f.group, str(len(f)), str(len(f) * f.dim), _units_text(f),
+                        _rms_text(f, slice(None)),
                         f"{fmt.significant(ang, 3)}{fmt.ARCSEC}" if ang is not None else "\u2014",
                         fmt.significant(_rms(f.whitened), 3),
                         fmt.significant(float(np.max(nw[np.isfinite(nw)])) if np.isfinite(nw).any() else None, 3),
@@ -368,6 +371,61 @@ def _rms(a) -> float:
     a = np.asarray(a, float)
     a = a[np.isfinite(a)]
     return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
+
+
+def _amount(x: float, unit: str) -> str:
+    """A residual-sized ``x`` (internal ``unit``) in its display unit with the unit's name: '0.31 px',
+    '12.4 arcsec', '0.83 mm'; a bare number for unitless and unknown ('internal') units."""
+    scale, label = fmt.display_scale(unit)
+    return f"{fmt.significant(x * scale, 3)} {label}".rstrip()
+
+
+def _unit_names(units) -> list[str]:
+    """The distinct internal units of residual rows in order of appearance ('1': 'unitless')."""
+    return ["unitless" if u == "1" else str(u) for u in dict.fromkeys(np.asarray(units, dtype=object).ravel())]
+
+
+def _units_text(f: Family) -> str:
+    """The family's unit, or the units of its rows ('m, rad') where they differ (parameter priors)."""
+    names = _unit_names(f.row_units)
+    if "internal" in names:
+        return "internal (each parameter's own)"
+    return ", ".join(names) if names else f.unit
+
+
+def _rms_text(f: Family, mask) -> str:
+    """The RMS residual of ``f[mask]`` per unit of its rows, each in its display unit: '0.0871 px';
+    '0.83 mm (x, y, z), 17.2 arcsec (omega, phi, kappa)' for rows of different units, named by component or
+    counted; unitless rows and rows of unknown unit say so."""
+    raw, units = f.raw[mask], f.row_units[mask]
+    groups = list(dict.fromkeys(units.ravel()))
+    if not groups:
+        return "n/a"
+    parts = []
+    for u in groups:
+        sel = units == u
+        words = []
+        if len(groups) > 1:
+            cols = [k for k in range(f.dim) if sel[:, k].all()]
+            if f.components is not None and cols and sel.sum() == len(cols) * sel.shape[0]:
+                words.append(", ".join(f.components[k] for k in cols))
+            else:
+                n = int(sel.sum())
+                words.append(f"{n} row{'s' if n != 1 else ''}")
+        words += {"1": ["unitless"], "internal": ["internal units"]}.get(u, [])
+        parts.append(_amount(_rms(raw[sel]), u) + (f" ({', '.join(words)})" if words else ""))
+    return ", ".join(parts)
+
+
+def _residual_text(f: Family, j: int) -> str:
+    """Observation ``j``'s residual in display units: '(0.31, −0.12) px', or each row with its own unit
+    where they differ."""
+    units = list(f.row_units[j])
+    if len(set(units)) == 1:
+        scale, label = fmt.display_scale(units[0])
+        label = "(internal units)" if units[0] == "internal" else label
+        return _vec(fmt.significant(x * scale, 3) for x in f.raw[j]) + (f" {label}" if label else "")
+    return _vec(_amount(x, u) for x, u in zip(f.raw[j], units))
 
 
 def _min_redundancy(c: Content) -> float:
@@ -671,7 +729,8 @@ def points(c: Content, o: Options) -> str:
             stations.append((s.name, np.array([s.get(n).value for n in ("x", "y", "z")])))
     with_ell = sum(1 for it in items if it[2] is not None)
     html.append(svgplot.plan_view(items, stations, confidence=o.confidence,
-                                  title=f"Plan view: {len(c.points)} points, {len(stations)} stations",
+                                  title=f"Plan view: {len(c.points)} points"
+                                        + (f", {len(stations)} stations" if stations else ""),
                                   clip_id="planclip", label_points=len(items) <= 80, compass=_compass(c)))
     level = f"{o.confidence * 100:g} %"
     direction = "azimuth of a" if _compass(c) else "direction of a"
@@ -738,13 +797,46 @@ def _station_keys(c: Content, f: Family) -> list[str | None]:
     return order + ([None] if None in present else [])
 
 
-def _image_size(c: Content, station: str | None, f: Family, mask) -> tuple[float, float]:
-    """(width, height) px of the station's camera: from the result file, else at least twice the
-    principal point and the extent of the observed pixels."""
-    cams = next((s.cameras for s in c.stations if s.name == station), [])
-    cam = cams[0] if len(cams) == 1 else None
-    if cam is None and len(c.cameras) == 1:
-        cam = c.cameras[0].name
+def _groups(c: Content, f: Family) -> list[tuple[str, str | None, np.ndarray]]:
+    """The family's observations as the residual section shows them, (by, key, mask (M,) bool): per station
+    (``by`` 'station'), the pixel observations of free images per camera (``by`` 'camera': one image size,
+    one lens), and the rest of the family as one (``by`` 'family', key None)."""
+    out = []
+    for s in _station_keys(c, f):
+        mask = np.array([x == s for x in f.stations])
+        if s is not None:
+            out.append(("station", s, mask))
+        elif f.unit == "px" and f.cameras is not None and all(f.cameras[j] is not None for j in np.flatnonzero(mask)):
+            for cam in dict.fromkeys(f.cameras[j] for j in np.flatnonzero(mask)):
+                out.append(("camera", cam, mask & np.array([x == cam for x in f.cameras])))
+        else:
+            out.append(("family", None, mask))
+    return out
+
+
+def residuals_title(c: Content) -> str:
+    """'Residuals per station', '... per station and camera' (free images too), '... per camera' (free images
+    alone) or '... per observation family' (neither)."""
+    by = {b for f in c.families for b, _, _ in _groups(c, f)}
+    words = [w for w in ("station", "camera") if w in by]
+    return "Residuals per " + (" and ".join(words) if words else "observation family")
+
+
+def _camera_of(c: Content, f: Family, idx: np.ndarray) -> str | None:
+    """The one camera of the observations ``idx`` of ``f`` (their own, or their station's), None if not one."""
+    if f.cameras is not None:
+        cams = {f.cameras[j] for j in idx}
+    else:
+        cams = {cam for s in {f.stations[j] for j in idx} for st in c.stations if st.name == s for cam in st.cameras}
+    if len(cams) == 1:
+        return next(iter(cams))
+    return c.cameras[0].name if len(c.cameras) == 1 and not cams else None
+
+
+def _image_size(c: Content, f: Family, mask) -> tuple[float, float]:
+    """(width, height) px of the camera of the observations ``f[mask]``: from the result file, else at least
+    twice the principal point and the extent of the observed pixels."""
+    cam = _camera_of(c, f, np.flatnonzero(mask))
     sizes = image_sizes(c.data)
     if cam in sizes:
         return sizes[cam]
@@ -768,8 +860,7 @@ def _family_figures(c: Content, o: Options, f: Family, mask: np.ndarray, what: s
                                              unit=unit, title=f"Residual vectors: {what}", labels=labels,
                                              y_down=f.unit == "px", clip_id=f"{prefix}s"))
         if f.uv_px is not None and f.unit == "px":
-            figs.append(svgplot.residual_quiver(f.uv_px[mask], f.raw[mask], flagged,
-                                                image_size=_image_size(c, f.stations[np.flatnonzero(mask)[0]], f, mask),
+            figs.append(svgplot.residual_quiver(f.uv_px[mask], f.raw[mask], flagged, image_size=_image_size(c, f, mask),
                                                 title=f"In the image: {what}", clip_id=f"{prefix}q"))
     figs.append(_histogram(f.normalised[mask].reshape(-1), f"Normalised residuals: {what}", prefix,
                            "w-test value" if (f.w_test is not None or f.redundancy is not None) else
@@ -778,10 +869,8 @@ def _family_figures(c: Content, o: Options, f: Family, mask: np.ndarray, what: s
 
 
 def _stats_line(f: Family, mask, o: Options) -> str:
-    scale, unit = fmt.display_scale(f.unit)
     n = int(mask.sum())
-    rms = _rms(f.raw[mask]) * scale
-    parts = [f"{n} observations", f"RMS residual {fmt.significant(rms, 3)} {unit}".rstrip()]
+    parts = [f"{n} observations", f"RMS residual {_rms_text(f, mask)}"]
     if f.angular_arcsec is not None:
         parts.append(f"RMS angle {fmt.significant(_rms(f.angular_arcsec[mask]), 3)}{fmt.ARCSEC}")
     parts.append(f"RMS v/\u03c3 {fmt.significant(_rms(f.whitened[mask]), 3)}")
@@ -790,89 +879,129 @@ def _stats_line(f: Family, mask, o: Options) -> str:
     return "<p class=stats>" + e(" \u00b7 ".join(parts)) + "</p>"
 
 
+_WHOSE = {"station": "station's", "camera": "free camera's", "family": "family's"}
+
+
 def residuals(c: Content, o: Options) -> str:
-    html = ['<section id="residuals"><h2>Residuals per station</h2>']
+    html = [f'<section id="residuals"><h2>{e(residuals_title(c))}</h2>']
     if not c.families:
         html.append("<p>The result file holds no residuals.</p></section>")
         return "".join(html)
-    html.append("<p>Residuals are predicted minus observed. Each station's residual vectors are plotted "
-                "from the origin (pixel residuals with v pointing down, as in the image) with circles at 1 "
-                "and 3 a-priori sigmas; red marks observations whose test value exceeds "
+    groups = [(f, g) for f in c.families for g in _groups(c, f)]
+    whose = [w for b, w in _WHOSE.items() if any(g[0] == b for _, g in groups)]
+    html.append("<p>Residuals are predicted minus observed. Each " + " and each ".join(whose[:2])
+                + " residual vectors are plotted from the origin (pixel residuals with v pointing down, as in the "
+                "image) with circles at 1 and 3 a-priori sigmas; red marks observations whose test value exceeds "
                 f"{o.critical:.2f}. The histograms compare the normalised residuals with the standard normal "
                 "density.</p>")
-    k = 0
-    for f in c.families:
-        for s in _station_keys(c, f):
-            mask = np.array([x == s for x in f.stations])
-            if not mask.any():
-                continue
-            what = f"{s} \u00b7 {f.name}" if s is not None else f.name
-            anchor = f"res-{k}"
-            title = (f"Station {s}: {f.name}" if s is not None else
-                     f"{f.name} ({f.group})" if f.group and f.group not in f.name else f.name)
-            html.append(f'<h3 id="{anchor}">{e(title)}</h3>')
-            html.append(_stats_line(f, mask, o))
-            html.append(_family_figures(c, o, f, mask, what, f"f{k}"))
-            k += 1
+    for k, (f, (by, key, mask)) in enumerate(groups):
+        if not mask.any():
+            continue
+        what = f"{key} \u00b7 {f.name}" if key is not None else f.name
+        if by == "station":
+            title = f"Station {key}: {f.name}"
+        elif by == "camera":
+            title = f"Camera {key}: {f.name}"
+        else:
+            title = f"{f.name} ({f.group})" if f.group and f.group not in f.name else f.name
+        html.append(f'<h3 id="res-{k}">{e(title)}</h3>')
+        html.append(_stats_line(f, mask, o))
+        html.append(_family_figures(c, o, f, mask, what, f"f{k}"))
     html.append("</section>")
     return "".join(html)
 
 
-def images(c: Content, o: Options) -> str:
-    html = ['<section id="images"><h2>Residuals per image</h2>']
+@dataclass
+class _Image:
+    """The observations ``idx`` of one image in family ``f`` (station None for a free image)."""
+
+    f: Family
+    station: str | None
+    name: str
+    idx: np.ndarray
+    camera: str | None
+    rms: float  # px, per coordinate
+    largest: float  # px, the longest residual vector
+    test_max: float
+    flagged: int
+
+
+def _images(c: Content, o: Options) -> list[_Image]:
+    """Every image of the pixel families (images, free images, pole images, collimator stars), the one with the
+    largest RMS residual first."""
     groups = {}
     for f in c.families:
-        if f.unit != "px":  # families of pixel observations: images, pole images, collimator stars
+        if f.unit != "px":
             continue
         for j, (s, img) in enumerate(zip(f.stations, f.images)):
             if img is not None:
                 groups.setdefault((f.index, s, img), []).append(j)
-    img_fams = [f for f in c.families if f.unit == "px"]
-    if not img_fams:
+    fam_by_index = {f.index: f for f in c.families}
+    out = []
+    for (fi, s, img), idx in groups.items():
+        f = fam_by_index[fi]
+        idx = np.array(idx)
+        nw = _row_max(f.normalised[idx])
+        length = np.linalg.norm(f.raw[idx], axis=1)
+        out.append(_Image(f, s, img, idx, _camera_of(c, f, idx), _rms(f.raw[idx]),
+                          float(np.nanmax(length)) if np.isfinite(length).any() else float("nan"),
+                          float(np.nanmax(nw)) if np.isfinite(nw).any() else float("nan"),
+                          int(np.sum(_flags(f, idx, o.critical)))))
+    out.sort(key=lambda t: -t.rms if np.isfinite(t.rms) else 0.0)
+    return out
+
+
+def images(c: Content, o: Options) -> str:
+    html = ['<section id="images"><h2>Residuals per image</h2>']
+    if not any(f.unit == "px" for f in c.families):
         html.append("<p>There are no image observations.</p></section>")
         return "".join(html)
-    if not groups:
+    imgs = _images(c, o)
+    if not imgs:
         html.append("<p>The result file does not say which image each observation belongs to (no 'images' "
-                    "list in its residuals and no image in the observation labels); the per-station plots "
-                    "above show every image observation.</p></section>")
+                    "list in its residuals, no observation record naming them and no image in the observation "
+                    f"labels); the plots of '{e(residuals_title(c))}' above show every image observation.</p>"
+                    "</section>")
         return "".join(html)
-    counts = [len(v) for v in groups.values()]
-    fam_by_index = {f.index: f for f in c.families}
+    counts = [t.idx.size for t in imgs]
     if max(counts) == 1:
-        html.append(f"<p>Each of the {len(groups)} images holds a single observation (one target per "
+        html.append(f"<p>Each of the {len(imgs)} images holds a single observation (one target per "
                     "pointing), so a plot per image would show one arrow; the per-station plots above show "
                     "them together, and the blunder list names the images of the largest residuals.</p>"
                     "</section>")
         return "".join(html)
-    stats = []
-    for (fi, s, img), idx in groups.items():
-        f = fam_by_index[fi]
-        scale, unit = fmt.display_scale(f.unit)
-        idx = np.array(idx)
-        nw = np.abs(f.normalised[idx])
-        stats.append((_rms(f.raw[idx]) * scale, fi, s, img, idx, unit,
-                      float(np.max(nw[np.isfinite(nw)])) if np.isfinite(nw).any() else float("nan")))
-    stats.sort(key=lambda t: -t[0] if np.isfinite(t[0]) else 0.0)
-    html.append(f"<p>{len(groups)} images with {min(counts)} to {max(counts)} observations each. The "
-                f"{min(o.max_images, len(stats))} images with the largest RMS residual are drawn below; the "
-                "table lists up to 50.</p>")
-    trs = [[s or "\u2014", img, fam_by_index[fi].name, str(idx.size), f"{fmt.significant(rms, 3)} {unit}",
-            fmt.significant(mx, 3)] for rms, fi, s, img, idx, unit, mx in stats[:50]]
-    html.append(_table(["station", "image", "family", "observations", "RMS residual", _test_name(c) + " max"], trs,
-                       num_cols=(3, 4, 5)))
+    free = sum(t.station is None for t in imgs)
+    kinds = (f" ({len(imgs) - free} of theodolite-cameras, {free} free)" if 0 < free < len(imgs) else
+             " (free)" if free else "")
+    shown = imgs[:o.max_image_rows]
+    listed = ("the table lists them all" if len(shown) == len(imgs) else
+              f"the table lists the {len(shown)} with the largest")
+    html.append(f"<p>{len(imgs)} images{kinds} with {min(counts)} to {max(counts)} observations each. The "
+                f"{min(o.max_images, len(imgs))} images with the largest RMS residual (per coordinate, in "
+                f"pixels) are drawn below; {listed}. The largest residual is the longest residual vector of "
+                f"the image; the last column counts its observations above {o.critical:.2f}.</p>")
+    stations = free < len(imgs)
+    header = (["station"] if stations else []) + ["image", "camera", "family", "observations", "RMS residual",
+                                                  "largest residual", _test_name(c) + " max",
+                                                  f"> {o.critical:.2f}"]
+    trs = [([t.station or "\u2014"] if stations else [])
+           + [t.name, t.camera or "\u2014", t.f.name, str(t.idx.size), _amount(t.rms, "px"),
+              _amount(t.largest, "px"), fmt.significant(t.test_max, 3), str(t.flagged)] for t in shown]
+    first = 4 if stations else 3
+    html.append(_table(header, trs, cls="images", num_cols=tuple(range(first, first + 5)),
+                       row_classes=["suspect" if t.flagged else "" for t in shown]))
     html.append('<div class="figs">')
-    for n, (rms, fi, s, img, idx, unit, mx) in enumerate(stats[:o.max_images]):
-        f = fam_by_index[fi]
+    for n, t in enumerate(imgs[:o.max_images]):
+        f = t.f
         mask = np.zeros(len(f), bool)
-        mask[idx] = True
+        mask[t.idx] = True
         flagged = _flags(f, mask, o.critical)
         scale, unit = fmt.display_scale(f.unit)
         sig = _component_sigma(f, mask)
-        what = f"{s} image {img}" if s else f"image {img}"
+        what = f"{t.station} image {t.name}" if t.station else f"image {t.name}"
         if f.uv_px is not None:
-            plot = svgplot.residual_quiver(f.uv_px[mask], f.raw[mask], flagged,
-                                           image_size=_image_size(c, s, f, mask), title=what, clip_id=f"im{n}",
-                                           width=330)
+            plot = svgplot.residual_quiver(f.uv_px[mask], f.raw[mask], flagged, image_size=_image_size(c, f, mask),
+                                           title=what, clip_id=f"im{n}", width=330)
         else:
             plot = svgplot.residual_scatter(f.raw[mask] * scale, flagged, sigma=None if sig is None else sig * scale,
                                             unit=unit, title=what, y_down=True, clip_id=f"im{n}", size=250)
@@ -890,8 +1019,7 @@ def _vec(items) -> str:
 def _blunder_cells(f: Family, j: int) -> list[str]:
     """Residual, angle, test value and redundancy cells of observation ``j`` of ``f`` ('not tested' for
     the components without a test value because their redundancy is too small)."""
-    scale, unit = fmt.display_scale(f.unit)
-    res = _vec(fmt.significant(x * scale, 3) for x in f.raw[j]) + (f" {unit}" if unit else "")
+    res = _residual_text(f, j)
     ang = (_vec(fmt.significant(x, 3) for x in f.angular_arcsec[j]) + fmt.ARCSEC
            if f.angular_arcsec is not None else "\u2014")
     norm = (_vec(fmt.number(x, 2) if ok else "not tested" for x, ok in zip(f.normalised[j], f.tested[j]))
@@ -941,6 +1069,12 @@ def blunders(c: Content, o: Options, named: int = 5) -> str:
                        "the ranking). " if untested else "")
                     + (f"{partly} ranked observation(s) have rows not tested, marked in the w column."
                        if partly else "") + "</p>")
+    # a result of free images alone has no station column (a free image's label names its image)
+    stations = any(s is not None for f in c.families for s in f.stations)
+
+    def where(f, j):
+        return [f.stations[j] or "\u2014"] if stations else []
+
     rows, classes = [], []
     for rank, (t, f, j) in enumerate(entries[:o.max_blunders], 1):
         verdict = []
@@ -951,19 +1085,20 @@ def blunders(c: Content, o: Options, named: int = 5) -> str:
         verdict = ", ".join(verdict) or "ok"
         if not f.tested[j].all():
             verdict += f"; not tested where marked (redundancy below {_min_redundancy(c):g})"
-        rows.append([str(rank), f.labels[j], f.name, f.stations[j] or "\u2014", *_blunder_cells(f, j), verdict])
+        rows.append([str(rank), f.labels[j], f.name, *where(f, j), *_blunder_cells(f, j), verdict])
         classes.append("suspect" if t > o.critical else "")
-    header = ["#", "observation", "family", "station", "residual", "angle", "w" if has_w else "v/\u03c3",
-              "redundancy", "verdict"]
-    html.append(_table(header, rows, cls="blunders", row_classes=classes, num_cols=(0, 4, 5, 6, 7)))
+    header = ["#", "observation", "family", *(["station"] if stations else []), "residual", "angle",
+              "w" if has_w else "v/\u03c3", "redundancy", "verdict"]
+    cols = tuple(k + stations for k in (3, 4, 5, 6))
+    html.append(_table(header, rows, cls="blunders", row_classes=classes, num_cols=(0, *cols)))
     if untested:
         shown = untested[:o.max_blunders]
         which = (f"The {len(shown)} observations" if len(shown) == len(untested) else
                  f"The first {len(shown)} of the {len(untested)} observations")
         html.append(f"<h3>Not tested</h3><p>{which} with no row tested, in the order of the result file.</p>")
-        html.append(_table(header, [["\u2014", f.labels[j], f.name, f.stations[j] or "\u2014", *_blunder_cells(f, j),
+        html.append(_table(header, [["\u2014", f.labels[j], f.name, *where(f, j), *_blunder_cells(f, j),
                                      f"not tested ({_untested_why(c, 'it')})"] for f, j in shown],
-                           cls="untested", num_cols=(4, 5, 6, 7)))
+                           cls="untested", num_cols=cols))
     html.append("</section>")
     return "".join(html)
 
