@@ -122,6 +122,10 @@ def test_a_mixed_result_lists_the_free_images_beside_the_stations_images(mixed):
     assert {(r[0], r[2]) for r in stations} == {("S1", "C1"), ("S2", "C2")}
     assert all(r[1].startswith(r[0] + "-") for r in stations)
     assert "44 images (24 of theodolite-cameras, 20 free)" in text
+    # drawn one by one: the six largest of each family, though every theodolite-camera image has a larger RMS
+    drawn = re.findall(r">((?:S\d )?image [^<]+)<", section_of(page, "images", "blunders"))
+    assert drawn == [x for pair in zip([f"{r[0]} image {r[1]}" for r in stations[:6]],
+                                       [f"image {r[1]}" for r in free[:6]]) for x in pair]
 
 
 def _row_units(entry: dict) -> list[str]:
@@ -156,9 +160,9 @@ def test_every_residual_figure_carries_its_unit_priors_included(free):
             shown = [v for v, n in _amounts(cell) if n == name]
             assert shown and shown[0] == pytest.approx(rms, rel=6e-3), cell
         # and the blunder list gives every row of every prior observation in its own unit
-        blunders = {r[1]: r for r in table_rows(section_of(page, "blunders", "iterations"), "blunders")}
+        blunders = {(r[1], r[2]): r for r in table_rows(section_of(page, "blunders", "iterations"), "blunders")}
         for label, row in zip(entry["labels"], raw):
-            shown = _amounts(blunders[label][3])
+            shown = _amounts(blunders[label, entry["family"]][3])
             assert [n for _, n in shown] == [DISPLAY[u][1] for u in units]
             assert [v for v, _ in shown] == pytest.approx([x * DISPLAY[u][0] for x, u in zip(row, units)], rel=6e-3)
     # a prior of parameters of different units names each; a unitless one says so

@@ -10,6 +10,7 @@ import math
 import re
 from dataclasses import dataclass
 from html import escape as _escape
+from itertools import zip_longest
 from types import SimpleNamespace
 
 import numpy as np
@@ -966,8 +967,8 @@ def images(c: Content, o: Options) -> str:
     counts = [t.idx.size for t in imgs]
     if max(counts) == 1:
         html.append(f"<p>Each of the {len(imgs)} images holds a single observation (one target per "
-                    "pointing), so a plot per image would show one arrow; the per-station plots above show "
-                    "them together, and the blunder list names the images of the largest residuals.</p>"
+                    f"pointing), so a plot per image would show one arrow; the plots of '{e(residuals_title(c))}' "
+                    "above show them together, and the blunder list names the images of the largest residuals.</p>"
                     "</section>")
         return "".join(html)
     free = sum(t.station is None for t in imgs)
@@ -976,10 +977,16 @@ def images(c: Content, o: Options) -> str:
     shown = imgs[:o.max_image_rows]
     listed = ("the table lists them all" if len(shown) == len(imgs) else
               f"the table lists the {len(shown)} with the largest")
+    # the families take turns: a theodolite-camera's larger pixels would otherwise leave no free image drawn
+    ranked = {}
+    for t in imgs:
+        ranked.setdefault(t.f.index, []).append(t)
+    drawn = [t for turn in zip_longest(*ranked.values()) for t in turn if t is not None][:o.max_images]
+    turns = " (taking turns among the families)" if len(ranked) > 1 else ""
     html.append(f"<p>{len(imgs)} images{kinds} with {min(counts)} to {max(counts)} observations each. The "
-                f"{min(o.max_images, len(imgs))} images with the largest RMS residual (per coordinate, in "
-                f"pixels) are drawn below; {listed}. The largest residual is the longest residual vector of "
-                f"the image; the last column counts its observations above {o.critical:.2f}.</p>")
+                f"{len(drawn)} images with the largest RMS residual (per coordinate, in pixels){turns} are drawn "
+                f"below; {listed}. The largest residual is the longest residual vector of the image; the last "
+                f"column counts its observations above {o.critical:.2f}.</p>")
     stations = free < len(imgs)
     header = (["station"] if stations else []) + ["image", "camera", "family", "observations", "RMS residual",
                                                   "largest residual", _test_name(c) + " max",
@@ -991,7 +998,7 @@ def images(c: Content, o: Options) -> str:
     html.append(_table(header, trs, cls="images", num_cols=tuple(range(first, first + 5)),
                        row_classes=["suspect" if t.flagged else "" for t in shown]))
     html.append('<div class="figs">')
-    for n, t in enumerate(imgs[:o.max_images]):
+    for n, t in enumerate(drawn):
         f = t.f
         mask = np.zeros(len(f), bool)
         mask[t.idx] = True
