@@ -35,7 +35,7 @@ class ParameterPriors(FactorFamily):
     def _build(self, problem):
         if self._built is not None and self._built[0] is problem:
             return self._built[1:]
-        var, comp, mu, sig, labels = [], [], [], [], []
+        var, comp, mu, sig, labels, units = [], [], [], [], [], []
         for v in problem.variables:
             if v.params is None:
                 continue
@@ -47,7 +47,8 @@ class ParameterPriors(FactorFamily):
                     mu.append(st.value)
                     sig.append(st.sigma)
                     labels.append(v.labels[i])
-        self._built = (problem, np.array(var, int), np.array(comp, int), np.array(mu), np.array(sig), labels)
+                    units.append(v.units[i])
+        self._built = (problem, np.array(var, int), np.array(comp, int), np.array(mu), np.array(sig), labels, units)
         return self._built[1:]
 
     problem_caches = ()
@@ -68,12 +69,16 @@ class ParameterPriors(FactorFamily):
     def labels(self):
         return list(self._built[5]) if self._built else []
 
+    def row_units(self) -> list[str]:
+        """Each row's parameter's unit (internal: rad, m, px or '' for a coefficient)."""
+        return list(self._built[6]) if self._built else []
+
     def whitening(self, problem) -> np.ndarray:
         sig = self._build(problem)[3]
         return (1.0 / sig)[:, None, None]
 
     def evaluate(self, problem, jacobians: bool = True) -> Linearized:
-        var, comp, mu, sig, _ = self._build(problem)
+        var, comp, mu, sig, _, _ = self._build(problem)
         m = var.size
         offsets = np.array([problem.variables[k].offset for k in var], int)
         x = problem.full[offsets + comp] if m else np.zeros(0)

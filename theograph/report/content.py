@@ -20,8 +20,8 @@ row whose redundancy number is below the ``tests`` section's ``min_redundancy`` 
 
 A family of unit ``internal`` (parameter priors) has a unit per residual row, found from the result itself
 (:func:`_row_units`): a row named ``VARIABLE.PARAMETER`` (or a record's ``entries``) has that parameter's
-unit, a pose prior's rows those of its record's ``xyz_m`` and ``omega_phi_kappa_rad``; a row it cannot
-place keeps the unit ``internal``.
+unit; a result file that carries the rows' units (``row_units``, ``components``) gives them itself; a row
+it cannot place keeps the unit ``internal``.
 """
 
 from __future__ import annotations
@@ -370,22 +370,14 @@ def _parameter_units(data: dict) -> dict[tuple[str, str], str]:
 def _row_units(labels: list[str], m: int, rec: dict | None, units: dict[tuple[str, str], str]):
     """((M, m) units, (m,) component names or None) of a family of unit 'internal' from the result itself:
     the parameters its record's ``entries`` name (a joint parameter prior), the parameter each row's label
-    names (``S1.index_error``: one row per parameter), or a pose prior record's given components (the rows
-    are the centre's x, y, z in the unit of ``xyz_m``, then the omega, phi, kappa in that of
-    ``omega_phi_kappa_rad``, those with a sigma); 'internal' where none of these applies."""
+    names (``S1.index_error``: one row per parameter); 'internal' where none of these applies (result files
+    that carry the rows' units themselves, ``row_units``, are read from those)."""
     out = np.full((len(labels), m), "internal", dtype=object)
     entries = rec.get("entries") if rec else None
     if isinstance(entries, list) and len(entries) == m and all(isinstance(x, list) and len(x) == 2 for x in entries):
         names = tuple(f"{v}.{p}" for v, p in entries)
         out[:] = [units.get((str(v), str(p)), "internal") for v, p in entries]
         return out, names
-    sigma = rec.get("sigma") if rec else None
-    if rec and isinstance(sigma, list) and len(sigma) == 6 and "xyz_m" in rec and "omega_phi_kappa_rad" in rec:
-        given = [k for k, s in enumerate(sigma) if s is not None]
-        if len(given) == m:
-            names = ("x", "y", "z", "omega", "phi", "kappa")
-            out[:] = [("m", "rad")[k // 3] for k in given]
-            return out, tuple(names[k] for k in given)
     if m == 1:
         for i, lab in enumerate(labels):
             var, _, param = lab.rpartition(".")
@@ -471,6 +463,10 @@ def _families(rd: _Reader, data: dict, station_names: list[str]) -> list[Family]
         cameras = rd.strings(e, "cameras", where, n)
         unit = str(e.get("unit", ""))
         row_units, components = _row_units(labels, m, rec, units) if unit == "internal" else (None, None)
+        given = e.get("row_units")
+        if unit == "internal" and isinstance(given, list) and len(given) == n * m:
+            row_units = np.array([str(u) for u in given], dtype=object).reshape(n, m)
+            components = tuple(str(c) for c in e.get("components") or ()) or components
         out.append(Family(i, str(e.get("family", f"family {i + 1}")), group, unit, labels, raw,
                           whitened, weights, ang, stations, images, uv, red, wt, kind, min_r, cameras, row_units,
                           components))
