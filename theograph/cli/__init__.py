@@ -16,7 +16,6 @@ progress always goes to stderr.
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import json
 import os
@@ -29,48 +28,21 @@ import traceback
 # started at import spins for a while, a quarter of the CPU time of a short command such as `kinds`.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from theograph.arguments import (  # noqa: F401  (commands take them from here)
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_UNSOLVED,
+    EXIT_USER,
+    ArgumentParser,
+    HelpFormatter,
+    add_output_options,
+    command,
+    progress_for,
+)
 from theograph.progress import Progress  # noqa: F401  (commands take it from here)
-
-EXIT_OK = 0
-EXIT_INTERNAL = 1
-EXIT_USER = 2
-EXIT_UNSOLVED = 3
 
 # Order of the commands in --help; others follow alphabetically.
 _ORDER = ("demo", "simulate", "calibrate", "intersect", "experiment", "report", "view", "acquire")
-
-
-def command(*words) -> str:
-    """A command line of ``words`` that a shell runs as printed (paths with spaces quoted), for the next steps
-    commands print."""
-    import shlex
-
-    return " ".join(shlex.quote(str(w)) for w in words)
-
-
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse with the project's one-line error format (exit code 2)."""
-
-    def error(self, message):
-        sys.stderr.write(f"theograph: error: {message} (see '{self.prog} --help')\n")
-        raise SystemExit(EXIT_USER)
-
-
-class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Keeps the line breaks of descriptions and epilogs (examples) as written."""
-
-
-# ----------------------------------------------------------------------------------- helpers for commands
-def add_output_options(parser: argparse.ArgumentParser, json_output: bool = True) -> None:
-    """``--json`` (a JSON summary on stdout instead of text) and ``-q/--quiet`` (no progress on stderr)."""
-    if json_output:
-        parser.add_argument("--json", action="store_true",
-                            help="print a JSON summary on stdout instead of text (for scripts)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no progress messages on stderr")
-
-
-def progress_for(args) -> Progress:
-    return Progress(quiet=getattr(args, "quiet", False))
 
 
 def emit_json(obj) -> None:

@@ -12,7 +12,7 @@ def module_main(argv, prog: str, description: str, make) -> int:
     import sys
     from pathlib import Path
 
-    from theograph.cli import ArgumentParser, HelpFormatter, add_output_options, progress_for
+    from theograph.arguments import ArgumentParser, HelpFormatter, add_output_options, command, progress_for
     from theograph.errors import TheographError
 
     parser = ArgumentParser(prog=prog, description=description, formatter_class=HelpFormatter)
@@ -28,6 +28,6 @@ def module_main(argv, prog: str, description: str, make) -> int:
     except TheographError as exc:
         sys.stderr.write(f"theograph: error: {' '.join(str(exc).split())}\n")
         return 2
-    sys.stdout.write(f"wrote {project.parent}\nnext: theograph calibrate {project} --truth "
-                     f"{project.parent / 'truth.json'}\n")
+    sys.stdout.write(f"wrote {project.parent}\nnext: "
+                     f"{command('theograph', 'calibrate', project, '--truth', project.parent / 'truth.json')}\n")
     return 0
