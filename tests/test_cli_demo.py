@@ -155,5 +155,12 @@ def test_demo_prints_next_steps_that_work_as_printed(tmp_path, capsys, monkeypat
     assert shutil.which("rerun", path=os.pathsep.join([bin_dir, os.environ.get("PATH", "")])) is not None
     command = shlex.split(steps[2], comments=True)
     assert command[:2] == ["theograph", "calibrate"] and len(command) == 3
-    assert main(command[1:] + ["-q"]) == 0
-    assert "next: theograph report" in capsys.readouterr().out
+    assert main(command[1:] + ["--out", "cal out", "-q"]) == 0
+    # calibrate's own next steps (report, view, intersect) quote the folder with a space as well
+    out = capsys.readouterr().out.splitlines()
+    start = next(k for k, line in enumerate(out) if line.startswith("next: "))
+    steps = [shlex.split(out[start][len("next: "):])] + [shlex.split(line) for line in out[start + 1:]
+                                                          if line.startswith("      ")]
+    assert [s[1] for s in steps] == ["report", "view", "intersect"]
+    assert all(Path(w).exists() for s in steps for w in s[2:] if "/" in w and not w.endswith("intersection"))
+    assert main(steps[2][1:] + ["-q"]) == 0  # the intersection, as printed

@@ -181,11 +181,11 @@ def run(args):
             say(args, f"table:  {t}{was(t)}")
         if converged:  # the last iterate of a failed solve is no calibration to go on with
             say(args, "next: " + command("theograph", "report", path))
-            say(args, f"      theograph view {path}")
+            say(args, "      " + command("theograph", "view", path))
         if converged and project.observations_for("intersection"):
             # the targets of this project, with the calibration just made
-            say(args, f"      theograph intersect {args.project} --calibration {path} --out "
-                      f"{out / 'intersection'}")
+            say(args, "      " + command("theograph", "intersect", args.project, "--calibration", path, "--out",
+                                            out / "intersection"))
     import sys
 
     if not converged:

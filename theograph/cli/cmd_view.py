@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from theograph.cli import HelpFormatter, add_output_options, default_output, emit_json, progress_for, say
+from theograph.cli import HelpFormatter, add_output_options, command, default_output, emit_json, progress_for, say
 
 
 def register(subparsers) -> None:
@@ -118,7 +118,7 @@ def run(args):
         for n in scene.notes:
             say(args, f"  note: {n}")
         if not args.spawn:
-            say(args, f"open it with:  rerun {rrd}")
+            say(args, "open it with:  " + command("rerun", rrd))
     if args.spawn:
         progress("starting the rerun viewer")
         spawn_viewer(rrd)
