@@ -118,9 +118,10 @@ class PoseRotationPriors(_PosePriors):
         locked = np.flatnonzero(gimbal_lock(self.given[:, 1]))
         if locked.size:
             i = int(locked[0])
-            raise InputError(f"{name}: {self._labels[i]}: phi = {float(deg_from_rad(self.given[i, 1])):.6g} deg is a "
-                             "gimbal lock of omega, phi, kappa (only omega + kappa or omega - kappa is defined there), "
-                             "so their sigmas cannot be applied; give that rotation no prior")
+            raise InputError(f"{name}: {self._labels[i]}: phi = {float(deg_from_rad(self.given[i, 1])):.6g} deg is at "
+                             "the gimbal lock of omega, phi, kappa (within 0.006 deg of +-90 deg: only omega + kappa "
+                             "or omega - kappa is defined there), so their sigmas cannot be applied; give that "
+                             "rotation no prior")
         omega, phi, kappa = self.given.T
         self.R_given = exp_so3(pose_from_opk(omega, phi, kappa, np.zeros((len(self), 3)))[:, _ROT])  # R_world_camera
         self.B = np.linalg.inv(world_turn_jacobian_opk(omega, phi, kappa))  # world turn -> omega, phi, kappa

@@ -308,7 +308,7 @@ def test_the_worst_given_pose_is_named_first_in_free_image_words(reference, caps
     (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,20.0,5.0,0.1,,0.1", "",
      "sigma_phi_deg", 3, "sigma_phi_deg is empty"),
     (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,90,5.0,0.1,0.1,0.1", "",
-     "phi_deg", 3, "phi = 90 is a gimbal lock of omega, phi, kappa"),
+     "phi_deg", 3, "phi = 90 is at the gimbal lock of omega, phi, kappa"),
     (HEADER + ",state,sigma_x_mm,sigma_y_mm,sigma_z_mm", "I01,1.0,2.0,3.0,10.0,20.0,5.0,fixed,1,1,1", "",
      "sigma_x_mm", 3, "make a prior"),
     (HEADER + ",sigma_omega_deg,sigma_phi_deg,sigma_kappa_deg", "I01,1.0,2.0,3.0,10.0,20.0,5.0,0,0,0", "",

@@ -66,8 +66,10 @@ def test_the_given_pose_has_no_residual_and_a_gimbal_lock_is_refused():
     p = _problem([pose_from_opk(*given, CENTRE)])
     assert np.max(np.abs(PoseRotationPriors(["I0"], [given], 1e-3).evaluate(p).raw)) < 1e-12
     assert np.max(np.abs(PoseCentrePriors(["I0"], [CENTRE], 0.01).evaluate(p).raw)) < 1e-12
-    with pytest.raises(InputError, match=r"I0: phi = 90 deg is a gimbal lock.*give that rotation no prior"):
-        PoseRotationPriors(["I0"], [rad_from_deg(np.array([0.0, 90.0, 0.0]))], 1e-3)
+    for phi in (90.0, -89.9999, 89.999):  # at and next to the lock: refused
+        with pytest.raises(InputError, match=r"I0: phi = .* deg is at the gimbal lock.*give that rotation no prior"):
+            PoseRotationPriors(["I0"], [rad_from_deg(np.array([0.0, phi, 0.0]))], 1e-3)
+    PoseRotationPriors(["I0"], [rad_from_deg(np.array([0.0, 89.99, 0.0]))], 1e-3)  # 0.01 deg off: a prior
     with pytest.raises(InputError, match="must be finite"):
         PoseCentrePriors(["I0"], [[0.0, np.nan, 0.0]], 0.01)
     with pytest.raises(InputError, match="'I0' is a pose, not a point|is a pose"):

@@ -106,12 +106,17 @@ def world_turn_jacobian_opk(omega, phi, kappa) -> np.ndarray:
                      (Rx @ rot_y(phi))[..., :, 2]], axis=-1)
 
 
-GIMBAL_COS = 1e-6  # |cos(phi)| below which omega and kappa are one rotation (phi within 0.2" of +-90 deg)
+# |cos(phi)| below which omega and kappa are treated as one rotation: phi within 0.006 deg (21") of +-90 deg.
+# Closer, the turn per degree of omega or kappa has no stable direction: a prior of theirs at phi = 89.9999 deg
+# made the images' rotations inseparable, one 3 deg off at 89.999 deg kept the solve from converging (at
+# 89.99 deg it converged in 3 iterations).
+GIMBAL_COS = 1e-4
 
 
 def gimbal_lock(phi) -> np.ndarray:
-    """Where omega, phi, kappa are at their gimbal lock, phi = +-90 deg (bool, shape of ``phi``, rad): only
-    omega + kappa (or omega - kappa) is defined there, and :func:`world_turn_jacobian_opk` is singular."""
+    """Where omega, phi, kappa are at or next to their gimbal lock, phi = +-90 deg (bool, shape of ``phi``,
+    rad; :data:`GIMBAL_COS`): only omega + kappa (or omega - kappa) is defined there, and
+    :func:`world_turn_jacobian_opk` is singular or nearly so."""
     return np.abs(np.cos(np.asarray(phi, float))) < GIMBAL_COS
 
 

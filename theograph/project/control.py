@@ -110,10 +110,10 @@ def read_poses_file(path, state: str = "free") -> GivenPoses:
             raise t.error("a prior needs sigmas: sigma_x/y/z, sigma_omega/phi/kappa or both groups", r,
                           t.column_name("state") if t.has("state") else "image")
         if st == "prior" and np.isfinite(sigma[r, 3]) and gimbal_lock(opk[r, 1]):
-            raise t.error(f"phi = {t.cells('phi')[r].strip()} is "
-                          "a gimbal lock of omega, phi, kappa (only omega + kappa or omega - kappa is defined there), "
-                          "so the angles' sigmas cannot be applied; leave the row's sigma_omega/phi/kappa cells empty "
-                          "(a prior on the centre only)", r, t.column_name("phi"))
+            raise t.error(f"phi = {t.cells('phi')[r].strip()} is at the gimbal lock of omega, phi, kappa (within "
+                          "0.006 deg of +-90 deg: only omega + kappa or omega - kappa is defined there), so the "
+                          "angles' sigmas cannot be applied; leave the row's sigma_omega/phi/kappa cells empty (a "
+                          "prior on the centre only)", r, t.column_name("phi"))
         if st != "prior" and has_sigma:
             first = next(c for k, c in enumerate(_POSE_POSITION + _POSE_ANGLES) if np.isfinite(sigma[r, k]))
             raise t.error(f"the row has sigmas, which make a prior, and the state {st!r}; leave out the sigmas or "
