@@ -387,11 +387,13 @@ def _unit_names(units) -> list[str]:
 
 
 def _units_text(f: Family) -> str:
-    """The family's unit, or the units of its rows ('m, rad') where they differ (parameter priors)."""
+    """The unit the family's residuals are shown in (rad as arcsec, m as mm: :func:`fmt.display_scale`), or
+    those of its rows ('mm, arcsec') where they differ (parameter priors)."""
     names = _unit_names(f.row_units)
     if "internal" in names:
         return "internal (each parameter's own)"
-    return ", ".join(names) if names else f.unit
+    shown = list(dict.fromkeys(fmt.display_scale(u)[1] or u for u in (names or [f.unit])))
+    return ", ".join(shown)
 
 
 def _rms_text(f: Family, mask) -> str:
