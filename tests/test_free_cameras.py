@@ -197,7 +197,15 @@ def test_a_point_in_only_one_free_image_is_named_with_its_image_and_what_to_do(t
     message = str(err.value)
     assert f"'T007' (free_images.csv line {rows[0] + 1}) is seen in only 1 image ({kept})" in message
     assert "measure it in a second image or remove its rows" in message
-    assert "station" not in message and "no line of sight" not in message
+    assert "station" not in message and "no line of sight" not in message and "more point(s)" not in message
+    # two more such points: the error names the first in full and the others, so that one run shows them all
+    for point in ("T011", "T012"):
+        rows = [k for k, line in enumerate(lines) if f",{point}," in line]
+        lines = [line for k, line in enumerate(lines) if k not in rows[1:]]
+    (tmp_path / "free_images.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ObservabilityError) as err:
+        build_problem(load_project(tmp_path / "project.toml"))
+    assert "'T007'" in str(err.value) and "2 more point(s) are not located either: T011, T012" in str(err.value)
 
 
 def test_a_point_in_two_free_images_that_do_not_place_it_is_not_told_to_find_a_second_image(tmp_path):

@@ -59,6 +59,12 @@ def test_parse_angle_errors_quote_the_text(text, unit, match):
         parse_angle(text, unit)
 
 
+def test_an_unreadable_dms_angle_is_said_once():
+    with pytest.raises(InputError) as err:
+        parse_angle("abc", "dms")
+    assert str(err.value) == "cannot read 'abc' as an angle in degrees-minutes-seconds"
+
+
 def test_parse_angle_rejects_non_text():
     with pytest.raises(InputError, match="12.5"):
         parse_angle(12.5, "deg")

@@ -77,7 +77,9 @@ def _parse_dms_hemisphere(text: str) -> float:
         raise InputError(f"angle {text!r} has both a sign and a hemisphere letter")
     try:
         value = units.parse_dms(body)
-    except InputError as exc:
+    except InputError as exc:  # its words name the body (the text without its hemisphere letter)
+        if str(exc).startswith("cannot read "):  # no more to say than that
+            raise InputError(f"cannot read {text!r} as an angle in degrees-minutes-seconds") from None
         raise InputError(f"cannot read {text!r} as degrees-minutes-seconds ({exc})") from None
     if not math.isfinite(value):
         raise InputError(f"angle {text!r} is not finite")

@@ -517,10 +517,11 @@ def initial_points(project: Project, problem: Problem, observations, names, loca
                          else "only parallel rays")
     if unresolved:
         _approximate(problem, observations, out, unresolved)
-    for p, why in unresolved.items():
-        if p in out or not required:
-            continue
-        _cannot_locate(project, observations, p, why, lines.where(index[p]) if p in index else None)
+    left = [p for p in unresolved if p not in out] if required else []
+    if left:  # the first named in full, the others counted, so that one run shows them all
+        p = left[0]
+        _cannot_locate(project, observations, p, unresolved[p], lines.where(index[p]) if p in index else None,
+                       left[1:])
     return out
 
 
@@ -581,10 +582,14 @@ def _unobserved_control(project: Project, tie: list[str], observed_control: list
     return {"notes": notes, "warnings": warnings}
 
 
-def _cannot_locate(project, observations, name: str, why: str, where: str | None):
+def _cannot_locate(project, observations, name: str, why: str, where: str | None, others=()):
     """Raise the error for a point nothing locates: a FileFormatError (exit code 2) where its name is
-    probably a misspelt station or control point, else an ObservabilityError naming the first row."""
+    probably a misspelt station or control point, else an ObservabilityError naming the first row and the
+    ``others`` that are not located either."""
     import difflib
+
+    more = (f". {len(others)} more point(s) are not located either: {', '.join(others[:8])}"
+            f"{', ...' if len(others) > 8 else ''}") if others else ""
 
     first = None
     for o in observations:
@@ -623,9 +628,9 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
         also = "" if why == "no line of sight" else f", has {why} from a station,"
         raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} is seen in {seen}{also} and no polar "
                                  f"measurement, intersection or baseline from a known place locates it: {advice}, "
-                                 "or give its coordinates (as control, or in [points])")
+                                 f"or give its coordinates (as control, or in [points]){more}")
     raise ObservabilityError(f"point {name!r}{f' ({at})' if at else ''} has {why} and no polar measurement, "
                              "intersection or baseline from a known place: it cannot be located; observe it "
-                             "from a second station or give its coordinates (as control, or in [points])")
+                             f"from a second station or give its coordinates (as control, or in [points]){more}")
 
 
