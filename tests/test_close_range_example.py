@@ -66,6 +66,11 @@ def test_the_calibrate_text_names_poses_in_omega_phi_kappa_words(calibrated, cap
     note = next(line for line in table.splitlines() if "|phi| > 80 deg" in line)
     assert "I01 (omega + kappa)" in note and "I11 (omega - kappa)" in note
     assert "I02" not in note
+    # the report's free-image table carries the same note
+    assert main(["report", str(calibrated / "calibration.json"), "--out", str(calibrated / "report"), "-q"]) == 0
+    page = next((calibrated / "report").glob("*.html")).read_text()
+    tail = page[page.index('id="free-images"'):]
+    assert "|phi| &gt; 80 deg" in tail[:tail.index("</section>")] and "I01 (omega + kappa)" in tail
 
 
 def test_the_poses_table_reads_back_as_the_projects_poses(calibrated):

@@ -40,6 +40,22 @@ SCHEMAS_READ = ("theograph.result/1", SCHEMA)  # /1 kept each station's camera m
 OBSERVATIONS_SCHEMA = "theograph.observations/1"
 
 
+# a free image's |phi| (deg) beyond which its omega and kappa are noted as nearly one rotation (gimbal lock)
+GIMBAL_PHI_DEG = 80.0
+
+
+def gimbal_note(poses: dict) -> str | None:
+    """The note on a result's free images (its ``poses`` section) whose |phi| exceeds :data:`GIMBAL_PHI_DEG`,
+    where only omega + kappa (phi near +90 deg) or omega - kappa (near -90 deg) is determined; None without."""
+    lock = [(name, e["omega_phi_kappa_deg"][1]) for name, e in poses.items()
+            if abs(e["omega_phi_kappa_deg"][1]) > GIMBAL_PHI_DEG]
+    if not lock:
+        return None
+    which = ", ".join(f"{n} ({'omega + kappa' if phi > 0 else 'omega - kappa'})" for n, phi in lock)
+    return (f"|phi| > {GIMBAL_PHI_DEG:g} deg: omega and kappa are ill-defined there (at phi = +-90 deg they are "
+            f"one rotation), only their sum or difference is determined: {which}")
+
+
 def observations_section(problem, image_size_px: dict | None = None) -> dict:
     """The measurements of ``problem`` (schema ``theograph.observations/1``): one record per factor family
     that is a measurement (images, sightings, distances, control), from the family itself.

@@ -18,12 +18,9 @@ from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
-from theograph.results import parameters_text, result_to_dict, write_json_atomic
+from theograph.results import gimbal_note, parameters_text, result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text
 from theograph.units import angle_text, mm_from_m, significant_text
-
-# a free image's |phi| (deg) beyond which its omega and kappa are noted as nearly one rotation (gimbal lock)
-GIMBAL_PHI_DEG = 80.0
 
 
 @dataclass
@@ -317,12 +314,9 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>21}")
-        lock = [(name, e["omega_phi_kappa_deg"][1]) for name, e in poses.items()
-                if abs(e["omega_phi_kappa_deg"][1]) > GIMBAL_PHI_DEG]
-        if lock:
-            which = ", ".join(f"{n} ({'omega + kappa' if phi > 0 else 'omega - kappa'})" for n, phi in lock)
-            lines.append(f"  |phi| > {GIMBAL_PHI_DEG:g} deg: omega and kappa are ill-defined there (at phi = +-90 deg "
-                         f"they are one rotation), only their sum or difference is determined: {which}")
+        note = gimbal_note(poses)
+        if note:
+            lines.append(f"  {note}")
     from theograph.project.tables import vector_estimates
 
     vectors = vector_estimates(data)

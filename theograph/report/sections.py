@@ -20,7 +20,7 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
-from theograph.results import MIN_REDUNDANCY, determined_sentence, inflated_words, parameters_text
+from theograph.results import MIN_REDUNDANCY, determined_sentence, gimbal_note, inflated_words, parameters_text
 from theograph.units import arcsec_from_rad, deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
@@ -679,6 +679,9 @@ def parameters(c: Content, o: Options) -> str:
                             "phi \u00b0", "kappa \u00b0", "\u03c3omega \u2033", "\u03c3phi \u2033",
                             "\u03c3kappa \u2033"], rows,
                            raw=True))
+        note = gimbal_note(poses)
+        if note:
+            html.append(f'<p class="note">{e(note)}</p>')
     if not c.stations and not c.cameras:
         html.append("<p>The result file holds no stations or cameras.</p>")
     html.append("</section>")
