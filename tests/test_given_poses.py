@@ -186,6 +186,10 @@ def test_a_held_pose_stays_at_its_value_and_a_prior_holds_its_pose(reference):
         if state == "fixed":
             assert all(p["state"] == "fixed" for p in b["poses"][held]["parameters"].values())
             assert f"held: {held}" in notes
+            from theograph.project.run import format_estimates
+
+            row = next(line for line in format_estimates(b).splitlines() if line.strip().startswith(held + " "))
+            assert row.count("held") == 2  # the centre's and the angles' sigmas: held, not 0 or '-'
         else:
             fams = {f["family"]: f for f in b["residuals"] if f["family"].startswith("pose priors: ")}
             assert set(fams) == {"pose priors: centres (poses.csv)", "pose priors: rotations (poses.csv)"}

@@ -308,9 +308,10 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
                      f"{'omega_deg':>10} {'phi_deg':>10} {'kappa_deg':>10}  {'sigma omega/phi/kappa':>21}")
         for name, entry in poses.items():
             par = entry["parameters"]
-            pos = "/".join("-" if par[k].get("sigma") is None else significant_text(mm_from_m(par[k]["sigma"]), 2)
-                           for k in ("x", "y", "z"))
-            rot = "/".join("-" if s is None else angle_text(s, significant=3) for s in _opk_sigmas(entry))
+            held = all(p.get("state") == "fixed" for p in par.values())
+            pos = "held" if held else "/".join("-" if par[k].get("sigma") is None
+                                               else significant_text(mm_from_m(par[k]["sigma"]), 2) for k in ("x", "y", "z"))
+            rot = "held" if held else "/".join("-" if s is None else angle_text(s, significant=3) for s in _opk_sigmas(entry))
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>21}")

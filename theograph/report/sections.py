@@ -671,10 +671,12 @@ def parameters(c: Content, o: Options) -> str:
             sig = [par[k].get("sigma") for k in ("x", "y", "z")]
             angles = entry.get("omega_phi_kappa") or {}
             sig += [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")]
+            held = all(p.get("state") == "fixed" for p in par.values())
             rows.append([e(name)] + [f"{par[k]['value']:.4f}" for k in ("x", "y", "z")]
-                        + [fmt.sigma_text(None if x is None else fmt.mm(x * sf)) for x in sig[:3]]
+                        + (["held"] * 3 if held else [fmt.sigma_text(None if x is None else fmt.mm(x * sf)) for x in sig[:3]])
                         + [f"{a:.5f}" for a in entry["omega_phi_kappa_deg"]]
-                        + [fmt.sigma_text(None if x is None else float(arcsec_from_rad(x * sf))) for x in sig[3:]])
+                        + (["held"] * 3 if held else [fmt.sigma_text(None if x is None else float(arcsec_from_rad(x * sf)))
+                                                      for x in sig[3:]]))
         html.append(_table(["image", "x m", "y m", "z m", "\u03c3x mm", "\u03c3y mm", "\u03c3z mm", "omega \u00b0",
                             "phi \u00b0", "kappa \u00b0", "\u03c3omega \u2033", "\u03c3phi \u2033",
                             "\u03c3kappa \u2033"], rows,
