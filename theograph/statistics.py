@@ -305,6 +305,17 @@ class ObservationStatistics:
         return "\n".join(lines)
 
 
+def test_value_text(value: float, critical: float, decimals: int = 2, signed: bool = False) -> str:
+    """A test statistic with ``decimals``, or with as many more as it takes not to print it as ``critical``
+    (at ``decimals``): w = 3.2899 beside a critical 3.2905 would read as the bound yet is not flagged."""
+    d = decimals
+    if f"{abs(value):.{d}f}" == f"{critical:.{d}f}":
+        d += 2  # two more: one more can still print as the bound rounded (3.290 beside 3.2905)
+        while d < 8 and f"{abs(value):.{d}f}" == f"{critical:.{d}f}":
+            d += 1
+    return f"{value:+.{d}f}" if signed else f"{value:.{d}f}"
+
+
 def tau_critical(alpha: float, dof: int) -> float:
     """Critical value of Pope's tau distribution (two-sided ``alpha``, ``dof`` degrees of freedom)."""
     if dof <= 1:

@@ -19,7 +19,7 @@ from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
 from theograph.results import gimbal_note, parameters_text, result_to_dict, write_json_atomic
-from theograph.statistics import global_bounds, global_test_text
+from theograph.statistics import global_bounds, global_test_text, test_value_text
 from theograph.units import angle_text, mm_from_m, significant_text
 
 
@@ -405,7 +405,8 @@ def format_tests(data: dict, show: int = 5) -> str:
              f"flagged" + (", largest:" if t["largest_w"] else "")]
     for e in t["largest_w"][:show]:
         mark = "  <- check" if abs(e["w"]) > t["critical_w"] else ""
-        lines.append(f"  {e['label']:<44} w = {e['w']:+7.2f}  redundancy {e['redundancy']:.2f}{mark}")
+        w = test_value_text(e["w"], t["critical_w"], signed=True)
+        lines.append(f"  {e['label']:<44} w = {w:>7}  redundancy {e['redundancy']:.2f}{mark}")
     if t.get("uncontrolled"):
         named = ", ".join(t.get("untested", [])[:4]) + (", ..." if t["uncontrolled"] > 4 else "")
         lines.append(f"  ({t['uncontrolled']} row(s) with redundancy below {t['min_redundancy']:g} are not tested: "

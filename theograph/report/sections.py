@@ -21,6 +21,7 @@ from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
 from theograph.results import MIN_REDUNDANCY, determined_sentence, gimbal_note, inflated_words, parameters_text
+from theograph.statistics import test_value_text
 from theograph.units import arcsec_from_rad, deg_from_rad
 
 try:  # the statistics module needs gtsam; without it the report computes the two formulas itself
@@ -1000,7 +1001,8 @@ def images(c: Content, o: Options) -> str:
                                                   f"> {o.critical:.2f}"]
     trs = [([t.station or "\u2014"] if stations else [])
            + [t.name, t.camera or "\u2014", t.f.name, str(t.idx.size), _amount(t.rms, "px"),
-              _amount(t.largest, "px"), fmt.significant(t.test_max, 3), str(t.flagged)] for t in shown]
+              _amount(t.largest, "px"), test_value_text(t.test_max, o.critical) if abs(t.test_max - o.critical) < 0.01
+              else fmt.significant(t.test_max, 3), str(t.flagged)] for t in shown]
     first = 4 if stations else 3
     html.append(_table(header, trs, cls="images", num_cols=tuple(range(first, first + 5)),
                        row_classes=["suspect" if t.flagged else "" for t in shown]))
