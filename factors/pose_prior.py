@@ -21,7 +21,13 @@ from theograph.factors._resolve import resolve
 from theograph.factors.base import FactorFamily, Linearized, whitening_from_sigma
 
 from theograph.errors import InputError
-from theograph.model.free_camera import N_POSE, POSE_INDEX, gimbal_lock, pose_from_opk, world_turn_jacobian_opk
+from theograph.model.free_camera import (
+    N_POSE,
+    POSE_INDEX,
+    camera_rotation_from_opk,
+    gimbal_lock,
+    world_turn_jacobian_opk,
+)
 from theograph.rotations import exp_so3, left_jacobian_so3, log_so3
 from theograph.units import deg_from_rad
 
@@ -39,9 +45,9 @@ class _PosePriors(FactorFamily):
     def __init__(self, images, values, sigma, name: str, labels=None):
         self.images = [str(i) for i in images]
         m = len(self.images)
-        self.given = np.asarray(values, float).reshape(m, 3) if m else np.zeros((0, 3))
         if m == 0:
             raise InputError(f"{name}: no image given")
+        self.given = np.asarray(values, float).reshape(m, 3)
         if not np.all(np.isfinite(self.given)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(self.given), axis=1))[0])
             raise InputError(f"{name}: the given values of {self.images[bad]} must be finite, got {self.given[bad].tolist()}")
@@ -123,7 +129,7 @@ class PoseRotationPriors(_PosePriors):
                              "or omega - kappa is defined there), so their sigmas cannot be applied; give that "
                              "rotation no prior")
         omega, phi, kappa = self.given.T
-        self.R_given = exp_so3(pose_from_opk(omega, phi, kappa, np.zeros((len(self), 3)))[:, _ROT])  # R_world_camera
+        self.R_given = camera_rotation_from_opk(omega, phi, kappa)  # R_world_camera
         self.B = np.linalg.inv(world_turn_jacobian_opk(omega, phi, kappa))  # world turn -> omega, phi, kappa
 
     @property

@@ -40,6 +40,15 @@ SCHEMAS_READ = ("theograph.result/1", SCHEMA)  # /1 kept each station's camera m
 OBSERVATIONS_SCHEMA = "theograph.observations/1"
 
 
+def pose_sigmas(entry: dict) -> tuple[bool, list, list]:
+    """(held, sigmas (3,) m of the centre, sigmas (3,) rad of omega, phi, kappa) of a result's pose entry
+    (``poses`` section); None where a sigma is missing."""
+    par = entry["parameters"]
+    angles = entry.get("omega_phi_kappa") or {}
+    return (all(p.get("state") == "fixed" for p in par.values()), [par[k].get("sigma") for k in ("x", "y", "z")],
+            [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")])
+
+
 # a free image's |phi| (deg) beyond which its omega and kappa are noted as nearly one rotation (gimbal lock)
 GIMBAL_PHI_DEG = 80.0
 

@@ -390,7 +390,7 @@ def next_steps(d: DemoResult) -> list[str]:
     """What to do with the demo's output, as printed lines that work as written: the HTML reports as
     ``file://`` addresses for a browser, the command that opens the 3-D recording (rerun-sdk's viewer) and the
     one that calibrates the simulated project by itself (which prints its own next steps)."""
-    import shlex
+    from theograph.arguments import command
 
     html = [f for f in d.files if f.suffix == ".html"]
     rrd = [f for f in d.files if f.suffix == ".rrd"]
@@ -398,6 +398,6 @@ def next_steps(d: DemoResult) -> list[str]:
     if html:
         steps.append("open in a browser: " + "  ".join(Path(f).resolve().as_uri() for f in html))
     if rrd:
-        steps.append(f"rerun {shlex.quote(str(rrd[0]))}    # the 3-D recording in rerun's viewer")
-    steps.append(f"theograph calibrate {shlex.quote(str(d.project))}    # the simulated project by itself")
+        steps.append(command("rerun", rrd[0]) + "    # the 3-D recording in rerun's viewer")
+    steps.append(command("theograph", "calibrate", d.project) + "    # the simulated project by itself")
     return ["next: " + steps[0]] + ["      " + s for s in steps[1:]]

@@ -66,6 +66,12 @@ def kind_of(obs: Observations) -> ObservationKind:
     return KINDS[obs.kind]
 
 
+def free_image_tables(observations) -> list:
+    """The free-image tables (:meth:`ObservationKind.free_images`) of the tables ``observations`` that have
+    any, in their order."""
+    return [f for f in (kind_of(o).free_images(o) for o in observations) if f is not None]
+
+
 def describe() -> str:
     """The registry in words: each kind, its columns with units, its entry keys and what it constrains."""
     return "\n\n".join(k.describe() for k in KINDS.values())

@@ -91,11 +91,16 @@ def opencv_from_pose(pose) -> tuple[np.ndarray, np.ndarray]:
     return log_so3(R_camera_world), -apply(R_camera_world, p_world_camera)
 
 
+def camera_rotation_from_opk(omega, phi, kappa) -> np.ndarray:
+    """``R_world_camera`` (..., 3, 3) (OpenCV camera frame) of photogrammetric angles ``omega, phi, kappa``
+    (...) rad: ``R_world_photo = rot_x(omega) rot_y(phi) rot_z(kappa)``, then ``R_PHOTO_CAMERA``."""
+    return rot_x(omega) @ rot_y(phi) @ rot_z(kappa) @ R_PHOTO_CAMERA
+
+
 def pose_from_opk(omega, phi, kappa, p_world_camera) -> np.ndarray:
     """Pose vectors (..., 6) of photogrammetric angles ``omega, phi, kappa`` (...) rad
-    (``R_world_photo = rot_x(omega) rot_y(phi) rot_z(kappa)``) and the projection centre (..., 3) m."""
-    R_world_photo = rot_x(omega) @ rot_y(phi) @ rot_z(kappa)
-    return pose_vector(R_world_photo @ R_PHOTO_CAMERA, p_world_camera)
+    (:func:`camera_rotation_from_opk`) and the projection centre (..., 3) m."""
+    return pose_vector(camera_rotation_from_opk(omega, phi, kappa), p_world_camera)
 
 
 def world_turn_jacobian_opk(omega, phi, kappa) -> np.ndarray:

@@ -343,7 +343,7 @@ def _free_images_start(project: Project, problem: Problem, observations, tie: li
     :class:`StationRays` of ``observations`` (default: made here)."""
     from theograph.starting.bundle import MIN_RAY_ANGLE_RAD, bundle_start, normalised, ray_misfit, to_world
 
-    free = [f for f in (kinds.kind_of(o).free_images(o) for o in observations) if f is not None]
+    free = kinds.free_image_tables(observations)
     if not free:
         return None
     image = [i for f in free for i in f.image]
@@ -399,7 +399,7 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
     from theograph.project.starting import StartNote
 
     prob = built.problem
-    images = [i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None for i in f.image]
+    images = [i for f in kinds.free_image_tables(observations) for i in f.image]
     images = [i for i in dict.fromkeys(images) if i in bundle.poses and i not in prob.by_name]
     given = project.poses
     row = given.index() if given is not None else {}
@@ -426,7 +426,6 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
                                                name=f"pose priors: {what} ({name})",
                                                labels=[f"{given.images[r]} ({name}:{given.lines[r]})" for r in on]))
                 built.families.append(added.name)
-    parameters = POSE_NAMES
     from_file = [i for i in images if i in bundle.given]
     computed = [i for i in images if i not in bundle.given]
     # worst first: a wrong pose also moves the points its neighbours are measured against
@@ -458,9 +457,9 @@ def _add_poses(project: Project, built: Built, bundle, observations) -> None:
             else:
                 how += [f"{what} under a prior: {names}" for what, names in (("centres", centres), ("rotations", rotations))
                         if names]
-        built.start_notes.append(StartNote(", ".join(from_file), parameters, "; ".join(how), given=True))
+        built.start_notes.append(StartNote(", ".join(from_file), POSE_NAMES, "; ".join(how), given=True))
     if computed:
-        built.start_notes.append(StartNote(", ".join(computed), parameters,
+        built.start_notes.append(StartNote(", ".join(computed), POSE_NAMES,
                                            "from the images: " + "; ".join(bundle.notes)))
 
 
@@ -613,7 +612,7 @@ def _cannot_locate(project, observations, name: str, why: str, where: str | None
                       f"the {what} {close[0]!r}?", r, column)
     at = where or (first[0].where(first[1]) if first else None)
     # the free images that see it: their rays are no station's lines of sight, so they are named apart
-    images = list(dict.fromkeys(i for o in observations if (f := kinds.kind_of(o).free_images(o)) is not None
+    images = list(dict.fromkeys(i for f in kinds.free_image_tables(observations)
                                 for i, p in zip(f.image, f.point) if p == name))
     if images:
         from theograph.starting.bundle import MIN_RAY_ANGLE_RAD

@@ -404,8 +404,7 @@ def _check_poses(project: Project) -> None:
     given = project.poses
     if given is None:
         return
-    images = {i for o in project.observations if (f := kinds.kind_of(o).free_images(o)) is not None
-              for i in f.image}
+    images = {i for f in kinds.free_image_tables(project.observations) for i in f.image}
     for r, n in enumerate(given.images):
         if n not in images:
             import difflib

@@ -18,7 +18,7 @@ from theograph.errors import ConvergenceError, GeometryError
 from theograph.project.build import Built, build_problem
 from theograph.project.model import Project
 from theograph.project.plausibility import SIGMA0_REASON
-from theograph.results import gimbal_note, parameters_text, result_to_dict, write_json_atomic
+from theograph.results import gimbal_note, parameters_text, pose_sigmas, result_to_dict, write_json_atomic
 from theograph.statistics import global_bounds, global_test_text, test_value_text
 from theograph.units import angle_text, mm_from_m, significant_text
 
@@ -277,12 +277,6 @@ def _fmt_param(name: str, p: dict) -> tuple[str, str]:
     return val, sig
 
 
-def _opk_sigmas(entry: dict) -> list:
-    """Sigmas (rad, None where none) of a result pose's omega, phi, kappa (a file without them: None)."""
-    angles = entry.get("omega_phi_kappa") or {}
-    return [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")]
-
-
 def format_estimates(data: dict, show_fixed: bool = False) -> str:
     """Estimated station and camera parameters with sigmas and units, as text."""
     lines = ["Sigmas of the estimates from the observations' stated sigmas (multiply by sigma0 for a-posteriori)"]
@@ -308,10 +302,9 @@ def format_estimates(data: dict, show_fixed: bool = False) -> str:
                      f"{'omega_deg':>10} {'phi_deg':>10} {'kappa_deg':>10}  {'sigma omega/phi/kappa':>21}")
         for name, entry in poses.items():
             par = entry["parameters"]
-            held = all(p.get("state") == "fixed" for p in par.values())
-            pos = "held" if held else "/".join("-" if par[k].get("sigma") is None
-                                               else significant_text(mm_from_m(par[k]["sigma"]), 2) for k in ("x", "y", "z"))
-            rot = "held" if held else "/".join("-" if s is None else angle_text(s, significant=3) for s in _opk_sigmas(entry))
+            held, sig_m, sig_rad = pose_sigmas(entry)
+            pos = "held" if held else "/".join("-" if s is None else significant_text(mm_from_m(s), 2) for s in sig_m)
+            rot = "held" if held else "/".join("-" if s is None else angle_text(s, significant=3) for s in sig_rad)
             opk = " ".join(f"{a:10.5f}" for a in entry["omega_phi_kappa_deg"])
             lines.append(f"  {name:<10} {par['x']['value']:10.4f} {par['y']['value']:10.4f} {par['z']['value']:10.4f}"
                          f"  {pos:>16}  {opk}  {rot:>21}")
@@ -346,7 +339,7 @@ def format_statistics(data: dict) -> str:
 def format_starting(data: dict) -> str:
     """What calibrate computed as starting values, in one line, and WARNING lines ('' when nothing)."""
     sv = data.get("starting_values") or {}
-    notes = [n for n in sv.get("notes", []) if n.get("computed", True) and not n.get("given")]
+    notes = [n for n in sv.get("notes", []) if n.get("computed", True)]
     given = [n for n in sv.get("notes", []) if n.get("given")]
     lines = []
     if given:

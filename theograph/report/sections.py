@@ -20,7 +20,14 @@ from theograph.report import fmt
 from theograph.report import svg as svgplot
 from theograph.report.content import Content, Family, Variable, image_sizes
 from theograph.report.plotting import Axes, Series, figure_svg, line_plot
-from theograph.results import MIN_REDUNDANCY, determined_sentence, gimbal_note, inflated_words, parameters_text
+from theograph.results import (
+    MIN_REDUNDANCY,
+    determined_sentence,
+    gimbal_note,
+    inflated_words,
+    parameters_text,
+    pose_sigmas,
+)
 from theograph.statistics import test_value_text
 from theograph.units import arcsec_from_rad, deg_from_rad
 
@@ -669,10 +676,8 @@ def parameters(c: Content, o: Options) -> str:
         rows = []
         for name, entry in poses.items():
             par = entry["parameters"]
-            sig = [par[k].get("sigma") for k in ("x", "y", "z")]
-            angles = entry.get("omega_phi_kappa") or {}
-            sig += [(angles.get(k) or {}).get("sigma") for k in ("omega", "phi", "kappa")]
-            held = all(p.get("state") == "fixed" for p in par.values())
+            held, sig_m, sig_rad = pose_sigmas(entry)
+            sig = sig_m + sig_rad
             rows.append([e(name)] + [f"{par[k]['value']:.4f}" for k in ("x", "y", "z")]
                         + (["held"] * 3 if held else [fmt.sigma_text(None if x is None else fmt.mm(x * sf)) for x in sig[:3]])
                         + [f"{a:.5f}" for a in entry["omega_phi_kappa_deg"]]
