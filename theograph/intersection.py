@@ -506,9 +506,11 @@ class _Batch:
         return d
 
     def residuals(self, p, R, origin, axis_A, axis_E, uv, cache: dict, readings: bool):
-        """Residual (2, n) (px or rad), d residual / d point (2, 3, n), d residual / d raw readings
-        (2, 2, n) or None.  ``cache`` keeps the distortion Jacobian of the first call (it hardly changes
-        over the few millimetres the point moves; the residual itself is always exact)."""
+        """Residual (2, m) (px or rad), d residual / d point (2, 3, m), d residual / d raw readings
+        (2, 2, m) or None, for the batch's m = s n observations (points ``p`` (3, m)), in its work arrays.
+        ``cache`` keeps the distortion Jacobian scaled by the focal lengths (``fJx``, px per normalised
+        unit) of the first call (it hardly changes over the few millimetres the point moves; the residual
+        itself is always exact)."""
         shape = p.shape
         d = np.subtract(p, origin, out=self.buffer("d", shape))
         q = np.einsum("jim,jm->im", R, d, out=self.buffer("q", shape))  # R^T d
@@ -589,9 +591,10 @@ def line_of_sight(station: IntersectionStation, a_rad, e_rad, uv_px, p_world):
     n = a.size
     uv = (np.asarray(uv_px, float).reshape(n, 2).T if station.is_camera else np.zeros((2, n)))
     p = np.asarray(p_world, float).reshape(n, 3).T
-    R, origin, axis_A, axis_E = k.poses(a, e)
-    d = k.rays(R, uv)
-    r, Jp, Jr = k.residuals(p, R, origin, axis_A, axis_E, uv, {}, True)
+    b = _Batch([k], n)  # one batch for the poses, the rays and the residuals (the results copied out of it)
+    R, origin, axis_A, axis_E, _ = b.poses(a, e)
+    d = b.rays(R, uv)
+    r, Jp, Jr = b.residuals(p, R, origin, axis_A, axis_E, uv, {}, True)
     return (origin.T.copy(), d.T.copy(), r.T.copy(), np.moveaxis(Jp, 2, 0).copy(),
             np.moveaxis(Jr, 2, 0).copy())
 
