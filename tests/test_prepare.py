@@ -77,3 +77,34 @@ def test_a_change_after_prepare_is_evaluated_afresh(make, change):
     assert_identical(res, ref)
     if change != "invalidate":  # the start differs from the prepared one's: a stale evaluation would show
         assert ref.cost_initial != solver.solve(make(), SETTINGS).cost_initial
+
+
+def test_a_reweighted_family_drops_the_prepared_evaluation():
+    """A family whose whitening depends on the state (encoder noise propagated into pixels) is reweighted
+    at the solve's start: the evaluation prepare kept, made with the whitening before, is not used, and the
+    solve from a prepared problem is the unprepared one's bit for bit."""
+    from theograph.factors.projection import ProjectionFactors
+
+    from theograph.graph import Problem
+    from theograph.simulate.single_station import single_station
+
+    def build():
+        sc = single_station(seed=4)
+        p = Problem()
+        st, mt, cam = sc.station.copy(), sc.mount.copy(), sc.camera.copy()
+        p.add_station("S1", st.fix(*st.names).free("index_error"))
+        p.add_mount("S1", "C1", mt.fix(*mt.names))
+        p.add_camera("C1", cam.fix(*cam.names).free("focal_px", "cx_px", "cy_px"))
+        for name, x in zip(sc.point_names, sc.points):
+            p.add_point(name, x, fixed=True)
+        p.add_family(ProjectionFactors("S1", "C1", [sc.point_names[j] for j in sc.point], sc.a, sc.e, sc.uv, 0.3,
+                                       reading_sigma_rad=1e-5))
+        return p
+
+    prepared = build()
+    solver.prepare(prepared)
+    assert prepared._prepared is not None
+    prepared.reweight()
+    assert prepared.prepared_evaluation() is None
+    solver.prepare(prepared)
+    assert_identical(solver.solve(prepared, SETTINGS), solver.solve(build(), SETTINGS))

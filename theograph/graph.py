@@ -449,6 +449,8 @@ class Problem:
         fams = [f for f in self.families if f.reweighted]
         for f in fams:
             f.reweight(self)
+        if fams:
+            self._prepared = None  # an evaluation kept by prepare has the whitening before this one
         if evaluated is None or not fams:
             return evaluated
         return [self._evaluate_family(fam, bool(lin.slots), robust) if fam.reweighted else (fam, lin, w)

@@ -218,8 +218,7 @@ def prepare(problem: Problem) -> None:
         problem.linear_system(evaluated).emitted(0.0)
     for f in problem.families:
         f.labels()  # made once per family
-    if not any(f.reweighted for f in problem.families):  # (the solve reweights those first)
-        problem.keep_prepared(evaluated)  # the solve's first evaluation, if nothing changes until then
+    problem.keep_prepared(evaluated)  # the solve's first evaluation, if nothing changes until then
 
 
 def solve(problem: Problem, settings: SolverSettings | None = None) -> Result:
