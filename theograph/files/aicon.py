@@ -509,16 +509,16 @@ def export_flat_files(project, out_dir, pixel_mm: dict[str, float], result: dict
     free = [o for o in free_images if o.role == "calibration"]
     bars = [o for o in project.observations if o.kind == "scale-bar" and o.role == "calibration"]
     exported = {id(o) for o in free + bars}
-    left: dict[str, int] = {}
+    left: dict[tuple[str, str], int] = {}  # (kind, role) -> rows
     for o in project.observations:
         if id(o) not in exported:
-            what = f"{o.kind!r}" + (f" ({o.role})" if o.role != "calibration" else "")
-            left[what] = left.get(what, 0) + len(o)
+            left[o.kind, o.role] = left.get((o.kind, o.role), 0) + len(o)
     if left:
         notes.append("left out, as the flat files hold only the calibration's images of free cameras (a pose of "
-                     "their own) and its scale bars: " + ", ".join(f"{n} {k} row(s)" + (
-                         " (images of theodolite-cameras)" if k in ("'image'", "'coded-image'") else "")
-                         for k, n in left.items()))
+                     "their own) and its scale bars: " + ", ".join(
+                         f"{n} {kind!r}" + (f" ({role})" if role != "calibration" else "") + " row(s)"
+                         + (" (images of theodolite-cameras)" if kind in ("image", "coded-image") else "")
+                         for (kind, role), n in left.items()))
     if not free:
         raise InputError(f"{project.path}: no free-image observations to export")
     res_cams = (result or {}).get("cameras", {})
