@@ -309,6 +309,13 @@ def images_drawn(scene: Scene, style: Style) -> int:
     return n + (0 if fi is None or not len(fi) else len(dict.fromkeys(fi.image)))
 
 
+def _rows_of_each(codes: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of each of ``n`` codes (``codes`` (M,) ints in [0, n)) by one stable sort: code ``k``'s rows
+    are ``order[starts[k]:starts[k + 1]]``, in table order."""
+    order = np.argsort(codes, kind="stable")
+    return order, np.searchsorted(codes[order], np.arange(n + 1))
+
+
 def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=None) -> list[str]:
     """One frustum per image (at most ``style.max_images``, see :func:`chosen_images`) at its encoder pose,
     with observed and
@@ -319,8 +326,7 @@ def log_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=None) ->
     paths = []
     if im is None or not len(im):
         return paths
-    order = np.argsort(im.image, kind="stable")
-    starts = np.searchsorted(im.image[order], np.arange(im.n_images + 1))
+    order, starts = _rows_of_each(im.image, im.n_images)
     chosen = chosen_images(im, style.max_images)
     if chosen.size == 0:
         return paths
@@ -375,8 +381,7 @@ def log_free_images(rec: rr.RecordingStream, scene: Scene, style: Style, bar=Non
     # the rows of each image at once (one sort, not a scan of every row per image), images in order of
     # first appearance, each image's rows in table order
     names, first, inverse = np.unique(fi.image, return_index=True, return_inverse=True)
-    order = np.argsort(inverse.reshape(-1), kind="stable")
-    starts = np.searchsorted(inverse.reshape(-1)[order], np.arange(names.size + 1))
+    order, starts = _rows_of_each(inverse.reshape(-1), names.size)
     for k in np.argsort(first):
         name, rows = names[k], order[starts[k]:starts[k + 1]]
         R_wc, p_wc = pose_matrices(scene.poses[name])
